@@ -1,0 +1,1120 @@
+"""mill: a 2D Discrete Element Method simulator of a tumbling mill, in NumPy.
+
+Frictional disks in a drum made of straight segments.  The module gives the
+homework's list API (``set_segments``, ``set_angular_velocity``,
+``detect_contacts``, ``solve_contacts``, ``contact_solve``,
+``compute_stress_tensor``) and, on the same kernels and the same contact law,
+a stateful fast path for real runs (``Simulation``).
+
+Units and conventions (the single place where they are written)
+---------------------------------------------------------------
+* SI units, per metre of depth: a grain is a disk of radius r, mass
+  m = rho*pi*r**2 (kg/m), moment of inertia I = m*r**2/2.  Angles in radians,
+  angular velocities positive counter-clockwise, 2D cross product
+  a x b = a_x b_y - a_y b_x.
+* Segment record: ``[[p1, p2], [vx, vy]]`` (p1, p2 arrays of 2 floats).
+* Contact record: ``[kind, [i, j], [dn, dt], normal, force]``
+
+  - ``kind`` 0: grain i against grain j, with i < j; ``kind`` 1: grain i
+    against segment j.
+  - ``dn``: the signed gap, negative when the two overlap (overlap = -dn).
+  - ``normal``: unit vector pointing from j (grain j, or the closest point of
+    segment j) towards grain i.  Two grains at the same centre get (1, 0).
+  - ``dt``: the scalar tangential displacement along t = (-n_y, n_x).  It is
+    kept in the contact frame, so a rigid rotation of a touching pair leaves
+    it unchanged; it lives as long as the contact and is zero when it breaks.
+  - ``force``: the contact force on grain i, fn*n + ft*t (the opposite acts
+    on j).
+* Relative velocity ``dv`` of a contact: velocity of grain i's contact point
+  minus that of grain j's (or of the segment): with lever arms -r_i n for i
+  and +r_j n for j, dv = v_i - v_j - (r_i w_i + r_j w_j) t.
+  u_n = dv.n (negative when approaching), u_t = dv.t.
+* Contact law (``hertz_kelvin_voigt_coulomb``)::
+
+      fn = max(0, kn*overlap**1.5 - gn*u_n)
+      dt <- dt + u_t*time_step
+      ft = -kt*dt - gt*u_t,  capped at |ft| <= mu*fn,
+      when capped: dt = -(ft + gt*u_t)/kt   (kt = 0: no spring, dt = 0)
+
+  The torque of a contact is -r_i*ft on grain i and -r_j*ft on grain j.
+* Segments of a polygon that share a vertex: a grain touching that vertex
+  gets one contact there, not one per segment (see ``_wall_contacts``).
+* Stress (``compute_stress_tensor``): compression positive,
+  sigma = 1/(pi R^2) sum f (x) l over the contacts whose contact point lies
+  within R of the grid point, f the force on grain i, l = x_i - x_j for two
+  grains and the vector from the contact point to grain i for a wall.
+* Time integration (``Simulation``, ``step_lists``): velocity Verlet, with
+  the half-step velocities fed to the damping terms (as LAMMPS' nve/sphere).
+
+Sections, in the order data flows: geometry, neighbour search, contacts,
+contact law, forces, integration, stress, diagnostics.
+"""
+
+import math
+import os
+
+import numpy as np
+
+__all__ = [
+    "set_segments", "set_angular_velocity", "segment_arrays",
+    "detect_contacts", "solve_contacts", "contact_solve",
+    "hertz_kelvin_voigt_coulomb", "Simulation", "step_lists",
+    "compute_stress_tensor", "stress_grid",
+    "hertz_contact_time", "kinetic_energy", "rotational_energy",
+    "potential_energy", "elastic_energy", "max_relative_overlap",
+]
+
+GRAIN, WALL = 0, 1
+# Two contacts of one grain with neighbouring segments whose normals differ by
+# less than this angle are the same contact seen twice (a polygon standing for
+# a smooth wall): only the deeper one is kept.
+CORNER_MERGE_ANGLE = math.radians(10.0)
+
+
+# ---------------------------------------------------------------- geometry ---
+
+def set_segments(filename):
+    """Read the line elements of a gmsh ``.msh`` file as boundary segments.
+
+    Parameters
+    ----------
+    filename : str or path-like
+        A mesh file gmsh can read, holding 1D (line) elements.
+
+    Returns
+    -------
+    list of segments ``[[p1, p2], [0.0, 0.0]]``, p1 and p2 arrays of shape (2,)
+    in metres, at rest.
+    """
+    filename = os.fspath(filename)
+    if not os.path.isfile(filename):
+        raise FileNotFoundError(f"mesh file {filename!r} does not exist")
+    try:
+        import gmsh
+    except ImportError as err:  # pragma: no cover - gmsh is a dependency
+        raise ImportError("reading a mesh needs the gmsh module: pip install gmsh") from err
+    was_initialized = gmsh.isInitialized()
+    if not was_initialized:
+        gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        try:
+            gmsh.open(filename)
+        except Exception as err:
+            raise ValueError(f"gmsh cannot read mesh file {filename!r}: {err}") from None
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        types, _, nodes = gmsh.model.mesh.getElements(dim=1)
+        gmsh.clear()
+    finally:
+        if not was_initialized:
+            gmsh.finalize()
+    lines = [n for t, n in zip(types, nodes) if t == 1]  # 2-node lines only
+    if not lines:
+        raise ValueError(f"mesh file {filename!r} has no line elements (gmsh type 1)")
+    coords = np.asarray(coords, dtype=float).reshape(-1, 3)[:, :2]
+    index = np.empty(int(np.max(tags)) + 1, dtype=np.intp)
+    index[np.asarray(tags, dtype=np.intp)] = np.arange(len(tags))
+    ends = coords[index[np.concatenate(lines).astype(np.intp)]].reshape(-1, 2, 2)
+    return [[[p[0].copy(), p[1].copy()], [0.0, 0.0]] for p in ends]
+
+
+def set_angular_velocity(s, omega):
+    """Give every segment the velocity of a rigid rotation about the origin.
+
+    Each segment moves as its midpoint does: v = omega x midpoint, i.e.
+    ``(-omega*y_mid, omega*x_mid)``.  Positions are not changed.
+
+    Parameters
+    ----------
+    s : list of segments, modified in place.
+    omega : float, angular velocity in rad/s, positive counter-clockwise.
+    """
+    omega = float(omega)
+    if not math.isfinite(omega):
+        raise ValueError(f"omega must be a finite number, got {omega!r}")
+    for seg in s:
+        (p1, p2), _ = seg
+        xm, ym = 0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1])
+        seg[1] = [-omega * ym, omega * xm]
+
+
+def segment_arrays(s):
+    """Return the segments as arrays ``(ends, velocity)``.
+
+    ``ends`` has shape (nseg, 2, 2): ``ends[k, 0]`` is p1 and ``ends[k, 1]``
+    p2 of segment k; ``velocity`` has shape (nseg, 2).
+    """
+    if len(s) == 0:
+        return np.zeros((0, 2, 2)), np.zeros((0, 2))
+    try:
+        ends = np.array([seg[0] for seg in s], dtype=float).reshape(-1, 2, 2)
+        velocity = np.array([seg[1] for seg in s], dtype=float).reshape(-1, 2)
+    except (ValueError, TypeError, IndexError) as err:
+        raise ValueError("segments must be [[p1, p2], [vx, vy]] with p1, p2 of 2 floats: "
+                         f"{err}") from None
+    if len(ends) != len(s) or len(velocity) != len(s):
+        raise ValueError("segments must be [[p1, p2], [vx, vy]] with p1, p2 of 2 floats")
+    return ends, velocity
+
+
+def rotate_points(points, angle):
+    """Rotate points (..., 2) about the origin by ``angle`` (rad, CCW)."""
+    c, s_ = math.cos(angle), math.sin(angle)
+    out = np.empty_like(points)
+    out[..., 0] = c * points[..., 0] - s_ * points[..., 1]
+    out[..., 1] = s_ * points[..., 0] + c * points[..., 1]
+    return out
+
+
+def _vertex_ids(ends):
+    """Give equal ids to segment ends at the same point.
+
+    Returns an int array (nseg, 2) and the number of distinct vertices.  Ends
+    closer than 1e-9 of the mesh size are the same vertex.
+    """
+    if len(ends) == 0:
+        return np.zeros((0, 2), dtype=np.intp), 0
+    pts = ends.reshape(-1, 2)
+    scale = max(float(np.ptp(pts)), 1e-300)
+    keys = np.round(pts / (scale * 1e-9)).astype(np.int64)
+    _, ids = np.unique(keys, axis=0, return_inverse=True)
+    ids = ids.reshape(-1, 2)
+    return ids.astype(np.intp), int(ids.max()) + 1
+
+
+# -------------------------------------------------------- neighbour search ---
+
+class _CellGrid:
+    """A regular grid of square cells over a box, with a one-cell margin.
+
+    Points are binned by the key ``cx*ny + cy``; the margin means that the
+    eight neighbours of any cell of a point inside the box are valid cells.
+    """
+
+    def __init__(self, lo, hi, cell):
+        self.cell = float(cell)
+        self.lo = np.asarray(lo, dtype=float) - self.cell
+        span = np.asarray(hi, dtype=float) + self.cell - self.lo
+        self.shape = (np.maximum(np.ceil(span / self.cell), 1).astype(np.int64) + 1)
+        self.size = int(self.shape[0] * self.shape[1])
+
+    def coords(self, points):
+        c = np.floor((points - self.lo) / self.cell).astype(np.int64)
+        np.clip(c[:, 0], 1, self.shape[0] - 2, out=c[:, 0])
+        np.clip(c[:, 1], 1, self.shape[1] - 2, out=c[:, 1])
+        return c
+
+    def keys(self, points):
+        c = self.coords(points)
+        return c[:, 0] * self.shape[1] + c[:, 1]
+
+    def bins(self, keys):
+        """Sort keys: return (order, start) with the members of cell k at
+        ``order[start[k]:start[k+1]]``."""
+        order = np.argsort(keys, kind="stable")
+        start = np.zeros(self.size + 1, dtype=np.int64)
+        np.cumsum(np.bincount(keys, minlength=self.size), out=start[1:])
+        return order, start
+
+
+def _expand_ranges(start, stop):
+    """For ranges [start_q, stop_q): return (q, position) for every member."""
+    counts = stop - start
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.int64)
+    q = np.repeat(np.arange(len(start)), counts)
+    first = np.cumsum(counts) - counts
+    position = np.arange(total, dtype=np.int64) - np.repeat(first - start, counts)
+    return q, position
+
+
+def grain_pairs(x, r, reach=0.0):
+    """Pairs of grains closer than ``r_i + r_j + reach``, by sorted cell binning.
+
+    Parameters
+    ----------
+    x : (n, 2) positions, r : (n,) radii, reach : extra distance (skin), m.
+
+    Returns
+    -------
+    i, j : int arrays with i < j, sorted by (i, j).
+    """
+    n = len(x)
+    if n < 2:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    cell = 2.0 * float(r.max()) + reach
+    grid = _CellGrid(x.min(axis=0), x.max(axis=0), cell)
+    keys = grid.keys(x)
+    order, start = grid.bins(keys)
+    ny = grid.shape[1]
+    # Half stencil: the own cell (pairs i<j filtered below) and 4 neighbours,
+    # so that each pair of cells is visited once.
+    ii, jj = [], []
+    for offset in (0, ny - 1, ny, ny + 1, 1):
+        nk = keys + offset
+        q, position = _expand_ranges(start[nk], start[nk + 1])
+        ii.append(q)
+        jj.append(order[position])
+    i = np.concatenate(ii)
+    j = np.concatenate(jj)
+    # Own cell: every pair appears twice (and i with itself): keep i < j.
+    # Neighbour cells: each pair once, in either order: swap to i < j.
+    first = len(ii[0])
+    keep = np.ones(len(i), dtype=bool)
+    keep[:first] = i[:first] < j[:first]
+    i, j = i[keep], j[keep]
+    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    d = x[lo] - x[hi]
+    reach_ij = r[lo] + r[hi] + reach
+    close = d[:, 0] ** 2 + d[:, 1] ** 2 < reach_ij ** 2
+    lo, hi = lo[close], hi[close]
+    sort = np.lexsort((hi, lo))
+    return lo[sort].astype(np.intp), hi[sort].astype(np.intp)
+
+
+def wall_pairs(x, r, ends, reach=0.0):
+    """Pairs (grain, segment) closer than ``r_grain + reach``, by cell binning.
+
+    Each segment is binned into every cell its bounding box, grown by
+    ``max(r) + reach``, covers; a grain then only meets the segments of its
+    own cell.
+
+    Returns
+    -------
+    g, k : int arrays (grain, segment), sorted by (g, k).
+    """
+    if len(x) == 0 or len(ends) == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    grow = float(r.max()) + reach
+    seg_lo = ends.min(axis=1) - grow
+    seg_hi = ends.max(axis=1) + grow
+    lo = np.minimum(x.min(axis=0), seg_lo.min(axis=0))
+    hi = np.maximum(x.max(axis=0), seg_hi.max(axis=0))
+    cell = max(2.0 * grow, float(np.median(np.abs(ends[:, 1] - ends[:, 0]).max(axis=1))))
+    grid = _CellGrid(lo, hi, cell)
+    c_lo, c_hi = grid.coords(seg_lo), grid.coords(seg_hi)
+    # Every segment covers a rectangle of cells: list (cell, segment) entries.
+    nx = c_hi[:, 0] - c_lo[:, 0] + 1
+    nyc = c_hi[:, 1] - c_lo[:, 1] + 1
+    k, position = _expand_ranges(np.zeros(len(ends), dtype=np.int64), nx * nyc)
+    cx = c_lo[k, 0] + position // nyc[k]
+    cy = c_lo[k, 1] + position % nyc[k]
+    order, start = grid.bins(cx * grid.shape[1] + cy)
+    gkeys = grid.keys(x)
+    g, position = _expand_ranges(start[gkeys], start[gkeys + 1])
+    k = k[order[position]]
+    dist, _, _, _ = _segment_distance(x[g], ends[k])
+    close = dist < r[g] + reach
+    g, k = g[close], k[close]
+    sort = np.lexsort((k, g))
+    return g[sort].astype(np.intp), k[sort].astype(np.intp)
+
+
+def _segment_distance(points, ends):
+    """Distance from points (q, 2) to segments (q, 2, 2), pairwise.
+
+    Returns distance (q,), unit normal from the closest point towards the
+    point (q, 2), the segment parameter s in [0, 1] of the closest point, and
+    the closest point (q, 2).
+    """
+    a = ends[:, 0]
+    ab = ends[:, 1] - a
+    ap = points - a
+    length2 = ab[:, 0] ** 2 + ab[:, 1] ** 2
+    s = (ap[:, 0] * ab[:, 0] + ap[:, 1] * ab[:, 1]) / np.where(length2 > 0, length2, 1.0)
+    np.clip(s, 0.0, 1.0, out=s)
+    closest = a + s[:, None] * ab
+    d = points - closest
+    dist = np.hypot(d[:, 0], d[:, 1])
+    normal = _unit(d, dist, ab)
+    return dist, normal, s, closest
+
+
+def _unit(d, dist, fallback=None):
+    """d / dist, row-wise, with a defined direction where dist == 0.
+
+    For two grains at the same centre the normal is (1, 0); for a grain centre
+    exactly on a segment, the segment's left normal (-ab_y, ab_x).
+    """
+    zero = dist == 0
+    if not zero.any():
+        return d / dist[:, None]
+    if fallback is None:
+        alt = np.tile([1.0, 0.0], (len(d), 1))
+    else:
+        alt = np.stack([-fallback[:, 1], fallback[:, 0]], axis=1)
+        alt_len = np.hypot(alt[:, 0], alt[:, 1])
+        alt = np.where(alt_len[:, None] > 0, alt / np.where(alt_len > 0, alt_len, 1)[:, None],
+                       [1.0, 0.0])
+    safe = np.where(zero, 1.0, dist)
+    return np.where(zero[:, None], alt, d / safe[:, None])
+
+
+# ---------------------------------------------------------------- contacts ---
+
+def grain_contact_geometry(x, r, i, j):
+    """Signed gap (q,) and normal (q, 2) from j towards i of grain pairs."""
+    d = x[i] - x[j]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    return dist - r[i] - r[j], _unit(d, dist)
+
+
+def wall_contact_geometry(x, r, ends, vertex, g, k):
+    """Gap, normal and contact point of grain g against segment k, with the
+    contacts that a polygon's corners would count twice removed.
+
+    Parameters
+    ----------
+    vertex : (nseg, 2) int, vertex ids of the segment ends (``_vertex_ids``).
+    g, k : candidate pairs (grain, segment), sorted by grain.
+
+    Returns
+    -------
+    keep : bool (q,), the pairs that are contacts (overlapping, and not a
+        duplicate of another contact of the same grain);
+    gap : (q,), normal : (q, 2), point : (q, 2) closest point on the segment.
+    """
+    dist, normal, s, point = _segment_distance(x[g], ends[k])
+    gap = dist - r[g]
+    keep = gap < 0
+    on_vertex = keep & ((s == 0.0) | (s == 1.0))
+    if on_vertex.any() or _has_adjacent(g[keep]):
+        keep = _wall_contacts(keep, g, k, gap, normal, s, vertex)
+    return keep, gap, normal, point
+
+
+def _has_adjacent(g_active):
+    """True when some grain touches two or more segments."""
+    return len(g_active) > 1 and bool((g_active[1:] == g_active[:-1]).any())
+
+
+def _wall_contacts(keep, g, k, gap, normal, s, vertex):
+    """Drop the duplicate contacts at a polygon's vertices.
+
+    * A vertex contact (closest point at a segment end) of a grain that also
+      touches the face of a segment ending at that vertex is inside that face
+      contact: dropped.
+    * The same vertex seen from its two segments: kept once, on the segment
+      of lowest index.
+    * Two face contacts of one grain on segments sharing a vertex with normals
+      closer than ``CORNER_MERGE_ANGLE`` (a polygon standing for a smooth
+      wall): only the deeper is kept (ties: the lower segment index).
+    """
+    keep = keep.copy()
+    active = np.flatnonzero(keep)
+    ga, ka = g[active], k[active]
+    nv = int(vertex.max()) + 1
+    at_end = np.where(s[active] == 0.0, 0, 1)
+    is_vertex = (s[active] == 0.0) | (s[active] == 1.0)
+    face = ~is_vertex
+    # Vertices covered by face contacts, as keys grain*nv + vertex.
+    covered = np.concatenate([ga[face] * nv + vertex[ka[face], 0],
+                              ga[face] * nv + vertex[ka[face], 1]])
+    vkey = ga * nv + vertex[ka, at_end]
+    drop = is_vertex & np.isin(vkey, covered)
+    # Same vertex from two segments: keep the lowest segment index.
+    cand = np.flatnonzero(is_vertex & ~drop)
+    if len(cand) > 1:
+        order = cand[np.lexsort((ka[cand], vkey[cand]))]
+        repeat = np.zeros(len(order), dtype=bool)
+        repeat[1:] = vkey[order][1:] == vkey[order][:-1]
+        drop[order[repeat]] = True
+    # Nearly parallel faces sharing a vertex: keep the deeper.
+    fidx = np.flatnonzero(face)
+    if len(fidx) > 1:
+        keys = np.concatenate([ga[fidx] * nv + vertex[ka[fidx], 0],
+                               ga[fidx] * nv + vertex[ka[fidx], 1]])
+        owner = np.concatenate([fidx, fidx])
+        order = np.argsort(keys, kind="stable")
+        same = keys[order][1:] == keys[order][:-1]
+        p, q = owner[order][:-1][same], owner[order][1:][same]
+        if len(p):
+            np_, nq = normal[active[p]], normal[active[q]]
+            parallel = (np_ * nq).sum(axis=1) > math.cos(CORNER_MERGE_ANGLE)
+            p, q = p[parallel], q[parallel]
+            gp, gq = gap[active[p]], gap[active[q]]
+            q_is_shallower = (gq > gp) | ((gq == gp) & (ka[q] > ka[p]))
+            drop[np.where(q_is_shallower, q, p)] = True
+    keep[active[drop]] = False
+    return keep
+
+
+def detect_contacts(c, cold, x, r, s):
+    """Find the contacts between grains and with the boundary segments.
+
+    Parameters
+    ----------
+    c : list, emptied and filled in place with contact records
+        ``[kind, [i, j], [dn, dt], normal, force]`` (see the module's
+        conventions), grain-grain contacts first, each group sorted by (i, j).
+    cold : list of the previous step's contact records.  A contact found in
+        both keeps its tangential displacement ``dt``; ``dn`` and ``normal``
+        are new and ``force`` is reset to zero.
+    x : (n, 2) grain positions, m.  r : (n,) radii, m.
+    s : list of boundary segments ``[[p1, p2], [vx, vy]]``.
+    """
+    x, r = _check_grains(x, r)
+    ends, _ = segment_arrays(s)
+    i, j = grain_pairs(x, r)
+    gap, normal = grain_contact_geometry(x, r, i, j)
+    touching = gap < 0
+    i, j, gap, normal = i[touching], j[touching], gap[touching], normal[touching]
+    g, k = wall_pairs(x, r, ends)
+    vertex, _ = _vertex_ids(ends)
+    wkeep, wgap, wnormal, _ = wall_contact_geometry(x, r, ends, vertex, g, k)
+    g, k, wgap, wnormal = g[wkeep], k[wkeep], wgap[wkeep], wnormal[wkeep]
+
+    kind = np.concatenate([np.zeros(len(i), np.intp), np.ones(len(g), np.intp)])
+    a = np.concatenate([i, g])
+    b = np.concatenate([j, k])
+    dn = np.concatenate([gap, wgap])
+    normals = np.concatenate([normal, wnormal]).reshape(-1, 2)
+    tangential = _previous_displacement(cold, kind, a, b, len(x), len(ends))
+    c.clear()
+    c.extend(_records(kind, a, b, dn, tangential, normals, np.zeros_like(normals)))
+
+
+def _contact_keys(kind, a, b, n, nseg):
+    """One integer per contact identity (kind, i, j)."""
+    return np.where(kind == GRAIN, a * n + b, n * n + a * max(nseg, 1) + b)
+
+
+def _previous_displacement(cold, kind, a, b, n, nseg):
+    """Tangential displacements of ``cold`` for the contacts (kind, a, b);
+    zero for new contacts.  A vectorised key lookup (sort + searchsorted)."""
+    result = np.zeros(len(kind))
+    if not cold or len(kind) == 0:
+        return result
+    ok, oa, ob, _, odt, _, _ = _record_arrays(cold)
+    okey = _contact_keys(ok, oa, ob, n, nseg)
+    key = _contact_keys(kind, a, b, n, nseg)
+    return _lookup(okey, odt, key)
+
+
+def _lookup(old_keys, old_values, keys):
+    """Values of ``old_values`` at ``keys`` (0 where a key is absent)."""
+    out = np.zeros(len(keys))
+    if len(old_keys) == 0 or len(keys) == 0:
+        return out
+    order = np.argsort(old_keys, kind="stable")
+    sk = old_keys[order]
+    pos = np.searchsorted(sk, keys)
+    pos_c = np.minimum(pos, len(sk) - 1)
+    found = sk[pos_c] == keys
+    out[found] = old_values[order[pos_c[found]]]
+    return out
+
+
+def _records(kind, a, b, dn, tangential, normals, forces):
+    """Build the brief's contact records from arrays (the one Python loop
+    that the list API cannot avoid).  Normals and forces are row views of two
+    (q, 2) arrays."""
+    return [[kd, [ia, jb], [d, t], nrm, frc] for kd, ia, jb, d, t, nrm, frc in
+            zip(kind.tolist(), a.tolist(), b.tolist(), dn.tolist(), tangential.tolist(),
+                normals, forces)]
+
+
+def _record_arrays(c):
+    """Arrays (kind, i, j, dn, dt, normal, force) from contact records."""
+    q = len(c)
+    if q == 0:
+        z = np.zeros(0)
+        zi = np.zeros(0, dtype=np.intp)
+        return zi, zi, zi, z, z, np.zeros((0, 2)), np.zeros((0, 2))
+    try:
+        kind = np.fromiter((rec[0] for rec in c), dtype=np.intp, count=q)
+        pair = np.array([rec[1] for rec in c], dtype=np.intp)
+        disp = np.array([rec[2] for rec in c], dtype=float)
+        normal = np.array([rec[3] for rec in c], dtype=float)
+        force = np.array([rec[4] for rec in c], dtype=float)
+    except (ValueError, TypeError, IndexError) as err:
+        raise ValueError("contacts must be [kind, [i, j], [dn, dt], normal, force] records: "
+                         f"{err}") from None
+    if pair.shape != (q, 2) or disp.shape != (q, 2) or normal.shape != (q, 2):
+        raise ValueError("contacts must be [kind, [i, j], [dn, dt], normal, force] records "
+                         "with [i, j], [dn, dt] and normal of 2 numbers each")
+    return kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1], normal, force.reshape(q, -1)
+
+
+# ------------------------------------------------------------- contact law ---
+
+def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
+                               kn, gn, kt, gt, mu, time_step):
+    """Hertz normal force with a linear dashpot; tangential Kelvin-Voigt
+    spring with Coulomb cap.  Works on scalars and on arrays alike.
+
+    Parameters
+    ----------
+    overlap : -dn, m (>= 0 for a contact).
+    tangential_displacement : dt before this step, m.
+    u_n, u_t : normal and tangential relative velocity of the contact points,
+        m/s (u_n < 0 when approaching).
+    kn : N/m^1.5, gn : N s/m, kt : N/m, gt : N s/m, mu : -, time_step : s.
+
+    Returns
+    -------
+    fn : normal force (>= 0), N; ft : tangential force, N;
+    displacement : the updated dt, m.
+    """
+    overlap = np.maximum(overlap, 0.0)
+    fn = np.maximum(kn * overlap * np.sqrt(overlap) - gn * u_n, 0.0)
+    displacement = tangential_displacement + u_t * time_step if kt > 0 else 0.0 * u_t
+    ft = -kt * displacement - gt * u_t
+    cap = mu * fn
+    capped = np.abs(ft) > cap
+    ft = np.where(capped, np.copysign(cap, ft), ft)
+    if kt > 0:
+        displacement = np.where(capped, -(ft + gt * u_t) / kt, displacement)
+    return fn, ft, displacement
+
+
+def contact_solve(c, dv, param, dt):
+    """Solve one contact: return its normal and tangential force components.
+
+    Parameters
+    ----------
+    c : a contact record ``[kind, [i, j], [dn, dt], normal, force]``; its
+        tangential displacement ``c[2][1]`` and force ``c[4]`` are updated.
+    dv : (2,) velocity of grain i's contact point minus that of j, m/s.
+    param : ``[[kn, gn], [kt, gt, mu]]``.
+    dt : time step, s.
+
+    Returns
+    -------
+    fn : float >= 0, ft : float (along t = (-n_y, n_x)), N.
+    """
+    kn, gn, kt, gt, mu = _check_param(param)
+    normal = np.asarray(c[3], dtype=float)
+    tangent = np.array([-normal[1], normal[0]])
+    dv = np.asarray(dv, dtype=float)
+    if dv.shape != (2,):
+        raise ValueError(f"dv must be an array of 2 floats, got shape {dv.shape}")
+    u_n = float(dv @ normal)
+    u_t = float(dv @ tangent)
+    fn, ft, displacement = hertz_kelvin_voigt_coulomb(
+        -c[2][0], c[2][1], u_n, u_t, kn, gn, kt, gt, mu, dt)
+    fn, ft = float(fn), float(ft)
+    c[2][1] = float(displacement)
+    c[4] = fn * normal + ft * tangent
+    return fn, ft
+
+
+# ------------------------------------------------------------------ forces ---
+
+def relative_velocity(kind, a, b, normal, v, omega, r, seg_velocity):
+    """Normal and tangential relative velocities (u_n, u_t) of contacts."""
+    tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1) if len(normal) else normal
+    grain = kind == GRAIN
+    bg = np.where(grain, b, 0)
+    other_v = np.where(grain[:, None], v[bg], seg_velocity[np.where(grain, 0, b)]
+                       if len(seg_velocity) else 0.0)
+    spin = r[a] * omega[a] + np.where(grain, r[bg] * omega[bg], 0.0)
+    dv = v[a] - other_v
+    u_n = dv[:, 0] * normal[:, 0] + dv[:, 1] * normal[:, 1]
+    u_t = dv[:, 0] * tangent[:, 0] + dv[:, 1] * tangent[:, 1] - spin
+    return u_n, u_t
+
+
+def solve_contacts(c, v, omega, r, s, param, dt):
+    """Solve every contact and sum the forces and torques on the grains.
+
+    Parameters
+    ----------
+    c : list of contact records; each record's tangential displacement and
+        force are updated (as ``contact_solve`` does for one).
+    v : (n, 2) velocities, m/s.  omega : (n,) or (n, 1) spins, rad/s.
+    r : (n,) radii, m.  s : list of segments.
+    param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
+
+    Returns
+    -------
+    f : (n, 2) contact forces, N/m.  t : (n,) torques, N m/m.
+    """
+    kn, gn, kt, gt, mu = _check_param(param)
+    v = np.asarray(v, dtype=float)
+    r = np.asarray(r, dtype=float)
+    omega = np.asarray(omega, dtype=float).reshape(-1)
+    n = len(r)
+    if v.shape != (n, 2) or omega.shape != (n,):
+        raise ValueError(f"v must have shape ({n}, 2) and omega ({n},) for {n} radii; "
+                         f"got {v.shape} and {omega.shape}")
+    _, seg_velocity = segment_arrays(s)
+    kind, a, b, dn, disp, normal, _ = _record_arrays(c)
+    if len(kind) and (a.min() < 0 or a.max() >= n):
+        raise ValueError(f"a contact names grain {int(a.max())}, but there are {n} grains")
+    u_n, u_t = relative_velocity(kind, a, b, normal, v, omega, r, seg_velocity)
+    fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn, disp, u_n, u_t, kn, gn, kt, gt, mu, dt)
+    force = contact_force_vectors(normal, fn, ft)
+    for rec, d, fv in zip(c, disp.tolist(), force):
+        rec[2][1] = d
+        rec[4] = fv
+    return sum_forces(kind, a, b, force, ft, r, n)
+
+
+def contact_force_vectors(normal, fn, ft):
+    """fn*n + ft*t, (q, 2)."""
+    force = np.empty_like(normal)
+    force[:, 0] = fn * normal[:, 0] - ft * normal[:, 1]
+    force[:, 1] = fn * normal[:, 1] + ft * normal[:, 0]
+    return force
+
+
+def sum_forces(kind, a, b, force, ft, r, n):
+    """Scatter contact forces and torques onto the grains with np.bincount.
+
+    Force ``force`` acts on grain a and -force on grain b (for kind 0); the
+    torque is -r*ft on both.
+    """
+    grain = kind == GRAIN
+    bb = b[grain]
+    f = np.empty((n, 2))
+    f[:, 0] = np.bincount(a, force[:, 0], n) - np.bincount(bb, force[grain, 0], n)
+    f[:, 1] = np.bincount(a, force[:, 1], n) - np.bincount(bb, force[grain, 1], n)
+    t = -r * (np.bincount(a, ft, n) + np.bincount(bb, ft[grain], n))
+    return f, t
+
+
+# ------------------------------------------------------------- integration ---
+
+def hertz_contact_time(kn, effective_mass, impact_speed):
+    """Duration of an undamped Hertz impact (m* x'' = -kn x^1.5), s.
+
+    t_c = 3.2181 (m*/kn)^(2/5) v^(-1/5), the constant being
+    2 (5/4)^(2/5) sqrt(pi) Gamma(2/5) / Gamma(9/10).
+    """
+    return HERTZ_TIME_CONSTANT * (effective_mass / kn) ** 0.4 * impact_speed ** -0.2
+
+
+HERTZ_TIME_CONSTANT = (2.0 * 1.25 ** 0.4 * math.sqrt(math.pi)
+                       * math.gamma(0.4) / math.gamma(0.9))
+
+
+def hertz_max_overlap(kn, effective_mass, impact_speed):
+    """Largest overlap of an undamped Hertz impact, (5 m* v^2 / (4 kn))^(2/5), m."""
+    return (1.25 * effective_mass * impact_speed ** 2 / kn) ** 0.4
+
+
+class Simulation:
+    """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
+
+    The contact candidates are kept in a neighbour list (pairs closer than
+    ``r_i + r_j + skin``, and grain-segment pairs closer than ``r + skin``),
+    rebuilt only when the largest grain displacement plus the largest
+    boundary displacement since the last build exceeds half the skin.  The
+    tangential displacement is stored per candidate pair and zeroed as soon
+    as the pair stops touching, so the physics does not depend on the skin.
+
+    Parameters
+    ----------
+    x, v : (n, 2) positions (m) and velocities (m/s).  w : (n,) spins, rad/s.
+    r : (n,) radii, m.  rho : density, kg/m^3 (scalar or (n,)).
+    segments : list of segments ``[[p1, p2], [vx, vy]]``.
+    param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
+    gravity : (2,), m/s^2.
+    omega_wall : angular velocity of the boundary about the origin, rad/s.
+        Segment velocities are set as ``set_angular_velocity`` does.
+    rotate_boundary : move the segments with the rotation (needed for a
+        boundary without rotational symmetry, such as a mill with lifters).
+    skin : neighbour-list skin, m (default 0.3 * mean radius).
+    """
+
+    def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
+                 omega_wall=0.0, rotate_boundary=True, skin=None):
+        self.x, self.r = _check_grains(x, r)
+        n = len(self.r)
+        self.x = self.x.copy()
+        self.v = _check_array("v", v, (n, 2)).copy()
+        self.w = _check_array("w", w, (n,)).copy()
+        self.rho = np.broadcast_to(np.asarray(rho, dtype=float), (n,)).copy()
+        if (self.rho <= 0).any():
+            raise ValueError(f"density must be positive, got {self.rho.min()}")
+        self.mass = self.rho * np.pi * self.r ** 2
+        self.inertia = 0.5 * self.mass * self.r ** 2
+        self.kn, self.gn, self.kt, self.gt, self.mu = _check_param(param)
+        self.dt = float(dt)
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise ValueError(f"dt must be a positive time step, got {dt!r}")
+        self.gravity = _check_array("gravity", gravity, (2,))
+        self.omega_wall = float(omega_wall)
+        self.rotate_boundary = bool(rotate_boundary) and self.omega_wall != 0.0
+        self.ends, _ = segment_arrays(segments)
+        self.ends = self.ends.copy()
+        self.ends0 = self.ends.copy()  # boundary at time 0; rotated by omega_wall*time
+        self.vertex, _ = _vertex_ids(self.ends)
+        self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
+        self.skin = 0.3 * float(self.r.mean()) if skin is None and n else float(skin or 0.0)
+        self.time = 0.0
+        self.steps = 0
+        self.rebuilds = 0
+        self.wall_work = 0.0
+        self._build_neighbours()
+        self.f, self.t = self._forces()
+        self.energy0 = self.total_energy() - self.wall_work
+
+    # -- neighbour list --------------------------------------------------
+    def _build_neighbours(self):
+        pi, pj = grain_pairs(self.x, self.r, self.skin)
+        pg, pk = wall_pairs(self.x, self.r, self.ends, self.skin)
+        old = getattr(self, "pi", None)
+        n, nseg = len(self.r), len(self.ends)
+        if old is not None:
+            kind = np.concatenate([np.zeros(len(pi), np.intp), np.ones(len(pg), np.intp)])
+            keys = _contact_keys(kind, np.concatenate([pi, pg]), np.concatenate([pj, pk]),
+                                 n, nseg)
+            okind = np.concatenate([np.zeros(len(self.pi), np.intp),
+                                    np.ones(len(self.pg), np.intp)])
+            okeys = _contact_keys(okind, np.concatenate([self.pi, self.pg]),
+                                  np.concatenate([self.pj, self.pk]), n, nseg)
+            hist = _lookup(okeys, np.concatenate([self.hist_gg, self.hist_gw]), keys)
+            self.hist_gg, self.hist_gw = hist[:len(pi)], hist[len(pi):]
+        else:
+            self.hist_gg, self.hist_gw = np.zeros(len(pi)), np.zeros(len(pg))
+        self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
+        self.x_built = self.x.copy()
+        self.ends_built = self.ends.copy()
+        self.rebuilds += 1
+
+    def _needs_rebuild(self):
+        if len(self.r) == 0:
+            return False
+        d = self.x - self.x_built
+        grain_move = math.sqrt(float((d[:, 0] ** 2 + d[:, 1] ** 2).max()))
+        wall_move = 0.0
+        if self.rotate_boundary and len(self.ends):
+            e = (self.ends - self.ends_built).reshape(-1, 2)
+            wall_move = math.sqrt(float((e[:, 0] ** 2 + e[:, 1] ** 2).max()))
+        return 2.0 * grain_move + wall_move > self.skin
+
+    # -- forces ------------------------------------------------------------
+    def _active_contacts(self):
+        """Arrays (kind, a, b, gap, normal, history_slot) of the contacts."""
+        gap, normal = grain_contact_geometry(self.x, self.r, self.pi, self.pj)
+        gg = np.flatnonzero(gap < 0)
+        wkeep, wgap, wnormal, self._wall_point = wall_contact_geometry(
+            self.x, self.r, self.ends, self.vertex, self.pg, self.pk)
+        gw = np.flatnonzero(wkeep)
+        self._wall_point = self._wall_point[gw]
+        kind = np.concatenate([np.zeros(len(gg), np.intp), np.ones(len(gw), np.intp)])
+        a = np.concatenate([self.pi[gg], self.pg[gw]])
+        b = np.concatenate([self.pj[gg], self.pk[gw]])
+        dn = np.concatenate([gap[gg], wgap[gw]])
+        nrm = np.concatenate([normal[gg], wnormal[gw]]).reshape(-1, 2)
+        return kind, a, b, dn, nrm, gg, gw
+
+    def _forces(self):
+        kind, a, b, dn, normal, gg, gw = self._active_contacts()
+        disp = np.concatenate([self.hist_gg[gg], self.hist_gw[gw]])
+        u_n, u_t = relative_velocity(kind, a, b, normal, self.v, self.w, self.r,
+                                     self.seg_velocity)
+        fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn, disp, u_n, u_t, self.kn, self.gn,
+                                                  self.kt, self.gt, self.mu, self.dt)
+        # History lives only while touching: zero every slot, then refill.
+        self.hist_gg = np.zeros(len(self.pi))
+        self.hist_gw = np.zeros(len(self.pg))
+        self.hist_gg[gg] = disp[:len(gg)]
+        self.hist_gw[gw] = disp[len(gg):]
+        force = contact_force_vectors(normal, fn, ft)
+        self.contact = (kind, a, b, dn, disp, normal, force)
+        return sum_forces(kind, a, b, force, ft, self.r, len(self.r))
+
+    # -- time stepping -----------------------------------------------------
+    def step(self, nsteps=1):
+        """Advance ``nsteps`` steps of velocity Verlet."""
+        h = 0.5 * self.dt
+        for _ in range(int(nsteps)):
+            self._half_kick(h)
+            self._power_of_walls(h)
+            self.x += self.dt * self.v
+            self.time += self.dt
+            self.steps += 1
+            if self.rotate_boundary:
+                self.ends = rotate_points(self.ends0, self.omega_wall * self.time)
+                self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
+            if self._needs_rebuild():
+                self._build_neighbours()
+            self.f, self.t = self._forces()
+            self._half_kick(h)
+            self._power_of_walls(h)
+
+    def _half_kick(self, h):
+        self.v += h * (self.f / self.mass[:, None] + self.gravity)
+        self.w += h * self.t / self.inertia
+
+    def _power_of_walls(self, h):
+        """Work done by the moving walls on the grains over half a step."""
+        kind, a, b, _, _, _, force = self.contact
+        wall = kind == WALL
+        if wall.any() and self.omega_wall != 0.0:
+            vw = self.seg_velocity[b[wall]]
+            self.wall_work += h * float((force[wall] * vw).sum())
+
+    # -- views -------------------------------------------------------------
+    def contacts(self):
+        """The current contacts as the brief's list records."""
+        kind, a, b, dn, disp, normal, force = self.contact
+        return _records(kind, a, b, dn, disp, normal.copy(), force.copy())
+
+    def segments(self):
+        """The boundary as the brief's segment records."""
+        return [[[e[0].copy(), e[1].copy()], list(vel)]
+                for e, vel in zip(self.ends, self.seg_velocity.tolist())]
+
+    def kinetic_energy(self):
+        return kinetic_energy(self.mass, self.v)
+
+    def rotational_energy(self):
+        return rotational_energy(self.inertia, self.w)
+
+    def potential_energy(self):
+        return potential_energy(self.mass, self.x, self.gravity)
+
+    def elastic_energy(self):
+        kind, a, b, dn, disp, normal, force = self.contact
+        return elastic_energy(dn, disp, self.kn, self.kt)
+
+    def total_energy(self):
+        return (self.kinetic_energy() + self.rotational_energy() + self.potential_energy()
+                + self.elastic_energy())
+
+    def dissipated_energy(self):
+        """Energy lost to damping and friction since the start, J/m:
+        initial energy + work of the walls - current energy."""
+        return self.energy0 + self.wall_work - self.total_energy()
+
+    def max_overlap(self):
+        kind, a, b, dn, disp, normal, force = self.contact
+        return max_relative_overlap(dn, kind, a, b, self.r)
+
+
+def _rigid_velocity(ends, omega):
+    """omega x midpoint of each segment, (nseg, 2)."""
+    mid = 0.5 * (ends[:, 0] + ends[:, 1])
+    return np.stack([-omega * mid[:, 1], omega * mid[:, 0]], axis=1).reshape(-1, 2)
+
+
+def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
+               f=None, t=None, s_next=None):
+    """One velocity-Verlet step driven by the brief's list functions only.
+
+    The reference loop for ``Simulation``: drift, ``detect_contacts``, then
+    ``solve_contacts`` with the half-step velocities.
+
+    Parameters
+    ----------
+    x, v, w : (n, 2), (n, 2), (n,) arrays, updated in place.
+    r, mass, inertia : (n,) radii (m), masses (kg/m), inertias (kg m).
+    s : segments at the start of the step.  s_next : segments at its end
+        (default ``s``: a fixed boundary).
+    c : the contact list of the previous step.
+    f, t : forces and torques of the previous step; None computes them
+        (first step).
+
+    Returns
+    -------
+    c, f, t : the new contact list, forces (n, 2) and torques (n,).
+    """
+    g = np.asarray(gravity, dtype=float)
+    h = 0.5 * dt
+    if f is None:
+        first = []
+        detect_contacts(first, c, x, r, s)
+        f, t = solve_contacts(first, v, w, r, s, param, dt)
+        c = first
+    v += h * (f / mass[:, None] + g)
+    w += h * t / inertia
+    x += dt * v
+    s = s if s_next is None else s_next
+    new = []
+    detect_contacts(new, c, x, r, s)
+    f, t = solve_contacts(new, v, w, r, s, param, dt)
+    v += h * (f / mass[:, None] + g)
+    w += h * t / inertia
+    return new, f, t
+
+
+# ------------------------------------------------------------------ stress ---
+
+def compute_stress_tensor(c, x, p, R, r=None):
+    """Average stress tensor of the contacts around grid points.
+
+    sigma(p) = 1/(pi R^2) * sum over contacts with contact point within R of
+    p of f (x) l (compression positive).  f is the force on grain i; l is
+    x_i - x_j for two grains, and the vector from the contact point to grain i
+    for a wall contact.
+
+    Parameters
+    ----------
+    c : list of contact records.  x : (n, 2) positions, m.
+    p : (m, 2) grid points, m.  R : averaging radius, m.
+    r : (n,) radii, optional.  With radii, a grain-grain contact point is the
+        middle of the overlap and wall contacts are counted; without, the
+        contact point is the middle of the two centres and wall contacts
+        (whose branch needs the radius) are left out.
+
+    Returns
+    -------
+    sigma : (m, 2, 2), Pa (N/m of contact force per metre of depth, times m, over m^2).
+    """
+    x = np.asarray(x, dtype=float).reshape(-1, 2)
+    p = np.asarray(p, dtype=float).reshape(-1, 2)
+    R = float(R)
+    if not R > 0:
+        raise ValueError(f"R must be a positive radius, got {R!r}")
+    kind, a, b, dn, _, normal, force = _record_arrays(c)
+    if force.shape[1:] != (2,):
+        force = np.zeros((len(kind), 2))
+    if r is not None:
+        r = np.asarray(r, dtype=float)
+    point, branch = contact_points_and_branches(kind, a, b, dn, normal, x, r)
+    if r is None:
+        grain = kind == GRAIN
+        point, branch, force = point[grain], branch[grain], force[grain]
+    return stress_from_contacts(point, branch, force, p, R)
+
+
+def contact_points_and_branches(kind, a, b, dn, normal, x, r=None):
+    """Contact points (q, 2) and branch vectors (q, 2) of contacts."""
+    grain = kind == GRAIN
+    bg = np.where(grain, b, 0)
+    branch = np.where(grain[:, None], x[a] - x[bg], 0.0)
+    if r is None:
+        point = np.where(grain[:, None], 0.5 * (x[a] + x[bg]), x[a])
+    else:
+        # Middle of the overlap between two grains; the closest point of the
+        # segment, r_i + dn behind grain i, for a wall.
+        depth = np.where(grain, r[a] + 0.5 * dn, r[a] + dn)
+        point = x[a] - depth[:, None] * normal
+        branch = np.where(grain[:, None], branch, depth[:, None] * normal)
+    return point, branch
+
+
+def stress_from_contacts(point, branch, force, p, R):
+    """sigma (m, 2, 2) from contact points, branches and forces; grid points
+    and contact points meet by cell binning with cells of size R."""
+    m = len(p)
+    sigma = np.zeros((m, 2, 2))
+    if m == 0 or len(point) == 0:
+        return sigma
+    grid = _CellGrid(np.minimum(p.min(axis=0), point.min(axis=0)),
+                     np.maximum(p.max(axis=0), point.max(axis=0)), R)
+    keys = grid.keys(p)
+    order, start = grid.bins(keys)
+    ckeys = grid.keys(point)
+    ny = grid.shape[1]
+    for off in (-ny - 1, -ny, -ny + 1, -1, 0, 1, ny - 1, ny, ny + 1):
+        nk = ckeys + off
+        q, position = _expand_ranges(start[nk], start[nk + 1])
+        gp = order[position]
+        d = point[q] - p[gp]
+        inside = d[:, 0] ** 2 + d[:, 1] ** 2 <= R * R
+        q, gp = q[inside], gp[inside]
+        for u in range(2):
+            for w_ in range(2):
+                sigma[:, u, w_] += np.bincount(gp, force[q, u] * branch[q, w_], m)
+    return sigma / (np.pi * R * R)
+
+
+def stress_grid(ends, mean_diameter):
+    """The brief's grid: spacing 2 sqrt(2) d over the boundary's bounding box,
+    keeping the points inside the boundary polygon; returns (points, R = 2d)."""
+    d = float(mean_diameter)
+    spacing = 2.0 * math.sqrt(2.0) * d
+    pts = ends.reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    gx = np.arange(lo[0] + 0.5 * spacing, hi[0], spacing)
+    gy = np.arange(lo[1] + 0.5 * spacing, hi[1], spacing)
+    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    return grid[points_inside(grid, ends)], 2.0 * d
+
+
+def points_inside(points, ends):
+    """Even-odd rule: which points lie inside the closed polygon of segments."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    inside = np.zeros(len(points), dtype=bool)
+    for (ax, ay), (bx, by) in ends:  # one pass per segment, vectorised over points
+        cross = (ay > points[:, 1]) != (by > points[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = ax + (points[:, 1] - ay) * (bx - ax) / (by - ay)
+        inside ^= cross & (points[:, 0] < xc)
+    return inside
+
+
+# ------------------------------------------------------------- diagnostics ---
+
+def kinetic_energy(mass, v):
+    """Translational kinetic energy sum m v^2 / 2, J/m."""
+    return 0.5 * float(np.dot(mass, (v * v).sum(axis=1))) if len(mass) else 0.0
+
+
+def rotational_energy(inertia, w):
+    """Rotational kinetic energy sum I w^2 / 2, J/m."""
+    return 0.5 * float(np.dot(inertia, w * w)) if len(inertia) else 0.0
+
+
+def potential_energy(mass, x, gravity):
+    """Gravitational energy -sum m g.x, J/m (zero at the origin)."""
+    return -float(np.dot(mass, x @ np.asarray(gravity, dtype=float))) if len(mass) else 0.0
+
+
+def elastic_energy(dn, tangential_displacement, kn, kt):
+    """Energy stored in the contact springs, J/m:
+    sum 2/5 kn overlap^(5/2) + 1/2 kt dt^2."""
+    overlap = np.maximum(-np.asarray(dn, dtype=float), 0.0)
+    disp = np.asarray(tangential_displacement, dtype=float)
+    return float(0.4 * kn * (overlap ** 2.5).sum() + 0.5 * kt * (disp * disp).sum())
+
+
+def max_relative_overlap(dn, kind, a, b, r):
+    """Largest overlap divided by the smaller radius of the contact, -."""
+    if len(dn) == 0:
+        return 0.0
+    rmin = np.where(kind == GRAIN, np.minimum(r[a], r[np.where(kind == GRAIN, b, 0)]), r[a])
+    return float(np.max(np.maximum(-dn, 0.0) / rmin))
+
+
+# -------------------------------------------------------------- validation ---
+
+def _check_grains(x, r):
+    """Positions (n, 2) and radii (n,) as float arrays, or a clear error."""
+    x = np.asarray(x, dtype=float)
+    r = np.asarray(r, dtype=float).reshape(-1)
+    if x.size == 0 and len(r) == 0:
+        return x.reshape(0, 2), r
+    if x.ndim != 2 or x.shape[1] != 2:
+        raise ValueError(f"x must be an (n, 2) array of positions, got shape {x.shape}")
+    if len(x) != len(r):
+        raise ValueError(f"x has {len(x)} grains but r has {len(r)} radii")
+    finite = np.isfinite(x).all(axis=1)
+    if not finite.all():
+        bad = int(np.flatnonzero(~finite)[0])
+        raise ValueError(f"x has a non-finite position at grain {bad}: {x[bad]}")
+    good = (r > 0) & np.isfinite(r)
+    if not good.all():
+        bad = int(np.flatnonzero(~good)[0])
+        raise ValueError(f"r must be positive and finite: r[{bad}] = {r[bad]}")
+    return x, r
+
+
+def _check_array(name, value, shape):
+    a = np.asarray(value, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} has non-finite values")
+    return a
+
+
+def _check_param(param):
+    """``[[kn, gn], [kt, gt, mu]]`` -> five floats, with clear errors."""
+    try:
+        (kn, gn), (kt, gt, mu) = param
+        values = [float(kn), float(gn), float(kt), float(gt), float(mu)]
+    except (TypeError, ValueError):
+        raise ValueError(f"param must be [[kn, gn], [kt, gt, mu]], got {param!r}") from None
+    for name, val in zip(("kn", "gn", "kt", "gt", "mu"), values):
+        if not (math.isfinite(val) and val >= 0):
+            raise ValueError(f"param: {name} must be a finite number >= 0, got {val!r}")
+    if values[0] == 0:
+        raise ValueError("param: kn must be positive, got 0")
+    return values
