@@ -60,7 +60,8 @@ __all__ = [
     "detect_contacts", "solve_contacts", "contact_solve",
     "hertz_kelvin_voigt_coulomb", "Simulation", "step_lists",
     "compute_stress_tensor", "stress_grid",
-    "hertz_contact_time", "kinetic_energy", "rotational_energy",
+    "hertz_contact_time", "hertz_max_overlap", "restitution", "dashpot_for_restitution",
+    "stable_time_step", "kinetic_energy", "rotational_energy",
     "potential_energy", "elastic_energy", "max_relative_overlap",
 ]
 
@@ -208,13 +209,25 @@ class _CellGrid:
         c = self.coords(points)
         return c[:, 0] * self.shape[1] + c[:, 1]
 
-    def bins(self, keys):
-        """Sort keys: return (order, start) with the members of cell k at
-        ``order[start[k]:start[k+1]]``."""
-        order = np.argsort(keys, kind="stable")
-        start = np.zeros(self.size + 1, dtype=np.int64)
-        np.cumsum(np.bincount(keys, minlength=self.size), out=start[1:])
-        return order, start
+    def bin(self, keys):
+        """Sort the members by cell key; afterwards ``ranges(k)`` gives, for
+        cell keys k, the slices ``order[start:stop]`` of their members."""
+        self.order = np.argsort(keys, kind="stable")
+        if self.size <= 4 * len(keys) + (1 << 20):
+            # A dense table of cell starts: one lookup per query.
+            self._start = np.zeros(self.size + 1, dtype=np.int64)
+            np.cumsum(np.bincount(keys, minlength=self.size), out=self._start[1:])
+            self._sorted = None
+        else:
+            # A sparse grid (a grain far away): binary search, memory O(n).
+            self._sorted = keys[self.order]
+        return self.order
+
+    def ranges(self, keys):
+        if self._sorted is None:
+            return self._start[keys], self._start[keys + 1]
+        return (np.searchsorted(self._sorted, keys, "left"),
+                np.searchsorted(self._sorted, keys, "right"))
 
 
 def _expand_ranges(start, stop):
@@ -246,14 +259,13 @@ def grain_pairs(x, r, reach=0.0):
     cell = 2.0 * float(r.max()) + reach
     grid = _CellGrid(x.min(axis=0), x.max(axis=0), cell)
     keys = grid.keys(x)
-    order, start = grid.bins(keys)
+    order = grid.bin(keys)
     ny = grid.shape[1]
     # Half stencil: the own cell (pairs i<j filtered below) and 4 neighbours,
     # so that each pair of cells is visited once.
     ii, jj = [], []
     for offset in (0, ny - 1, ny, ny + 1, 1):
-        nk = keys + offset
-        q, position = _expand_ranges(start[nk], start[nk + 1])
+        q, position = _expand_ranges(*grid.ranges(keys + offset))
         ii.append(q)
         jj.append(order[position])
     i = np.concatenate(ii)
@@ -300,9 +312,8 @@ def wall_pairs(x, r, ends, reach=0.0):
     k, position = _expand_ranges(np.zeros(len(ends), dtype=np.int64), nx * nyc)
     cx = c_lo[k, 0] + position // nyc[k]
     cy = c_lo[k, 1] + position % nyc[k]
-    order, start = grid.bins(cx * grid.shape[1] + cy)
-    gkeys = grid.keys(x)
-    g, position = _expand_ranges(start[gkeys], start[gkeys + 1])
+    order = grid.bin(cx * grid.shape[1] + cy)
+    g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
     k = k[order[position]]
     dist, _, _, _ = _segment_distance(x[g], ends[k])
     close = dist < r[g] + reach
@@ -695,6 +706,61 @@ def hertz_max_overlap(kn, effective_mass, impact_speed):
     return (1.25 * effective_mass * impact_speed ** 2 / kn) ** 0.4
 
 
+def restitution(kn, gn, effective_mass, impact_speed, steps=2000):
+    """Normal restitution of a Hertz + linear-dashpot impact, by integrating
+    m* x'' = -max(0, kn x^1.5 + gn x') (x the overlap) with velocity Verlet.
+
+    e depends only on beta = gn kn^(-2/5) m*^(-3/5) v^(-1/5).
+    """
+    if gn == 0:
+        return 1.0
+    tc = hertz_contact_time(kn, effective_mass, impact_speed)
+    h = tc / steps
+    x, u = 0.0, float(impact_speed)  # overlap and its rate
+    a = 0.0
+    for _ in range(100 * steps):
+        u_half = u + 0.5 * h * a
+        x += h * u_half
+        if x <= 0.0:
+            return min(1.0, -u_half / impact_speed)
+        a = -max(0.0, kn * x ** 1.5 + gn * u_half) / effective_mass
+        u = u_half + 0.5 * h * a
+    return 0.0
+
+
+def dashpot_for_restitution(e, kn, effective_mass, impact_speed):
+    """The normal viscosity gn (N s/m) giving restitution ``e`` at the given
+    impact speed and effective mass (bisection on ``restitution``)."""
+    if not 0 < e <= 1:
+        raise ValueError(f"restitution must be in (0, 1], got {e!r}")
+    if e == 1:
+        return 0.0
+    scale = kn ** 0.4 * effective_mass ** 0.6 * impact_speed ** 0.2  # gn of beta = 1
+    lo, hi = 0.0, scale
+    while restitution(kn, hi, effective_mass, impact_speed, 1000) > e:
+        hi *= 2.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if restitution(kn, mid, effective_mass, impact_speed, 1000) > e:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def stable_time_step(kn, kt, effective_mass, impact_speed, fraction=1.0 / 30.0):
+    """A time step ``fraction`` of the shortest contact time scale, s.
+
+    The Hertz contact time at ``impact_speed`` and, when kt > 0, the period of
+    the tangential spring on a disk pair, 2 pi sqrt(m*/(3 kt)) (a disk's
+    contact point has an effective tangential mass m*/3).
+    """
+    tc = hertz_contact_time(kn, effective_mass, impact_speed)
+    if kt > 0:
+        tc = min(tc, 2.0 * math.pi * math.sqrt(effective_mass / (3.0 * kt)))
+    return fraction * tc
+
+
 class Simulation:
     """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
 
@@ -720,15 +786,16 @@ class Simulation:
     """
 
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
-                 omega_wall=0.0, rotate_boundary=True, skin=None):
+                 omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
+                 history=None, forces=None):
         self.x, self.r = _check_grains(x, r)
         n = len(self.r)
         self.x = self.x.copy()
         self.v = _check_array("v", v, (n, 2)).copy()
-        self.w = _check_array("w", w, (n,)).copy()
+        self.w = _check_array("w", np.reshape(w, -1), (n,)).copy()
         self.rho = np.broadcast_to(np.asarray(rho, dtype=float), (n,)).copy()
-        if (self.rho <= 0).any():
-            raise ValueError(f"density must be positive, got {self.rho.min()}")
+        if (self.rho <= 0).any() or not np.isfinite(self.rho).all():
+            raise ValueError(f"rho must be a positive density, got {self.rho.min()}")
         self.mass = self.rho * np.pi * self.r ** 2
         self.inertia = 0.5 * self.mass * self.r ** 2
         self.kn, self.gn, self.kt, self.gt, self.mu = _check_param(param)
@@ -738,42 +805,57 @@ class Simulation:
         self.gravity = _check_array("gravity", gravity, (2,))
         self.omega_wall = float(omega_wall)
         self.rotate_boundary = bool(rotate_boundary) and self.omega_wall != 0.0
-        self.ends, _ = segment_arrays(segments)
-        self.ends = self.ends.copy()
-        self.ends0 = self.ends.copy()  # boundary at time 0; rotated by omega_wall*time
+        self.time = float(time)
+        self.ends0, _ = segment_arrays(segments)  # the boundary at time 0
+        self.ends = (rotate_points(self.ends0, self.omega_wall * self.time)
+                     if self.rotate_boundary else self.ends0.copy())
         self.vertex, _ = _vertex_ids(self.ends)
         self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
-        self.skin = 0.3 * float(self.r.mean()) if skin is None and n else float(skin or 0.0)
-        self.time = 0.0
+        if skin is None:
+            skin = 0.3 * float(self.r.mean()) if n else 0.0
+        self.skin = float(skin)
         self.steps = 0
         self.rebuilds = 0
         self.wall_work = 0.0
-        self._build_neighbours()
-        self.f, self.t = self._forces()
-        self.energy0 = self.total_energy() - self.wall_work
+        self.pi = None
+        self._build_neighbours(history)
+        # The forces of the starting state; they do not advance the
+        # tangential history, which the first step does.
+        self.f, self.t = self._forces(commit=False)
+        if forces is not None:
+            self.f = _check_array("forces[0]", forces[0], (n, 2)).copy()
+            self.t = _check_array("forces[1]", np.reshape(forces[1], -1), (n,)).copy()
+        self.energy0 = self.total_energy()
 
     # -- neighbour list --------------------------------------------------
-    def _build_neighbours(self):
+    def _build_neighbours(self, history=None):
+        """Rebuild the candidate pairs; carry each pair's tangential history
+        over by key lookup (or take it from ``history`` = (kind, i, j, dt))."""
         pi, pj = grain_pairs(self.x, self.r, self.skin)
         pg, pk = wall_pairs(self.x, self.r, self.ends, self.skin)
-        old = getattr(self, "pi", None)
         n, nseg = len(self.r), len(self.ends)
-        if old is not None:
-            kind = np.concatenate([np.zeros(len(pi), np.intp), np.ones(len(pg), np.intp)])
+        if history is None and self.pi is not None:
+            history = self.history()
+        kind = np.concatenate([np.zeros(len(pi), np.intp), np.ones(len(pg), np.intp)])
+        hist = np.zeros(len(kind))
+        if history is not None:
+            okind, oa, ob, odisp = (np.asarray(h).reshape(-1) for h in history)
+            okeys = _contact_keys(okind.astype(np.intp), oa.astype(np.intp),
+                                  ob.astype(np.intp), n, nseg)
             keys = _contact_keys(kind, np.concatenate([pi, pg]), np.concatenate([pj, pk]),
                                  n, nseg)
-            okind = np.concatenate([np.zeros(len(self.pi), np.intp),
-                                    np.ones(len(self.pg), np.intp)])
-            okeys = _contact_keys(okind, np.concatenate([self.pi, self.pg]),
-                                  np.concatenate([self.pj, self.pk]), n, nseg)
-            hist = _lookup(okeys, np.concatenate([self.hist_gg, self.hist_gw]), keys)
-            self.hist_gg, self.hist_gw = hist[:len(pi)], hist[len(pi):]
-        else:
-            self.hist_gg, self.hist_gw = np.zeros(len(pi)), np.zeros(len(pg))
+            hist = _lookup(okeys, odisp.astype(float), keys)
+        self.hist_gg, self.hist_gw = hist[:len(pi)], hist[len(pi):]
         self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
         self.x_built = self.x.copy()
         self.ends_built = self.ends.copy()
         self.rebuilds += 1
+
+    def history(self):
+        """The tangential history of the candidate pairs, (kind, i, j, dt)."""
+        return (np.concatenate([np.zeros(len(self.pi), np.intp), np.ones(len(self.pg), np.intp)]),
+                np.concatenate([self.pi, self.pg]), np.concatenate([self.pj, self.pk]),
+                np.concatenate([self.hist_gg, self.hist_gw]))
 
     def _needs_rebuild(self):
         if len(self.r) == 0:
@@ -802,18 +884,22 @@ class Simulation:
         nrm = np.concatenate([normal[gg], wnormal[gw]]).reshape(-1, 2)
         return kind, a, b, dn, nrm, gg, gw
 
-    def _forces(self):
+    def _forces(self, commit=True):
+        """Forces and torques on the grains at the current state; ``commit``
+        stores the advanced tangential displacements in the history."""
         kind, a, b, dn, normal, gg, gw = self._active_contacts()
         disp = np.concatenate([self.hist_gg[gg], self.hist_gw[gw]])
         u_n, u_t = relative_velocity(kind, a, b, normal, self.v, self.w, self.r,
                                      self.seg_velocity)
-        fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn, disp, u_n, u_t, self.kn, self.gn,
-                                                  self.kt, self.gt, self.mu, self.dt)
-        # History lives only while touching: zero every slot, then refill.
-        self.hist_gg = np.zeros(len(self.pi))
-        self.hist_gw = np.zeros(len(self.pg))
-        self.hist_gg[gg] = disp[:len(gg)]
-        self.hist_gw[gw] = disp[len(gg):]
+        fn, ft, new_disp = hertz_kelvin_voigt_coulomb(-dn, disp, u_n, u_t, self.kn, self.gn,
+                                                      self.kt, self.gt, self.mu, self.dt)
+        if commit:
+            # History lives only while touching: zero every slot, then refill.
+            self.hist_gg = np.zeros(len(self.pi))
+            self.hist_gw = np.zeros(len(self.pg))
+            self.hist_gg[gg] = new_disp[:len(gg)]
+            self.hist_gw[gw] = new_disp[len(gg):]
+            disp = new_disp
         force = contact_force_vectors(normal, fn, ft)
         self.contact = (kind, a, b, dn, disp, normal, force)
         return sum_forces(kind, a, b, force, ft, self.r, len(self.r))
@@ -917,10 +1003,12 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
     g = np.asarray(gravity, dtype=float)
     h = 0.5 * dt
     if f is None:
+        # Forces of the starting state, on a copy of the contacts so that
+        # they do not advance the tangential history (as in Simulation).
         first = []
         detect_contacts(first, c, x, r, s)
+        c = [[k, list(ij), list(d), nrm, frc] for k, ij, d, nrm, frc in first]
         f, t = solve_contacts(first, v, w, r, s, param, dt)
-        c = first
     v += h * (f / mass[:, None] + g)
     w += h * t / inertia
     x += dt * v
@@ -998,13 +1086,11 @@ def stress_from_contacts(point, branch, force, p, R):
         return sigma
     grid = _CellGrid(np.minimum(p.min(axis=0), point.min(axis=0)),
                      np.maximum(p.max(axis=0), point.max(axis=0)), R)
-    keys = grid.keys(p)
-    order, start = grid.bins(keys)
+    order = grid.bin(grid.keys(p))
     ckeys = grid.keys(point)
     ny = grid.shape[1]
     for off in (-ny - 1, -ny, -ny + 1, -1, 0, 1, ny - 1, ny, ny + 1):
-        nk = ckeys + off
-        q, position = _expand_ranges(start[nk], start[nk + 1])
+        q, position = _expand_ranges(*grid.ranges(ckeys + off))
         gp = order[position]
         d = point[q] - p[gp]
         inside = d[:, 0] ** 2 + d[:, 1] ** 2 <= R * R
