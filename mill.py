@@ -38,7 +38,7 @@ Units and conventions (the single place where they are written)
 
   The torque of a contact is -r_i*ft on grain i and -r_j*ft on grain j.
 * Segments of a polygon that share a vertex: a grain touching that vertex
-  gets one contact there, not one per segment (see ``_wall_contacts``).
+  gets one contact there, not one per segment (see ``_merge_corner_contacts``).
 * Stress (``compute_stress_tensor``): compression positive,
   sigma = 1/(pi R^2) sum f (x) l over the contacts whose contact point lies
   within R of the grid point, f the force on grain i, l = x_i - x_j for two
@@ -371,14 +371,14 @@ def grain_contact_geometry(x, r, i, j):
     return dist - r[i] - r[j], _unit(d, dist)
 
 
-def wall_contact_geometry(x, r, ends, vertex, g, k):
+def wall_contact_geometry(x, r, ends, g, k, corners):
     """Gap, normal and contact point of grain g against segment k, with the
     contacts that a polygon's corners would count twice removed.
 
     Parameters
     ----------
-    vertex : (nseg, 2) int, vertex ids of the segment ends (``_vertex_ids``).
-    g, k : candidate pairs (grain, segment), sorted by grain.
+    g, k : candidate pairs (grain, segment).
+    corners : the candidates' corner table, ``corner_table(g, k, vertex)``.
 
     Returns
     -------
@@ -389,65 +389,69 @@ def wall_contact_geometry(x, r, ends, vertex, g, k):
     dist, normal, s, point = _segment_distance(x[g], ends[k])
     gap = dist - r[g]
     keep = gap < 0
-    on_vertex = keep & ((s == 0.0) | (s == 1.0))
-    if on_vertex.any() or _has_adjacent(g[keep]):
-        keep = _wall_contacts(keep, g, k, gap, normal, s, vertex)
+    p, q, end_p, end_q = corners
+    if len(p):
+        both = keep[p] & keep[q]
+        if both.any():
+            keep = _merge_corner_contacts(keep, gap, normal, s, k, p[both], q[both],
+                                          end_p[both], end_q[both])
     return keep, gap, normal, point
 
 
-def _has_adjacent(g_active):
-    """True when some grain touches two or more segments."""
-    return len(g_active) > 1 and bool((g_active[1:] == g_active[:-1]).any())
+def corner_table(g, k, vertex):
+    """Pairs of candidates (p, q) of the same grain on two segments that
+    share a vertex, with the end (0 or 1) of each segment at that vertex.
 
-
-def _wall_contacts(keep, g, k, gap, normal, s, vertex):
-    """Drop the duplicate contacts at a polygon's vertices.
-
-    * A vertex contact (closest point at a segment end) of a grain that also
-      touches the face of a segment ending at that vertex is inside that face
-      contact: dropped.
-    * The same vertex seen from its two segments: kept once, on the segment
-      of lowest index.
-    * Two face contacts of one grain on segments sharing a vertex with normals
-      closer than ``CORNER_MERGE_ANGLE`` (a polygon standing for a smooth
-      wall): only the deeper is kept (ties: the lower segment index).
+    Parameters
+    ----------
+    g, k : candidate (grain, segment) pairs, sorted by grain.
+    vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
     """
+    empty = np.zeros(0, dtype=np.intp)
+    ps, qs, eps, eqs = [empty], [empty], [empty], [empty]
+    if len(g) > 1:
+        group = np.bincount(g).max()
+        for offset in range(1, int(group)):
+            p = np.flatnonzero(g[:-offset] == g[offset:])
+            q = p + offset
+            vp, vq = vertex[k[p]], vertex[k[q]]
+            for ep in (0, 1):
+                for eq in (0, 1):
+                    shared = np.flatnonzero((vp[:, ep] == vq[:, eq]) & (k[p] != k[q]))
+                    ps.append(p[shared])
+                    qs.append(q[shared])
+                    eps.append(np.full(len(shared), ep, dtype=np.intp))
+                    eqs.append(np.full(len(shared), eq, dtype=np.intp))
+    return tuple(np.concatenate(z) for z in (ps, qs, eps, eqs))
+
+
+def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
+    """Drop the duplicate contacts at polygon vertices, for touching pairs of
+    candidates (p, q) of one grain on segments sharing a vertex V.
+
+    * Both closest points at V: one contact, kept on the lower segment index.
+    * One at V, the other on the face of its segment: the vertex contact lies
+      inside the face contact and is dropped.
+    * Both on their faces, with normals closer than ``CORNER_MERGE_ANGLE`` (a
+      polygon standing for a smooth wall): the shallower is dropped (ties: the
+      higher segment index).  Faces at a sharper angle (a lifter's corner) are
+      two real contacts.
+    """
+    at_p = s[p] == end_p  # the closest point of p is the shared vertex
+    at_q = s[q] == end_q
+    on_face_p = (s[p] > 0.0) & (s[p] < 1.0)
+    on_face_q = (s[q] > 0.0) & (s[q] < 1.0)
+    higher_q = k[q] > k[p]
+    drop_p = (at_p & at_q & ~higher_q) | (at_p & on_face_q)
+    drop_q = (at_p & at_q & higher_q) | (at_q & on_face_p)
+    faces = on_face_p & on_face_q
+    parallel = faces & ((normal[p] * normal[q]).sum(axis=1) > math.cos(CORNER_MERGE_ANGLE))
+    q_shallower = (gap[q] > gap[p]) | ((gap[q] == gap[p]) & higher_q)
+    drop_p |= parallel & ~q_shallower
+    drop_q |= parallel & q_shallower
     keep = keep.copy()
-    active = np.flatnonzero(keep)
-    ga, ka = g[active], k[active]
-    nv = int(vertex.max()) + 1
-    at_end = np.where(s[active] == 0.0, 0, 1)
-    is_vertex = (s[active] == 0.0) | (s[active] == 1.0)
-    face = ~is_vertex
-    # Vertices covered by face contacts, as keys grain*nv + vertex.
-    covered = np.concatenate([ga[face] * nv + vertex[ka[face], 0],
-                              ga[face] * nv + vertex[ka[face], 1]])
-    vkey = ga * nv + vertex[ka, at_end]
-    drop = is_vertex & np.isin(vkey, covered)
-    # Same vertex from two segments: keep the lowest segment index.
-    cand = np.flatnonzero(is_vertex & ~drop)
-    if len(cand) > 1:
-        order = cand[np.lexsort((ka[cand], vkey[cand]))]
-        repeat = np.zeros(len(order), dtype=bool)
-        repeat[1:] = vkey[order][1:] == vkey[order][:-1]
-        drop[order[repeat]] = True
-    # Nearly parallel faces sharing a vertex: keep the deeper.
-    fidx = np.flatnonzero(face)
-    if len(fidx) > 1:
-        keys = np.concatenate([ga[fidx] * nv + vertex[ka[fidx], 0],
-                               ga[fidx] * nv + vertex[ka[fidx], 1]])
-        owner = np.concatenate([fidx, fidx])
-        order = np.argsort(keys, kind="stable")
-        same = keys[order][1:] == keys[order][:-1]
-        p, q = owner[order][:-1][same], owner[order][1:][same]
-        if len(p):
-            np_, nq = normal[active[p]], normal[active[q]]
-            parallel = (np_ * nq).sum(axis=1) > math.cos(CORNER_MERGE_ANGLE)
-            p, q = p[parallel], q[parallel]
-            gp, gq = gap[active[p]], gap[active[q]]
-            q_is_shallower = (gq > gp) | ((gq == gp) & (ka[q] > ka[p]))
-            drop[np.where(q_is_shallower, q, p)] = True
-    keep[active[drop]] = False
+    keep[p[drop_p]] = False
+    keep[q[drop_q]] = False
     return keep
 
 
@@ -473,7 +477,8 @@ def detect_contacts(c, cold, x, r, s):
     i, j, gap, normal = i[touching], j[touching], gap[touching], normal[touching]
     g, k = wall_pairs(x, r, ends)
     vertex, _ = _vertex_ids(ends)
-    wkeep, wgap, wnormal, _ = wall_contact_geometry(x, r, ends, vertex, g, k)
+    wkeep, wgap, wnormal, _ = wall_contact_geometry(x, r, ends, g, k,
+                                                    corner_table(g, k, vertex))
     g, k, wgap, wnormal = g[wkeep], k[wkeep], wgap[wkeep], wnormal[wkeep]
 
     kind = np.concatenate([np.zeros(len(i), np.intp), np.ones(len(g), np.intp)])
@@ -614,16 +619,22 @@ def contact_solve(c, dv, param, dt):
 # ------------------------------------------------------------------ forces ---
 
 def relative_velocity(kind, a, b, normal, v, omega, r, seg_velocity):
-    """Normal and tangential relative velocities (u_n, u_t) of contacts."""
-    tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1) if len(normal) else normal
+    """Normal and tangential relative velocities (u_n, u_t), (q,) each, of the
+    contact points: dv = v_i - v_j - (r_i w_i + r_j w_j) t for two grains,
+    dv = v_i - v_segment - r_i w_i t against a segment."""
     grain = kind == GRAIN
-    bg = np.where(grain, b, 0)
-    other_v = np.where(grain[:, None], v[bg], seg_velocity[np.where(grain, 0, b)]
-                       if len(seg_velocity) else 0.0)
-    spin = r[a] * omega[a] + np.where(grain, r[bg] * omega[bg], 0.0)
-    dv = v[a] - other_v
+    dv = v[a]
+    spin = r[a] * omega[a]
+    gi = np.flatnonzero(grain)
+    if len(gi):
+        bj = b[gi]
+        dv[gi] -= v[bj]
+        spin[gi] += r[bj] * omega[bj]
+    wi = np.flatnonzero(~grain)
+    if len(wi):
+        dv[wi] -= seg_velocity[b[wi]]
     u_n = dv[:, 0] * normal[:, 0] + dv[:, 1] * normal[:, 1]
-    u_t = dv[:, 0] * tangent[:, 0] + dv[:, 1] * tangent[:, 1] - spin
+    u_t = dv[:, 1] * normal[:, 0] - dv[:, 0] * normal[:, 1] - spin
     return u_n, u_t
 
 
@@ -826,6 +837,7 @@ class Simulation:
             self.f = _check_array("forces[0]", forces[0], (n, 2)).copy()
             self.t = _check_array("forces[1]", np.reshape(forces[1], -1), (n,)).copy()
         self.energy0 = self.total_energy()
+        self._wall_power = self._power_of_walls()
 
     # -- neighbour list --------------------------------------------------
     def _build_neighbours(self, history=None):
@@ -847,6 +859,7 @@ class Simulation:
             hist = _lookup(okeys, odisp.astype(float), keys)
         self.hist_gg, self.hist_gw = hist[:len(pi)], hist[len(pi):]
         self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
+        self.corners = corner_table(pg, pk, self.vertex)
         self.x_built = self.x.copy()
         self.ends_built = self.ends.copy()
         self.rebuilds += 1
@@ -874,7 +887,7 @@ class Simulation:
         gap, normal = grain_contact_geometry(self.x, self.r, self.pi, self.pj)
         gg = np.flatnonzero(gap < 0)
         wkeep, wgap, wnormal, self._wall_point = wall_contact_geometry(
-            self.x, self.r, self.ends, self.vertex, self.pg, self.pk)
+            self.x, self.r, self.ends, self.pg, self.pk, self.corners)
         gw = np.flatnonzero(wkeep)
         self._wall_point = self._wall_point[gw]
         kind = np.concatenate([np.zeros(len(gg), np.intp), np.ones(len(gw), np.intp)])
@@ -910,30 +923,35 @@ class Simulation:
         h = 0.5 * self.dt
         for _ in range(int(nsteps)):
             self._half_kick(h)
-            self._power_of_walls(h)
             self.x += self.dt * self.v
-            self.time += self.dt
-            self.steps += 1
-            if self.rotate_boundary:
-                self.ends = rotate_points(self.ends0, self.omega_wall * self.time)
-                self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
+            self.advance_boundary()
             if self._needs_rebuild():
                 self._build_neighbours()
             self.f, self.t = self._forces()
             self._half_kick(h)
-            self._power_of_walls(h)
+            power = self._power_of_walls()
+            self.wall_work += h * (self._wall_power + power)  # trapezoidal rule
+            self._wall_power = power
+
+    def advance_boundary(self):
+        """Advance the clock by one step and turn the boundary with it."""
+        self.time += self.dt
+        self.steps += 1
+        if self.rotate_boundary:
+            self.ends = rotate_points(self.ends0, self.omega_wall * self.time)
+            self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
 
     def _half_kick(self, h):
         self.v += h * (self.f / self.mass[:, None] + self.gravity)
         self.w += h * self.t / self.inertia
 
-    def _power_of_walls(self, h):
-        """Work done by the moving walls on the grains over half a step."""
+    def _power_of_walls(self):
+        """Power of the moving walls on the grains, sum F.v_wall, W/m."""
+        if self.omega_wall == 0.0:
+            return 0.0
         kind, a, b, _, _, _, force = self.contact
-        wall = kind == WALL
-        if wall.any() and self.omega_wall != 0.0:
-            vw = self.seg_velocity[b[wall]]
-            self.wall_work += h * float((force[wall] * vw).sum())
+        wall = np.flatnonzero(kind == WALL)
+        return float((force[wall] * self.seg_velocity[b[wall]]).sum())
 
     # -- views -------------------------------------------------------------
     def contacts(self):

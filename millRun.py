@@ -1,0 +1,440 @@
+"""Run a tumbling-mill scene and write its frames to a result folder.
+
+    python millRun.py                  # the default scene: meshes/mill.msh
+    python millRun.py --help           # every option, with units
+    python millAnimate.py              # replay result/
+
+The result folder holds ``meta.npz`` (the scene: segments at t = 0, radii,
+masses, parameters, stress grid) and one ``frame_NNNNN.npz`` per frame
+(positions, velocities, spins, segments, contacts, stress, energies).  Each
+frame is written under a temporary name and renamed, so an interrupted run
+leaves only complete frames; ``--resume`` continues from the last one.
+"""
+
+import argparse
+import glob
+import math
+import os
+import signal
+import sys
+import time as clock
+
+import numpy as np
+
+import mill
+
+FORMAT_VERSION = 1
+HERE = os.path.dirname(os.path.abspath(__file__))
+DEFAULT_MESH = os.path.join(HERE, "meshes", "mill.msh")
+
+
+class RunError(Exception):
+    """A problem with the scene or the run, reported without a traceback."""
+
+
+# ------------------------------------------------------------------ options ---
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(
+        description="Simulate a tumbling mill with the discrete element method and write "
+                    "frames to a result folder (replay them with millAnimate.py).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    g = p.add_argument_group("scene")
+    g.add_argument("--mesh", default=DEFAULT_MESH, help="gmsh .msh file of the boundary (m)")
+    g.add_argument("--grains", type=int, default=None,
+                   help="number of grains (default: from --fill)")
+    g.add_argument("--fill", type=float, default=0.25,
+                   help="fraction of the boundary's area covered by grains, used when "
+                        "--grains is not given")
+    g.add_argument("--radius", type=float, nargs=2, default=(2.5e-3, 3.5e-3),
+                   metavar=("RMIN", "RMAX"), help="grain radii, uniform in [RMIN, RMAX] (m)")
+    g.add_argument("--density", type=float, default=2500.0, help="grain density (kg/m^3)")
+    g.add_argument("--seed", type=int, default=0, help="random seed of the radii")
+    g.add_argument("--gravity", type=float, default=9.81, help="gravity, pointing -y (m/s^2)")
+    g = p.add_argument_group("rotation (one of)")
+    r = g.add_mutually_exclusive_group()
+    r.add_argument("--omega", type=float, help="mill angular velocity (rad/s, >0 counter-clockwise)")
+    r.add_argument("--froude", type=float,
+                   help="Froude number omega^2 R / g (R the largest boundary radius); "
+                        "1 is the centrifuging speed (default 0.3: cascading)")
+    r.add_argument("--rpm", type=float, help="mill speed in revolutions per minute")
+    g.add_argument("--static-boundary", action="store_true",
+                   help="keep the segments in place and only give them a velocity, as the "
+                        "brief does (exact only for a boundary with rotational symmetry)")
+    g = p.add_argument_group("contact law (Hertz + dashpot, tangential spring + Coulomb)")
+    g.add_argument("--kn", type=float, default=1e8, help="Hertz stiffness (N/m^1.5 per m)")
+    g.add_argument("--gn", type=float, default=None,
+                   help="normal viscosity (N s/m per m); default: restitution 0.5 at 1 m/s "
+                        "for two mean grains")
+    g.add_argument("--kt", type=float, default=None,
+                   help="tangential stiffness (N/m per m); default 2/7 of the normal "
+                        "stiffness linearised at a 1 m/s impact")
+    g.add_argument("--gt", type=float, default=None, help="tangential viscosity (N s/m); "
+                   "default gn/2")
+    g.add_argument("--mu", type=float, default=0.5, help="Coulomb friction coefficient (-)")
+    g = p.add_argument_group("time")
+    g.add_argument("--time", type=float, default=3.0, help="simulated time (s)")
+    g.add_argument("--dt", type=float, default=None,
+                   help="time step (s); default: 1/30 of the estimated contact time")
+    g.add_argument("--force-dt", action="store_true",
+                   help="run even when --dt is above half the contact time (unstable)")
+    g.add_argument("--frames", type=int, default=90, help="number of frames to write")
+    g = p.add_argument_group("output")
+    g.add_argument("--out", default="result", help="output folder")
+    g.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last frame, up to --time")
+    g.add_argument("--brief-api", action="store_true",
+                   help="drive the brief's plain list functions (detect_contacts, "
+                        "solve_contacts) instead of the fast path (slow; for checking)")
+    g.add_argument("--no-stress", action="store_true", help="do not compute the stress field")
+    g.add_argument("--quiet", action="store_true", help="no progress line")
+    args = p.parse_args(argv)
+    return args
+
+
+# -------------------------------------------------------------------- scene ---
+
+def build_scene(args):
+    """Segments, grains and parameters of a new run, as a dict (the meta)."""
+    try:
+        segments = mill.set_segments(args.mesh)
+    except (OSError, ValueError) as err:
+        raise RunError(str(err)) from None
+    ends, _ = mill.segment_arrays(segments)
+    rmin, rmax = args.radius
+    if not (0 < rmin <= rmax) or not math.isfinite(rmax):
+        raise RunError(f"--radius: need 0 < RMIN <= RMAX, got {rmin} {rmax}")
+    if not args.density > 0:
+        raise RunError(f"--density must be positive, got {args.density}")
+    area = polygon_area(ends)
+    rng = np.random.default_rng(args.seed)
+    if args.grains is None:
+        if not 0 < args.fill < 0.9:
+            raise RunError(f"--fill must be in (0, 0.9), got {args.fill}")
+        mean_area = math.pi * (rmin ** 2 + rmin * rmax + rmax ** 2) / 3.0
+        n = int(round(args.fill * area / mean_area))
+    else:
+        n = args.grains
+    if n < 0:
+        raise RunError(f"--grains must be >= 0, got {n}")
+    x = lattice_inside(ends, n, rmax, args.mesh)
+    r = rng.uniform(rmin, rmax, n)
+    mass = args.density * np.pi * r ** 2
+    radius_boundary = float(np.hypot(ends[..., 0], ends[..., 1]).max())
+    omega = wall_speed(args, radius_boundary)
+
+    # Contact parameters: defaults from the physics of a 1 m/s impact of two
+    # mean grains; the time step from the largest expected impact.
+    m_mean = args.density * np.pi * (0.5 * (rmin + rmax)) ** 2
+    m_eff_mean = 0.5 * m_mean
+    m_eff_min = 0.5 * args.density * np.pi * rmin ** 2
+    kn = args.kn
+    gn = args.gn if args.gn is not None else mill.dashpot_for_restitution(0.5, kn, m_eff_mean, 1.0)
+    if args.kt is None:
+        overlap_ref = mill.hertz_max_overlap(kn, m_eff_mean, 1.0)
+        kt = 2.0 / 7.0 * 1.5 * kn * math.sqrt(overlap_ref)
+    else:
+        kt = args.kt
+    gt = args.gt if args.gt is not None else 0.5 * gn
+    param = [[kn, gn], [kt, gt, args.mu]]
+    try:
+        mill._check_param(param)
+    except ValueError as err:
+        raise RunError(str(err)) from None
+    size = float(np.ptp(ends.reshape(-1, 2), axis=0).max())
+    impact = math.sqrt(2.0 * abs(args.gravity) * size) + abs(omega) * radius_boundary
+    tc = mill.hertz_contact_time(kn, m_eff_min, max(impact, 1e-3))
+    dt = args.dt if args.dt is not None else mill.stable_time_step(kn, kt, m_eff_min, impact)
+    check_time_step(dt, tc, args.force_dt)
+
+    grid = np.zeros((0, 2))
+    stress_radius = 2.0 * (rmin + rmax)
+    if not args.no_stress:
+        grid, stress_radius = mill.stress_grid(ends, rmin + rmax)
+    return dict(format_version=FORMAT_VERSION, segments=ends, radius=r, mass=mass,
+                density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
+                contact_time=tc, omega=omega, rotate_boundary=not args.static_boundary,
+                gravity=np.array([0.0, -args.gravity]), grid=grid,
+                stress_radius=stress_radius, mesh=os.path.basename(args.mesh),
+                frame_interval=args.time / max(args.frames, 1), x0=x)
+
+
+def check_time_step(dt, tc, force):
+    if not (dt > 0 and math.isfinite(dt)):
+        raise RunError(f"--dt must be a positive time step, got {dt}")
+    if dt > 0.5 * tc and not force:
+        raise RunError(f"--dt {dt:.3g} s is above half the estimated contact time "
+                       f"t_c = {tc:.3g} s: the explicit scheme is unstable there. Use a "
+                       f"smaller --dt (default t_c/30), a softer --kn, or --force-dt.")
+    if dt > tc / 10:
+        print(f"warning: --dt {dt:.3g} s is above t_c/10 = {tc / 10:.3g} s (t_c, the "
+              f"estimated contact time, is {tc:.3g} s): expect overlaps and energy errors "
+              f"of several percent", file=sys.stderr)
+
+
+def wall_speed(args, radius):
+    if args.omega is not None:
+        omega = args.omega
+    elif args.rpm is not None:
+        omega = args.rpm * 2.0 * math.pi / 60.0
+    else:
+        froude = 0.3 if args.froude is None else args.froude
+        if froude < 0:
+            raise RunError(f"--froude must be >= 0, got {froude}")
+        omega = math.sqrt(froude * abs(args.gravity) / radius)
+    if not math.isfinite(omega):
+        raise RunError(f"the mill speed must be finite, got {omega}")
+    return float(omega)
+
+
+def polygon_area(ends):
+    """Area enclosed by the segments (shoelace, absolute), m^2."""
+    a, b = ends[:, 0], ends[:, 1]
+    return 0.5 * abs(float((a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]).sum()))
+
+
+def lattice_inside(ends, n, rmax, mesh):
+    """n lattice points inside the boundary, at least 1.1 rmax from it and
+    2.2 rmax apart, the lowest first (grains are released from rest)."""
+    if n == 0:
+        return np.zeros((0, 2))
+    spacing = 2.2 * rmax
+    pts = ends.reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    gx = np.arange(lo[0] + spacing, hi[0], spacing)
+    gy = np.arange(lo[1] + spacing, hi[1], spacing)
+    cand = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    cand = cand[mill.points_inside(cand, ends)]
+    near, _ = mill.wall_pairs(cand, np.full(len(cand), 1.1 * rmax), ends)
+    cand = cand[np.setdiff1d(np.arange(len(cand)), near)]
+    if len(cand) < n:
+        raise RunError(f"{n} grains of radius up to {rmax} m do not fit in a lattice inside "
+                       f"{mesh} (room for {len(cand)}): use fewer grains, smaller radii or "
+                       f"a lower --fill")
+    order = np.lexsort((cand[:, 0], cand[:, 1]))
+    return cand[order[:n]]
+
+
+# ------------------------------------------------------------------- frames ---
+
+def frame_path(folder, k):
+    return os.path.join(folder, f"frame_{k:05d}.npz")
+
+
+def write_atomic(path, **arrays):
+    """np.savez to a temporary name, then rename: readers see whole files."""
+    folder, name = os.path.split(path)
+    tmp = os.path.join(folder, f".{name}.tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def list_frames(folder):
+    return sorted(glob.glob(os.path.join(folder, "frame_[0-9][0-9][0-9][0-9][0-9].npz")))
+
+
+class Stepper:
+    """One interface over the two drivers: the fast path and the list loop."""
+
+    def __init__(self, meta, x, v, w, t, history=None, forces=None, brief_api=False):
+        kn, gn, kt, gt, mu = meta["param"]
+        self.param = [[kn, gn], [kt, gt, mu]]
+        self.meta = meta
+        self.brief_api = brief_api
+        seg0 = [[[e[0].copy(), e[1].copy()], [0.0, 0.0]] for e in meta["segments"]]
+        self.sim = mill.Simulation(
+            x, v, w, meta["radius"], meta["density"], seg0, self.param, float(meta["dt"]),
+            gravity=meta["gravity"], omega_wall=float(meta["omega"]),
+            rotate_boundary=bool(meta["rotate_boundary"]), time=t, history=history,
+            forces=forces)
+        if brief_api:
+            sim = self.sim
+            self.segments = sim.segments()
+            self.contacts = sim.contacts()
+            self.f, self.t = sim.f.copy(), sim.t.copy()
+
+    @property
+    def time(self):
+        return self.sim.time
+
+    def step(self, nsteps):
+        sim = self.sim
+        if not self.brief_api:
+            sim.step(nsteps)
+            return
+        # The brief's list functions drive the grains; the Simulation object
+        # only keeps the arrays and the rotating boundary.
+        for _ in range(nsteps):
+            sim.advance_boundary()
+            s_next = sim.segments()
+            self.contacts, self.f, self.t = mill.step_lists(
+                sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, self.segments,
+                self.contacts, self.param, sim.dt, sim.gravity, self.f, self.t, s_next)
+            self.segments = s_next
+        # Refresh the Simulation's contact view for diagnostics and frames.
+        kind, a, b, dn, disp, normal, force = mill._record_arrays(self.contacts)
+        sim.contact = (kind, a, b, dn, disp, normal, force)
+        sim.f, sim.t = self.f, self.t
+
+    def contact_records(self):
+        return self.contacts if self.brief_api else self.sim.contacts()
+
+
+def frame_arrays(stepper, meta, stress):
+    sim = stepper.sim
+    kind, a, b, dn, disp, normal, force = sim.contact
+    out = dict(time=sim.time, step=sim.steps, x=sim.x, v=sim.v, w=sim.w, segments=sim.ends,
+               n_contacts=len(kind), force=sim.f, torque=sim.t,
+               contact_kind=kind, contact_i=a, contact_j=b, contact_dt=disp,
+               kinetic_energy=sim.kinetic_energy(), rotational_energy=sim.rotational_energy(),
+               potential_energy=sim.potential_energy(), elastic_energy=sim.elastic_energy(),
+               dissipated_energy=sim.dissipated_energy(), max_overlap=sim.max_overlap())
+    grid = meta["grid"]
+    if stress and len(grid):
+        point, branch = mill.contact_points_and_branches(kind, a, b, dn, normal, sim.x, sim.r)
+        out["stress"] = mill.stress_from_contacts(point, branch, force, grid,
+                                                  float(meta["stress_radius"]))
+    else:
+        out["stress"] = np.zeros((len(grid), 2, 2))
+    return out
+
+
+def check_state(sim, frame_no):
+    """Stop a run that went unstable, saying why and what to change."""
+    bad = ~(np.isfinite(sim.x).all(axis=1) & np.isfinite(sim.v).all(axis=1))
+    if bad.any():
+        g = int(np.flatnonzero(bad)[0])
+        raise RunError(f"step {sim.steps} (t = {sim.time:.6g} s): grain {g} has a non-finite "
+                       f"position or velocity; the time step is too large for kn: lower --dt "
+                       f"or --kn. Frames up to {frame_no - 1} are valid.")
+    overlap = sim.max_overlap()
+    if overlap > 0.5:
+        raise RunError(f"step {sim.steps} (t = {sim.time:.6g} s): an overlap reached "
+                       f"{overlap:.0%} of a radius: the grains are too soft or the time step "
+                       f"too large; raise --kn or lower --dt. Frames up to {frame_no - 1} are "
+                       f"valid.")
+
+
+# --------------------------------------------------------------------- main ---
+
+def main(argv=None):
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except RunError as err:
+        print(f"millRun: error: {err}", file=sys.stderr)
+        return 2
+
+
+def run(args):
+    folder = args.out
+    if args.resume:
+        meta, state, first_frame = load_for_resume(folder)
+    else:
+        meta = build_scene(args)
+        os.makedirs(folder, exist_ok=True)
+        for old in list_frames(folder):
+            os.remove(old)
+        x0 = meta.pop("x0")
+        write_atomic(os.path.join(folder, "meta.npz"), **meta)
+        n = len(meta["radius"])
+        state = dict(x=x0, v=np.zeros((n, 2)), w=np.zeros(n), t=0.0)
+        first_frame = 0
+    stepper = Stepper(meta, state["x"], state["v"], state["w"], state["t"],
+                      state.get("history"), state.get("forces"), args.brief_api)
+    sim = stepper.sim
+    if "dissipated" in state:
+        sim.energy0 = sim.total_energy() + state["dissipated"]
+        sim.steps = state["step"]
+    dt = float(meta["dt"])
+    interval = float(meta["frame_interval"])
+    steps_per_frame = max(1, int(round(interval / dt)))
+    total_steps = int(round(args.time / dt))
+    n = len(sim.r)
+    print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
+          f"dt = {dt:.3g} s (t_c/{float(meta['contact_time']) / dt:.0f}), "
+          f"{total_steps} steps, a frame every {steps_per_frame} steps, "
+          f"{'brief list API' if args.brief_api else 'fast path'} -> {folder}/")
+
+    stop = {"now": False}
+
+    def interrupt(signum, frame):
+        stop["now"] = True
+    previous = signal.signal(signal.SIGINT, interrupt)
+    start = clock.perf_counter()
+    start_steps = sim.steps
+    last_print = start
+    frame_no = first_frame
+    try:
+        if frame_no == 0:
+            write_atomic(frame_path(folder, 0), **frame_arrays(stepper, meta, not args.no_stress))
+            frame_no = 1
+        while sim.steps < total_steps and not stop["now"]:
+            nsteps = min(steps_per_frame - sim.steps % steps_per_frame, total_steps - sim.steps)
+            stepper.step(nsteps)
+            check_state(sim, frame_no)
+            if sim.steps % steps_per_frame == 0 or sim.steps == total_steps:
+                write_atomic(frame_path(folder, frame_no),
+                             **frame_arrays(stepper, meta, not args.no_stress))
+                frame_no += 1
+            now = clock.perf_counter()
+            if not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
+                last_print = now
+                done = sim.steps - start_steps
+                rate = done / (now - start)
+                eta = (total_steps - sim.steps) / rate if rate > 0 else float("inf")
+                print(f"\r  {100.0 * sim.steps / total_steps:5.1f}%  t = {sim.time:7.4f} s  "
+                      f"{rate:8.0f} steps/s  ETA {eta:6.0f} s  contacts {len(sim.contact[0]):6d}",
+                      end="", file=sys.stderr, flush=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if not args.quiet:
+        print(file=sys.stderr)
+    wall = clock.perf_counter() - start
+    done = sim.steps - start_steps
+    if stop["now"]:
+        print(f"millRun: interrupted at t = {sim.time:.4g} s; frames 0 to {frame_no - 1} are "
+              f"complete. Continue with: python millRun.py --resume --out {folder} "
+              f"--time {args.time}")
+    us = 1e6 * wall / max(done * max(n, 1), 1)
+    print(f"millRun: {done} steps in {wall:.1f} s ({us:.2f} us per grain-step), {frame_no} "
+          f"frames in {folder}/; at t = {sim.time:.4g} s: kinetic {sim.kinetic_energy():.4g} J/m, "
+          f"rotational {sim.rotational_energy():.4g} J/m, elastic {sim.elastic_energy():.3g} J/m, "
+          f"dissipated {sim.dissipated_energy():.4g} J/m, {len(sim.contact[0])} contacts, "
+          f"largest overlap {sim.max_overlap():.2%} of a radius, {sim.rebuilds} neighbour-list "
+          f"rebuilds.")
+    return 130 if stop["now"] else 0
+
+
+def load_for_resume(folder):
+    path = os.path.join(folder, "meta.npz")
+    if not os.path.isfile(path):
+        raise RunError(f"--resume: {path} does not exist: nothing to resume")
+    with np.load(path) as data:
+        meta = {k: data[k] for k in data.files}
+    if int(meta.get("format_version", -1)) != FORMAT_VERSION:
+        raise RunError(f"--resume: {path} has format version {meta.get('format_version')}, "
+                       f"this millRun.py writes {FORMAT_VERSION}")
+    meta["mesh"] = str(meta["mesh"])
+    for path in reversed(list_frames(folder)):
+        try:
+            with np.load(path) as f:
+                state = dict(x=f["x"], v=f["v"], w=f["w"], t=float(f["time"]),
+                             step=int(f["step"]),
+                             history=(f["contact_kind"], f["contact_i"], f["contact_j"],
+                                      f["contact_dt"]),
+                             forces=(f["force"], f["torque"]),
+                             dissipated=float(f["dissipated_energy"]))
+        except Exception as err:  # a damaged frame: try the one before
+            print(f"millRun: warning: skipping unreadable {path}: {err}", file=sys.stderr)
+            continue
+        number = int(os.path.basename(path)[6:11])
+        return meta, state, number + 1
+    raise RunError(f"--resume: no complete frame in {folder}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
