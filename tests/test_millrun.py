@@ -1,0 +1,155 @@
+"""End-to-end checks of millRun.py: frames, rotation, interruption, resume."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import mill
+import millRun
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BOX = os.path.join(ROOT, "meshes", "box.msh")
+MILL = os.path.join(ROOT, "meshes", "mill.msh")
+TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7",
+        "--quiet"]
+
+
+def load_run(folder):
+    with np.load(os.path.join(folder, "meta.npz")) as m:
+        meta = {k: m[k] for k in m.files}
+    frames = []
+    for path in millRun.list_frames(folder):
+        with np.load(path) as f:
+            frames.append({k: f[k] for k in f.files})
+    return meta, frames
+
+
+def test_frames_hold_the_state_and_the_mill_turns_by_omega_t(tmp_path):
+    out = str(tmp_path / "run")
+    assert millRun.main(TINY + ["--time", "0.05", "--frames", "5", "--out", out]) == 0
+    meta, frames = load_run(out)
+    n = len(meta["radius"])
+    assert n == 40 and len(frames) == 6
+    np.testing.assert_allclose(meta["mass"], 2500 * np.pi * meta["radius"] ** 2, rtol=1e-12)
+    times = np.array([float(f["time"]) for f in frames])
+    # Frames every 0.01 s of simulated time, to within one time step.
+    np.testing.assert_allclose(np.diff(times), 0.01, atol=float(meta["dt"]))
+    for f in frames:
+        assert f["x"].shape == (n, 2) and f["v"].shape == (n, 2) and f["w"].shape == (n,)
+        assert f["stress"].shape == (len(meta["grid"]), 2, 2)
+        for key in ("x", "v", "w", "stress", "segments"):
+            assert np.isfinite(f[key]).all(), key
+        # The lifters turn: segments are those of t = 0 rotated by omega*t.
+        expected = mill.rotate_points(meta["segments"], float(meta["omega"]) * float(f["time"]))
+        np.testing.assert_allclose(f["segments"], expected, atol=1e-12)
+    # Grains released from rest fall: the centre of mass goes down.
+    assert frames[-1]["x"][:, 1].mean() < frames[0]["x"][:, 1].mean() - 1e-3
+    # Energy bookkeeping: potential energy lost is found as kinetic,
+    # elastic, dissipated energy, less the work of the walls (which is
+    # positive, so the balance is an inequality here: a >= check).
+    first, last = frames[0], frames[-1]
+    e_first = sum(float(first[k]) for k in ("kinetic_energy", "rotational_energy",
+                                            "potential_energy", "elastic_energy"))
+    e_last = sum(float(last[k]) for k in ("kinetic_energy", "rotational_energy",
+                                          "potential_energy", "elastic_energy"))
+    assert float(last["dissipated_energy"]) >= -1e-9 * abs(e_first)
+    assert e_last + float(last["dissipated_energy"]) >= e_first - 1e-9 * abs(e_first)
+
+
+def test_brief_list_api_run_writes_the_same_frames_as_the_fast_path(tmp_path):
+    fast, lists = str(tmp_path / "fast"), str(tmp_path / "lists")
+    args = TINY + ["--time", "0.03", "--frames", "3", "--no-stress"]
+    assert millRun.main(args + ["--out", fast]) == 0
+    assert millRun.main(args + ["--out", lists, "--brief-api"]) == 0
+    _, a = load_run(fast)
+    _, b = load_run(lists)
+    assert len(a) == len(b) == 4
+    for fa, fb in zip(a, b):
+        np.testing.assert_allclose(fa["x"], fb["x"], rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(fa["v"], fb["v"], rtol=1e-10, atol=1e-10)
+        assert int(fa["n_contacts"]) == int(fb["n_contacts"])
+
+
+def test_resume_continues_exactly_where_an_uninterrupted_run_goes(tmp_path):
+    whole, part = str(tmp_path / "whole"), str(tmp_path / "part")
+    assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--out", whole]) == 0
+    assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--out", part]) == 0
+    # Drop the last two frames, as if the run had been killed after frame 2.
+    frames = millRun.list_frames(part)
+    for path in frames[3:]:
+        os.remove(path)
+    assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--out", part,
+                                "--resume"]) == 0
+    _, a = load_run(whole)
+    _, b = load_run(part)
+    assert len(a) == len(b) == 5
+    for key in ("x", "v", "w"):
+        np.testing.assert_allclose(b[-1][key], a[-1][key], rtol=1e-9, atol=1e-12)
+    assert float(b[-1]["time"]) == pytest.approx(float(a[-1]["time"]))
+    np.testing.assert_allclose(float(b[-1]["dissipated_energy"]),
+                               float(a[-1]["dissipated_energy"]), rtol=1e-6)
+
+
+def _run_until_frames(out, count, extra=()):
+    cmd = [sys.executable, os.path.join(ROOT, "millRun.py")] + TINY + [
+        "--time", "5", "--frames", "500", "--out", out] + list(extra)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while len(millRun.list_frames(out)) < count and time.time() < deadline:
+        if proc.poll() is not None:
+            raise AssertionError(f"millRun ended early: {proc.communicate()}")
+        time.sleep(0.05)
+    return proc
+
+
+def test_killed_run_leaves_only_complete_frames_and_resumes(tmp_path):
+    out = str(tmp_path / "killed")
+    proc = _run_until_frames(out, 3)
+    proc.kill()
+    proc.communicate()
+    frames = millRun.list_frames(out)
+    assert len(frames) >= 3
+    for path in frames:  # every frame present loads whole
+        with np.load(path) as f:
+            assert np.isfinite(f["x"]).all() and f["x"].shape == (40, 2)
+    last_time = float(np.load(frames[-1])["time"])
+    # Resume up to a little further than the last frame.
+    target = last_time + 0.02
+    assert millRun.main(TINY + ["--time", f"{target}", "--frames", "500", "--out", out,
+                                "--resume"]) == 0
+    after = millRun.list_frames(out)
+    assert len(after) > len(frames)
+    times = [float(np.load(p)["time"]) for p in after]
+    assert all(t1 > t0 for t0, t1 in zip(times, times[1:]))
+    assert times[-1] == pytest.approx(target, abs=2 * float(np.load(
+        os.path.join(out, "meta.npz"))["dt"]))
+
+
+def test_ctrl_c_ends_cleanly_with_a_message(tmp_path):
+    out = str(tmp_path / "interrupted")
+    proc = _run_until_frames(out, 2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stdout and "--resume" in stdout
+    assert "Traceback" not in stderr
+    for path in millRun.list_frames(out):
+        np.load(path)["x"]
+
+
+def test_bad_scene_gets_a_clear_message(tmp_path, capsys):
+    missing = str(tmp_path / "nope.msh")
+    assert millRun.main(["--mesh", missing, "--out", str(tmp_path / "o")]) == 2
+    assert "nope.msh" in capsys.readouterr().err
+    assert millRun.main(TINY + ["--dt", "1e-2", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "contact time" in err and "--dt" in err
+    assert millRun.main(TINY + ["--grains", "100000", "--out", str(tmp_path / "o")]) == 2
+    assert "do not fit" in capsys.readouterr().err
+    assert millRun.main(["--resume", "--out", str(tmp_path / "empty")]) == 2
+    assert "nothing to resume" in capsys.readouterr().err
