@@ -1,0 +1,291 @@
+"""Tests of millAnimate.py on small fake result folders (headless, fast)."""
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+
+import matplotlib.image  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from PIL import Image  # noqa: E402
+
+import millAnimate  # noqa: E402
+
+N_GRAINS = 20
+HALF = 0.05
+
+
+def square_segments(half=HALF):
+    c = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+    return np.stack([c, np.roll(c, -1, axis=0)], axis=1)       # (4, 2, 2)
+
+
+def write_npz(path, **data):
+    """Write like millRun.py: to a dot-named temporary file, then rename."""
+    tmp = path.with_name("." + path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **data)
+    os.replace(tmp, path)
+
+
+def write_meta(folder, version=1, omega=0.5, grid=True):
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(1)
+    radius = rng.uniform(3e-3, 5e-3, N_GRAINS)
+    g = np.array([[x, y] for y in (-0.025, 0.025) for x in (-0.025, 0.025)]) if grid \
+        else np.zeros((0, 2))
+    write_npz(folder / "meta.npz", format_version=version, segments=square_segments(),
+              radius=radius, mass=1000 * np.pi * radius ** 2,
+              param=np.array([1e5, 1.0, 1e5, 1.0, 0.5]), dt=1e-5, omega=omega,
+              gravity=np.array([0.0, -9.81]), grid=g, stress_radius=0.02,
+              mesh="meshes/box.msh", frame_interval=0.01)
+    return radius
+
+
+def write_frame(folder, k, omega=0.5):
+    rng = np.random.default_rng(10 + k)
+    t = 0.01 * k
+    x = np.stack(np.meshgrid(np.linspace(-0.04, 0.04, 5), np.linspace(-0.04, 0.0, 4)),
+                 axis=-1).reshape(-1, 2) + rng.normal(0, 1e-3, (N_GRAINS, 2))
+    v = rng.normal(0, 0.05, (N_GRAINS, 2))
+    w = rng.normal(0, 5.0, N_GRAINS)
+    stress = np.zeros((4, 2, 2))
+    stress[:, 0, 0] = [100.0 * (k + 1), 200, 300, 400]
+    stress[:, 1, 1] = [150.0, 250, 350, 450]
+    stress[:, 0, 1] = stress[:, 1, 0] = [10.0, -20, 30, -40]
+    write_npz(folder / f"frame_{k:05d}.npz", time=t, step=1000 * k, x=x, v=v, w=w,
+              segments=millAnimate.rotate(square_segments(), omega * t),
+              n_contacts=30 + k, stress=stress, kinetic_energy=0.5 * np.sum(v ** 2),
+              rotational_energy=0.01 * k, potential_energy=1.0, elastic_energy=0.1,
+              dissipated_energy=0.2 * k, max_overlap=0.01)
+
+
+@pytest.fixture
+def result(tmp_path):
+    """A fake result folder: 20 grains, a square of 4 walls, 3 frames, 2x2 grid."""
+    folder = tmp_path / "result"
+    write_meta(folder)
+    for k in range(3):
+        write_frame(folder, k)
+    return folder
+
+
+def assert_not_blank(png):
+    img = matplotlib.image.imread(png)
+    assert img.ndim == 3 and img.shape[0] > 50 and img.shape[1] > 50
+    assert img[..., :3].std() > 0.05
+    colours = np.unique(img[..., :3].reshape(-1, 3), axis=0)
+    assert len(colours) >= 2
+
+
+def test_png_frame(result, tmp_path, capsys):
+    out = tmp_path / "frame.png"
+    assert millAnimate.main([str(result), "--png", str(out), "--dpi", "50"]) == 0
+    assert out.is_file()
+    assert_not_blank(out)
+    assert "t = 0.020 s" in capsys.readouterr().err      # default: the last frame
+
+
+@pytest.mark.parametrize("extra", [["--color", "spin", "--stress", "shear", "--frame", "0"],
+                                   ["--stress", "pressure", "--plot"]])
+def test_png_options(result, tmp_path, extra):
+    out = tmp_path / "opt.png"
+    assert millAnimate.main([str(result), "--png", str(out), "--dpi", "50"] + extra) == 0
+    assert_not_blank(out)
+    if "--plot" in extra:
+        assert_not_blank(tmp_path / "opt_energy.png")
+
+
+def test_save_gif(result, tmp_path):
+    out = tmp_path / "anim.gif"
+    assert millAnimate.main([str(result), "--save", str(out), "--dpi", "40",
+                             "--fps", "5", "--plot"]) == 0
+    assert out.read_bytes()[:4] == b"GIF8"
+    with Image.open(out) as im:
+        assert im.n_frames == 3
+    assert_not_blank(tmp_path / "anim_energy.png")
+
+
+def test_save_every(result, tmp_path):
+    out = tmp_path / "every.gif"
+    assert millAnimate.main([str(result), "--save", str(out), "--dpi", "30",
+                             "--every", "2"]) == 0
+    with Image.open(out) as im:
+        assert im.n_frames == 2                          # frames 0 and 2
+
+
+def test_mp4_without_ffmpeg(result, tmp_path, capsys, monkeypatch):
+    from matplotlib import animation
+    monkeypatch.setattr(animation.writers, "is_available", lambda name: False)
+    with pytest.raises(SystemExit) as exc:
+        millAnimate.main([str(result), "--save", str(tmp_path / "a.mp4")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "ffmpeg is missing" in err and ".gif" in err
+
+
+def expect_error(argv, capsys, *words):
+    with pytest.raises(SystemExit) as exc:
+        millAnimate.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    for word in words:
+        assert word in err, err
+    return err
+
+
+def test_missing_folder(tmp_path, capsys):
+    expect_error([str(tmp_path / "nope"), "--png", str(tmp_path / "a.png")], capsys,
+                 "does not exist", "nope")
+
+
+def test_folder_without_meta(tmp_path, capsys):
+    expect_error([str(tmp_path), "--png", str(tmp_path / "a.png")], capsys, "meta.npz")
+
+
+def test_no_frames(tmp_path, capsys):
+    folder = tmp_path / "empty"
+    write_meta(folder)
+    (folder / ".frame_00000.npz.tmp").write_bytes(b"half")   # being written: ignored
+    expect_error([str(folder), "--png", str(tmp_path / "a.png")], capsys, "no frames")
+    expect_error([str(folder), "--save", str(tmp_path / "a.gif")], capsys, "no frames")
+
+
+def test_wrong_format_version(tmp_path, capsys):
+    folder = tmp_path / "v2"
+    write_meta(folder, version=2)
+    write_frame(folder, 0)
+    expect_error([str(folder), "--png", str(tmp_path / "a.png")], capsys,
+                 "format_version 2")
+
+
+def test_corrupt_frame_skipped(result, tmp_path, capsys):
+    data = (result / "frame_00001.npz").read_bytes()
+    (result / "frame_00001.npz").write_bytes(data[: len(data) // 2])
+    out = tmp_path / "skip.gif"
+    assert millAnimate.main([str(result), "--save", str(out), "--dpi", "30"]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "frame_00001.npz" in err
+    with Image.open(out) as im:
+        assert im.n_frames == 2
+    # Asking for exactly that frame is an error naming it.
+    expect_error([str(result), "--png", str(tmp_path / "a.png"), "--frame", "1"], capsys,
+                 "frame_00001.npz")
+
+
+def test_only_corrupt_frames(tmp_path, capsys):
+    folder = tmp_path / "bad"
+    write_meta(folder)
+    (folder / "frame_00000.npz").write_bytes(b"PK\x03\x04 not really a zip")
+    err = expect_error([str(folder), "--png", str(tmp_path / "a.png")], capsys,
+                       "no readable frame")
+    assert "frame_00000.npz" in err                      # the warning names it
+
+
+def test_bad_shape_frame(result, tmp_path, capsys):
+    np.savez(result / "frame_00003.npz", time=0.03, x=np.zeros((5, 2)), v=np.zeros((5, 2)),
+             w=np.zeros(5))
+    expect_error([str(result), "--png", str(tmp_path / "a.png"), "--frame", "-1"], capsys,
+                 "frame_00003.npz", "meta.npz has 20")
+
+
+def test_list_frames_sorted(tmp_path):
+    for name in ("frame_00010.npz", "frame_00002.npz", "frame_100000.npz",
+                 ".frame_00011.npz.tmp", "meta.npz", "frame_x.npz"):
+        (tmp_path / name).write_bytes(b"")
+    names = [p.name for p in millAnimate.list_frames(tmp_path)]
+    assert names == ["frame_00002.npz", "frame_00010.npz", "frame_100000.npz"]
+
+
+def test_follower_picks_up_new_frames(tmp_path):
+    folder = tmp_path / "live"
+    write_meta(folder)
+    write_frame(folder, 0)
+    write_frame(folder, 1)
+    meta = millAnimate.load_meta(folder)
+    now = [0.0]
+    follower = millAnimate.FrameFollower(folder, meta, wait=3.0, poll=0.5,
+                                         clock=lambda: now[0])
+    it = iter(follower)
+    assert [next(it)["number"], next(it)["number"]] == [0, 1]
+    assert next(it) is None                              # waiting for more
+    now[0] += 1.0
+    write_frame(folder, 2)                               # millRun.py writes on
+    assert next(it)["number"] == 2
+    assert next(it) is None
+    now[0] += 3.5                                        # nothing new for > wait
+    with pytest.raises(StopIteration):
+        next(it)
+
+
+def test_follower_loop(result):
+    meta = millAnimate.load_meta(result)
+    follower = millAnimate.FrameFollower(result, meta, wait=0.0, loop=True)
+    numbers = []
+    for frame in follower:
+        numbers.append(frame["number"])
+        if len(numbers) == 5:
+            break
+    assert numbers == [0, 1, 2, 0, 1]
+
+
+def test_stress_field():
+    s = np.array([[[3.0, 1.0], [1.0, 1.0]]])
+    assert millAnimate.stress_field(s, "pressure") == pytest.approx([2.0])
+    assert millAnimate.stress_field(s, "shear") == pytest.approx([np.sqrt(2.0)])
+
+
+def test_missing_segments_follow_omega(result):
+    meta = millAnimate.load_meta(result)
+    path = result / "frame_00009.npz"
+    np.savez(path, time=np.pi, x=np.zeros((N_GRAINS, 2)), v=np.zeros((N_GRAINS, 2)),
+             w=np.zeros(N_GRAINS))
+    frame = millAnimate.load_frame(path, meta)
+    # omega = 0.5 rad/s for pi seconds: a quarter turn counter-clockwise.
+    expected = np.stack([-meta["segments"][..., 1], meta["segments"][..., 0]], axis=-1)
+    assert np.allclose(frame["segments"], expected)
+
+
+def test_unwritable_output(result, tmp_path, capsys):
+    expect_error([str(result), "--png", str(tmp_path / "no" / "such" / "a.png")], capsys,
+                 "cannot write")
+
+
+def test_show_follows_live_run(result, monkeypatch):
+    """The on-screen path: frames (also one written during playback) reach
+    the update callback, the energy curves grow, then playback stops."""
+    import matplotlib.animation
+    import matplotlib.pyplot as plt
+
+    played, energy = [], []
+
+    class FakeAnimation:
+        def __init__(self, fig, func, frames, **kwargs):
+            self.func, self.frames = func, frames
+
+    def fake_show():
+        for item in anim_box[0].frames:
+            if item is None:
+                if not (result / "frame_00003.npz").exists():
+                    write_frame(result, 3)           # millRun.py writes on
+                continue
+            anim_box[0].func(item)
+            played.append(item["number"])
+        energy.extend(plt.figure(plt.get_fignums()[-1]).axes[1].lines[0].get_xdata())
+
+    anim_box = []
+    monkeypatch.setattr(millAnimate, "_check_display", lambda: None)
+    monkeypatch.setattr(matplotlib.animation, "FuncAnimation",
+                        lambda *a, **k: anim_box.append(FakeAnimation(*a, **k)) or anim_box[0])
+    monkeypatch.setattr(plt, "show", fake_show)
+    assert millAnimate.main([str(result), "--plot", "--wait", "0.6"]) == 0
+    plt.close("all")
+    assert played == [0, 1, 2, 3]
+    assert np.allclose(energy, [0.0, 0.01, 0.02, 0.03])
