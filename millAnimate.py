@@ -28,7 +28,8 @@ Result folder, format version 1
 
 Only ``time``, ``x``, ``v`` and ``w`` are required in a frame: missing
 ``segments`` are taken from ``meta.npz`` turned by ``omega * time`` about the
-origin, other missing values show as blank or NaN.
+origin (not turned if ``meta.npz`` holds ``rotate_boundary`` False), other
+missing values show as blank or NaN.  Other keys are ignored.
 """
 
 import argparse
@@ -143,6 +144,8 @@ def load_meta(folder):
     meta["mass"] = _array(data, "mass", (n,), path) if "mass" in data else np.full(n, math.nan)
     meta["param"] = np.asarray(data.get("param", np.full(5, math.nan)), dtype=float)
     meta["gravity"] = np.asarray(data.get("gravity", np.zeros(2)), dtype=float)
+    # millRun.py --static-boundary: omega drives the walls' speed, they do not turn.
+    meta["rotate_boundary"] = bool(data["rotate_boundary"]) if "rotate_boundary" in data else True
     return meta
 
 
@@ -234,12 +237,13 @@ def load_frame(path, meta=None):
                           f"{reason}") from None
     if meta is not None:
         n, nseg, m = len(meta["radius"]), len(meta["segments"]), len(meta["grid"])
+        turn = meta["omega"] if meta.get("rotate_boundary", True) else 0.0
         for key in ("x", "v", "w"):
             if len(frame[key]) != n:
                 raise ResultError(f"frame {path.name}: {key} has {len(frame[key])} "
                                   f"grains, meta.npz has {n}")
         if frame["segments"] is None:
-            frame["segments"] = rotate(meta["segments"], meta["omega"] * frame["time"])
+            frame["segments"] = rotate(meta["segments"], turn * frame["time"])
         elif len(frame["segments"]) != nseg:
             raise ResultError(f"frame {path.name}: {len(frame['segments'])} segments, "
                               f"meta.npz has {nseg}")
@@ -445,7 +449,7 @@ def _limits(meta, frame):
         r = meta["radius"][:, None]
         lo = np.min(frame["x"] - r, axis=0)
         hi = np.max(frame["x"] + r, axis=0)
-    elif meta["omega"] != 0.0:   # the walls turn about the origin
+    elif meta["omega"] != 0.0 and meta.get("rotate_boundary", True):   # walls turn
         rmax = float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
         lo, hi = np.array([-rmax, -rmax]), np.array([rmax, rmax])
     else:
@@ -455,16 +459,27 @@ def _limits(meta, frame):
 
 
 def _lattice(grid):
-    """Indices of grid points on a full rectangular lattice, or ``None``."""
+    """Place grid points on a rectangular lattice, or return ``None``.
+
+    The points must sit on the crossings of their distinct x and y values
+    (a lattice clipped to the inside of the drum is fine: the missing cells
+    stay blank).  Returns ``(xs, ys, ix, iy)`` with ``grid[k] ==
+    (xs[ix[k]], ys[iy[k]])``.
+    """
     if len(grid) < 4:
         return None
-    xs, ix = np.unique(np.round(grid[:, 0], 12), return_inverse=True)
-    ys, iy = np.unique(np.round(grid[:, 1], 12), return_inverse=True)
-    if len(xs) < 2 or len(ys) < 2 or len(xs) * len(ys) != len(grid):
-        return None
-    if len(set(zip(ix.tolist(), iy.tolist()))) != len(grid):
-        return None
-    return xs, ys, ix.ravel(), iy.ravel()
+    span = float(np.max(np.ptp(grid, axis=0))) or 1.0
+    q = np.round(grid / (1e-9 * span)).astype(np.int64)    # merge rounding noise
+    ux, ix = np.unique(q[:, 0], return_inverse=True)
+    uy, iy = np.unique(q[:, 1], return_inverse=True)
+    ix, iy = ix.ravel(), iy.ravel()
+    if len(ux) < 2 or len(uy) < 2 or len(ux) * len(uy) > 4 * len(grid):
+        return None                  # not (mostly) a lattice
+    if len(np.unique(ix * len(uy) + iy)) != len(grid):
+        return None                  # two points in one cell
+    xs = np.array([grid[ix == k, 0].mean() for k in range(len(ux))])
+    ys = np.array([grid[iy == k, 1].mean() for k in range(len(uy))])
+    return xs, ys, ix, iy
 
 
 def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
@@ -652,7 +667,7 @@ def make_energy_figure(series):
     total, = ax1.plot([], [], "-", label="kinetic, total")
     trans, = ax1.plot([], [], "--", label="translational")
     rot, = ax1.plot([], [], ":", label="rotational")
-    ax1.set_ylabel("energy (J)")
+    ax1.set_ylabel("energy (J/m)")
     ax1.legend(loc="best", fontsize=8)
     ax1.grid(alpha=0.3)
     contacts, = ax2.plot([], [], "-", color="C3")
