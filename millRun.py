@@ -156,7 +156,12 @@ def build_scene(args):
                 contact_time=tc, omega=omega, rotate_boundary=not args.static_boundary,
                 gravity=np.array([0.0, -args.gravity]), grid=grid,
                 stress_radius=stress_radius, mesh=os.path.basename(args.mesh),
-                frame_interval=args.time / max(args.frames, 1), x0=x)
+                frame_interval=frame_steps(args.time, dt, args.frames) * dt, x0=x)
+
+
+def frame_steps(duration, dt, frames):
+    """Steps between frames: ``frames`` equal intervals over ``duration``."""
+    return max(1, int(round(duration / dt)) // max(frames, 1))
 
 
 def check_time_step(dt, tc, force):
