@@ -357,7 +357,8 @@ def run(args):
     dt = float(meta["dt"])
     interval = float(meta["frame_interval"])
     steps_per_frame = max(1, int(round(interval / dt)))
-    total_steps = int(round(args.time / dt))
+    # The run ends on a frame: --time rounded to a whole number of frames.
+    total_steps = steps_per_frame * max(1, int(round(args.time / (steps_per_frame * dt))))
     n = len(sim.r)
     print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
           f"dt = {dt:.3g} s (t_c/{float(meta['contact_time']) / dt:.0f}), "
@@ -381,7 +382,7 @@ def run(args):
             nsteps = min(steps_per_frame - sim.steps % steps_per_frame, total_steps - sim.steps)
             stepper.step(nsteps)
             check_state(sim, frame_no)
-            if sim.steps % steps_per_frame == 0 or sim.steps == total_steps:
+            if sim.steps % steps_per_frame == 0:
                 write_atomic(frame_path(folder, frame_no),
                              **frame_arrays(stepper, meta, not args.no_stress))
                 frame_no += 1
