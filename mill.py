@@ -56,7 +56,7 @@ import os
 import numpy as np
 
 __all__ = [
-    "set_segments", "set_angular_velocity", "segment_arrays",
+    "set_segments", "set_angular_velocity", "segment_arrays", "InstabilityError",
     "detect_contacts", "solve_contacts", "contact_solve",
     "hertz_kelvin_voigt_coulomb", "Simulation", "step_lists",
     "compute_stress_tensor", "stress_grid",
@@ -66,6 +66,16 @@ __all__ = [
 ]
 
 GRAIN, WALL = 0, 1
+
+
+class InstabilityError(RuntimeError):
+    """A run went unstable; the message names the step, the grain and the
+    likely cause.  ``step`` and ``grain`` hold them."""
+
+    def __init__(self, message, step=None, grain=None):
+        super().__init__(message)
+        self.step, self.grain = step, grain
+
 # Two contacts of one grain with neighbouring segments whose normals differ by
 # less than this angle are the same contact seen twice (a polygon standing for
 # a smooth wall): only the deeper one is kept.
@@ -794,11 +804,23 @@ class Simulation:
     rotate_boundary : move the segments with the rotation (needed for a
         boundary without rotational symmetry, such as a mill with lifters).
     skin : neighbour-list skin, m (default 0.3 * mean radius).
+    time : simulated time of the given state, s (the boundary is ``segments``
+        turned by omega_wall*time).
+    history, forces : for a resumed run, the tangential history
+        ``(kind, i, j, dt)`` and the forces ``(f, t)`` of the given state.
+    overlap_limit : largest overlap allowed, as a fraction of the smaller
+        radius of the contact: the start state is refused beyond it, and a run
+        that reaches it stops with ``InstabilityError``.
+
+    Each step checks, at a cost of a few array reductions, that no overlap
+    exceeds ``overlap_limit``, that no grain moves more than half its radius
+    in a step, that positions stay finite, and (for a closed boundary) that no
+    grain touches a wall from outside.
     """
 
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
-                 history=None, forces=None):
+                 history=None, forces=None, overlap_limit=0.25):
         self.x, self.r = _check_grains(x, r)
         n = len(self.r)
         self.x = self.x.copy()
@@ -809,6 +831,7 @@ class Simulation:
             raise ValueError(f"rho must be a positive density, got {self.rho.min()}")
         self.mass = self.rho * np.pi * self.r ** 2
         self.inertia = 0.5 * self.mass * self.r ** 2
+        self._rmin = float(self.r.min()) if n else 1.0
         self.kn, self.gn, self.kt, self.gt, self.mu = _check_param(param)
         self.dt = float(dt)
         if not (self.dt > 0 and math.isfinite(self.dt)):
@@ -822,6 +845,14 @@ class Simulation:
                      if self.rotate_boundary else self.ends0.copy())
         self.vertex, _ = _vertex_ids(self.ends)
         self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
+        self.overlap_limit = float(overlap_limit)
+        self.inside_sign = _inside_sign(self.ends, self.vertex)
+        if self.inside_sign and n:
+            outside = np.flatnonzero(~points_inside(self.x, self.ends))
+            if len(outside):
+                g = int(outside[0])
+                raise ValueError(f"x: grain {g} at {self.x[g]} is outside the boundary "
+                                 f"({len(outside)} grains are)")
         if skin is None:
             skin = 0.3 * float(self.r.mean()) if n else 0.0
         self.skin = float(skin)
@@ -833,6 +864,15 @@ class Simulation:
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
         self.f, self.t = self._forces(commit=False)
+        kind, a, b, dn, _, _, _ = self.contact
+        if len(dn):
+            relative = -dn / _smaller_radius(kind, a, b, self.r)
+            worst = int(np.argmax(relative))
+            if relative[worst] > self.overlap_limit:
+                raise ValueError(
+                    f"x: grain {int(a[worst])} overlaps {'grain' if kind[worst] == GRAIN else 'segment'}"
+                    f" {int(b[worst])} by {relative[worst]:.0%} of its radius at the start, "
+                    f"beyond overlap_limit = {self.overlap_limit:.0%}: place the grains apart")
         if forces is not None:
             self.f = _check_array("forces[0]", forces[0], (n, 2)).copy()
             self.t = _check_array("forces[1]", np.reshape(forces[1], -1), (n,)).copy()
@@ -928,10 +968,71 @@ class Simulation:
             if self._needs_rebuild():
                 self._build_neighbours()
             self.f, self.t = self._forces()
+            self._check_step()
             self._half_kick(h)
             power = self._power_of_walls()
             self.wall_work += h * (self._wall_power + power)  # trapezoidal rule
             self._wall_power = power
+
+    def _check_step(self):
+        """Stop a run that went unstable, naming the step, grain and cause."""
+        kind, a, b, dn, _, normal, _ = self.contact
+        limit = self.overlap_limit * self._rmin
+        if len(dn) and not dn.min() >= -limit:  # also catches NaN
+            relative = -dn / _smaller_radius(kind, a, b, self.r)
+            worst = int(np.argmax(np.where(np.isnan(relative), np.inf, relative)))
+            if not relative[worst] <= self.overlap_limit:
+                g = int(a[worst])
+                raise InstabilityError(
+                    f"step {self.steps} (t = {self.time:.6g} s): grain {g} overlaps "
+                    f"{'grain' if kind[worst] == GRAIN else 'segment'} {int(b[worst])} by "
+                    f"{relative[worst]:.0%} of its radius (limit {self.overlap_limit:.0%}): "
+                    f"the time step {self.dt:.3g} s is too large for kn = {self.kn:.3g}, or "
+                    f"the grains are too soft: lower dt or raise kn", self.steps, g)
+        speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
+        if len(speed2) and not speed2.max() * self.dt ** 2 <= 0.25 * self._rmin ** 2:
+            step_length = np.sqrt(speed2) * self.dt / self.r
+            g = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
+            if not step_length[g] <= 0.5:
+                raise InstabilityError(
+                    f"step {self.steps} (t = {self.time:.6g} s): grain {g} moves "
+                    f"{step_length[g]:.2g} of its radius per step (speed {math.sqrt(speed2[g]):.3g}"
+                    f" m/s): it may cross a wall unseen; the run is unstable or the time step "
+                    f"{self.dt:.3g} s too large for this speed: lower dt", self.steps, g)
+        if self.inside_sign:
+            wall = np.flatnonzero(kind == WALL)
+            if len(wall):
+                e = self.ends[b[wall]]
+                ab = e[:, 1] - e[:, 0]
+                ap = self.x[a[wall]] - e[:, 0]
+                side = self.inside_sign * (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0])
+                if side.min() < 0:
+                    q = int(np.argmin(side))
+                    g = int(a[wall][q])
+                    raise InstabilityError(
+                        f"step {self.steps} (t = {self.time:.6g} s): grain {g} is outside the "
+                        f"boundary, behind segment {int(b[wall][q])}: it tunnelled through the "
+                        f"wall; lower dt or raise kn", self.steps, g)
+
+    def check_energy(self, tolerance=0.05):
+        """Raise ``InstabilityError`` when the run has created energy: when
+        the dissipated energy is below -tolerance times the energy in motion
+        and in the springs (kinetic + rotational + elastic + wall work)."""
+        scale = (self.kinetic_energy() + self.rotational_energy() + self.elastic_energy()
+                 + abs(self.wall_work))
+        created = -self.dissipated_energy()
+        if created > tolerance * scale and created > 1e-12 * abs(self.energy0):
+            raise InstabilityError(
+                f"step {self.steps} (t = {self.time:.6g} s): the total energy grew by "
+                f"{created:.3g} J/m ({created / max(scale, 1e-300):.0%} of the kinetic and "
+                f"elastic energy), which no contact law creates: the time step {self.dt:.3g} s"
+                f" is too large; lower dt (the contact time t_c ~ "
+                f"{self.contact_time():.3g} s)", self.steps)
+
+    def contact_time(self):
+        """Hertz contact time of the lightest pair at the fastest grain's speed."""
+        speed = float(np.sqrt((self.v ** 2).sum(axis=1)).max()) if len(self.v) else 0.0
+        return hertz_contact_time(self.kn, 0.5 * float(self.mass.min()), max(speed, 1e-3))
 
     def advance_boundary(self):
         """Advance the clock by one step and turn the boundary with it."""
@@ -989,6 +1090,27 @@ class Simulation:
     def max_overlap(self):
         kind, a, b, dn, disp, normal, force = self.contact
         return max_relative_overlap(dn, kind, a, b, self.r)
+
+
+def _smaller_radius(kind, a, b, r):
+    """The smaller radius of each contact's grains (the grain's, for a wall)."""
+    grain = kind == GRAIN
+    return np.where(grain, np.minimum(r[a], r[np.where(grain, b, a)]), r[a])
+
+
+def _inside_sign(ends, vertex):
+    """+1 (-1) when the segments form closed counter-clockwise (clockwise)
+    loops, so that the inside is on their left (right); 0 for an open
+    boundary, where inside and outside are not defined."""
+    if len(ends) < 3:
+        return 0
+    ends_per_vertex = np.bincount(vertex.ravel())
+    starts = np.bincount(vertex[:, 0], minlength=len(ends_per_vertex))
+    if not ((ends_per_vertex == 2) & (starts == 1)).all():
+        return 0
+    a, b = ends[:, 0], ends[:, 1]
+    area = 0.5 * float((a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]).sum())
+    return 1 if area > 0 else -1
 
 
 def _rigid_velocity(ends, omega):
@@ -1173,8 +1295,7 @@ def max_relative_overlap(dn, kind, a, b, r):
     """Largest overlap divided by the smaller radius of the contact, -."""
     if len(dn) == 0:
         return 0.0
-    rmin = np.where(kind == GRAIN, np.minimum(r[a], r[np.where(kind == GRAIN, b, 0)]), r[a])
-    return float(np.max(np.maximum(-dn, 0.0) / rmin))
+    return float(np.max(np.maximum(-dn, 0.0) / _smaller_radius(kind, a, b, r)))
 
 
 # -------------------------------------------------------------- validation ---

@@ -307,22 +307,6 @@ def frame_arrays(stepper, meta, stress):
     return out
 
 
-def check_state(sim, frame_no):
-    """Stop a run that went unstable, saying why and what to change."""
-    bad = ~(np.isfinite(sim.x).all(axis=1) & np.isfinite(sim.v).all(axis=1))
-    if bad.any():
-        g = int(np.flatnonzero(bad)[0])
-        raise RunError(f"step {sim.steps} (t = {sim.time:.6g} s): grain {g} has a non-finite "
-                       f"position or velocity; the time step is too large for kn: lower --dt "
-                       f"or --kn. Frames up to {frame_no - 1} are valid.")
-    overlap = sim.max_overlap()
-    if overlap > 0.5:
-        raise RunError(f"step {sim.steps} (t = {sim.time:.6g} s): an overlap reached "
-                       f"{overlap:.0%} of a radius: the grains are too soft or the time step "
-                       f"too large; raise --kn or lower --dt. Frames up to {frame_no - 1} are "
-                       f"valid.")
-
-
 # --------------------------------------------------------------------- main ---
 
 def main(argv=None):
@@ -348,8 +332,11 @@ def run(args):
         n = len(meta["radius"])
         state = dict(x=x0, v=np.zeros((n, 2)), w=np.zeros(n), t=0.0)
         first_frame = 0
-    stepper = Stepper(meta, state["x"], state["v"], state["w"], state["t"],
-                      state.get("history"), state.get("forces"), args.brief_api)
+    try:
+        stepper = Stepper(meta, state["x"], state["v"], state["w"], state["t"],
+                          state.get("history"), state.get("forces"), args.brief_api)
+    except ValueError as err:
+        raise RunError(str(err)) from None
     sim = stepper.sim
     if "dissipated" in state:
         sim.energy0 = sim.total_energy() + state["dissipated"]
@@ -380,8 +367,12 @@ def run(args):
             frame_no = 1
         while sim.steps < total_steps and not stop["now"]:
             nsteps = min(steps_per_frame - sim.steps % steps_per_frame, total_steps - sim.steps)
-            stepper.step(nsteps)
-            check_state(sim, frame_no)
+            try:
+                stepper.step(nsteps)
+                sim.check_energy()
+            except mill.InstabilityError as err:
+                raise RunError(f"{err}. Frames 0 to {frame_no - 1} in {folder}/ are valid.") \
+                    from None
             if sim.steps % steps_per_frame == 0:
                 write_atomic(frame_path(folder, frame_no),
                              **frame_arrays(stepper, meta, not args.no_stress))
