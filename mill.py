@@ -713,12 +713,14 @@ def hertz_contact_time(kn, effective_mass, impact_speed):
     """Duration of an undamped Hertz impact (m* x'' = -kn x^1.5), s.
 
     t_c = 3.2181 (m*/kn)^(2/5) v^(-1/5), the constant being
-    2 (5/4)^(2/5) sqrt(pi) Gamma(2/5) / Gamma(9/10).
+    (4/5) (5/4)^(2/5) sqrt(pi) Gamma(2/5) / Gamma(9/10).
     """
     return HERTZ_TIME_CONSTANT * (effective_mass / kn) ** 0.4 * impact_speed ** -0.2
 
 
-HERTZ_TIME_CONSTANT = (2.0 * 1.25 ** 0.4 * math.sqrt(math.pi)
+# t_c = 2 (delta_max / v) int_0^1 du / sqrt(1 - u^(5/2)), the integral being
+# (2/5) B(2/5, 1/2): t_c = (4/5) (5/4)^(2/5) sqrt(pi) Gamma(2/5)/Gamma(9/10) ...
+HERTZ_TIME_CONSTANT = (0.8 * 1.25 ** 0.4 * math.sqrt(math.pi)
                        * math.gamma(0.4) / math.gamma(0.9))
 
 

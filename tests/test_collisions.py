@@ -156,6 +156,18 @@ def test_hertz_contact_time_function_matches_measured_duration(case):
                                                                          rel=5e-3)
 
 
+def test_stable_time_step_resolves_the_measured_contact_time():
+    """stable_time_step (which millRun uses for its default dt) promises
+    ``fraction`` of the Hertz contact time; with kt = 0 that is the only
+    scale, so 30 default steps must span one measured impact."""
+    if not hasattr(mill, "stable_time_step"):
+        pytest.skip("mill.stable_time_step not available")
+    r1, r2, rho1, rho2, v, kn, angle = HERTZ_CASES["equal"]
+    out = binary_collision(r1, r2, rho1, rho2, v, kn, 0.0, 100, angle)
+    dt = mill.stable_time_step(kn, 0.0, out["m_eff"], v)
+    assert 30 * dt == pytest.approx(out["duration"], rel=5e-3)
+
+
 @pytest.mark.parametrize("case", sorted(HERTZ_CASES))
 def test_hertz_max_overlap_function_matches_measured_overlap(case):
     r1, r2, rho1, rho2, v, kn, angle = HERTZ_CASES[case]

@@ -398,12 +398,13 @@ def test_grain_in_concave_right_angle_corner_gets_one_contact_on_each_wall(turn_
                                atol=1e-13)
 
 
-@pytest.mark.parametrize("offset", [0.0, 0.3, -0.3, 0.5, 0.9])
+@pytest.mark.parametrize("offset", [0.0, 0.01, -0.05, 0.1, -0.15])
 @pytest.mark.parametrize("overlap", [1e-4, 1e-3, 5e-3])
 def test_grain_at_fine_polygon_drum_vertex_feels_single_straight_wall_force(offset, overlap):
-    """200-gon drum of radius 1: a grain at the wall near vertex 37, at
-    ``offset`` segment-halves from it, overlapping the deepest face by
-    ``overlap``.  Its force must be that of one straight wall (the line of
+    """200-gon drum of radius 1: a grain (radius 0.05, 1.6 segment lengths)
+    at the wall near vertex 37, at ``offset`` segment-halves from it,
+    overlapping the deepest face by ``overlap``; it overlaps both faces at
+    the vertex.  Its force must be that of one straight wall (the line of
     the deepest face) at that overlap, not twice it."""
     nside, rad = 200, 0.05
     s, vert = polygon(nside, 1.0, 0.1)
@@ -422,6 +423,7 @@ def test_grain_at_fine_polygon_drum_vertex_feels_single_straight_wall_force(offs
             hi = mid
     x = (0.5 * (lo + hi) * u)[None, :]
     dist = point_segment_vec(x, ends)[0]
+    assert (dist < rad).sum() == 2  # both faces at the vertex are overlapped
     c = detect(x, [rad], s)
     assert len(c) == 1, [rec[1] for rec in c]
     assert c[0][2][0] == pytest.approx(dist.min() - rad, abs=1e-12)
