@@ -57,9 +57,10 @@ def test_analytic_hertz_constant_is_the_quoted_value():
 # ------------------------------------------------------ binary collisions ---
 
 @functools.lru_cache(maxsize=None)
-def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0):
+def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0, lead=3.3):
     """Two free grains approaching head-on along the direction ``angle`` with
-    relative speed v, in the centre-of-mass frame, no gravity, no friction.
+    relative speed v, in the centre-of-mass frame, no gravity, no friction;
+    they touch after ``lead`` steps of free flight.
 
     Returns a dict: contact duration (dn = 0 crossings interpolated linearly
     between steps), largest overlap, restitution (separation speed / approach
@@ -71,7 +72,7 @@ def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0)
     tc = analytic_contact_time(kn, m_eff, v)
     dt = tc / steps_per_tc
     u = np.array([math.cos(angle), math.sin(angle)])
-    gap0 = 3.3 * v * dt  # touch after a few steps of free flight
+    gap0 = lead * v * dt
     x = np.array([[0.01, -0.02], [0.01, -0.02]]) + np.outer([0.0, r1 + r2 + gap0], u)
     vel = np.outer([v * m2 / (m1 + m2), -v * m1 / (m1 + m2)], u)
     sim = mill.Simulation(x, vel, np.zeros(2), np.array([r1, r2]), np.array([rho1, rho2]),
@@ -210,17 +211,21 @@ def equal_pair_m_eff():
 
 
 def test_dashpot_restitution_depends_only_on_beta():
-    # Collision A: equal glass-like grains.  Collision B: unequal sizes and
-    # densities, 4x stiffer, 5x slower, gn chosen for the same beta.
+    """In units delta* = (m* v^2/kn)^(2/5), tau = delta*/v the impact obeys
+    X'' = -max(0, X^1.5 + beta X'): two impacts with the same beta have the
+    same e.  Collision A: equal grains; B: unequal sizes and densities, 4x
+    stiffer, 5x slower, gn chosen for the same beta, touching at another
+    phase of the step grid.  At dt = t_c/2000 the discretisation moves e by
+    at most ~4e-4 (see the RK4 test), far below the 0.5% asked."""
     gn_a, v_a = 60.0, 1.0
     b = beta(gn_a, KN_DASH, equal_pair_m_eff(), v_a)
-    e_a = binary_collision(R_DASH, R_DASH, RHO, RHO, v_a, KN_DASH, gn_a)["e"]
+    e_a = binary_collision(R_DASH, R_DASH, RHO, RHO, v_a, KN_DASH, gn_a, 2000)["e"]
     r1, r2, rho1, rho2, kn_b, v_b = 1e-3, 1.5e-3, RHO, 7800.0, 4e9, 0.2
     m1, m2 = disk_mass(rho1, r1), disk_mass(rho2, r2)
     m_eff_b = m1 * m2 / (m1 + m2)
     gn_b = b * kn_b ** 0.4 * m_eff_b ** 0.6 * v_b ** 0.2
     assert gn_b != pytest.approx(gn_a, rel=0.1)  # a genuinely different collision
-    e_b = binary_collision(r1, r2, rho1, rho2, v_b, kn_b, gn_b, 100, 2.0)["e"]
+    e_b = binary_collision(r1, r2, rho1, rho2, v_b, kn_b, gn_b, 2000, 2.0, 3.75)["e"]
     assert 0.3 < e_a < 0.8  # the dashpot matters
     assert e_b == pytest.approx(e_a, rel=5e-3)
 
@@ -240,8 +245,10 @@ def test_dashpot_restitution_matches_converged_rk4_reference(gn):
     # The reference is converged: halving its step changes e by far less
     # than the tolerance below.
     assert rk4_restitution(b, 10000) == pytest.approx(e_ref, abs=1e-6)
-    # The damping is fed the half-step velocity, an O(dt) error: measured
-    # 0.1-0.5% at dt = t_c/100, so 1e-4..2.5e-4 at dt = t_c/2000; allow 1e-3.
+    # First-order errors (the dashpot's force jumps to gn v at touch, and it
+    # is fed the half-step velocity): over all phases of the touch within a
+    # step, |e/e_ref - 1| <= 0.8% at dt = t_c/100 and <= 4.2e-4 at t_c/2000
+    # (measured, beta = 0.42); allow 1e-3.
     e_sim = binary_collision(R_DASH, R_DASH, RHO, RHO, 1.0, KN_DASH, gn, 2000)["e"]
     assert e_sim == pytest.approx(e_ref, rel=1e-3)
 
