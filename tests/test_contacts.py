@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import mill
@@ -131,6 +131,10 @@ def check_record_format(rec):
 # ------------------------------------------------------- 1. neighbour search ---
 
 @FAST
+@example(seed=1, n=300, ratio=5.0, packing=0.9, aspect=1.0, scale=1.0, offset=0.0,
+         reach_frac=0.0)
+@example(seed=2, n=300, ratio=1.0, packing=1.2, aspect=3.0, scale=1e-3, offset=-7.0,
+         reach_frac=0.5)
 @given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(0, 300),
        ratio=st.floats(1.0, 5.0), packing=st.floats(0.05, 1.5),
        aspect=st.floats(0.2, 5.0), scale=st.sampled_from([1e-3, 1.0, 50.0]),
@@ -193,6 +197,10 @@ def random_segments(rng, n_long, n_mid, n_short, n_zero, n_axis, box, rmin, rmax
 
 
 @FAST
+@example(seed=3, n=200, ratio=5.0, n_long=4, n_mid=30, n_short=30, n_zero=2, n_axis=3,
+         reach_frac=0.0)
+@example(seed=4, n=200, ratio=2.0, n_long=2, n_mid=10, n_short=10, n_zero=1, n_axis=2,
+         reach_frac=1.0)
 @given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(0, 200), ratio=st.floats(1.0, 5.0),
        n_long=st.integers(0, 4), n_mid=st.integers(0, 30), n_short=st.integers(0, 30),
        n_zero=st.integers(0, 2), n_axis=st.integers(0, 3),
@@ -243,6 +251,27 @@ def test_wall_pairs_match_brute_force_in_a_200_segment_polygon_drum(seed, n, rat
     gi, ki = np.nonzero((dist < thr) & ~near)
     ti, tk = np.nonzero(near)
     assert as_set(g, k) - as_set(ti, tk) == as_set(gi, ki)
+
+
+@pytest.mark.parametrize("far", [1e3, 1e7])
+def test_neighbour_search_matches_brute_force_with_far_flung_grains_and_segments(far):
+    """A few grains and segments ``far`` away from a packing: the cell grid
+    spans (far / cell)^2 cells, and the pairs must still be exact."""
+    rng = np.random.default_rng(5)
+    n = 200
+    x, r = random_packing(rng, n, 0.01, 5.0, 0.5)
+    x[-3:] = far + np.array([[0.0, 0.0], [0.012, 0.0], [0.0, 0.015]])
+    ends = random_segments(rng, 2, 20, 10, 1, 2, 0.5, 0.01, 0.05)
+    ends = np.concatenate([ends, ends[:3] - ends[0, 0] + far])
+    i, j = mill.grain_pairs(x, r, 0.002)
+    ii, jj = np.triu_indices(n, 1)
+    d = np.hypot(*(x[ii] - x[jj]).T)
+    close = d < r[ii] + r[jj] + 0.002
+    assert as_set(i, j) == as_set(ii[close], jj[close])
+    assert {(n - 3, n - 2), (n - 3, n - 1)} <= as_set(i, j)
+    g, k = mill.wall_pairs(x, r, ends, 0.001)
+    gi, ki = np.nonzero(point_segment_vec(x, ends) < (r + 0.001)[:, None])
+    assert as_set(g, k) == as_set(gi, ki)
 
 
 # ------------------------------------------------------ 2. contact detection ---
@@ -752,7 +781,11 @@ def test_grain_grain_contact_forces_obey_newtons_third_law(seed):
     c = detect(x, r, [])
     assert len(c) > 50
     v, w = rng.normal(0, 0.3, (n, 2)), rng.normal(0, 3, n)
-    f, t = mill.solve_contacts(c, v, w, r, [], PARAM, STEP)
+    f, t = mill.solve_contacts(copy.deepcopy(c), v, w, r, [], PARAM, STEP)
+    # The brief passes omega as an n x 1 array: same result.
+    f1, t1 = mill.solve_contacts(c, v, w.reshape(-1, 1), r, [], PARAM, STEP)
+    np.testing.assert_array_equal(f1, f)
+    np.testing.assert_array_equal(np.reshape(t1, -1), np.reshape(t, -1))
     assert f.shape == (n, 2) and np.reshape(t, -1).shape == (n,)
     scale = max(np.hypot(*rec[4]) for rec in c)
     np.testing.assert_allclose(f.sum(axis=0), [0.0, 0.0], atol=1e-12 * scale * len(c))
@@ -919,11 +952,13 @@ def test_stress_of_random_packing_matches_brute_force_double_loop(seed):
     gx = np.arange(0.05, 1.7, 0.2)
     p = np.stack(np.meshgrid(gx, gx, indexing="ij"), -1).reshape(-1, 2) + rng.uniform(
         -0.01, 0.01, 2)
+    p = np.concatenate([p, [[1e6, -1e6]]])  # a far grid point: zero stress
     for radii in (None, r):
         got = mill.compute_stress_tensor(c, x, p, R, radii)
         want = reference_stress(c, x, p, R, ends, radii)
         assert np.abs(want).max() > 0
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+        np.testing.assert_array_equal(got[-1], np.zeros((2, 2)))
 
 
 # --------------------------------------------------------------- 7. segments ---
