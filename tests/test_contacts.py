@@ -408,6 +408,25 @@ def test_grain_across_collinear_shared_vertex_feels_the_force_of_a_single_segmen
     np.testing.assert_allclose(t_s, t_w, rtol=1e-9, atol=1e-12)
 
 
+def test_large_grain_on_a_straight_wall_split_into_short_segments_feels_a_single_segment_force():
+    """A straight wall made of 10 unit segments (as a meshed box side or
+    lifter face), a grain of radius 10 over segment 5 near vertex 6,
+    overlapping by 0.06 (0.6 % of r).  Vertex 7 lies inside the grain too
+    (it is the closest point of segment 7), but the wall is flat: the force
+    must be that of one unsplit segment."""
+    split = [seg((float(k), 0.0), (k + 1.0, 0.0)) for k in range(10)]
+    whole = [seg((0.0, 0.0), (10.0, 0.0))]
+    rad, overlap = 10.0, 0.06
+    x = np.array([[5.99, rad - overlap]])
+    v, w = np.array([[0.2, -0.1]]), np.array([0.05])
+    c_split, c_whole = detect(x, [rad], split), detect(x, [rad], whole)
+    f_w, t_w = mill.solve_contacts(c_whole, v, w, np.array([rad]), whole, PARAM, STEP)
+    f_s, t_s = mill.solve_contacts(c_split, v, w, np.array([rad]), split, PARAM, STEP)
+    assert [rec[1] for rec in c_split] == [[0, 5]]
+    np.testing.assert_allclose(f_s, f_w, rtol=1e-9)
+    np.testing.assert_allclose(t_s, t_w, rtol=1e-9)
+
+
 @pytest.mark.parametrize("turn_deg", [0.0, 25.0, 200.0])
 def test_grain_in_concave_right_angle_corner_gets_one_contact_on_each_wall(turn_deg):
     turn = math.radians(turn_deg)
