@@ -271,28 +271,26 @@ def grain_pairs(x, r, reach=0.0):
     keys = grid.keys(x)
     order = grid.bin(keys)
     ny = grid.shape[1]
-    # Half stencil: the own cell (pairs i<j filtered below) and 4 neighbours,
-    # so that each pair of cells is visited once.
-    ii, jj = [], []
-    for offset in (0, ny - 1, ny, ny + 1, 1):
+    # Half stencil: the own cell and 4 of its neighbours, so that each pair of
+    # cells is visited once.  In the own cell every pair comes twice (and each
+    # grain with itself): keep i < j there.
+    q, position = _expand_ranges(*grid.ranges(keys))
+    other = order.take(position)
+    own = np.flatnonzero(q < other)
+    ii, jj = [q.take(own)], [other.take(own)]
+    for offset in (ny - 1, ny, ny + 1, 1):
         q, position = _expand_ranges(*grid.ranges(keys + offset))
         ii.append(q)
-        jj.append(order[position])
-    i = np.concatenate(ii)
-    j = np.concatenate(jj)
-    # Own cell: every pair appears twice (and i with itself): keep i < j.
-    # Neighbour cells: each pair once, in either order: swap to i < j.
-    first = len(ii[0])
-    keep = np.ones(len(i), dtype=bool)
-    keep[:first] = i[:first] < j[:first]
-    i, j = i[keep], j[keep]
+        jj.append(order.take(position))
+    i, j = np.concatenate(ii), np.concatenate(jj)
     lo, hi = np.minimum(i, j), np.maximum(i, j)
-    d = x[lo] - x[hi]
-    reach_ij = r[lo] + r[hi] + reach
-    close = d[:, 0] ** 2 + d[:, 1] ** 2 < reach_ij ** 2
-    lo, hi = lo[close], hi[close]
-    sort = np.lexsort((hi, lo))
-    return lo[sort].astype(np.intp), hi[sort].astype(np.intp)
+    d = _take(x, lo)
+    d -= _take(x, hi)
+    reach_ij = r.take(lo) + r.take(hi) + reach
+    close = np.flatnonzero(d[:, 0] ** 2 + d[:, 1] ** 2 < reach_ij ** 2)
+    lo, hi = lo.take(close), hi.take(close)
+    sort = np.argsort(lo * np.int64(n) + hi)
+    return lo.take(sort).astype(np.intp), hi.take(sort).astype(np.intp)
 
 
 def wall_pairs(x, r, ends, reach=0.0):
@@ -324,12 +322,18 @@ def wall_pairs(x, r, ends, reach=0.0):
     cy = c_lo[k, 1] + position % nyc[k]
     order = grid.bin(cx * grid.shape[1] + cy)
     g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
-    k = k[order[position]]
-    dist, _, _, _ = _segment_distance(x[g], ends[k])
-    close = dist < r[g] + reach
-    g, k = g[close], k[close]
-    sort = np.lexsort((k, g))
-    return g[sort].astype(np.intp), k[sort].astype(np.intp)
+    k = k.take(order.take(position))
+    dist, _, _, _ = _segment_distance(_take(x, g), _take(ends, k))
+    close = np.flatnonzero(dist < r.take(g) + reach)
+    g, k = g.take(close), k.take(close)
+    sort = np.argsort(g * np.int64(len(ends)) + k)
+    return g.take(sort).astype(np.intp), k.take(sort).astype(np.intp)
+
+
+def _take(a, index):
+    """``a[index]`` along the first axis.  np.take is many times faster than
+    fancy indexing for the (n, 2) arrays used here."""
+    return np.take(a, index, axis=0)
 
 
 def _segment_distance(points, ends):
@@ -339,51 +343,71 @@ def _segment_distance(points, ends):
     point (q, 2), the segment parameter s in [0, 1] of the closest point, and
     the closest point (q, 2).
     """
-    a = ends[:, 0]
-    ab = ends[:, 1] - a
-    ap = points - a
-    length2 = ab[:, 0] ** 2 + ab[:, 1] ** 2
-    s = (ap[:, 0] * ab[:, 0] + ap[:, 1] * ab[:, 1]) / np.where(length2 > 0, length2, 1.0)
+    ax, ay = ends[:, 0, 0], ends[:, 0, 1]
+    abx, aby = ends[:, 1, 0] - ax, ends[:, 1, 1] - ay
+    length2 = abx * abx + aby * aby
+    s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) / np.where(
+        length2 > 0, length2, 1.0)
     np.clip(s, 0.0, 1.0, out=s)
-    closest = a + s[:, None] * ab
+    closest = np.empty_like(points)
+    closest[:, 0] = ax + s * abx
+    closest[:, 1] = ay + s * aby
     d = points - closest
-    dist = np.hypot(d[:, 0], d[:, 1])
-    normal = _unit(d, dist, ab)
-    return dist, normal, s, closest
+    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    return dist, _unit(d, dist, abx, aby), s, closest
 
 
-def _unit(d, dist, fallback=None):
-    """d / dist, row-wise, with a defined direction where dist == 0.
+def _unit(d, dist, along_x=None, along_y=None):
+    """d / dist row by row, (q, 2), with a defined direction where dist == 0.
 
-    For two grains at the same centre the normal is (1, 0); for a grain centre
-    exactly on a segment, the segment's left normal (-ab_y, ab_x).
+    Two grains at the same centre get (1, 0); a grain centre exactly on a
+    segment gets the segment's left normal.
     """
+    normal = np.empty_like(d)
     zero = dist == 0
     if not zero.any():
-        return d / dist[:, None]
-    if fallback is None:
-        alt = np.tile([1.0, 0.0], (len(d), 1))
-    else:
-        alt = np.stack([-fallback[:, 1], fallback[:, 0]], axis=1)
-        alt_len = np.hypot(alt[:, 0], alt[:, 1])
-        alt = np.where(alt_len[:, None] > 0, alt / np.where(alt_len > 0, alt_len, 1)[:, None],
-                       [1.0, 0.0])
+        np.divide(d[:, 0], dist, out=normal[:, 0])
+        np.divide(d[:, 1], dist, out=normal[:, 1])
+        return normal
     safe = np.where(zero, 1.0, dist)
-    return np.where(zero[:, None], alt, d / safe[:, None])
+    normal[:, 0] = np.where(zero, 1.0, d[:, 0] / safe)
+    normal[:, 1] = np.where(zero, 0.0, d[:, 1] / safe)
+    if along_x is not None:
+        length = np.sqrt(along_x * along_x + along_y * along_y)
+        left = zero & (length > 0)
+        normal[left, 0] = -along_y[left] / length[left]
+        normal[left, 1] = along_x[left] / length[left]
+    return normal
 
 
 # ---------------------------------------------------------------- contacts ---
 
-def grain_contact_geometry(x, r, i, j):
-    """Signed gap (q,) and normal (q, 2) from j towards i of grain pairs."""
-    d = x[i] - x[j]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    return dist - r[i] - r[j], _unit(d, dist)
+def grain_contacts(x, r, i, j, radius_sum=None):
+    """The touching pairs among candidate grain pairs (i, j).
+
+    Parameters
+    ----------
+    x : (n, 2) positions, r : (n,) radii.  i, j : (p,) candidate pairs.
+    radius_sum : (p,) r_i + r_j, when the caller keeps it.
+
+    Returns
+    -------
+    touching : (q,) indices into i, j of the pairs that overlap;
+    gap : (q,) signed gaps (< 0), m; normal : (q, 2) unit normals from j to i.
+    """
+    d = _take(x, i)
+    d -= _take(x, j)
+    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    if radius_sum is None:
+        radius_sum = r.take(i) + r.take(j)
+    gap = dist - radius_sum
+    touching = np.flatnonzero(gap < 0)
+    return touching, gap.take(touching), _unit(_take(d, touching), dist.take(touching))
 
 
-def wall_contact_geometry(x, r, ends, g, k, corners):
-    """Gap, normal and contact point of grain g against segment k, with the
-    contacts that a polygon's corners would count twice removed.
+def wall_contacts(x, r, ends, g, k, corners):
+    """The contacts among candidate (grain, segment) pairs, without the
+    duplicates that a polygon's corners would give.
 
     Parameters
     ----------
@@ -392,20 +416,21 @@ def wall_contact_geometry(x, r, ends, g, k, corners):
 
     Returns
     -------
-    keep : bool (q,), the pairs that are contacts (overlapping, and not a
-        duplicate of another contact of the same grain);
-    gap : (q,), normal : (q, 2), point : (q, 2) closest point on the segment.
+    touching : (q,) indices into g, k of the contacts; gap : (q,) signed gaps,
+    normal : (q, 2) from the segment's closest point to the grain, point :
+    (q, 2) that closest point.
     """
-    dist, normal, s, point = _segment_distance(x[g], ends[k])
-    gap = dist - r[g]
+    dist, normal, s, point = _segment_distance(_take(x, g), _take(ends, k))
+    gap = dist - r.take(g)
     keep = gap < 0
     p, q, end_p, end_q = corners
     if len(p):
-        both = keep[p] & keep[q]
-        if both.any():
-            keep = _merge_corner_contacts(keep, gap, normal, s, k, p[both], q[both],
-                                          end_p[both], end_q[both])
-    return keep, gap, normal, point
+        both = np.flatnonzero(keep.take(p) & keep.take(q))
+        if len(both):
+            _merge_corner_contacts(keep, gap, normal, s, k, p.take(both), q.take(both),
+                                   end_p.take(both), end_q.take(both))
+    touching = np.flatnonzero(keep)
+    return touching, gap.take(touching), _take(normal, touching), _take(point, touching)
 
 
 def corner_table(g, k, vertex):
@@ -436,8 +461,9 @@ def corner_table(g, k, vertex):
 
 
 def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
-    """Drop the duplicate contacts at polygon vertices, for touching pairs of
-    candidates (p, q) of one grain on segments sharing a vertex V.
+    """Drop (in ``keep``) the duplicate contacts at polygon vertices, for
+    touching pairs of candidates (p, q) of one grain on segments sharing a
+    vertex V.
 
     * Both closest points at V: one contact, kept on the lower segment index.
     * One at V, the other on the face of its segment: the vertex contact lies
@@ -447,22 +473,23 @@ def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
       higher segment index).  Faces at a sharper angle (a lifter's corner) are
       two real contacts.
     """
-    at_p = s[p] == end_p  # the closest point of p is the shared vertex
-    at_q = s[q] == end_q
-    on_face_p = (s[p] > 0.0) & (s[p] < 1.0)
-    on_face_q = (s[q] > 0.0) & (s[q] < 1.0)
-    higher_q = k[q] > k[p]
+    sp, sq = s.take(p), s.take(q)
+    at_p = sp == end_p  # the closest point of p is the shared vertex
+    at_q = sq == end_q
+    on_face_p = (sp > 0.0) & (sp < 1.0)
+    on_face_q = (sq > 0.0) & (sq < 1.0)
+    higher_q = k.take(q) > k.take(p)
     drop_p = (at_p & at_q & ~higher_q) | (at_p & on_face_q)
     drop_q = (at_p & at_q & higher_q) | (at_q & on_face_p)
-    faces = on_face_p & on_face_q
-    parallel = faces & ((normal[p] * normal[q]).sum(axis=1) > math.cos(CORNER_MERGE_ANGLE))
-    q_shallower = (gap[q] > gap[p]) | ((gap[q] == gap[p]) & higher_q)
+    np_, nq = _take(normal, p), _take(normal, q)
+    cosine = np_[:, 0] * nq[:, 0] + np_[:, 1] * nq[:, 1]
+    parallel = on_face_p & on_face_q & (cosine > math.cos(CORNER_MERGE_ANGLE))
+    gp, gq = gap.take(p), gap.take(q)
+    q_shallower = (gq > gp) | ((gq == gp) & higher_q)
     drop_p |= parallel & ~q_shallower
     drop_q |= parallel & q_shallower
-    keep = keep.copy()
     keep[p[drop_p]] = False
     keep[q[drop_q]] = False
-    return keep
 
 
 def detect_contacts(c, cold, x, r, s):
@@ -481,19 +508,15 @@ def detect_contacts(c, cold, x, r, s):
     """
     x, r = _check_grains(x, r)
     ends, _ = segment_arrays(s)
-    i, j = grain_pairs(x, r)
-    gap, normal = grain_contact_geometry(x, r, i, j)
-    touching = gap < 0
-    i, j, gap, normal = i[touching], j[touching], gap[touching], normal[touching]
-    g, k = wall_pairs(x, r, ends)
+    pi, pj = grain_pairs(x, r)
+    touching, gap, normal = grain_contacts(x, r, pi, pj)
+    pg, pk = wall_pairs(x, r, ends)
     vertex, _ = _vertex_ids(ends)
-    wkeep, wgap, wnormal, _ = wall_contact_geometry(x, r, ends, g, k,
-                                                    corner_table(g, k, vertex))
-    g, k, wgap, wnormal = g[wkeep], k[wkeep], wgap[wkeep], wnormal[wkeep]
+    wall, wgap, wnormal, _ = wall_contacts(x, r, ends, pg, pk, corner_table(pg, pk, vertex))
 
-    kind = np.concatenate([np.zeros(len(i), np.intp), np.ones(len(g), np.intp)])
-    a = np.concatenate([i, g])
-    b = np.concatenate([j, k])
+    kind = np.concatenate([np.zeros(len(touching), np.intp), np.ones(len(wall), np.intp)])
+    a = np.concatenate([pi.take(touching), pg.take(wall)])
+    b = np.concatenate([pj.take(touching), pk.take(wall)])
     dn = np.concatenate([gap, wgap])
     normals = np.concatenate([normal, wnormal]).reshape(-1, 2)
     tangential = _previous_displacement(cold, kind, a, b, len(x), len(ends))
@@ -509,9 +532,8 @@ def _contact_keys(kind, a, b, n, nseg):
 def _previous_displacement(cold, kind, a, b, n, nseg):
     """Tangential displacements of ``cold`` for the contacts (kind, a, b);
     zero for new contacts.  A vectorised key lookup (sort + searchsorted)."""
-    result = np.zeros(len(kind))
     if not cold or len(kind) == 0:
-        return result
+        return np.zeros(len(kind))
     ok, oa, ob, _, odt, _, _ = _record_arrays(cold)
     okey = _contact_keys(ok, oa, ob, n, nseg)
     key = _contact_keys(kind, a, b, n, nseg)
@@ -628,24 +650,55 @@ def contact_solve(c, dv, param, dt):
 
 # ------------------------------------------------------------------ forces ---
 
-def relative_velocity(kind, a, b, normal, v, omega, r, seg_velocity):
-    """Normal and tangential relative velocities (u_n, u_t), (q,) each, of the
-    contact points: dv = v_i - v_j - (r_i w_i + r_j w_j) t for two grains,
-    dv = v_i - v_segment - r_i w_i t against a segment."""
-    grain = kind == GRAIN
-    dv = v[a]
-    spin = r[a] * omega[a]
-    gi = np.flatnonzero(grain)
-    if len(gi):
-        bj = b[gi]
-        dv[gi] -= v[bj]
-        spin[gi] += r[bj] * omega[bj]
-    wi = np.flatnonzero(~grain)
-    if len(wi):
-        dv[wi] -= seg_velocity[b[wi]]
-    u_n = dv[:, 0] * normal[:, 0] + dv[:, 1] * normal[:, 1]
-    u_t = dv[:, 1] * normal[:, 0] - dv[:, 0] * normal[:, 1] - spin
+def grain_relative_velocity(i, j, normal, v, spin_speed):
+    """Relative velocity of the contact points of grain pairs (i, j):
+    dv = v_i - v_j - (r_i w_i + r_j w_j) t.
+
+    ``spin_speed`` is r*w for every grain, m/s.  Returns u_n, u_t, (q,) each.
+    """
+    dv = _take(v, i)
+    dv -= _take(v, j)
+    spin = spin_speed.take(i) + spin_speed.take(j)
+    return _normal_tangential(dv, normal, spin)
+
+
+def wall_relative_velocity(g, k, normal, v, spin_speed, seg_velocity):
+    """Relative velocity of the contact points of grain g on segment k:
+    dv = v_g - v_segment - r_g w_g t.  Returns u_n, u_t, (q,) each."""
+    dv = _take(v, g)
+    dv -= _take(seg_velocity, k)
+    return _normal_tangential(dv, normal, spin_speed.take(g))
+
+
+def _normal_tangential(dv, normal, spin):
+    nx, ny = normal[:, 0], normal[:, 1]
+    u_n = dv[:, 0] * nx + dv[:, 1] * ny
+    u_t = dv[:, 1] * nx - dv[:, 0] * ny - spin
     return u_n, u_t
+
+
+def contact_force_vectors(normal, fn, ft):
+    """Components (fx, fy) of fn*n + ft*t, the force on grain i."""
+    nx, ny = normal[:, 0], normal[:, 1]
+    return fn * nx - ft * ny, fn * ny + ft * nx
+
+
+def sum_forces(n, r, i, j, grain_force, grain_ft, g, wall_force, wall_ft):
+    """Scatter contact forces and torques onto the n grains with np.bincount.
+
+    ``grain_force`` = (fx, fy) of the grain pairs (i, j) acts on i, its
+    opposite on j; ``wall_force`` acts on the grains g.  The torque of a
+    contact is -r*ft on each of its grains.
+
+    Returns f (n, 2), N/m, and t (n,), N m/m.
+    """
+    f = np.empty((n, 2))
+    for axis in (0, 1):
+        f[:, axis] = (np.bincount(i, grain_force[axis], n) - np.bincount(j, grain_force[axis], n)
+                      + np.bincount(g, wall_force[axis], n))
+    t = -r * (np.bincount(i, grain_ft, n) + np.bincount(j, grain_ft, n)
+              + np.bincount(g, wall_ft, n))
+    return f, t
 
 
 def solve_contacts(c, v, omega, r, s, param, dt):
@@ -673,38 +726,37 @@ def solve_contacts(c, v, omega, r, s, param, dt):
                          f"got {v.shape} and {omega.shape}")
     _, seg_velocity = segment_arrays(s)
     kind, a, b, dn, disp, normal, _ = _record_arrays(c)
-    if len(kind) and (a.min() < 0 or a.max() >= n):
-        raise ValueError(f"a contact names grain {int(a.max())}, but there are {n} grains")
-    u_n, u_t = relative_velocity(kind, a, b, normal, v, omega, r, seg_velocity)
+    _check_contact_indices(kind, a, b, n, len(seg_velocity))
+    gi, wi = np.flatnonzero(kind == GRAIN), np.flatnonzero(kind != GRAIN)
+    i, j, g, k = a.take(gi), b.take(gi), a.take(wi), b.take(wi)
+    spin_speed = r * omega
+    u_n, u_t = np.empty(len(kind)), np.empty(len(kind))
+    u_n[gi], u_t[gi] = grain_relative_velocity(i, j, _take(normal, gi), v, spin_speed)
+    u_n[wi], u_t[wi] = wall_relative_velocity(g, k, _take(normal, wi), v, spin_speed,
+                                              seg_velocity)
     fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn, disp, u_n, u_t, kn, gn, kt, gt, mu, dt)
-    force = contact_force_vectors(normal, fn, ft)
+    fx, fy = contact_force_vectors(normal, fn, ft)
+    force = np.stack([fx, fy], axis=1)
     for rec, d, fv in zip(c, disp.tolist(), force):
         rec[2][1] = d
         rec[4] = fv
-    return sum_forces(kind, a, b, force, ft, r, n)
+    return sum_forces(n, r, i, j, (fx.take(gi), fy.take(gi)), ft.take(gi),
+                      g, (fx.take(wi), fy.take(wi)), ft.take(wi))
 
 
-def contact_force_vectors(normal, fn, ft):
-    """fn*n + ft*t, (q, 2)."""
-    force = np.empty_like(normal)
-    force[:, 0] = fn * normal[:, 0] - ft * normal[:, 1]
-    force[:, 1] = fn * normal[:, 1] + ft * normal[:, 0]
-    return force
-
-
-def sum_forces(kind, a, b, force, ft, r, n):
-    """Scatter contact forces and torques onto the grains with np.bincount.
-
-    Force ``force`` acts on grain a and -force on grain b (for kind 0); the
-    torque is -r*ft on both.
-    """
+def _check_contact_indices(kind, a, b, n, nseg):
+    """Contacts must name existing grains and segments."""
+    if len(kind) == 0:
+        return
+    if not np.isin(kind, (GRAIN, WALL)).all():
+        raise ValueError(f"contact kind must be 0 (grain-grain) or 1 (grain-segment), got "
+                         f"{kind[~np.isin(kind, (GRAIN, WALL))][0]}")
     grain = kind == GRAIN
-    bb = b[grain]
-    f = np.empty((n, 2))
-    f[:, 0] = np.bincount(a, force[:, 0], n) - np.bincount(bb, force[grain, 0], n)
-    f[:, 1] = np.bincount(a, force[:, 1], n) - np.bincount(bb, force[grain, 1], n)
-    t = -r * (np.bincount(a, ft, n) + np.bincount(bb, ft[grain], n))
-    return f, t
+    if a.min() < 0 or a.max() >= n or (grain.any() and (b[grain].min() < 0
+                                                       or b[grain].max() >= n)):
+        raise ValueError(f"a contact names a grain outside 0..{n - 1}")
+    if (~grain).any() and (b[~grain].min() < 0 or b[~grain].max() >= nseg):
+        raise ValueError(f"a contact names a segment outside 0..{nseg - 1}")
 
 
 # ------------------------------------------------------------- integration ---
@@ -789,8 +841,8 @@ class Simulation:
 
     The contact candidates are kept in a neighbour list (pairs closer than
     ``r_i + r_j + skin``, and grain-segment pairs closer than ``r + skin``),
-    rebuilt only when the largest grain displacement plus the largest
-    boundary displacement since the last build exceeds half the skin.  The
+    rebuilt only when twice the largest grain displacement plus the largest
+    boundary displacement since the last build exceeds the skin.  The
     tangential displacement is stored per candidate pair and zeroed as soon
     as the pair stops touching, so the physics does not depend on the skin.
 
@@ -839,6 +891,7 @@ class Simulation:
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise ValueError(f"dt must be a positive time step, got {dt!r}")
         self.gravity = _check_array("gravity", gravity, (2,))
+        self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
         self.omega_wall = float(omega_wall)
         self.rotate_boundary = bool(rotate_boundary) and self.omega_wall != 0.0
         self.time = float(time)
@@ -866,15 +919,7 @@ class Simulation:
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
         self.f, self.t = self._forces(commit=False)
-        kind, a, b, dn, _, _, _ = self.contact
-        if len(dn):
-            relative = -dn / _smaller_radius(kind, a, b, self.r)
-            worst = int(np.argmax(relative))
-            if relative[worst] > self.overlap_limit:
-                raise ValueError(
-                    f"x: grain {int(a[worst])} overlaps {'grain' if kind[worst] == GRAIN else 'segment'}"
-                    f" {int(b[worst])} by {relative[worst]:.0%} of its radius at the start, "
-                    f"beyond overlap_limit = {self.overlap_limit:.0%}: place the grains apart")
+        self._check_start()
         if forces is not None:
             self.f = _check_array("forces[0]", forces[0], (n, 2)).copy()
             self.t = _check_array("forces[1]", np.reshape(forces[1], -1), (n,)).copy()
@@ -901,6 +946,7 @@ class Simulation:
             hist = _lookup(okeys, odisp.astype(float), keys)
         self.hist_gg, self.hist_gw = hist[:len(pi)], hist[len(pi):]
         self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
+        self.radius_sum = self.r.take(pi) + self.r.take(pj)
         self.corners = corner_table(pg, pk, self.vertex)
         self.x_built = self.x.copy()
         self.ends_built = self.ends.copy()
@@ -916,105 +962,153 @@ class Simulation:
         if len(self.r) == 0:
             return False
         d = self.x - self.x_built
-        grain_move = math.sqrt(float((d[:, 0] ** 2 + d[:, 1] ** 2).max()))
+        grain_move = math.sqrt(float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()))
         wall_move = 0.0
         if self.rotate_boundary and len(self.ends):
             e = (self.ends - self.ends_built).reshape(-1, 2)
-            wall_move = math.sqrt(float((e[:, 0] ** 2 + e[:, 1] ** 2).max()))
+            wall_move = math.sqrt(float((e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]).max()))
         return 2.0 * grain_move + wall_move > self.skin
 
     # -- forces ------------------------------------------------------------
-    def _active_contacts(self):
-        """Arrays (kind, a, b, gap, normal, history_slot) of the contacts."""
-        gap, normal = grain_contact_geometry(self.x, self.r, self.pi, self.pj)
-        gg = np.flatnonzero(gap < 0)
-        wkeep, wgap, wnormal, self._wall_point = wall_contact_geometry(
-            self.x, self.r, self.ends, self.pg, self.pk, self.corners)
-        gw = np.flatnonzero(wkeep)
-        self._wall_point = self._wall_point[gw]
-        kind = np.concatenate([np.zeros(len(gg), np.intp), np.ones(len(gw), np.intp)])
-        a = np.concatenate([self.pi[gg], self.pg[gw]])
-        b = np.concatenate([self.pj[gg], self.pk[gw]])
-        dn = np.concatenate([gap[gg], wgap[gw]])
-        nrm = np.concatenate([normal[gg], wnormal[gw]]).reshape(-1, 2)
-        return kind, a, b, dn, nrm, gg, gw
-
     def _forces(self, commit=True):
         """Forces and torques on the grains at the current state; ``commit``
-        stores the advanced tangential displacements in the history."""
-        kind, a, b, dn, normal, gg, gw = self._active_contacts()
-        disp = np.concatenate([self.hist_gg[gg], self.hist_gw[gw]])
-        u_n, u_t = relative_velocity(kind, a, b, normal, self.v, self.w, self.r,
-                                     self.seg_velocity)
-        fn, ft, new_disp = hertz_kelvin_voigt_coulomb(-dn, disp, u_n, u_t, self.kn, self.gn,
-                                                      self.kt, self.gt, self.mu, self.dt)
+        stores the advanced tangential displacements in the history.
+
+        The contacts are kept as two blocks, grain-grain and grain-wall, each
+        a tuple (i, j, gap, dt, normal, (fx, fy), ft)."""
+        x, r, v = self.x, self.r, self.v
+        law = (self.kn, self.gn, self.kt, self.gt, self.mu, self.dt)
+        spin_speed = r * self.w
+        touching, gap, normal = grain_contacts(x, r, self.pi, self.pj, self.radius_sum)
+        i, j = self.pi.take(touching), self.pj.take(touching)
+        u_n, u_t = grain_relative_velocity(i, j, normal, v, spin_speed)
+        fn, ft, disp = hertz_kelvin_voigt_coulomb(-gap, self.hist_gg.take(touching), u_n, u_t,
+                                                  *law)
+        self._grain_block = (i, j, gap, disp, normal, contact_force_vectors(normal, fn, ft), ft)
+
+        wall, wgap, wnormal, _ = wall_contacts(x, r, self.ends, self.pg, self.pk, self.corners)
+        g, k = self.pg.take(wall), self.pk.take(wall)
+        u_n, u_t = wall_relative_velocity(g, k, wnormal, v, spin_speed, self.seg_velocity)
+        wfn, wft, wdisp = hertz_kelvin_voigt_coulomb(-wgap, self.hist_gw.take(wall), u_n, u_t,
+                                                     *law)
+        self._wall_block = (g, k, wgap, wdisp, wnormal, contact_force_vectors(wnormal, wfn, wft),
+                            wft)
+        self._contact = None
         if commit:
             # History lives only while touching: zero every slot, then refill.
             self.hist_gg = np.zeros(len(self.pi))
+            self.hist_gg.put(touching, disp)
             self.hist_gw = np.zeros(len(self.pg))
-            self.hist_gg[gg] = new_disp[:len(gg)]
-            self.hist_gw[gw] = new_disp[len(gg):]
-            disp = new_disp
-        force = contact_force_vectors(normal, fn, ft)
-        self.contact = (kind, a, b, dn, disp, normal, force)
-        return sum_forces(kind, a, b, force, ft, self.r, len(self.r))
+            self.hist_gw.put(wall, wdisp)
+        return sum_forces(len(r), r, i, j, self._grain_block[5], ft, g, self._wall_block[5], wft)
+
+    @property
+    def contact(self):
+        """The contacts as arrays (kind, i, j, dn, dt, normal, force), the
+        grain-grain block first: the order of ``detect_contacts``."""
+        if self._contact is None:
+            grain, wall = self._grain_block, self._wall_block
+            kind = np.repeat([GRAIN, WALL], [len(grain[0]), len(wall[0])])
+            i, j, gap, disp = (np.concatenate([grain[q], wall[q]]) for q in range(4))
+            normal = np.concatenate([grain[4], wall[4]]).reshape(-1, 2)
+            force = np.stack([np.concatenate([grain[5][0], wall[5][0]]),
+                              np.concatenate([grain[5][1], wall[5][1]])], axis=1)
+            self._contact = (kind, i, j, gap, disp, normal, force.reshape(-1, 2))
+        return self._contact
+
+    @contact.setter
+    def contact(self, arrays):
+        """Set the contact arrays (kind, i, j, dn, dt, normal, force) from
+        outside, when another driver (the list API) moves the grains."""
+        self._contact = arrays
 
     # -- time stepping -----------------------------------------------------
     def step(self, nsteps=1):
         """Advance ``nsteps`` steps of velocity Verlet."""
         h = 0.5 * self.dt
         for _ in range(int(nsteps)):
-            self._half_kick(h)
+            _kick(self.v, self.w, self.f, self.t, self._kick_terms, h)
             self.x += self.dt * self.v
             self.advance_boundary()
             if self._needs_rebuild():
                 self._build_neighbours()
             self.f, self.t = self._forces()
             self._check_step()
-            self._half_kick(h)
+            _kick(self.v, self.w, self.f, self.t, self._kick_terms, h)
             power = self._power_of_walls()
             self.wall_work += h * (self._wall_power + power)  # trapezoidal rule
             self._wall_power = power
 
+    def advance_boundary(self):
+        """Advance the clock by one step and turn the boundary with it."""
+        self.time += self.dt
+        self.steps += 1
+        if self.rotate_boundary:
+            self.ends = rotate_points(self.ends0, self.omega_wall * self.time)
+            self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
+
+    def _power_of_walls(self):
+        """Power of the moving walls on the grains, sum F.v_wall, W/m."""
+        if self.omega_wall == 0.0:
+            return 0.0
+        g, k, _, _, _, force, _ = self._wall_block
+        return wall_power(k, force, self.seg_velocity)
+
+    # -- checks ------------------------------------------------------------
+    def _worst_overlap(self):
+        """(relative overlap, kind, i, j) of the deepest contact, relative to
+        the smaller radius; NaN overlaps count as infinitely deep."""
+        kind, a, b, dn, _, _, _ = self.contact
+        relative = -dn / _smaller_radius(kind, a, b, self.r)
+        worst = int(np.argmax(np.where(np.isnan(relative), np.inf, relative)))
+        return float(relative[worst]), int(kind[worst]), int(a[worst]), int(b[worst])
+
+    def _check_start(self):
+        if len(self.contact[0]) == 0:
+            return
+        overlap, kind, i, j = self._worst_overlap()
+        if not overlap <= self.overlap_limit:
+            raise ValueError(
+                f"x: grain {i} overlaps {'grain' if kind == GRAIN else 'segment'} {j} by "
+                f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
+                f"{self.overlap_limit:.0%}: place the grains apart")
+
     def _check_step(self):
         """Stop a run that went unstable, naming the step, grain and cause."""
-        kind, a, b, dn, _, normal, _ = self.contact
-        limit = self.overlap_limit * self._rmin
-        if len(dn) and not dn.min() >= -limit:  # also catches NaN
-            relative = -dn / _smaller_radius(kind, a, b, self.r)
-            worst = int(np.argmax(np.where(np.isnan(relative), np.inf, relative)))
-            if not relative[worst] <= self.overlap_limit:
-                g = int(a[worst])
+        limit = -self.overlap_limit * self._rmin
+        gaps = (self._grain_block[2], self._wall_block[2])
+        if not all(gap.min() >= limit for gap in gaps if len(gap)):  # also catches NaN
+            overlap, kind, i, j = self._worst_overlap()
+            if not overlap <= self.overlap_limit:
                 raise InstabilityError(
-                    f"step {self.steps} (t = {self.time:.6g} s): grain {g} overlaps "
-                    f"{'grain' if kind[worst] == GRAIN else 'segment'} {int(b[worst])} by "
-                    f"{relative[worst]:.0%} of its radius (limit {self.overlap_limit:.0%}): "
-                    f"the time step {self.dt:.3g} s is too large for kn = {self.kn:.3g}, or "
-                    f"the grains are too soft: lower dt or raise kn", self.steps, g)
-        speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
+                    f"step {self.steps} (t = {self.time:.6g} s): grain {i} overlaps "
+                    f"{'grain' if kind == GRAIN else 'segment'} {j} by {overlap:.0%} of its "
+                    f"radius (limit {self.overlap_limit:.0%}): the time step {self.dt:.3g} s is"
+                    f" too large for kn = {self.kn:.3g}, or the grains are too soft: lower dt "
+                    f"or raise kn", self.steps, i)
+        speed2 = self.v[:, 0] * self.v[:, 0] + self.v[:, 1] * self.v[:, 1]
         if len(speed2) and not speed2.max() * self.dt ** 2 <= 0.25 * self._rmin ** 2:
             step_length = np.sqrt(speed2) * self.dt / self.r
             g = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
             if not step_length[g] <= 0.5:
                 raise InstabilityError(
                     f"step {self.steps} (t = {self.time:.6g} s): grain {g} moves "
-                    f"{step_length[g]:.2g} of its radius per step (speed {math.sqrt(speed2[g]):.3g}"
-                    f" m/s): it may cross a wall unseen; the run is unstable or the time step "
-                    f"{self.dt:.3g} s too large for this speed: lower dt", self.steps, g)
-        if self.inside_sign:
-            wall = np.flatnonzero(kind == WALL)
-            if len(wall):
-                e = self.ends[b[wall]]
-                ab = e[:, 1] - e[:, 0]
-                ap = self.x[a[wall]] - e[:, 0]
-                side = self.inside_sign * (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0])
-                if side.min() < 0:
-                    q = int(np.argmin(side))
-                    g = int(a[wall][q])
-                    raise InstabilityError(
-                        f"step {self.steps} (t = {self.time:.6g} s): grain {g} is outside the "
-                        f"boundary, behind segment {int(b[wall][q])}: it tunnelled through the "
-                        f"wall; lower dt or raise kn", self.steps, g)
+                    f"{step_length[g]:.2g} of its radius per step (speed "
+                    f"{math.sqrt(speed2[g]):.3g} m/s): it may cross a wall unseen; the run is "
+                    f"unstable or the time step {self.dt:.3g} s too large for this speed: "
+                    f"lower dt", self.steps, g)
+        g, k = self._wall_block[0], self._wall_block[1]
+        if self.inside_sign and len(g):
+            e = _take(self.ends, k)
+            abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
+            p = _take(self.x, g)
+            side = self.inside_sign * (abx * (p[:, 1] - e[:, 0, 1]) - aby * (p[:, 0] - e[:, 0, 0]))
+            if side.min() < 0:
+                q = int(np.argmin(side))
+                raise InstabilityError(
+                    f"step {self.steps} (t = {self.time:.6g} s): grain {int(g[q])} is outside "
+                    f"the boundary, behind segment {int(k[q])}: it tunnelled through the wall;"
+                    f" lower dt or raise kn", self.steps, int(g[q]))
 
     def check_energy(self, tolerance=0.05):
         """Raise ``InstabilityError`` when the run has created energy: when
@@ -1035,26 +1129,6 @@ class Simulation:
         """Hertz contact time of the lightest pair at the fastest grain's speed."""
         speed = float(np.sqrt((self.v ** 2).sum(axis=1)).max()) if len(self.v) else 0.0
         return hertz_contact_time(self.kn, 0.5 * float(self.mass.min()), max(speed, 1e-3))
-
-    def advance_boundary(self):
-        """Advance the clock by one step and turn the boundary with it."""
-        self.time += self.dt
-        self.steps += 1
-        if self.rotate_boundary:
-            self.ends = rotate_points(self.ends0, self.omega_wall * self.time)
-            self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
-
-    def _half_kick(self, h):
-        self.v += h * (self.f / self.mass[:, None] + self.gravity)
-        self.w += h * self.t / self.inertia
-
-    def _power_of_walls(self):
-        """Power of the moving walls on the grains, sum F.v_wall, W/m."""
-        if self.omega_wall == 0.0:
-            return 0.0
-        kind, a, b, _, _, _, force = self.contact
-        wall = np.flatnonzero(kind == WALL)
-        return float((force[wall] * self.seg_velocity[b[wall]]).sum())
 
     # -- views -------------------------------------------------------------
     def contacts(self):
@@ -1092,6 +1166,29 @@ class Simulation:
     def max_overlap(self):
         kind, a, b, dn, disp, normal, force = self.contact
         return max_relative_overlap(dn, kind, a, b, self.r)
+
+
+def wall_power(k, force, seg_velocity):
+    """Power of moving segments k on the grains they push, sum F.v_segment,
+    W/m; ``force`` = (fx, fy) of the contacts on the grains."""
+    vw = _take(seg_velocity, k)
+    return float(np.dot(force[0], vw[:, 0]) + np.dot(force[1], vw[:, 1]))
+
+
+def _kick_terms(mass, inertia, gravity):
+    """Per-grain factors of a velocity kick, as arrays of the velocities'
+    shapes (element-wise NumPy is several times faster than broadcasting a
+    (n, 1) or (2,) array over (n, 2)): 1/m, 1/I and g."""
+    n = len(mass)
+    return (np.repeat(1.0 / mass, 2).reshape(n, 2), 1.0 / inertia,
+            np.tile(np.asarray(gravity, dtype=float), (n, 1)))
+
+
+def _kick(v, w, f, t, terms, h):
+    """Half a velocity-Verlet kick, in place: v += h (f/m + g), w += h t/I."""
+    inv_mass, inv_inertia, gravity = terms
+    v += h * (f * inv_mass + gravity)
+    w += h * (t * inv_inertia)
 
 
 def _smaller_radius(kind, a, b, r):
@@ -1142,7 +1239,7 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
     -------
     c, f, t : the new contact list, forces (n, 2) and torques (n,).
     """
-    g = np.asarray(gravity, dtype=float)
+    terms = _kick_terms(mass, inertia, gravity)
     h = 0.5 * dt
     if f is None:
         # Forces of the starting state, on a copy of the contacts so that
@@ -1151,15 +1248,13 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
         detect_contacts(first, c, x, r, s)
         c = [[k, list(ij), list(d), nrm, frc] for k, ij, d, nrm, frc in first]
         f, t = solve_contacts(first, v, w, r, s, param, dt)
-    v += h * (f / mass[:, None] + g)
-    w += h * t / inertia
+    _kick(v, w, f, t, terms, h)
     x += dt * v
     s = s if s_next is None else s_next
     new = []
     detect_contacts(new, c, x, r, s)
     f, t = solve_contacts(new, v, w, r, s, param, dt)
-    v += h * (f / mass[:, None] + g)
-    w += h * t / inertia
+    _kick(v, w, f, t, terms, h)
     return new, f, t
 
 

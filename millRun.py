@@ -272,6 +272,7 @@ class Stepper:
             return
         # The brief's list functions drive the grains; the Simulation object
         # only keeps the arrays and the rotating boundary.
+        h = 0.5 * sim.dt
         for _ in range(nsteps):
             sim.advance_boundary()
             s_next = sim.segments()
@@ -279,9 +280,14 @@ class Stepper:
                 sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, self.segments,
                 self.contacts, self.param, sim.dt, sim.gravity, self.f, self.t, s_next)
             self.segments = s_next
-        # Refresh the Simulation's contact view for diagnostics and frames.
-        kind, a, b, dn, disp, normal, force = mill._record_arrays(self.contacts)
-        sim.contact = (kind, a, b, dn, disp, normal, force)
+            # The Simulation's contact view, for diagnostics, frames and the
+            # work of the walls.
+            sim.contact = mill._record_arrays(self.contacts)
+            kind, _, b, _, _, _, force = sim.contact
+            wall = np.flatnonzero(kind == mill.WALL)
+            power = mill.wall_power(b[wall], force[wall].T, sim.seg_velocity)
+            sim.wall_work += h * (sim._wall_power + power)
+            sim._wall_power = power
         sim.f, sim.t = self.f, self.t
 
     def contact_records(self):
