@@ -502,12 +502,20 @@ def test_grains_inside_fine_polygon_drum_get_exactly_one_wall_contact_at_the_clo
     grain presses on one smooth-ish wall, so it must get one wall contact,
     as deep as its deepest face and along that face's normal."""
     rng = np.random.default_rng(seed)
-    s, _ = polygon(200, 1.0, rng.uniform(0, 1))
+    phase = rng.uniform(0, 1)
+    s, _ = polygon(200, 1.0, phase)
     ends, _ = mill.segment_arrays(s)
     r = 0.05 * rng.uniform(1, ratio, n)
+    overlap = rng.uniform(1e-3, max_overlap, n) * r
     th = rng.uniform(0, 2 * np.pi, n)
-    rho = np.cos(np.pi / 200) - r + rng.uniform(1e-3, max_overlap, n) * r
+    # Radial position at which the nearest face (the one whose mid-angle is
+    # closest to th) is overlapped by ``overlap``.
+    mid_angles = phase + 2 * np.pi * (np.arange(200) + 0.5) / 200
+    closest_face = np.cos(th[:, None] - mid_angles[None, :]).max(axis=1)
+    rho = (np.cos(np.pi / 200) - r + overlap) / closest_face
     x = rho[:, None] * np.stack([np.cos(th), np.sin(th)], axis=1)
+    np.testing.assert_allclose(point_segment_vec(x, ends).min(axis=1), r - overlap,
+                               atol=1e-12)
     c = detect(x, r, s)
     walls = wall_records(c)
     per_grain = np.bincount([rec[1][0] for rec in walls], minlength=n)
