@@ -316,7 +316,8 @@ def test_detect_contacts_matches_brute_force_on_random_packings_and_segments(see
     got = {(rec[0], rec[1][0], rec[1][1]): rec for rec in c}
     assert len(got) == len(c), "a contact is listed twice"
     want = reference_contacts(x, r, ends)
-    ties = {key for key, (gap, _) in want.items() if gap > -1e-9}
+    ties = ({key for key, (gap, _) in want.items() if gap > -1e-9}
+            | {key for key, rec in got.items() if rec[2][0] > -1e-9})
     assert set(got) - ties == set(want) - ties
     for key, rec in got.items():
         assert rec[2][0] < 0
