@@ -466,8 +466,10 @@ def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
     vertex V.
 
     * Both closest points at V: one contact, kept on the lower segment index.
-    * One at V, the other on the face of its segment: the vertex contact lies
-      inside the face contact and is dropped.
+    * Only p's closest point at V: V is not the grain's nearest boundary point
+      (q's face, or q's other end, is nearer), so p's vertex contact lies
+      inside another contact and is dropped.  A large grain over a straight
+      wall cut into short segments thus keeps only the contact below it.
     * Both on their faces, with normals closer than ``CORNER_MERGE_ANGLE`` (a
       polygon standing for a smooth wall): the shallower is dropped (ties: the
       higher segment index).  Faces at a sharper angle (a lifter's corner) are
@@ -479,8 +481,8 @@ def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
     on_face_p = (sp > 0.0) & (sp < 1.0)
     on_face_q = (sq > 0.0) & (sq < 1.0)
     higher_q = k.take(q) > k.take(p)
-    drop_p = (at_p & at_q & ~higher_q) | (at_p & on_face_q)
-    drop_q = (at_p & at_q & higher_q) | (at_q & on_face_p)
+    drop_p = at_p & (~at_q | ~higher_q)
+    drop_q = at_q & (~at_p | higher_q)
     np_, nq = _take(normal, p), _take(normal, q)
     cosine = np_[:, 0] * nq[:, 0] + np_[:, 1] * nq[:, 1]
     parallel = on_face_p & on_face_q & (cosine > math.cos(CORNER_MERGE_ANGLE))
@@ -605,16 +607,30 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
     fn : normal force (>= 0), N; ft : tangential force, N;
     displacement : the updated dt, m.
     """
+    touching = overlap > 0
     overlap = np.maximum(overlap, 0.0)
-    fn = np.maximum(kn * overlap * np.sqrt(overlap) - gn * u_n, 0.0)
-    displacement = tangential_displacement + u_t * time_step if kt > 0 else 0.0 * u_t
-    ft = -kt * displacement - gt * u_t
-    cap = mu * fn
-    capped = np.abs(ft) > cap
-    ft = np.where(capped, np.copysign(cap, ft), ft)
+    fn = kn * overlap * np.sqrt(overlap)
+    if gn:
+        fn = fn - gn * u_n
+    # No force at all without overlap, even when approaching (the brief's
+    # case delta_n > 0); the dashpot never pulls (max with 0).
+    fn = np.where(touching, np.maximum(fn, 0.0), 0.0)
+    if mu == 0 or (kt == 0 and gt == 0):
+        # No tangential force: no tangential machinery either.
+        zero = np.zeros_like(fn)
+        return fn, zero, zero
     if kt > 0:
-        displacement = np.where(capped, -(ft + gt * u_t) / kt, displacement)
-    return fn, ft, displacement
+        displacement = tangential_displacement + u_t * time_step
+        ft = -kt * displacement - gt * u_t if gt else -kt * displacement
+    else:
+        displacement = np.zeros_like(fn)
+        ft = -gt * u_t
+    cap = mu * fn
+    capped_ft = np.clip(ft, -cap, cap)
+    if kt > 0:
+        capped = capped_ft != ft
+        displacement = np.where(capped, -(capped_ft + gt * u_t) / kt, displacement)
+    return fn, capped_ft, displacement
 
 
 def contact_solve(c, dv, param, dt):
