@@ -210,7 +210,9 @@ class _CellGrid:
         self.size = int(self.shape[0] * self.shape[1])
 
     def coords(self, points):
-        c = np.floor((points - self.lo) / self.cell).astype(np.int64)
+        c = np.empty(points.shape, dtype=np.int64)
+        for axis in (0, 1):  # column by column: broadcasting over (n, 2) is slow
+            c[:, axis] = np.floor((points[:, axis] - self.lo[axis]) / self.cell)
         np.clip(c[:, 0], 1, self.shape[0] - 2, out=c[:, 0])
         np.clip(c[:, 1], 1, self.shape[1] - 2, out=c[:, 1])
         return c
@@ -267,7 +269,7 @@ def grain_pairs(x, r, reach=0.0):
     if n < 2:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
     cell = 2.0 * float(r.max()) + reach
-    grid = _CellGrid(x.min(axis=0), x.max(axis=0), cell)
+    grid = _CellGrid(*_bounds(x), cell)
     keys = grid.keys(x)
     order = grid.bin(keys)
     ny = grid.shape[1]
@@ -307,10 +309,10 @@ def wall_pairs(x, r, ends, reach=0.0):
     if len(x) == 0 or len(ends) == 0:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
     grow = float(r.max()) + reach
-    seg_lo = ends.min(axis=1) - grow
-    seg_hi = ends.max(axis=1) + grow
-    lo = np.minimum(x.min(axis=0), seg_lo.min(axis=0))
-    hi = np.maximum(x.max(axis=0), seg_hi.max(axis=0))
+    seg_lo = np.minimum(ends[:, 0], ends[:, 1]) - grow
+    seg_hi = np.maximum(ends[:, 0], ends[:, 1]) + grow
+    lo = np.minimum(_bounds(x)[0], _bounds(seg_lo)[0])
+    hi = np.maximum(_bounds(x)[1], _bounds(seg_hi)[1])
     cell = max(2.0 * grow, float(np.median(np.abs(ends[:, 1] - ends[:, 0]).max(axis=1))))
     grid = _CellGrid(lo, hi, cell)
     c_lo, c_hi = grid.coords(seg_lo), grid.coords(seg_hi)
@@ -330,10 +332,18 @@ def wall_pairs(x, r, ends, reach=0.0):
     return g.take(sort).astype(np.intp), k.take(sort).astype(np.intp)
 
 
+def _bounds(points):
+    """Lower and upper corners (2,) of the bounding box of points (q, 2)."""
+    # Column by column: a reduction along axis 0 of an (n, 2) array is ~20x
+    # slower in NumPy than two reductions of its columns.
+    return (np.array([points[:, 0].min(), points[:, 1].min()]),
+            np.array([points[:, 0].max(), points[:, 1].max()]))
+
+
 def _take(a, index):
     """``a[index]`` along the first axis.  np.take is many times faster than
     fancy indexing for the (n, 2) arrays used here."""
-    return np.take(a, index, axis=0)
+    return a.take(index, axis=0)
 
 
 def _segment_distance(points, ends):
@@ -405,12 +415,13 @@ def grain_contacts(x, r, i, j, radius_sum=None):
     return touching, gap.take(touching), _unit(_take(d, touching), dist.take(touching))
 
 
-def wall_contacts(x, r, ends, g, k, corners):
+def wall_contacts(x, r, candidate_ends, g, k, corners):
     """The contacts among candidate (grain, segment) pairs, without the
     duplicates that a polygon's corners would give.
 
     Parameters
     ----------
+    candidate_ends : (p, 2, 2) end points of the segments k.
     g, k : candidate pairs (grain, segment).
     corners : the candidates' corner table, ``corner_table(g, k, vertex)``.
 
@@ -420,7 +431,7 @@ def wall_contacts(x, r, ends, g, k, corners):
     normal : (q, 2) from the segment's closest point to the grain, point :
     (q, 2) that closest point.
     """
-    dist, normal, s, point = _segment_distance(_take(x, g), _take(ends, k))
+    dist, normal, s, point = _segment_distance(_take(x, g), candidate_ends)
     gap = dist - r.take(g)
     keep = gap < 0
     p, q, end_p, end_q = corners
@@ -514,7 +525,8 @@ def detect_contacts(c, cold, x, r, s):
     touching, gap, normal = grain_contacts(x, r, pi, pj)
     pg, pk = wall_pairs(x, r, ends)
     vertex, _ = _vertex_ids(ends)
-    wall, wgap, wnormal, _ = wall_contacts(x, r, ends, pg, pk, corner_table(pg, pk, vertex))
+    wall, wgap, wnormal, _ = wall_contacts(x, r, _take(ends, pk), pg, pk,
+                                           corner_table(pg, pk, vertex))
 
     kind = np.concatenate([np.zeros(len(touching), np.intp), np.ones(len(wall), np.intp)])
     a = np.concatenate([pi.take(touching), pg.take(wall)])
@@ -964,6 +976,7 @@ class Simulation:
         self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
         self.radius_sum = self.r.take(pi) + self.r.take(pj)
         self.corners = corner_table(pg, pk, self.vertex)
+        self._candidate_ends = _take(self.ends, pk)
         self.x_built = self.x.copy()
         self.ends_built = self.ends.copy()
         self.rebuilds += 1
@@ -1002,7 +1015,10 @@ class Simulation:
                                                   *law)
         self._grain_block = (i, j, gap, disp, normal, contact_force_vectors(normal, fn, ft), ft)
 
-        wall, wgap, wnormal, _ = wall_contacts(x, r, self.ends, self.pg, self.pk, self.corners)
+        candidate_ends = (_take(self.ends, self.pk) if self.rotate_boundary
+                          else self._candidate_ends)
+        wall, wgap, wnormal, _ = wall_contacts(x, r, candidate_ends, self.pg, self.pk,
+                                               self.corners)
         g, k = self.pg.take(wall), self.pk.take(wall)
         u_n, u_t = wall_relative_velocity(g, k, wnormal, v, spin_speed, self.seg_velocity)
         wfn, wft, wdisp = hertz_kelvin_voigt_coulomb(-wgap, self.hist_gw.take(wall), u_n, u_t,
@@ -1102,8 +1118,11 @@ class Simulation:
                     f"radius (limit {self.overlap_limit:.0%}): the time step {self.dt:.3g} s is"
                     f" too large for kn = {self.kn:.3g}, or the grains are too soft: lower dt "
                     f"or raise kn", self.steps, i)
-        speed2 = self.v[:, 0] * self.v[:, 0] + self.v[:, 1] * self.v[:, 1]
-        if len(speed2) and not speed2.max() * self.dt ** 2 <= 0.25 * self._rmin ** 2:
+        # |v| <= sqrt(2) max|v_x|, |v_y|: a cheap bound first, the exact check
+        # only when the bound says a grain may move half a radius in a step.
+        if len(self.v) and not (max(self.v.max(), -self.v.min()) * self.dt
+                                <= 0.35 * self._rmin):
+            speed2 = self.v[:, 0] * self.v[:, 0] + self.v[:, 1] * self.v[:, 1]
             step_length = np.sqrt(speed2) * self.dt / self.r
             g = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
             if not step_length[g] <= 0.5:
@@ -1337,8 +1356,8 @@ def stress_from_contacts(point, branch, force, p, R):
     sigma = np.zeros((m, 2, 2))
     if m == 0 or len(point) == 0:
         return sigma
-    grid = _CellGrid(np.minimum(p.min(axis=0), point.min(axis=0)),
-                     np.maximum(p.max(axis=0), point.max(axis=0)), R)
+    grid = _CellGrid(np.minimum(_bounds(p)[0], _bounds(point)[0]),
+                     np.maximum(_bounds(p)[1], _bounds(point)[1]), R)
     order = grid.bin(grid.keys(p))
     ckeys = grid.keys(point)
     ny = grid.shape[1]
@@ -1383,7 +1402,7 @@ def points_inside(points, ends):
 
 def kinetic_energy(mass, v):
     """Translational kinetic energy sum m v^2 / 2, J/m."""
-    return 0.5 * float(np.dot(mass, (v * v).sum(axis=1))) if len(mass) else 0.0
+    return 0.5 * float(np.dot(mass, v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])) if len(mass) else 0.0
 
 
 def rotational_energy(inertia, w):
@@ -1423,9 +1442,8 @@ def _check_grains(x, r):
         raise ValueError(f"x must be an (n, 2) array of positions, got shape {x.shape}")
     if len(x) != len(r):
         raise ValueError(f"x has {len(x)} grains but r has {len(r)} radii")
-    finite = np.isfinite(x).all(axis=1)
-    if not finite.all():
-        bad = int(np.flatnonzero(~finite)[0])
+    if not np.isfinite(x).all():
+        bad = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
         raise ValueError(f"x has a non-finite position at grain {bad}: {x[bad]}")
     good = (r > 0) & np.isfinite(r)
     if not good.all():
