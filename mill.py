@@ -50,6 +50,7 @@ Sections, in the order data flows: geometry, neighbour search, contacts,
 contact law, forces, integration, stress, diagnostics.
 """
 
+import collections
 import math
 import os
 
@@ -678,24 +679,19 @@ def contact_solve(c, dv, param, dt):
 
 # ------------------------------------------------------------------ forces ---
 
-def grain_relative_velocity(i, j, normal, v, spin_speed):
-    """Relative velocity of the contact points of grain pairs (i, j):
-    dv = v_i - v_j - (r_i w_i + r_j w_j) t.
+def relative_velocity(i, j, g, k, normal, v, spin_speed, seg_velocity):
+    """Normal and tangential relative velocities (u_n, u_t), (q,) each, of the
+    contact points of the grain pairs (i, j) followed by the grain-segment
+    pairs (g, k):
 
-    ``spin_speed`` is r*w for every grain, m/s.  Returns u_n, u_t, (q,) each.
+        dv = v_i - v_j - (r_i w_i + r_j w_j) t,   dv = v_g - v_k - r_g w_g t.
+
+    ``normal`` (q, 2) is in the same order; ``spin_speed`` is r*w of every
+    grain, m/s; ``seg_velocity`` (nseg, 2), m/s.
     """
-    dv = _take(v, i)
-    dv -= _take(v, j)
-    spin = spin_speed.take(i) + spin_speed.take(j)
+    dv = np.concatenate([_take(v, i) - _take(v, j), _take(v, g) - _take(seg_velocity, k)])
+    spin = np.concatenate([spin_speed.take(i) + spin_speed.take(j), spin_speed.take(g)])
     return _normal_tangential(dv, normal, spin)
-
-
-def wall_relative_velocity(g, k, normal, v, spin_speed, seg_velocity):
-    """Relative velocity of the contact points of grain g on segment k:
-    dv = v_g - v_segment - r_g w_g t.  Returns u_n, u_t, (q,) each."""
-    dv = _take(v, g)
-    dv -= _take(seg_velocity, k)
-    return _normal_tangential(dv, normal, spin_speed.take(g))
 
 
 def _normal_tangential(dv, normal, spin):
@@ -755,21 +751,25 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     _, seg_velocity = segment_arrays(s)
     kind, a, b, dn, disp, normal, _ = _record_arrays(c)
     _check_contact_indices(kind, a, b, n, len(seg_velocity))
+    # Work in block order, the grain pairs first: the order the fast path
+    # keeps, so that both sum the forces in the same order.
     gi, wi = np.flatnonzero(kind == GRAIN), np.flatnonzero(kind != GRAIN)
+    order = np.concatenate([gi, wi])
+    ng = len(gi)
     i, j, g, k = a.take(gi), b.take(gi), a.take(wi), b.take(wi)
-    spin_speed = r * omega
-    u_n, u_t = np.empty(len(kind)), np.empty(len(kind))
-    u_n[gi], u_t[gi] = grain_relative_velocity(i, j, _take(normal, gi), v, spin_speed)
-    u_n[wi], u_t[wi] = wall_relative_velocity(g, k, _take(normal, wi), v, spin_speed,
-                                              seg_velocity)
-    fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn, disp, u_n, u_t, kn, gn, kt, gt, mu, dt)
+    normal = _take(normal, order)
+    u_n, u_t = relative_velocity(i, j, g, k, normal, v, r * omega, seg_velocity)
+    fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn.take(order), disp.take(order), u_n, u_t,
+                                              kn, gn, kt, gt, mu, dt)
     fx, fy = contact_force_vectors(normal, fn, ft)
-    force = np.stack([fx, fy], axis=1)
-    for rec, d, fv in zip(c, disp.tolist(), force):
+    force = np.empty((len(c), 2))
+    force[order, 0], force[order, 1] = fx, fy
+    record_disp = np.empty(len(c))
+    record_disp[order] = disp
+    for rec, d, fv in zip(c, record_disp.tolist(), force):
         rec[2][1] = d
         rec[4] = fv
-    return sum_forces(n, r, i, j, (fx.take(gi), fy.take(gi)), ft.take(gi),
-                      g, (fx.take(wi), fy.take(wi)), ft.take(wi))
+    return sum_forces(n, r, i, j, (fx[:ng], fy[:ng]), ft[:ng], g, (fx[ng:], fy[ng:]), ft[ng:])
 
 
 def _check_contact_indices(kind, a, b, n, nseg):
@@ -1003,49 +1003,44 @@ class Simulation:
         """Forces and torques on the grains at the current state; ``commit``
         stores the advanced tangential displacements in the history.
 
-        The contacts are kept as two blocks, grain-grain and grain-wall, each
-        a tuple (i, j, gap, dt, normal, (fx, fy), ft)."""
-        x, r, v = self.x, self.r, self.v
-        law = (self.kn, self.gn, self.kt, self.gt, self.mu, self.dt)
-        spin_speed = r * self.w
+        The contacts are kept as ``_Contacts`` arrays: the grain pairs (i, j)
+        first, then the grain-segment pairs (g, k)."""
+        x, r = self.x, self.r
         touching, gap, normal = grain_contacts(x, r, self.pi, self.pj, self.radius_sum)
-        i, j = self.pi.take(touching), self.pj.take(touching)
-        u_n, u_t = grain_relative_velocity(i, j, normal, v, spin_speed)
-        fn, ft, disp = hertz_kelvin_voigt_coulomb(-gap, self.hist_gg.take(touching), u_n, u_t,
-                                                  *law)
-        self._grain_block = (i, j, gap, disp, normal, contact_force_vectors(normal, fn, ft), ft)
-
         candidate_ends = (_take(self.ends, self.pk) if self.rotate_boundary
                           else self._candidate_ends)
         wall, wgap, wnormal, _ = wall_contacts(x, r, candidate_ends, self.pg, self.pk,
                                                self.corners)
+        i, j = self.pi.take(touching), self.pj.take(touching)
         g, k = self.pg.take(wall), self.pk.take(wall)
-        u_n, u_t = wall_relative_velocity(g, k, wnormal, v, spin_speed, self.seg_velocity)
-        wfn, wft, wdisp = hertz_kelvin_voigt_coulomb(-wgap, self.hist_gw.take(wall), u_n, u_t,
-                                                     *law)
-        self._wall_block = (g, k, wgap, wdisp, wnormal, contact_force_vectors(wnormal, wfn, wft),
-                            wft)
+        ng = len(i)
+        gap = np.concatenate([gap, wgap])
+        normal = np.concatenate([normal, wnormal])
+        disp = np.concatenate([self.hist_gg.take(touching), self.hist_gw.take(wall)])
+        u_n, u_t = relative_velocity(i, j, g, k, normal, self.v, r * self.w, self.seg_velocity)
+        fn, ft, disp = hertz_kelvin_voigt_coulomb(-gap, disp, u_n, u_t, self.kn, self.gn,
+                                                  self.kt, self.gt, self.mu, self.dt)
+        fx, fy = contact_force_vectors(normal, fn, ft)
+        self._c = _Contacts(i, j, g, k, gap, disp, normal, fx, fy, ft)
         self._contact = None
         if commit:
             # History lives only while touching: zero every slot, then refill.
             self.hist_gg = np.zeros(len(self.pi))
-            self.hist_gg.put(touching, disp)
+            self.hist_gg.put(touching, disp[:ng])
             self.hist_gw = np.zeros(len(self.pg))
-            self.hist_gw.put(wall, wdisp)
-        return sum_forces(len(r), r, i, j, self._grain_block[5], ft, g, self._wall_block[5], wft)
+            self.hist_gw.put(wall, disp[ng:])
+        return sum_forces(len(r), r, i, j, (fx[:ng], fy[:ng]), ft[:ng],
+                          g, (fx[ng:], fy[ng:]), ft[ng:])
 
     @property
     def contact(self):
         """The contacts as arrays (kind, i, j, dn, dt, normal, force), the
-        grain-grain block first: the order of ``detect_contacts``."""
+        grain-grain contacts first: the order of ``detect_contacts``."""
         if self._contact is None:
-            grain, wall = self._grain_block, self._wall_block
-            kind = np.repeat([GRAIN, WALL], [len(grain[0]), len(wall[0])])
-            i, j, gap, disp = (np.concatenate([grain[q], wall[q]]) for q in range(4))
-            normal = np.concatenate([grain[4], wall[4]]).reshape(-1, 2)
-            force = np.stack([np.concatenate([grain[5][0], wall[5][0]]),
-                              np.concatenate([grain[5][1], wall[5][1]])], axis=1)
-            self._contact = (kind, i, j, gap, disp, normal, force.reshape(-1, 2))
+            c = self._c
+            kind = np.repeat([GRAIN, WALL], [len(c.i), len(c.g)])
+            self._contact = (kind, np.concatenate([c.i, c.g]), np.concatenate([c.j, c.k]),
+                             c.gap, c.disp, c.normal, np.stack([c.fx, c.fy], axis=1))
         return self._contact
 
     @contact.setter
@@ -1083,8 +1078,9 @@ class Simulation:
         """Power of the moving walls on the grains, sum F.v_wall, W/m."""
         if self.omega_wall == 0.0:
             return 0.0
-        g, k, _, _, _, force, _ = self._wall_block
-        return wall_power(k, force, self.seg_velocity)
+        c = self._c
+        ng = len(c.i)
+        return wall_power(c.k, (c.fx[ng:], c.fy[ng:]), self.seg_velocity)
 
     # -- checks ------------------------------------------------------------
     def _worst_overlap(self):
@@ -1107,9 +1103,8 @@ class Simulation:
 
     def _check_step(self):
         """Stop a run that went unstable, naming the step, grain and cause."""
-        limit = -self.overlap_limit * self._rmin
-        gaps = (self._grain_block[2], self._wall_block[2])
-        if not all(gap.min() >= limit for gap in gaps if len(gap)):  # also catches NaN
+        gap = self._c.gap
+        if len(gap) and not gap.min() >= -self.overlap_limit * self._rmin:  # and NaN
             overlap, kind, i, j = self._worst_overlap()
             if not overlap <= self.overlap_limit:
                 raise InstabilityError(
@@ -1132,7 +1127,7 @@ class Simulation:
                     f"{math.sqrt(speed2[g]):.3g} m/s): it may cross a wall unseen; the run is "
                     f"unstable or the time step {self.dt:.3g} s too large for this speed: "
                     f"lower dt", self.steps, g)
-        g, k = self._wall_block[0], self._wall_block[1]
+        g, k = self._c.g, self._c.k
         if self.inside_sign and len(g):
             e = _take(self.ends, k)
             abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
@@ -1201,6 +1196,13 @@ class Simulation:
     def max_overlap(self):
         kind, a, b, dn, disp, normal, force = self.contact
         return max_relative_overlap(dn, kind, a, b, self.r)
+
+
+_Contacts = collections.namedtuple("_Contacts", "i j g k gap disp normal fx fy ft")
+_Contacts.__doc__ = """The fast path's contacts: grain pairs (i, j), then grain-segment
+pairs (g, k); gap, tangential displacement, normal (q, 2), force
+components fx, fy on grain i (or g) and the tangential force ft, all in
+that order."""
 
 
 def wall_power(k, force, seg_velocity):
