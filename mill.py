@@ -885,7 +885,7 @@ class Simulation:
         Segment velocities are set as ``set_angular_velocity`` does.
     rotate_boundary : move the segments with the rotation (needed for a
         boundary without rotational symmetry, such as a mill with lifters).
-    skin : neighbour-list skin, m (default 0.3 * mean radius).
+    skin : neighbour-list skin, m (default 0.6 * mean radius).
     time : simulated time of the given state, s (the boundary is ``segments``
         turned by omega_wall*time).
     history, forces : for a resumed run, the tangential history
@@ -937,7 +937,7 @@ class Simulation:
                 raise ValueError(f"x: grain {g} at {self.x[g]} is outside the boundary "
                                  f"({len(outside)} grains are)")
         if skin is None:
-            skin = 0.3 * float(self.r.mean()) if n else 0.0
+            skin = 0.6 * float(self.r.mean()) if n else 0.0
         self.skin = float(skin)
         self.steps = 0
         self.rebuilds = 0
