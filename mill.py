@@ -51,7 +51,9 @@ contact law, forces, integration, stress, diagnostics.
 """
 
 import collections
+import itertools
 import math
+import operator
 import os
 
 import numpy as np
@@ -536,7 +538,7 @@ def detect_contacts(c, cold, x, r, s):
     normals = np.concatenate([normal, wnormal]).reshape(-1, 2)
     tangential = _previous_displacement(cold, kind, a, b, len(x), len(ends))
     c.clear()
-    c.extend(_records(kind, a, b, dn, tangential, normals, np.zeros_like(normals)))
+    c.extend(_records(kind, a, b, dn, tangential, normals))
 
 
 def _contact_keys(kind, a, b, n, nseg):
@@ -549,7 +551,7 @@ def _previous_displacement(cold, kind, a, b, n, nseg):
     zero for new contacts.  A vectorised key lookup (sort + searchsorted)."""
     if not cold or len(kind) == 0:
         return np.zeros(len(kind))
-    ok, oa, ob, _, odt, _, _ = _record_arrays(cold)
+    ok, oa, ob, _, odt, _, _ = _record_arrays(cold, normals=False, forces=False)
     okey = _contact_keys(ok, oa, ob, n, nseg)
     key = _contact_keys(kind, a, b, n, nseg)
     return _lookup(okey, odt, key)
@@ -569,35 +571,49 @@ def _lookup(old_keys, old_values, keys):
     return out
 
 
-def _records(kind, a, b, dn, tangential, normals, forces):
-    """Build the brief's contact records from arrays (the one Python loop
-    that the list API cannot avoid).  Normals and forces are row views of two
-    (q, 2) arrays."""
-    return [[kd, [ia, jb], [d, t], nrm, frc] for kd, ia, jb, d, t, nrm, frc in
-            zip(kind.tolist(), a.tolist(), b.tolist(), dn.tolist(), tangential.tolist(),
-                normals, forces)]
+# A reset contact force: one read-only zero vector shared by the records of a
+# detection (solve_contacts replaces it), which saves an array per contact.
+_ZERO_FORCE = np.zeros(2)
+_ZERO_FORCE.flags.writeable = False
+_FIELDS = [operator.itemgetter(f) for f in range(5)]
 
 
-def _record_arrays(c):
-    """Arrays (kind, i, j, dn, dt, normal, force) from contact records."""
+def _records(kind, a, b, dn, tangential, normals, forces=None):
+    """Build the brief's contact records from arrays: the one per-contact
+    Python work that the list API cannot avoid, done with C-level iteration
+    (tolist, map, zip).  ``normals`` and ``forces`` (q, 2) become row views;
+    without forces every record gets the read-only ``_ZERO_FORCE``."""
+    pairs = np.stack([a, b], axis=1).tolist()
+    disp = np.stack([dn, tangential], axis=1).tolist()
+    force_rows = itertools.repeat(_ZERO_FORCE) if forces is None else list(forces)
+    return list(map(list, zip(kind.tolist(), pairs, disp, list(normals), force_rows)))
+
+
+def _record_arrays(c, normals=True, forces=True):
+    """Arrays (kind, i, j, dn, dt, normal, force) read from contact records;
+    normal and force are None unless asked for."""
     q = len(c)
     if q == 0:
-        z = np.zeros(0)
-        zi = np.zeros(0, dtype=np.intp)
-        return zi, zi, zi, z, z, np.zeros((0, 2)), np.zeros((0, 2))
+        z, zi, z2 = np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros((0, 2))
+        return zi, zi, zi, z, z, z2 if normals else None, z2 if forces else None
+    chain = itertools.chain.from_iterable
     try:
-        kind = np.fromiter((rec[0] for rec in c), dtype=np.intp, count=q)
-        pair = np.array([rec[1] for rec in c], dtype=np.intp)
-        disp = np.array([rec[2] for rec in c], dtype=float)
-        normal = np.array([rec[3] for rec in c], dtype=float)
-        force = np.array([rec[4] for rec in c], dtype=float)
+        kind = np.fromiter(map(_FIELDS[0], c), dtype=np.intp, count=q)
+        pair = np.fromiter(chain(map(_FIELDS[1], c)), dtype=np.intp)
+        disp = np.fromiter(chain(map(_FIELDS[2], c)), dtype=float)
+        normal = (np.concatenate(list(map(_FIELDS[3], c)), dtype=float)
+                  if normals else np.zeros(2 * q))
+        force = (np.concatenate(list(map(_FIELDS[4], c)), dtype=float)
+                 if forces else np.zeros(2 * q))
     except (ValueError, TypeError, IndexError) as err:
         raise ValueError("contacts must be [kind, [i, j], [dn, dt], normal, force] records: "
                          f"{err}") from None
-    if pair.shape != (q, 2) or disp.shape != (q, 2) or normal.shape != (q, 2):
+    if not (len(pair) == len(disp) == len(normal) == len(force) == 2 * q):
         raise ValueError("contacts must be [kind, [i, j], [dn, dt], normal, force] records "
-                         "with [i, j], [dn, dt] and normal of 2 numbers each")
-    return kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1], normal, force.reshape(q, -1)
+                         "with [i, j], [dn, dt], normal and force of 2 numbers each")
+    pair, disp = pair.reshape(q, 2), disp.reshape(q, 2)
+    return (kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1],
+            normal.reshape(q, 2) if normals else None, force.reshape(q, 2) if forces else None)
 
 
 # ------------------------------------------------------------- contact law ---
@@ -749,7 +765,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
         raise ValueError(f"v must have shape ({n}, 2) and omega ({n},) for {n} radii; "
                          f"got {v.shape} and {omega.shape}")
     _, seg_velocity = segment_arrays(s)
-    kind, a, b, dn, disp, normal, _ = _record_arrays(c)
+    kind, a, b, dn, disp, normal, _ = _record_arrays(c, forces=False)
     _check_contact_indices(kind, a, b, n, len(seg_velocity))
     # Work in block order, the grain pairs first: the order the fast path
     # keeps, so that both sum the forces in the same order.

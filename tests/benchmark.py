@@ -104,6 +104,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 import mill  # noqa: E402
 
+with open(mill.__file__, "rb") as _source:
+    # The mill.py this process runs (other work may be editing the file).
+    MILL_SHA1 = hashlib.sha1(_source.read()).hexdigest()[:10]
+
 # -------------------------------------------------------------- the scene ---
 RADIUS_RANGE = (0.8e-3, 1.2e-3)   # m, uniform
 DENSITY = 2500.0                  # kg/m^3
@@ -573,10 +577,8 @@ def run_child(args, mode, n):
 
 
 def mill_version():
-    """The git commit of the working tree and a hash of mill.py, which other
-    work may be changing."""
-    with open(mill.__file__, "rb") as f:
-        digest = hashlib.sha1(f.read()).hexdigest()[:10]
+    """The hash of the mill.py this process imported, and the git commit of
+    the working tree."""
     try:
         def git(*words):
             return subprocess.run(["git", "-C", ROOT, *words], capture_output=True,
@@ -586,7 +588,7 @@ def mill_version():
     except (OSError, subprocess.SubprocessError):
         commit, dirty = "", False
     where = f"commit {commit}" + (" + uncommitted changes" if dirty else "") if commit else ""
-    return f"mill.py sha1 {digest}" + (f" ({where})" if where else "")
+    return f"mill.py sha1 {MILL_SHA1}" + (f" ({where})" if where else "")
 
 
 def machine_lines():
@@ -650,7 +652,7 @@ def run_all(args):
           + ("off" if args.no_list else f"{args.list_steps} steps")
           + f", median of {args.repeats}; cache {args.cache}\n")
     check_cache_dir(args.cache)
-    versions = {mill_version()}
+    versions = {MILL_SHA1: mill_version()}
     features_n = None if args.no_features else args.features_n
     settle_info = {}
     for n in dict.fromkeys(sizes + ([features_n] if features_n else [])):
@@ -667,7 +669,7 @@ def run_all(args):
     if features_n:
         print(f"measuring the features for N = {features_n:,} ...", flush=True)
         features = run_child(args, "--features-one", features_n)
-    versions |= {mill_version()} | {r["mill"] for r in results + [features] if r}
+    versions.update((r["mill_sha1"], r["mill"]) for r in results + [features] if r)
 
     print("\n".join([""] + machine_lines()))
     print(f"\nFast path: sim.step({args.steps}), median of {args.repeats}; list loop: "
@@ -690,7 +692,8 @@ def run_all(args):
               f"median of {args.repeats}")
         print(features_table(features["variants"]))
     if len(versions) > 1:
-        print("\nWARNING: mill.py changed during the benchmark: " + ", ".join(sorted(versions)))
+        print("\nWARNING: mill.py changed during the benchmark (the rows may mix versions): "
+              + ", ".join(sorted(versions.values())))
     print(f"\nwhole benchmark: {time.perf_counter() - start:.0f} s")
 
 
@@ -712,7 +715,7 @@ def run_one(args, mode, n):
                               0 if args.no_list else args.list_steps)
     else:
         result = dict(variants=measure_features(scene, state, args.steps, args.repeats))
-    result["mill"] = mill_version()
+    result.update(mill=mill_version(), mill_sha1=MILL_SHA1)
     with open(args.json_out, "w") as f:
         json.dump(result, f)
 
