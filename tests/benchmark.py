@@ -90,6 +90,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+import zipfile
 
 # Thread pools of BLAS/OpenMP libraries, pinned to one thread for repeatable
 # timings (mill does no linear algebra, so this is a precaution).  Set before
@@ -366,7 +367,7 @@ def load_bed(path, scene):
                    "warmup_seconds"} - set(info)
         if missing:
             raise KeyError(", ".join(sorted(missing)))
-    except (OSError, ValueError, KeyError) as err:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
         print(f"  cached bed {path} is unreadable ({err}): settling anew", file=sys.stderr)
         return None
     return state, info
@@ -570,6 +571,8 @@ def run_child(args, mode, n):
         if done.returncode != 0:
             raise BenchmarkError(f"the subprocess for N = {n} ({mode}) failed with exit "
                                  f"status {done.returncode}:\n{done.stdout.rstrip()}")
+        if done.stdout.strip():  # warnings, such as an unreadable cached bed
+            print(done.stdout.rstrip(), flush=True)
         with open(json_out) as f:
             return json.load(f)
     finally:
