@@ -31,10 +31,11 @@ Units and conventions (the single place where they are written)
   u_n = dv.n (negative when approaching), u_t = dv.t.
 * Contact law (``hertz_kelvin_voigt_coulomb``)::
 
-      fn = max(0, kn*overlap**1.5 - gn*u_n)
+      fn = max(0, kn*overlap**1.5 - gn*u_n)   (0 without overlap)
       dt <- dt + u_t*time_step
       ft = -kt*dt - gt*u_t,  capped at |ft| <= mu*fn,
-      when capped: dt = -(ft + gt*u_t)/kt   (kt = 0: no spring, dt = 0)
+      when capped: dt = -(ft + gt*u_t)/kt   (kt = 0: no spring, dt = 0;
+                                             mu = 0: ft = 0 and dt = 0)
 
   The torque of a contact is -r_i*ft on grain i and -r_j*ft on grain j.
 * Segments of a polygon that share a vertex: a grain touching that vertex
@@ -78,6 +79,7 @@ class InstabilityError(RuntimeError):
     def __init__(self, message, step=None, grain=None):
         super().__init__(message)
         self.step, self.grain = step, grain
+
 
 # Two contacts of one grain with neighbouring segments whose normals differ by
 # less than this angle are the same contact seen twice (a polygon standing for
@@ -789,7 +791,8 @@ def solve_contacts(c, v, omega, r, s, param, dt):
 
 
 def _check_contact_indices(kind, a, b, n, nseg):
-    """Contacts must name existing grains and segments."""
+    """Contacts must name existing grains and segments (segments unchecked
+    when ``nseg`` is None)."""
     if len(kind) == 0:
         return
     if not np.isin(kind, (GRAIN, WALL)).all():
@@ -799,7 +802,8 @@ def _check_contact_indices(kind, a, b, n, nseg):
     if a.min() < 0 or a.max() >= n or (grain.any() and (b[grain].min() < 0
                                                        or b[grain].max() >= n)):
         raise ValueError(f"a contact names a grain outside 0..{n - 1}")
-    if (~grain).any() and (b[~grain].min() < 0 or b[~grain].max() >= nseg):
+    if nseg is not None and (~grain).any() and (b[~grain].min() < 0
+                                               or b[~grain].max() >= nseg):
         raise ValueError(f"a contact names a segment outside 0..{nseg - 1}")
 
 
@@ -1334,16 +1338,15 @@ def compute_stress_tensor(c, x, p, R, r=None):
     -------
     sigma : (m, 2, 2), Pa (N/m of contact force per metre of depth, times m, over m^2).
     """
-    x = np.asarray(x, dtype=float).reshape(-1, 2)
-    p = np.asarray(p, dtype=float).reshape(-1, 2)
+    x = _check_points("x", x)
+    p = _check_points("p", p)
     R = float(R)
-    if not R > 0:
+    if not (R > 0 and math.isfinite(R)):
         raise ValueError(f"R must be a positive radius, got {R!r}")
     kind, a, b, dn, _, normal, force = _record_arrays(c)
-    if force.shape[1:] != (2,):
-        force = np.zeros((len(kind), 2))
+    _check_contact_indices(kind, a, b, len(x), None)
     if r is not None:
-        r = np.asarray(r, dtype=float)
+        x, r = _check_grains(x, r)
     point, branch = contact_points_and_branches(kind, a, b, dn, normal, x, r)
     if r is None:
         grain = kind == GRAIN
@@ -1468,6 +1471,18 @@ def _check_grains(x, r):
         bad = int(np.flatnonzero(~good)[0])
         raise ValueError(f"r must be positive and finite: r[{bad}] = {r[bad]}")
     return x, r
+
+
+def _check_points(name, value):
+    """An (m, 2) array of finite points, or a clear error naming it."""
+    a = np.asarray(value, dtype=float)
+    if a.size == 0:
+        return a.reshape(0, 2)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"{name} must be an (m, 2) array of points, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} has non-finite values")
+    return a
 
 
 def _check_array(name, value, shape):
