@@ -416,9 +416,10 @@ def settled_bed(scene, cache_dir, warmup, rebuild=False):
 
 def describe_settle(n, info):
     """One line on how the bed of ``n`` grains was settled."""
+    simulated = info["settle_steps"] * info["settle_dt"]
     return (f"N = {n:,}: settled in {info['settle_steps']} steps of "
-            f"{info['settle_dt'] * 1e6:.3g} µs ({info['settle_steps'] * info['settle_dt'] * 1e3:.0f}"
-            f" ms simulated), {info['settle_seconds']:.1f} s, + {info['warmup_steps']} steps "
+            f"{info['settle_dt'] * 1e6:.3g} µs ({simulated * 1e3:.0f} ms simulated), "
+            f"{info['settle_seconds']:.1f} s, + {info['warmup_steps']} steps "
             f"turning in {info['warmup_seconds']:.1f} s; "
             + ("loaded from " if info["cached"] else "cached in ") + info["path"])
 
@@ -684,7 +685,8 @@ def run_all(args):
         info = settle_info[r["n"]]
         line = (f"  N = {r['n']:,}: dt = {r['dt'] * 1e6:.3g} µs, omega = {r['omega']:.3g} rad/s, "
                 f"settle {info['settle_steps']} steps in {info['settle_seconds']:.1f} s"
-                + (" (earlier: loaded from the cache)" if info["cached"] else ""))
+                + (" (earlier: loaded from the cache)" if info["cached"] else "")
+                + f", mill.py sha1 {r['mill_sha1']}")
         if "list_vs_fast" in r:
             line += (f", list loop vs fast path after {r['list_steps']} steps: max |dx|/r = "
                      f"{r['list_vs_fast']:.1e}"
@@ -692,7 +694,7 @@ def run_all(args):
         print(line)
     if features:
         print(f"\nFeatures, N = {features_n:,}: fast path sim.step({args.steps}), "
-              f"median of {args.repeats}")
+              f"median of {args.repeats}, mill.py sha1 {features['mill_sha1']}")
         print(features_table(features["variants"]))
     if len(versions) > 1:
         print("\nWARNING: mill.py changed during the benchmark (the rows may mix versions): "
