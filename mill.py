@@ -1038,9 +1038,11 @@ class Simulation:
         normal = np.concatenate([normal, wnormal])
         disp = np.concatenate([self.hist_gg.take(touching), self.hist_gw.take(wall)])
         u_n, u_t = relative_velocity(i, j, g, k, normal, self.v, r * self.w, self.seg_velocity)
-        fn, ft, disp = hertz_kelvin_voigt_coulomb(-gap, disp, u_n, u_t, self.kn, self.gn,
-                                                  self.kt, self.gt, self.mu, self.dt)
+        fn, ft, advanced = hertz_kelvin_voigt_coulomb(-gap, disp, u_n, u_t, self.kn, self.gn,
+                                                      self.kt, self.gt, self.mu, self.dt)
         fx, fy = contact_force_vectors(normal, fn, ft)
+        if commit:
+            disp = advanced
         self._c = _Contacts(i, j, g, k, gap, disp, normal, fx, fy, ft)
         self._contact = None
         if commit:

@@ -541,3 +541,37 @@ def test_fast_path_equals_list_loop(scene):
     np.testing.assert_allclose(np.array([rec[4] for rec in fast]),
                                np.array([rec[4] for rec in c]), rtol=1e-10,
                                atol=1e-10 * fscale)
+
+
+def test_list_loop_continues_a_resumed_simulation_from_its_records():
+    """A Simulation built mid-run from a stored tangential history hands out
+    records holding that history (not one already advanced by a step), so the
+    list loop started from ``sim.contacts()``, ``sim.f`` and ``sim.t`` follows
+    the fast path to round-off, friction and tangential springs included."""
+    rng = np.random.default_rng(11)
+    x, r, v, segments, omega = box_scene(rng)
+    w = rng.normal(0.0, 300.0, len(x))
+    first = mill.Simulation(x, v, w, r, RHO, segments, PARAM_FAST, DT_FAST,
+                            gravity=(0.0, -G))
+    first.step(150)  # sheared contacts with a tangential history
+    history = first.history()
+    assert np.count_nonzero(history[3]) > 20
+    resumed = mill.Simulation(first.x, first.v, first.w, r, RHO, segments, PARAM_FAST,
+                              DT_FAST, gravity=(0.0, -G), history=history,
+                              forces=(first.f, first.t))
+    records = resumed.contacts()
+    stored = {(int(k), int(i), int(j)): d for k, i, j, d in zip(*history)}
+    for rec in records:
+        assert rec[2][1] == stored[(rec[0], rec[1][0], rec[1][1])]
+    mass, inertia = resumed.mass, resumed.inertia
+    xl, vl, wl = resumed.x.copy(), resumed.v.copy(), resumed.w.copy()
+    c, f, t = records, resumed.f.copy(), resumed.t.copy()
+    for _ in range(100):
+        c, f, t = mill.step_lists(xl, vl, wl, r, mass, inertia, segments, c, PARAM_FAST,
+                                  DT_FAST, (0.0, -G), f, t)
+    resumed.step(100)
+    first.step(100)
+    np.testing.assert_allclose(resumed.x, xl, rtol=1e-10, atol=1e-10 * 0.02)
+    np.testing.assert_allclose(resumed.w, wl, rtol=1e-10, atol=1e-10 / R0)
+    # And resuming changes nothing: the uninterrupted run is the same.
+    np.testing.assert_allclose(resumed.x, first.x, rtol=1e-10, atol=1e-10 * 0.02)
