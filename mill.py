@@ -52,6 +52,7 @@ contact law, forces, integration, stress, diagnostics.
 """
 
 import collections
+import gc
 import itertools
 import math
 import operator
@@ -585,10 +586,19 @@ def _records(kind, a, b, dn, tangential, normals, forces=None):
     Python work that the list API cannot avoid, done with C-level iteration
     (tolist, map, zip).  ``normals`` and ``forces`` (q, 2) become row views;
     without forces every record gets the read-only ``_ZERO_FORCE``."""
-    pairs = np.stack([a, b], axis=1).tolist()
-    disp = np.stack([dn, tangential], axis=1).tolist()
-    force_rows = itertools.repeat(_ZERO_FORCE) if forces is None else list(forces)
-    return list(map(list, zip(kind.tolist(), pairs, disp, list(normals), force_rows)))
+    # Tens of thousands of new lists would trigger the cyclic garbage
+    # collector many times over (it then scans every live record: up to half
+    # the cost); these lists hold no cycles, so it is paused meanwhile.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        pairs = np.stack([a, b], axis=1).tolist()
+        disp = np.stack([dn, tangential], axis=1).tolist()
+        force_rows = itertools.repeat(_ZERO_FORCE) if forces is None else list(forces)
+        return list(map(list, zip(kind.tolist(), pairs, disp, list(normals), force_rows)))
+    finally:
+        if collecting:
+            gc.enable()
 
 
 def _record_arrays(c, normals=True, forces=True):
