@@ -193,8 +193,12 @@ def _vertex_ids(ends):
         return np.zeros((0, 2), dtype=np.intp), 0
     pts = ends.reshape(-1, 2)
     scale = max(float(np.ptp(pts)), 1e-300)
-    keys = np.round(pts / (scale * 1e-9)).astype(np.int64)
-    _, ids = np.unique(keys, axis=0, return_inverse=True)
+    # One 64-bit key per point (each coordinate, in units of 1e-9 of the
+    # size, fits in 32 bits): np.unique of a 1-D array is ~10x faster than
+    # np.unique(axis=0).
+    grid = np.round(pts / (scale * 1e-9)).astype(np.int64) + (1 << 31)
+    keys = grid[:, 0].astype(np.uint64) << np.uint64(32) | grid[:, 1].astype(np.uint64)
+    _, ids = np.unique(keys, return_inverse=True)
     ids = ids.reshape(-1, 2)
     return ids.astype(np.intp), int(ids.max()) + 1
 
