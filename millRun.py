@@ -58,9 +58,12 @@ def parse_args(argv=None):
                    help="Froude number omega^2 R / g (R the largest boundary radius); "
                         "1 is the centrifuging speed (default 0.3: cascading)")
     r.add_argument("--rpm", type=float, help="mill speed in revolutions per minute")
-    g.add_argument("--static-boundary", action="store_true",
-                   help="keep the segments in place and only give them a velocity, as the "
-                        "brief does (exact only for a boundary with rotational symmetry)")
+    g.add_argument("--rotate-boundary", choices=("auto", "yes", "no"), default="auto",
+                   help="turn the segment positions with the mill (yes), or keep them in "
+                        "place and only give them the rotation's velocity, as the brief "
+                        "does (no: exact only for a boundary with rotational symmetry); "
+                        "auto: no for a regular polygon centred on the origin (a smooth "
+                        "drum), yes otherwise (lifters)")
     g = p.add_argument_group("contact law (Hertz + dashpot, tangential spring + Coulomb)")
     g.add_argument("--kn", type=float, default=1e8, help="Hertz stiffness (N/m^1.5 per m)")
     g.add_argument("--gn", type=float, default=None,
@@ -153,7 +156,9 @@ def build_scene(args):
         grid, stress_radius = mill.stress_grid(ends, rmin + rmax)
     return dict(format_version=FORMAT_VERSION, segments=ends, radius=r, mass=mass,
                 density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
-                contact_time=tc, omega=omega, rotate_boundary=not args.static_boundary,
+                contact_time=tc, omega=omega,
+                rotate_boundary=args.rotate_boundary == "yes" or (
+                    args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
                 gravity=np.array([0.0, -args.gravity]), grid=grid,
                 stress_radius=stress_radius, mesh=os.path.basename(args.mesh),
                 frame_interval=frame_steps(args.time, dt, args.frames) * dt, x0=x)
@@ -190,6 +195,16 @@ def wall_speed(args, radius):
     if not math.isfinite(omega):
         raise RunError(f"the mill speed must be finite, got {omega}")
     return float(omega)
+
+
+def is_smooth_drum(ends, tolerance=1e-9):
+    """True for a regular polygon centred on the origin: all ends at one
+    radius and all segments of one length.  Turning it only moves its
+    vertices along its own outline, so its segments need not move."""
+    radius = np.hypot(ends[..., 0], ends[..., 1])
+    length = np.hypot(*(ends[:, 1] - ends[:, 0]).T)
+    return bool(len(ends) >= 3 and np.ptp(radius) <= tolerance * radius.max()
+                and np.ptp(length) <= 1e-6 * length.max())
 
 
 def polygon_area(ends):
@@ -356,6 +371,7 @@ def run(args):
     print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
           f"dt = {dt:.3g} s (t_c/{float(meta['contact_time']) / dt:.0f}), "
           f"{total_steps} steps, a frame every {steps_per_frame} steps, "
+          f"{'turning' if sim.rotate_boundary else 'fixed'} segments, "
           f"{'brief list API' if args.brief_api else 'fast path'} -> {folder}/")
 
     stop = {"now": False}
