@@ -335,7 +335,7 @@ def wall_pairs(x, r, ends, reach=0.0):
     order = grid.bin(cx * grid.shape[1] + cy)
     g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
     k = k.take(order.take(position))
-    dist, _, _, _ = _segment_distance(_take(x, g), _take(ends, k))
+    dist, _, _, _ = _segment_distance(_take(x, g), segment_frames(_take(ends, k)))
     close = np.flatnonzero(dist < r.take(g) + reach)
     g, k = g.take(close), k.take(close)
     sort = np.argsort(g * np.int64(len(ends)) + k)
@@ -356,18 +356,27 @@ def _take(a, index):
     return a.take(index, axis=0)
 
 
-def _segment_distance(points, ends):
-    """Distance from points (q, 2) to segments (q, 2, 2), pairwise.
+def segment_frames(ends):
+    """Per segment (q, 2, 2): start point, direction and 1/length^2, the
+    arrays ``_segment_distance`` works with, as a tuple (ax, ay, abx, aby,
+    inv_length2); a zero-length segment gets inv_length2 = 0 (a point)."""
+    ax, ay = ends[:, 0, 0], ends[:, 0, 1]
+    abx, aby = ends[:, 1, 0] - ax, ends[:, 1, 1] - ay
+    length2 = abx * abx + aby * aby
+    inv_length2 = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
+    return ax, ay, abx, aby, inv_length2
+
+
+def _segment_distance(points, frames):
+    """Distance from points (q, 2) to segments given by ``segment_frames``,
+    pairwise.
 
     Returns distance (q,), unit normal from the closest point towards the
     point (q, 2), the segment parameter s in [0, 1] of the closest point, and
     the closest point (q, 2).
     """
-    ax, ay = ends[:, 0, 0], ends[:, 0, 1]
-    abx, aby = ends[:, 1, 0] - ax, ends[:, 1, 1] - ay
-    length2 = abx * abx + aby * aby
-    s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) / np.where(
-        length2 > 0, length2, 1.0)
+    ax, ay, abx, aby, inv_length2 = frames
+    s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) * inv_length2
     np.clip(s, 0.0, 1.0, out=s)
     closest = np.empty_like(points)
     closest[:, 0] = ax + s * abx
@@ -425,13 +434,13 @@ def grain_contacts(x, r, i, j, radius_sum=None):
     return touching, gap.take(touching), _unit(_take(d, touching), dist.take(touching))
 
 
-def wall_contacts(x, r, candidate_ends, g, k, corners):
+def wall_contacts(x, r, frames, g, k, corners):
     """The contacts among candidate (grain, segment) pairs, without the
     duplicates that a polygon's corners would give.
 
     Parameters
     ----------
-    candidate_ends : (p, 2, 2) end points of the segments k.
+    frames : ``segment_frames`` of the segments k.
     g, k : candidate pairs (grain, segment).
     corners : the candidates' corner table, ``corner_table(g, k, vertex)``.
 
@@ -441,7 +450,7 @@ def wall_contacts(x, r, candidate_ends, g, k, corners):
     normal : (q, 2) from the segment's closest point to the grain, point :
     (q, 2) that closest point.
     """
-    dist, normal, s, point = _segment_distance(_take(x, g), candidate_ends)
+    dist, normal, s, point = _segment_distance(_take(x, g), frames)
     gap = dist - r.take(g)
     keep = gap < 0
     p, q, end_p, end_q = corners
@@ -535,7 +544,7 @@ def detect_contacts(c, cold, x, r, s):
     touching, gap, normal = grain_contacts(x, r, pi, pj)
     pg, pk = wall_pairs(x, r, ends)
     vertex, _ = _vertex_ids(ends)
-    wall, wgap, wnormal, _ = wall_contacts(x, r, _take(ends, pk), pg, pk,
+    wall, wgap, wnormal, _ = wall_contacts(x, r, segment_frames(_take(ends, pk)), pg, pk,
                                            corner_table(pg, pk, vertex))
 
     kind = np.concatenate([np.zeros(len(touching), np.intp), np.ones(len(wall), np.intp)])
@@ -1010,7 +1019,7 @@ class Simulation:
         self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
         self.radius_sum = self.r.take(pi) + self.r.take(pj)
         self.corners = corner_table(pg, pk, self.vertex)
-        self._candidate_ends = _take(self.ends, pk)
+        self._candidate_frames = segment_frames(_take(self.ends, pk))
         self.x_built = self.x.copy()
         self.ends_built = self.ends.copy()
         self.rebuilds += 1
@@ -1041,9 +1050,9 @@ class Simulation:
         first, then the grain-segment pairs (g, k)."""
         x, r = self.x, self.r
         touching, gap, normal = grain_contacts(x, r, self.pi, self.pj, self.radius_sum)
-        candidate_ends = (_take(self.ends, self.pk) if self.rotate_boundary
-                          else self._candidate_ends)
-        wall, wgap, wnormal, _ = wall_contacts(x, r, candidate_ends, self.pg, self.pk,
+        frames = (segment_frames(_take(self.ends, self.pk)) if self.rotate_boundary
+                  else self._candidate_frames)
+        wall, wgap, wnormal, _ = wall_contacts(x, r, frames, self.pg, self.pk,
                                                self.corners)
         i, j = self.pi.take(touching), self.pj.take(touching)
         g, k = self.pg.take(wall), self.pk.take(wall)
