@@ -1,0 +1,257 @@
+"""mill at the extremes: what a run does when the time step, the parameters or
+the scene are pushed to their limits.
+
+Every case must either run and give a finite, physically sensible state, or
+stop with a clear error: ``mill.InstabilityError`` from ``Simulation.step``
+(overlap beyond ``overlap_limit``, a grain moving more than half its radius in
+a step, a grain behind a wall) or from ``Simulation.check_energy``, naming the
+step and the grain and saying what to change.  Never a silent NaN, never a
+grain silently lost through a wall.
+
+Conventions (mill.py's module docstring): 2D disks per metre of depth,
+m = rho pi r^2, I = m r^2 / 2; a contact's normal points from j (grain or
+segment) towards grain i; dn < 0 is an overlap.  Scenes are tiny (at most a
+few dozen grains, a few thousand steps) so that the whole file runs in a few
+seconds.
+"""
+
+import glob
+import math
+import os
+import re
+
+import numpy as np
+import pytest
+
+import mill
+import millRun
+
+RHO = 2500.0
+G = 9.81
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MILL = os.path.join(ROOT, "meshes", "mill.msh")
+# The tiny millRun scene of test_millrun.py: 40 grains in the lifter mill.
+TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7", "--quiet"]
+
+
+# ------------------------------------------------------------------ helpers ---
+
+def disk_mass(r):
+    return RHO * math.pi * np.asarray(r, dtype=float) ** 2
+
+
+def segment(p1, p2):
+    return [[np.array(p1, dtype=float), np.array(p2, dtype=float)], [0.0, 0.0]]
+
+
+def square_box(length, origin=(0.0, 0.0)):
+    """Closed counter-clockwise square: 0 bottom, 1 right, 2 top, 3 left."""
+    o = np.asarray(origin, dtype=float)
+    p = [o + length * np.array(c, dtype=float) for c in ((0, 0), (1, 0), (1, 1), (0, 1))]
+    return [segment(p[k], p[(k + 1) % 4]) for k in range(4)]
+
+
+def drum(radius, nseg):
+    """Closed counter-clockwise regular polygon about the origin."""
+    angle = 2.0 * np.pi * np.arange(nseg) / nseg
+    pts = radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    return [segment(pts[k], pts[(k + 1) % nseg]) for k in range(nseg)]
+
+
+def box_gas(n, phi, seed, speed=(0.5, 1.0), rmin=0.8e-3, rmax=1.2e-3):
+    """n grains on a square lattice in a box sized for the area fraction phi,
+    none touching a neighbour or a wall, moving in random directions."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(rmin, rmax, n)
+    length = math.sqrt(math.pi * (r ** 2).sum() / phi)
+    side = int(math.ceil(math.sqrt(n)))
+    pitch = length / side
+    assert pitch > 2.0 * r.max(), "the lattice must not make grains overlap"
+    gx, gy = np.meshgrid((np.arange(side) + 0.5) * pitch, (np.arange(side) + 0.5) * pitch)
+    x = np.stack([gx.ravel(), gy.ravel()], axis=1)[:n]
+    heading = rng.uniform(0.0, 2.0 * np.pi, n)
+    v = np.stack([np.cos(heading), np.sin(heading)], axis=1) * rng.uniform(*speed, n)[:, None]
+    return x, v, r, length
+
+
+def frictionless(kn):
+    return [[kn, 0.0], [0.0, 0.0, 0.0]]
+
+
+def contact_time(kn, r, speed):
+    """Hertz contact time of the lightest pair of radius-r grains (m* = m/2)."""
+    return mill.hertz_contact_time(kn, 0.5 * float(disk_mass(r)), speed)
+
+
+def assert_names_step_grain_and_remedy(err, sim, grains):
+    """The checks' message contract: the step, a grain and what to change."""
+    msg = str(err)
+    assert err.step == sim.steps
+    assert re.search(rf"\bstep {sim.steps}\b", msg), msg
+    assert err.grain is not None and 0 <= err.grain < grains, msg
+    assert re.search(rf"\bgrain {err.grain}\b", msg), msg
+    assert "lower dt" in msg or "raise kn" in msg, msg
+
+
+def assert_finite_state(sim):
+    for name in ("x", "v", "w", "f", "t"):
+        assert np.isfinite(getattr(sim, name)).all(), name
+
+
+def run_checked(sim, nsteps, every=10):
+    """Step ``nsteps`` steps, calling check_energy every ``every`` steps."""
+    for _ in range(nsteps // every):
+        sim.step(every)
+        sim.check_energy()
+
+
+# ------------------------------------------------- energy and the time step ---
+
+def test_undamped_frictionless_grains_in_a_box_conserve_energy_over_hundreds_of_collisions():
+    """No dashpot, no friction, no gravity: velocity Verlet keeps the total
+    energy within O((dt/t_c)^2) of its start during contacts and returns it
+    after them.  At dt = t_c/30 that bound is (1/30)^2 ~ 1e-3 of the energy
+    of the grains in contact; the measured worst is 3e-4 of the total
+    (test_collisions does the long run at t_c/50)."""
+    x, v, r, length = box_gas(40, 0.45, seed=1)
+    kn = 1e9
+    # Lightest pair, head-on at twice the top speed of 1 m/s.
+    dt = contact_time(kn, r.min(), 2.0) / 30
+    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length), frictionless(kn),
+                          dt, gravity=(0.0, 0.0))
+    e0 = sim.total_energy()
+    started, previous, worst = 0, set(), 0.0
+    for _ in range(1200):
+        sim.step(5)  # a contact lasts 30 steps: sampling every 5 sees each one
+        sim.check_energy(tolerance=1e-3)
+        kind, a, b = sim.contact[:3]
+        keys = set(zip(kind.tolist(), a.tolist(), b.tolist()))
+        started += len(keys - previous)
+        previous = keys
+        worst = max(worst, abs(sim.total_energy() - e0))
+    assert started >= 300, started
+    assert worst <= 1e-3 * e0, worst / e0
+    np.testing.assert_array_equal(sim.w, 0.0)  # no friction: no torque at all
+    assert np.all((sim.x > 0) & (sim.x < length))
+
+
+@pytest.mark.parametrize("factor", [2.0, 5.0])
+def test_time_step_far_above_the_contact_time_is_stopped_naming_step_grain_and_remedy(factor):
+    """dt = 2 t_c or 5 t_c: a contact lasts less than a step, grains run
+    into one another and into the walls.  The per-step checks must stop the
+    run within the first few contacts, while the state is still finite,
+    with a message naming the step, the grain and 'lower dt' / 'raise kn'."""
+    x, v, r, length = box_gas(40, 0.45, seed=1)
+    kn = 1e9
+    dt = factor * contact_time(kn, r.min(), 2.0)
+    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length), frictionless(kn),
+                          dt, gravity=(0.0, 0.0))
+    # The widest gap between lattice neighbours or to a wall is closed after
+    # ~ (pitch - 2 r_min) / (1 m/s) / dt ~ 50 steps at 2 t_c, 20 at 5 t_c.
+    with pytest.raises(mill.InstabilityError) as info:
+        sim.step(100)
+    assert_names_step_grain_and_remedy(info.value, sim, len(r))
+    assert sim.steps < 100
+    assert np.isfinite(sim.x).all() and np.isfinite(sim.v).all()
+
+
+def test_energy_growth_that_the_step_checks_let_through_is_stopped_by_check_energy():
+    """At dt = 0.3 t_c no overlap reaches 25% and no grain moves half its
+    radius in a step, yet velocity Verlet gains energy at every contact: the
+    energy check must stop the run, naming the step and the remedy."""
+    x, v, r, length = box_gas(40, 0.45, seed=1)
+    kn = 1e9
+    dt = 0.3 * contact_time(kn, r.min(), 2.0)
+    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length), frictionless(kn),
+                          dt, gravity=(0.0, 0.0))
+    steps_checked = 0
+    with pytest.raises(mill.InstabilityError) as info:
+        for _ in range(300):
+            sim.step(10)  # raises if a per-step check fires: that fails the test below
+            steps_checked = sim.steps
+            sim.check_energy()
+    err = info.value
+    assert steps_checked == sim.steps, "a per-step check fired, not the energy check"
+    msg = str(err)
+    assert err.step == sim.steps and re.search(rf"\bstep {sim.steps}\b", msg), msg
+    assert "energy" in msg and "lower dt" in msg, msg
+    assert sim.total_energy() > sim.energy0  # it did create energy
+    assert_finite_state(sim)
+
+
+def test_check_energy_message_names_a_grain():
+    """The brief asks every instability message to name a grain.  The energy
+    check knows which grain carries the most kinetic energy (the likeliest
+    culprit) but names none: ``err.grain`` is None."""
+    x, v, r, length = box_gas(40, 0.45, seed=1)
+    kn = 1e9
+    dt = 0.3 * contact_time(kn, r.min(), 2.0)
+    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length), frictionless(kn),
+                          dt, gravity=(0.0, 0.0))
+    with pytest.raises(mill.InstabilityError) as info:
+        run_checked(sim, 3000)
+    assert_names_step_grain_and_remedy(info.value, sim, len(r))
+
+
+def load_frames(folder):
+    frames = []
+    for path in millRun.list_frames(folder):
+        with np.load(path) as f:
+            frames.append({k: f[k] for k in f.files})
+    return frames
+
+
+@pytest.mark.parametrize("dt", ["2e-3", "5e-3"])
+def test_millrun_with_forced_time_step_far_above_contact_time_exits_2_and_keeps_valid_frames(
+        tmp_path, capsys, dt):
+    """millRun's estimated contact time for the tiny scene is ~0.9 ms, so
+    these steps are 2 and 5 t_c.  The run must end with status 2 and a
+    message naming the step and grain and the valid frames 0..K; exactly
+    frames 0..K are on disk, each complete and finite, all before the step
+    that failed."""
+    out = str(tmp_path / "unstable")
+    status = millRun.main(TINY + ["--time", "0.3", "--frames", "30", "--dt", dt, "--force-dt",
+                                  "--out", out])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    with np.load(os.path.join(out, "meta.npz")) as meta:
+        assert float(meta["dt"]) >= 2.0 * float(meta["contact_time"])
+    assert "Traceback" not in err
+    line = [ln for ln in err.splitlines() if ln.startswith("millRun: error:")]
+    assert len(line) == 1, err
+    match = re.search(r"\bstep (\d+)\b.*\bgrain (\d+)\b.*Frames 0 to (\d+) in ", line[0])
+    assert match, line[0]
+    step, grain, last = (int(g) for g in match.groups())
+    assert 0 <= grain < 40
+    assert "lower dt" in line[0]
+    frames = load_frames(out)
+    assert len(frames) == last + 1
+    assert sorted(os.path.basename(p) for p in glob.glob(os.path.join(out, "frame_*"))) == [
+        f"frame_{k:05d}.npz" for k in range(last + 1)]  # no half-written leftovers
+    for f in frames:
+        assert int(f["step"]) < step
+        for key in ("x", "v", "w", "force", "torque", "stress", "segments"):
+            assert np.isfinite(f[key]).all(), key
+        assert f["x"].shape == (40, 2)
+
+
+def test_millrun_brief_api_run_stops_when_grains_cross_the_wall_unseen(tmp_path, capsys):
+    """dt = 0.2 s: released grains fall 0.2 m in the first step, right
+    through the bottom of the 0.1 m mill without ever touching it.  The fast
+    path stops at step 1 ('moves 49 of its radius per step'); the --brief-api
+    path (mill.step_lists) runs no per-step check, the energy stays
+    conserved in free fall, and the run ends with status 0 and every grain
+    metres outside the mill."""
+    common = ["--mesh", MILL, "--grains", "10", "--radius", "4e-3", "5e-3", "--kn", "3e7",
+              "--quiet", "--time", "2", "--frames", "5", "--dt", "0.2", "--force-dt"]
+    fast = str(tmp_path / "fast")
+    assert millRun.main(common + ["--out", fast]) == 2
+    assert "moves" in capsys.readouterr().err
+    lists = str(tmp_path / "lists")
+    status = millRun.main(common + ["--out", lists, "--brief-api"])
+    err = capsys.readouterr().err
+    frames = load_frames(lists)
+    radius = max(float(np.hypot(f["x"][:, 0], f["x"][:, 1]).max()) for f in frames)
+    assert status == 2, f"grains left the 0.1 m mill (up to {radius:.3g} m from its axis) " \
+                        f"and the run succeeded"
+    assert re.search(r"\bstep \d+\b.*\bgrain \d+\b", err), err
