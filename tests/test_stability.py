@@ -255,3 +255,166 @@ def test_millrun_brief_api_run_stops_when_grains_cross_the_wall_unseen(tmp_path,
     assert status == 2, f"grains left the 0.1 m mill (up to {radius:.3g} m from its axis) " \
                         f"and the run succeeded"
     assert re.search(r"\bstep \d+\b.*\bgrain \d+\b", err), err
+
+
+# ---------------------------------------------------- extreme parameters ---
+
+R1 = 1e-3  # grain radius of the impact scenes, m
+SPEED = 0.1  # each grain's speed, m/s: relative speed 0.2 m/s head-on
+
+
+def impact_scene(param, speed=SPEED, gravity=(0.0, 0.0), fraction=1.0 / 30.0, **kw):
+    """Two equal grains head-on and a third one at a wall, each touching
+    three steps' travel from now, in a 10 r box; dt = stable_time_step for
+    the pair at the closing speed 2*speed (the larger contact time scale the
+    wall impact has does not matter)."""
+    (kn, gn), (kt, gt, mu) = param
+    m_eff = 0.5 * float(disk_mass(R1))
+    dt = mill.stable_time_step(kn, kt, m_eff, 2.0 * speed, fraction)
+    lead = 3.0 * speed * dt
+    length = 10.0 * R1
+    x = np.array([[3.0 * R1, 5.0 * R1], [5.0 * R1 + 2 * lead, 5.0 * R1],
+                  [length - R1 - lead, 2.0 * R1]])
+    v = np.array([[speed, 0.0], [-speed, 0.0], [speed, 0.0]])
+    sim = mill.Simulation(x, v, np.zeros(3), np.full(3, R1), RHO, square_box(length), param, dt,
+                          gravity=gravity, **kw)
+    return sim, dt
+
+
+@pytest.mark.parametrize("kn", [1e3, 1e4, 1e7, 1e9, 1e12])
+def test_stiffness_from_1e3_to_1e12_with_derived_step_runs_or_stops_on_overlap(kn):
+    """With dt = stable_time_step(kn) every stiffness is integrated at t_c/30,
+    so the only way to fail is physical: a Hertz overlap (5 m* v^2/(4 kn))^(2/5)
+    beyond overlap_limit = 25% of the radius.  Below half the limit the run
+    must go through both impacts (finite state, the pair rebounds, no energy
+    created); above twice the limit it must stop on the overlap check."""
+    sim, dt = impact_scene(frictionless(kn))
+    predicted = mill.hertz_max_overlap(kn, 0.5 * float(disk_mass(R1)), 2.0 * SPEED) / R1
+    # The stiffnesses are chosen away from the limit (1e5 gives 0.33 r).
+    assert not 0.5 * sim.overlap_limit <= predicted <= 2.0 * sim.overlap_limit, predicted
+    nsteps = 4 * 30  # lead, one contact time (30 steps) and room to spare, x4
+    if predicted > 2.0 * sim.overlap_limit:
+        with pytest.raises(mill.InstabilityError, match="overlaps"):
+            run_checked(sim, nsteps, every=1)
+        return
+    e0 = sim.total_energy()
+    run_checked(sim, nsteps, every=1)
+    assert_finite_state(sim)
+    assert sim.v[0, 0] < 0 < sim.v[1, 0] and sim.v[2, 0] < 0  # all three bounced
+    assert len(sim.contacts()) == 0  # and left their contacts
+    # Undamped: after the impacts Verlet returns the energy to O((dt/t_c)^2).
+    assert sim.total_energy() == pytest.approx(e0, rel=2e-3)
+
+
+def test_very_soft_grains_kn_1e3_stop_on_the_overlap_check_naming_softness():
+    """kn = 1e3 N/m^1.5 with dt = stable_time_step(kn): the step is t_c/30, so
+    the integration is accurate (each grain moves 0.1 r per step, far below
+    the travel check's 0.5 r), but the Hertz overlap of this 0.2 m/s impact
+    is (5 m* v^2/(4 kn))^(2/5) ~ 2 radii: the grains would pass through each
+    other.  That is what should and does happen: the overlap check stops the
+    run at the first step an overlap passes 25%, with a message that names
+    the colliding pair and says 'raise kn' (the grains are too soft), not
+    the travel message."""
+    kn = 1e3
+    sim, dt = impact_scene(frictionless(kn))
+    assert mill.hertz_max_overlap(kn, 0.5 * float(disk_mass(R1)), 2 * SPEED) > 1.5 * R1
+    assert SPEED * dt < 0.2 * R1
+    overlaps = []
+    with pytest.raises(mill.InstabilityError) as info:
+        for _ in range(200):
+            sim.step(1)
+            overlaps.append(sim.max_overlap())
+    err, msg = info.value, str(info.value)
+    assert_names_step_grain_and_remedy(err, sim, 3)
+    assert err.grain in (0, 1) and re.search(r"overlaps grain [01]\b", msg), msg
+    assert "raise kn" in msg and "moves" not in msg, msg
+    # The first step beyond the limit, not later: every earlier step was
+    # within it.
+    assert max(overlaps, default=0.0) <= sim.overlap_limit
+
+
+DRUM_R = 0.01  # drum radius of the drum scenes, m
+
+
+def drum_bed(n=12, rmin=0.8e-3, rmax=1.2e-3, seed=3, nseg=32):
+    """n grains on a lattice in the lower half of a 32-gon drum of radius
+    1 cm, none touching, at rest: they fall at most ~5 mm."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(rmin, rmax, n)
+    pitch = 2.2 * rmax
+    g = np.arange(-DRUM_R, DRUM_R, pitch)
+    gx, gy = np.meshgrid(g, g)
+    cand = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    inner = DRUM_R * math.cos(math.pi / nseg) - 1.1 * rmax
+    cand = cand[np.hypot(cand[:, 0], cand[:, 1]) < inner]
+    cand = cand[np.lexsort((cand[:, 0], cand[:, 1]))]
+    assert len(cand) >= n
+    return cand[:n], r, drum(DRUM_R, nseg)
+
+
+def default_param(kn, r):
+    """millRun's defaults for kn: restitution 0.5 at 1 m/s, kt = 2/7 of the
+    linearised normal stiffness, gt = gn/2, mu = 0.5."""
+    m_eff = 0.5 * float(disk_mass(r.mean()))
+    gn = mill.dashpot_for_restitution(0.5, kn, m_eff, 1.0)
+    kt = 2.0 / 7.0 * 1.5 * kn * math.sqrt(mill.hertz_max_overlap(kn, m_eff, 1.0))
+    return [[kn, gn], [kt, 0.5 * gn, 0.5]]
+
+
+def drum_sim(param, x, r, segments, omega=0.0, drop=0.3, impact=0.6, **kw):
+    """The grains start moving down at ``drop`` m/s; dt from the lightest
+    pair at ``impact`` m/s (drop speed + 5 mm of free fall + wall speed)."""
+    (kn, _), (kt, _, _) = param
+    dt = mill.stable_time_step(kn, kt, 0.5 * float(disk_mass(r.min())), impact)
+    v = np.zeros_like(x)
+    v[:, 1] = -drop
+    return mill.Simulation(x, v, np.zeros(len(r)), r, RHO, segments, param, dt,
+                           gravity=(0.0, -G), omega_wall=omega, **kw)
+
+
+def tangential_force(sim):
+    kind, a, b, dn, disp, normal, force = sim.contact
+    fn = (force * normal).sum(axis=1)
+    ft = force[:, 1] * normal[:, 0] - force[:, 0] * normal[:, 1]
+    return fn, ft, disp
+
+
+@pytest.mark.parametrize("change", ["mu=0", "mu=10", "gn=0", "gt=0", "kt=0", "gn=gt=0"])
+def test_friction_and_damping_extremes_run_finite_in_a_turning_drum_without_creating_energy(
+        change):
+    """A bed dropped into a drum turning at Froude 0.5, for 3000 steps (the
+    grains land and are dragged by the wall), with one parameter at its
+    extreme.  Each must run: finite state, every grain inside, no energy
+    created (check_energy every 10 steps), and the law's own promise for
+    that extreme."""
+    x, r, segments = drum_bed()
+    param = default_param(1e7, r)
+    (kn, gn), (kt, gt, mu) = param
+    values = dict(kn=kn, gn=gn, kt=kt, gt=gt, mu=mu)
+    for assignment in change.split(","):
+        names, value = assignment.split("=")[:-1], float(assignment.split("=")[-1])
+        for name in names:
+            values[name] = value
+    param = [[values["kn"], values["gn"]], [values["kt"], values["gt"], values["mu"]]]
+    omega = math.sqrt(0.5 * G / DRUM_R)
+    sim = drum_sim(param, x, r, segments, omega=omega)
+    contacts = 0
+    for _ in range(200):
+        sim.step(10)
+        sim.check_energy()
+        fn, ft, disp = tangential_force(sim)
+        contacts += len(fn)
+        assert (fn >= 0).all()
+        # ft is read back from the force vector: round-off 1e-15 of |f|.
+        assert (np.abs(ft) <= values["mu"] * fn + 1e-12 * np.abs(fn)).all()
+        if values["mu"] == 0 or values["kt"] == 0:
+            np.testing.assert_array_equal(disp, 0.0)  # no spring stretched
+    # The grains landed: about one contact or more at every sample (undamped
+    # grains, gn = 0, bounce and touch least: ~230 over the 200 samples).
+    assert contacts > 150
+    assert_finite_state(sim)
+    assert mill.points_inside(sim.x, sim.ends).all()
+    if values["mu"] == 0:
+        np.testing.assert_array_equal(sim.w, 0.0)  # no tangential force: no torque
+    else:
+        assert np.abs(sim.w).max() > 0  # the wall's friction spins the grains
