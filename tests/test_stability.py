@@ -418,3 +418,138 @@ def test_friction_and_damping_extremes_run_finite_in_a_turning_drum_without_crea
         np.testing.assert_array_equal(sim.w, 0.0)  # no tangential force: no torque
     else:
         assert np.abs(sim.w).max() > 0  # the wall's friction spins the grains
+
+
+# ------------------------------------------------------- degenerate scenes ---
+
+def test_single_grain_falls_exactly_then_bounces_and_stays_in_the_drum():
+    """One grain, no neighbour: until it touches the wall velocity Verlet is
+    exact for constant gravity (x = x0 + v0 t - g t^2/2 to round-off); then
+    it bounces on the wall and stays inside, finite."""
+    x0 = np.array([[0.002, 0.0]])
+    r = np.array([1e-3])
+    sim = mill.Simulation(x0, np.zeros((1, 2)), np.zeros(1), r, RHO, drum(DRUM_R, 32),
+                          default_param(1e7, r), 2e-5, gravity=(0.0, -G))
+    sim.step(1000)  # 20 ms: a fall of 2 mm, far from the wall (9.9 mm below)
+    assert len(sim.contacts()) == 0
+    t = sim.time
+    np.testing.assert_allclose(sim.x, [[0.002, -0.5 * G * t * t]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.v, [[0.0, -G * t]], rtol=1e-12, atol=0)
+    touched = 0
+    for _ in range(300):
+        sim.step(10)
+        sim.check_energy()
+        touched += len(sim.contacts())
+    assert touched > 0
+    assert_finite_state(sim)
+    assert mill.points_inside(sim.x, sim.ends).all()
+    assert sim.dissipated_energy() > 0  # the dashpot took energy at the bounces
+
+
+def test_no_grain_simulation_and_list_api_return_empty_arrays_of_the_right_shapes():
+    """n = 0 is a valid scene (millRun --grains 0): nothing to do, but every
+    function must work and return (0, 2) and (0,) arrays."""
+    segments = square_box(0.01)
+    param = default_param(1e7, np.array([1e-3]))
+    sim = mill.Simulation(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0), RHO,
+                          segments, param, 1e-5, omega_wall=3.0)
+    sim.step(20)
+    sim.check_energy()
+    assert sim.x.shape == (0, 2) and sim.f.shape == (0, 2) and sim.t.shape == (0,)
+    assert sim.total_energy() == 0.0 and sim.max_overlap() == 0.0
+    assert sim.contacts() == []
+    c = [["stale"]]
+    mill.detect_contacts(c, [], np.zeros((0, 2)), np.zeros(0), segments)
+    assert c == []
+    f, t = mill.solve_contacts(c, np.zeros((0, 2)), np.zeros(0), np.zeros(0), segments, param,
+                               1e-5)
+    assert f.shape == (0, 2) and t.shape == (0,)
+    assert f.dtype == float and t.dtype == float
+    sigma = mill.compute_stress_tensor(c, np.zeros((0, 2)), np.array([[0.005, 0.005]]), 1e-3)
+    np.testing.assert_array_equal(sigma, np.zeros((1, 2, 2)))
+
+
+def test_two_grains_at_the_same_centre_get_normal_1_0_and_finite_opposite_forces():
+    """The documented convention for coincident centres: normal (1, 0),
+    dn = -(r_i + r_j); the forces are finite, opposite, along +-x."""
+    x = np.array([[0.3, 0.2], [0.3, 0.2]])
+    r = np.array([0.01, 0.02])
+    c = []
+    mill.detect_contacts(c, [], x, r, [])
+    assert len(c) == 1
+    kind, pair, (dn, dt), normal, _ = c[0]
+    assert (kind, pair) == (0, [0, 1])
+    np.testing.assert_array_equal(normal, [1.0, 0.0])
+    assert dn == pytest.approx(-0.03, rel=1e-12)
+    v = np.array([[1.0, -2.0], [0.5, 3.0]])
+    w = np.array([30.0, -40.0])
+    kn = 1e6
+    f, t = mill.solve_contacts(c, v, w, r, [], [[kn, 1.0], [1e4, 1.0, 0.5]], 1e-5)
+    assert np.isfinite(f).all() and np.isfinite(t).all()
+    np.testing.assert_allclose(f[0], -f[1], rtol=1e-15)
+    fn = float(c[0][4] @ normal)
+    # The spring kn 0.03^1.5, and the dashpot -gn u_n with u_n = dv.n = 0.5
+    # (grain 0 moves off along +x relative to grain 1).
+    assert fn == pytest.approx(kn * 0.03 ** 1.5 - 0.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("corner", [(0, 0), (1, 0), (1, 1), (0, 1)])
+def test_grain_centre_exactly_on_a_box_vertex_gets_one_finite_contact_pointing_inside(corner):
+    """At a vertex the distance to both segments is 0 and no direction is
+    defined by the geometry: the contact must still be single (polygon
+    corners give one contact), its normal a unit vector that is the inward
+    normal of one of the two segments (the left normal of a CCW loop), and
+    its force finite."""
+    length = 0.1
+    segments = square_box(length)
+    x = length * np.array([corner], dtype=float)
+    r = np.array([0.01])
+    c = []
+    mill.detect_contacts(c, [], x, r, segments)
+    assert len(c) == 1
+    kind, (g, k), (dn, _), normal, _ = c[0]
+    assert kind == 1 and g == 0
+    assert dn == pytest.approx(-0.01, rel=1e-12)
+    p1, p2 = segments[k][0]
+    assert np.allclose(p1, x[0]) or np.allclose(p2, x[0])  # a segment through the vertex
+    edge = (p2 - p1) / np.hypot(*(p2 - p1))
+    np.testing.assert_allclose(normal, [-edge[1], edge[0]], atol=1e-15)
+    f, t = mill.solve_contacts(c, np.zeros((1, 2)), np.zeros(1), r, segments,
+                               [[1e6, 1.0], [1e4, 1.0, 0.5]], 1e-5)
+    assert np.isfinite(f).all() and np.isfinite(t).all()
+    np.testing.assert_allclose(f[0], 1e6 * 0.01 ** 1.5 * normal, rtol=1e-12)
+
+
+def test_grain_sizes_spanning_1_to_10_in_one_box_run_without_losing_small_grains():
+    """Radii 0.3 to 3 mm thrown down together in a box (the cell grid is
+    sized by the largest grain, dt by the lightest pair): no NaN, no
+    overlap beyond the limit, no grain out of the box, none inside a big one."""
+    rng = np.random.default_rng(5)
+    big, small = np.full(4, 3e-3), np.full(20, 0.3e-3)
+    r = np.concatenate([big, small])
+    length = 0.03
+    xb = np.stack([np.linspace(0.005, 0.025, 4), np.full(4, 0.0055)], axis=1)
+    gx, gy = np.meshgrid(np.linspace(0.002, 0.028, 10), [0.0008, 0.0018])
+    xs = np.stack([gx.ravel() + rng.uniform(-3e-4, 3e-4, 20), gy.ravel()], axis=1)
+    x = np.concatenate([xb, xs])
+    # No overlaps at the start.
+    d = np.hypot(*(x[:, None] - x[None]).transpose(2, 0, 1)) - (r[:, None] + r[None])
+    assert (d[np.triu_indices(len(r), 1)] > 0).all()
+    v = np.zeros_like(x)
+    v[:, 1] = -0.3
+    param = default_param(1e8, r)
+    dt = mill.stable_time_step(1e8, param[1][0], 0.5 * float(disk_mass(0.3e-3)), 1.0)
+    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length), param, dt,
+                          gravity=(0.0, -G))
+    small_contacts = 0
+    for _ in range(200):
+        sim.step(10)
+        sim.check_energy()
+        kind, a, b = sim.contact[:3]
+        small_contacts += int(((kind == 0) & (a < 4) & (b >= 4)).sum())
+    assert small_contacts > 0  # big grains met small ones
+    assert_finite_state(sim)
+    assert sim.max_overlap() < sim.overlap_limit
+    assert np.all((sim.x > 0) & (sim.x < length))
+    centre_gap = np.hypot(*(sim.x[4:, None] - sim.x[None, :4]).transpose(2, 0, 1))
+    assert (centre_gap > 3e-3).all()  # no small centre inside a big grain
