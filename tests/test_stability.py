@@ -553,3 +553,70 @@ def test_grain_sizes_spanning_1_to_10_in_one_box_run_without_losing_small_grains
     assert np.all((sim.x > 0) & (sim.x < length))
     centre_gap = np.hypot(*(sim.x[4:, None] - sim.x[None, :4]).transpose(2, 0, 1))
     assert (centre_gap > 3e-3).all()  # no small centre inside a big grain
+
+
+# ------------------------------------------------------------ mill speeds ---
+
+def test_mill_at_froude_5_presses_a_ring_of_grains_on_the_wall_in_rigid_rotation():
+    """Froude omega^2 R/g = 5, far past centrifuging (1).  A closed ring of
+    28 touching grains on the wall, started at 0.8 of the wall's speed and
+    without spin, is spun up by wall friction (the ring's contacts keep the
+    grains from rolling freely).  After a quarter turn every grain must be
+    pressed on the wall (a wall contact each, centre at the wall's distance)
+    and the kinetic energy, translational plus rotational, that of rigid
+    rotation, sum m (omega |x|)^2/2 + I omega^2/2, within 20%: gravity, 1/5
+    of the centrifugal pull, rocks the ring by up to ~10% (measured 8%)."""
+    nseg, n = 64, 28
+    r = np.full(n, 1e-3)
+    centre = DRUM_R * math.cos(math.pi / nseg) - r[0]  # touching the faces
+    theta = -math.pi / 2 + 2 * math.pi * np.arange(n) / n
+    x = centre * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    omega = math.sqrt(5.0 * G / DRUM_R)
+    v = 0.8 * omega * np.stack([-x[:, 1], x[:, 0]], axis=1)
+    param = default_param(1e6, r)
+    dt = mill.stable_time_step(1e6, param[1][0], 0.5 * float(disk_mass(r[0])), omega * DRUM_R)
+    sim = mill.Simulation(x, v, np.zeros(n), r, RHO, drum(DRUM_R, nseg), param, dt,
+                          gravity=(0.0, -G), omega_wall=omega)
+    ratios = []
+    for k in range(8):  # ~1.1 turns
+        sim.step(250)
+        sim.check_energy()
+        assert_finite_state(sim)
+        if sim.time * omega < 0.5 * math.pi:
+            continue  # spin-up
+        kind, a = sim.contact[:2]
+        assert set(a[kind == 1].tolist()) == set(range(n)), "a grain left the wall"
+        distance = np.hypot(sim.x[:, 0], sim.x[:, 1])
+        assert (distance > centre - 0.05 * r).all()
+        rigid = 0.5 * omega ** 2 * (float(sim.mass @ distance ** 2) + float(sim.inertia.sum()))
+        ratios.append((sim.kinetic_energy() + sim.rotational_energy()) / rigid)
+    assert len(ratios) >= 5
+    np.testing.assert_allclose(ratios, 1.0, atol=0.2)
+
+
+def test_mill_at_rest_lets_the_bed_settle_with_no_wall_work():
+    """omega = 0: the boundary does not move and does no work; a bed thrown
+    down only loses energy (dissipation grows, never negative) and comes to
+    rest inside the drum."""
+    x, r, segments = drum_bed()
+    sim = drum_sim(default_param(1e7, r), x, r, segments, omega=0.0)
+    ends0 = sim.ends.copy()
+    dissipated, kinetic = [], []
+    for _ in range(300):
+        sim.step(10)
+        sim.check_energy()
+        dissipated.append(sim.dissipated_energy())
+        kinetic.append(sim.kinetic_energy() + sim.rotational_energy())
+    assert sim.wall_work == 0.0
+    np.testing.assert_array_equal(sim.ends, ends0)
+    np.testing.assert_array_equal(sim.seg_velocity, 0.0)
+    # The dissipated energy may dip only by Verlet's error on the energy in
+    # the contacts, O((dt/t_c)^2) ~ 1e-3 of an impact's energy at t_c/30
+    # (measured: 1.3e-3 of the peak kinetic energy, several impacts at once).
+    scale = max(kinetic)
+    assert min(dissipated) >= -3e-3 * scale
+    assert np.all(np.diff(dissipated) >= -3e-3 * scale)
+    assert dissipated[-1] > 0.5 * scale  # most of the drop's energy is gone
+    assert kinetic[-1] < 0.1 * scale
+    assert_finite_state(sim)
+    assert mill.points_inside(sim.x, sim.ends).all()
