@@ -620,3 +620,107 @@ def test_mill_at_rest_lets_the_bed_settle_with_no_wall_work():
     assert kinetic[-1] < 0.1 * scale
     assert_finite_state(sim)
     assert mill.points_inside(sim.x, sim.ends).all()
+
+
+# ------------------------------------------------------------- tunnelling ---
+
+def wall_shot(travel, gap, kn=1e8, closed=True, **kw):
+    """Grain 1 of two, radius R1, ``gap`` (in radii) in front of the right
+    wall x = L of a box (or of that wall alone, an open boundary), fired at
+    it at ``travel`` radii per step; grain 0 sits still far from it.  dt is
+    t_c/30 of a 1 m/s wall impact at kn = 1e8."""
+    length = 20 * R1
+    segments = square_box(length) if closed else [segment((length, 0.0), (length, length))]
+    dt = mill.stable_time_step(1e8, 0.0, float(disk_mass(R1)), 1.0)
+    x = np.array([[5 * R1, 10 * R1], [length - (1 + gap) * R1, 10 * R1]])
+    v = np.array([[0.0, 0.0], [travel * R1 / dt, 0.0]])
+    sim = mill.Simulation(x, v, np.zeros(2), np.full(2, R1), RHO, segments, frictionless(kn), dt,
+                          gravity=(0.0, 0.0), **kw)
+    return sim, length
+
+
+@pytest.mark.parametrize("closed", [True, False], ids=["box", "open_wall"])
+def test_grain_jumping_over_a_wall_in_one_step_without_touching_it_is_caught_by_travel_check(
+        closed):
+    """3 radii per step from half a radius in front: after one step the
+    centre is 1.5 r behind the wall, so no contact ever exists and neither
+    the overlap nor the behind-the-wall check can see it.  The travel check
+    (more than half a radius per step) must, at step 1, naming grain 1.
+    With an open boundary it is the only check there is."""
+    sim, length = wall_shot(3.0, 0.5, closed=closed)
+    with pytest.raises(mill.InstabilityError, match=r"moves 3(\.0)? of its radius per step") as info:
+        sim.step(5)
+    assert sim.steps == 1
+    assert_names_step_grain_and_remedy(info.value, sim, 2)
+    assert info.value.grain == 1
+    assert sim.x[1, 0] > length + R1  # it had indeed passed the wall untouched
+    c = []
+    mill.detect_contacts(c, [], sim.x, sim.r, sim.segments())
+    assert c == []
+
+
+def test_grain_pushed_behind_a_wall_within_the_travel_limit_is_reported_as_tunnelled():
+    """The behind-the-wall check on its own: overlap_limit = 1 and a
+    nearly springless wall (kn = 1e-6) let the grain, starting 0.7 r into
+    the wall, cross it at 0.45 r per step (below the travel check's 0.5).
+    After one step its centre is 0.15 r behind the wall, still touching it
+    (overlap 0.85 r, within the limit): the run must stop there, saying that
+    grain 1 tunnelled behind segment 1 (the right wall)."""
+    sim, length = wall_shot(0.45, -0.7, kn=1e-6, overlap_limit=1.0)
+    with pytest.raises(mill.InstabilityError, match=r"behind segment 1\b.*tunnel") as info:
+        sim.step(5)
+    assert sim.steps == 1
+    assert_names_step_grain_and_remedy(info.value, sim, 2)
+    assert info.value.grain == 1
+    assert length < sim.x[1, 0] < length + R1
+
+
+@pytest.mark.parametrize("travel", [0.005, 0.01, 0.05, 0.2, 0.4, 0.6, 1.0, 2.0, 4.0, 10.0])
+def test_grain_fired_at_a_wall_bounces_back_or_stops_the_run_but_is_never_lost(travel):
+    """From 0.005 r per step (0.5 m/s, an impact dt resolves) to 10 r per
+    step (1 km/s): after 300 steps either the grain is back inside the box
+    moving away from the wall, or an InstabilityError names it.  Ending
+    outside the box with no error is the one outcome not allowed; an error
+    at up to 1 m/s (0.01 r per step, the speed dt is made for) would be a
+    false alarm."""
+    sim, length = wall_shot(travel, 0.5)
+    try:
+        for _ in range(30):
+            sim.step(10)
+            sim.check_energy()
+    except mill.InstabilityError as err:
+        assert travel > 0.01, str(err)
+        assert err.grain == 1, str(err)
+        assert re.search(r"\bgrain 1\b", str(err)), str(err)
+        return
+    assert travel < 0.5  # faster shots must be caught by the travel check
+    assert mill.points_inside(sim.x, sim.ends).all()
+    assert sim.v[1, 0] < 0  # rebounded
+    assert sim.max_overlap() < sim.overlap_limit
+
+
+def test_wall_sweeping_past_a_grain_in_one_step_is_reported_not_silent():
+    """The travel check looks at grain motion only.  A 10 cm box turning
+    about its centre so fast that its wall moves 10 grain radii per step at
+    a grain near a corner: after a few steps the wall has swept past the
+    grain without a contact ever being seen and the grain is outside the
+    box.  Either the constructor must refuse the boundary speed (naming
+    omega_wall / dt) or a step must stop, naming the grain."""
+    length, r0, dt = 0.1, 1e-3, 1e-5
+    segments = square_box(length, origin=(-0.05, -0.05))
+    x = np.array([[0.045, 0.045]])
+    omega = 10 * r0 / (math.hypot(*x[0]) * dt)
+    try:
+        sim = mill.Simulation(x, np.zeros((1, 2)), np.zeros(1), np.array([r0]), RHO, segments,
+                              frictionless(1e7), dt, gravity=(0.0, 0.0), omega_wall=omega)
+    except ValueError as err:
+        assert re.search(r"omega_wall|dt", str(err)), str(err)
+        return
+    try:
+        sim.step(11)  # a quarter turn
+    except mill.InstabilityError as err:
+        assert err.grain == 0 and re.search(r"\bgrain 0\b", str(err)), str(err)
+        return
+    inside = bool(mill.points_inside(sim.x, sim.ends)[0])
+    pytest.fail(f"no error; after {sim.steps} steps the grain is "
+                f"{'inside' if inside else 'outside'} the box")
