@@ -985,7 +985,16 @@ class Simulation:
         self.steps = 0
         self.rebuilds = 0
         self.wall_work = 0.0
+        wall_step = abs(self.omega_wall) * self.dt * (
+            float(np.sqrt((self.ends ** 2).sum(axis=-1)).max()) if len(self.ends) else 0.0)
+        if self.rotate_boundary and n and wall_step > 0.5 * self._rmin:
+            raise ValueError(
+                f"omega_wall = {self.omega_wall:.4g} rad/s moves the boundary by {wall_step:.3g} m"
+                f" per step of dt = {self.dt:.3g} s, more than half the smallest radius "
+                f"({self._rmin:.3g} m): grains would be swept through the wall unseen; lower "
+                f"dt or omega_wall")
         self.pi = None
+        self._records = None  # the contact records while the list API drives
         self._build_neighbours(history)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
@@ -1095,8 +1104,23 @@ class Simulation:
         self._contact = arrays
 
     # -- time stepping -----------------------------------------------------
-    def step(self, nsteps=1):
-        """Advance ``nsteps`` steps of velocity Verlet."""
+    def step(self, nsteps=1, brief_api=False):
+        """Advance ``nsteps`` steps of velocity Verlet.
+
+        With ``brief_api`` the brief's list functions (``detect_contacts``,
+        ``solve_contacts``, through ``step_lists``) move the grains instead of
+        the fast path: the same state, bookkeeping and checks, many times
+        slower; the reference the fast path is tested against.
+        """
+        if brief_api:
+            self._step_with_lists(int(nsteps))
+            return
+        if self._records is not None:
+            # Back from list steps: their records hold the tangential history.
+            kind, a, b, _, disp, _, _ = _record_arrays(self._records, normals=False,
+                                                        forces=False)
+            self._build_neighbours(history=(kind, a, b, disp))
+            self._records = None
         h = 0.5 * self.dt
         for _ in range(int(nsteps)):
             _kick(self.v, self.w, self.f, self.t, self._kick_terms, h)
@@ -1105,10 +1129,31 @@ class Simulation:
             if self._needs_rebuild():
                 self._build_neighbours()
             self.f, self.t = self._forces()
-            self._check_step()
+            self._check_state(self._c.gap, self._c.g, self._c.k)
             _kick(self.v, self.w, self.f, self.t, self._kick_terms, h)
             power = self._power_of_walls()
             self.wall_work += h * (self._wall_power + power)  # trapezoidal rule
+            self._wall_power = power
+
+    def _step_with_lists(self, nsteps):
+        h = 0.5 * self.dt
+        param = [[self.kn, self.gn], [self.kt, self.gt, self.mu]]
+        if self._records is None:
+            self._records = self.contacts()
+        segments = self.segments()
+        for _ in range(nsteps):
+            self.advance_boundary()
+            segments_next = self.segments()
+            self._records, self.f, self.t = step_lists(
+                self.x, self.v, self.w, self.r, self.mass, self.inertia, segments,
+                self._records, param, self.dt, self.gravity, self.f, self.t, segments_next)
+            segments = segments_next
+            self.contact = _record_arrays(self._records)
+            kind, a, b, dn, _, _, force = self.contact
+            wall = np.flatnonzero(kind == WALL)
+            self._check_state(dn, a.take(wall), b.take(wall))
+            power = wall_power(b.take(wall), (force[wall, 0], force[wall, 1]), self.seg_velocity)
+            self.wall_work += h * (self._wall_power + power)
             self._wall_power = power
 
     def advance_boundary(self):
@@ -1146,9 +1191,11 @@ class Simulation:
                 f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
                 f"{self.overlap_limit:.0%}: place the grains apart")
 
-    def _check_step(self):
-        """Stop a run that went unstable, naming the step, grain and cause."""
-        gap = self._c.gap
+    def _check_state(self, gap, g, k):
+        """Stop a run that went unstable, naming the step, grain and cause.
+
+        ``gap`` holds the contacts' gaps; (g, k) the grain-segment contacts.
+        """
         if len(gap) and not gap.min() >= -self.overlap_limit * self._rmin:  # and NaN
             overlap, kind, i, j = self._worst_overlap()
             if not overlap <= self.overlap_limit:
@@ -1164,15 +1211,14 @@ class Simulation:
                                 <= 0.35 * self._rmin):
             speed2 = self.v[:, 0] * self.v[:, 0] + self.v[:, 1] * self.v[:, 1]
             step_length = np.sqrt(speed2) * self.dt / self.r
-            g = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
-            if not step_length[g] <= 0.5:
+            fast = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
+            if not step_length[fast] <= 0.5:
                 raise InstabilityError(
-                    f"step {self.steps} (t = {self.time:.6g} s): grain {g} moves "
-                    f"{step_length[g]:.2g} of its radius per step (speed "
-                    f"{math.sqrt(speed2[g]):.3g} m/s): it may cross a wall unseen; the run is "
-                    f"unstable or the time step {self.dt:.3g} s too large for this speed: "
-                    f"lower dt", self.steps, g)
-        g, k = self._c.g, self._c.k
+                    f"step {self.steps} (t = {self.time:.6g} s): grain {fast} moves "
+                    f"{step_length[fast]:.2g} of its radius per step (speed "
+                    f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the run "
+                    f"is unstable or the time step {self.dt:.3g} s too large for this speed: "
+                    f"lower dt", self.steps, fast)
         if self.inside_sign and len(g):
             e = _take(self.ends, k)
             abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
@@ -1193,12 +1239,15 @@ class Simulation:
                  + abs(self.wall_work))
         created = -self.dissipated_energy()
         if created > tolerance * scale and created > 1e-12 * abs(self.energy0):
+            speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
+            g = int(np.argmax(speed2))
             raise InstabilityError(
                 f"step {self.steps} (t = {self.time:.6g} s): the total energy grew by "
                 f"{created:.3g} J/m ({created / max(scale, 1e-300):.0%} of the kinetic and "
-                f"elastic energy), which no contact law creates: the time step {self.dt:.3g} s"
-                f" is too large; lower dt (the contact time t_c ~ "
-                f"{self.contact_time():.3g} s)", self.steps)
+                f"elastic energy), which no contact law creates; the fastest grain is grain "
+                f"{g} at {math.sqrt(speed2[g]):.3g} m/s. The time step {self.dt:.3g} s is too "
+                f"large: lower dt (the contact time t_c ~ {self.contact_time():.3g} s)",
+                self.steps, g)
 
     def contact_time(self):
         """Hertz contact time of the lightest pair at the fastest grain's speed."""

@@ -256,61 +256,18 @@ def list_frames(folder):
     return sorted(glob.glob(os.path.join(folder, "frame_[0-9][0-9][0-9][0-9][0-9].npz")))
 
 
-class Stepper:
-    """One interface over the two drivers: the fast path and the list loop."""
-
-    def __init__(self, meta, x, v, w, t, history=None, forces=None, brief_api=False):
-        kn, gn, kt, gt, mu = meta["param"]
-        self.param = [[kn, gn], [kt, gt, mu]]
-        self.meta = meta
-        self.brief_api = brief_api
-        seg0 = [[[e[0].copy(), e[1].copy()], [0.0, 0.0]] for e in meta["segments"]]
-        self.sim = mill.Simulation(
-            x, v, w, meta["radius"], meta["density"], seg0, self.param, float(meta["dt"]),
-            gravity=meta["gravity"], omega_wall=float(meta["omega"]),
-            rotate_boundary=bool(meta["rotate_boundary"]), time=t, history=history,
-            forces=forces)
-        if brief_api:
-            sim = self.sim
-            self.segments = sim.segments()
-            self.contacts = sim.contacts()
-            self.f, self.t = sim.f.copy(), sim.t.copy()
-
-    @property
-    def time(self):
-        return self.sim.time
-
-    def step(self, nsteps):
-        sim = self.sim
-        if not self.brief_api:
-            sim.step(nsteps)
-            return
-        # The brief's list functions drive the grains; the Simulation object
-        # only keeps the arrays and the rotating boundary.
-        h = 0.5 * sim.dt
-        for _ in range(nsteps):
-            sim.advance_boundary()
-            s_next = sim.segments()
-            self.contacts, self.f, self.t = mill.step_lists(
-                sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, self.segments,
-                self.contacts, self.param, sim.dt, sim.gravity, self.f, self.t, s_next)
-            self.segments = s_next
-            # The Simulation's contact view, for diagnostics, frames and the
-            # work of the walls.
-            sim.contact = mill._record_arrays(self.contacts)
-            kind, _, b, _, _, _, force = sim.contact
-            wall = np.flatnonzero(kind == mill.WALL)
-            power = mill.wall_power(b[wall], force[wall].T, sim.seg_velocity)
-            sim.wall_work += h * (sim._wall_power + power)
-            sim._wall_power = power
-        sim.f, sim.t = self.f, self.t
-
-    def contact_records(self):
-        return self.contacts if self.brief_api else self.sim.contacts()
+def make_simulation(meta, x, v, w, t, history=None, forces=None):
+    """The Simulation of a scene's meta data and a state."""
+    kn, gn, kt, gt, mu = meta["param"]
+    segments = [[[e[0].copy(), e[1].copy()], [0.0, 0.0]] for e in meta["segments"]]
+    return mill.Simulation(
+        x, v, w, meta["radius"], meta["density"], segments, [[kn, gn], [kt, gt, mu]],
+        float(meta["dt"]), gravity=meta["gravity"], omega_wall=float(meta["omega"]),
+        rotate_boundary=bool(meta["rotate_boundary"]), time=t, history=history,
+        forces=forces)
 
 
-def frame_arrays(stepper, meta, stress):
-    sim = stepper.sim
+def frame_arrays(sim, meta, stress):
     kind, a, b, dn, disp, normal, force = sim.contact
     out = dict(time=sim.time, step=sim.steps, x=sim.x, v=sim.v, w=sim.w, segments=sim.ends,
                n_contacts=len(kind), force=sim.f, torque=sim.t,
@@ -354,11 +311,10 @@ def run(args):
         state = dict(x=x0, v=np.zeros((n, 2)), w=np.zeros(n), t=0.0)
         first_frame = 0
     try:
-        stepper = Stepper(meta, state["x"], state["v"], state["w"], state["t"],
-                          state.get("history"), state.get("forces"), args.brief_api)
+        sim = make_simulation(meta, state["x"], state["v"], state["w"], state["t"],
+                              state.get("history"), state.get("forces"))
     except ValueError as err:
         raise RunError(str(err)) from None
-    sim = stepper.sim
     if "dissipated" in state:
         sim.energy0 = sim.total_energy() + state["dissipated"]
         sim.steps = state["step"]
@@ -385,19 +341,19 @@ def run(args):
     frame_no = first_frame
     try:
         if frame_no == 0:
-            write_atomic(frame_path(folder, 0), **frame_arrays(stepper, meta, not args.no_stress))
+            write_atomic(frame_path(folder, 0), **frame_arrays(sim, meta, not args.no_stress))
             frame_no = 1
         while sim.steps < total_steps and not stop["now"]:
             nsteps = min(steps_per_frame - sim.steps % steps_per_frame, total_steps - sim.steps)
             try:
-                stepper.step(nsteps)
+                sim.step(nsteps, brief_api=args.brief_api)
                 sim.check_energy()
             except mill.InstabilityError as err:
                 raise RunError(f"{err}. Frames 0 to {frame_no - 1} in {folder}/ are valid.") \
                     from None
             if sim.steps % steps_per_frame == 0:
                 write_atomic(frame_path(folder, frame_no),
-                             **frame_arrays(stepper, meta, not args.no_stress))
+                             **frame_arrays(sim, meta, not args.no_stress))
                 frame_no += 1
             now = clock.perf_counter()
             if not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
