@@ -20,7 +20,6 @@ contact ``[kind, [i, j], [dn, dt], normal, force]``, param
 
 import contextlib
 import copy
-import math
 import os
 import re
 import signal

@@ -208,10 +208,12 @@ def test_millrun_with_forced_time_step_far_above_contact_time_exits_2_and_keeps_
     these steps are 2 and 5 t_c.  The run must end with status 2 and a
     message naming the step and grain and the valid frames 0..K; exactly
     frames 0..K are on disk, each complete and finite, all before the step
-    that failed."""
+    that failed.  The mill stands still (--omega 0): at 5e-3 s a turning
+    lifter would move more than half a grain radius per step, which
+    Simulation refuses before the first step."""
     out = str(tmp_path / "unstable")
-    status = millRun.main(TINY + ["--time", "0.3", "--frames", "30", "--dt", dt, "--force-dt",
-                                  "--out", out])
+    status = millRun.main(TINY + ["--omega", "0", "--time", "0.3", "--frames", "30", "--dt", dt,
+                                  "--force-dt", "--out", out])
     err = capsys.readouterr().err
     assert status == 2, err
     with np.load(os.path.join(out, "meta.npz")) as meta:
@@ -236,14 +238,15 @@ def test_millrun_with_forced_time_step_far_above_contact_time_exits_2_and_keeps_
 
 
 def test_millrun_brief_api_run_stops_when_grains_cross_the_wall_unseen(tmp_path, capsys):
-    """dt = 0.2 s: released grains fall 0.2 m in the first step, right
-    through the bottom of the 0.1 m mill without ever touching it.  The fast
-    path stops at step 1 ('moves 49 of its radius per step'); the --brief-api
-    path (mill.step_lists) runs no per-step check, the energy stays
-    conserved in free fall, and the run ends with status 0 and every grain
-    metres outside the mill."""
+    """dt = 0.2 s in a mill at rest: released grains fall 0.2 m in the
+    first step, right through the bottom of the 0.1 m mill without ever
+    touching it.  The fast path stops at step 1 ('moves 49 of its radius per
+    step'); the --brief-api path (mill.step_lists) must too.  (It used to
+    run no per-step check: the energy stays conserved in free fall, and the
+    run ended with status 0 and every grain metres outside the mill.)"""
     common = ["--mesh", MILL, "--grains", "10", "--radius", "4e-3", "5e-3", "--kn", "3e7",
-              "--quiet", "--time", "2", "--frames", "5", "--dt", "0.2", "--force-dt"]
+              "--omega", "0", "--quiet", "--time", "2", "--frames", "5", "--dt", "0.2",
+              "--force-dt"]
     fast = str(tmp_path / "fast")
     assert millRun.main(common + ["--out", fast]) == 2
     assert "moves" in capsys.readouterr().err
@@ -254,7 +257,8 @@ def test_millrun_brief_api_run_stops_when_grains_cross_the_wall_unseen(tmp_path,
     radius = max(float(np.hypot(f["x"][:, 0], f["x"][:, 1]).max()) for f in frames)
     assert status == 2, f"grains left the 0.1 m mill (up to {radius:.3g} m from its axis) " \
                         f"and the run succeeded"
-    assert re.search(r"\bstep \d+\b.*\bgrain \d+\b", err), err
+    assert re.search(r"\bstep 1\b.*\bgrain \d+\b.*moves", err), err
+    assert radius < 0.1  # the frames on disk hold grains inside the mill
 
 
 # ---------------------------------------------------- extreme parameters ---
@@ -645,10 +649,11 @@ def test_grain_jumping_over_a_wall_in_one_step_without_touching_it_is_caught_by_
     """3 radii per step from half a radius in front: after one step the
     centre is 1.5 r behind the wall, so no contact ever exists and neither
     the overlap nor the behind-the-wall check can see it.  The travel check
-    (more than half a radius per step) must, at step 1, naming grain 1.
+    (more than half a radius per step) must stop it at step 1, naming grain 1.
     With an open boundary it is the only check there is."""
     sim, length = wall_shot(3.0, 0.5, closed=closed)
-    with pytest.raises(mill.InstabilityError, match=r"moves 3(\.0)? of its radius per step") as info:
+    travel = r"moves 3(\.0)? of its radius per step"
+    with pytest.raises(mill.InstabilityError, match=travel) as info:
         sim.step(5)
     assert sim.steps == 1
     assert_names_step_grain_and_remedy(info.value, sim, 2)
