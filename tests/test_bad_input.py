@@ -448,6 +448,27 @@ def test_detect_contacts_does_not_give_a_history_to_the_wrong_pair_from_a_bad_co
     assert c[0][2][1] == 0.0, "contact (1, 2) took the history of cold record (0, 5)"
 
 
+def test_simulation_does_not_give_a_history_to_the_wrong_pair_from_a_bad_history_entry():
+    """The same key aliasing through ``Simulation(history=(kind, i, j, dt))``
+    (millRun --resume passes a frame's history): an entry naming grain 5 of
+    3 lands on pair (1, 2), whose first force then carries a tangential
+    spring force it never built up.  Refuse it (naming history and the
+    index) or ignore it."""
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [1.92, 0.0]])
+    r = np.full(3, 0.5)
+    history = (np.array([0]), np.array([0]), np.array([5]), np.array([0.123]))
+    try:
+        sim = mill.Simulation(x, np.zeros((3, 2)), np.zeros(3), r, RHO, [],
+                              [[1e3, 0.0], [1e3, 0.0, 0.5]], DT, gravity=(0.0, 0.0),
+                              history=history)
+    except ValueError as err:
+        assert re.search(r"\bhistory\b", str(err)) and "5" in str(err), str(err)
+        return
+    (rec,) = sim.contacts()
+    assert rec[1] == [1, 2]
+    assert rec[2][1] == 0.0, "pair (1, 2) took the history of entry (0, 5)"
+
+
 # ------------------------------------------------------------------ stress ---
 
 @pytest.mark.parametrize("R_, pattern", [
