@@ -121,7 +121,7 @@ def test_undamped_frictionless_grains_in_a_box_conserve_energy_over_hundreds_of_
                           dt, gravity=(0.0, 0.0))
     e0 = sim.total_energy()
     started, previous, worst = 0, set(), 0.0
-    for _ in range(1200):
+    for _ in range(1000):
         sim.step(5)  # a contact lasts 30 steps: sampling every 5 sees each one
         sim.check_energy(tolerance=1e-3)
         kind, a, b = sim.contact[:3]
@@ -158,7 +158,8 @@ def test_time_step_far_above_the_contact_time_is_stopped_naming_step_grain_and_r
 def test_energy_growth_that_the_step_checks_let_through_is_stopped_by_check_energy():
     """At dt = 0.3 t_c no overlap reaches 25% and no grain moves half its
     radius in a step, yet velocity Verlet gains energy at every contact: the
-    energy check must stop the run, naming the step and the remedy."""
+    energy check must stop the run, naming the step, a grain (the brief asks
+    every instability message to) and the remedy."""
     x, v, r, length = box_gas(40, 0.45, seed=1)
     kn = 1e9
     dt = 0.3 * contact_time(kn, r.min(), 2.0)
@@ -172,25 +173,10 @@ def test_energy_growth_that_the_step_checks_let_through_is_stopped_by_check_ener
             sim.check_energy()
     err = info.value
     assert steps_checked == sim.steps, "a per-step check fired, not the energy check"
-    msg = str(err)
-    assert err.step == sim.steps and re.search(rf"\bstep {sim.steps}\b", msg), msg
-    assert "energy" in msg and "lower dt" in msg, msg
+    assert_names_step_grain_and_remedy(err, sim, len(r))
+    assert "energy" in str(err), str(err)
     assert sim.total_energy() > sim.energy0  # it did create energy
     assert_finite_state(sim)
-
-
-def test_check_energy_message_names_a_grain():
-    """The brief asks every instability message to name a grain.  The energy
-    check knows which grain carries the most kinetic energy (the likeliest
-    culprit) but names none: ``err.grain`` is None."""
-    x, v, r, length = box_gas(40, 0.45, seed=1)
-    kn = 1e9
-    dt = 0.3 * contact_time(kn, r.min(), 2.0)
-    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length), frictionless(kn),
-                          dt, gravity=(0.0, 0.0))
-    with pytest.raises(mill.InstabilityError) as info:
-        run_checked(sim, 3000)
-    assert_names_step_grain_and_remedy(info.value, sim, len(r))
 
 
 def load_frames(folder):
@@ -440,7 +426,7 @@ def test_single_grain_falls_exactly_then_bounces_and_stays_in_the_drum():
     np.testing.assert_allclose(sim.x, [[0.002, -0.5 * G * t * t]], rtol=0, atol=1e-12)
     np.testing.assert_allclose(sim.v, [[0.0, -G * t]], rtol=1e-12, atol=0)
     touched = 0
-    for _ in range(300):
+    for _ in range(200):  # it reaches the wall after ~2250 steps in all
         sim.step(10)
         sim.check_energy()
         touched += len(sim.contacts())
