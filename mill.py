@@ -105,7 +105,8 @@ def set_segments(filename):
     """
     filename = os.fspath(filename)
     if not os.path.isfile(filename):
-        raise FileNotFoundError(f"mesh file {filename!r} does not exist")
+        what = "is a folder, not a mesh file" if os.path.isdir(filename) else "does not exist"
+        raise FileNotFoundError(f"mesh file {filename!r} {what}")
     try:
         import gmsh
     except ImportError as err:  # pragma: no cover - gmsh is a dependency
@@ -149,29 +150,43 @@ def set_angular_velocity(s, omega):
     omega = float(omega)
     if not math.isfinite(omega):
         raise ValueError(f"omega must be a finite number, got {omega!r}")
-    for seg in s:
-        (p1, p2), _ = seg
-        xm, ym = 0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1])
-        seg[1] = [-omega * ym, omega * xm]
+    ends, _ = segment_arrays(s)  # checks every record before changing any
+    for seg, velocity in zip(s, _rigid_velocity(ends, omega).tolist()):
+        seg[1] = velocity
 
 
 def segment_arrays(s):
     """Return the segments as arrays ``(ends, velocity)``.
 
     ``ends`` has shape (nseg, 2, 2): ``ends[k, 0]`` is p1 and ``ends[k, 1]``
-    p2 of segment k; ``velocity`` has shape (nseg, 2).
+    p2 of segment k; ``velocity`` has shape (nseg, 2).  A malformed or
+    non-finite record is named in the error.
     """
     if len(s) == 0:
         return np.zeros((0, 2, 2)), np.zeros((0, 2))
     try:
-        ends = np.array([seg[0] for seg in s], dtype=float).reshape(-1, 2, 2)
-        velocity = np.array([seg[1] for seg in s], dtype=float).reshape(-1, 2)
-    except (ValueError, TypeError, IndexError) as err:
-        raise ValueError("segments must be [[p1, p2], [vx, vy]] with p1, p2 of 2 floats: "
-                         f"{err}") from None
-    if len(ends) != len(s) or len(velocity) != len(s):
-        raise ValueError("segments must be [[p1, p2], [vx, vy]] with p1, p2 of 2 floats")
+        ends = np.array([seg[0] for seg in s], dtype=float)
+        velocity = np.array([seg[1] for seg in s], dtype=float)
+        if ends.shape != (len(s), 2, 2) or velocity.shape != (len(s), 2):
+            raise ValueError
+    except (ValueError, TypeError, IndexError, KeyError):
+        k = next(k for k, seg in enumerate(s) if not _is_segment(seg))
+        raise ValueError(f"segments[{k}] = {s[k]!r} is not a segment [[p1, p2], [vx, vy]] "
+                         f"with points and velocity of 2 numbers") from None
+    for name, values in (("end point", ends), ("velocity", velocity)):
+        if not np.isfinite(values).all():
+            k = int(np.flatnonzero(~np.isfinite(values.reshape(len(s), -1)).all(axis=1))[0])
+            raise ValueError(f"segments[{k}] has a non-finite {name}: {s[k]!r}")
     return ends, velocity
+
+
+def _is_segment(seg):
+    """True for a well-formed segment record [[p1, p2], [vx, vy]]."""
+    try:
+        (p1, p2), velocity = seg
+        return all(np.shape(np.asarray(q, dtype=float)) == (2,) for q in (p1, p2, velocity))
+    except (ValueError, TypeError):
+        return False
 
 
 def rotate_points(points, angle):
@@ -567,7 +582,8 @@ def _previous_displacement(cold, kind, a, b, n, nseg):
     zero for new contacts.  A vectorised key lookup (sort + searchsorted)."""
     if not cold or len(kind) == 0:
         return np.zeros(len(kind))
-    ok, oa, ob, _, odt, _, _ = _record_arrays(cold, normals=False, forces=False)
+    ok, oa, ob, _, odt, _, _ = _record_arrays(cold, normals=False, forces=False, name="cold")
+    _check_contact_indices(ok, oa, ob, n, nseg, name="cold")
     okey = _contact_keys(ok, oa, ob, n, nseg)
     key = _contact_keys(kind, a, b, n, nseg)
     return _lookup(okey, odt, key)
@@ -614,31 +630,81 @@ def _records(kind, a, b, dn, tangential, normals, forces=None):
             gc.enable()
 
 
-def _record_arrays(c, normals=True, forces=True):
+def _record_arrays(c, normals=True, forces=True, name="c"):
     """Arrays (kind, i, j, dn, dt, normal, force) read from contact records;
-    normal and force are None unless asked for."""
+    normal and force are None unless asked for.  A malformed record is named
+    in the error as ``name[q]``."""
     q = len(c)
     if q == 0:
         z, zi, z2 = np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros((0, 2))
         return zi, zi, zi, z, z, z2 if normals else None, z2 if forces else None
     chain = itertools.chain.from_iterable
     try:
+        force_rows = list(map(_FIELDS[4], c))  # every record has its five fields
         kind = np.fromiter(map(_FIELDS[0], c), dtype=np.intp, count=q)
         pair = np.fromiter(chain(map(_FIELDS[1], c)), dtype=np.intp)
         disp = np.fromiter(chain(map(_FIELDS[2], c)), dtype=float)
         normal = (np.concatenate(list(map(_FIELDS[3], c)), dtype=float)
                   if normals else np.zeros(2 * q))
-        force = (np.concatenate(list(map(_FIELDS[4], c)), dtype=float)
-                 if forces else np.zeros(2 * q))
-    except (ValueError, TypeError, IndexError) as err:
-        raise ValueError("contacts must be [kind, [i, j], [dn, dt], normal, force] records: "
-                         f"{err}") from None
-    if not (len(pair) == len(disp) == len(normal) == len(force) == 2 * q):
-        raise ValueError("contacts must be [kind, [i, j], [dn, dt], normal, force] records "
-                         "with [i, j], [dn, dt], normal and force of 2 numbers each")
+        force = np.concatenate(force_rows, dtype=float) if forces else np.zeros(2 * q)
+        if not (len(pair) == len(disp) == len(normal) == len(force) == 2 * q):
+            raise ValueError
+    except (ValueError, TypeError, IndexError, KeyError):
+        bad = next((k for k, rec in enumerate(c) if not _is_record(rec)), None)
+        where = f"{name}[{bad}] = {c[bad]!r} is not" if bad is not None else f"{name} holds"
+        raise ValueError(f"{where} a contact record [kind, [i, j], [dn, dt], normal, force] "
+                         f"(ints i, j; floats dn, dt; arrays of 2 floats)") from None
     pair, disp = pair.reshape(q, 2), disp.reshape(q, 2)
     return (kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1],
             normal.reshape(q, 2) if normals else None, force.reshape(q, 2) if forces else None)
+
+
+def _check_record_geometry(dn, normal, name):
+    """Gaps finite and normals finite unit vectors, naming ``name[q]``."""
+    if not np.isfinite(dn).all():
+        q = int(np.flatnonzero(~np.isfinite(dn))[0])
+        raise ValueError(f"{name}[{q}]: dn must be finite, got {dn[q]}")
+    length2 = normal[:, 0] ** 2 + normal[:, 1] ** 2
+    bad = ~(np.abs(length2 - 1.0) <= 1e-6)  # also NaN
+    if bad.any():
+        q = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name}[{q}]: normal must be a finite unit vector, got {normal[q]}")
+
+
+def _is_record(rec):
+    """True for a well-formed contact record (the error path's check)."""
+    try:
+        kind, (i, j), (dn, dt), normal, force = rec
+        float(dn), float(dt)
+        return (all(float(z) == int(z) for z in (kind, i, j))
+                and np.shape(np.asarray(normal, dtype=float)) == (2,)
+                and np.shape(np.asarray(force, dtype=float)) == (2,))
+    except (ValueError, TypeError):
+        return False
+
+
+def _check_contact_indices(kind, a, b, n, nseg, name="c"):
+    """Contacts must be of kind 0 or 1 and name existing grains and segments
+    (segments unchecked when ``nseg`` is None); the error names the first
+    bad record ``name[q]``."""
+    if len(kind) == 0:
+        return
+    grain = kind == GRAIN
+    limit_b = np.where(grain, n, nseg if nseg is not None else np.iinfo(np.intp).max)
+    bad = ~(grain | (kind == WALL)) | (a < 0) | (a >= n) | (b < 0) | (b >= limit_b)
+    if not bad.any():
+        return
+    q = int(np.flatnonzero(bad)[0])
+    k, i, j = int(kind[q]), int(a[q]), int(b[q])
+    if k not in (GRAIN, WALL):
+        why = f"kind must be 0 (grain-grain) or 1 (grain-segment), got {k}"
+    elif not 0 <= i < n:
+        why = f"grain {i} does not exist (grains 0..{n - 1})"
+    elif k == GRAIN:
+        why = f"grain {j} does not exist (grains 0..{n - 1})"
+    else:
+        why = f"segment {j} does not exist (segments 0..{nseg - 1})"
+    raise ValueError(f"{name}[{q}] = [{k}, [{i}, {j}], ...]: {why}")
 
 
 # ------------------------------------------------------------- contact law ---
@@ -703,11 +769,18 @@ def contact_solve(c, dv, param, dt):
     fn : float >= 0, ft : float (along t = (-n_y, n_x)), N.
     """
     kn, gn, kt, gt, mu = _check_param(param)
+    dt = _check_time_step(dt)
+    if not _is_record(c):
+        raise ValueError(f"c must be a contact record [kind, [i, j], [dn, dt], normal, force]"
+                         f" (arrays of 2 floats), got {c!r}")
     normal = np.asarray(c[3], dtype=float)
+    _check_record_geometry(np.array([float(c[2][0])]), normal.reshape(1, 2), "c")
     tangent = np.array([-normal[1], normal[0]])
     dv = np.asarray(dv, dtype=float)
     if dv.shape != (2,):
         raise ValueError(f"dv must be an array of 2 floats, got shape {dv.shape}")
+    if not np.isfinite(dv).all():
+        raise ValueError(f"dv must be finite, got {dv}")
     u_n = float(dv @ normal)
     u_t = float(dv @ tangent)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
@@ -782,16 +855,24 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     f : (n, 2) contact forces, N/m.  t : (n,) torques, N m/m.
     """
     kn, gn, kt, gt, mu = _check_param(param)
-    v = np.asarray(v, dtype=float)
-    r = np.asarray(r, dtype=float)
-    omega = np.asarray(omega, dtype=float).reshape(-1)
+    dt = _check_time_step(dt)
+    r = np.asarray(r, dtype=float).reshape(-1)
     n = len(r)
-    if v.shape != (n, 2) or omega.shape != (n,):
-        raise ValueError(f"v must have shape ({n}, 2) and omega ({n},) for {n} radii; "
-                         f"got {v.shape} and {omega.shape}")
+    r = _check_radii(r, n)
+    v = np.asarray(v, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    if v.shape != (n, 2):
+        raise ValueError(f"v must have shape ({n}, 2) for {n} radii, got {v.shape}")
+    if omega.size != n or omega.shape not in ((n,), (n, 1)):
+        raise ValueError(f"omega must have shape ({n},) (or ({n}, 1)) for {n} radii, got "
+                         f"{omega.shape}" + (f" = ({omega.size},)" if omega.ndim > 1 else ""))
+    omega = omega.reshape(-1)
+    _check_finite_rows("v", v)
+    _check_finite_rows("omega", omega)
     _, seg_velocity = segment_arrays(s)
     kind, a, b, dn, disp, normal, _ = _record_arrays(c, forces=False)
     _check_contact_indices(kind, a, b, n, len(seg_velocity))
+    _check_record_geometry(dn, normal, "c")
     # Work in block order, the grain pairs first: the order the fast path
     # keeps, so that both sum the forces in the same order.
     gi, wi = np.flatnonzero(kind == GRAIN), np.flatnonzero(kind != GRAIN)
@@ -811,23 +892,6 @@ def solve_contacts(c, v, omega, r, s, param, dt):
         rec[2][1] = d
         rec[4] = fv
     return sum_forces(n, r, i, j, (fx[:ng], fy[:ng]), ft[:ng], g, (fx[ng:], fy[ng:]), ft[ng:])
-
-
-def _check_contact_indices(kind, a, b, n, nseg):
-    """Contacts must name existing grains and segments (segments unchecked
-    when ``nseg`` is None)."""
-    if len(kind) == 0:
-        return
-    if not np.isin(kind, (GRAIN, WALL)).all():
-        raise ValueError(f"contact kind must be 0 (grain-grain) or 1 (grain-segment), got "
-                         f"{kind[~np.isin(kind, (GRAIN, WALL))][0]}")
-    grain = kind == GRAIN
-    if a.min() < 0 or a.max() >= n or (grain.any() and (b[grain].min() < 0
-                                                       or b[grain].max() >= n)):
-        raise ValueError(f"a contact names a grain outside 0..{n - 1}")
-    if nseg is not None and (~grain).any() and (b[~grain].min() < 0
-                                               or b[~grain].max() >= nseg):
-        raise ValueError(f"a contact names a segment outside 0..{nseg - 1}")
 
 
 # ------------------------------------------------------------- integration ---
@@ -879,6 +943,9 @@ def dashpot_for_restitution(e, kn, effective_mass, impact_speed):
     impact speed and effective mass (bisection on ``restitution``)."""
     if not 0 < e <= 1:
         raise ValueError(f"restitution must be in (0, 1], got {e!r}")
+    for name, value in (("kn", kn), ("effective_mass", effective_mass),
+                        ("impact_speed", impact_speed)):
+        _check_setting(name, value, positive=True)
     if e == 1:
         return 0.0
     scale = kn ** 0.4 * effective_mass ** 0.6 * impact_speed ** 0.2  # gn of beta = 1
@@ -951,19 +1018,22 @@ class Simulation:
         self.x = self.x.copy()
         self.v = _check_array("v", v, (n, 2)).copy()
         self.w = _check_array("w", np.reshape(w, -1), (n,)).copy()
-        self.rho = np.broadcast_to(np.asarray(rho, dtype=float), (n,)).copy()
-        if (self.rho <= 0).any() or not np.isfinite(self.rho).all():
-            raise ValueError(f"rho must be a positive density, got {self.rho.min()}")
+        rho = np.asarray(rho, dtype=float)
+        if rho.ndim and rho.shape != (n,):
+            raise ValueError(f"rho must be a density or one per grain, shape ({n},), got "
+                             f"shape {rho.shape}")
+        self.rho = np.broadcast_to(rho, (n,)).copy()
+        good = (self.rho > 0) & np.isfinite(self.rho)
+        if not good.all():
+            raise ValueError(f"rho must be a positive density, got {self.rho[~good][0]}")
         self.mass = self.rho * np.pi * self.r ** 2
         self.inertia = 0.5 * self.mass * self.r ** 2
         self._rmin = float(self.r.min()) if n else 1.0
         self.kn, self.gn, self.kt, self.gt, self.mu = _check_param(param)
-        self.dt = float(dt)
-        if not (self.dt > 0 and math.isfinite(self.dt)):
-            raise ValueError(f"dt must be a positive time step, got {dt!r}")
+        self.dt = _check_time_step(dt)
         self.gravity = _check_array("gravity", gravity, (2,))
         self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
-        self.omega_wall = float(omega_wall)
+        self.omega_wall = _check_setting("omega_wall", omega_wall)
         self.rotate_boundary = bool(rotate_boundary) and self.omega_wall != 0.0
         self.time = float(time)
         self.ends0, _ = segment_arrays(segments)  # the boundary at time 0
@@ -971,7 +1041,7 @@ class Simulation:
                      if self.rotate_boundary else self.ends0.copy())
         self.vertex, _ = _vertex_ids(self.ends)
         self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
-        self.overlap_limit = float(overlap_limit)
+        self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
         self.inside_sign = _inside_sign(self.ends, self.vertex)
         if self.inside_sign and n:
             outside = np.flatnonzero(~points_inside(self.x, self.ends))
@@ -981,7 +1051,7 @@ class Simulation:
                                  f"({len(outside)} grains are)")
         if skin is None:
             skin = 0.6 * float(self.r.mean()) if n else 0.0
-        self.skin = float(skin)
+        self.skin = _check_setting("skin", skin, low=0.0)
         self.steps = 0
         self.rebuilds = 0
         self.wall_work = 0.0
@@ -993,6 +1063,8 @@ class Simulation:
                 f" per step of dt = {self.dt:.3g} s, more than half the smallest radius "
                 f"({self._rmin:.3g} m): grains would be swept through the wall unseen; lower "
                 f"dt or omega_wall")
+        if history is not None:
+            history = _check_history(history, n, len(self.ends))
         self.pi = None
         self._records = None  # the contact records while the list API drives
         self._build_neighbours(history)
@@ -1018,12 +1090,10 @@ class Simulation:
         kind = np.concatenate([np.zeros(len(pi), np.intp), np.ones(len(pg), np.intp)])
         hist = np.zeros(len(kind))
         if history is not None:
-            okind, oa, ob, odisp = (np.asarray(h).reshape(-1) for h in history)
-            okeys = _contact_keys(okind.astype(np.intp), oa.astype(np.intp),
-                                  ob.astype(np.intp), n, nseg)
+            okind, oa, ob, odisp = history
             keys = _contact_keys(kind, np.concatenate([pi, pg]), np.concatenate([pj, pk]),
                                  n, nseg)
-            hist = _lookup(okeys, odisp.astype(float), keys)
+            hist = _lookup(_contact_keys(okind, oa, ob, n, nseg), odisp, keys)
         self.hist_gg, self.hist_gw = hist[:len(pi)], hist[len(pi):]
         self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
         self.radius_sum = self.r.take(pi) + self.r.take(pj)
@@ -1251,7 +1321,9 @@ class Simulation:
 
     def contact_time(self):
         """Hertz contact time of the lightest pair at the fastest grain's speed."""
-        speed = float(np.sqrt((self.v ** 2).sum(axis=1)).max()) if len(self.v) else 0.0
+        if len(self.v) == 0:
+            return math.inf
+        speed = float(np.sqrt(self.v[:, 0] ** 2 + self.v[:, 1] ** 2).max())
         return hertz_contact_time(self.kn, 0.5 * float(self.mass.min()), max(speed, 1e-3))
 
     # -- views -------------------------------------------------------------
@@ -1540,11 +1612,70 @@ def _check_grains(x, r):
     if not np.isfinite(x).all():
         bad = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
         raise ValueError(f"x has a non-finite position at grain {bad}: {x[bad]}")
+    return x, _check_radii(r, len(x))
+
+
+def _check_radii(r, n):
+    """Radii (n,) positive and finite, or an error naming the first bad one."""
+    r = np.asarray(r, dtype=float).reshape(-1)
+    if len(r) != n:
+        raise ValueError(f"r has {len(r)} radii for {n} grains")
     good = (r > 0) & np.isfinite(r)
     if not good.all():
         bad = int(np.flatnonzero(~good)[0])
         raise ValueError(f"r must be positive and finite: r[{bad}] = {r[bad]}")
-    return x, r
+    return r
+
+
+def _check_finite_rows(name, a):
+    """Raise naming the first grain (row) of ``a`` with a non-finite value."""
+    if not np.isfinite(a).all():
+        rows = a.reshape(len(a), -1)
+        bad = int(np.flatnonzero(~np.isfinite(rows).all(axis=1))[0])
+        raise ValueError(f"{name} has a non-finite value at grain {bad}: {a[bad]}")
+
+
+def _check_time_step(dt):
+    """dt as a positive finite float, or an error naming it."""
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (value > 0 and math.isfinite(value)):
+        raise ValueError(f"dt must be a positive, finite time step in s, got {dt!r}")
+    return value
+
+
+def _check_setting(name, value, low=None, positive=False):
+    """A finite float (> 0 when ``positive``, >= ``low`` when given)."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(value) or (positive and not value > 0) or (
+            low is not None and not value >= low):
+        need = "> 0" if positive else f">= {low}" if low is not None else "finite"
+        raise ValueError(f"{name} must be finite and {need}, got {value!r}")
+    return value
+
+
+def _check_history(history, n, nseg):
+    """A tangential history (kind, i, j, dt) of equal-length arrays naming
+    existing grains and segments."""
+    try:
+        kind, a, b, disp = (np.asarray(h).reshape(-1) for h in history)
+        kind, a, b = (z.astype(np.intp, casting="same_kind") for z in (kind, a, b))
+        disp = disp.astype(float)
+    except (ValueError, TypeError):
+        raise ValueError("history must be (kind, i, j, dt): arrays of ints, ints, ints and "
+                         "floats") from None
+    if not len(kind) == len(a) == len(b) == len(disp):
+        raise ValueError(f"history: kind, i, j and dt must have one length, got "
+                         f"{len(kind)}, {len(a)}, {len(b)}, {len(disp)}")
+    _check_contact_indices(kind, a, b, n, nseg, name="history")
+    if not np.isfinite(disp).all():
+        raise ValueError("history: dt has non-finite values")
+    return kind, a, b, disp
 
 
 def _check_points(name, value):

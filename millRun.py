@@ -97,6 +97,38 @@ def parse_args(argv=None):
 
 # -------------------------------------------------------------------- scene ---
 
+def check_options(args):
+    """Refuse option values that make no sense, naming the option."""
+    def positive(option, value):
+        if not (value > 0 and math.isfinite(value)):
+            raise RunError(f"{option} must be a positive number, got {value}")
+
+    def finite(option, value, low=-math.inf):
+        if not (math.isfinite(value) and value >= low):
+            bound = "" if low == -math.inf else f" >= {low:g}"
+            raise RunError(f"{option} must be a finite number{bound}, got {value}")
+
+    positive("--density", args.density)
+    positive("--time", args.time)
+    positive("--kn", args.kn)
+    finite("--gravity", args.gravity)
+    finite("--mu", args.mu, 0.0)
+    for option in ("gn", "kt", "gt"):
+        value = getattr(args, option)
+        if value is not None:
+            finite(f"--{option}", value, 0.0)
+    for option in ("omega", "rpm", "froude"):
+        value = getattr(args, option)
+        if value is not None:
+            finite(f"--{option}", value, 0.0 if option == "froude" else -math.inf)
+    if args.dt is not None:
+        positive("--dt", args.dt)
+    if args.frames < 1:
+        raise RunError(f"--frames must be >= 1, got {args.frames}")
+    if args.seed < 0:
+        raise RunError(f"--seed must be >= 0, got {args.seed}")
+
+
 def build_scene(args):
     """Segments, grains and parameters of a new run, as a dict (the meta)."""
     try:
@@ -107,8 +139,6 @@ def build_scene(args):
     rmin, rmax = args.radius
     if not (0 < rmin <= rmax) or not math.isfinite(rmax):
         raise RunError(f"--radius: need 0 < RMIN <= RMAX, got {rmin} {rmax}")
-    if not args.density > 0:
-        raise RunError(f"--density must be positive, got {args.density}")
     area = polygon_area(ends)
     rng = np.random.default_rng(args.seed)
     if args.grains is None:
@@ -189,11 +219,7 @@ def wall_speed(args, radius):
         omega = args.rpm * 2.0 * math.pi / 60.0
     else:
         froude = 0.3 if args.froude is None else args.froude
-        if froude < 0:
-            raise RunError(f"--froude must be >= 0, got {froude}")
         omega = math.sqrt(froude * abs(args.gravity) / radius)
-    if not math.isfinite(omega):
-        raise RunError(f"the mill speed must be finite, got {omega}")
     return float(omega)
 
 
@@ -298,11 +324,15 @@ def main(argv=None):
 
 def run(args):
     folder = args.out
+    check_options(args)
     if args.resume:
         meta, state, first_frame = load_for_resume(folder)
     else:
         meta = build_scene(args)
-        os.makedirs(folder, exist_ok=True)
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as err:
+            raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
         for old in list_frames(folder):
             os.remove(old)
         x0 = meta.pop("x0")
