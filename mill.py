@@ -1055,8 +1055,9 @@ class Simulation:
         self.steps = 0
         self.rebuilds = 0
         self.wall_work = 0.0
-        wall_step = abs(self.omega_wall) * self.dt * (
-            float(np.sqrt((self.ends ** 2).sum(axis=-1)).max()) if len(self.ends) else 0.0)
+        self._boundary_radius = (float(np.sqrt((self.ends ** 2).sum(axis=-1)).max())
+                                 if len(self.ends) else 0.0)
+        wall_step = abs(self.omega_wall) * self.dt * self._boundary_radius
         if self.rotate_boundary and n and wall_step > 0.5 * self._rmin:
             raise ValueError(
                 f"omega_wall = {self.omega_wall:.4g} rad/s moves the boundary by {wall_step:.3g} m"
@@ -1100,7 +1101,7 @@ class Simulation:
         self.corners = corner_table(pg, pk, self.vertex)
         self._candidate_frames = segment_frames(_take(self.ends, pk))
         self.x_built = self.x.copy()
-        self.ends_built = self.ends.copy()
+        self.time_built = self.time
         self.rebuilds += 1
 
     def history(self):
@@ -1115,9 +1116,10 @@ class Simulation:
         d = self.x - self.x_built
         grain_move = math.sqrt(float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()))
         wall_move = 0.0
-        if self.rotate_boundary and len(self.ends):
-            e = (self.ends - self.ends_built).reshape(-1, 2)
-            wall_move = math.sqrt(float((e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]).max()))
+        if self.rotate_boundary:
+            # A rigid rotation moves no point further than its arc.
+            wall_move = self._boundary_radius * abs(self.omega_wall * (self.time
+                                                                       - self.time_built))
         return 2.0 * grain_move + wall_move > self.skin
 
     # -- forces ------------------------------------------------------------
@@ -1417,8 +1419,10 @@ def _inside_sign(ends, vertex):
 
 def _rigid_velocity(ends, omega):
     """omega x midpoint of each segment, (nseg, 2)."""
-    mid = 0.5 * (ends[:, 0] + ends[:, 1])
-    return np.stack([-omega * mid[:, 1], omega * mid[:, 0]], axis=1).reshape(-1, 2)
+    velocity = np.empty((len(ends), 2))
+    velocity[:, 0] = -omega * (0.5 * (ends[:, 0, 1] + ends[:, 1, 1]))
+    velocity[:, 1] = omega * (0.5 * (ends[:, 0, 0] + ends[:, 1, 0]))
+    return velocity
 
 
 def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),

@@ -65,7 +65,7 @@ def parse_args(argv=None):
                         "auto: no for a regular polygon centred on the origin (a smooth "
                         "drum), yes otherwise (lifters)")
     g = p.add_argument_group("contact law (Hertz + dashpot, tangential spring + Coulomb)")
-    g.add_argument("--kn", type=float, default=1e8, help="Hertz stiffness (N/m^1.5 per m)")
+    g.add_argument("--kn", type=float, default=5e7, help="Hertz stiffness (N/m^1.5 per m)")
     g.add_argument("--gn", type=float, default=None,
                    help="normal viscosity (N s/m per m); default: restitution 0.5 at 1 m/s "
                         "for two mean grains")
