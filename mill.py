@@ -211,8 +211,10 @@ def _vertex_ids(ends):
     # One 64-bit key per point (each coordinate, in units of 1e-9 of the
     # size, fits in 32 bits): np.unique of a 1-D array is ~10x faster than
     # np.unique(axis=0).
-    grid = np.round(pts / (scale * 1e-9)).astype(np.int64) + (1 << 31)
-    keys = grid[:, 0].astype(np.uint64) << np.uint64(32) | grid[:, 1].astype(np.uint64)
+    grid = np.empty(pts.shape, dtype=np.uint64)
+    for axis in (0, 1):  # offsets from the lowest point: 0 .. 1e9
+        grid[:, axis] = np.round((pts[:, axis] - pts[:, axis].min()) / (scale * 1e-9))
+    keys = grid[:, 0] << np.uint64(32) | grid[:, 1]
     _, ids = np.unique(keys, return_inverse=True)
     ids = ids.reshape(-1, 2)
     return ids.astype(np.intp), int(ids.max()) + 1
