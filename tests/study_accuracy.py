@@ -1,0 +1,1017 @@
+"""Accuracy study: what a larger time step or softer grains cost in accuracy.
+
+    python tests/study_accuracy.py                 # full study, about 5 minutes on 2 cores
+    python tests/study_accuracy.py --quick         # a check of the machinery, < 1 minute
+    python tests/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
+
+Not a test: pytest does not collect it (its name has no ``test_`` prefix and
+it defines no test functions).  It prints Markdown tables, a summary of
+which settings buy which accuracy, and saves one figure (``--out``, default
+``study_accuracy.png`` in the current folder).
+
+1. Two-grain collision
+----------------------
+Two equal grains (r = 1 mm, density 2500 kg/m^3, m* = m/2) meet head-on at
+v = 1 m/s with kn = 1e8 N/m^1.5, no gravity, no friction, in a
+``mill.Simulation``.  For dt = t_c/k, k steps per contact time (t_c the
+analytic Hertz contact time), it measures the restitution (separation speed
+over approach speed), the contact duration (the times where the gap crosses
+zero, interpolated linearly between steps) and the largest overlap seen at a
+step.  Undamped (gn = 0) the references are analytic: e = 1,
+t_c = 3.2181 (m*/kn)^(2/5) v^(-1/5) and delta_max = (5 m* v^2/(4 kn))^(2/5).
+Damped (gn for e = 0.5, ``mill.dashpot_for_restitution``) the reference is
+an RK4 integration of the scalar ODE m* x'' = -max(0, kn x^1.5 + gn x')
+at t_c/20000 (converged to ~1e-9); the tables' last row, the same collision
+in the Simulation at dt = t_c/2000, shows how far the converged run is from
+it (the damped errors fall only as dt: the dashpot's force starts where a
+step first sees the overlap, up to one step after the touch).  At a
+coarse step the result depends on where in a step the contact begins, so
+each k is run for several start phases (the initial gap offset by a fraction
+of v dt) and the tables give the mean and the standard deviation over them.
+The cost is the number of steps with the grains overlapping and the wall
+time of those steps; with two grains it is NumPy's per-call overhead, so
+read it as a count of steps, not as the cost in a bed.
+
+2. The drum
+-----------
+A small bed (400 grains by default, radii uniform in 0.8-1.2 mm, density
+2500 kg/m^3) fills 35 % of a smooth drum (a counter-clockwise regular
+polygon built here, segments about one mean diameter long) that turns
+counter-clockwise at Froude number omega^2 R / g = 0.2 (rolling to cascading).
+Contact law as ``millRun.py``'s defaults: gn for a restitution of 0.5 at
+1 m/s between two mean grains, kt = 2/7 of the normal stiffness linearised
+at that impact, gt = gn/2, mu = 0.5.  t_c is the shortest contact time
+scale of ``mill.stable_time_step`` (the Hertz time of the lightest pair at
+millRun's impact-speed estimate, free fall across the drum plus the wall
+speed, or the tangential period if shorter).
+
+The bed is settled once, at kn = 1e8 (the drum at rest, steps of t_c/10:
+only the end state matters), then turned for a 0.6 s warm-up at t_c/30, by
+when its angle of repose and kinetic energy have stopped drifting; that state
+is cached (``--cache``, default ``~/.cache/mill-study``, the file name
+carrying a hash of every number it depends on) and every run of both sweeps
+starts from it:
+
+* time step: kn = 1e8, dt = t_c/k for k = 5, 10, 20, 50, 100;
+* stiffness: kn = 1e6, 1e7, 1e8, 1e9, each with dt = t_c(kn)/30 and its own
+  gn, kt and gt (chosen as above, so that the restitution and the friction
+  stay the same).  Soft grains first sink into the bed a little.
+
+Each run leaves out a transient (0.05 s simulated: the start state is
+already turning, and soft grains sink within a few of their contact times)
+and then samples the bed every 2.5 ms for 0.6 s: the dynamic angle of repose, the kinetic energy
+(translational + rotational) per grain, the centre of mass (its distance from
+the drum centre over R and its angle from the downward vertical, positive
+towards the rising side), and the largest overlap over the smaller radius
+(time mean and peak).  Wall time per simulated second counts the steps only.
+Errors are against the finest run of each sweep (k = 100; the stiffest kn).
+The bed is chaotic: runs that differ in dt drift apart, so even a perfect
+integrator would show differences of the order of the statistical noise of
+a time mean.  That noise is estimated (the standard error of a mean from 10
+batch means) and printed with each error; an error within about three times
+it is not resolved by runs this short.  A run that goes unstable
+(``mill.InstabilityError``, or a start the Simulation refuses) is recorded
+as unstable, its message printed under the table.
+
+3. Summary
+----------
+Computed from the tables: for the collision, the coarsest k whose errors
+stay within 1 % at every start phase, and for the phase mean (what a bed of
+impacts at random phases sees on average); for the drum, the coarsest
+setting from which on no run's angle of repose, kinetic energy or centre of
+mass distance differs from the reference by more than 1 degree, 5 % or
+0.5 % beyond three standard errors, saying where the noise is too large to
+tell; the softest kn with a peak overlap below 1 % of a radius; and the cost
+of each choice against millRun's default, t_c/30 at kn = 1e8.
+"""
+
+import argparse
+import collections
+import dataclasses
+import functools
+import hashlib
+import inspect
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+import zipfile
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path[:0] = [ROOT, HERE]  # mill, and the benchmark's helpers, from any folder
+import mill  # noqa: E402
+# Scene-building and table helpers shared with the benchmark (public, pure
+# functions; the benchmark's Scene itself fixes kn, dt and Froude as module
+# constants, so the drum here is built on its own).
+from benchmark import (BenchmarkError, State, drum_polygon, hexagonal_fill,  # noqa: E402
+                       machine_lines, markdown_table)
+
+# ------------------------------------------------------------- the physics ---
+DENSITY = 2500.0                  # kg/m^3
+GRAVITY = 9.81                    # m/s^2, along -y
+MU = 0.5                          # Coulomb friction
+RESTITUTION = 0.5                 # normal restitution at REFERENCE_SPEED
+REFERENCE_SPEED = 1.0             # m/s: the impact of the collision study and of gn, kt
+REFERENCE_KN = 1e8                # N/m^1.5 per metre of depth: the time-step sweep's
+KN_SWEEP_STEPS = 30               # steps per contact time of the stiffness sweep
+
+# ---------------------------------------------------------- the collision ---
+COLLISION_RADIUS = 1e-3           # m, both grains
+CONVERGED_STEPS = 2000            # steps per t_c of the tables' last (converged) row
+RK4_STEPS = 20000                 # steps per t_c of the damped reference, the scalar ODE
+
+# ---------------------------------------------------------------- the drum ---
+RADIUS_RANGE = (0.8e-3, 1.2e-3)   # m, uniform
+FILL = 0.35                       # grain area / drum area
+FROUDE = 0.2                      # omega^2 R / g: rolling to cascading
+SEGMENT_LENGTH = 1.0              # drum segment length, in mean diameters
+LATTICE_SPACING = 2.05            # the settle's hexagonal lattice, in rmax
+WALL_CLEARANCE = 1.05             # lattice points this far inside the wall, in rmax
+SEED = 20240601                   # radii
+SETTLE_FRACTION = 1.0 / 10.0      # settle steps, in t_c
+SETTLE_CHUNK = 250                # steps between the settle's kinetic-energy checks
+SETTLE_MAX_STEPS = 100_000
+SETTLE_TOLERANCE = 1e-2           # settled: kinetic energy per grain < this * m g r
+BATCHES = 10                      # batch means for the standard error of a time mean
+CACHE_FORMAT = 1
+DEFAULT_CACHE = os.path.join(os.path.expanduser("~"), ".cache", "mill-study")
+
+# ------------------------------------------ what "accurate enough" means ---
+COLLISION_TOLERANCE = 1.0         # %, on e, duration and overlap
+DRUM_TOLERANCES = dict(angle=1.0,         # degrees, the angle of repose
+                       energy=5.0,        # %, the kinetic energy per grain
+                       com_distance=0.5)  # %, the centre of mass's distance: the bed's packing
+OVERLAP_LIMIT = 1.0               # %, peak overlap / radius of a "stiff enough" kn
+# A drum error counts as real beyond this many standard errors: a study makes
+# a few dozen comparisons, so at 2 about one would pass by chance.
+SIGNIFICANCE = 3.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """The sizes of one study (the full one or ``--quick``)."""
+
+    steps_per_contact: tuple      # k of dt = t_c/k, coarse to fine
+    kn_values: tuple              # N/m^1.5, soft to stiff
+    grains: int
+    warmup: float                 # s turning before the bed is cached
+    transient: float              # s of each run left out
+    duration: float               # s of each run measured
+    sample_interval: float        # s between samples
+    phases: int                   # start phases per collision
+
+
+FULL = Plan(steps_per_contact=(5, 10, 20, 50, 100), kn_values=(1e6, 1e7, 1e8, 1e9),
+            grains=400, warmup=0.6, transient=0.05, duration=0.6, sample_interval=2.5e-3,
+            phases=8)
+QUICK = Plan(steps_per_contact=(10, 50), kn_values=(1e7, 1e8), grains=150, warmup=0.05,
+             transient=0.02, duration=0.08, sample_interval=2e-3, phases=4)
+
+
+class StudyError(Exception):
+    """A problem reported to the user without a traceback."""
+
+
+@functools.lru_cache(maxsize=None)  # a bisection over pure-Python impacts: cache it
+def contact_parameters(kn, m_eff_mean):
+    """``(kn, gn, kt, gt, mu)`` as ``millRun.py`` chooses them by default: gn
+    for RESTITUTION at REFERENCE_SPEED, kt = 2/7 of the Hertz stiffness
+    linearised at that impact, gt = gn/2."""
+    gn = mill.dashpot_for_restitution(RESTITUTION, kn, m_eff_mean, REFERENCE_SPEED)
+    overlap = mill.hertz_max_overlap(kn, m_eff_mean, REFERENCE_SPEED)
+    kt = 2.0 / 7.0 * 1.5 * kn * math.sqrt(overlap)
+    return kn, gn, kt, 0.5 * gn, MU
+
+
+def relative_error(value, reference):
+    """(value - reference) / reference, in percent."""
+    return 100.0 * (value - reference) / reference
+
+
+# ================================================ 1. two-grain collision ===
+
+Collision = collections.namedtuple("Collision", "e duration max_overlap steps seconds")
+Collision.__doc__ = """One impact: restitution, contact duration (s), largest overlap (m),
+steps with the grains overlapping, and the wall time of those steps (s)."""
+
+
+def collision_pair():
+    """Effective mass (kg/m) of the two equal grains of the collision study."""
+    return 0.5 * DENSITY * math.pi * COLLISION_RADIUS ** 2
+
+
+def simulate_collision(kn, gn, dt, phase):
+    """A head-on impact of two equal grains at REFERENCE_SPEED in a
+    ``mill.Simulation``, stepped one step at a time.
+
+    Parameters
+    ----------
+    kn, gn : normal stiffness (N/m^1.5) and viscosity (N s/m).
+    dt : time step, s.
+    phase : in [0, 1): the initial gap is (1 + phase) v dt, so the grains
+        touch at the fraction ``phase`` of the second step.
+
+    Returns
+    -------
+    Collision
+    """
+    r, v = COLLISION_RADIUS, REFERENCE_SPEED
+    half_gap = 0.5 * (1.0 + phase) * v * dt
+    x = np.array([[-r - half_gap, 0.0], [r + half_gap, 0.0]])
+    velocity = np.array([[0.5 * v, 0.0], [-0.5 * v, 0.0]])
+    sim = mill.Simulation(x, velocity, np.zeros(2), np.full(2, r), DENSITY, [],
+                          [[kn, gn], [0.0, 0.0, 0.0]], dt, gravity=(0.0, 0.0))
+    times, gaps, seconds = [0.0], [2.0 * half_gap], 0.0
+    max_steps = 100 * int(mill.hertz_contact_time(kn, collision_pair(), v) / dt + 10)
+    while len(times) < max_steps:
+        start = time.perf_counter()
+        sim.step(1)
+        elapsed = time.perf_counter() - start
+        gaps.append(float(sim.x[1, 0] - sim.x[0, 0]) - 2.0 * r)  # the centres stay on y = 0
+        times.append(sim.time)
+        if gaps[-1] < 0 or gaps[-2] < 0:  # a step of the contact, or the one ending it
+            seconds += elapsed
+        if gaps[-1] > 0 and gaps[-2] < 0:
+            break
+    else:
+        raise StudyError(f"the grains never separated (kn = {kn:g}, gn = {gn:g}, dt = {dt:g})")
+    t, g = np.array(times), np.array(gaps)
+    inside = np.flatnonzero(g < 0)
+    a, b = inside[0], inside[-1]
+    touch = t[a - 1] + (t[a] - t[a - 1]) * g[a - 1] / (g[a - 1] - g[a])
+    release = t[b] + (t[b + 1] - t[b]) * g[b] / (g[b] - g[b + 1])
+    separation = float(sim.v[1, 0] - sim.v[0, 0])  # grain 1 moves off towards +x
+    return Collision(separation / v, release - touch, -float(g.min()), len(inside), seconds)
+
+
+def rk4_collision(kn, gn, m_eff, speed, steps=RK4_STEPS):
+    """The impact m* x'' = -max(0, kn x^1.5 + gn x'), x(0) = 0, x'(0) = v
+    (x the overlap) by classical RK4 with step t_c/steps: the reference of
+    the damped collision, independent of mill's integrator.
+
+    Returns
+    -------
+    Collision with the seconds and steps of the integration.
+    """
+    def acceleration(x, u):
+        # In contact from x = 0 on (the dashpot acts at once); no force below.
+        return -max(0.0, kn * x ** 1.5 + gn * u) / m_eff if x >= 0 else 0.0
+
+    h = mill.hertz_contact_time(kn, m_eff, speed) / steps
+    x, u, peak = 0.0, float(speed), 0.0
+    start = time.perf_counter()
+    for n in range(100 * steps):
+        k1x, k1u = u, acceleration(x, u)
+        k2x, k2u = u + 0.5 * h * k1u, acceleration(x + 0.5 * h * k1x, u + 0.5 * h * k1u)
+        k3x, k3u = u + 0.5 * h * k2u, acceleration(x + 0.5 * h * k2x, u + 0.5 * h * k2u)
+        k4x, k4u = u + h * k3u, acceleration(x + h * k3x, u + h * k3u)
+        x_new = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        u_new = u + h / 6.0 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+        if x_new <= 0.0 and n > 0:
+            # Once the force has vanished x' is constant: e is exact, the end
+            # of the contact linear between the two steps.
+            duration = h * (n + x / (x - x_new))
+            return Collision(-u_new / speed, duration, peak, n + 1, time.perf_counter() - start)
+        x, u = x_new, u_new
+        peak = max(peak, x)
+    raise StudyError("the RK4 reference impact never ended")
+
+
+@dataclasses.dataclass
+class CollisionRow:
+    """The impacts at one time step, over the start phases."""
+
+    steps_per_contact: int
+    dt: float
+    runs: list                    # of Collision, one per phase
+    reference: Collision          # what the errors are measured against
+
+    def errors(self, field):
+        """Relative errors (%) of ``field`` ("e", "duration", "max_overlap")."""
+        return np.array([relative_error(getattr(c, field), getattr(self.reference, field))
+                         for c in self.runs])
+
+    def worst(self, field):
+        """The largest |error| (%) over the start phases."""
+        return float(np.abs(self.errors(field)).max())
+
+
+COLLISION_FIELDS = (("e", "restitution"), ("duration", "duration"), ("max_overlap", "overlap"))
+
+
+def collision_study(plan):
+    """Run the collision sweeps.
+
+    Returns
+    -------
+    dict with, for "undamped" and "damped", ``gn``, ``reference`` (a
+    Collision: analytic, or RK4) and ``rows`` (a CollisionRow per k, the
+    plan's and CONVERGED_STEPS); and kn, m_eff, tc, phases.
+    """
+    kn, v, m_eff = REFERENCE_KN, REFERENCE_SPEED, collision_pair()
+    tc = mill.hertz_contact_time(kn, m_eff, v)
+    phases = np.arange(plan.phases) / plan.phases
+    gn = mill.dashpot_for_restitution(RESTITUTION, kn, m_eff, v)
+    analytic = Collision(1.0, tc, mill.hertz_max_overlap(kn, m_eff, v), None, None)
+    # The damped reference is RK4: the Simulation at t_c/CONVERGED_STEPS
+    # (the last row) still carries the first-order error of the dashpot.
+    cases = {"undamped": dict(gn=0.0, reference=analytic),
+             "damped": dict(gn=gn, reference=rk4_collision(kn, gn, m_eff, v))}
+    for case in cases.values():
+        case["rows"] = [CollisionRow(k, tc / k, [simulate_collision(kn, case["gn"], tc / k, p)
+                                                 for p in phases], case["reference"])
+                        for k in tuple(plan.steps_per_contact) + (CONVERGED_STEPS,)]
+    return dict(cases, kn=kn, m_eff=m_eff, tc=tc, phases=plan.phases)
+
+
+def collision_table(rows):
+    """Markdown table of a collision sweep: cost, and each error's mean and
+    standard deviation over the start phases."""
+    headers = (["steps/t_c", "dt (µs)", "steps/collision", "wall µs/collision"]
+               + [f"{label} err (%)" for _, label in COLLISION_FIELDS])
+    body = []
+    for row in rows:
+        cells = [row.steps_per_contact, f"{row.dt * 1e6:.3g}",
+                 f"{np.mean([c.steps for c in row.runs]):.1f}",
+                 f"{1e6 * np.mean([c.seconds for c in row.runs]):.0f}"]
+        for field, _ in COLLISION_FIELDS:
+            err = row.errors(field)
+            cells.append(f"{err.mean():+.3f} ± {err.std():.3f}")
+        body.append(cells)
+    return markdown_table(headers, body)
+
+
+def print_collisions(study):
+    damped = study["damped"]
+    rk4 = damped["reference"]
+    print(f"\n## 1. Two-grain collision: r = {COLLISION_RADIUS * 1e3:g} mm, "
+          f"m* = {study['m_eff']:.4g} kg/m, v = {REFERENCE_SPEED:g} m/s, "
+          f"kn = {study['kn']:g} N/m^1.5, t_c = {study['tc'] * 1e6:.2f} µs; errors: mean ± "
+          f"standard deviation over {study['phases']} start phases; the last row, "
+          f"t_c/{CONVERGED_STEPS}, is the converged run")
+    print(f"\nUndamped (gn = 0), against e = 1, t_c and delta_max = "
+          f"{study['undamped']['reference'].max_overlap * 1e6:.3f} µm (analytic):")
+    print(collision_table(study["undamped"]["rows"]))
+    print(f"\nDamped (gn = {damped['gn']:.4g} N s/m from mill.dashpot_for_restitution for "
+          f"e = {RESTITUTION:g}), against RK4 of the scalar ODE at t_c/{RK4_STEPS} (converged "
+          f"to ~1e-9): e = {rk4.e:.6f}, duration {rk4.duration * 1e6:.4f} µs, overlap "
+          f"{rk4.max_overlap * 1e6:.4f} µm:")
+    print(collision_table(damped["rows"]))
+
+
+# ============================================================= 2. the drum ===
+
+@dataclasses.dataclass(frozen=True)
+class Drum:
+    """The drum scene of the study (see the module docstring)."""
+
+    n: int
+    r: np.ndarray                 # (n,) radii, m
+    radius: float                 # m, circumradius of the polygon
+    ends: np.ndarray              # (nseg, 2, 2), counter-clockwise
+    omega: float                  # rad/s, counter-clockwise
+    impact_speed: float           # m/s, for the contact time
+
+    @classmethod
+    def build(cls, n, seed=SEED):
+        rmin, rmax = RADIUS_RANGE
+        r = np.random.default_rng(seed).uniform(rmin, rmax, n)
+        radius = math.sqrt(float(np.sum(r ** 2)) / FILL)  # pi R^2 FILL = sum pi r^2
+        omega = math.sqrt(FROUDE * GRAVITY / radius)
+        # millRun's estimate: free fall across the drum plus the wall speed.
+        impact = math.sqrt(2.0 * GRAVITY * 2.0 * radius) + omega * radius
+        return cls(n, r, radius, drum_polygon(radius, SEGMENT_LENGTH * (rmin + rmax)), omega,
+                   impact)
+
+    @property
+    def m_eff_mean(self):
+        """Effective mass of two mean grains (the gn and kt choices), kg/m."""
+        return 0.5 * DENSITY * math.pi * (0.5 * sum(RADIUS_RANGE)) ** 2
+
+    def parameters(self, kn):
+        return contact_parameters(kn, self.m_eff_mean)
+
+    def contact_time(self, kn):
+        """The shortest contact time scale at stiffness kn, s: ``t_c`` of the
+        sweeps, whose time steps are t_c/k."""
+        kn, _, kt, _, _ = self.parameters(kn)
+        m_eff_min = 0.5 * DENSITY * math.pi * RADIUS_RANGE[0] ** 2
+        return mill.stable_time_step(kn, kt, m_eff_min, self.impact_speed, fraction=1.0)
+
+    def simulation(self, state, kn, dt, omega=None):
+        """A ``mill.Simulation`` of the drum from ``state``.  The start forces
+        are computed anew, with this kn (the state's may be for another)."""
+        s = [[[e[0].copy(), e[1].copy()], [0.0, 0.0]] for e in self.ends]
+        omega = self.omega if omega is None else omega
+        mill.set_angular_velocity(s, omega)
+        kn, gn, kt, gt, mu = self.parameters(kn)
+        # A smooth drum need not move its segments: rotate_boundary=False.
+        return mill.Simulation(state.x, state.v, state.w, self.r, DENSITY, s,
+                               [[kn, gn], [kt, gt, mu]], dt, gravity=(0.0, -GRAVITY),
+                               omega_wall=omega, rotate_boundary=False, history=state.history)
+
+    def key(self, warmup):
+        """Every number the cached bed depends on, as a short hash."""
+        record = dict(format=CACHE_FORMAT, n=self.n, radius_sum=float(self.r.sum()),
+                      radius=self.radius, nseg=len(self.ends), omega=self.omega,
+                      param=list(self.parameters(REFERENCE_KN)),
+                      tc=self.contact_time(REFERENCE_KN), density=DENSITY, gravity=GRAVITY,
+                      lattice=LATTICE_SPACING, clearance=WALL_CLEARANCE,
+                      settle=SETTLE_FRACTION, tolerance=SETTLE_TOLERANCE, warmup=warmup,
+                      warmup_steps=KN_SWEEP_STEPS)
+        return hashlib.sha1(json.dumps(record, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def settle(drum, warmup):
+    """Settle the grains in the drum at rest at REFERENCE_KN, then turn it
+    for ``warmup`` seconds at t_c/KN_SWEEP_STEPS.
+
+    Returns
+    -------
+    state : State after the warm-up.  info : dict of the settle's numbers.
+    """
+    rmax = RADIUS_RANGE[1]
+    apothem = drum.radius * math.cos(math.pi / len(drum.ends))
+    try:
+        x = hexagonal_fill(drum.n, apothem - WALL_CLEARANCE * rmax, LATTICE_SPACING * rmax)
+    except BenchmarkError as err:
+        raise StudyError(str(err)) from None
+    tc = drum.contact_time(REFERENCE_KN)
+    start = time.perf_counter()
+    sim = drum.simulation(State.at_rest(x), REFERENCE_KN, SETTLE_FRACTION * tc, omega=0.0)
+    r_mean = float(drum.r.mean())
+    threshold = SETTLE_TOLERANCE * drum.n * DENSITY * math.pi * r_mean ** 3 * GRAVITY
+    while sim.steps < SETTLE_MAX_STEPS:
+        sim.step(SETTLE_CHUNK)
+        if sim.kinetic_energy() + sim.rotational_energy() < threshold:
+            break
+    else:
+        raise StudyError(f"the bed of {drum.n} grains did not settle in {SETTLE_MAX_STEPS} steps")
+    turning = drum.simulation(State.of(sim), REFERENCE_KN, tc / KN_SWEEP_STEPS)
+    turning.step(int(round(warmup / turning.dt)))
+    info = dict(settle_steps=sim.steps, settle_time=sim.time, warmup=turning.time,
+                seconds=time.perf_counter() - start)
+    return State.of(turning), info
+
+
+def cached_bed(drum, cache_dir, warmup):
+    """The settled, warmed-up bed from the cache, or settled now and cached.
+
+    Returns state, info (with ``cached`` and ``path``).
+    """
+    path = os.path.join(cache_dir, f"bed-n{drum.n}-{drum.key(warmup)}.npz")
+    if os.path.isfile(path):
+        try:
+            with np.load(path) as data:
+                arrays = {k: data[k] for k in data.files}
+            return (State.from_arrays(arrays, drum.n),
+                    dict(json.loads(str(arrays["info"])), cached=True, path=path))
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+            print(f"cached bed {path} is unreadable ({err}): settling anew", file=sys.stderr)
+    def unwritable(err):
+        return StudyError(f"cannot write the cached bed in {cache_dir}: {err} "
+                          "(choose another folder with --cache DIR)")
+
+    try:  # fail before the settle, not after it
+        os.makedirs(cache_dir, exist_ok=True)
+    except OSError as err:
+        raise unwritable(err) from None
+    state, info = settle(drum, warmup)
+    try:
+        fd, tmp = tempfile.mkstemp(suffix=".npz", dir=cache_dir)
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, info=json.dumps(info), **state.arrays())
+        os.replace(tmp, path)  # readers never see a half-written file
+    except OSError as err:
+        raise unwritable(err) from None
+    return state, dict(info, cached=False, path=path)
+
+
+# --------------------------------------------------------- bulk measures ---
+
+class Quantity(collections.namedtuple("Quantity", "key label unit scale relative")):
+    """A bulk measure of the bed: its key, label, unit and display scale;
+    ``relative``: its error is in percent of the reference (else a
+    difference, in its own unit)."""
+
+    @property
+    def error_unit(self):
+        return "%" if self.relative else self.unit
+
+
+QUANTITIES = (
+    Quantity("angle", "repose angle", "°", 1.0, False),
+    Quantity("energy", "KE/grain", "µJ/m", 1e6, True),
+    Quantity("com_distance", "COM dist/R", "-", 1.0, True),
+    Quantity("com_angle", "COM angle", "°", 1.0, False),
+    Quantity("overlap", "max overlap/r", "%", 100.0, True),
+)
+
+
+def bed_measures(sim, drum_radius):
+    """The bulk measures of the current state, keyed as QUANTITIES.
+
+    The dynamic angle of repose is the direction of the major principal axis
+    of the mass distribution of the grains that touch something.  For a bed
+    with a flat surface in a circular drum that axis is the chord of the
+    surface (the segment is symmetric about the perpendicular through the
+    drum centre, and at 35 % fill it is about 2.5 times wider than deep), so
+    it gives the surface slope from every grain at once: no surface-grain
+    detection, no bins, no thresholds to tune, and a mean slope for the
+    S-shaped surface of the cascading regime.  Airborne grains (no contact)
+    are left out, since their large distance would weigh heavily in a second
+    moment.  The angle is positive when the surface rises towards +x, the
+    side the counter-clockwise drum carries the bed up.  The centre of mass's
+    angle from the downward vertical is a second estimate of the same angle
+    (exact for a flat surface in a circle), from all grains.
+    """
+    kind, a, b, _, _, _, _ = sim.contact
+    touches = np.bincount(a, minlength=len(sim.r)) + np.bincount(b[kind == mill.GRAIN],
+                                                                minlength=len(sim.r))
+    bed = touches > 0
+    if bed.sum() < 3:  # everything airborne: fall back on all grains
+        bed[:] = True
+    x, m = sim.x[bed], sim.mass[bed]
+    centre = m @ x / m.sum()
+    d = x - centre
+    cxx, cyy, cxy = m @ (d[:, 0] ** 2), m @ (d[:, 1] ** 2), m @ (d[:, 0] * d[:, 1])
+    angle = 0.5 * math.degrees(math.atan2(2.0 * cxy, cxx - cyy))
+    com = sim.mass @ sim.x / sim.mass.sum()
+    return dict(angle=angle,
+                energy=(sim.kinetic_energy() + sim.rotational_energy()) / len(sim.r),
+                com_distance=math.hypot(com[0], com[1]) / drum_radius,
+                com_angle=math.degrees(math.atan2(com[0], -com[1])),
+                overlap=sim.max_overlap())
+
+
+def mean_and_noise(samples, batches=BATCHES):
+    """Time mean of correlated samples and its standard error, from the
+    spread of ``batches`` batch means (samples closer in time than a batch
+    are not independent, so the plain standard error would be too small)."""
+    samples = np.asarray(samples, dtype=float)
+    size = len(samples) // batches
+    if size < 1:
+        return float(samples.mean()), float("nan")
+    means = samples[:size * batches].reshape(batches, size).mean(axis=1)
+    return float(samples.mean()), float(means.std(ddof=1) / math.sqrt(batches))
+
+
+@dataclasses.dataclass
+class DrumRun:
+    """One run of a sweep: its settings, means and standard errors of the
+    QUANTITIES, peak overlap, cost, or why it stopped."""
+
+    kn: float
+    steps_per_contact: int
+    dt: float
+    mean: dict = None
+    noise: dict = None
+    peak_overlap: float = None
+    seconds_per_second: float = None   # wall s per simulated s, steps only
+    unstable: str = None               # the InstabilityError's message
+
+    def error(self, quantity, reference):
+        """Error of ``quantity`` against the run ``reference`` and its noise
+        (the combined standard error of the two means), in the error unit."""
+        q, ref = quantity.key, reference
+        if quantity.relative:
+            scale = 100.0 / ref.mean[q]
+            return (self.mean[q] - ref.mean[q]) * scale, math.hypot(self.noise[q],
+                                                                    ref.noise[q]) * abs(scale)
+        return self.mean[q] - ref.mean[q], math.hypot(self.noise[q], ref.noise[q])
+
+
+def run_drum(drum, state, plan, kn, steps_per_contact):
+    """Run the drum from ``state`` at stiffness kn with dt = t_c/k; leave out
+    plan.transient, then sample the bed every plan.sample_interval for
+    plan.duration.  Returns a DrumRun (``unstable`` set if it went unstable)."""
+    dt = drum.contact_time(kn) / steps_per_contact
+    run = DrumRun(kn, steps_per_contact, dt)
+    per_sample = max(1, int(round(plan.sample_interval / dt)))
+    samples, seconds = [], 0.0
+    try:
+        sim = drum.simulation(state, kn, dt)
+
+        def advance(steps):
+            nonlocal seconds
+            start = time.perf_counter()
+            sim.step(steps)
+            seconds += time.perf_counter() - start
+            sim.check_energy()  # as millRun does: a run that creates energy is unstable
+
+        transient = int(round(plan.transient / dt))
+        for _ in range(transient // per_sample):  # in chunks: stop an unstable run early
+            advance(per_sample)
+        advance(transient % per_sample)
+        for _ in range(max(1, int(round(plan.duration / (per_sample * dt))))):
+            advance(per_sample)
+            samples.append(bed_measures(sim, drum.radius))
+    except mill.InstabilityError as err:
+        run.unstable = str(err)
+        return run
+    except ValueError as err:  # a start the Simulation refuses
+        run.unstable = f"refused at the start: {err}"
+        return run
+    run.seconds_per_second = seconds / sim.time
+    run.mean, run.noise = {}, {}
+    for q in QUANTITIES:
+        run.mean[q.key], run.noise[q.key] = mean_and_noise([s[q.key] for s in samples])
+    run.peak_overlap = max(s["overlap"] for s in samples)
+    return run
+
+
+@dataclasses.dataclass
+class Sweep:
+    """Drum runs that differ in one setting, coarse (or soft) to fine (or
+    stiff); the last run is the reference of the others' errors."""
+
+    by_kn: bool                   # the setting is kn (else the steps per contact)
+    title: str
+    runs: list = dataclasses.field(default_factory=list)
+
+    @property
+    def reference(self):
+        return self.runs[-1]
+
+    def setting(self, run):
+        return run.kn if self.by_kn else run.steps_per_contact
+
+    def label(self, run):
+        return f"kn = {run.kn:g}" if self.by_kn else f"t_c/{run.steps_per_contact}"
+
+
+def drum_study(plan, cache_dir, grains):
+    """Both sweeps from one cached bed.
+
+    Returns a dict: ``drum``, ``bed_info``, and the Sweeps ``dt`` (at
+    REFERENCE_KN) and ``kn`` (at t_c/KN_SWEEP_STEPS).
+    """
+    drum = Drum.build(grains)
+    state, info = cached_bed(drum, cache_dir, plan.warmup)
+    print(("loaded the bed from " if info["cached"] else "settled and cached the bed in ")
+          + f"{info['path']} ({info['settle_steps']} settle steps, {info['settle_time']:.3f} s "
+          f"simulated, then {info['warmup']:.3f} s turning; {info['seconds']:.0f} s wall)",
+          flush=True)
+    plans = {
+        "dt": (Sweep(False, f"Time step, kn = {REFERENCE_KN:g}: dt = t_c/k; errors against "
+                            f"t_c/{plan.steps_per_contact[-1]}"),
+               [(REFERENCE_KN, k) for k in plan.steps_per_contact]),
+        "kn": (Sweep(True, f"Stiffness, dt = t_c(kn)/{KN_SWEEP_STEPS}: errors against "
+                           f"kn = {plan.kn_values[-1]:g}"),
+               [(kn, KN_SWEEP_STEPS) for kn in plan.kn_values]),
+    }
+    for sweep, settings in plans.values():
+        for kn, k in settings:
+            run = run_drum(drum, state, plan, kn, k)
+            sweep.runs.append(run)
+            print(f"  kn = {kn:g}, dt = t_c/{k}: "
+                  + ("unstable" if run.unstable else
+                     f"{run.seconds_per_second:.0f} s per simulated s"), flush=True)
+    return dict({name: sweep for name, (sweep, _) in plans.items()}, drum=drum, bed_info=info)
+
+
+# ----------------------------------------------------------------- tables ---
+
+def drum_tables(sweep):
+    """Two Markdown tables of a sweep, the measured values (± standard
+    error) and the errors against the reference (± the noise of the
+    difference), and the messages of its unstable runs."""
+    reference = sweep.reference
+    value_rows, error_rows = [], []
+    for run in sweep.runs:
+        label = sweep.label(run)
+        if run.unstable:
+            value_rows.append([label, f"{run.dt * 1e6:.3g}", "unstable"]
+                              + [""] * (len(QUANTITIES) + 1))
+            error_rows.append([label, "unstable"] + [""] * len(QUANTITIES))
+            continue
+        value_rows.append([label, f"{run.dt * 1e6:.3g}", f"{run.seconds_per_second:.0f}"]
+                          + [f"{run.mean[q.key] * q.scale:.4g} ± {run.noise[q.key] * q.scale:.2g}"
+                             for q in QUANTITIES] + [f"{run.peak_overlap * 100:.3g}"])
+        if reference.unstable or run is reference:
+            error_rows.append([label] + ["-" if reference.unstable else "ref."]
+                              * (len(QUANTITIES) + 1))
+            continue
+        error_rows.append([label, f"{run.seconds_per_second / reference.seconds_per_second:.2f}"]
+                          + ["{:+.2f} ± {:.2f}".format(*run.error(q, reference))
+                             for q in QUANTITIES])
+    values = markdown_table(["run", "dt (µs)", "wall s/sim s"]
+                            + [f"{q.label} ({q.unit})" for q in QUANTITIES]
+                            + ["peak overlap/r (%)"], value_rows, text_columns=1)
+    errors = markdown_table(["run", "wall vs ref."]
+                            + [f"Δ {q.label} ({q.error_unit})" for q in QUANTITIES],
+                            error_rows, text_columns=1)
+    notes = [f"  {sweep.label(r)}: {r.unstable}" for r in sweep.runs if r.unstable]
+    return values, errors, notes
+
+
+def print_drum(study, plan):
+    drum, info = study["drum"], study["bed_info"]
+    kn, gn, kt, gt, mu = drum.parameters(REFERENCE_KN)
+    print(f"\n## 2. The drum: {drum.n} grains, radii {RADIUS_RANGE[0] * 1e3:g}-"
+          f"{RADIUS_RANGE[1] * 1e3:g} mm, {DENSITY:g} kg/m^3, drum R = {drum.radius * 1e3:.1f} mm"
+          f" ({len(drum.ends)} segments), Froude {FROUDE:g} (omega = {drum.omega:.3g} rad/s), "
+          f"mu = {mu:g}, e = {RESTITUTION:g} at {REFERENCE_SPEED:g} m/s")
+    print(f"At kn = {kn:g}: gn = {gn:.4g} N s/m, kt = {kt:.4g} N/m, gt = {gt:.4g} N s/m, "
+          f"t_c = {drum.contact_time(kn) * 1e6:.1f} µs (impact speed {drum.impact_speed:.2f} "
+          f"m/s).  Every run starts from one bed (settled, then {info['warmup']:.2f} s turning "
+          f"at kn = {REFERENCE_KN:g}), leaves out {plan.transient:g} s and averages "
+          f"{plan.duration:g} s, sampled every {plan.sample_interval * 1e3:g} ms; ± is the "
+          f"standard error of a time mean ({BATCHES} batch means), and of a difference.")
+    for name in ("dt", "kn"):
+        sweep = study[name]
+        values, errors, notes = drum_tables(sweep)
+        print(f"\n{sweep.title}:\n{values}\n\n{errors}")
+        if notes:
+            print("Unstable runs:\n" + "\n".join(notes))
+
+
+# ================================================================ summary ===
+
+def coarsest(settings, passes):
+    """The coarsest setting from which on every finer one passes too (the
+    lists go coarse to fine), or None when even the finest fails."""
+    found = None
+    for setting, ok in zip(reversed(settings), reversed(passes)):
+        if not ok:
+            break
+        found = setting
+    return found
+
+
+def collision_summary(collisions):
+    """Per collision measure and case: the coarsest k within
+    COLLISION_TOLERANCE at every start phase, and for the phase mean (what
+    a bed of many impacts at random phases sees), with the cost in steps."""
+    lines = []
+    for field, label in COLLISION_FIELDS:
+        for case in ("undamped", "damped"):
+            rows = collisions[case]["rows"]
+            ks = [row.steps_per_contact for row in rows]
+            found = []
+            for name, error in (("every start phase", CollisionRow.worst),
+                                ("the phase mean", lambda row, f: abs(row.errors(f).mean()))):
+                k = coarsest(ks, [error(row, field) <= COLLISION_TOLERANCE for row in rows])
+                found.append(f"{name} from t_c/{k} on ({k / KN_SWEEP_STEPS:.2g}x the steps "
+                             f"of t_c/{KN_SWEEP_STEPS})" if k else f"{name} nowhere")
+            lines.append(f"* collision, {case} {label} within {COLLISION_TOLERANCE:g} %: "
+                         + "; ".join(found)
+                         + f"; worst error at t_c/{ks[0]}: {rows[0].worst(field):.2g} %")
+    return lines
+
+
+def sweep_summary(sweep, quantity, tolerance, baseline):
+    """One summary line: the coarsest setting of ``sweep`` from which on no
+    run's ``quantity`` differs from the reference's by more than
+    ``tolerance`` beyond its noise, with its cost against ``baseline`` (a
+    DrumRun, or None).
+
+    A run *differs* when its error exceeds the tolerance and SIGNIFICANCE
+    times its noise (the standard error of the difference); an error above
+    the tolerance but within that is *unresolved*: runs this short cannot
+    tell.
+    """
+    reference, unit = sweep.reference, quantity.error_unit
+    what = (f"* drum, {quantity.label} (tolerance {tolerance:g} {unit}, against "
+            f"{sweep.label(reference)}): ")
+    if reference.unstable:
+        return what + "the reference run is unstable"
+    errors = {id(r): r.error(quantity, reference) for r in sweep.runs if not r.unstable}
+
+    def differs(run):
+        err, noise = errors[id(run)]
+        return abs(err) > tolerance and abs(err) > SIGNIFICANCE * noise
+
+    settings = [sweep.setting(r) for r in sweep.runs]
+    best = coarsest(settings, [not r.unstable and not differs(r) for r in sweep.runs])
+    if best is None or best == sweep.setting(reference):
+        finer = sweep.runs[-2]
+        return what + (f"{sweep.label(finer)} already " + (
+            "is unstable" if finer.unstable else
+            "differs by {:+.2f} ± {:.2f} {}".format(*errors[id(finer)], unit)))
+    kept = sweep.runs[settings.index(best):-1]
+    largest = max(abs(errors[id(r)][0]) for r in kept)
+    noise = max(errors[id(r)][1] for r in kept)
+    unresolved = [sweep.label(r) for r in kept if abs(errors[id(r)][0]) > tolerance]
+    run = kept[0]
+    line = what + (f"consistent from {sweep.label(run)} on (largest |error| {largest:.2f} {unit},"
+                   f" noise up to ± {noise:.2f} {unit}")
+    line += (f"; above the tolerance but within {SIGNIFICANCE:g} times the noise: "
+             f"{', '.join(unresolved)})" if unresolved else ")")
+    if not sweep.by_kn:
+        line += f"; {best / KN_SWEEP_STEPS:.2f}x the steps of t_c/{KN_SWEEP_STEPS}"
+    if baseline is not None:
+        line += (f"; {run.seconds_per_second / baseline.seconds_per_second:.2f}x the wall time "
+                 f"of t_c/{KN_SWEEP_STEPS} at kn = {REFERENCE_KN:g}")
+    if SIGNIFICANCE * noise > tolerance:
+        line += (". The noise is as large as the tolerance: longer runs would be needed to "
+                 "resolve it")
+    return line
+
+
+def summary_lines(collisions, drum):
+    """The "which settings buy which accuracy" lines, from the numbers."""
+    lines = collision_summary(collisions)
+    # Cost baseline: millRun's default, t_c/30 at the reference kn.
+    baseline = next((r for r in drum["kn"].runs if r.kn == REFERENCE_KN and not r.unstable),
+                    None)
+    for name in ("dt", "kn"):
+        for key, tolerance in DRUM_TOLERANCES.items():
+            quantity = next(q for q in QUANTITIES if q.key == key)
+            lines.append(sweep_summary(drum[name], quantity, tolerance, baseline))
+    kn_runs = drum["kn"].runs
+    kn = coarsest([r.kn for r in kn_runs],
+                  [not r.unstable and 100.0 * r.peak_overlap <= OVERLAP_LIMIT for r in kn_runs])
+    lines.append(f"* drum, peak overlap below {OVERLAP_LIMIT:g} % of a radius: "
+                 + (f"from kn = {kn:g} on" if kn is not None else "at none of these kn"))
+    for name in ("dt", "kn"):
+        for run in drum[name].runs:
+            if run.unstable:
+                lines.append(f"* drum, {drum[name].label(run)}: unstable: {run.unstable}")
+                if name == "kn":
+                    lines[-1] += softness_note(drum[name], run)
+    return lines
+
+
+def softness_note(sweep, run):
+    """For an unstable run of the stiffness sweep: the peak overlap the
+    stable runs' power law kn^p predicts at its kn, against the
+    Simulation's overlap limit; an empty string when it cannot tell."""
+    stable = [r for r in sweep.runs if not r.unstable]
+    if len(stable) < 2:
+        return ""
+    power, log_scale = np.polyfit(np.log([r.kn for r in stable]),
+                                  np.log([r.peak_overlap for r in stable]), 1)
+    predicted = math.exp(log_scale + power * math.log(run.kn))
+    limit = inspect.signature(mill.Simulation).parameters["overlap_limit"].default
+    if predicted < limit:
+        return ""
+    return (f".  The stable runs' peak overlaps go as kn^{power:.2f} and extrapolate to "
+            f"{100 * predicted:.0f} % of a radius here, beyond the Simulation's overlap_limit "
+            f"({100 * limit:.0f} %): the grains are too soft for this bed, whatever the time "
+            "step")
+
+
+# ================================================================= figure ===
+
+def plot_collisions(ax, collisions):
+    """Worst |error| over the start phases against steps per contact, and
+    the phase mean of the damped restitution's error."""
+    ks = [row.steps_per_contact for row in collisions["damped"]["rows"]]
+    for case, style in (("undamped", "--"), ("damped", "-")):
+        rows = collisions[case]["rows"]
+        for (field, label), marker in zip(COLLISION_FIELDS, "osd"):
+            worst = np.array([row.worst(field) for row in rows])
+            if worst.max() < 1e-6:
+                continue  # nothing to draw on a log scale
+            ax.loglog(ks, np.maximum(worst, 1e-6), style, marker=marker,
+                      label=f"{case} {label}")
+    damped = collisions["damped"]["rows"]
+    ax.loglog(ks, [max(abs(row.errors("e").mean()), 1e-6) for row in damped], ":",
+              marker="x", color="k", label="damped restitution, phase mean")
+    # Order guides through the coarsest points: the damped errors converge
+    # at first order (the dashpot force starts on the step grid), the
+    # undamped at second.
+    ends = np.array([ks[0], ks[-1]], dtype=float)
+    for case, field, order, style in (("damped", "e", 1, ":"), ("undamped", "duration", 2, "-.")):
+        start = collisions[case]["rows"][0].worst(field)
+        ax.loglog(ends, start * (ends / ends[0]) ** -order, style, color="grey", lw=2,
+                  alpha=0.6, label=f"slope -{order}")
+    ax.axhline(COLLISION_TOLERANCE, color="k", lw=0.8)
+    ax.set(xlabel="steps per contact time k (dt = t_c/k)",
+           ylabel="|error| (%), the worst start phase (x: the phase mean)",
+           title=f"(a) two-grain collision, kn = {collisions['kn']:g}")
+    plain_ticks(ax.xaxis, ks)
+    ax.legend(fontsize=7)
+
+
+def plain_ticks(axis, values):
+    """Ticks at ``values``, labelled as plain numbers (not 2x10^1)."""
+    from matplotlib import ticker
+    axis.set_major_locator(ticker.FixedLocator(values))
+    axis.set_major_formatter(ticker.FixedFormatter([f"{v:g}" for v in values]))
+    axis.set_minor_formatter(ticker.NullFormatter())
+
+
+def plot_sweep(ax, sweep, xlabel, title):
+    """Errors of the bulk measures against the reference (± the noise of
+    the difference); the wall time on a second axis."""
+    from matplotlib import ticker
+    stable = [r for r in sweep.runs if not r.unstable]
+    xs = [sweep.setting(r) for r in stable]
+    settings = [sweep.setting(r) for r in sweep.runs]
+    ax.set_xscale("log")
+    ax.set(xlabel=xlabel, title=title, xlim=(min(settings) / 1.3, max(settings) * 1.3))
+    for r in sweep.runs:
+        if r.unstable:
+            ax.axvline(sweep.setting(r), color="r", ls=":", lw=1.5, label="unstable")
+    if sweep.reference.unstable or not stable:
+        ax.text(0.5, 0.5, "reference run unstable", transform=ax.transAxes, ha="center")
+        return
+    others = [r for r in stable if r is not sweep.reference]
+    for q, marker in zip(QUANTITIES, "osd^v"):
+        err = np.array([r.error(q, sweep.reference) for r in others]).reshape(-1, 2)
+        ax.errorbar([sweep.setting(r) for r in others], err[:, 0], yerr=err[:, 1],
+                    marker=marker, capsize=2,
+                    label=f"Δ {q.label} ({q.error_unit.replace('°', 'deg')})")
+    ax.axvline(sweep.setting(sweep.reference), color="grey", lw=1, label="reference")
+    tolerance = DRUM_TOLERANCES["angle"]
+    ax.axhspan(-tolerance, tolerance, color="0.9", zorder=0)  # the angle's tolerance
+    # symlog: noise-sized errors (|x| < 1, linear) and the large overlap
+    # changes of soft grains (logarithmic) on one axis.
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylabel("error vs the reference (deg or %), ± noise")
+    cost = ax.twinx()
+    cost.loglog(xs, [r.seconds_per_second for r in stable], "k--", lw=1)
+    cost.set_ylabel("wall s per simulated s (black dashes)")
+    plain = ticker.FuncFormatter(lambda value, _: f"{value:.3g}")
+    cost.yaxis.set_major_formatter(plain)
+    cost.yaxis.set_minor_formatter(plain)
+    # After the twin's log plot, which resets the shared x axis's ticks.
+    plain_ticks(ax.xaxis, settings)
+    if sweep.by_kn:
+        ax.xaxis.set_major_formatter(ticker.FixedFormatter([f"{kn:.0e}" for kn in settings]))
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3)
+
+
+def save_figure(path, collisions, drum):
+    """The three panels, as a PNG at ``path``."""
+    import matplotlib
+    matplotlib.use("Agg")  # no display needed
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(18, 6.2))
+    plot_collisions(axes[0], collisions)
+    plot_sweep(axes[1], drum["dt"], "steps per contact time k (dt = t_c/k)",
+               f"(b) drum, time step, kn = {REFERENCE_KN:g}")
+    plot_sweep(axes[2], drum["kn"], "kn (N/m^1.5 per m)",
+               f"(c) drum, stiffness, dt = t_c/{KN_SWEEP_STEPS}")
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=100)
+    except OSError as err:
+        raise StudyError(f"cannot write the figure {path}: {err}") from None
+    finally:
+        plt.close(fig)
+
+
+# ================================================================== main ===
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(
+        description="Measure how mill's accuracy depends on the time step and on the grain "
+                    "stiffness: a two-grain collision and a small rolling drum bed.",
+        epilog="  ".join(f"{name}: k = {' '.join(map(str, plan.steps_per_contact))} steps per "
+                         f"contact time, kn = {' '.join(f'{kn:g}' for kn in plan.kn_values)}, "
+                         f"{plan.grains} grains, runs of {plan.transient:g} s + {plan.duration:g}"
+                         " s measured." for name, plan in (("Full study", FULL),
+                                                            ("--quick", QUICK))))
+    p.add_argument("--quick", action="store_true", help="a check of the machinery (< 1 minute)")
+    p.add_argument("--grains", type=int, help=f"grains in the drum (default {FULL.grains}; "
+                   f"--quick {QUICK.grains})")
+    p.add_argument("--out", default="study_accuracy.png", help="the figure (PNG)")
+    p.add_argument("--cache", default=DEFAULT_CACHE, help="folder of the settled bed")
+    args = p.parse_args(argv)
+    if args.grains is not None and args.grains < 20:
+        p.error(f"--grains must be at least 20, got {args.grains}")
+    args.cache = os.path.abspath(os.path.expanduser(args.cache))
+    return args
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    plan = QUICK if args.quick else FULL
+    if args.grains is not None:
+        plan = dataclasses.replace(plan, grains=args.grains)
+    start = time.perf_counter()
+    print("\n".join(machine_lines()), flush=True)
+    try:
+        collisions = collision_study(plan)
+        print_collisions(collisions)
+        print(flush=True)
+        drum = drum_study(plan, args.cache, plan.grains)
+        print_drum(drum, plan)
+        print("\n## 3. Which settings buy which accuracy")
+        print("\n".join(summary_lines(collisions, drum)))
+        save_figure(args.out, collisions, drum)
+    except StudyError as err:
+        print(f"study_accuracy.py: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("study_accuracy.py: interrupted", file=sys.stderr)
+        return 130
+    print(f"\nfigure: {os.path.abspath(args.out)}")
+    print(f"machine: {platform.platform()}, {os.cpu_count()} cores, numpy {np.__version__}, "
+          f"python {platform.python_version()}")
+    print(f"whole study: {time.perf_counter() - start:.0f} s wall")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
