@@ -82,7 +82,7 @@ setting from which on no run's angle of repose, kinetic energy or centre of
 mass distance differs from the reference by more than 1 degree, 5 % or
 0.5 % beyond three standard errors, saying where the noise is too large to
 tell; the softest kn with a peak overlap below 1 % of a radius; and the cost
-of each choice against millRun's default, t_c/30 at kn = 1e8.
+of each choice against t_c/30 (millRun's default step) at kn = 1e8.
 """
 
 import argparse
@@ -818,7 +818,7 @@ def sweep_summary(sweep, quantity, tolerance, baseline):
 def summary_lines(collisions, drum):
     """The "which settings buy which accuracy" lines, from the numbers."""
     lines = collision_summary(collisions)
-    # Cost baseline: millRun's default, t_c/30 at the reference kn.
+    # Cost baseline: t_c/30, millRun's default step, at the reference kn.
     baseline = next((r for r in drum["kn"].runs if r.kn == REFERENCE_KN and not r.unstable),
                     None)
     for name in ("dt", "kn"):
