@@ -1273,12 +1273,19 @@ class Simulation:
         if len(gap) and not gap.min() >= -self.overlap_limit * self._rmin:  # and NaN
             overlap, kind, i, j = self._worst_overlap()
             if not overlap <= self.overlap_limit:
+                tc = self.contact_time()
+                if self.dt <= tc / 10:  # the contacts are resolved: too soft
+                    cause = (f"the time step {self.dt:.3g} s resolves the contact time "
+                             f"(t_c ~ {tc:.3g} s), so the grains are too soft for this load: "
+                             f"raise kn = {self.kn:.3g}")
+                else:
+                    cause = (f"the time step {self.dt:.3g} s is too large for the contact "
+                             f"time t_c ~ {tc:.3g} s at kn = {self.kn:.3g}, or the grains are "
+                             f"too soft: lower dt or raise kn")
                 raise InstabilityError(
                     f"step {self.steps} (t = {self.time:.6g} s): grain {i} overlaps "
                     f"{'grain' if kind == GRAIN else 'segment'} {j} by {overlap:.0%} of its "
-                    f"radius (limit {self.overlap_limit:.0%}): the time step {self.dt:.3g} s is"
-                    f" too large for kn = {self.kn:.3g}, or the grains are too soft: lower dt "
-                    f"or raise kn", self.steps, i)
+                    f"radius (limit {self.overlap_limit:.0%}): {cause}", self.steps, i)
         # |v| <= sqrt(2) max|v_x|, |v_y|: a cheap bound first, the exact check
         # only when the bound says a grain may move half a radius in a step.
         if len(self.v) and not (max(self.v.max(), -self.v.min()) * self.dt
