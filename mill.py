@@ -551,7 +551,8 @@ def detect_contacts(c, cold, x, r, s):
         conventions), grain-grain contacts first, each group sorted by (i, j).
     cold : list of the previous step's contact records.  A contact found in
         both keeps its tangential displacement ``dt``; ``dn`` and ``normal``
-        are new and ``force`` is reset to zero.
+        are new and ``force`` is reset to zero (one read-only zero vector
+        shared by the new records: ``solve_contacts`` replaces it).
     x : (n, 2) grain positions, m.  r : (n,) radii, m.
     s : list of boundary segments ``[[p1, p2], [vx, vy]]``.
     """
