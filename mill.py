@@ -175,7 +175,7 @@ def segment_arrays(s):
                          f"with points and velocity of 2 numbers") from None
     for name, values in (("end point", ends), ("velocity", velocity)):
         if not np.isfinite(values).all():
-            k = int(np.flatnonzero(~np.isfinite(values.reshape(len(s), -1)).all(axis=1))[0])
+            k = int(_indices(~np.isfinite(values.reshape(len(s), -1)).all(axis=1))[0])
             raise ValueError(f"segments[{k}] has a non-finite {name}: {s[k]!r}")
     return ends, velocity
 
@@ -305,7 +305,7 @@ def grain_pairs(x, r, reach=0.0):
     # grain with itself): keep i < j there.
     q, position = _expand_ranges(*grid.ranges(keys))
     other = order.take(position)
-    own = np.flatnonzero(q < other)
+    own = _indices(q < other)
     ii, jj = [q.take(own)], [other.take(own)]
     for offset in (ny - 1, ny, ny + 1, 1):
         q, position = _expand_ranges(*grid.ranges(keys + offset))
@@ -316,7 +316,7 @@ def grain_pairs(x, r, reach=0.0):
     d = _take(x, lo)
     d -= _take(x, hi)
     reach_ij = r.take(lo) + r.take(hi) + reach
-    close = np.flatnonzero(d[:, 0] ** 2 + d[:, 1] ** 2 < reach_ij ** 2)
+    close = _indices(d[:, 0] ** 2 + d[:, 1] ** 2 < reach_ij ** 2)
     lo, hi = lo.take(close), hi.take(close)
     sort = np.argsort(lo * np.int64(n) + hi)
     return lo.take(sort).astype(np.intp), hi.take(sort).astype(np.intp)
@@ -353,7 +353,7 @@ def wall_pairs(x, r, ends, reach=0.0):
     g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
     k = k.take(order.take(position))
     dist, _, _, _ = _segment_distance(_take(x, g), segment_frames(_take(ends, k)))
-    close = np.flatnonzero(dist < r.take(g) + reach)
+    close = _indices(dist < r.take(g) + reach)
     g, k = g.take(close), k.take(close)
     sort = np.argsort(g * np.int64(len(ends)) + k)
     return g.take(sort).astype(np.intp), k.take(sort).astype(np.intp)
@@ -365,6 +365,13 @@ def _bounds(points):
     # slower in NumPy than two reductions of its columns.
     return (np.array([points[:, 0].min(), points[:, 1].min()]),
             np.array([points[:, 0].max(), points[:, 1].max()]))
+
+
+def _indices(mask):
+    """Indices of the True entries of a 1-D mask (np.flatnonzero without its
+    two Python-level wrappers, which cost more than the work on small
+    arrays)."""
+    return mask.nonzero()[0]
 
 
 def _take(a, index):
@@ -394,7 +401,7 @@ def _segment_distance(points, frames):
     """
     ax, ay, abx, aby, inv_length2 = frames
     s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) * inv_length2
-    np.clip(s, 0.0, 1.0, out=s)
+    np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)  # clip, without its wrappers
     closest = np.empty_like(points)
     closest[:, 0] = ax + s * abx
     closest[:, 1] = ay + s * aby
@@ -447,7 +454,7 @@ def grain_contacts(x, r, i, j, radius_sum=None):
     if radius_sum is None:
         radius_sum = r.take(i) + r.take(j)
     gap = dist - radius_sum
-    touching = np.flatnonzero(gap < 0)
+    touching = _indices(gap < 0)
     return touching, gap.take(touching), _unit(_take(d, touching), dist.take(touching))
 
 
@@ -472,11 +479,11 @@ def wall_contacts(x, r, frames, g, k, corners):
     keep = gap < 0
     p, q, end_p, end_q = corners
     if len(p):
-        both = np.flatnonzero(keep.take(p) & keep.take(q))
+        both = _indices(keep.take(p) & keep.take(q))
         if len(both):
             _merge_corner_contacts(keep, gap, normal, s, k, p.take(both), q.take(both),
                                    end_p.take(both), end_q.take(both))
-    touching = np.flatnonzero(keep)
+    touching = _indices(keep)
     return touching, gap.take(touching), _take(normal, touching), _take(point, touching)
 
 
@@ -494,12 +501,12 @@ def corner_table(g, k, vertex):
     if len(g) > 1:
         group = np.bincount(g).max()
         for offset in range(1, int(group)):
-            p = np.flatnonzero(g[:-offset] == g[offset:])
+            p = _indices(g[:-offset] == g[offset:])
             q = p + offset
             vp, vq = vertex[k[p]], vertex[k[q]]
             for ep in (0, 1):
                 for eq in (0, 1):
-                    shared = np.flatnonzero((vp[:, ep] == vq[:, eq]) & (k[p] != k[q]))
+                    shared = _indices((vp[:, ep] == vq[:, eq]) & (k[p] != k[q]))
                     ps.append(p[shared])
                     qs.append(q[shared])
                     eps.append(np.full(len(shared), ep, dtype=np.intp))
@@ -665,12 +672,12 @@ def _record_arrays(c, normals=True, forces=True, name="c"):
 def _check_record_geometry(dn, normal, name):
     """Gaps finite and normals finite unit vectors, naming ``name[q]``."""
     if not np.isfinite(dn).all():
-        q = int(np.flatnonzero(~np.isfinite(dn))[0])
+        q = int(_indices(~np.isfinite(dn))[0])
         raise ValueError(f"{name}[{q}]: dn must be finite, got {dn[q]}")
     length2 = normal[:, 0] ** 2 + normal[:, 1] ** 2
     bad = ~(np.abs(length2 - 1.0) <= 1e-6)  # also NaN
     if bad.any():
-        q = int(np.flatnonzero(bad)[0])
+        q = int(_indices(bad)[0])
         raise ValueError(f"{name}[{q}]: normal must be a finite unit vector, got {normal[q]}")
 
 
@@ -697,7 +704,7 @@ def _check_contact_indices(kind, a, b, n, nseg, name="c"):
     bad = ~(grain | (kind == WALL)) | (a < 0) | (a >= n) | (b < 0) | (b >= limit_b)
     if not bad.any():
         return
-    q = int(np.flatnonzero(bad)[0])
+    q = int(_indices(bad)[0])
     k, i, j = int(kind[q]), int(a[q]), int(b[q])
     if k not in (GRAIN, WALL):
         why = f"kind must be 0 (grain-grain) or 1 (grain-segment), got {k}"
@@ -749,7 +756,7 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
         displacement = np.zeros_like(fn)
         ft = -gt * u_t
     cap = mu * fn
-    capped_ft = np.clip(ft, -cap, cap)
+    capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # np.clip, without its wrappers
     if kt > 0:
         capped = capped_ft != ft
         displacement = np.where(capped, -(capped_ft + gt * u_t) / kt, displacement)
@@ -878,7 +885,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     _check_record_geometry(dn, normal, "c")
     # Work in block order, the grain pairs first: the order the fast path
     # keeps, so that both sum the forces in the same order.
-    gi, wi = np.flatnonzero(kind == GRAIN), np.flatnonzero(kind != GRAIN)
+    gi, wi = _indices(kind == GRAIN), _indices(kind != GRAIN)
     order = np.concatenate([gi, wi])
     ng = len(gi)
     i, j, g, k = a.take(gi), b.take(gi), a.take(wi), b.take(wi)
@@ -1047,7 +1054,7 @@ class Simulation:
         self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
         self.inside_sign = _inside_sign(self.ends, self.vertex)
         if self.inside_sign and n:
-            outside = np.flatnonzero(~points_inside(self.x, self.ends))
+            outside = _indices(~points_inside(self.x, self.ends))
             if len(outside):
                 g = int(outside[0])
                 raise ValueError(f"x: grain {g} at {self.x[g]} is outside the boundary "
@@ -1225,7 +1232,7 @@ class Simulation:
             segments = segments_next
             self.contact = _record_arrays(self._records)
             kind, a, b, dn, _, _, force = self.contact
-            wall = np.flatnonzero(kind == WALL)
+            wall = _indices(kind == WALL)
             self._check_state(dn, a.take(wall), b.take(wall))
             power = wall_power(b.take(wall), (force[wall, 0], force[wall, 1]), self.seg_velocity)
             self.wall_work += h * (self._wall_power + power)
@@ -1624,7 +1631,7 @@ def _check_grains(x, r):
     if len(x) != len(r):
         raise ValueError(f"x has {len(x)} grains but r has {len(r)} radii")
     if not np.isfinite(x).all():
-        bad = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
+        bad = int(_indices(~np.isfinite(x).all(axis=1))[0])
         raise ValueError(f"x has a non-finite position at grain {bad}: {x[bad]}")
     return x, _check_radii(r, len(x))
 
@@ -1636,7 +1643,7 @@ def _check_radii(r, n):
         raise ValueError(f"r has {len(r)} radii for {n} grains")
     good = (r > 0) & np.isfinite(r)
     if not good.all():
-        bad = int(np.flatnonzero(~good)[0])
+        bad = int(_indices(~good)[0])
         raise ValueError(f"r must be positive and finite: r[{bad}] = {r[bad]}")
     return r
 
@@ -1645,7 +1652,7 @@ def _check_finite_rows(name, a):
     """Raise naming the first grain (row) of ``a`` with a non-finite value."""
     if not np.isfinite(a).all():
         rows = a.reshape(len(a), -1)
-        bad = int(np.flatnonzero(~np.isfinite(rows).all(axis=1))[0])
+        bad = int(_indices(~np.isfinite(rows).all(axis=1))[0])
         raise ValueError(f"{name} has a non-finite value at grain {bad}: {a[bad]}")
 
 
