@@ -180,15 +180,6 @@ def segment_arrays(s):
     return ends, velocity
 
 
-def _is_segment(seg):
-    """True for a well-formed segment record [[p1, p2], [vx, vy]]."""
-    try:
-        (p1, p2), velocity = seg
-        return all(np.shape(np.asarray(q, dtype=float)) == (2,) for q in (p1, p2, velocity))
-    except (ValueError, TypeError):
-        return False
-
-
 def rotate_points(points, angle):
     """Rotate points (..., 2) about the origin by ``angle`` (rad, CCW)."""
     c, s_ = math.cos(angle), math.sin(angle)
@@ -667,54 +658,6 @@ def _record_arrays(c, normals=True, forces=True, name="c"):
     pair, disp = pair.reshape(q, 2), disp.reshape(q, 2)
     return (kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1],
             normal.reshape(q, 2) if normals else None, force.reshape(q, 2) if forces else None)
-
-
-def _check_record_geometry(dn, normal, name):
-    """Gaps finite and normals finite unit vectors, naming ``name[q]``."""
-    if not np.isfinite(dn).all():
-        q = int(_indices(~np.isfinite(dn))[0])
-        raise ValueError(f"{name}[{q}]: dn must be finite, got {dn[q]}")
-    length2 = normal[:, 0] ** 2 + normal[:, 1] ** 2
-    bad = ~(np.abs(length2 - 1.0) <= 1e-6)  # also NaN
-    if bad.any():
-        q = int(_indices(bad)[0])
-        raise ValueError(f"{name}[{q}]: normal must be a finite unit vector, got {normal[q]}")
-
-
-def _is_record(rec):
-    """True for a well-formed contact record (the error path's check)."""
-    try:
-        kind, (i, j), (dn, dt), normal, force = rec
-        float(dn), float(dt)
-        return (all(float(z) == int(z) for z in (kind, i, j))
-                and np.shape(np.asarray(normal, dtype=float)) == (2,)
-                and np.shape(np.asarray(force, dtype=float)) == (2,))
-    except (ValueError, TypeError):
-        return False
-
-
-def _check_contact_indices(kind, a, b, n, nseg, name="c"):
-    """Contacts must be of kind 0 or 1 and name existing grains and segments
-    (segments unchecked when ``nseg`` is None); the error names the first
-    bad record ``name[q]``."""
-    if len(kind) == 0:
-        return
-    grain = kind == GRAIN
-    limit_b = np.where(grain, n, nseg if nseg is not None else np.iinfo(np.intp).max)
-    bad = ~(grain | (kind == WALL)) | (a < 0) | (a >= n) | (b < 0) | (b >= limit_b)
-    if not bad.any():
-        return
-    q = int(_indices(bad)[0])
-    k, i, j = int(kind[q]), int(a[q]), int(b[q])
-    if k not in (GRAIN, WALL):
-        why = f"kind must be 0 (grain-grain) or 1 (grain-segment), got {k}"
-    elif not 0 <= i < n:
-        why = f"grain {i} does not exist (grains 0..{n - 1})"
-    elif k == GRAIN:
-        why = f"grain {j} does not exist (grains 0..{n - 1})"
-    else:
-        why = f"segment {j} does not exist (segments 0..{nseg - 1})"
-    raise ValueError(f"{name}[{q}] = [{k}, [{i}, {j}], ...]: {why}")
 
 
 # ------------------------------------------------------------- contact law ---
@@ -1733,3 +1676,60 @@ def _check_param(param):
     if values[0] == 0:
         raise ValueError("param: kn must be positive, got 0")
     return values
+
+
+def _is_segment(seg):
+    """True for a well-formed segment record [[p1, p2], [vx, vy]]."""
+    try:
+        (p1, p2), velocity = seg
+        return all(np.shape(np.asarray(q, dtype=float)) == (2,) for q in (p1, p2, velocity))
+    except (ValueError, TypeError):
+        return False
+
+
+def _check_record_geometry(dn, normal, name):
+    """Gaps finite and normals finite unit vectors, naming ``name[q]``."""
+    if not np.isfinite(dn).all():
+        q = int(_indices(~np.isfinite(dn))[0])
+        raise ValueError(f"{name}[{q}]: dn must be finite, got {dn[q]}")
+    length2 = normal[:, 0] ** 2 + normal[:, 1] ** 2
+    bad = ~(np.abs(length2 - 1.0) <= 1e-6)  # also NaN
+    if bad.any():
+        q = int(_indices(bad)[0])
+        raise ValueError(f"{name}[{q}]: normal must be a finite unit vector, got {normal[q]}")
+
+
+def _is_record(rec):
+    """True for a well-formed contact record (the error path's check)."""
+    try:
+        kind, (i, j), (dn, dt), normal, force = rec
+        float(dn), float(dt)
+        return (all(float(z) == int(z) for z in (kind, i, j))
+                and np.shape(np.asarray(normal, dtype=float)) == (2,)
+                and np.shape(np.asarray(force, dtype=float)) == (2,))
+    except (ValueError, TypeError):
+        return False
+
+
+def _check_contact_indices(kind, a, b, n, nseg, name="c"):
+    """Contacts must be of kind 0 or 1 and name existing grains and segments
+    (segments unchecked when ``nseg`` is None); the error names the first
+    bad record ``name[q]``."""
+    if len(kind) == 0:
+        return
+    grain = kind == GRAIN
+    limit_b = np.where(grain, n, nseg if nseg is not None else np.iinfo(np.intp).max)
+    bad = ~(grain | (kind == WALL)) | (a < 0) | (a >= n) | (b < 0) | (b >= limit_b)
+    if not bad.any():
+        return
+    q = int(_indices(bad)[0])
+    k, i, j = int(kind[q]), int(a[q]), int(b[q])
+    if k not in (GRAIN, WALL):
+        why = f"kind must be 0 (grain-grain) or 1 (grain-segment), got {k}"
+    elif not 0 <= i < n:
+        why = f"grain {i} does not exist (grains 0..{n - 1})"
+    elif k == GRAIN:
+        why = f"grain {j} does not exist (grains 0..{n - 1})"
+    else:
+        why = f"segment {j} does not exist (segments 0..{nseg - 1})"
+    raise ValueError(f"{name}[{q}] = [{k}, [{i}, {j}], ...]: {why}")
