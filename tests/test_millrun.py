@@ -153,3 +153,16 @@ def test_bad_scene_gets_a_clear_message(tmp_path, capsys):
     assert "do not fit" in capsys.readouterr().err
     assert millRun.main(["--resume", "--out", str(tmp_path / "empty")]) == 2
     assert "nothing to resume" in capsys.readouterr().err
+
+
+def test_readme_module_example_runs_and_finds_the_contacts_it_claims(capsys, monkeypatch):
+    """The README's example is run as written (from the repository root) and
+    prints the contacts its comment announces: the pair and each grain on
+    its wall segment."""
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    start = text.index("```python\nimport numpy as np\nimport mill") + len("```python\n")
+    code = text[start:text.index("```", start)]
+    claimed = code[code.rindex("# [") + 2:].strip()
+    monkeypatch.chdir(ROOT)
+    exec(compile(code, "README.md", "exec"), {})
+    assert capsys.readouterr().out.strip() == claimed
