@@ -995,8 +995,8 @@ class Simulation:
         self.vertex, _ = _vertex_ids(self.ends)
         self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
         self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
-        self.inside_sign = _inside_sign(self.ends, self.vertex)
-        if self.inside_sign and n:
+        self.inside_side = _inside_sides(self.ends, self.vertex)
+        if self.inside_side is not None and n:
             outside = _indices(~points_inside(self.x, self.ends))
             if len(outside):
                 g = int(outside[0])
@@ -1251,11 +1251,12 @@ class Simulation:
                     f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the run "
                     f"is unstable or the time step {self.dt:.3g} s too large for this speed: "
                     f"lower dt", self.steps, fast)
-        if self.inside_sign and len(g):
+        if self.inside_side is not None and len(g):
             e = _take(self.ends, k)
             abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
             p = _take(self.x, g)
-            side = self.inside_sign * (abx * (p[:, 1] - e[:, 0, 1]) - aby * (p[:, 0] - e[:, 0, 0]))
+            side = self.inside_side.take(k) * (abx * (p[:, 1] - e[:, 0, 1])
+                                               - aby * (p[:, 0] - e[:, 0, 0]))
             if side.min() < 0:
                 q = int(np.argmin(side))
                 raise InstabilityError(
@@ -1362,19 +1363,21 @@ def _smaller_radius(kind, a, b, r):
     return np.where(grain, np.minimum(r[a], r[np.where(grain, b, a)]), r[a])
 
 
-def _inside_sign(ends, vertex):
-    """+1 (-1) when the segments form closed counter-clockwise (clockwise)
-    loops, so that the inside is on their left (right); 0 for an open
-    boundary, where inside and outside are not defined."""
-    if len(ends) < 3:
-        return 0
-    ends_per_vertex = np.bincount(vertex.ravel())
-    starts = np.bincount(vertex[:, 0], minlength=len(ends_per_vertex))
-    if not ((ends_per_vertex == 2) & (starts == 1)).all():
-        return 0
-    a, b = ends[:, 0], ends[:, 1]
-    area = 0.5 * float((a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]).sum())
-    return 1 if area > 0 else -1
+def _inside_sides(ends, vertex):
+    """For a closed boundary (every vertex shared by two segment ends), +1
+    for the segments whose left side is inside and -1 for the others, found
+    by probing a point just left of each midpoint (so loops of any
+    orientation, and holes, are handled); None for an open boundary, where
+    inside and outside are not defined."""
+    if len(ends) < 3 or not (np.bincount(vertex.ravel()) == 2).all():
+        return None
+    ab = ends[:, 1] - ends[:, 0]
+    length = np.sqrt(ab[:, 0] ** 2 + ab[:, 1] ** 2)
+    probe = 0.5 * (ends[:, 0] + ends[:, 1])
+    probe[:, 0] -= 1e-6 * ab[:, 1]
+    probe[:, 1] += 1e-6 * ab[:, 0]
+    inside = points_inside(probe, ends) & (length > 0)
+    return np.where(inside, 1.0, -1.0)
 
 
 def _rigid_velocity(ends, omega):

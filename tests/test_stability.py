@@ -715,3 +715,32 @@ def test_wall_sweeping_past_a_grain_in_one_step_is_reported_not_silent():
     inside = bool(mill.points_inside(sim.x, sim.ends)[0])
     pytest.fail(f"no error; after {sim.steps} steps the grain is "
                 f"{'inside' if inside else 'outside'} the box")
+
+
+@pytest.mark.parametrize("hole_orientation", [1, -1], ids=["hole_ccw", "hole_cw"])
+def test_grain_bouncing_off_an_inner_obstacle_is_not_taken_for_a_tunnelling_one(
+        hole_orientation):
+    """A box with a square hole (an obstacle), the hole's loop in either
+    orientation: the side of each segment that is inside the domain comes
+    from probing, not from the loops' orientation, so a grain that bounces
+    off the obstacle runs (no false 'tunnelled' stop), and a grain placed
+    in the hole is refused as outside the boundary."""
+    def loop(points):
+        return [[np.array(points[k], float), np.array(points[(k + 1) % len(points)], float)]
+                for k in range(len(points))]
+    hole = [(0.4, 0.4), (0.6, 0.4), (0.6, 0.6), (0.4, 0.6)][::hole_orientation]
+    ends = loop([(0, 0), (1, 0), (1, 1), (0, 1)]) + loop(hole)
+    segments = [[[p1, p2], [0.0, 0.0]] for p1, p2 in ends]
+    r = np.array([0.02])
+    param = frictionless(1e8)  # largest overlap at 1 m/s: 5 % of the radius
+    m_eff = RHO * np.pi * r[0] ** 2  # a grain on a wall: its own mass
+    dt = mill.stable_time_step(1e8, 0.0, m_eff, 1.0)
+    sim = mill.Simulation(np.array([[0.3, 0.5]]), np.array([[1.0, 0.0]]), np.zeros(1), r, RHO,
+                          segments, param, dt, gravity=(0.0, 0.0))
+    steps = int(0.2 / dt)  # reaches the obstacle's face at x = 0.4 and bounces back
+    sim.step(steps)
+    assert sim.v[0, 0] < -0.9  # bounced (undamped: speed kept)
+    assert bool(mill.points_inside(sim.x, sim.ends)[0])
+    with pytest.raises(ValueError, match=r"\bgrain 0\b.*outside the boundary"):
+        mill.Simulation(np.array([[0.5, 0.5]]), np.zeros((1, 2)), np.zeros(1), r, RHO,
+                        segments, param, dt, gravity=(0.0, 0.0))
