@@ -1058,7 +1058,11 @@ class Simulation:
         self.rebuilds += 1
 
     def history(self):
-        """The tangential history of the candidate pairs, (kind, i, j, dt)."""
+        """The tangential history of the candidate pairs, (kind, i, j, dt)
+        (of the contacts, while the list API drives)."""
+        if self._records is not None:
+            kind, a, b, _, disp, _, _ = self.contact
+            return kind, a, b, disp
         return (np.concatenate([np.zeros(len(self.pi), np.intp), np.ones(len(self.pg), np.intp)]),
                 np.concatenate([self.pi, self.pg]), np.concatenate([self.pj, self.pk]),
                 np.concatenate([self.hist_gg, self.hist_gw]))
@@ -1142,9 +1146,7 @@ class Simulation:
             return
         if self._records is not None:
             # Back from list steps: their records hold the tangential history.
-            kind, a, b, _, disp, _, _ = _record_arrays(self._records, normals=False,
-                                                        forces=False)
-            self._build_neighbours(history=(kind, a, b, disp))
+            self._build_neighbours(history=self.history())
             self._records = None
         h = 0.5 * self.dt
         for _ in range(int(nsteps)):

@@ -575,3 +575,22 @@ def test_list_loop_continues_a_resumed_simulation_from_its_records():
     np.testing.assert_allclose(resumed.w, wl, rtol=1e-10, atol=1e-10 / R0)
     # And resuming changes nothing: the uninterrupted run is the same.
     np.testing.assert_allclose(resumed.x, first.x, rtol=1e-10, atol=1e-10 * 0.02)
+
+
+def test_switching_between_fast_path_and_list_api_keeps_the_trajectory():
+    """Simulation.step(brief_api=True) drives the same state with the list
+    functions; alternating it with fast-path steps hands the tangential
+    history back and forth (records <-> neighbour list) without loss, so the
+    trajectory equals the all-fast one to round-off."""
+    rng = np.random.default_rng(5)
+    x, r, v, segments, omega = box_scene(rng)
+    w = rng.normal(0.0, 300.0, len(x))
+    fast = mill.Simulation(x, v, w, r, RHO, segments, PARAM_FAST, DT_FAST, gravity=(0.0, -G))
+    mixed = mill.Simulation(x, v, w, r, RHO, segments, PARAM_FAST, DT_FAST, gravity=(0.0, -G))
+    for block in range(4):
+        fast.step(60)
+        mixed.step(60, brief_api=block % 2 == 0)
+    assert np.count_nonzero(fast.history()[3]) > 20  # sheared contacts were handed over
+    np.testing.assert_allclose(mixed.x, fast.x, rtol=1e-10, atol=1e-10 * 0.02)
+    np.testing.assert_allclose(mixed.w, fast.w, rtol=1e-10, atol=1e-10 / R0)
+    assert mixed.dissipated_energy() == pytest.approx(fast.dissipated_energy(), rel=1e-9)
