@@ -76,12 +76,12 @@ def parse_args(argv=None):
                    "default gn/2")
     g.add_argument("--mu", type=float, default=0.5, help="Coulomb friction coefficient (-)")
     g = p.add_argument_group("time")
-    g.add_argument("--time", type=float, default=3.0, help="simulated time (s)")
+    g.add_argument("--time", type=float, default=2.0, help="simulated time (s)")
     g.add_argument("--dt", type=float, default=None,
                    help="time step (s); default: 1/30 of the estimated contact time")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
-    g.add_argument("--frames", type=int, default=90, help="number of frames to write")
+    g.add_argument("--frames", type=int, default=60, help="number of frames to write")
     g = p.add_argument_group("output")
     g.add_argument("--out", default="result", help="output folder")
     g.add_argument("--resume", action="store_true",
