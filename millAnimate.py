@@ -144,7 +144,8 @@ def load_meta(folder):
     meta["mass"] = _array(data, "mass", (n,), path) if "mass" in data else np.full(n, math.nan)
     meta["param"] = np.asarray(data.get("param", np.full(5, math.nan)), dtype=float)
     meta["gravity"] = np.asarray(data.get("gravity", np.zeros(2)), dtype=float)
-    # millRun.py --static-boundary: omega drives the walls' speed, they do not turn.
+    # millRun.py --rotate-boundary no (or auto, for a smooth drum): omega drives the
+    # walls' speed, their positions do not turn.
     meta["rotate_boundary"] = bool(data["rotate_boundary"]) if "rotate_boundary" in data else True
     return meta
 
