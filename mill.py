@@ -945,7 +945,8 @@ class Simulation:
     param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
     gravity : (2,), m/s^2.
     omega_wall : angular velocity of the boundary about the origin, rad/s.
-        Segment velocities are set as ``set_angular_velocity`` does.
+        Segment velocities are set as ``set_angular_velocity`` does; the
+        velocities stored in ``segments`` are not used.
     rotate_boundary : move the segments with the rotation (needed for a
         boundary without rotational symmetry, such as a mill with lifters).
     skin : neighbour-list skin, m (default 0.6 * mean radius).
@@ -988,7 +989,7 @@ class Simulation:
         self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
         self.omega_wall = _check_setting("omega_wall", omega_wall)
         self.rotate_boundary = bool(rotate_boundary) and self.omega_wall != 0.0
-        self.time = float(time)
+        self.time = _check_setting("time", time)
         self.ends0, _ = segment_arrays(segments)  # the boundary at time 0
         self.ends = (rotate_points(self.ends0, self.omega_wall * self.time)
                      if self.rotate_boundary else self.ends0.copy())
