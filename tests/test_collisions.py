@@ -161,8 +161,6 @@ def test_stable_time_step_resolves_the_measured_contact_time():
     """stable_time_step (which millRun uses for its default dt) promises
     ``fraction`` of the Hertz contact time; with kt = 0 that is the only
     scale, so 30 default steps must span one measured impact."""
-    if not hasattr(mill, "stable_time_step"):
-        pytest.skip("mill.stable_time_step not available")
     r1, r2, rho1, rho2, v, kn, angle = HERTZ_CASES["equal"]
     out = binary_collision(r1, r2, rho1, rho2, v, kn, 0.0, 100, angle)
     dt = mill.stable_time_step(kn, 0.0, out["m_eff"], v)
