@@ -254,8 +254,6 @@ def test_dashpot_restitution_matches_converged_rk4_reference(gn):
 def test_restitution_function_matches_rk4_reference():
     """mill.restitution (a helper the docs offer for choosing gn) against the
     independent RK4 reference, at beta = 0.42 (e ~ 0.52)."""
-    if not hasattr(mill, "restitution"):
-        pytest.skip("mill.restitution not available")
     m_eff = equal_pair_m_eff()
     e_ref = rk4_restitution(beta(60.0, KN_DASH, m_eff, 1.0))
     assert mill.restitution(KN_DASH, 60.0, m_eff, 1.0) == pytest.approx(e_ref, rel=1e-3)
