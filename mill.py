@@ -192,11 +192,11 @@ def rotate_points(points, angle):
 def _vertex_ids(ends):
     """Give equal ids to segment ends at the same point.
 
-    Returns an int array (nseg, 2) and the number of distinct vertices.  Ends
-    closer than 1e-9 of the mesh size are the same vertex.
+    Returns an int array (nseg, 2).  Ends closer than 1e-9 of the mesh size
+    are the same vertex.
     """
     if len(ends) == 0:
-        return np.zeros((0, 2), dtype=np.intp), 0
+        return np.zeros((0, 2), dtype=np.intp)
     pts = ends.reshape(-1, 2)
     scale = max(float(np.ptp(pts)), 1e-300)
     # One 64-bit key per point (each coordinate, in units of 1e-9 of the
@@ -207,8 +207,7 @@ def _vertex_ids(ends):
         grid[:, axis] = np.round((pts[:, axis] - pts[:, axis].min()) / (scale * 1e-9))
     keys = grid[:, 0] << np.uint64(32) | grid[:, 1]
     _, ids = np.unique(keys, return_inverse=True)
-    ids = ids.reshape(-1, 2)
-    return ids.astype(np.intp), int(ids.max()) + 1
+    return ids.reshape(-1, 2).astype(np.intp)
 
 
 # -------------------------------------------------------- neighbour search ---
@@ -559,7 +558,7 @@ def detect_contacts(c, cold, x, r, s):
     pi, pj = grain_pairs(x, r)
     touching, gap, normal = grain_contacts(x, r, pi, pj)
     pg, pk = wall_pairs(x, r, ends)
-    vertex, _ = _vertex_ids(ends)
+    vertex = _vertex_ids(ends)
     wall, wgap, wnormal, _ = wall_contacts(x, r, segment_frames(_take(ends, pk)), pg, pk,
                                            corner_table(pg, pk, vertex))
 
@@ -993,7 +992,7 @@ class Simulation:
         self.ends0, _ = segment_arrays(segments)  # the boundary at time 0
         self.ends = (rotate_points(self.ends0, self.omega_wall * self.time)
                      if self.rotate_boundary else self.ends0.copy())
-        self.vertex, _ = _vertex_ids(self.ends)
+        self.vertex = _vertex_ids(self.ends)
         self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
         self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
         self.inside_side = _inside_sides(self.ends, self.vertex)
