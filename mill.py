@@ -1471,18 +1471,15 @@ def compute_stress_tensor(c, x, p, R, r=None):
 
 def contact_points_and_branches(kind, a, b, dn, normal, x, r=None):
     """Contact points (q, 2) and branch vectors (q, 2) of contacts."""
-    grain = kind == GRAIN
-    bg = np.where(grain, b, 0)
-    branch = np.where(grain[:, None], x[a] - x[bg], 0.0)
+    grain = (kind == GRAIN)[:, None]
+    xa, xb = _take(x, a), _take(x, np.where(kind == GRAIN, b, 0))
+    branch = np.where(grain, xa - xb, 0.0)
     if r is None:
-        point = np.where(grain[:, None], 0.5 * (x[a] + x[bg]), x[a])
-    else:
-        # Middle of the overlap between two grains; the closest point of the
-        # segment, r_i + dn behind grain i, for a wall.
-        depth = np.where(grain, r[a] + 0.5 * dn, r[a] + dn)
-        point = x[a] - depth[:, None] * normal
-        branch = np.where(grain[:, None], branch, depth[:, None] * normal)
-    return point, branch
+        return np.where(grain, 0.5 * (xa + xb), xa), branch
+    # Middle of the overlap between two grains; the closest point of the
+    # segment, r_i + dn behind grain i, for a wall.
+    depth = (r.take(a) + np.where(grain[:, 0], 0.5, 1.0) * dn)[:, None]
+    return xa - depth * normal, np.where(grain, branch, depth * normal)
 
 
 def stress_from_contacts(point, branch, force, p, R):
