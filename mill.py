@@ -63,7 +63,7 @@ import numpy as np
 __all__ = [
     "set_segments", "set_angular_velocity", "segment_arrays", "InstabilityError",
     "detect_contacts", "solve_contacts", "contact_solve",
-    "hertz_kelvin_voigt_coulomb", "Simulation", "step_lists",
+    "hertz_kelvin_voigt_coulomb", "Contacts", "Simulation", "step_lists",
     "compute_stress_tensor", "stress_grid",
     "hertz_contact_time", "hertz_max_overlap", "restitution", "dashpot_for_restitution",
     "stable_time_step", "kinetic_energy", "rotational_energy",
@@ -71,6 +71,12 @@ __all__ = [
 ]
 
 GRAIN, WALL = 0, 1
+
+Contacts = collections.namedtuple("Contacts", "kind i j dn dt normal force")
+Contacts.__doc__ = """A set of contacts as arrays, one row per contact, in the brief's record
+order: ``kind`` (q,) GRAIN or WALL, ``i`` (q,) grain, ``j`` (q,) grain or
+segment, ``dn`` (q,) signed gap (m), ``dt`` (q,) tangential displacement (m),
+``normal`` (q, 2), ``force`` (q, 2) on grain i (N/m)."""
 
 
 class InstabilityError(RuntimeError):
@@ -1024,11 +1030,11 @@ class Simulation:
         self._build_neighbours(history)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
-        self.f, self.t = self._forces(commit=False)
+        self.force, self.torque = self._forces(commit=False)
         self._check_start()
         if forces is not None:
-            self.f = _check_array("forces[0]", forces[0], (n, 2)).copy()
-            self.t = _check_array("forces[1]", np.reshape(forces[1], -1), (n,)).copy()
+            self.force = _check_array("forces[0]", forces[0], (n, 2)).copy()
+            self.torque = _check_array("forces[1]", np.reshape(forces[1], -1), (n,)).copy()
         self.energy0 = self.total_energy()
         self._wall_power = self._power_of_walls()
 
@@ -1122,15 +1128,15 @@ class Simulation:
         if self._contact is None:
             c = self._c
             kind = np.repeat([GRAIN, WALL], [len(c.i), len(c.g)])
-            self._contact = (kind, np.concatenate([c.i, c.g]), np.concatenate([c.j, c.k]),
-                             c.gap, c.disp, c.normal, np.stack([c.fx, c.fy], axis=1))
+            self._contact = Contacts(kind, np.concatenate([c.i, c.g]), np.concatenate([c.j, c.k]),
+                                     c.gap, c.disp, c.normal, np.stack([c.fx, c.fy], axis=1))
         return self._contact
 
     @contact.setter
     def contact(self, arrays):
         """Set the contact arrays (kind, i, j, dn, dt, normal, force) from
         outside, when another driver (the list API) moves the grains."""
-        self._contact = arrays
+        self._contact = Contacts(*arrays)
 
     # -- time stepping -----------------------------------------------------
     def step(self, nsteps=1, brief_api=False):
@@ -1150,14 +1156,14 @@ class Simulation:
             self._records = None
         h = 0.5 * self.dt
         for _ in range(int(nsteps)):
-            _kick(self.v, self.w, self.f, self.t, self._kick_terms, h)
+            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)
             self.x += self.dt * self.v
             self.advance_boundary()
             if self._needs_rebuild():
                 self._build_neighbours()
-            self.f, self.t = self._forces()
+            self.force, self.torque = self._forces()
             self._check_state(self._c.gap, self._c.g, self._c.k)
-            _kick(self.v, self.w, self.f, self.t, self._kick_terms, h)
+            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)
             power = self._power_of_walls()
             self.wall_work += h * (self._wall_power + power)  # trapezoidal rule
             self._wall_power = power
@@ -1171,9 +1177,9 @@ class Simulation:
         for _ in range(nsteps):
             self.advance_boundary()
             segments_next = self.segments()
-            self._records, self.f, self.t = step_lists(
+            self._records, self.force, self.torque = step_lists(
                 self.x, self.v, self.w, self.r, self.mass, self.inertia, segments,
-                self._records, param, self.dt, self.gravity, self.f, self.t, segments_next)
+                self._records, param, self.dt, self.gravity, self.force, self.torque, segments_next)
             segments = segments_next
             self.contact = _record_arrays(self._records)
             kind, a, b, dn, _, _, force = self.contact

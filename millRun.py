@@ -296,7 +296,7 @@ def make_simulation(meta, x, v, w, t, history=None, forces=None):
 def frame_arrays(sim, meta, stress):
     kind, a, b, dn, disp, normal, force = sim.contact
     out = dict(time=sim.time, step=sim.steps, x=sim.x, v=sim.v, w=sim.w, segments=sim.ends,
-               n_contacts=len(kind), force=sim.f, torque=sim.t,
+               n_contacts=len(kind), force=sim.force, torque=sim.torque,
                contact_kind=kind, contact_i=a, contact_j=b, contact_dt=disp,
                kinetic_energy=sim.kinetic_energy(), rotational_energy=sim.rotational_energy(),
                potential_energy=sim.potential_energy(), elastic_energy=sim.elastic_energy(),

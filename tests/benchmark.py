@@ -185,7 +185,7 @@ class State:
     def of(cls, sim):
         """A copy of the state of ``sim``."""
         return cls(sim.x.copy(), sim.v.copy(), sim.w.copy(),
-                   tuple(a.copy() for a in sim.history()), (sim.f.copy(), sim.t.copy()))
+                   tuple(a.copy() for a in sim.history()), (sim.force.copy(), sim.torque.copy()))
 
     def arrays(self):
         """The state as a dict of arrays (for ``np.savez``)."""

@@ -542,7 +542,7 @@ def test_fast_path_equals_list_loop(scene):
 def test_list_loop_continues_a_resumed_simulation_from_its_records():
     """A Simulation built mid-run from a stored tangential history hands out
     records holding that history (not one already advanced by a step), so the
-    list loop started from ``sim.contacts()``, ``sim.f`` and ``sim.t`` follows
+    list loop started from ``sim.contacts()``, ``sim.force`` and ``sim.torque`` follows
     the fast path to round-off, friction and tangential springs included."""
     rng = np.random.default_rng(11)
     x, r, v, segments, omega = box_scene(rng)
@@ -554,14 +554,14 @@ def test_list_loop_continues_a_resumed_simulation_from_its_records():
     assert np.count_nonzero(history[3]) > 20
     resumed = mill.Simulation(first.x, first.v, first.w, r, RHO, segments, PARAM_FAST,
                               DT_FAST, gravity=(0.0, -G), history=history,
-                              forces=(first.f, first.t))
+                              forces=(first.force, first.torque))
     records = resumed.contacts()
     stored = {(int(k), int(i), int(j)): d for k, i, j, d in zip(*history)}
     for rec in records:
         assert rec[2][1] == stored[(rec[0], rec[1][0], rec[1][1])]
     mass, inertia = resumed.mass, resumed.inertia
     xl, vl, wl = resumed.x.copy(), resumed.v.copy(), resumed.w.copy()
-    c, f, t = records, resumed.f.copy(), resumed.t.copy()
+    c, f, t = records, resumed.force.copy(), resumed.torque.copy()
     for _ in range(100):
         c, f, t = mill.step_lists(xl, vl, wl, r, mass, inertia, segments, c, PARAM_FAST,
                                   DT_FAST, (0.0, -G), f, t)

@@ -445,7 +445,7 @@ def test_no_grain_simulation_and_list_api_return_empty_arrays_of_the_right_shape
                           segments, param, 1e-5, omega_wall=3.0)
     sim.step(20)
     sim.check_energy()
-    assert sim.x.shape == (0, 2) and sim.f.shape == (0, 2) and sim.t.shape == (0,)
+    assert sim.x.shape == (0, 2) and sim.force.shape == (0, 2) and sim.torque.shape == (0,)
     assert sim.total_energy() == 0.0 and sim.max_overlap() == 0.0
     assert sim.contacts() == []
     c = [["stale"]]
