@@ -94,7 +94,7 @@ def assert_names_step_grain_and_remedy(err, sim, grains):
 
 
 def assert_finite_state(sim):
-    for name in ("x", "v", "w", "f", "t"):
+    for name in ("x", "v", "w", "force", "torque"):
         assert np.isfinite(getattr(sim, name)).all(), name
 
 
