@@ -66,6 +66,7 @@ __all__ = [
     "hertz_kelvin_voigt_coulomb", "Contacts", "Simulation", "step_lists",
     "compute_stress_tensor", "stress_grid",
     "hertz_contact_time", "hertz_max_overlap", "restitution", "dashpot_for_restitution",
+    "linearised_normal_stiffness", "tangential_stiffness",
     "stable_time_step", "kinetic_energy", "rotational_energy",
     "potential_energy", "elastic_energy", "max_relative_overlap",
 ]
@@ -917,6 +918,21 @@ def dashpot_for_restitution(e, kn, effective_mass, impact_speed):
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+def linearised_normal_stiffness(kn, effective_mass, impact_speed):
+    """Slope d fn / d overlap = 1.5 kn sqrt(overlap) of the Hertz law at the
+    largest overlap of an undamped impact (``hertz_max_overlap``), N/m."""
+    return 1.5 * kn * math.sqrt(hertz_max_overlap(kn, effective_mass, impact_speed))
+
+
+def tangential_stiffness(kn, effective_mass, impact_speed, ratio=2.0 / 7.0):
+    """A tangential spring kt (N/m) of ``ratio`` times the linearised normal
+    stiffness of an impact.  2/7 is the classic ratio that gives spheres equal
+    normal and tangential periods (their contact point has a tangential mass
+    2 m*/7); for disks (tangential mass m*/3) the tangential period is then
+    sqrt(7/6) = 1.08 times the normal one, so neither limits dt much more."""
+    return ratio * linearised_normal_stiffness(kn, effective_mass, impact_speed)
 
 
 def stable_time_step(kn, kt, effective_mass, impact_speed, fraction=1.0 / 30.0):

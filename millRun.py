@@ -163,11 +163,7 @@ def build_scene(args):
     m_eff_min = 0.5 * args.density * np.pi * rmin ** 2
     kn = args.kn
     gn = args.gn if args.gn is not None else mill.dashpot_for_restitution(0.5, kn, m_eff_mean, 1.0)
-    if args.kt is None:
-        overlap_ref = mill.hertz_max_overlap(kn, m_eff_mean, 1.0)
-        kt = 2.0 / 7.0 * 1.5 * kn * math.sqrt(overlap_ref)
-    else:
-        kt = args.kt
+    kt = args.kt if args.kt is not None else mill.tangential_stiffness(kn, m_eff_mean, 1.0)
     gt = args.gt if args.gt is not None else 0.5 * gn
     param = [[kn, gn], [kt, gt, args.mu]]
     try:
