@@ -51,14 +51,15 @@ Sections, in the order data flows: geometry, neighbour search, contacts,
 contact law, forces, integration, stress, diagnostics.
 """
 
+
 import collections
 import gc
 import itertools
 import math
 import operator
 import os
-
 import numpy as np
+
 
 __all__ = [
     "set_segments", "set_angular_velocity", "segment_arrays", "InstabilityError",
@@ -71,7 +72,9 @@ __all__ = [
     "potential_energy", "elastic_energy", "max_relative_overlap",
 ]
 
+
 GRAIN, WALL = 0, 1
+
 
 Contacts = collections.namedtuple("Contacts", "kind i j dn dt normal force")
 Contacts.__doc__ = """A set of contacts as arrays, one row per contact, in the brief's record
@@ -89,10 +92,27 @@ class InstabilityError(RuntimeError):
         self.step, self.grain = step, grain
 
 
-# Two contacts of one grain with neighbouring segments whose normals differ by
-# less than this angle are the same contact seen twice (a polygon standing for
-# a smooth wall): only the deeper one is kept.
-CORNER_MERGE_ANGLE = math.radians(10.0)
+# ------------------------------------------------------------ speed idioms ---
+
+def _take(a, index):
+    """``a[index]`` along the first axis.  np.take is many times faster than
+    fancy indexing for the (n, 2) arrays used here."""
+    return a.take(index, axis=0)
+
+
+def _indices(mask):
+    """Indices of the True entries of a 1-D mask (np.flatnonzero without its
+    two Python-level wrappers, which cost more than the work on small
+    arrays)."""
+    return mask.nonzero()[0]
+
+
+def _bounds(points):
+    """Lower and upper corners (2,) of the bounding box of points (q, 2)."""
+    # Column by column: a reduction along axis 0 of an (n, 2) array is ~20x
+    # slower in NumPy than two reductions of its columns.
+    return (np.array([points[:, 0].min(), points[:, 1].min()]),
+            np.array([points[:, 0].max(), points[:, 1].max()]))
 
 
 # ---------------------------------------------------------------- geometry ---
@@ -196,6 +216,71 @@ def rotate_points(points, angle):
     return out
 
 
+def points_inside(points, ends):
+    """Even-odd rule: which points lie inside the closed polygon of segments."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    inside = np.zeros(len(points), dtype=bool)
+    for (ax, ay), (bx, by) in ends:  # one pass per segment, vectorised over points
+        cross = (ay > points[:, 1]) != (by > points[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = ax + (points[:, 1] - ay) * (bx - ax) / (by - ay)
+        inside ^= cross & (points[:, 0] < xc)
+    return inside
+
+
+def segment_frames(ends):
+    """Per segment (q, 2, 2): start point, direction and 1/length^2, the
+    arrays ``_segment_distance`` works with, as a tuple (ax, ay, abx, aby,
+    inv_length2); a zero-length segment gets inv_length2 = 0 (a point)."""
+    ax, ay = ends[:, 0, 0], ends[:, 0, 1]
+    abx, aby = ends[:, 1, 0] - ax, ends[:, 1, 1] - ay
+    length2 = abx * abx + aby * aby
+    inv_length2 = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
+    return ax, ay, abx, aby, inv_length2
+
+
+def _segment_distance(points, frames):
+    """Distance from points (q, 2) to segments given by ``segment_frames``,
+    pairwise.
+
+    Returns distance (q,), unit normal from the closest point towards the
+    point (q, 2), the segment parameter s in [0, 1] of the closest point, and
+    the closest point (q, 2).
+    """
+    ax, ay, abx, aby, inv_length2 = frames
+    s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) * inv_length2
+    np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)  # clip, without its wrappers
+    closest = np.empty_like(points)
+    closest[:, 0] = ax + s * abx
+    closest[:, 1] = ay + s * aby
+    d = points - closest
+    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    return dist, _unit(d, dist, abx, aby), s, closest
+
+
+def _unit(d, dist, along_x=None, along_y=None):
+    """d / dist row by row, (q, 2), with a defined direction where dist == 0.
+
+    Two grains at the same centre get (1, 0); a grain centre exactly on a
+    segment gets the segment's left normal.
+    """
+    normal = np.empty_like(d)
+    zero = dist == 0
+    if not zero.any():
+        np.divide(d[:, 0], dist, out=normal[:, 0])
+        np.divide(d[:, 1], dist, out=normal[:, 1])
+        return normal
+    safe = np.where(zero, 1.0, dist)
+    normal[:, 0] = np.where(zero, 1.0, d[:, 0] / safe)
+    normal[:, 1] = np.where(zero, 0.0, d[:, 1] / safe)
+    if along_x is not None:
+        length = np.sqrt(along_x * along_x + along_y * along_y)
+        left = zero & (length > 0)
+        normal[left, 0] = -along_y[left] / length[left]
+        normal[left, 1] = along_x[left] / length[left]
+    return normal
+
+
 def _vertex_ids(ends):
     """Give equal ids to segment ends at the same point.
 
@@ -217,66 +302,32 @@ def _vertex_ids(ends):
     return ids.reshape(-1, 2).astype(np.intp)
 
 
+def _inside_sides(ends, vertex):
+    """For a closed boundary (every vertex shared by two segment ends), +1
+    for the segments whose left side is inside and -1 for the others, found
+    by probing a point just left of each midpoint (so loops of any
+    orientation, and holes, are handled); None for an open boundary, where
+    inside and outside are not defined."""
+    if len(ends) < 3 or not (np.bincount(vertex.ravel()) == 2).all():
+        return None
+    ab = ends[:, 1] - ends[:, 0]
+    length = np.sqrt(ab[:, 0] ** 2 + ab[:, 1] ** 2)
+    probe = 0.5 * (ends[:, 0] + ends[:, 1])
+    probe[:, 0] -= 1e-6 * ab[:, 1]
+    probe[:, 1] += 1e-6 * ab[:, 0]
+    inside = points_inside(probe, ends) & (length > 0)
+    return np.where(inside, 1.0, -1.0)
+
+
+def _rigid_velocity(ends, omega):
+    """omega x midpoint of each segment, (nseg, 2)."""
+    velocity = np.empty((len(ends), 2))
+    velocity[:, 0] = -omega * (0.5 * (ends[:, 0, 1] + ends[:, 1, 1]))
+    velocity[:, 1] = omega * (0.5 * (ends[:, 0, 0] + ends[:, 1, 0]))
+    return velocity
+
+
 # -------------------------------------------------------- neighbour search ---
-
-class _CellGrid:
-    """A regular grid of square cells over a box, with a one-cell margin.
-
-    Points are binned by the key ``cx*ny + cy``; the margin means that the
-    eight neighbours of any cell of a point inside the box are valid cells.
-    """
-
-    def __init__(self, lo, hi, cell):
-        self.cell = float(cell)
-        self.lo = np.asarray(lo, dtype=float) - self.cell
-        span = np.asarray(hi, dtype=float) + self.cell - self.lo
-        self.shape = (np.maximum(np.ceil(span / self.cell), 1).astype(np.int64) + 1)
-        self.size = int(self.shape[0] * self.shape[1])
-
-    def coords(self, points):
-        c = np.empty(points.shape, dtype=np.int64)
-        for axis in (0, 1):  # column by column: broadcasting over (n, 2) is slow
-            c[:, axis] = np.floor((points[:, axis] - self.lo[axis]) / self.cell)
-        np.clip(c[:, 0], 1, self.shape[0] - 2, out=c[:, 0])
-        np.clip(c[:, 1], 1, self.shape[1] - 2, out=c[:, 1])
-        return c
-
-    def keys(self, points):
-        c = self.coords(points)
-        return c[:, 0] * self.shape[1] + c[:, 1]
-
-    def bin(self, keys):
-        """Sort the members by cell key; afterwards ``ranges(k)`` gives, for
-        cell keys k, the slices ``order[start:stop]`` of their members."""
-        self.order = np.argsort(keys, kind="stable")
-        if self.size <= 4 * len(keys) + (1 << 20):
-            # A dense table of cell starts: one lookup per query.
-            self._start = np.zeros(self.size + 1, dtype=np.int64)
-            np.cumsum(np.bincount(keys, minlength=self.size), out=self._start[1:])
-            self._sorted = None
-        else:
-            # A sparse grid (a grain far away): binary search, memory O(n).
-            self._sorted = keys[self.order]
-        return self.order
-
-    def ranges(self, keys):
-        if self._sorted is None:
-            return self._start[keys], self._start[keys + 1]
-        return (np.searchsorted(self._sorted, keys, "left"),
-                np.searchsorted(self._sorted, keys, "right"))
-
-
-def _expand_ranges(start, stop):
-    """For ranges [start_q, stop_q): return (q, position) for every member."""
-    counts = stop - start
-    total = int(counts.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.int64)
-    q = np.repeat(np.arange(len(start)), counts)
-    first = np.cumsum(counts) - counts
-    position = np.arange(total, dtype=np.int64) - np.repeat(first - start, counts)
-    return q, position
-
 
 def grain_pairs(x, r, reach=0.0):
     """Pairs of grains closer than ``r_i + r_j + reach``, by sorted cell binning.
@@ -356,81 +407,100 @@ def wall_pairs(x, r, ends, reach=0.0):
     return g.take(sort).astype(np.intp), k.take(sort).astype(np.intp)
 
 
-def _bounds(points):
-    """Lower and upper corners (2,) of the bounding box of points (q, 2)."""
-    # Column by column: a reduction along axis 0 of an (n, 2) array is ~20x
-    # slower in NumPy than two reductions of its columns.
-    return (np.array([points[:, 0].min(), points[:, 1].min()]),
-            np.array([points[:, 0].max(), points[:, 1].max()]))
+class _CellGrid:
+    """A regular grid of square cells over a box, with a one-cell margin.
 
-
-def _indices(mask):
-    """Indices of the True entries of a 1-D mask (np.flatnonzero without its
-    two Python-level wrappers, which cost more than the work on small
-    arrays)."""
-    return mask.nonzero()[0]
-
-
-def _take(a, index):
-    """``a[index]`` along the first axis.  np.take is many times faster than
-    fancy indexing for the (n, 2) arrays used here."""
-    return a.take(index, axis=0)
-
-
-def segment_frames(ends):
-    """Per segment (q, 2, 2): start point, direction and 1/length^2, the
-    arrays ``_segment_distance`` works with, as a tuple (ax, ay, abx, aby,
-    inv_length2); a zero-length segment gets inv_length2 = 0 (a point)."""
-    ax, ay = ends[:, 0, 0], ends[:, 0, 1]
-    abx, aby = ends[:, 1, 0] - ax, ends[:, 1, 1] - ay
-    length2 = abx * abx + aby * aby
-    inv_length2 = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
-    return ax, ay, abx, aby, inv_length2
-
-
-def _segment_distance(points, frames):
-    """Distance from points (q, 2) to segments given by ``segment_frames``,
-    pairwise.
-
-    Returns distance (q,), unit normal from the closest point towards the
-    point (q, 2), the segment parameter s in [0, 1] of the closest point, and
-    the closest point (q, 2).
+    Points are binned by the key ``cx*ny + cy``; the margin means that the
+    eight neighbours of any cell of a point inside the box are valid cells.
     """
-    ax, ay, abx, aby, inv_length2 = frames
-    s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) * inv_length2
-    np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)  # clip, without its wrappers
-    closest = np.empty_like(points)
-    closest[:, 0] = ax + s * abx
-    closest[:, 1] = ay + s * aby
-    d = points - closest
-    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    return dist, _unit(d, dist, abx, aby), s, closest
+
+    def __init__(self, lo, hi, cell):
+        self.cell = float(cell)
+        self.lo = np.asarray(lo, dtype=float) - self.cell
+        span = np.asarray(hi, dtype=float) + self.cell - self.lo
+        self.shape = (np.maximum(np.ceil(span / self.cell), 1).astype(np.int64) + 1)
+        self.size = int(self.shape[0] * self.shape[1])
+
+    def coords(self, points):
+        c = np.empty(points.shape, dtype=np.int64)
+        for axis in (0, 1):  # column by column: broadcasting over (n, 2) is slow
+            c[:, axis] = np.floor((points[:, axis] - self.lo[axis]) / self.cell)
+        np.clip(c[:, 0], 1, self.shape[0] - 2, out=c[:, 0])
+        np.clip(c[:, 1], 1, self.shape[1] - 2, out=c[:, 1])
+        return c
+
+    def keys(self, points):
+        c = self.coords(points)
+        return c[:, 0] * self.shape[1] + c[:, 1]
+
+    def bin(self, keys):
+        """Sort the members by cell key; afterwards ``ranges(k)`` gives, for
+        cell keys k, the slices ``order[start:stop]`` of their members."""
+        self.order = np.argsort(keys, kind="stable")
+        if self.size <= 4 * len(keys) + (1 << 20):
+            # A dense table of cell starts: one lookup per query.
+            self._start = np.zeros(self.size + 1, dtype=np.int64)
+            np.cumsum(np.bincount(keys, minlength=self.size), out=self._start[1:])
+            self._sorted = None
+        else:
+            # A sparse grid (a grain far away): binary search, memory O(n).
+            self._sorted = keys[self.order]
+        return self.order
+
+    def ranges(self, keys):
+        if self._sorted is None:
+            return self._start[keys], self._start[keys + 1]
+        return (np.searchsorted(self._sorted, keys, "left"),
+                np.searchsorted(self._sorted, keys, "right"))
 
 
-def _unit(d, dist, along_x=None, along_y=None):
-    """d / dist row by row, (q, 2), with a defined direction where dist == 0.
-
-    Two grains at the same centre get (1, 0); a grain centre exactly on a
-    segment gets the segment's left normal.
-    """
-    normal = np.empty_like(d)
-    zero = dist == 0
-    if not zero.any():
-        np.divide(d[:, 0], dist, out=normal[:, 0])
-        np.divide(d[:, 1], dist, out=normal[:, 1])
-        return normal
-    safe = np.where(zero, 1.0, dist)
-    normal[:, 0] = np.where(zero, 1.0, d[:, 0] / safe)
-    normal[:, 1] = np.where(zero, 0.0, d[:, 1] / safe)
-    if along_x is not None:
-        length = np.sqrt(along_x * along_x + along_y * along_y)
-        left = zero & (length > 0)
-        normal[left, 0] = -along_y[left] / length[left]
-        normal[left, 1] = along_x[left] / length[left]
-    return normal
+def _expand_ranges(start, stop):
+    """For ranges [start_q, stop_q): return (q, position) for every member."""
+    counts = stop - start
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.int64)
+    q = np.repeat(np.arange(len(start)), counts)
+    first = np.cumsum(counts) - counts
+    position = np.arange(total, dtype=np.int64) - np.repeat(first - start, counts)
+    return q, position
 
 
 # ---------------------------------------------------------------- contacts ---
+
+def detect_contacts(c, cold, x, r, s):
+    """Find the contacts between grains and with the boundary segments.
+
+    Parameters
+    ----------
+    c : list, emptied and filled in place with contact records
+        ``[kind, [i, j], [dn, dt], normal, force]`` (see the module's
+        conventions), grain-grain contacts first, each group sorted by (i, j).
+    cold : list of the previous step's contact records.  A contact found in
+        both keeps its tangential displacement ``dt``; ``dn`` and ``normal``
+        are new and ``force`` is reset to zero (one read-only zero vector
+        shared by the new records: ``solve_contacts`` replaces it).
+    x : (n, 2) grain positions, m.  r : (n,) radii, m.
+    s : list of boundary segments ``[[p1, p2], [vx, vy]]``.
+    """
+    x, r = _check_grains(x, r)
+    ends, _ = segment_arrays(s)
+    pi, pj = grain_pairs(x, r)
+    touching, gap, normal = grain_contacts(x, r, pi, pj)
+    pg, pk = wall_pairs(x, r, ends)
+    vertex = _vertex_ids(ends)
+    wall, wgap, wnormal, _ = wall_contacts(x, r, segment_frames(_take(ends, pk)), pg, pk,
+                                           corner_table(pg, pk, vertex))
+
+    kind = np.concatenate([np.zeros(len(touching), np.intp), np.ones(len(wall), np.intp)])
+    a = np.concatenate([pi.take(touching), pg.take(wall)])
+    b = np.concatenate([pj.take(touching), pk.take(wall)])
+    dn = np.concatenate([gap, wgap])
+    normals = np.concatenate([normal, wnormal]).reshape(-1, 2)
+    tangential = _previous_displacement(cold, kind, a, b, len(x), len(ends))
+    c.clear()
+    c.extend(_records(kind, a, b, dn, tangential, normals))
+
 
 def grain_contacts(x, r, i, j, radius_sum=None):
     """The touching pairs among candidate grain pairs (i, j).
@@ -511,6 +581,12 @@ def corner_table(g, k, vertex):
     return tuple(np.concatenate(z) for z in (ps, qs, eps, eqs))
 
 
+# Two contacts of one grain with neighbouring segments whose normals differ by
+# less than this angle are the same contact seen twice (a polygon standing for
+# a smooth wall): only the deeper one is kept.
+CORNER_MERGE_ANGLE = math.radians(10.0)
+
+
 def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
     """Drop (in ``keep``) the duplicate contacts at polygon vertices, for
     touching pairs of candidates (p, q) of one grain on segments sharing a
@@ -545,45 +621,6 @@ def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
     keep[q[drop_q]] = False
 
 
-def detect_contacts(c, cold, x, r, s):
-    """Find the contacts between grains and with the boundary segments.
-
-    Parameters
-    ----------
-    c : list, emptied and filled in place with contact records
-        ``[kind, [i, j], [dn, dt], normal, force]`` (see the module's
-        conventions), grain-grain contacts first, each group sorted by (i, j).
-    cold : list of the previous step's contact records.  A contact found in
-        both keeps its tangential displacement ``dt``; ``dn`` and ``normal``
-        are new and ``force`` is reset to zero (one read-only zero vector
-        shared by the new records: ``solve_contacts`` replaces it).
-    x : (n, 2) grain positions, m.  r : (n,) radii, m.
-    s : list of boundary segments ``[[p1, p2], [vx, vy]]``.
-    """
-    x, r = _check_grains(x, r)
-    ends, _ = segment_arrays(s)
-    pi, pj = grain_pairs(x, r)
-    touching, gap, normal = grain_contacts(x, r, pi, pj)
-    pg, pk = wall_pairs(x, r, ends)
-    vertex = _vertex_ids(ends)
-    wall, wgap, wnormal, _ = wall_contacts(x, r, segment_frames(_take(ends, pk)), pg, pk,
-                                           corner_table(pg, pk, vertex))
-
-    kind = np.concatenate([np.zeros(len(touching), np.intp), np.ones(len(wall), np.intp)])
-    a = np.concatenate([pi.take(touching), pg.take(wall)])
-    b = np.concatenate([pj.take(touching), pk.take(wall)])
-    dn = np.concatenate([gap, wgap])
-    normals = np.concatenate([normal, wnormal]).reshape(-1, 2)
-    tangential = _previous_displacement(cold, kind, a, b, len(x), len(ends))
-    c.clear()
-    c.extend(_records(kind, a, b, dn, tangential, normals))
-
-
-def _contact_keys(kind, a, b, n, nseg):
-    """One integer per contact identity (kind, i, j)."""
-    return np.where(kind == GRAIN, a * n + b, n * n + a * max(nseg, 1) + b)
-
-
 def _previous_displacement(cold, kind, a, b, n, nseg):
     """Tangential displacements of ``cold`` for the contacts (kind, a, b);
     zero for new contacts.  A vectorised key lookup (sort + searchsorted)."""
@@ -594,6 +631,11 @@ def _previous_displacement(cold, kind, a, b, n, nseg):
     okey = _contact_keys(ok, oa, ob, n, nseg)
     key = _contact_keys(kind, a, b, n, nseg)
     return _lookup(okey, odt, key)
+
+
+def _contact_keys(kind, a, b, n, nseg):
+    """One integer per contact identity (kind, i, j)."""
+    return np.where(kind == GRAIN, a * n + b, n * n + a * max(nseg, 1) + b)
 
 
 def _lookup(old_keys, old_values, keys):
@@ -750,111 +792,6 @@ def contact_solve(c, dv, param, dt):
     return fn, ft
 
 
-# ------------------------------------------------------------------ forces ---
-
-def relative_velocity(i, j, g, k, normal, v, spin_speed, seg_velocity):
-    """Normal and tangential relative velocities (u_n, u_t), (q,) each, of the
-    contact points of the grain pairs (i, j) followed by the grain-segment
-    pairs (g, k):
-
-        dv = v_i - v_j - (r_i w_i + r_j w_j) t,   dv = v_g - v_k - r_g w_g t.
-
-    ``normal`` (q, 2) is in the same order; ``spin_speed`` is r*w of every
-    grain, m/s; ``seg_velocity`` (nseg, 2), m/s.
-    """
-    dv = np.concatenate([_take(v, i) - _take(v, j), _take(v, g) - _take(seg_velocity, k)])
-    spin = np.concatenate([spin_speed.take(i) + spin_speed.take(j), spin_speed.take(g)])
-    return _normal_tangential(dv, normal, spin)
-
-
-def _normal_tangential(dv, normal, spin):
-    nx, ny = normal[:, 0], normal[:, 1]
-    u_n = dv[:, 0] * nx + dv[:, 1] * ny
-    u_t = dv[:, 1] * nx - dv[:, 0] * ny - spin
-    return u_n, u_t
-
-
-def contact_force_vectors(normal, fn, ft):
-    """Components (fx, fy) of fn*n + ft*t, the force on grain i."""
-    nx, ny = normal[:, 0], normal[:, 1]
-    return fn * nx - ft * ny, fn * ny + ft * nx
-
-
-def sum_forces(n, r, i, j, grain_force, grain_ft, g, wall_force, wall_ft):
-    """Scatter contact forces and torques onto the n grains with np.bincount.
-
-    ``grain_force`` = (fx, fy) of the grain pairs (i, j) acts on i, its
-    opposite on j; ``wall_force`` acts on the grains g.  The torque of a
-    contact is -r*ft on each of its grains.
-
-    Returns f (n, 2), N/m, and t (n,), N m/m.
-    """
-    f = np.empty((n, 2))
-    for axis in (0, 1):
-        f[:, axis] = (np.bincount(i, grain_force[axis], n) - np.bincount(j, grain_force[axis], n)
-                      + np.bincount(g, wall_force[axis], n))
-    t = -r * (np.bincount(i, grain_ft, n) + np.bincount(j, grain_ft, n)
-              + np.bincount(g, wall_ft, n))
-    return f, t
-
-
-def solve_contacts(c, v, omega, r, s, param, dt):
-    """Solve every contact and sum the forces and torques on the grains.
-
-    Parameters
-    ----------
-    c : list of contact records; each record's tangential displacement and
-        force are updated (as ``contact_solve`` does for one).
-    v : (n, 2) velocities, m/s.  omega : (n,) or (n, 1) spins, rad/s.
-    r : (n,) radii, m.  s : list of segments.
-    param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
-
-    Returns
-    -------
-    f : (n, 2) contact forces, N/m.  t : (n,) torques, N m/m.
-    """
-    kn, gn, kt, gt, mu = _check_param(param)
-    dt = _check_time_step(dt)
-    r = np.asarray(r, dtype=float).reshape(-1)
-    n = len(r)
-    r = _check_radii(r, n)
-    v = np.asarray(v, dtype=float)
-    omega = np.asarray(omega, dtype=float)
-    if v.shape != (n, 2):
-        raise ValueError(f"v must have shape ({n}, 2) for {n} radii, got {v.shape}")
-    if omega.size != n or omega.shape not in ((n,), (n, 1)):
-        raise ValueError(f"omega must have shape ({n},) (or ({n}, 1)) for {n} radii, got "
-                         f"{omega.shape}" + (f" = ({omega.size},)" if omega.ndim > 1 else ""))
-    omega = omega.reshape(-1)
-    _check_finite_rows("v", v)
-    _check_finite_rows("omega", omega)
-    _, seg_velocity = segment_arrays(s)
-    kind, a, b, dn, disp, normal, _ = _record_arrays(c, forces=False)
-    _check_contact_indices(kind, a, b, n, len(seg_velocity))
-    _check_record_geometry(dn, normal, "c")
-    # Work in block order, the grain pairs first: the order the fast path
-    # keeps, so that both sum the forces in the same order.
-    gi, wi = _indices(kind == GRAIN), _indices(kind != GRAIN)
-    order = np.concatenate([gi, wi])
-    ng = len(gi)
-    i, j, g, k = a.take(gi), b.take(gi), a.take(wi), b.take(wi)
-    normal = _take(normal, order)
-    u_n, u_t = relative_velocity(i, j, g, k, normal, v, r * omega, seg_velocity)
-    fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn.take(order), disp.take(order), u_n, u_t,
-                                              kn, gn, kt, gt, mu, dt)
-    fx, fy = contact_force_vectors(normal, fn, ft)
-    force = np.empty((len(c), 2))
-    force[order, 0], force[order, 1] = fx, fy
-    record_disp = np.empty(len(c))
-    record_disp[order] = disp
-    for rec, d, fv in zip(c, record_disp.tolist(), force):
-        rec[2][1] = d
-        rec[4] = fv
-    return sum_forces(n, r, i, j, (fx[:ng], fy[:ng]), ft[:ng], g, (fx[ng:], fy[ng:]), ft[ng:])
-
-
-# ------------------------------------------------------------- integration ---
-
 def hertz_contact_time(kn, effective_mass, impact_speed):
     """Duration of an undamped Hertz impact (m* x'' = -kn x^1.5), s.
 
@@ -946,6 +883,174 @@ def stable_time_step(kn, kt, effective_mass, impact_speed, fraction=1.0 / 30.0):
     if kt > 0:
         tc = min(tc, 2.0 * math.pi * math.sqrt(effective_mass / (3.0 * kt)))
     return fraction * tc
+
+
+# ------------------------------------------------------------------ forces ---
+
+def solve_contacts(c, v, omega, r, s, param, dt):
+    """Solve every contact and sum the forces and torques on the grains.
+
+    Parameters
+    ----------
+    c : list of contact records; each record's tangential displacement and
+        force are updated (as ``contact_solve`` does for one).
+    v : (n, 2) velocities, m/s.  omega : (n,) or (n, 1) spins, rad/s.
+    r : (n,) radii, m.  s : list of segments.
+    param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
+
+    Returns
+    -------
+    f : (n, 2) contact forces, N/m.  t : (n,) torques, N m/m.
+    """
+    kn, gn, kt, gt, mu = _check_param(param)
+    dt = _check_time_step(dt)
+    r = np.asarray(r, dtype=float).reshape(-1)
+    n = len(r)
+    r = _check_radii(r, n)
+    v = np.asarray(v, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    if v.shape != (n, 2):
+        raise ValueError(f"v must have shape ({n}, 2) for {n} radii, got {v.shape}")
+    if omega.size != n or omega.shape not in ((n,), (n, 1)):
+        raise ValueError(f"omega must have shape ({n},) (or ({n}, 1)) for {n} radii, got "
+                         f"{omega.shape}" + (f" = ({omega.size},)" if omega.ndim > 1 else ""))
+    omega = omega.reshape(-1)
+    _check_finite_rows("v", v)
+    _check_finite_rows("omega", omega)
+    _, seg_velocity = segment_arrays(s)
+    kind, a, b, dn, disp, normal, _ = _record_arrays(c, forces=False)
+    _check_contact_indices(kind, a, b, n, len(seg_velocity))
+    _check_record_geometry(dn, normal, "c")
+    # Work in block order, the grain pairs first: the order the fast path
+    # keeps, so that both sum the forces in the same order.
+    gi, wi = _indices(kind == GRAIN), _indices(kind != GRAIN)
+    order = np.concatenate([gi, wi])
+    ng = len(gi)
+    i, j, g, k = a.take(gi), b.take(gi), a.take(wi), b.take(wi)
+    normal = _take(normal, order)
+    u_n, u_t = relative_velocity(i, j, g, k, normal, v, r * omega, seg_velocity)
+    fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn.take(order), disp.take(order), u_n, u_t,
+                                              kn, gn, kt, gt, mu, dt)
+    fx, fy = contact_force_vectors(normal, fn, ft)
+    force = np.empty((len(c), 2))
+    force[order, 0], force[order, 1] = fx, fy
+    record_disp = np.empty(len(c))
+    record_disp[order] = disp
+    for rec, d, fv in zip(c, record_disp.tolist(), force):
+        rec[2][1] = d
+        rec[4] = fv
+    return sum_forces(n, r, i, j, (fx[:ng], fy[:ng]), ft[:ng], g, (fx[ng:], fy[ng:]), ft[ng:])
+
+
+def relative_velocity(i, j, g, k, normal, v, spin_speed, seg_velocity):
+    """Normal and tangential relative velocities (u_n, u_t), (q,) each, of the
+    contact points of the grain pairs (i, j) followed by the grain-segment
+    pairs (g, k):
+
+        dv = v_i - v_j - (r_i w_i + r_j w_j) t,   dv = v_g - v_k - r_g w_g t.
+
+    ``normal`` (q, 2) is in the same order; ``spin_speed`` is r*w of every
+    grain, m/s; ``seg_velocity`` (nseg, 2), m/s.
+    """
+    dv = np.concatenate([_take(v, i) - _take(v, j), _take(v, g) - _take(seg_velocity, k)])
+    spin = np.concatenate([spin_speed.take(i) + spin_speed.take(j), spin_speed.take(g)])
+    return _normal_tangential(dv, normal, spin)
+
+
+def _normal_tangential(dv, normal, spin):
+    nx, ny = normal[:, 0], normal[:, 1]
+    u_n = dv[:, 0] * nx + dv[:, 1] * ny
+    u_t = dv[:, 1] * nx - dv[:, 0] * ny - spin
+    return u_n, u_t
+
+
+def contact_force_vectors(normal, fn, ft):
+    """Components (fx, fy) of fn*n + ft*t, the force on grain i."""
+    nx, ny = normal[:, 0], normal[:, 1]
+    return fn * nx - ft * ny, fn * ny + ft * nx
+
+
+def sum_forces(n, r, i, j, grain_force, grain_ft, g, wall_force, wall_ft):
+    """Scatter contact forces and torques onto the n grains with np.bincount.
+
+    ``grain_force`` = (fx, fy) of the grain pairs (i, j) acts on i, its
+    opposite on j; ``wall_force`` acts on the grains g.  The torque of a
+    contact is -r*ft on each of its grains.
+
+    Returns f (n, 2), N/m, and t (n,), N m/m.
+    """
+    f = np.empty((n, 2))
+    for axis in (0, 1):
+        f[:, axis] = (np.bincount(i, grain_force[axis], n) - np.bincount(j, grain_force[axis], n)
+                      + np.bincount(g, wall_force[axis], n))
+    t = -r * (np.bincount(i, grain_ft, n) + np.bincount(j, grain_ft, n)
+              + np.bincount(g, wall_ft, n))
+    return f, t
+
+
+def wall_power(k, force, seg_velocity):
+    """Power of moving segments k on the grains they push, sum F.v_segment,
+    W/m; ``force`` = (fx, fy) of the contacts on the grains."""
+    vw = _take(seg_velocity, k)
+    return float(np.dot(force[0], vw[:, 0]) + np.dot(force[1], vw[:, 1]))
+
+
+# ------------------------------------------------------------- integration ---
+
+def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
+               f=None, t=None, s_next=None):
+    """One velocity-Verlet step driven by the brief's list functions only.
+
+    The reference loop for ``Simulation``: drift, ``detect_contacts``, then
+    ``solve_contacts`` with the half-step velocities.
+
+    Parameters
+    ----------
+    x, v, w : (n, 2), (n, 2), (n,) arrays, updated in place.
+    r, mass, inertia : (n,) radii (m), masses (kg/m), inertias (kg m).
+    s : segments at the start of the step.  s_next : segments at its end
+        (default ``s``: a fixed boundary).
+    c : the contact list of the previous step.
+    f, t : forces and torques of the previous step; None computes them
+        (first step).
+
+    Returns
+    -------
+    c, f, t : the new contact list, forces (n, 2) and torques (n,).
+    """
+    terms = _kick_terms(mass, inertia, gravity)
+    h = 0.5 * dt
+    if f is None:
+        # Forces of the starting state, on a copy of the contacts so that
+        # they do not advance the tangential history (as in Simulation).
+        first = []
+        detect_contacts(first, c, x, r, s)
+        c = [[k, list(ij), list(d), nrm, frc] for k, ij, d, nrm, frc in first]
+        f, t = solve_contacts(first, v, w, r, s, param, dt)
+    _kick(v, w, f, t, terms, h)
+    x += dt * v
+    s = s if s_next is None else s_next
+    new = []
+    detect_contacts(new, c, x, r, s)
+    f, t = solve_contacts(new, v, w, r, s, param, dt)
+    _kick(v, w, f, t, terms, h)
+    return new, f, t
+
+
+def _kick_terms(mass, inertia, gravity):
+    """Per-grain factors of a velocity kick, as arrays of the velocities'
+    shapes (element-wise NumPy is several times faster than broadcasting a
+    (n, 1) or (2,) array over (n, 2)): 1/m, 1/I and g."""
+    n = len(mass)
+    return (np.repeat(1.0 / mass, 2).reshape(n, 2), 1.0 / inertia,
+            np.tile(np.asarray(gravity, dtype=float), (n, 1)))
+
+
+def _kick(v, w, f, t, terms, h):
+    """Half a velocity-Verlet kick, in place: v += h (f/m + g), w += h t/I."""
+    inv_mass, inv_inertia, gravity = terms
+    v += h * (f * inv_mass + gravity)
+    w += h * (t * inv_inertia)
 
 
 class Simulation:
@@ -1358,100 +1463,6 @@ components fx, fy on grain i (or g) and the tangential force ft, all in
 that order."""
 
 
-def wall_power(k, force, seg_velocity):
-    """Power of moving segments k on the grains they push, sum F.v_segment,
-    W/m; ``force`` = (fx, fy) of the contacts on the grains."""
-    vw = _take(seg_velocity, k)
-    return float(np.dot(force[0], vw[:, 0]) + np.dot(force[1], vw[:, 1]))
-
-
-def _kick_terms(mass, inertia, gravity):
-    """Per-grain factors of a velocity kick, as arrays of the velocities'
-    shapes (element-wise NumPy is several times faster than broadcasting a
-    (n, 1) or (2,) array over (n, 2)): 1/m, 1/I and g."""
-    n = len(mass)
-    return (np.repeat(1.0 / mass, 2).reshape(n, 2), 1.0 / inertia,
-            np.tile(np.asarray(gravity, dtype=float), (n, 1)))
-
-
-def _kick(v, w, f, t, terms, h):
-    """Half a velocity-Verlet kick, in place: v += h (f/m + g), w += h t/I."""
-    inv_mass, inv_inertia, gravity = terms
-    v += h * (f * inv_mass + gravity)
-    w += h * (t * inv_inertia)
-
-
-def _smaller_radius(kind, a, b, r):
-    """The smaller radius of each contact's grains (the grain's, for a wall)."""
-    grain = kind == GRAIN
-    return np.where(grain, np.minimum(r[a], r[np.where(grain, b, a)]), r[a])
-
-
-def _inside_sides(ends, vertex):
-    """For a closed boundary (every vertex shared by two segment ends), +1
-    for the segments whose left side is inside and -1 for the others, found
-    by probing a point just left of each midpoint (so loops of any
-    orientation, and holes, are handled); None for an open boundary, where
-    inside and outside are not defined."""
-    if len(ends) < 3 or not (np.bincount(vertex.ravel()) == 2).all():
-        return None
-    ab = ends[:, 1] - ends[:, 0]
-    length = np.sqrt(ab[:, 0] ** 2 + ab[:, 1] ** 2)
-    probe = 0.5 * (ends[:, 0] + ends[:, 1])
-    probe[:, 0] -= 1e-6 * ab[:, 1]
-    probe[:, 1] += 1e-6 * ab[:, 0]
-    inside = points_inside(probe, ends) & (length > 0)
-    return np.where(inside, 1.0, -1.0)
-
-
-def _rigid_velocity(ends, omega):
-    """omega x midpoint of each segment, (nseg, 2)."""
-    velocity = np.empty((len(ends), 2))
-    velocity[:, 0] = -omega * (0.5 * (ends[:, 0, 1] + ends[:, 1, 1]))
-    velocity[:, 1] = omega * (0.5 * (ends[:, 0, 0] + ends[:, 1, 0]))
-    return velocity
-
-
-def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
-               f=None, t=None, s_next=None):
-    """One velocity-Verlet step driven by the brief's list functions only.
-
-    The reference loop for ``Simulation``: drift, ``detect_contacts``, then
-    ``solve_contacts`` with the half-step velocities.
-
-    Parameters
-    ----------
-    x, v, w : (n, 2), (n, 2), (n,) arrays, updated in place.
-    r, mass, inertia : (n,) radii (m), masses (kg/m), inertias (kg m).
-    s : segments at the start of the step.  s_next : segments at its end
-        (default ``s``: a fixed boundary).
-    c : the contact list of the previous step.
-    f, t : forces and torques of the previous step; None computes them
-        (first step).
-
-    Returns
-    -------
-    c, f, t : the new contact list, forces (n, 2) and torques (n,).
-    """
-    terms = _kick_terms(mass, inertia, gravity)
-    h = 0.5 * dt
-    if f is None:
-        # Forces of the starting state, on a copy of the contacts so that
-        # they do not advance the tangential history (as in Simulation).
-        first = []
-        detect_contacts(first, c, x, r, s)
-        c = [[k, list(ij), list(d), nrm, frc] for k, ij, d, nrm, frc in first]
-        f, t = solve_contacts(first, v, w, r, s, param, dt)
-    _kick(v, w, f, t, terms, h)
-    x += dt * v
-    s = s if s_next is None else s_next
-    new = []
-    detect_contacts(new, c, x, r, s)
-    f, t = solve_contacts(new, v, w, r, s, param, dt)
-    _kick(v, w, f, t, terms, h)
-    return new, f, t
-
-
 # ------------------------------------------------------------------ stress ---
 
 def compute_stress_tensor(c, x, p, R, r=None):
@@ -1491,6 +1502,19 @@ def compute_stress_tensor(c, x, p, R, r=None):
     return stress_from_contacts(point, branch, force, p, R)
 
 
+def stress_grid(ends, mean_diameter):
+    """The brief's grid: spacing 2 sqrt(2) d over the boundary's bounding box,
+    keeping the points inside the boundary polygon; returns (points, R = 2d)."""
+    d = float(mean_diameter)
+    spacing = 2.0 * math.sqrt(2.0) * d
+    pts = ends.reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    gx = np.arange(lo[0] + 0.5 * spacing, hi[0], spacing)
+    gy = np.arange(lo[1] + 0.5 * spacing, hi[1], spacing)
+    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    return grid[points_inside(grid, ends)], 2.0 * d
+
+
 def contact_points_and_branches(kind, a, b, dn, normal, x, r=None):
     """Contact points (q, 2) and branch vectors (q, 2) of contacts."""
     grain = (kind == GRAIN)[:, None]
@@ -1528,31 +1552,6 @@ def stress_from_contacts(point, branch, force, p, R):
     return sigma / (np.pi * R * R)
 
 
-def stress_grid(ends, mean_diameter):
-    """The brief's grid: spacing 2 sqrt(2) d over the boundary's bounding box,
-    keeping the points inside the boundary polygon; returns (points, R = 2d)."""
-    d = float(mean_diameter)
-    spacing = 2.0 * math.sqrt(2.0) * d
-    pts = ends.reshape(-1, 2)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    gx = np.arange(lo[0] + 0.5 * spacing, hi[0], spacing)
-    gy = np.arange(lo[1] + 0.5 * spacing, hi[1], spacing)
-    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    return grid[points_inside(grid, ends)], 2.0 * d
-
-
-def points_inside(points, ends):
-    """Even-odd rule: which points lie inside the closed polygon of segments."""
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    inside = np.zeros(len(points), dtype=bool)
-    for (ax, ay), (bx, by) in ends:  # one pass per segment, vectorised over points
-        cross = (ay > points[:, 1]) != (by > points[:, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xc = ax + (points[:, 1] - ay) * (bx - ax) / (by - ay)
-        inside ^= cross & (points[:, 0] < xc)
-    return inside
-
-
 # ------------------------------------------------------------- diagnostics ---
 
 def kinetic_energy(mass, v):
@@ -1583,6 +1582,12 @@ def max_relative_overlap(dn, kind, a, b, r):
     if len(dn) == 0:
         return 0.0
     return float(np.max(np.maximum(-dn, 0.0) / _smaller_radius(kind, a, b, r)))
+
+
+def _smaller_radius(kind, a, b, r):
+    """The smaller radius of each contact's grains (the grain's, for a wall)."""
+    grain = kind == GRAIN
+    return np.where(grain, np.minimum(r[a], r[np.where(grain, b, a)]), r[a])
 
 
 # -------------------------------------------------------------- validation ---
