@@ -64,7 +64,8 @@ import numpy as np
 __all__ = [
     "set_segments", "set_angular_velocity", "segment_arrays", "InstabilityError",
     "detect_contacts", "solve_contacts", "contact_solve",
-    "hertz_kelvin_voigt_coulomb", "Contacts", "Simulation", "step_lists",
+    "hertz_kelvin_voigt_coulomb", "hertz_dashpot_normal_force",
+    "spring_dashpot_coulomb_tangential_force", "Contacts", "Simulation", "step_lists",
     "compute_stress_tensor", "stress_grid",
     "hertz_contact_time", "hertz_max_overlap", "restitution", "dashpot_for_restitution",
     "linearised_normal_stiffness", "tangential_stiffness",
@@ -244,18 +245,16 @@ def _segment_distance(points, frames):
     pairwise.
 
     Returns distance (q,), unit normal from the closest point towards the
-    point (q, 2), the segment parameter s in [0, 1] of the closest point, and
-    the closest point (q, 2).
+    point (q, 2), and the segment parameter s in [0, 1] of the closest point.
     """
     ax, ay, abx, aby, inv_length2 = frames
     s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) * inv_length2
-    np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)  # clip, without its wrappers
-    closest = np.empty_like(points)
-    closest[:, 0] = ax + s * abx
-    closest[:, 1] = ay + s * aby
-    d = points - closest
+    np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)  # a clip (see speed idioms)
+    d = np.empty_like(points)  # from the closest point to the point
+    d[:, 0] = points[:, 0] - (ax + s * abx)
+    d[:, 1] = points[:, 1] - (ay + s * aby)
     dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    return dist, _unit(d, dist, abx, aby), s, closest
+    return dist, _unit(d, dist, abx, aby), s
 
 
 def _unit(d, dist, along_x=None, along_y=None):
@@ -400,7 +399,7 @@ def wall_pairs(x, r, ends, reach=0.0):
     order = grid.bin(cx * grid.shape[1] + cy)
     g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
     k = k.take(order.take(position))
-    dist, _, _, _ = _segment_distance(_take(x, g), segment_frames(_take(ends, k)))
+    dist, _, _ = _segment_distance(_take(x, g), segment_frames(_take(ends, k)))
     close = _indices(dist < r.take(g) + reach)
     g, k = g.take(close), k.take(close)
     sort = np.argsort(g * np.int64(len(ends)) + k)
@@ -485,21 +484,24 @@ def detect_contacts(c, cold, x, r, s):
     """
     x, r = _check_grains(x, r)
     ends, _ = segment_arrays(s)
-    pi, pj = grain_pairs(x, r)
-    touching, gap, normal = grain_contacts(x, r, pi, pj)
-    pg, pk = wall_pairs(x, r, ends)
-    vertex = _vertex_ids(ends)
-    wall, wgap, wnormal, _ = wall_contacts(x, r, segment_frames(_take(ends, pk)), pg, pk,
-                                           corner_table(pg, pk, vertex))
-
-    kind = np.concatenate([np.zeros(len(touching), np.intp), np.ones(len(wall), np.intp)])
-    a = np.concatenate([pi.take(touching), pg.take(wall)])
-    b = np.concatenate([pj.take(touching), pk.take(wall)])
-    dn = np.concatenate([gap, wgap])
-    normals = np.concatenate([normal, wnormal]).reshape(-1, 2)
-    tangential = _previous_displacement(cold, kind, a, b, len(x), len(ends))
+    n, nseg = len(x), len(ends)
+    i, j = grain_pairs(x, r)
+    touching, gap, normal = grain_contacts(x, r, i, j)
+    g, k = wall_pairs(x, r, ends)
+    wall, wall_gap, wall_normal = wall_contacts(x, r, segment_frames(_take(ends, k)), g, k,
+                                                corner_table(g, k, _vertex_ids(ends)))
+    kind = _kinds(len(touching), len(wall))
+    a = np.concatenate([i.take(touching), g.take(wall)])
+    b = np.concatenate([j.take(touching), k.take(wall)])
+    tangential = np.zeros(len(kind))
+    if cold and len(kind):  # (a stale cold list is harmless when nothing touches)
+        old = _record_arrays(cold, normals=False, forces=False, name="cold")
+        _check_contact_indices(old.kind, old.i, old.j, n, nseg, name="cold")
+        tangential = _carried_displacement(old, kind, a, b, n, nseg)
+    contacts = Contacts(kind, a, b, np.concatenate([gap, wall_gap]), tangential,
+                        np.concatenate([normal, wall_normal]).reshape(-1, 2), None)
     c.clear()
-    c.extend(_records(kind, a, b, dn, tangential, normals))
+    c.extend(_records(contacts))
 
 
 def grain_contacts(x, r, i, j, radius_sum=None):
@@ -538,10 +540,9 @@ def wall_contacts(x, r, frames, g, k, corners):
     Returns
     -------
     touching : (q,) indices into g, k of the contacts; gap : (q,) signed gaps,
-    normal : (q, 2) from the segment's closest point to the grain, point :
-    (q, 2) that closest point.
+    normal : (q, 2) from the segment's closest point to the grain.
     """
-    dist, normal, s, point = _segment_distance(_take(x, g), frames)
+    dist, normal, s = _segment_distance(_take(x, g), frames)
     gap = dist - r.take(g)
     keep = gap < 0
     p, q, end_p, end_q = corners
@@ -551,7 +552,7 @@ def wall_contacts(x, r, frames, g, k, corners):
             _merge_corner_contacts(keep, gap, normal, s, k, p.take(both), q.take(both),
                                    end_p.take(both), end_q.take(both))
     touching = _indices(keep)
-    return touching, gap.take(touching), _take(normal, touching), _take(point, touching)
+    return touching, gap.take(touching), _take(normal, touching)
 
 
 def corner_table(g, k, vertex):
@@ -621,16 +622,23 @@ def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
     keep[q[drop_q]] = False
 
 
-def _previous_displacement(cold, kind, a, b, n, nseg):
-    """Tangential displacements of ``cold`` for the contacts (kind, a, b);
-    zero for new contacts.  A vectorised key lookup (sort + searchsorted)."""
-    if not cold or len(kind) == 0:
+def _kinds(grain_contacts, wall_contacts):
+    """The ``kind`` column of contacts in block order: GRAIN then WALL."""
+    return np.repeat(_KIND_VALUES, (grain_contacts, wall_contacts))
+
+
+_KIND_VALUES = np.array([GRAIN, WALL], dtype=np.intp)
+
+
+def _carried_displacement(old, kind, a, b, n, nseg):
+    """The tangential displacements that the contacts or candidate pairs
+    (kind, a, b) carry over from ``old`` (anything with fields kind, i, j,
+    dt: ``Contacts``, or a history); zero for the new ones.  A vectorised key
+    lookup (sort + searchsorted)."""
+    if len(old.kind) == 0 or len(kind) == 0:
         return np.zeros(len(kind))
-    ok, oa, ob, _, odt, _, _ = _record_arrays(cold, normals=False, forces=False, name="cold")
-    _check_contact_indices(ok, oa, ob, n, nseg, name="cold")
-    okey = _contact_keys(ok, oa, ob, n, nseg)
-    key = _contact_keys(kind, a, b, n, nseg)
-    return _lookup(okey, odt, key)
+    return _lookup(_contact_keys(old.kind, old.i, old.j, n, nseg), old.dt,
+                   _contact_keys(kind, a, b, n, nseg))
 
 
 def _contact_keys(kind, a, b, n, nseg):
@@ -659,34 +667,36 @@ _ZERO_FORCE.flags.writeable = False
 _FIELDS = [operator.itemgetter(f) for f in range(5)]
 
 
-def _records(kind, a, b, dn, tangential, normals, forces=None):
-    """Build the brief's contact records from arrays: the one per-contact
-    Python work that the list API cannot avoid, done with C-level iteration
-    (tolist, map, zip).  ``normals`` and ``forces`` (q, 2) become row views;
-    without forces every record gets the read-only ``_ZERO_FORCE``."""
+def _records(contacts):
+    """Build the brief's contact records from ``Contacts``: the one
+    per-contact Python work that the list API cannot avoid, done with C-level
+    iteration (tolist, map, zip).  The rows of ``normal`` and ``force``
+    become the records' arrays (views); with ``force`` None every record
+    gets the read-only ``_ZERO_FORCE``."""
     # Tens of thousands of new lists would trigger the cyclic garbage
     # collector many times over (it then scans every live record: up to half
     # the cost); these lists hold no cycles, so it is paused meanwhile.
     collecting = gc.isenabled()
     gc.disable()
     try:
+        kind, a, b, dn, dt, normal, force = contacts
         pairs = np.stack([a, b], axis=1).tolist()
-        disp = np.stack([dn, tangential], axis=1).tolist()
-        force_rows = itertools.repeat(_ZERO_FORCE) if forces is None else list(forces)
-        return list(map(list, zip(kind.tolist(), pairs, disp, list(normals), force_rows)))
+        disp = np.stack([dn, dt], axis=1).tolist()
+        force_rows = itertools.repeat(_ZERO_FORCE) if force is None else list(force)
+        return list(map(list, zip(kind.tolist(), pairs, disp, list(normal), force_rows)))
     finally:
         if collecting:
             gc.enable()
 
 
 def _record_arrays(c, normals=True, forces=True, name="c"):
-    """Arrays (kind, i, j, dn, dt, normal, force) read from contact records;
-    normal and force are None unless asked for.  A malformed record is named
-    in the error as ``name[q]``."""
+    """``Contacts`` read from contact records (in their order); normal and
+    force are None unless asked for.  A malformed record is named in the
+    error as ``name[q]``."""
     q = len(c)
     if q == 0:
         z, zi, z2 = np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros((0, 2))
-        return zi, zi, zi, z, z, z2 if normals else None, z2 if forces else None
+        return Contacts(zi, zi, zi, z, z, z2 if normals else None, z2 if forces else None)
     chain = itertools.chain.from_iterable
     try:
         force_rows = list(map(_FIELDS[4], c))  # every record has its five fields
@@ -704,16 +714,18 @@ def _record_arrays(c, normals=True, forces=True, name="c"):
         raise ValueError(f"{where} a contact record [kind, [i, j], [dn, dt], normal, force] "
                          f"(ints i, j; floats dn, dt; arrays of 2 floats)") from None
     pair, disp = pair.reshape(q, 2), disp.reshape(q, 2)
-    return (kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1],
-            normal.reshape(q, 2) if normals else None, force.reshape(q, 2) if forces else None)
+    return Contacts(kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1],
+                    normal.reshape(q, 2) if normals else None,
+                    force.reshape(q, 2) if forces else None)
 
 
 # ------------------------------------------------------------- contact law ---
 
 def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
                                kn, gn, kt, gt, mu, time_step):
-    """Hertz normal force with a linear dashpot; tangential Kelvin-Voigt
-    spring with Coulomb cap.  Works on scalars and on arrays alike.
+    """The contact law: ``hertz_dashpot_normal_force`` composed with
+    ``spring_dashpot_coulomb_tangential_force``.  Works on scalars and on
+    arrays alike.
 
     Parameters
     ----------
@@ -728,6 +740,20 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
     fn : normal force (>= 0), N; ft : tangential force, N;
     displacement : the updated dt, m.
     """
+    fn = hertz_dashpot_normal_force(overlap, u_n, kn, gn)
+    ft, displacement = spring_dashpot_coulomb_tangential_force(
+        tangential_displacement, u_t, fn, kt, gt, mu, time_step)
+    return fn, ft, displacement
+
+
+def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
+    """Hertz (1882) spring with a linear dashpot, never pulling:
+
+        fn = max(0, kn overlap^1.5 - gn u_n)   (0 without overlap).
+
+    overlap (m), u_n (m/s, < 0 approaching), kn (N/m^1.5), gn (N s/m);
+    returns fn (N, per metre of depth).
+    """
     touching = overlap > 0
     overlap = np.maximum(overlap, 0.0)
     fn = kn * overlap * np.sqrt(overlap)
@@ -735,11 +761,34 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
         fn = fn - gn * u_n
     # No force at all without overlap, even when approaching (the brief's
     # case delta_n > 0); the dashpot never pulls (max with 0).
-    fn = np.where(touching, np.maximum(fn, 0.0), 0.0)
+    return np.where(touching, np.maximum(fn, 0.0), 0.0)
+
+
+def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt, gt, mu,
+                                            time_step):
+    """Tangential Kelvin-Voigt spring and dashpot with a Coulomb cap, the
+    spring's displacement kept for the life of the contact (Cundall & Strack,
+    1979):
+
+        dt <- dt + u_t time_step,   ft = -kt dt - gt u_t,   |ft| <= mu fn,
+        when capped: dt = -(ft + gt u_t) / kt.
+
+    Without a spring (kt = 0) dt stays 0; without friction (mu = 0, or
+    kt = gt = 0) ft = 0 and dt = 0.
+
+    Parameters
+    ----------
+    tangential_displacement : dt before this step, m.  u_t : m/s.
+    fn : the normal force, N.  kt : N/m, gt : N s/m, mu : -, time_step : s.
+
+    Returns
+    -------
+    ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt, m.
+    """
     if mu == 0 or (kt == 0 and gt == 0):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
-        return fn, zero, zero
+        return zero, zero
     if kt > 0:
         displacement = tangential_displacement + u_t * time_step
         ft = -kt * displacement - gt * u_t if gt else -kt * displacement
@@ -747,11 +796,11 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
         displacement = np.zeros_like(fn)
         ft = -gt * u_t
     cap = mu * fn
-    capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # np.clip, without its wrappers
+    capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
     if kt > 0:
         capped = capped_ft != ft
         displacement = np.where(capped, -(capped_ft + gt * u_t) / kt, displacement)
-    return fn, capped_ft, displacement
+    return capped_ft, displacement
 
 
 def contact_solve(c, dv, param, dt):
@@ -774,22 +823,22 @@ def contact_solve(c, dv, param, dt):
     if not _is_record(c):
         raise ValueError(f"c must be a contact record [kind, [i, j], [dn, dt], normal, force]"
                          f" (arrays of 2 floats), got {c!r}")
-    normal = np.asarray(c[3], dtype=float)
-    _check_record_geometry(np.array([float(c[2][0])]), normal.reshape(1, 2), "c")
-    tangent = np.array([-normal[1], normal[0]])
+    normal = np.asarray(c[3], dtype=float).reshape(1, 2)
+    _check_record_geometry(np.array([float(c[2][0])]), normal, "c")
     dv = np.asarray(dv, dtype=float)
     if dv.shape != (2,):
         raise ValueError(f"dv must be an array of 2 floats, got shape {dv.shape}")
     if not np.isfinite(dv).all():
         raise ValueError(f"dv must be finite, got {dv}")
-    u_n = float(dv @ normal)
-    u_t = float(dv @ tangent)
+    # The projection and force vector of solve_contacts, on one row; dv is
+    # already the contact points' velocity, so no spin term.
+    u_n, u_t = _normal_tangential(dv.reshape(1, 2), normal, 0.0)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
-        -c[2][0], c[2][1], u_n, u_t, kn, gn, kt, gt, mu, dt)
-    fn, ft = float(fn), float(ft)
-    c[2][1] = float(displacement)
-    c[4] = fn * normal + ft * tangent
-    return fn, ft
+        np.array([-float(c[2][0])]), np.array([float(c[2][1])]), u_n, u_t,
+        kn, gn, kt, gt, mu, dt)
+    c[2][1] = float(displacement[0])
+    c[4] = contact_force_vectors(normal, fn, ft)[0]
+    return float(fn[0]), float(ft[0])
 
 
 def hertz_contact_time(kn, effective_mass, impact_speed):
@@ -900,46 +949,48 @@ def solve_contacts(c, v, omega, r, s, param, dt):
 
     Returns
     -------
-    f : (n, 2) contact forces, N/m.  t : (n,) torques, N m/m.
+    f : (n, 2) contact forces, N/m.  t : torques, N m/m, in omega's shape:
+    (n,), or (n, 1) as the brief writes it, so that ``omega + dt * t / I``
+    keeps its shape.
     """
     kn, gn, kt, gt, mu = _check_param(param)
     dt = _check_time_step(dt)
-    r = np.asarray(r, dtype=float).reshape(-1)
+    r = _check_radii(r)
     n = len(r)
-    r = _check_radii(r, n)
     v = np.asarray(v, dtype=float)
     omega = np.asarray(omega, dtype=float)
     if v.shape != (n, 2):
         raise ValueError(f"v must have shape ({n}, 2) for {n} radii, got {v.shape}")
-    if omega.size != n or omega.shape not in ((n,), (n, 1)):
+    if omega.shape not in ((n,), (n, 1)):
         raise ValueError(f"omega must have shape ({n},) (or ({n}, 1)) for {n} radii, got "
                          f"{omega.shape}" + (f" = ({omega.size},)" if omega.ndim > 1 else ""))
-    omega = omega.reshape(-1)
+    spin = omega.reshape(-1)
     _check_finite_rows("v", v)
-    _check_finite_rows("omega", omega)
+    _check_finite_rows("omega", spin)
     _, seg_velocity = segment_arrays(s)
-    kind, a, b, dn, disp, normal, _ = _record_arrays(c, forces=False)
-    _check_contact_indices(kind, a, b, n, len(seg_velocity))
-    _check_record_geometry(dn, normal, "c")
+    contacts = _record_arrays(c, forces=False)
+    _check_contact_indices(contacts.kind, contacts.i, contacts.j, n, len(seg_velocity))
+    _check_record_geometry(contacts.dn, contacts.normal, "c")
     # Work in block order, the grain pairs first: the order the fast path
     # keeps, so that both sum the forces in the same order.
-    gi, wi = _indices(kind == GRAIN), _indices(kind != GRAIN)
+    gi, wi = _indices(contacts.kind == GRAIN), _indices(contacts.kind != GRAIN)
     order = np.concatenate([gi, wi])
-    ng = len(gi)
+    a, b = contacts.i, contacts.j
     i, j, g, k = a.take(gi), b.take(gi), a.take(wi), b.take(wi)
-    normal = _take(normal, order)
-    u_n, u_t = relative_velocity(i, j, g, k, normal, v, r * omega, seg_velocity)
-    fn, ft, disp = hertz_kelvin_voigt_coulomb(-dn.take(order), disp.take(order), u_n, u_t,
-                                              kn, gn, kt, gt, mu, dt)
-    fx, fy = contact_force_vectors(normal, fn, ft)
-    force = np.empty((len(c), 2))
-    force[order, 0], force[order, 1] = fx, fy
-    record_disp = np.empty(len(c))
-    record_disp[order] = disp
-    for rec, d, fv in zip(c, record_disp.tolist(), force):
+    normal = _take(contacts.normal, order)
+    u_n, u_t = relative_velocity(i, j, g, k, normal, v, r * spin, seg_velocity)
+    fn, ft, displacement = hertz_kelvin_voigt_coulomb(
+        -contacts.dn.take(order), contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
+    force = contact_force_vectors(normal, fn, ft)
+    record_force = np.empty((len(c), 2))
+    record_force[order] = force
+    record_displacement = np.empty(len(c))
+    record_displacement[order] = displacement
+    for rec, d, fv in zip(c, record_displacement.tolist(), record_force):
         rec[2][1] = d
         rec[4] = fv
-    return sum_forces(n, r, i, j, (fx[:ng], fy[:ng]), ft[:ng], g, (fx[ng:], fy[ng:]), ft[ng:])
+    f, torque = sum_forces(n, r, i, j, g, force, ft)
+    return f, torque.reshape(omega.shape)
 
 
 def relative_velocity(i, j, g, k, normal, v, spin_speed, seg_velocity):
@@ -958,6 +1009,8 @@ def relative_velocity(i, j, g, k, normal, v, spin_speed, seg_velocity):
 
 
 def _normal_tangential(dv, normal, spin):
+    """u_n = dv.n and u_t = dv.t - spin (q,), for relative velocities dv
+    (q, 2), normals (q, 2) and the spin part r_i w_i + r_j w_j (q,) or 0."""
     nx, ny = normal[:, 0], normal[:, 1]
     u_n = dv[:, 0] * nx + dv[:, 1] * ny
     u_t = dv[:, 1] * nx - dv[:, 0] * ny - spin
@@ -965,34 +1018,48 @@ def _normal_tangential(dv, normal, spin):
 
 
 def contact_force_vectors(normal, fn, ft):
-    """Components (fx, fy) of fn*n + ft*t, the force on grain i."""
+    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m."""
     nx, ny = normal[:, 0], normal[:, 1]
-    return fn * nx - ft * ny, fn * ny + ft * nx
+    force = np.empty((len(normal), 2))
+    force[:, 0] = fn * nx - ft * ny
+    force[:, 1] = fn * ny + ft * nx
+    return force
 
 
-def sum_forces(n, r, i, j, grain_force, grain_ft, g, wall_force, wall_ft):
+def sum_forces(n, r, i, j, g, force, ft):
     """Scatter contact forces and torques onto the n grains with np.bincount.
 
-    ``grain_force`` = (fx, fy) of the grain pairs (i, j) acts on i, its
-    opposite on j; ``wall_force`` acts on the grains g.  The torque of a
-    contact is -r*ft on each of its grains.
+    ``force`` (q, 2) and ``ft`` (q,) hold the grain pairs (i, j) first, then
+    the grain-segment pairs of grains g.  A force acts on i (or g), its
+    opposite on j; the torque of a contact is -r*ft on each of its grains.
 
-    Returns f (n, 2), N/m, and t (n,), N m/m.
+    Returns f (n, 2), N/m, and the torques (n,), N m/m.
     """
+    ng = len(i)
     f = np.empty((n, 2))
     for axis in (0, 1):
-        f[:, axis] = (np.bincount(i, grain_force[axis], n) - np.bincount(j, grain_force[axis], n)
-                      + np.bincount(g, wall_force[axis], n))
-    t = -r * (np.bincount(i, grain_ft, n) + np.bincount(j, grain_ft, n)
-              + np.bincount(g, wall_ft, n))
-    return f, t
+        fa = force[:, axis]
+        f[:, axis] = (np.bincount(i, fa[:ng], n) - np.bincount(j, fa[:ng], n)
+                      + np.bincount(g, fa[ng:], n))
+    torque = -r * (np.bincount(i, ft[:ng], n) + np.bincount(j, ft[:ng], n)
+                   + np.bincount(g, ft[ng:], n))
+    return f, torque
 
 
-def wall_power(k, force, seg_velocity):
-    """Power of moving segments k on the grains they push, sum F.v_segment,
-    W/m; ``force`` = (fx, fy) of the contacts on the grains."""
-    vw = _take(seg_velocity, k)
-    return float(np.dot(force[0], vw[:, 0]) + np.dot(force[1], vw[:, 1]))
+def wall_power(contacts, seg_velocity):
+    """Power of the moving segments on the grains they push, sum F.v_segment,
+    W/m, for ``Contacts`` with the grain pairs first (``_first_wall``)."""
+    first = _first_wall(contacts)
+    vw = _take(seg_velocity, contacts.j[first:])
+    force = contacts.force[first:]
+    return float(np.dot(force[:, 0], vw[:, 0]) + np.dot(force[:, 1], vw[:, 1]))
+
+
+def _first_wall(contacts):
+    """Index of the first wall contact of ``Contacts`` kept in block order
+    (grain pairs, then grain-segment pairs: the order of ``detect_contacts``
+    and of ``Simulation``)."""
+    return int(np.searchsorted(contacts.kind, WALL))
 
 
 # ------------------------------------------------------------- integration ---
@@ -1053,20 +1120,131 @@ def _kick(v, w, f, t, terms, h):
     w += h * (t * inv_inertia)
 
 
+class Boundary:
+    """The walls of a ``Simulation``: segments that turn about the origin at
+    ``omega`` (or stay in place with the rotation's velocity, the brief's way).
+
+    Attributes
+    ----------
+    ends0 : (nseg, 2, 2) the segments at time 0, m.
+    ends : (nseg, 2, 2) the segments now (``ends0`` turned by omega*time when
+        ``rotates``), m.
+    velocity : (nseg, 2) omega x midpoint of each segment, m/s.
+    vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
+    inside_side : (nseg,) +1 where a segment's left side is inside, -1 where
+        it is outside, or None for an open boundary (``_inside_sides``).
+    omega : rad/s.  rotates : bool.  radius : the largest distance of a
+        segment end from the origin, m.
+    """
+
+    def __init__(self, segments, omega, rotates, time):
+        self.ends0, _ = segment_arrays(segments)
+        self.omega = omega
+        self.rotates = bool(rotates) and omega != 0.0
+        self.ends = self.ends0.copy()
+        self.turn_to(time)
+        self.velocity = _rigid_velocity(self.ends, omega)
+        self.vertex = _vertex_ids(self.ends)
+        self.inside_side = _inside_sides(self.ends, self.vertex)
+        self.radius = (float(np.sqrt((self.ends ** 2).sum(axis=-1)).max())
+                       if len(self.ends) else 0.0)
+
+    def turn_to(self, time):
+        """Put turning segments where they are at ``time`` (s)."""
+        if self.rotates:
+            self.ends = rotate_points(self.ends0, self.omega * time)
+            self.velocity = _rigid_velocity(self.ends, self.omega)
+
+    def travel(self, duration):
+        """An upper bound of how far any wall point moves in ``duration``
+        (s): the arc of the farthest point, m (0 for fixed segments)."""
+        return self.radius * abs(self.omega * duration) if self.rotates else 0.0
+
+    def records(self):
+        """The segments now as the brief's records ``[[p1, p2], [vx, vy]]``."""
+        return [[[e[0].copy(), e[1].copy()], list(vel)]
+                for e, vel in zip(self.ends, self.velocity.tolist())]
+
+
+class NeighbourList:
+    """The contact candidates of a ``Simulation`` (a Verlet list): grain pairs
+    (i, j) closer than r_i + r_j + skin and grain-segment pairs (g, k) closer
+    than r_g + skin, with the tangential displacement of each.
+
+    Built at positions ``x_built`` and time ``time_built``; valid while no
+    grain has moved more than skin/2 and the walls less than the rest of the
+    skin (``needs_rebuild``).  A candidate's tangential displacement is
+    carried over from ``history`` (``Contacts``, or (kind, i, j, dt)) at build
+    time, kept while it touches and zeroed as soon as it stops, so the
+    physics does not depend on the skin.
+
+    Attributes
+    ----------
+    i, j : (p,) grain pairs, i < j.  radius_sum : (p,) r_i + r_j, m.
+    g, k : (pw,) grain-segment pairs.  corners : their ``corner_table``.
+    frames : ``segment_frames`` of the segments k (for fixed segments).
+    grain_displacement : (p,), wall_displacement : (pw,) tangential
+        displacements, m.
+    """
+
+    def __init__(self, x, r, boundary, skin, time, history=None):
+        self.skin = skin
+        self.i, self.j = grain_pairs(x, r, skin)
+        self.g, self.k = wall_pairs(x, r, boundary.ends, skin)
+        self.radius_sum = r.take(self.i) + r.take(self.j)
+        self.corners = corner_table(self.g, self.k, boundary.vertex)
+        self.frames = segment_frames(_take(boundary.ends, self.k))
+        displacement = np.zeros(len(self.i) + len(self.g))
+        if history is not None:
+            kind = _kinds(len(self.i), len(self.g))
+            displacement = _carried_displacement(
+                history, kind, np.concatenate([self.i, self.g]),
+                np.concatenate([self.j, self.k]), len(r), len(boundary.ends))
+        self.grain_displacement = displacement[:len(self.i)]
+        self.wall_displacement = displacement[len(self.i):]
+        self.x_built = x.copy()
+        self.time_built = time
+
+    def needs_rebuild(self, x, boundary, time):
+        """True when a pair closer than contact may be missing: twice the
+        largest grain displacement since the build (two grains approaching)
+        plus the walls' travel exceeds the skin."""
+        if len(x) == 0:
+            return False
+        d = x - self.x_built
+        grain_move = math.sqrt(float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()))
+        return 2.0 * grain_move + boundary.travel(time - self.time_built) > self.skin
+
+    def wall_frames(self, boundary):
+        """``segment_frames`` of the candidates' segments where they are now."""
+        return segment_frames(_take(boundary.ends, self.k)) if boundary.rotates else self.frames
+
+    def keep_displacements(self, touching, wall, displacement):
+        """Store the advanced tangential displacements of the touching
+        candidates (indices ``touching`` into the grain pairs, ``wall`` into
+        the grain-segment pairs; ``displacement`` in that order) and zero the
+        others: a broken contact forgets its spring."""
+        ng = len(touching)
+        self.grain_displacement = np.zeros(len(self.i))
+        self.grain_displacement.put(touching, displacement[:ng])
+        self.wall_displacement = np.zeros(len(self.g))
+        self.wall_displacement.put(wall, displacement[ng:])
+
+
 class Simulation:
     """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
 
-    The contact candidates are kept in a neighbour list (pairs closer than
+    The contact candidates are kept in a ``NeighbourList`` (pairs closer than
     ``r_i + r_j + skin``, and grain-segment pairs closer than ``r + skin``),
     rebuilt only when twice the largest grain displacement plus the largest
-    boundary displacement since the last build exceeds the skin.  The
-    tangential displacement is stored per candidate pair and zeroed as soon
-    as the pair stops touching, so the physics does not depend on the skin.
+    boundary displacement since the last build exceeds the skin.  The walls
+    are a ``Boundary``.
 
     Parameters
     ----------
     x, v : (n, 2) positions (m) and velocities (m/s).  w : (n,) spins, rad/s.
-    r : (n,) radii, m.  rho : density, kg/m^3 (scalar or (n,)).
+    r : (n,) radii, m.  rho : density, kg/m^3 (scalar or (n,)).  All are
+        copied.
     segments : list of segments ``[[p1, p2], [vx, vy]]``.
     param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
     gravity : (2,), m/s^2.
@@ -1078,11 +1256,20 @@ class Simulation:
     skin : neighbour-list skin, m (default 0.6 * mean radius).
     time : simulated time of the given state, s (the boundary is ``segments``
         turned by omega_wall*time).
-    history, forces : for a resumed run, the tangential history
-        ``(kind, i, j, dt)`` and the forces ``(f, t)`` of the given state.
+    history, forces : for a resumed run, the tangential history (``Contacts``
+        or ``(kind, i, j, dt)``) and the forces ``(force, torque)`` of the
+        given state.
     overlap_limit : largest overlap allowed, as a fraction of the smaller
         radius of the contact: the start state is refused beyond it, and a run
         that reaches it stops with ``InstabilityError``.
+
+    Attributes
+    ----------
+    x, v, w, r, mass, inertia : the grains' state and properties.
+    force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
+    contact : ``Contacts`` of the current state, grain pairs first.
+    boundary : ``Boundary``; neighbours : ``NeighbourList``.
+    time (s), steps, rebuilds (neighbour-list builds), wall_work (J/m).
 
     Each step checks, at a cost of a few array reductions, that no overlap
     exceeds ``overlap_limit``, that no grain moves more than half its radius
@@ -1093,9 +1280,9 @@ class Simulation:
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25):
-        self.x, self.r = _check_grains(x, r)
-        n = len(self.r)
-        self.x = self.x.copy()
+        x, r = _check_grains(x, r)
+        n = len(r)
+        self.x, self.r = x.copy(), r.copy()
         self.v = _check_array("v", v, (n, 2)).copy()
         self.w = _check_array("w", np.reshape(w, -1), (n,)).copy()
         rho = np.asarray(rho, dtype=float)
@@ -1114,17 +1301,11 @@ class Simulation:
         self.gravity = _check_array("gravity", gravity, (2,))
         self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
         self.omega_wall = _check_setting("omega_wall", omega_wall)
-        self.rotate_boundary = bool(rotate_boundary) and self.omega_wall != 0.0
         self.time = _check_setting("time", time)
-        self.ends0, _ = segment_arrays(segments)  # the boundary at time 0
-        self.ends = (rotate_points(self.ends0, self.omega_wall * self.time)
-                     if self.rotate_boundary else self.ends0.copy())
-        self.vertex = _vertex_ids(self.ends)
-        self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
         self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
-        self.inside_side = _inside_sides(self.ends, self.vertex)
-        if self.inside_side is not None and n:
-            outside = _indices(~points_inside(self.x, self.ends))
+        self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time)
+        if self.boundary.inside_side is not None and n:
+            outside = _indices(~points_inside(self.x, self.boundary.ends))
             if len(outside):
                 g = int(outside[0])
                 raise ValueError(f"x: grain {g} at {self.x[g]} is outside the boundary "
@@ -1135,23 +1316,20 @@ class Simulation:
         self.steps = 0
         self.rebuilds = 0
         self.wall_work = 0.0
-        self._boundary_radius = (float(np.sqrt((self.ends ** 2).sum(axis=-1)).max())
-                                 if len(self.ends) else 0.0)
-        wall_step = abs(self.omega_wall) * self.dt * self._boundary_radius
-        if self.rotate_boundary and n and wall_step > 0.5 * self._rmin:
+        wall_step = self.boundary.travel(self.dt)
+        if n and wall_step > 0.5 * self._rmin:
             raise ValueError(
                 f"omega_wall = {self.omega_wall:.4g} rad/s moves the boundary by {wall_step:.3g} m"
                 f" per step of dt = {self.dt:.3g} s, more than half the smallest radius "
                 f"({self._rmin:.3g} m): grains would be swept through the wall unseen; lower "
                 f"dt or omega_wall")
         if history is not None:
-            history = _check_history(history, n, len(self.ends))
-        self.pi = None
+            history = _check_history(history, n, len(self.boundary.ends))
         self._records = None  # the contact records while the list API drives
         self._build_neighbours(history)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
-        self.force, self.torque = self._forces(commit=False)
+        self.force, self.torque = self._contact_forces(commit=False)
         self._check_start()
         if forces is not None:
             self.force = _check_array("forces[0]", forces[0], (n, 2)).copy()
@@ -1159,105 +1337,12 @@ class Simulation:
         self.energy0 = self.total_energy()
         self._wall_power = self._power_of_walls()
 
-    # -- neighbour list --------------------------------------------------
-    def _build_neighbours(self, history=None):
-        """Rebuild the candidate pairs; carry each pair's tangential history
-        over by key lookup (or take it from ``history`` = (kind, i, j, dt))."""
-        pi, pj = grain_pairs(self.x, self.r, self.skin)
-        pg, pk = wall_pairs(self.x, self.r, self.ends, self.skin)
-        n, nseg = len(self.r), len(self.ends)
-        if history is None and self.pi is not None:
-            history = self.history()
-        kind = np.concatenate([np.zeros(len(pi), np.intp), np.ones(len(pg), np.intp)])
-        hist = np.zeros(len(kind))
-        if history is not None:
-            okind, oa, ob, odisp = history
-            keys = _contact_keys(kind, np.concatenate([pi, pg]), np.concatenate([pj, pk]),
-                                 n, nseg)
-            hist = _lookup(_contact_keys(okind, oa, ob, n, nseg), odisp, keys)
-        self.hist_gg, self.hist_gw = hist[:len(pi)], hist[len(pi):]
-        self.pi, self.pj, self.pg, self.pk = pi, pj, pg, pk
-        self.radius_sum = self.r.take(pi) + self.r.take(pj)
-        self.corners = corner_table(pg, pk, self.vertex)
-        self._candidate_frames = segment_frames(_take(self.ends, pk))
-        self.x_built = self.x.copy()
-        self.time_built = self.time
-        self.rebuilds += 1
-
-    def history(self):
-        """The tangential history of the candidate pairs, (kind, i, j, dt)
-        (of the contacts, while the list API drives)."""
-        if self._records is not None:
-            kind, a, b, _, disp, _, _ = self.contact
-            return kind, a, b, disp
-        return (np.concatenate([np.zeros(len(self.pi), np.intp), np.ones(len(self.pg), np.intp)]),
-                np.concatenate([self.pi, self.pg]), np.concatenate([self.pj, self.pk]),
-                np.concatenate([self.hist_gg, self.hist_gw]))
-
-    def _needs_rebuild(self):
-        if len(self.r) == 0:
-            return False
-        d = self.x - self.x_built
-        grain_move = math.sqrt(float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()))
-        wall_move = 0.0
-        if self.rotate_boundary:
-            # A rigid rotation moves no point further than its arc.
-            wall_move = self._boundary_radius * abs(self.omega_wall * (self.time
-                                                                       - self.time_built))
-        return 2.0 * grain_move + wall_move > self.skin
-
-    # -- forces ------------------------------------------------------------
-    def _forces(self, commit=True):
-        """Forces and torques on the grains at the current state; ``commit``
-        stores the advanced tangential displacements in the history.
-
-        The contacts are kept as ``_Contacts`` arrays: the grain pairs (i, j)
-        first, then the grain-segment pairs (g, k)."""
-        x, r = self.x, self.r
-        touching, gap, normal = grain_contacts(x, r, self.pi, self.pj, self.radius_sum)
-        frames = (segment_frames(_take(self.ends, self.pk)) if self.rotate_boundary
-                  else self._candidate_frames)
-        wall, wgap, wnormal, _ = wall_contacts(x, r, frames, self.pg, self.pk,
-                                               self.corners)
-        i, j = self.pi.take(touching), self.pj.take(touching)
-        g, k = self.pg.take(wall), self.pk.take(wall)
-        ng = len(i)
-        gap = np.concatenate([gap, wgap])
-        normal = np.concatenate([normal, wnormal])
-        disp = np.concatenate([self.hist_gg.take(touching), self.hist_gw.take(wall)])
-        u_n, u_t = relative_velocity(i, j, g, k, normal, self.v, r * self.w, self.seg_velocity)
-        fn, ft, advanced = hertz_kelvin_voigt_coulomb(-gap, disp, u_n, u_t, self.kn, self.gn,
-                                                      self.kt, self.gt, self.mu, self.dt)
-        fx, fy = contact_force_vectors(normal, fn, ft)
-        if commit:
-            disp = advanced
-        self._c = _Contacts(i, j, g, k, gap, disp, normal, fx, fy, ft)
-        self._contact = None
-        if commit:
-            # History lives only while touching: zero every slot, then refill.
-            self.hist_gg = np.zeros(len(self.pi))
-            self.hist_gg.put(touching, disp[:ng])
-            self.hist_gw = np.zeros(len(self.pg))
-            self.hist_gw.put(wall, disp[ng:])
-        return sum_forces(len(r), r, i, j, (fx[:ng], fy[:ng]), ft[:ng],
-                          g, (fx[ng:], fy[ng:]), ft[ng:])
-
-    @property
-    def contact(self):
-        """The contacts as arrays (kind, i, j, dn, dt, normal, force), the
-        grain-grain contacts first: the order of ``detect_contacts``."""
-        if self._contact is None:
-            c = self._c
-            kind = np.repeat([GRAIN, WALL], [len(c.i), len(c.g)])
-            self._contact = Contacts(kind, np.concatenate([c.i, c.g]), np.concatenate([c.j, c.k]),
-                                     c.gap, c.disp, c.normal, np.stack([c.fx, c.fy], axis=1))
-        return self._contact
-
-    @contact.setter
-    def contact(self, arrays):
-        """Set the contact arrays (kind, i, j, dn, dt, normal, force) from
-        outside, when another driver (the list API) moves the grains."""
-        self._contact = Contacts(*arrays)
+    # The boundary's arrays, under the names the brief's functions use.
+    rotate_boundary = property(lambda self: self.boundary.rotates)
+    ends = property(lambda self: self.boundary.ends,
+                    doc="(nseg, 2, 2) the segments now, m.")
+    seg_velocity = property(lambda self: self.boundary.velocity,
+                            doc="(nseg, 2) the segments' velocities, m/s.")
 
     # -- time stepping -----------------------------------------------------
     def step(self, nsteps=1, brief_api=False):
@@ -1273,58 +1358,92 @@ class Simulation:
             return
         if self._records is not None:
             # Back from list steps: their records hold the tangential history.
-            self._build_neighbours(history=self.history())
+            self._build_neighbours(self.contact)
             self._records = None
         h = 0.5 * self.dt
         for _ in range(int(nsteps)):
-            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)
-            self.x += self.dt * self.v
-            self.advance_boundary()
-            if self._needs_rebuild():
-                self._build_neighbours()
-            self.force, self.torque = self._forces()
-            self._check_state(self._c.gap, self._c.g, self._c.k)
-            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)
-            power = self._power_of_walls()
-            self.wall_work += h * (self._wall_power + power)  # trapezoidal rule
-            self._wall_power = power
+            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)  # kick
+            self.x += self.dt * self.v                                           # drift
+            self._advance_clock_and_boundary()                                   # boundary
+            if self.neighbours.needs_rebuild(self.x, self.boundary, self.time):
+                self._build_neighbours(self.contact)
+            self.force, self.torque = self._contact_forces()                     # forces
+            self._check_state()
+            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)  # kick
+            self._add_wall_work()
 
     def _step_with_lists(self, nsteps):
-        h = 0.5 * self.dt
         param = [[self.kn, self.gn], [self.kt, self.gt, self.mu]]
         if self._records is None:
             self._records = self.contacts()
         segments = self.segments()
         for _ in range(nsteps):
-            self.advance_boundary()
+            self._advance_clock_and_boundary()
             segments_next = self.segments()
             self._records, self.force, self.torque = step_lists(
                 self.x, self.v, self.w, self.r, self.mass, self.inertia, segments,
-                self._records, param, self.dt, self.gravity, self.force, self.torque, segments_next)
+                self._records, param, self.dt, self.gravity, self.force, self.torque,
+                segments_next)
             segments = segments_next
             self.contact = _record_arrays(self._records)
-            kind, a, b, dn, _, _, force = self.contact
-            wall = _indices(kind == WALL)
-            self._check_state(dn, a.take(wall), b.take(wall))
-            power = wall_power(b.take(wall), (force[wall, 0], force[wall, 1]), self.seg_velocity)
-            self.wall_work += h * (self._wall_power + power)
-            self._wall_power = power
+            self._check_state()
+            self._add_wall_work()
 
-    def advance_boundary(self):
-        """Advance the clock by one step and turn the boundary with it."""
+    def _advance_clock_and_boundary(self):
         self.time += self.dt
         self.steps += 1
-        if self.rotate_boundary:
-            self.ends = rotate_points(self.ends0, self.omega_wall * self.time)
-            self.seg_velocity = _rigid_velocity(self.ends, self.omega_wall)
+        self.boundary.turn_to(self.time)
+
+    def _add_wall_work(self):
+        """Accumulate the walls' work over the step (trapezoidal rule)."""
+        power = self._power_of_walls()
+        self.wall_work += 0.5 * self.dt * (self._wall_power + power)
+        self._wall_power = power
 
     def _power_of_walls(self):
         """Power of the moving walls on the grains, sum F.v_wall, W/m."""
         if self.omega_wall == 0.0:
             return 0.0
-        c = self._c
-        ng = len(c.i)
-        return wall_power(c.k, (c.fx[ng:], c.fy[ng:]), self.seg_velocity)
+        return wall_power(self.contact, self.boundary.velocity)
+
+    # -- neighbour list and forces -----------------------------------------
+    def _build_neighbours(self, history=None):
+        self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
+                                        history)
+        self.rebuilds += 1
+
+    def history(self):
+        """The tangential history of the current contacts, (kind, i, j, dt):
+        columns of ``contact`` (a pair that does not touch has none)."""
+        c = self.contact
+        return c.kind, c.i, c.j, c.dt
+
+    def _contact_forces(self, commit=True):
+        """Contact forces and torques on the grains at the current state, and
+        ``contact``; ``commit`` stores the advanced tangential displacements
+        (the start state's forces do not advance them)."""
+        x, r, nl = self.x, self.r, self.neighbours
+        touching, gap, normal = grain_contacts(x, r, nl.i, nl.j, nl.radius_sum)
+        wall, wall_gap, wall_normal = wall_contacts(x, r, nl.wall_frames(self.boundary),
+                                                    nl.g, nl.k, nl.corners)
+        i, j = nl.i.take(touching), nl.j.take(touching)
+        g, k = nl.g.take(wall), nl.k.take(wall)
+        dn = np.concatenate([gap, wall_gap])
+        normal = np.concatenate([normal, wall_normal])
+        displacement = np.concatenate([nl.grain_displacement.take(touching),
+                                       nl.wall_displacement.take(wall)])
+        u_n, u_t = relative_velocity(i, j, g, k, normal, self.v, r * self.w,
+                                     self.boundary.velocity)
+        fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
+                                                      self.gn, self.kt, self.gt, self.mu,
+                                                      self.dt)
+        force = contact_force_vectors(normal, fn, ft)
+        if commit:
+            displacement = advanced
+            nl.keep_displacements(touching, wall, displacement)
+        self.contact = Contacts(_kinds(len(i), len(g)), np.concatenate([i, g]),
+                                np.concatenate([j, k]), dn, displacement, normal, force)
+        return sum_forces(len(r), r, i, j, g, force, ft)
 
     # -- checks ------------------------------------------------------------
     def _worst_overlap(self):
@@ -1336,7 +1455,7 @@ class Simulation:
         return float(relative[worst]), int(kind[worst]), int(a[worst]), int(b[worst])
 
     def _check_start(self):
-        if len(self.contact[0]) == 0:
+        if len(self.contact.kind) == 0:
             return
         overlap, kind, i, j = self._worst_overlap()
         if not overlap <= self.overlap_limit:
@@ -1345,11 +1464,9 @@ class Simulation:
                 f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
                 f"{self.overlap_limit:.0%}: place the grains apart")
 
-    def _check_state(self, gap, g, k):
-        """Stop a run that went unstable, naming the step, grain and cause.
-
-        ``gap`` holds the contacts' gaps; (g, k) the grain-segment contacts.
-        """
+    def _check_state(self):
+        """Stop a run that went unstable, naming the step, grain and cause."""
+        gap = self.contact.dn
         if len(gap) and not gap.min() >= -self.overlap_limit * self._rmin:  # and NaN
             overlap, kind, i, j = self._worst_overlap()
             if not overlap <= self.overlap_limit:
@@ -1380,12 +1497,15 @@ class Simulation:
                     f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the run "
                     f"is unstable or the time step {self.dt:.3g} s too large for this speed: "
                     f"lower dt", self.steps, fast)
-        if self.inside_side is not None and len(g):
-            e = _take(self.ends, k)
+        inside_side = self.boundary.inside_side
+        first = _first_wall(self.contact)
+        if inside_side is not None and first < len(gap):
+            g, k = self.contact.i[first:], self.contact.j[first:]
+            e = _take(self.boundary.ends, k)
             abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
             p = _take(self.x, g)
-            side = self.inside_side.take(k) * (abx * (p[:, 1] - e[:, 0, 1])
-                                               - aby * (p[:, 0] - e[:, 0, 0]))
+            side = inside_side.take(k) * (abx * (p[:, 1] - e[:, 0, 1])
+                                          - aby * (p[:, 0] - e[:, 0, 0]))
             if side.min() < 0:
                 q = int(np.argmin(side))
                 raise InstabilityError(
@@ -1421,13 +1541,12 @@ class Simulation:
     # -- views -------------------------------------------------------------
     def contacts(self):
         """The current contacts as the brief's list records."""
-        kind, a, b, dn, disp, normal, force = self.contact
-        return _records(kind, a, b, dn, disp, normal.copy(), force.copy())
+        c = self.contact
+        return _records(c._replace(normal=c.normal.copy(), force=c.force.copy()))
 
     def segments(self):
         """The boundary as the brief's segment records."""
-        return [[[e[0].copy(), e[1].copy()], list(vel)]
-                for e, vel in zip(self.ends, self.seg_velocity.tolist())]
+        return self.boundary.records()
 
     def kinetic_energy(self):
         return kinetic_energy(self.mass, self.v)
@@ -1439,8 +1558,7 @@ class Simulation:
         return potential_energy(self.mass, self.x, self.gravity)
 
     def elastic_energy(self):
-        kind, a, b, dn, disp, normal, force = self.contact
-        return elastic_energy(dn, disp, self.kn, self.kt)
+        return elastic_energy(self.contact.dn, self.contact.dt, self.kn, self.kt)
 
     def total_energy(self):
         return (self.kinetic_energy() + self.rotational_energy() + self.potential_energy()
@@ -1452,15 +1570,8 @@ class Simulation:
         return self.energy0 + self.wall_work - self.total_energy()
 
     def max_overlap(self):
-        kind, a, b, dn, disp, normal, force = self.contact
-        return max_relative_overlap(dn, kind, a, b, self.r)
-
-
-_Contacts = collections.namedtuple("_Contacts", "i j g k gap disp normal fx fy ft")
-_Contacts.__doc__ = """The fast path's contacts: grain pairs (i, j), then grain-segment
-pairs (g, k); gap, tangential displacement, normal (q, 2), force
-components fx, fy on grain i (or g) and the tangential force ft, all in
-that order."""
+        c = self.contact
+        return max_relative_overlap(c.dn, c.kind, c.i, c.j, self.r)
 
 
 # ------------------------------------------------------------------ stress ---
@@ -1605,14 +1716,12 @@ def _check_grains(x, r):
     if not np.isfinite(x).all():
         bad = int(_indices(~np.isfinite(x).all(axis=1))[0])
         raise ValueError(f"x has a non-finite position at grain {bad}: {x[bad]}")
-    return x, _check_radii(r, len(x))
+    return x, _check_radii(r)
 
 
-def _check_radii(r, n):
+def _check_radii(r):
     """Radii (n,) positive and finite, or an error naming the first bad one."""
     r = np.asarray(r, dtype=float).reshape(-1)
-    if len(r) != n:
-        raise ValueError(f"r has {len(r)} radii for {n} grains")
     good = (r > 0) & np.isfinite(r)
     if not good.all():
         bad = int(_indices(~good)[0])
@@ -1653,8 +1762,11 @@ def _check_setting(name, value, low=None, positive=False):
 
 
 def _check_history(history, n, nseg):
-    """A tangential history (kind, i, j, dt) of equal-length arrays naming
-    existing grains and segments."""
+    """A tangential history, ``Contacts`` or (kind, i, j, dt) of equal-length
+    arrays naming existing grains and segments, as ``Contacts`` (without dn,
+    normal and force)."""
+    if isinstance(history, Contacts):
+        history = history.kind, history.i, history.j, history.dt
     try:
         kind, a, b, disp = (np.asarray(h).reshape(-1) for h in history)
         kind, a, b = (z.astype(np.intp, casting="same_kind") for z in (kind, a, b))
@@ -1668,7 +1780,7 @@ def _check_history(history, n, nseg):
     _check_contact_indices(kind, a, b, n, nseg, name="history")
     if not np.isfinite(disp).all():
         raise ValueError("history: dt has non-finite values")
-    return kind, a, b, disp
+    return Contacts(kind, a, b, None, disp, None, None)
 
 
 def _check_points(name, value):

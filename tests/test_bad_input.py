@@ -155,11 +155,17 @@ def test_solve_contacts_rejects_non_finite_velocity_or_spin(which):
         solve(v=v, omega=omega)
 
 
-def test_solve_contacts_accepts_omega_as_n_by_1_as_documented():
+def test_solve_contacts_returns_torques_in_the_shape_of_an_n_by_1_omega():
+    """The brief gives omega and the torques t as n x 1: a harness writing
+    ``omega + dt * t / I`` with those shapes must not broadcast to n x n."""
     f1, t1 = solve()
-    f2, t2 = solve(omega=W.reshape(3, 1))
+    omega = W.reshape(3, 1)
+    f2, t2 = solve(omega=omega)
     np.testing.assert_array_equal(f1, f2)
-    np.testing.assert_array_equal(t1, t2)
+    assert t1.shape == (3,) and t2.shape == (3, 1)
+    np.testing.assert_array_equal(t1, t2[:, 0])
+    inertia = np.full((3, 1), 1e-6)
+    assert (omega + 1e-5 * t2 / inertia).shape == (3, 1)
 
 
 @pytest.mark.parametrize("v, w, pattern", [
