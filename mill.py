@@ -47,8 +47,25 @@ Units and conventions (the single place where they are written)
 * Time integration (``Simulation``, ``step_lists``): velocity Verlet, with
   the half-step velocities fed to the damping terms (as LAMMPS' nve/sphere).
 
-Sections, in the order data flows: geometry, neighbour search, contacts,
-contact law, forces, integration, stress, diagnostics.
+Contents, in the order data flows (each section's public functions first)
+-------------------------------------------------------------------------
+speed idioms      the few NumPy habits the hot path relies on, explained once
+geometry          set_segments, set_angular_velocity, segment_arrays,
+                  rotate_points, points_inside; segment frames and distances
+neighbour search  grain_pairs, wall_pairs: sorted cell binning
+contacts          detect_contacts; touching pairs, polygon corners, the
+                  tangential history's lookup, records <-> ``Contacts``
+contact law       hertz_kelvin_voigt_coulomb = hertz_dashpot_normal_force +
+                  spring_dashpot_coulomb_tangential_force; contact_solve;
+                  Hertz theory (contact time, overlap, restitution) and the
+                  calibration of gn, kt and dt from it
+forces            solve_contacts; relative velocity, force vectors, sums,
+                  the walls' power
+integration       step_lists (the list API's loop), then Simulation with its
+                  Boundary and NeighbourList
+stress            compute_stress_tensor, stress_grid
+diagnostics       energies, largest overlap
+validation        the checks at the API's edge
 """
 
 
@@ -58,6 +75,7 @@ import itertools
 import math
 import operator
 import os
+
 import numpy as np
 
 
@@ -78,10 +96,17 @@ GRAIN, WALL = 0, 1
 
 
 Contacts = collections.namedtuple("Contacts", "kind i j dn dt normal force")
-Contacts.__doc__ = """A set of contacts as arrays, one row per contact, in the brief's record
-order: ``kind`` (q,) GRAIN or WALL, ``i`` (q,) grain, ``j`` (q,) grain or
-segment, ``dn`` (q,) signed gap (m), ``dt`` (q,) tangential displacement (m),
-``normal`` (q, 2), ``force`` (q, 2) on grain i (N/m)."""
+Contacts.__doc__ = """A set of contacts as arrays, one row per contact, with the fields of
+the brief's record: ``kind`` (q,) GRAIN or WALL, ``i`` (q,) grain, ``j`` (q,)
+grain or segment, ``dn`` (q,) signed gap (m), ``dt`` (q,) tangential
+displacement (m), ``normal`` (q, 2), ``force`` (q, 2) on grain i (N/m).
+
+The one contact-array type: ``detect_contacts`` builds its records from it,
+records are read back into it, ``Simulation.contact`` is one, and stress,
+frames and the tangential history read it.  ``detect_contacts`` and
+``Simulation`` keep the grain pairs first, then the grain-segment pairs
+(block order, which ``wall_power`` relies on).  Fields not known are None
+(a history has no normals)."""
 
 
 class InstabilityError(RuntimeError):
@@ -94,24 +119,38 @@ class InstabilityError(RuntimeError):
 
 
 # ------------------------------------------------------------ speed idioms ---
+#
+# The hot path (``Simulation.step``) runs a few dozen NumPy calls per step on
+# arrays of a few hundred to a few thousand rows, where a call's fixed cost
+# matters as much as its work.  The habits below are each measured (NumPy
+# 2.4); everything else is written plainly.
+#
+# * ``_take(a, index)`` (np.take along axis 0) instead of ``a[index]``: up to
+#   13x faster for gathering rows of (n, 2) arrays.
+# * Column-wise arithmetic (``d[:, 0] * nx + d[:, 1] * ny``, two reductions of
+#   columns) instead of broadcasting over (n, 2) or reducing along axis 0:
+#   several to ~20x faster for two columns.
+# * ``np.minimum(np.maximum(a, lo), hi)`` instead of np.clip, and
+#   ``_indices(mask)`` instead of np.flatnonzero: the same C loops without
+#   their Python-level wrappers, which cost more than the work on small arrays.
+# * Sums onto grains with ``np.bincount(index, weights, n)``, not np.add.at.
+# * The list API's records are built and read with C-level iteration
+#   (tolist, map, zip, np.fromiter), with the cyclic garbage collector paused
+#   while tens of thousands of lists are made (``_records``).
 
 def _take(a, index):
-    """``a[index]`` along the first axis.  np.take is many times faster than
-    fancy indexing for the (n, 2) arrays used here."""
+    """``a[index]`` along the first axis (see above)."""
     return a.take(index, axis=0)
 
 
 def _indices(mask):
-    """Indices of the True entries of a 1-D mask (np.flatnonzero without its
-    two Python-level wrappers, which cost more than the work on small
-    arrays)."""
+    """Indices of the True entries of a 1-D mask (see above)."""
     return mask.nonzero()[0]
 
 
 def _bounds(points):
-    """Lower and upper corners (2,) of the bounding box of points (q, 2)."""
-    # Column by column: a reduction along axis 0 of an (n, 2) array is ~20x
-    # slower in NumPy than two reductions of its columns.
+    """Lower and upper corners (2,) of the bounding box of points (q, 2),
+    reduced column by column (see above)."""
     return (np.array([points[:, 0].min(), points[:, 1].min()]),
             np.array([points[:, 0].max(), points[:, 1].max()]))
 
@@ -283,8 +322,10 @@ def _unit(d, dist, along_x=None, along_y=None):
 def _vertex_ids(ends):
     """Give equal ids to segment ends at the same point.
 
-    Returns an int array (nseg, 2).  Ends closer than 1e-9 of the mesh size
-    are the same vertex.
+    Returns an int array (nseg, 2).  Ends are rounded to a grid of spacing
+    h = 1e-9 of the mesh size: ends at the same point (gmsh's shared nodes)
+    get one id, ends more than h apart always get two, and ends closer than
+    h get one id unless a grid line falls between them.
     """
     if len(ends) == 0:
         return np.zeros((0, 2), dtype=np.intp)
@@ -422,7 +463,7 @@ class _CellGrid:
 
     def coords(self, points):
         c = np.empty(points.shape, dtype=np.int64)
-        for axis in (0, 1):  # column by column: broadcasting over (n, 2) is slow
+        for axis in (0, 1):  # column by column (see speed idioms)
             c[:, axis] = np.floor((points[:, axis] - self.lo[axis]) / self.cell)
         np.clip(c[:, 0], 1, self.shape[0] - 2, out=c[:, 0])
         np.clip(c[:, 1], 1, self.shape[1] - 2, out=c[:, 1])
@@ -1105,9 +1146,8 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
 
 
 def _kick_terms(mass, inertia, gravity):
-    """Per-grain factors of a velocity kick, as arrays of the velocities'
-    shapes (element-wise NumPy is several times faster than broadcasting a
-    (n, 1) or (2,) array over (n, 2)): 1/m, 1/I and g."""
+    """Per-grain factors of a velocity kick, 1/m, 1/I and g, as arrays of the
+    velocities' shapes (element-wise, not broadcast: see speed idioms)."""
     n = len(mass)
     return (np.repeat(1.0 / mass, 2).reshape(n, 2), 1.0 / inertia,
             np.tile(np.asarray(gravity, dtype=float), (n, 1)))
