@@ -665,7 +665,7 @@ def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
 
 def _kinds(grain_contacts, wall_contacts):
     """The ``kind`` column of contacts in block order: GRAIN then WALL."""
-    return np.repeat(_KIND_VALUES, (grain_contacts, wall_contacts))
+    return _KIND_VALUES.repeat((grain_contacts, wall_contacts))  # the method: no wrapper
 
 
 _KIND_VALUES = np.array([GRAIN, WALL], dtype=np.intp)
@@ -1100,7 +1100,7 @@ def _first_wall(contacts):
     """Index of the first wall contact of ``Contacts`` kept in block order
     (grain pairs, then grain-segment pairs: the order of ``detect_contacts``
     and of ``Simulation``)."""
-    return int(np.searchsorted(contacts.kind, WALL))
+    return int(contacts.kind.searchsorted(WALL))  # the method: no Python wrapper
 
 
 # ------------------------------------------------------------- integration ---

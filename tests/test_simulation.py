@@ -1,0 +1,141 @@
+"""Simulation's parts and the one contact-array type: the state a
+Simulation keeps is its own, the contact sets it hands out agree with the
+brief's records, and its neighbour list is rebuilt when, and only when, a
+contact could otherwise be missed."""
+
+import numpy as np
+import pytest
+
+import mill
+
+PARAM = [[1e7, 0.0], [1e4, 0.0, 0.5]]
+DT = 1e-5
+
+
+def floor(half_width=0.1, y=0.0):
+    return [[[np.array([-half_width, y]), np.array([half_width, y])], [0.0, 0.0]]]
+
+
+def two_grains_on_a_floor():
+    x = np.array([[0.0, 0.0009], [0.0019, 0.0009]])  # touching each other and the floor
+    return x, np.full(2, 1e-3)
+
+
+def test_simulation_keeps_its_own_copy_of_the_radii():
+    """Changing the caller's radius array afterwards must not desynchronise
+    the radii from the masses, inertias and radius sums computed from them."""
+    x, r = two_grains_on_a_floor()
+    sim = mill.Simulation(x, np.zeros((2, 2)), np.zeros(2), r, 2500.0, floor(), PARAM, DT)
+    mass = sim.mass.copy()
+    r[:] = 5e-3
+    assert np.all(sim.r == 1e-3)
+    np.testing.assert_array_equal(sim.mass, mass)
+    sim.step(10)
+    assert sim.max_overlap() < 0.2  # with r = 5 mm they would overlap by 80 %
+
+
+def test_fast_path_contacts_are_the_records_read_back():
+    """sim.contact (Contacts) and sim.contacts() (the brief's records) are one
+    contact set: reading the records back gives the same arrays."""
+    x, r = two_grains_on_a_floor()
+    sim = mill.Simulation(x, np.array([[0.1, 0.0], [0.0, 0.0]]), np.zeros(2), r, 2500.0,
+                          floor(), PARAM, DT)
+    sim.step(20)
+    c = sim.contact
+    assert isinstance(c, mill.Contacts)
+    assert list(c.kind) == [mill.GRAIN, mill.WALL, mill.WALL]
+    back = mill._record_arrays(sim.contacts())
+    for field in mill.Contacts._fields:
+        np.testing.assert_array_equal(getattr(back, field), getattr(c, field), err_msg=field)
+    assert np.any(c.dt != 0.0), "sliding contacts carry a tangential displacement"
+
+
+def test_force_on_the_grains_is_the_sum_of_the_contact_forces():
+    """sim.force is the contact forces summed onto the grains (action on i,
+    reaction on j for a grain pair), and sim.torque is -r*ft per contact."""
+    x, r = two_grains_on_a_floor()
+    sim = mill.Simulation(x, np.array([[0.1, 0.0], [-0.05, 0.0]]), np.array([3.0, -2.0]), r,
+                          2500.0, floor(), PARAM, DT)
+    sim.step(5)
+    c = sim.contact
+    expected = np.zeros((2, 2))
+    torque = np.zeros(2)
+    for kind, a, b, force, normal in zip(c.kind, c.i, c.j, c.force, c.normal):
+        ft = force @ np.array([-normal[1], normal[0]])
+        expected[a] += force
+        torque[a] -= r[a] * ft
+        if kind == mill.GRAIN:
+            expected[b] -= force
+            torque[b] -= r[b] * ft
+    np.testing.assert_allclose(sim.force, expected, rtol=1e-12, atol=1e-12 * abs(expected).max())
+    np.testing.assert_allclose(sim.torque, torque, rtol=1e-12, atol=1e-12 * abs(torque).max())
+
+
+def test_neighbour_list_is_rebuilt_once_a_grain_has_moved_half_the_skin():
+    """A free grain moving at speed u crosses half the skin after skin/(2u):
+    no rebuild before, one right after (two grains approaching each other
+    could otherwise close the skin unseen)."""
+    x = np.array([[0.0, 0.05], [0.03, 0.05]])
+    r = np.full(2, 1e-3)
+    u = 1.0
+    sim = mill.Simulation(x, np.array([[u, 0.0], [0.0, 0.0]]), np.zeros(2), r, 2500.0,
+                          floor(), PARAM, DT, gravity=(0.0, 0.0), skin=1e-3)
+    steps_to_half_skin = round(0.5e-3 / (u * DT))  # 50
+    sim.step(steps_to_half_skin - 2)
+    assert sim.rebuilds == 1  # the constructor's build
+    sim.step(4)
+    assert sim.rebuilds == 2
+
+
+def test_turning_boundary_is_rebuilt_when_the_wall_arc_exceeds_the_skin():
+    """Grains at rest in a drum turning its segments: the only motion is the
+    wall's, r_drum * omega * t, so the list is rebuilt after skin/(R omega)."""
+    sides = 64
+    angle = np.linspace(0.0, 2 * np.pi, sides + 1)
+    pts = 0.05 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    segments = [[[pts[k].copy(), pts[k + 1].copy()], [0.0, 0.0]] for k in range(sides)]
+    x, r = np.array([[0.0, 0.0]]), np.array([1e-3])
+    omega, skin = 2.0, 1e-3
+    sim = mill.Simulation(x, np.zeros((1, 2)), np.zeros(1), r, 2500.0, segments, PARAM, DT,
+                          gravity=(0.0, 0.0), omega_wall=omega, rotate_boundary=True, skin=skin)
+    steps = round(skin / (sim.boundary.radius * omega * DT))  # 1000
+    sim.step(steps - 2)
+    assert sim.rebuilds == 1
+    sim.step(4)
+    assert sim.rebuilds == 2
+    np.testing.assert_allclose(sim.ends, mill.rotate_points(sim.boundary.ends0, omega * sim.time),
+                               atol=1e-15)
+
+
+def test_history_given_as_contacts_or_as_columns_resumes_the_same_run():
+    """Simulation(history=...) takes the tangential history as Contacts or as
+    its (kind, i, j, dt) columns: both resume the same trajectory."""
+    x, r = two_grains_on_a_floor()
+    v0 = np.array([[0.1, 0.0], [0.0, 0.0]])
+    first = mill.Simulation(x, v0, np.zeros(2), r, 2500.0, floor(), PARAM, DT)
+    first.step(30)
+    resumed = []
+    for history in (first.contact, first.history()):
+        sim = mill.Simulation(first.x, first.v, first.w, r, 2500.0, floor(), PARAM, DT,
+                              time=first.time, history=history,
+                              forces=(first.force, first.torque))
+        sim.step(30)
+        resumed.append(sim.x.copy())
+    first.step(30)
+    np.testing.assert_array_equal(resumed[0], resumed[1])
+    np.testing.assert_array_equal(resumed[0], first.x)
+
+
+@pytest.mark.parametrize("omega_shape", [(2,), (2, 1)])
+def test_step_lists_and_the_fast_path_agree_with_omega_of_either_shape(omega_shape):
+    """solve_contacts returns torques in omega's shape; the list loop's spin
+    update must stay (n,), so the two paths still agree."""
+    x, r = two_grains_on_a_floor()
+    w = np.array([1.0, -1.0])
+    sim = mill.Simulation(x, np.zeros((2, 2)), w, r, 2500.0, floor(), PARAM, DT)
+    c = []
+    mill.detect_contacts(c, [], x, r, floor())
+    f, t = mill.solve_contacts(c, np.zeros((2, 2)), w.reshape(omega_shape), r, floor(), PARAM,
+                               DT)
+    assert t.shape == omega_shape
+    np.testing.assert_allclose(t.reshape(-1), sim.torque, rtol=1e-12)
