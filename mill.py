@@ -84,7 +84,7 @@ __all__ = [
     "detect_contacts", "solve_contacts", "contact_solve",
     "hertz_kelvin_voigt_coulomb", "hertz_dashpot_normal_force",
     "spring_dashpot_coulomb_tangential_force", "Contacts", "Simulation", "step_lists",
-    "compute_stress_tensor", "stress_grid",
+    "compute_stress_tensor", "contact_stress", "stress_grid",
     "hertz_contact_time", "hertz_max_overlap", "restitution", "dashpot_for_restitution",
     "linearised_normal_stiffness", "tangential_stiffness",
     "stable_time_step", "kinetic_energy", "rotational_energy",
@@ -1106,7 +1106,7 @@ def _first_wall(contacts):
 # ------------------------------------------------------------- integration ---
 
 def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
-               f=None, t=None, s_next=None):
+               force=None, torque=None, s_next=None):
     """One velocity-Verlet step driven by the brief's list functions only.
 
     The reference loop for ``Simulation``: drift, ``detect_contacts``, then
@@ -1119,30 +1119,30 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
     s : segments at the start of the step.  s_next : segments at its end
         (default ``s``: a fixed boundary).
     c : the contact list of the previous step.
-    f, t : forces and torques of the previous step; None computes them
-        (first step).
+    force, torque : forces (n, 2) and torques (n,) of the previous step; None
+        computes them (first step).
 
     Returns
     -------
-    c, f, t : the new contact list, forces (n, 2) and torques (n,).
+    c, force, torque : the new contact list, forces (n, 2) and torques (n,).
     """
     terms = _kick_terms(mass, inertia, gravity)
     h = 0.5 * dt
-    if f is None:
+    if force is None:
         # Forces of the starting state, on a copy of the contacts so that
         # they do not advance the tangential history (as in Simulation).
         first = []
         detect_contacts(first, c, x, r, s)
         c = [[k, list(ij), list(d), nrm, frc] for k, ij, d, nrm, frc in first]
-        f, t = solve_contacts(first, v, w, r, s, param, dt)
-    _kick(v, w, f, t, terms, h)
+        force, torque = solve_contacts(first, v, w, r, s, param, dt)
+    _kick(v, w, force, torque, terms, h)
     x += dt * v
     s = s if s_next is None else s_next
     new = []
     detect_contacts(new, c, x, r, s)
-    f, t = solve_contacts(new, v, w, r, s, param, dt)
-    _kick(v, w, f, t, terms, h)
-    return new, f, t
+    force, torque = solve_contacts(new, v, w, r, s, param, dt)
+    _kick(v, w, force, torque, terms, h)
+    return new, force, torque
 
 
 def _kick_terms(mass, inertia, gravity):
@@ -1153,11 +1153,11 @@ def _kick_terms(mass, inertia, gravity):
             np.tile(np.asarray(gravity, dtype=float), (n, 1)))
 
 
-def _kick(v, w, f, t, terms, h):
+def _kick(v, w, force, torque, terms, h):
     """Half a velocity-Verlet kick, in place: v += h (f/m + g), w += h t/I."""
     inv_mass, inv_inertia, gravity = terms
-    v += h * (f * inv_mass + gravity)
-    w += h * (t * inv_inertia)
+    v += h * (force * inv_mass + gravity)
+    w += h * (torque * inv_inertia)
 
 
 class Boundary:
@@ -1642,13 +1642,20 @@ def compute_stress_tensor(c, x, p, R, r=None):
     R = float(R)
     if not (R > 0 and math.isfinite(R)):
         raise ValueError(f"R must be a positive radius, got {R!r}")
-    kind, a, b, dn, _, normal, force = _record_arrays(c)
-    _check_contact_indices(kind, a, b, len(x), None)
+    contacts = _record_arrays(c)
+    _check_contact_indices(contacts.kind, contacts.i, contacts.j, len(x), None)
     if r is not None:
         x, r = _check_grains(x, r)
-    point, branch = contact_points_and_branches(kind, a, b, dn, normal, x, r)
+    return contact_stress(contacts, x, p, R, r)
+
+
+def contact_stress(contacts, x, p, R, r=None):
+    """``compute_stress_tensor`` of ``Contacts`` (unchecked), (m, 2, 2), Pa:
+    what millRun writes in every frame from ``Simulation.contact``."""
+    point, branch = contact_points_and_branches(contacts, x, r)
+    force = contacts.force
     if r is None:
-        grain = kind == GRAIN
+        grain = contacts.kind == GRAIN
         point, branch, force = point[grain], branch[grain], force[grain]
     return stress_from_contacts(point, branch, force, p, R)
 
@@ -1666,8 +1673,10 @@ def stress_grid(ends, mean_diameter):
     return grid[points_inside(grid, ends)], 2.0 * d
 
 
-def contact_points_and_branches(kind, a, b, dn, normal, x, r=None):
-    """Contact points (q, 2) and branch vectors (q, 2) of contacts."""
+def contact_points_and_branches(contacts, x, r=None):
+    """Contact points (q, 2) and branch vectors (q, 2) of ``Contacts``, as
+    ``compute_stress_tensor`` defines them (with or without radii)."""
+    kind, a, b, dn, normal = contacts.kind, contacts.i, contacts.j, contacts.dn, contacts.normal
     grain = (kind == GRAIN)[:, None]
     xa, xb = _take(x, a), _take(x, np.where(kind == GRAIN, b, 0))
     branch = np.where(grain, xa - xb, 0.0)

@@ -299,9 +299,8 @@ def frame_arrays(sim, meta, stress):
                dissipated_energy=sim.dissipated_energy(), max_overlap=sim.max_overlap())
     grid = meta["grid"]
     if stress and len(grid):
-        point, branch = mill.contact_points_and_branches(kind, a, b, dn, normal, sim.x, sim.r)
-        out["stress"] = mill.stress_from_contacts(point, branch, force, grid,
-                                                  float(meta["stress_radius"]))
+        out["stress"] = mill.contact_stress(sim.contact, sim.x, grid,
+                                            float(meta["stress_radius"]), sim.r)
     else:
         out["stress"] = np.zeros((len(grid), 2, 2))
     return out
