@@ -86,7 +86,7 @@ __all__ = [
     "spring_dashpot_coulomb_tangential_force", "Contacts", "Simulation", "step_lists",
     "compute_stress_tensor", "contact_stress", "stress_grid",
     "hertz_contact_time", "hertz_max_overlap", "restitution", "dashpot_for_restitution",
-    "linearised_normal_stiffness", "tangential_stiffness",
+    "linearised_normal_stiffness", "tangential_stiffness", "contact_parameters",
     "stable_time_step", "kinetic_energy", "rotational_energy",
     "potential_energy", "elastic_energy", "max_relative_overlap",
 ]
@@ -960,6 +960,23 @@ def tangential_stiffness(kn, effective_mass, impact_speed, ratio=2.0 / 7.0):
     2 m*/7); for disks (tangential mass m*/3) the tangential period is then
     sqrt(7/6) = 1.08 times the normal one, so neither limits dt much more."""
     return ratio * linearised_normal_stiffness(kn, effective_mass, impact_speed)
+
+
+def contact_parameters(kn, effective_mass, impact_speed=1.0, e=0.5, mu=0.5, gn=None,
+                       kt=None, gt=None):
+    """The brief's ``param`` ``[[kn, gn], [kt, gt, mu]]``, with the values not
+    given derived from one reference impact (effective mass m*, kg/m, at
+    ``impact_speed``, m/s): gn for a normal restitution ``e``
+    (``dashpot_for_restitution``), kt = 2/7 of the linearised normal
+    stiffness (``tangential_stiffness``), gt = gn/2.  millRun's defaults are
+    these for two grains of the mean radius at 1 m/s."""
+    if gn is None:
+        gn = dashpot_for_restitution(e, kn, effective_mass, impact_speed)
+    if kt is None:
+        kt = tangential_stiffness(kn, effective_mass, impact_speed)
+    if gt is None:
+        gt = 0.5 * gn
+    return [[kn, gn], [kt, gt, mu]]
 
 
 def stable_time_step(kn, kt, effective_mass, impact_speed, fraction=1.0 / 30.0):
