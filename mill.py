@@ -40,6 +40,16 @@ Units and conventions (the single place where they are written)
   The torque of a contact is -r_i*ft on grain i and -r_j*ft on grain j.
 * Segments of a polygon that share a vertex: a grain touching that vertex
   gets one contact there, not one per segment (see ``_merge_corner_contacts``).
+* The same wall contact: a contact is (kind, i, j), so a grain sliding or
+  rolling along a polygon would change contact at every vertex.  A wall
+  contact of grain g that starts on segment k at the step when a contact of
+  g on a segment sharing a vertex with k ends, with normals (this step's and
+  the previous step's) closer than ``CORNER_MERGE_ANGLE`` (10 deg), is that
+  contact moving on: it keeps its tangential displacement dt, unchanged in
+  the contact frame, which turns with the normal.  So the wall's friction
+  does not depend on how finely the wall is cut.  A grain that jumps onto
+  another face across a sharper corner (a lifter's) starts afresh; one that
+  rolls around a corner keeps its contact, whose normal turns smoothly.
 * Stress (``compute_stress_tensor``): compression positive,
   sigma = 1/(pi R^2) sum f (x) l over the contacts whose contact point lies
   within R of the grid point, f the force on grain i, l = x_i - x_j for two
@@ -529,8 +539,9 @@ def detect_contacts(c, cold, x, r, s):
     i, j = grain_pairs(x, r)
     touching, gap, normal = grain_contacts(x, r, i, j)
     g, k = wall_pairs(x, r, ends)
+    vertex = _vertex_ids(ends)
     wall, wall_gap, wall_normal = wall_contacts(x, r, segment_frames(_take(ends, k)), g, k,
-                                                corner_table(g, k, _vertex_ids(ends)))
+                                                corner_table(g, k, vertex))
     kind = _kinds(len(touching), len(wall))
     a = np.concatenate([i.take(touching), g.take(wall)])
     b = np.concatenate([j.take(touching), k.take(wall)])
@@ -539,6 +550,21 @@ def detect_contacts(c, cold, x, r, s):
         old = _record_arrays(cold, normals=False, forces=False, name="cold")
         _check_contact_indices(old.kind, old.i, old.j, n, nseg, name="cold")
         tangential = _carried_displacement(old, kind, a, b, n, nseg)
+        old_wall = _indices(old.kind == WALL)
+        ng = len(touching)
+        wall_g, wall_k = a[ng:], b[ng:]
+        old_g, old_k = old.i.take(old_wall), old.j.take(old_wall)
+        changed = _wall_transitions(wall_g * nseg + wall_k, old_g * nseg + old_k)
+        if changed is not None:
+            started, ended = changed
+            ended_records = old_wall.take(ended)
+            old_normal = np.array([cold[q][3] for q in ended_records.tolist()],
+                                  dtype=float).reshape(-1, 2)
+            rows, carried = _carry_along_wall(
+                wall_g.take(started), wall_k.take(started), _take(wall_normal, started),
+                old_g.take(ended), old_k.take(ended), old_normal,
+                old.dt.take(ended_records), vertex)
+            tangential[ng + started.take(rows)] = carried
     contacts = Contacts(kind, a, b, np.concatenate([gap, wall_gap]), tangential,
                         np.concatenate([normal, wall_normal]).reshape(-1, 2), None)
     c.clear()
@@ -680,6 +706,75 @@ def _carried_displacement(old, kind, a, b, n, nseg):
         return np.zeros(len(kind))
     return _lookup(_contact_keys(old.kind, old.i, old.j, n, nseg), old.dt,
                    _contact_keys(kind, a, b, n, nseg))
+
+
+def _wall_transitions(key, old_key):
+    """The wall contacts that started and ended at this step, from their
+    keys grain*nseg + segment now (``key``, (q,)) and at the previous step
+    (``old_key``, (p,)): (started rows of key, ended rows of old_key), or
+    None when the two sets are equal (the usual step, for one comparison)."""
+    if len(key) == len(old_key) and (key == old_key).all():
+        return None
+    if len(key) == 0 or len(old_key) == 0:
+        return np.arange(len(key)), np.arange(len(old_key))
+    return _indices(~_member(key, old_key)), _indices(~_member(old_key, key))
+
+
+def _member(a, b):
+    """For each entry of a, whether it is in b (b need not be sorted)."""
+    sb = np.sort(b)
+    pos = np.minimum(sb.searchsorted(a), len(sb) - 1)
+    return sb.take(pos) == a
+
+
+def _carry_along_wall(g, k, normal, old_g, old_k, old_normal, old_dt, vertex):
+    """The tangential displacements that wall contacts starting at this step
+    take from contacts that ended at this step: the same contact, moved
+    from one segment of a smooth wall to the next (see the conventions).
+
+    A started contact (grain g on segment k, unit normal ``normal``) takes
+    the displacement of an ended contact of the same grain on a segment that
+    shares a vertex with k, when the two normals differ by less than
+    ``CORNER_MERGE_ANGLE``; of several, the one whose normal is nearest.  The
+    scalar displacement is kept as it is: it lives in the contact frame,
+    which turns with the normal from one segment to the next.
+
+    Parameters
+    ----------
+    g, k : (q,) started wall contacts; normal : (q, 2).
+    old_g, old_k, old_dt : (p,) ended wall contacts and their displacements
+        (m); old_normal : (p, 2) their normals at the previous step.
+    vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
+
+    Returns
+    -------
+    rows : indices into the started contacts that take a displacement;
+    displacement : (len(rows),) the displacements they take, m.
+    """
+    empty = np.zeros(0, dtype=np.intp), np.zeros(0)
+    if len(g) == 0 or len(old_g) == 0:
+        return empty
+    by_grain = np.argsort(old_g, kind="stable")
+    sorted_g = old_g.take(by_grain)
+    started, position = _expand_ranges(sorted_g.searchsorted(g, "left"),
+                                       sorted_g.searchsorted(g, "right"))
+    if len(started) == 0:
+        return empty
+    ended = by_grain.take(position)
+    v_new, v_old = _take(vertex, k.take(started)), _take(vertex, old_k.take(ended))
+    adjacent = ((v_new[:, 0] == v_old[:, 0]) | (v_new[:, 0] == v_old[:, 1])
+                | (v_new[:, 1] == v_old[:, 0]) | (v_new[:, 1] == v_old[:, 1]))
+    n_new, n_old = _take(normal, started), _take(old_normal, ended)
+    cosine = n_new[:, 0] * n_old[:, 0] + n_new[:, 1] * n_old[:, 1]
+    same = _indices(adjacent & (cosine > math.cos(CORNER_MERGE_ANGLE)))
+    if len(same) == 0:
+        return empty
+    started, ended, cosine = started.take(same), ended.take(same), cosine.take(same)
+    best = np.lexsort((-cosine, started))  # per started contact, the nearest normal first
+    started, ended = started.take(best), ended.take(best)
+    first = np.ones(len(started), dtype=bool)
+    first[1:] = started[1:] != started[:-1]
+    return started[first], old_dt.take(ended[first])
 
 
 def _contact_keys(kind, a, b, n, nseg):
@@ -1489,6 +1584,8 @@ class Simulation:
         normal = np.concatenate([normal, wall_normal])
         displacement = np.concatenate([nl.grain_displacement.take(touching),
                                        nl.wall_displacement.take(wall)])
+        if commit:
+            self._carry_along_wall(g, k, wall_normal, displacement, len(i))
         u_n, u_t = relative_velocity(i, j, g, k, normal, self.v, r * self.w,
                                      self.boundary.velocity)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
@@ -1501,6 +1598,25 @@ class Simulation:
         self.contact = Contacts(_kinds(len(i), len(g)), np.concatenate([i, g]),
                                 np.concatenate([j, k]), dn, displacement, normal, force)
         return sum_forces(len(r), r, i, j, g, force, ft)
+
+    def _carry_along_wall(self, g, k, normal, displacement, first):
+        """Wall contacts (g, k, normal) that start at this step take the
+        tangential displacement of the same grain's contact that ended on a
+        neighbouring segment (``_carry_along_wall``), compared with the
+        previous step's ``contact``; ``displacement[first:]`` is updated."""
+        old = self.contact
+        old_first = _first_wall(old)
+        nseg = len(self.boundary.ends)
+        old_g, old_k = old.i[old_first:], old.j[old_first:]
+        changed = _wall_transitions(g * nseg + k, old_g * nseg + old_k)
+        if changed is None:
+            return
+        started, ended = changed
+        rows, carried = _carry_along_wall(
+            g.take(started), k.take(started), _take(normal, started), old_g.take(ended),
+            old_k.take(ended), _take(old.normal[old_first:], ended),
+            old.dt[old_first:].take(ended), self.boundary.vertex)
+        displacement[first + started.take(rows)] = carried
 
     # -- checks ------------------------------------------------------------
     def _worst_overlap(self):
