@@ -29,25 +29,18 @@ import pytest
 
 import mill
 import millRun
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-MILL = os.path.join(ROOT, "meshes", "mill.msh")
+from conftest import MILL_MESH as MILL
+from conftest import RHO, ROOT, square_box, write_mesh
 
 PARAM = [[1e6, 1.0], [1e4, 1.0, 0.5]]
 DT = 1e-5
-RHO = 2500.0
 
 
 # ------------------------------------------------------------------ helpers ---
 
-def seg(p1, p2, v=(0.0, 0.0)):
-    return [[np.array(p1, dtype=float), np.array(p2, dtype=float)], [float(v[0]), float(v[1])]]
-
-
 def unit_box():
     """Closed counter-clockwise unit square: 0 bottom, 1 right, 2 top, 3 left."""
-    p = [(0, 0), (1, 0), (1, 1), (0, 1)]
-    return [seg(p[k], p[(k + 1) % 4]) for k in range(4)]
+    return square_box(1.0)
 
 
 # Three grains in the unit box: 0 and 1 overlap by 10% of a radius, 2 sits
@@ -523,22 +516,6 @@ def test_simulation_refuses_grains_deeply_overlapping_at_the_start_naming_them(x
 
 
 # ----------------------------------------------------------------- meshes ---
-
-def write_mesh(path, points, lines):
-    gmsh = pytest.importorskip("gmsh")
-    gmsh.initialize(readConfigFiles=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("bad_input")
-        tags = [gmsh.model.geo.addPoint(px, py, 0.0, 100.0) for px, py in points]
-        for a, b in lines:
-            gmsh.model.geo.addLine(tags[a], tags[b])
-        gmsh.model.geo.synchronize()
-        gmsh.model.mesh.generate(1)
-        gmsh.write(str(path))
-    finally:
-        gmsh.finalize()
-
 
 def test_set_segments_on_a_missing_file_raises_file_not_found_naming_it(tmp_path):
     path = tmp_path / "nowhere.msh"

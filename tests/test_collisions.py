@@ -25,15 +25,11 @@ import numpy as np
 import pytest
 
 import mill
+from conftest import (G, RHO, disk_inertia, disk_mass, effective_mass,
+                      frictionless, polygon_drum, rectangle_box, square_box, tangent)
 
 # 2 * (2/5) * (5/4)^(2/5) * sqrt(pi) * Gamma(2/5) / Gamma(9/10) = 3.21807
 HERTZ_TC = 0.8 * 1.25 ** 0.4 * math.sqrt(math.pi) * math.gamma(0.4) / math.gamma(0.9)
-RHO = 2500.0
-G = 9.81
-
-
-def disk_mass(rho, r):
-    return rho * math.pi * r ** 2
 
 
 def analytic_contact_time(kn, m_eff, v):
@@ -67,8 +63,8 @@ def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0,
     speed), analytic t_c, and whether the contact existed exactly at the steps
     where the centres overlap.
     """
-    m1, m2 = disk_mass(rho1, r1), disk_mass(rho2, r2)
-    m_eff = m1 * m2 / (m1 + m2)
+    m1, m2 = disk_mass(r1, rho1), disk_mass(r2, rho2)
+    m_eff = effective_mass(m1, m2)
     tc = analytic_contact_time(kn, m_eff, v)
     dt = tc / steps_per_tc
     u = np.array([math.cos(angle), math.sin(angle)])
@@ -76,7 +72,7 @@ def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0,
     x = np.array([[0.01, -0.02], [0.01, -0.02]]) + np.outer([0.0, r1 + r2 + gap0], u)
     vel = np.outer([v * m2 / (m1 + m2), -v * m1 / (m1 + m2)], u)
     sim = mill.Simulation(x, vel, np.zeros(2), np.array([r1, r2]), np.array([rho1, rho2]),
-                          [], [[kn, gn], [0.0, 0.0, 0.0]], dt, gravity=(0.0, 0.0))
+                          [], frictionless(kn, gn), dt, gravity=(0.0, 0.0))
 
     def gap():
         return float(np.hypot(*(sim.x[1] - sim.x[0]))) - r1 - r2
@@ -205,7 +201,7 @@ R_DASH = 1e-3
 
 
 def equal_pair_m_eff():
-    return disk_mass(RHO, R_DASH) / 2
+    return disk_mass(R_DASH) / 2
 
 
 def test_dashpot_restitution_depends_only_on_beta():
@@ -219,8 +215,7 @@ def test_dashpot_restitution_depends_only_on_beta():
     b = beta(gn_a, KN_DASH, equal_pair_m_eff(), v_a)
     e_a = binary_collision(R_DASH, R_DASH, RHO, RHO, v_a, KN_DASH, gn_a, 2000)["e"]
     r1, r2, rho1, rho2, kn_b, v_b = 1e-3, 1.5e-3, RHO, 7800.0, 4e9, 0.2
-    m1, m2 = disk_mass(rho1, r1), disk_mass(rho2, r2)
-    m_eff_b = m1 * m2 / (m1 + m2)
+    m_eff_b = effective_mass(disk_mass(r1, rho1), disk_mass(r2, rho2))
     gn_b = b * kn_b ** 0.4 * m_eff_b ** 0.6 * v_b ** 0.2
     assert gn_b != pytest.approx(gn_a, rel=0.1)  # a genuinely different collision
     e_b = binary_collision(r1, r2, rho1, rho2, v_b, kn_b, gn_b, 2000, 2.0, 3.75)["e"]
@@ -277,7 +272,7 @@ def test_sliding_disk_rolls_at_two_thirds_launch_speed(theta, v0):
     w = -v/r (clockwise for motion along +s: contact point velocity
     v_s + w r = 0 with the lever arm -r n)."""
     r, mu = 5e-3, 0.3
-    m = disk_mass(RHO, r)
+    m = disk_mass(r)
     s, n = floor_frame(theta)
     kn, kt = 1e9, 1e6
     overlap = (m * G / kn) ** (2 / 3)  # equilibrium: kn overlap^1.5 = m g
@@ -328,7 +323,7 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
     sliding along +s, s = (n_y, -n_x), as on a floor along +x)."""
     r, mu, kn, gn = 5e-3, 0.1, 1e9, 300.0
     v_n, v_t = 0.5, 5.0 * direction  # slip reversal would need 3 mu (1+e) v_n = 0.3 < 5
-    m = disk_mass(RHO, r)
+    m = disk_mass(r)
     s, n = floor_frame(theta)
     tc = analytic_contact_time(kn, m, v_n)
     dt = tc / 100
@@ -346,7 +341,7 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
                 touched = True
                 _, _, _, normal, force = recs[0]
                 fn = float(force @ normal)
-                ft = float(force @ np.array([-normal[1], normal[0]]))
+                ft = float(force @ tangent(normal))
                 capped.append(abs(abs(ft) - mu * fn) <= 1e-9 * fn)
             elif touched:
                 break
@@ -357,8 +352,8 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
     e = float(sim.v[0] @ n) / v_n
     assert 0.3 < e < 0.9
     # The normal force does not depend on friction: same e without it.
-    frictionless, _ = impact([[kn, gn], [0.0, 0.0, 0.0]])
-    assert e == pytest.approx(float(frictionless.v[0] @ n) / v_n, rel=1e-9)
+    smooth, _ = impact(frictionless(kn, gn))
+    assert e == pytest.approx(float(smooth.v[0] @ n) / v_n, rel=1e-9)
     # With every step Coulomb-capped the discrete impulses obey the relations
     # to round-off; 1e-3 leaves room for a step or two uncapped at the ends.
     loss = direction * (v_t - float(sim.v[0] @ s))
@@ -367,12 +362,6 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
 
 
 # ------------------------------------------------------ energy conservation ---
-
-def square_box(length, origin=(0.0, 0.0)):
-    o = np.asarray(origin, dtype=float)
-    p = [o + length * np.array(c, dtype=float) for c in ((0, 0), (1, 0), (1, 1), (0, 1))]
-    return [[[p[k].copy(), p[(k + 1) % 4].copy()], [0.0, 0.0]] for k in range(4)]
-
 
 def test_undamped_frictionless_box_conserves_energy_over_thousands_of_collisions():
     rng = np.random.default_rng(2)
@@ -388,10 +377,10 @@ def test_undamped_frictionless_box_conserves_energy_over_thousands_of_collisions
     v = np.stack([np.cos(heading), np.sin(heading)], axis=1) * rng.uniform(0.5, 1.0, n)[:, None]
     # The shortest contact: the lightest pair at 1.5x the largest head-on
     # relative speed, 2 * 1.5 * max|v| = 3 m/s.
-    m_eff_min = disk_mass(RHO, r.min()) / 2
+    m_eff_min = disk_mass(r.min()) / 2
     dt = analytic_contact_time(kn, m_eff_min, 3.0) / 50
     sim = mill.Simulation(x, v, np.zeros(n), r, RHO, square_box(length),
-                          [[kn, 0.0], [0.0, 0.0, 0.0]], dt, gravity=(0.0, -G))
+                          frictionless(kn), dt, gravity=(0.0, -G))
     e0 = sim.total_energy()
     ke0 = sim.kinetic_energy()
     # A contact lasts at least t_c = 50 steps, so sampling every 10 steps
@@ -425,7 +414,7 @@ def hex_pack(points_inside, lo, hi, pitch):
 
 R0 = 1e-3
 KN_FAST, KT_FAST = 1e9, 1e6
-M_EFF_FAST = disk_mass(RHO, R0) / 2
+M_EFF_FAST = disk_mass(R0) / 2
 DT_FAST = analytic_contact_time(KN_FAST, M_EFF_FAST, 1.0) / 50
 PARAM_FAST = [[KN_FAST, 100.0], [KT_FAST, math.sqrt(KT_FAST * M_EFF_FAST / 3), 0.5]]
 
@@ -439,9 +428,7 @@ def box_scene(rng):
                  & (p[:, 1] > edge - 1e-12), (edge, edge), (lx, 0.012), pitch)
     r = rng.uniform(0.9, 1.0, len(x)) * R0
     v = rng.normal(0.0, 0.3, x.shape) + [0.0, -0.5]
-    p = [np.array(c, dtype=float) for c in ((0, 0), (lx, 0), (lx, ly), (0, ly))]
-    segments = [[[p[k].copy(), p[(k + 1) % 4].copy()], [0.0, 0.0]] for k in range(4)]
-    return x, r, v, segments, 0.0
+    return x, r, v, rectangle_box(lx, ly), 0.0
 
 
 def drum_scene(rng):
@@ -449,10 +436,7 @@ def drum_scene(rng):
     a row of grains along its lowest third, touching the wall, and a
     hexagonal bed above it, all thrown outwards onto the wall."""
     radius, nseg, pitch = 0.02, 64, 1.95 * R0
-    angle = 2 * np.pi * np.arange(nseg) / nseg
-    pts = radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    segments = [[[pts[k].copy(), pts[(k + 1) % nseg].copy()], [0.0, 0.0]]
-                for k in range(nseg)]
+    segments = polygon_drum(radius, nseg)
     ring_radius = radius * math.cos(math.pi / nseg) - 0.93 * R0
     count = int(2.2 * ring_radius / pitch)
     phi = -np.pi / 2 + (np.arange(count) - (count - 1) / 2) * pitch / ring_radius
@@ -481,8 +465,7 @@ def test_fast_path_equals_list_loop(scene):
     n = len(x)
     assert 50 <= n <= 120
     w = rng.normal(0.0, 300.0, n)
-    mass = RHO * np.pi * r ** 2
-    inertia = 0.5 * mass * r ** 2
+    mass, inertia = disk_mass(r), disk_inertia(r)
     nsteps = 400
 
     sim = mill.Simulation(x, v, w, r, RHO, segments, PARAM_FAST, DT_FAST, gravity=(0.0, -G),
@@ -510,7 +493,7 @@ def test_fast_path_equals_list_loop(scene):
         wall_contacts += sum(rec[0] == 1 for rec in c)
         for rec in c:
             fn = float(rec[4] @ rec[3])
-            ft = float(rec[4] @ np.array([-rec[3][1], rec[3][0]]))
+            ft = float(rec[4] @ tangent(rec[3]))
             capped += fn > 0 and abs(abs(ft) - 0.5 * fn) <= 1e-12 * fn
     # The scene exercises what it should: many grain and wall contacts,
     # contacts forming, Coulomb sliding, neighbour-list rebuilds.

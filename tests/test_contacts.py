@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import mill
+from conftest import polygon_drum, segment, square_box, tangent, write_mesh
 
 # Near-ties: a pair whose distance is within this relative band of its
 # threshold is left out of the set comparisons (floating point may put it on
@@ -34,24 +35,6 @@ STEP = 1.0e-4
 
 
 # ------------------------------------------------------------------ helpers ---
-
-def seg(p1, p2, v=(0.0, 0.0)):
-    return [[np.array(p1, dtype=float), np.array(p2, dtype=float)], [float(v[0]), float(v[1])]]
-
-
-def polygon(nside, radius, phase=0.0):
-    """Closed CCW regular polygon, consecutive segments sharing vertices."""
-    th = phase + 2.0 * np.pi * np.arange(nside) / nside
-    vert = radius * np.stack([np.cos(th), np.sin(th)], axis=1)
-    return [seg(vert[k], vert[(k + 1) % nside]) for k in range(nside)], vert
-
-
-def square_lifter(x0=0.0, y0=0.0, side=1.0):
-    """Square as 4 CCW segments: 0 bottom, 1 right, 2 top, 3 left."""
-    a, b = (x0, y0), (x0 + side, y0)
-    c, d = (x0 + side, y0 + side), (x0, y0 + side)
-    return [seg(a, b), seg(b, c), seg(c, d), seg(d, a)]
-
 
 def point_segment(p, a, b):
     """Pure-Python distance from p to segment ab: (dist, closest point)."""
@@ -100,10 +83,6 @@ def detect(x, r, s, cold=()):
 
 def wall_records(c):
     return [rec for rec in c if rec[0] == 1]
-
-
-def tangent(n):
-    return np.array([-n[1], n[0]])
 
 
 def random_packing(rng, n, rmin, ratio, box):
@@ -234,7 +213,7 @@ def test_wall_pairs_match_brute_force_for_long_short_and_degenerate_segments(
 def test_wall_pairs_match_brute_force_in_a_200_segment_polygon_drum(seed, n, ratio,
                                                                     reach_frac, phase):
     rng = np.random.default_rng(seed)
-    s, _ = polygon(200, 1.0, phase)
+    s = polygon_drum(1.0, 200, phase)
     ends, _ = mill.segment_arrays(s)
     rmin = 0.01
     r = rmin * rng.uniform(1.0, ratio, n)
@@ -305,7 +284,7 @@ def test_detect_contacts_matches_brute_force_on_random_packings_and_segments(see
     rng = np.random.default_rng(seed)
     x, r = random_packing(rng, n, 0.05, ratio, 2.0)
     ends = random_segments(rng, min(nseg, 2), nseg, nseg // 2, 0, 0, 2.0, 0.05, 0.05 * ratio)
-    s = [seg(a, b) for a, b in ends]
+    s = [segment(a, b) for a, b in ends]
     c = detect(x, r, s)
     for rec in c:
         check_record_format(rec)
@@ -339,7 +318,7 @@ def test_detect_contacts_normal_points_from_j_to_i_and_dn_is_minus_overlap():
 
 
 def test_grain_on_open_segment_end_gets_endpoint_contact_with_normal_from_endpoint():
-    s = [seg((-1.0, 0.0), (1.0, 0.0))]
+    s = [segment((-1.0, 0.0), (1.0, 0.0))]
     x = np.array([[1.06, 0.08]])  # beyond the end x = 1: distance 0.1 to (1, 0)
     (rec,) = detect(x, [0.12], s)
     check_record_format(rec)
@@ -355,7 +334,7 @@ def test_grain_on_open_segment_end_gets_endpoint_contact_with_normal_from_endpoi
 @pytest.mark.parametrize("corner", [0, 1, 2, 3])
 def test_grain_outside_convex_lifter_corner_gets_one_vertex_contact_on_lower_segment(
         corner, angle_deg):
-    s = square_lifter()
+    s = square_box(1.0)
     verts = [np.array(v) for v in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]]
     # Outward quadrant of each corner: from the direction of one side to the
     # other.
@@ -374,7 +353,7 @@ def test_grain_outside_convex_lifter_corner_gets_one_vertex_contact_on_lower_seg
 
 
 def test_grain_on_lifter_top_near_corner_gets_one_face_contact():
-    s = square_lifter()
+    s = square_box(1.0)
     # Above the top face, 0.04 from the right side: the corner (1, 1) is
     # within reach too, but it lies inside the face contact.
     x = np.array([[0.96, 1.08]])
@@ -393,8 +372,8 @@ def test_grain_across_collinear_shared_vertex_feels_the_force_of_a_single_segmen
     e = np.array([math.cos(th), math.sin(th)])
     nrm = np.array([-e[1], e[0]])
     vtx = np.array([0.3, -0.2])
-    split = [seg(vtx - e, vtx), seg(vtx, vtx + 1.5 * e)]
-    whole = [seg(vtx - e, vtx + 1.5 * e)]
+    split = [segment(vtx - e, vtx), segment(vtx, vtx + 1.5 * e)]
+    whole = [segment(vtx - e, vtx + 1.5 * e)]
     rad = 0.1
     x = (vtx + shift * e + 0.097 * nrm)[None, :]
     v = np.array([[0.3, -0.1]])
@@ -415,8 +394,8 @@ def test_large_grain_on_a_straight_wall_split_into_short_segments_feels_a_single
     overlapping by 0.06 (0.6 % of r).  Vertex 7 lies inside the grain too
     (it is the closest point of segment 7), but the wall is flat: the force
     must be that of one unsplit segment."""
-    split = [seg((float(k), 0.0), (k + 1.0, 0.0)) for k in range(10)]
-    whole = [seg((0.0, 0.0), (10.0, 0.0))]
+    split = [segment((float(k), 0.0), (k + 1.0, 0.0)) for k in range(10)]
+    whole = [segment((0.0, 0.0), (10.0, 0.0))]
     rad, overlap = 10.0, 0.06
     x = np.array([[5.99, rad - overlap]])
     v, w = np.array([[0.2, -0.1]]), np.array([0.05])
@@ -456,7 +435,7 @@ def test_grain_at_fine_polygon_drum_vertex_feels_single_straight_wall_force(offs
     the vertex.  Its force must be that of one straight wall (the line of
     the deepest face) at that overlap, not twice it."""
     nside, rad = 200, 0.05
-    s, vert = polygon(nside, 1.0, 0.1)
+    s = polygon_drum(1.0, nside, 0.1)
     ends, _ = mill.segment_arrays(s)
     half = np.pi / nside
     th = 0.1 + 2 * np.pi * 37 / nside + offset * half
@@ -483,7 +462,7 @@ def test_grain_at_fine_polygon_drum_vertex_feels_single_straight_wall_force(offs
     assert dist[k] <= dist.min() + 1e-12
     a, b = ends[k]
     e = (b - a) / np.hypot(*(b - a))
-    straight = [seg(a - 0.5 * e, b + 0.5 * e)]
+    straight = [segment(a - 0.5 * e, b + 0.5 * e)]
     cs = detect(x, [rad], straight)
     fs, _ = mill.solve_contacts(cs, np.zeros((1, 2)), np.zeros(1), np.array([rad]),
                                 straight, PARAM, STEP)
@@ -504,7 +483,7 @@ def test_grains_inside_fine_polygon_drum_get_exactly_one_wall_contact_at_the_clo
     as deep as its deepest face and along that face's normal."""
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0, 1)
-    s, _ = polygon(200, 1.0, phase)
+    s = polygon_drum(1.0, 200, phase)
     ends, _ = mill.segment_arrays(s)
     r = 0.05 * rng.uniform(1, ratio, n)
     overlap = rng.uniform(1e-3, max_overlap, n) * r
@@ -536,7 +515,7 @@ def test_large_grain_spanning_several_drum_segments_feels_a_single_wall_force():
     r).  The disk also holds vertices 199 and 2, the nearest points of
     segments 198 and 2: these are not corners the grain sits on, and
     counting them adds spurious contacts at 1.8 * 2 degrees off."""
-    s, _ = polygon(200, 1.0)
+    s = polygon_drum(1.0, 200)
     ends, _ = mill.segment_arrays(s)
     rad, overlap = 0.25, 0.005
     th = np.pi / 200
@@ -552,7 +531,7 @@ def test_large_grain_spanning_several_drum_segments_feels_a_single_wall_force():
 # ----------------------------------------------------------------- 3. history ---
 
 def test_detect_contacts_keeps_dt_of_persisting_contacts_and_starts_new_ones_at_zero():
-    s = [seg((-5.0, 0.0), (5.0, 0.0))]
+    s = [segment((-5.0, 0.0), (5.0, 0.0))]
     r = np.array([0.1, 0.1, 0.1, 0.1])
     x = np.array([[0.0, 0.09], [0.19, 0.09], [2.0, 0.5], [2.19, 0.5]])
     c0 = detect(x, r, s)
@@ -601,7 +580,7 @@ def test_contact_that_breaks_and_reforms_restarts_at_zero_dt():
 
 def test_history_tells_grain_contacts_from_wall_contacts_with_the_same_indices():
     # Grain 0 touches grain 1 (kind 0, [0, 1]) and segment 1 (kind 1, [0, 1]).
-    s = [seg((5.0, 5.0), (6.0, 5.0)), seg((-1.0, 0.0), (1.0, 0.0))]
+    s = [segment((5.0, 5.0), (6.0, 5.0)), segment((-1.0, 0.0), (1.0, 0.0))]
     x = np.array([[0.0, 0.09], [0.0, 0.28]])
     r = np.array([0.1, 0.1])
     c0 = detect(x, r, s)
@@ -634,7 +613,7 @@ def test_detect_contacts_fills_the_callers_list_in_place():
     c = [["stale"], ["records"]]
     same = c
     x = np.array([[0.0, 0.0], [0.19, 0.0], [5.0, 5.0]])
-    mill.detect_contacts(c, [], x, np.full(3, 0.1), [seg((-1, -0.05), (1, -0.05))])
+    mill.detect_contacts(c, [], x, np.full(3, 0.1), [segment((-1, -0.05), (1, -0.05))])
     assert c is same
     assert {(rec[0], *rec[1]) for rec in c} == {(0, 0, 1), (1, 0, 0), (1, 1, 0)}
     mill.detect_contacts(c, list(c), np.array([[9.0, 9.0]]), np.array([0.1]), [])
@@ -743,7 +722,7 @@ def random_contact_set(rng, n, nseg, q):
     r = rng.uniform(0.05, 0.25, n)
     v = rng.normal(0, 0.5, (n, 2))
     w = rng.normal(0, 5.0, n)
-    s = [seg(rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.normal(0, 0.5, 2))
+    s = [segment(rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.normal(0, 0.5, 2))
          for _ in range(nseg)]
     c = []
     for _ in range(q):
@@ -852,7 +831,7 @@ def test_spin_enters_relative_velocity_with_documented_lever_arms(w_i, w_j):
 
 def test_torque_opposes_the_spin_of_a_grain_spinning_on_a_fixed_floor():
     param = [[1e5, 0.0], [0.0, 5.0, 1e6]]
-    s = [seg((-1.0, 0.0), (1.0, 0.0))]
+    s = [segment((-1.0, 0.0), (1.0, 0.0))]
     x = np.array([[0.0, 0.099]])
     r = np.array([0.1])
     c = detect(x, r, s)
@@ -864,7 +843,7 @@ def test_torque_opposes_the_spin_of_a_grain_spinning_on_a_fixed_floor():
 
 @pytest.mark.parametrize("omega", [2.0, -2.0])
 def test_grain_on_moving_segment_is_dragged_along_the_wall_motion(omega):
-    s = [seg((-1.0, -1.0), (1.0, -1.0))]  # midpoint (0, -1)
+    s = [segment((-1.0, -1.0), (1.0, -1.0))]  # midpoint (0, -1)
     mill.set_angular_velocity(s, omega)
     wall_v = np.array([omega * 1.0, 0.0])  # omega x (0, -1)
     np.testing.assert_allclose(s[0][1], wall_v)
@@ -926,7 +905,7 @@ def test_stress_of_central_force_is_symmetric_and_compressive(angle):
 
 
 def test_stress_counts_wall_contacts_with_branch_from_contact_point_only_when_r_is_given():
-    s = [seg((-1.0, 0.0), (1.0, 0.0))]
+    s = [segment((-1.0, 0.0), (1.0, 0.0))]
     r = np.array([0.1])
     x = np.array([[0.2, 0.098]])
     c = detect(x, r, s)
@@ -968,8 +947,7 @@ def test_stress_of_random_packing_matches_brute_force_double_loop(seed):
     rng = np.random.default_rng(seed)
     n = 120
     x, r = random_packing(rng, n, 0.04, 5.0, 1.6)
-    s = [seg((-0.05, -0.05), (1.7, -0.05)), seg((1.7, -0.05), (1.7, 1.7)),
-         seg((1.7, 1.7), (-0.05, 1.7)), seg((-0.05, 1.7), (-0.05, -0.05))]
+    s = square_box(1.75, origin=(-0.05, -0.05))
     ends, _ = mill.segment_arrays(s)
     c = detect(x, r, s)
     assert sum(rec[0] == 1 for rec in c) > 3 and sum(rec[0] == 0 for rec in c) > 30
@@ -996,7 +974,7 @@ def test_stress_of_random_packing_matches_brute_force_double_loop(seed):
        omega=st.floats(-50.0, 50.0))
 def test_set_angular_velocity_gives_each_segment_omega_cross_its_midpoint(seed, nseg, omega):
     rng = np.random.default_rng(seed)
-    s = [seg(rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2), rng.normal(0, 1, 2))
+    s = [segment(rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2), rng.normal(0, 1, 2))
          for _ in range(nseg)]
     before = copy.deepcopy(s)
     mill.set_angular_velocity(s, omega)
@@ -1010,25 +988,10 @@ def test_set_angular_velocity_gives_each_segment_omega_cross_its_midpoint(seed, 
         assert len(new[1]) == 2
 
 
-def _write_mesh(path, points, lines, mesh_dim):
-    gmsh = pytest.importorskip("gmsh")
-    gmsh.initialize(readConfigFiles=False)
-    try:
-        gmsh.model.add("test")
-        tags = [gmsh.model.geo.addPoint(px, py, 0.0, 100.0) for px, py in points]
-        for a, b in lines:
-            gmsh.model.geo.addLine(tags[a], tags[b])
-        gmsh.model.geo.synchronize()
-        gmsh.model.mesh.generate(mesh_dim)
-        gmsh.write(str(path))
-    finally:
-        gmsh.finalize()
-
-
 def test_set_segments_reads_the_four_sides_of_a_square_mesh(tmp_path):
     corners = [(0.0, 0.0), (2.0, 0.0), (2.0, 1.5), (0.0, 1.5)]
     path = tmp_path / "square.msh"
-    _write_mesh(path, corners, [(0, 1), (1, 2), (2, 3), (3, 0)], 1)
+    write_mesh(path, corners, [(0, 1), (1, 2), (2, 3), (3, 0)])
     s = mill.set_segments(str(path))
     assert len(s) == 4
     got = set()
@@ -1061,7 +1024,7 @@ def test_set_segments_on_a_file_that_is_not_a_mesh_raises_an_error_naming_it(tmp
 
 def test_set_segments_on_a_mesh_without_line_elements_raises_an_error_naming_it(tmp_path):
     path = tmp_path / "points_only.msh"
-    _write_mesh(path, [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)], [], 1)
+    write_mesh(path, [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)], [])
     assert "$Nodes" in path.read_text()  # a real mesh, with nodes but no lines
     with pytest.raises(Exception, match="points_only.msh"):
         mill.set_segments(str(path))

@@ -25,58 +25,15 @@ import pytest
 
 import mill
 import millRun
+from conftest import (G, MILL_MESH, RHO, box_gas, closed_loop, disk_mass, frictionless,
+                      polygon_drum, segment, square_box)
 
-RHO = 2500.0
-G = 9.81
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-MILL = os.path.join(ROOT, "meshes", "mill.msh")
 # The tiny millRun scene of test_millrun.py: 40 grains in the lifter mill.
-TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7", "--quiet"]
+TINY = ["--mesh", MILL_MESH, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7",
+        "--quiet"]
 
 
 # ------------------------------------------------------------------ helpers ---
-
-def disk_mass(r):
-    return RHO * math.pi * np.asarray(r, dtype=float) ** 2
-
-
-def segment(p1, p2):
-    return [[np.array(p1, dtype=float), np.array(p2, dtype=float)], [0.0, 0.0]]
-
-
-def square_box(length, origin=(0.0, 0.0)):
-    """Closed counter-clockwise square: 0 bottom, 1 right, 2 top, 3 left."""
-    o = np.asarray(origin, dtype=float)
-    p = [o + length * np.array(c, dtype=float) for c in ((0, 0), (1, 0), (1, 1), (0, 1))]
-    return [segment(p[k], p[(k + 1) % 4]) for k in range(4)]
-
-
-def drum(radius, nseg):
-    """Closed counter-clockwise regular polygon about the origin."""
-    angle = 2.0 * np.pi * np.arange(nseg) / nseg
-    pts = radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    return [segment(pts[k], pts[(k + 1) % nseg]) for k in range(nseg)]
-
-
-def box_gas(n, phi, seed, speed=(0.5, 1.0), rmin=0.8e-3, rmax=1.2e-3):
-    """n grains on a square lattice in a box sized for the area fraction phi,
-    none touching a neighbour or a wall, moving in random directions."""
-    rng = np.random.default_rng(seed)
-    r = rng.uniform(rmin, rmax, n)
-    length = math.sqrt(math.pi * (r ** 2).sum() / phi)
-    side = int(math.ceil(math.sqrt(n)))
-    pitch = length / side
-    assert pitch > 2.0 * r.max(), "the lattice must not make grains overlap"
-    gx, gy = np.meshgrid((np.arange(side) + 0.5) * pitch, (np.arange(side) + 0.5) * pitch)
-    x = np.stack([gx.ravel(), gy.ravel()], axis=1)[:n]
-    heading = rng.uniform(0.0, 2.0 * np.pi, n)
-    v = np.stack([np.cos(heading), np.sin(heading)], axis=1) * rng.uniform(*speed, n)[:, None]
-    return x, v, r, length
-
-
-def frictionless(kn):
-    return [[kn, 0.0], [0.0, 0.0, 0.0]]
-
 
 def contact_time(kn, r, speed):
     """Hertz contact time of the lightest pair of radius-r grains (m* = m/2)."""
@@ -230,7 +187,7 @@ def test_millrun_brief_api_run_stops_when_grains_cross_the_wall_unseen(tmp_path,
     step'); the --brief-api path (mill.step_lists) must too.  (It used to
     run no per-step check: the energy stays conserved in free fall, and the
     run ended with status 0 and every grain metres outside the mill.)"""
-    common = ["--mesh", MILL, "--grains", "10", "--radius", "4e-3", "5e-3", "--kn", "3e7",
+    common = ["--mesh", MILL_MESH, "--grains", "10", "--radius", "4e-3", "5e-3", "--kn", "3e7",
               "--omega", "0", "--quiet", "--time", "2", "--frames", "5", "--dt", "0.2",
               "--force-dt"]
     fast = str(tmp_path / "fast")
@@ -339,7 +296,7 @@ def drum_bed(n=12, rmin=0.8e-3, rmax=1.2e-3, seed=3, nseg=32):
     cand = cand[np.hypot(cand[:, 0], cand[:, 1]) < inner]
     cand = cand[np.lexsort((cand[:, 0], cand[:, 1]))]
     assert len(cand) >= n
-    return cand[:n], r, drum(DRUM_R, nseg)
+    return cand[:n], r, polygon_drum(DRUM_R, nseg)
 
 
 def default_param(kn, r):
@@ -418,7 +375,7 @@ def test_single_grain_falls_exactly_then_bounces_and_stays_in_the_drum():
     it bounces on the wall and stays inside, finite."""
     x0 = np.array([[0.002, 0.0]])
     r = np.array([1e-3])
-    sim = mill.Simulation(x0, np.zeros((1, 2)), np.zeros(1), r, RHO, drum(DRUM_R, 32),
+    sim = mill.Simulation(x0, np.zeros((1, 2)), np.zeros(1), r, RHO, polygon_drum(DRUM_R, 32),
                           default_param(1e7, r), 2e-5, gravity=(0.0, -G))
     sim.step(1000)  # 20 ms: a fall of 2 mm, far from the wall (9.9 mm below)
     assert len(sim.contacts()) == 0
@@ -565,7 +522,7 @@ def test_mill_at_froude_5_presses_a_ring_of_grains_on_the_wall_in_rigid_rotation
     v = 0.8 * omega * np.stack([-x[:, 1], x[:, 0]], axis=1)
     param = default_param(1e6, r)
     dt = mill.stable_time_step(1e6, param[1][0], 0.5 * float(disk_mass(r[0])), omega * DRUM_R)
-    sim = mill.Simulation(x, v, np.zeros(n), r, RHO, drum(DRUM_R, nseg), param, dt,
+    sim = mill.Simulation(x, v, np.zeros(n), r, RHO, polygon_drum(DRUM_R, nseg), param, dt,
                           gravity=(0.0, -G), omega_wall=omega)
     ratios = []
     for k in range(8):  # ~1.1 turns
@@ -725,15 +682,11 @@ def test_grain_bouncing_off_an_inner_obstacle_is_not_taken_for_a_tunnelling_one(
     from probing, not from the loops' orientation, so a grain that bounces
     off the obstacle runs (no false 'tunnelled' stop), and a grain placed
     in the hole is refused as outside the boundary."""
-    def loop(points):
-        return [[np.array(points[k], float), np.array(points[(k + 1) % len(points)], float)]
-                for k in range(len(points))]
     hole = [(0.4, 0.4), (0.6, 0.4), (0.6, 0.6), (0.4, 0.6)][::hole_orientation]
-    ends = loop([(0, 0), (1, 0), (1, 1), (0, 1)]) + loop(hole)
-    segments = [[[p1, p2], [0.0, 0.0]] for p1, p2 in ends]
+    segments = square_box(1.0) + closed_loop(hole)
     r = np.array([0.02])
     param = frictionless(1e8)  # largest overlap at 1 m/s: 5 % of the radius
-    m_eff = RHO * np.pi * r[0] ** 2  # a grain on a wall: its own mass
+    m_eff = disk_mass(r[0])  # a grain on a wall: its own mass
     dt = mill.stable_time_step(1e8, 0.0, m_eff, 1.0)
     sim = mill.Simulation(np.array([[0.3, 0.5]]), np.array([[1.0, 0.0]]), np.zeros(1), r, RHO,
                           segments, param, dt, gravity=(0.0, 0.0))
