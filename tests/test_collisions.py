@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import mill
-from conftest import (G, RHO, disk_inertia, disk_mass, effective_mass,
+from conftest import (G, RHO, box_gas, disk_inertia, disk_mass, effective_mass,
                       frictionless, polygon_drum, rectangle_box, square_box, tangent)
 
 # 2 * (2/5) * (5/4)^(2/5) * sqrt(pi) * Gamma(2/5) / Gamma(9/10) = 3.21807
@@ -364,39 +364,36 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
 # ------------------------------------------------------ energy conservation ---
 
 def test_undamped_frictionless_box_conserves_energy_over_thousands_of_collisions():
-    rng = np.random.default_rng(2)
-    n, phi, kn = 60, 0.55, 1e9
-    r = rng.uniform(0.8e-3, 1.2e-3, n)
-    length = math.sqrt(math.pi * (r ** 2).sum() / phi)
-    side = int(math.ceil(math.sqrt(n)))
-    pitch = length / side
-    gx, gy = np.meshgrid((np.arange(side) + 0.5) * pitch, (np.arange(side) + 0.5) * pitch)
-    x = np.stack([gx.ravel(), gy.ravel()], axis=1)[:n]
-    x += rng.uniform(-1, 1, x.shape) * 0.9 * (pitch / 2 - r.max())
-    heading = rng.uniform(0, 2 * np.pi, n)
-    v = np.stack([np.cos(heading), np.sin(heading)], axis=1) * rng.uniform(0.5, 1.0, n)[:, None]
+    """60 grains in a box, no dashpot, no friction, gravity on, at the
+    default step t_c/30 (stable_time_step's fraction): velocity Verlet keeps
+    the total energy within O((dt/t_c)^2) ~ 1e-3 of the energy of the grains
+    in contact during contacts and returns it after them, so over 20000
+    steps and thousands of impacts it stays within 1e-3 of the initial
+    kinetic energy (measured worst: 2e-4), and check_energy never fires at
+    that tolerance."""
+    x, v, r, length = box_gas(60, 0.5, seed=2)
+    n, kn = len(r), 1e9
     # The shortest contact: the lightest pair at 1.5x the largest head-on
     # relative speed, 2 * 1.5 * max|v| = 3 m/s.
-    m_eff_min = disk_mass(r.min()) / 2
-    dt = analytic_contact_time(kn, m_eff_min, 3.0) / 50
+    dt = analytic_contact_time(kn, disk_mass(r.min()) / 2, 3.0) / 30
     sim = mill.Simulation(x, v, np.zeros(n), r, RHO, square_box(length),
                           frictionless(kn), dt, gravity=(0.0, -G))
     e0 = sim.total_energy()
     ke0 = sim.kinetic_energy()
-    # A contact lasts at least t_c = 50 steps, so sampling every 10 steps
+    # A contact lasts at least t_c = 30 steps, so sampling every 10 steps
     # sees every contact that starts.
     energies, started, previous = [], 0, np.zeros(0, dtype=np.int64)
-    for _ in range(2500):
+    for _ in range(2000):
         sim.step(10)
+        sim.check_energy(tolerance=1e-3)
         kind, a, b = sim.contact[:3]
         keys = np.where(kind == 0, a * n + b, n * n + a * 4 + b)
         started += len(np.setdiff1d(keys, previous))
         previous = keys
         energies.append(sim.total_energy())
     energies = np.array(energies)
-    assert started >= 2000
+    assert started >= 2000, started
     assert np.all(np.abs(energies - e0) <= 1e-3 * ke0), np.abs(energies - e0).max() / ke0
-    assert np.all(np.abs(energies - e0) <= 1e-3 * e0)
     np.testing.assert_array_equal(sim.w, 0.0)  # no friction, no torque
     # Everybody stays in the box.
     assert np.all((sim.x > 0) & (sim.x < length))

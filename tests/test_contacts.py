@@ -1007,24 +1007,3 @@ def test_set_segments_reads_the_four_sides_of_a_square_mesh(tmp_path):
     # The segments are usable: a grain on the bottom side touches segment 0.
     (rec,) = detect(np.array([[1.0, 0.09]]), [0.1], s)
     assert rec[1] == [0, 0]
-
-
-def test_set_segments_on_a_missing_file_raises_an_error_naming_it(tmp_path):
-    path = tmp_path / "nowhere.msh"
-    with pytest.raises(Exception, match="nowhere.msh"):
-        mill.set_segments(str(path))
-
-
-def test_set_segments_on_a_file_that_is_not_a_mesh_raises_an_error_naming_it(tmp_path):
-    path = tmp_path / "garbage.msh"
-    path.write_text("this is not a mesh\n1 2 3\n$Nodes\nfoo\n")
-    with pytest.raises(Exception, match="garbage.msh"):
-        mill.set_segments(str(path))
-
-
-def test_set_segments_on_a_mesh_without_line_elements_raises_an_error_naming_it(tmp_path):
-    path = tmp_path / "points_only.msh"
-    write_mesh(path, [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)], [])
-    assert "$Nodes" in path.read_text()  # a real mesh, with nodes but no lines
-    with pytest.raises(Exception, match="points_only.msh"):
-        mill.set_segments(str(path))

@@ -64,34 +64,6 @@ def run_checked(sim, nsteps, every=10):
 
 # ------------------------------------------------- energy and the time step ---
 
-def test_undamped_frictionless_grains_in_a_box_conserve_energy_over_hundreds_of_collisions():
-    """No dashpot, no friction, no gravity: velocity Verlet keeps the total
-    energy within O((dt/t_c)^2) of its start during contacts and returns it
-    after them.  At dt = t_c/30 that bound is (1/30)^2 ~ 1e-3 of the energy
-    of the grains in contact; the measured worst is 3e-4 of the total
-    (test_collisions does the long run at t_c/50)."""
-    x, v, r, length = box_gas(40, 0.45, seed=1)
-    kn = 1e9
-    # Lightest pair, head-on at twice the top speed of 1 m/s.
-    dt = contact_time(kn, r.min(), 2.0) / 30
-    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length), frictionless(kn),
-                          dt, gravity=(0.0, 0.0))
-    e0 = sim.total_energy()
-    started, previous, worst = 0, set(), 0.0
-    for _ in range(1000):
-        sim.step(5)  # a contact lasts 30 steps: sampling every 5 sees each one
-        sim.check_energy(tolerance=1e-3)
-        kind, a, b = sim.contact[:3]
-        keys = set(zip(kind.tolist(), a.tolist(), b.tolist()))
-        started += len(keys - previous)
-        previous = keys
-        worst = max(worst, abs(sim.total_energy() - e0))
-    assert started >= 300, started
-    assert worst <= 1e-3 * e0, worst / e0
-    np.testing.assert_array_equal(sim.w, 0.0)  # no friction: no torque at all
-    assert np.all((sim.x > 0) & (sim.x < length))
-
-
 @pytest.mark.parametrize("factor", [2.0, 5.0])
 def test_time_step_far_above_the_contact_time_is_stopped_naming_step_grain_and_remedy(factor):
     """dt = 2 t_c or 5 t_c: a contact lasts less than a step, grains run
@@ -228,13 +200,15 @@ def impact_scene(param, speed=SPEED, gravity=(0.0, 0.0), fraction=1.0 / 30.0, **
     return sim, dt
 
 
-@pytest.mark.parametrize("kn", [1e3, 1e4, 1e7, 1e9, 1e12])
-def test_stiffness_from_1e3_to_1e12_with_derived_step_runs_or_stops_on_overlap(kn):
+@pytest.mark.parametrize("kn", [1e4, 1e7, 1e9, 1e12])
+def test_stiffness_from_1e4_to_1e12_with_derived_step_runs_or_stops_on_overlap(kn):
     """With dt = stable_time_step(kn) every stiffness is integrated at t_c/30,
     so the only way to fail is physical: a Hertz overlap (5 m* v^2/(4 kn))^(2/5)
     beyond overlap_limit = 25% of the radius.  Below half the limit the run
     must go through both impacts (finite state, the pair rebounds, no energy
-    created); above twice the limit it must stop on the overlap check."""
+    created); above twice the limit it must stop on the overlap check.
+    (kn = 1e3, softer still, is test_very_soft_grains_kn_1e3_..., which also
+    checks the message.)"""
     sim, dt = impact_scene(frictionless(kn))
     predicted = mill.hertz_max_overlap(kn, 0.5 * float(disk_mass(R1)), 2.0 * SPEED) / R1
     # The stiffnesses are chosen away from the limit (1e5 gives 0.33 r).
