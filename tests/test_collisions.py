@@ -7,15 +7,16 @@ normal n points from j (grain or segment) towards grain i, its tangent is
 t = (-n_y, n_x); dn < 0 is an overlap.
 
 The analytic Hertz results used throughout (m* x'' = -kn x^1.5, x the
-overlap, x'(0) = v):
+overlap, x'(0) = v), from energy conservation m* x'^2 / 2 + (2/5) kn x^(5/2)
+= m* v^2 / 2:
 
     delta_max = (5 m* v^2 / (4 kn))^(2/5)
-    t_c = 2 delta_max / v * int_0^1 du / sqrt(1 - u^(5/2))
-        = 2 (2/5) (5/4)^(2/5) sqrt(pi) Gamma(2/5) / Gamma(9/10) (m*/kn)^(2/5) v^(-1/5)
-        = 3.2181 (m*/kn)^(2/5) v^(-1/5)
+    t_c = 2 int_0^delta_max dx / x' = 2 delta_max / v * int_0^1 du / sqrt(1 - u^(5/2))
+        = 2 (5/4)^(2/5) I (m*/kn)^(2/5) v^(-1/5),   I = int_0^1 du / sqrt(1 - u^(5/2))
 
-They are written out here, independently of mill's own helpers, so that the
-tests check those helpers too.
+I is computed here by Gauss-Legendre quadrature, not taken from mill's
+closed form (2/5) B(2/5, 1/2), so that the tests check mill's helpers and
+constant rather than repeat them.
 """
 
 import functools
@@ -28,8 +29,21 @@ import mill
 from conftest import (G, RHO, box_gas, disk_inertia, disk_mass, effective_mass,
                       frictionless, polygon_drum, rectangle_box, square_box, tangent)
 
-# 2 * (2/5) * (5/4)^(2/5) * sqrt(pi) * Gamma(2/5) / Gamma(9/10) = 3.21807
-HERTZ_TC = 0.8 * 1.25 ** 0.4 * math.sqrt(math.pi) * math.gamma(0.4) / math.gamma(0.9)
+
+def hertz_integral(n):
+    """I = int_0^1 du / sqrt(1 - u^(5/2)) by n-point Gauss-Legendre.
+
+    u = 1 - s^2 removes the inverse square root at u = 1 (there
+    1 - u^(5/2) ~ (5/2) s^2, so du / sqrt(...) ~ 2 ds / sqrt(5/2)), leaving
+    an integrand analytic but for an s = 1 term in (1 - s)^(5/2): the error
+    falls as n^-7.  1 - (1 - s^2)^(5/2) is formed as -expm1(2.5 log1p(-s^2))
+    so that it keeps its digits at small s."""
+    s, w = np.polynomial.legendre.leggauss(n)
+    s, w = 0.5 * (s + 1.0), 0.5 * w  # [-1, 1] -> [0, 1]
+    return float(np.sum(w * 2.0 * s / np.sqrt(-np.expm1(2.5 * np.log1p(-s * s)))))
+
+
+HERTZ_TC = 2.0 * 1.25 ** 0.4 * hertz_integral(200)  # 3.21807
 
 
 def analytic_contact_time(kn, m_eff, v):
@@ -37,7 +51,8 @@ def analytic_contact_time(kn, m_eff, v):
 
 
 def analytic_max_overlap(kn, m_eff, v):
-    return (1.25 * m_eff * v ** 2 / kn) ** 0.4
+    # All the kinetic energy m* v^2 / 2 stored in the spring: (2/5) kn delta^(5/2).
+    return (0.5 * m_eff * v ** 2 / (0.4 * kn)) ** 0.4
 
 
 def beta(gn, kn, m_eff, v):
@@ -45,9 +60,28 @@ def beta(gn, kn, m_eff, v):
     return gn * kn ** -0.4 * m_eff ** -0.6 * v ** -0.2
 
 
-def test_analytic_hertz_constant_is_the_quoted_value():
-    # The brief quotes 3.2181; the closed form above must agree with it.
-    assert HERTZ_TC == pytest.approx(3.2181, abs=1e-4)
+def test_hertz_time_constant_equals_quadrature_of_the_impact_integral():
+    """mill.HERTZ_TIME_CONSTANT (and the 3.2181 its docs quote) against
+    2 (5/4)^(2/5) I, I by quadrature.  Doubling the points from 100 to 200
+    changes I by under 1e-13 (the n^-7 convergence makes the 200-point
+    error far smaller still, down to round-off ~1e-15), so rel 1e-12 is
+    ten times the quadrature's error bound."""
+    assert abs(hertz_integral(100) - hertz_integral(200)) < 1e-13
+    assert mill.HERTZ_TIME_CONSTANT == pytest.approx(HERTZ_TC, rel=1e-12)
+    assert HERTZ_TC == pytest.approx(3.2181, abs=5e-5)  # the quoted 4 decimals
+    # And mill's function scales as (m*/kn)^(2/5) v^(-1/5), over decades.
+    for kn, m_eff, v in [(1e9, 3.9e-3, 1.0), (3e7, 0.2, 0.05), (1e12, 1e-6, 30.0)]:
+        assert mill.hertz_contact_time(kn, m_eff, v) == pytest.approx(
+            analytic_contact_time(kn, m_eff, v), rel=1e-12)
+
+
+def test_hertz_max_overlap_function_stores_the_impact_energy_in_the_spring():
+    """At the largest overlap the whole kinetic energy m* v^2 / 2 is in the
+    spring, int_0^delta kn x^1.5 dx = (2/5) kn delta^(5/2): mill's helper
+    must satisfy that balance to round-off, over decades of kn, m* and v."""
+    for kn, m_eff, v in [(1e9, 3.9e-3, 1.0), (3e7, 0.2, 0.05), (1e12, 1e-6, 30.0)]:
+        delta = mill.hertz_max_overlap(kn, m_eff, v)
+        assert 0.4 * kn * delta ** 2.5 == pytest.approx(0.5 * m_eff * v ** 2, rel=1e-12)
 
 
 # ------------------------------------------------------ binary collisions ---

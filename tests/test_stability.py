@@ -278,7 +278,7 @@ def default_param(kn, r):
     linearised normal stiffness, gt = gn/2, mu = 0.5."""
     m_eff = 0.5 * float(disk_mass(r.mean()))
     gn = mill.dashpot_for_restitution(0.5, kn, m_eff, 1.0)
-    kt = 2.0 / 7.0 * 1.5 * kn * math.sqrt(mill.hertz_max_overlap(kn, m_eff, 1.0))
+    kt = mill.tangential_stiffness(kn, m_eff, 1.0)
     return [[kn, gn], [kt, 0.5 * gn, 0.5]]
 
 
