@@ -54,6 +54,18 @@ MESHES = ("drum", "mill", "box")
 TOL = 1e-9                # geometric tolerance of the checks
 
 
+class MeshError(ValueError):
+    """A mesh file that is not the closed loop described above; the message
+    names the file and the problem."""
+
+
+def _require(ok, path, problem):
+    """Raise ``MeshError("path: problem")`` unless ``ok``.  (An ``assert``
+    would vanish under ``python -O`` and let a broken mesh through.)"""
+    if not ok:
+        raise MeshError(f"{path}: {problem}")
+
+
 def n_segments(length, size):
     """Number of segments that splits ``length`` into pieces of at most ``size``."""
     return max(1, int(math.ceil(length / size - 1e-9)))
@@ -171,8 +183,7 @@ def read_segments(path):
     conn = []
     for etype, _, enodes in zip(*gmsh.model.mesh.getElements(dim=1)):
         name, _, _, nper = gmsh.model.mesh.getElementProperties(etype)[:4]
-        if nper != 2:
-            raise ValueError(f"{path}: unexpected element type {name}")
+        _require(nper == 2, path, f"unexpected element type {name}")
         conn.append(np.asarray(enodes, dtype=np.int64).reshape(-1, 2))
     conn = np.concatenate(conn) if conn else np.zeros((0, 2), np.int64)
     segments = np.array([[nodes[a], nodes[b]] for a, b in conn]).reshape(-1, 2, 2)
@@ -184,59 +195,62 @@ def check_loop(path):
     """Check that ``path`` is one closed counter-clockwise polyline.
 
     Returns ``(segments, conn, nodes)`` as :func:`read_segments`; raises
-    ``AssertionError`` naming the problem otherwise.
+    :class:`MeshError` naming the file and the problem otherwise.
     """
     segments, conn, nodes = read_segments(path)
-    assert len(segments) >= 3, f"{path}: only {len(segments)} segments"
+    _require(len(segments) >= 3, path, f"only {len(segments)} segments")
     used, counts = np.unique(conn, return_counts=True)
-    assert set(used.tolist()) == set(nodes), f"{path}: unused or missing nodes"
-    assert np.all(counts == 2), f"{path}: a node is not shared by exactly two segments"
+    _require(set(used.tolist()) == set(nodes), path, "unused or missing nodes")
+    _require(np.all(counts == 2), path, "a node is not shared by exactly two segments")
     # Walk the loop: each segment must start where the previous one ended,
     # and the walk must visit every segment (one loop, not several).
     start = {int(a): i for i, (a, _) in enumerate(conn)}
-    assert len(start) == len(conn), f"{path}: segments are not consistently oriented"
+    _require(len(start) == len(conn), path, "segments are not consistently oriented")
     i, seen = 0, 0
     while True:
         seen += 1
         i = start[int(conn[i, 1])]
         if i == 0:
             break
-    assert seen == len(conn), f"{path}: {len(conn) - seen} segments outside the main loop"
+    _require(seen == len(conn), path, f"{len(conn) - seen} segments outside the main loop")
     lengths = np.linalg.norm(segments[:, 1] - segments[:, 0], axis=1)
-    assert lengths.min() > 0, f"{path}: zero-length segment"
+    _require(lengths.min() > 0, path, "zero-length segment")
     p, q = segments[:, 0], segments[:, 1]
     area = 0.5 * np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1])
-    assert area > 0, f"{path}: loop is not counter-clockwise"
+    _require(area > 0, path, "loop is not counter-clockwise")
     return segments, conn, nodes
 
 
 def check(path):
-    """Read ``path`` back, check its geometry and return a summary line."""
+    """Read ``path`` back, check its geometry and return a summary line;
+    raise :class:`MeshError` naming the file and the problem if it fails."""
     segments, conn, nodes = check_loop(path)
     xy = np.array(list(nodes.values()))
     r = np.hypot(xy[:, 0], xy[:, 1])
     kind = os.path.splitext(os.path.basename(path))[0]
     if kind == "drum":
-        assert np.all(np.abs(r - DRUM_RADIUS) < TOL), f"{path}: node off the circle"
+        _require(np.all(np.abs(r - DRUM_RADIUS) < TOL), path, "node off the circle")
     elif kind == "mill":
-        assert np.all(r < DRUM_RADIUS + TOL), f"{path}: node outside the drum"
-        assert np.all(r > DRUM_RADIUS - LIFTER_HEIGHT - TOL), f"{path}: node below the lifter tops"
+        _require(np.all(r < DRUM_RADIUS + TOL), path, "node outside the drum")
+        _require(np.all(r > DRUM_RADIUS - LIFTER_HEIGHT - TOL), path,
+                 "node below the lifter tops")
         inner = np.abs(r - DRUM_RADIUS) >= TOL
         # Lifter nodes are off the circle (all but the two base corners).
         n_side = n_segments(math.dist(*lifter_corners(0)[:2]), LIFTER_SEGMENT)
         n_top = n_segments(LIFTER_WIDTH, LIFTER_SEGMENT)
         expected = N_LIFTERS * (2 * n_side + n_top - 1)
-        assert inner.sum() == expected, f"{path}: {inner.sum()} lifter nodes, expected {expected}"
+        _require(inner.sum() == expected, path,
+                 f"{inner.sum()} lifter nodes, expected {expected}")
         # Lifter corners are nodes.
         for k in range(N_LIFTERS):
             for c in lifter_corners(k):
-                assert np.min(np.hypot(*(xy - c).T)) < TOL, f"{path}: lifter corner missing"
+                _require(np.min(np.hypot(*(xy - c).T)) < TOL, path, "lifter corner missing")
     elif kind == "box":
-        assert np.all(np.abs(xy) < BOX_HALF + TOL), f"{path}: node outside the box"
+        _require(np.all(np.abs(xy) < BOX_HALF + TOL), path, "node outside the box")
         on_edge = np.abs(np.max(np.abs(xy), axis=1) - BOX_HALF) < TOL
-        assert np.all(on_edge), f"{path}: node not on the box sides"
+        _require(np.all(on_edge), path, "node not on the box sides")
         d = segments[:, 1] - segments[:, 0]
-        assert np.all(np.min(np.abs(d), axis=1) < TOL), f"{path}: box segment not axis-aligned"
+        _require(np.all(np.min(np.abs(d), axis=1) < TOL), path, "box segment not axis-aligned")
     lengths = np.linalg.norm(segments[:, 1] - segments[:, 0], axis=1)
     return (f"{os.path.basename(path)}: {len(segments)} segments, {len(nodes)} nodes, "
             f"length min {lengths.min() * 1e3:.3f} mm max {lengths.max() * 1e3:.3f} mm, "
@@ -270,7 +284,7 @@ def main(argv=None):
         for path in paths:
             try:
                 print(check(path))
-            except AssertionError as err:
+            except MeshError as err:
                 print(f"CHECK FAILED {err}", file=sys.stderr)
                 status = 1
     finally:
