@@ -339,9 +339,13 @@ def test_sliding_disk_rolls_at_two_thirds_launch_speed(theta, v0):
     slip = np.abs(vs + w * r)
     t_roll = t[np.argmax(slip < 1e-3 * abs(v0))]
     assert t_roll == pytest.approx(t_star, rel=1e-2)
-    # Rolling without slipping afterwards.
-    assert vs[-1] == pytest.approx(2 * v0 / 3, rel=1e-2)
-    assert w[-1] == pytest.approx(-vs[-1] / r, rel=1e-2)
+    # Rolling without slipping afterwards.  Neither force changes
+    # m v_s r + I w (the tangential force ft has the lever arm r: torque
+    # -r ft), so once the slip v_s + w r is zero v_s = 2 v0/3 exactly; the
+    # tangential spring's oscillation left at the onset, half-critically
+    # damped over the ~20 periods that follow, is gone (measured 2e-14).
+    assert vs[-1] == pytest.approx(2 * v0 / 3, rel=1e-9)
+    assert w[-1] == pytest.approx(-vs[-1] / r, rel=1e-9)
     assert abs(float(sim.v[0] @ n)) < 1e-3 * abs(v0)  # still on the floor
 
 

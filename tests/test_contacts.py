@@ -467,8 +467,12 @@ def test_grain_at_fine_polygon_drum_vertex_feels_single_straight_wall_force(offs
     fs, _ = mill.solve_contacts(cs, np.zeros((1, 2)), np.zeros(1), np.array([rad]),
                                 straight, PARAM, STEP)
     assert np.hypot(*fs[0]) == pytest.approx(PARAM[0][0] * overlap ** 1.5, rel=1e-6)
-    assert np.hypot(*f[0]) == pytest.approx(np.hypot(*fs[0]), rel=1e-2)
-    np.testing.assert_allclose(f, fs, rtol=1e-2, atol=1e-2 * np.hypot(*fs[0]))
+    # The same face line, so the same dn and normal up to the round-off of
+    # positions of order 1 (~1e-15 on overlaps >= 1e-4: <= 1.5e-11 on the
+    # force).  A doubled force, or the vertex's normal (pi/200 = 1.6 % off
+    # at the bisector), would not pass.
+    assert np.hypot(*f[0]) == pytest.approx(np.hypot(*fs[0]), rel=1e-9)
+    np.testing.assert_allclose(f, fs, rtol=1e-9, atol=1e-9 * np.hypot(*fs[0]))
 
 
 @FEW
@@ -525,7 +529,9 @@ def test_large_grain_spanning_several_drum_segments_feels_a_single_wall_force():
     f, _ = mill.solve_contacts(c, np.zeros((1, 2)), np.zeros(1), np.array([rad]), s,
                                PARAM, STEP)
     assert [rec[1] for rec in c] == [[0, 0]]
-    assert np.hypot(*f[0]) == pytest.approx(PARAM[0][0] * overlap ** 1.5, rel=1e-2)
+    # The overlap is placed to 1e-12 (above): the Hertz force to
+    # 1.5e-12/0.005 = 3e-10.
+    assert np.hypot(*f[0]) == pytest.approx(PARAM[0][0] * overlap ** 1.5, rel=1e-9)
 
 
 # ----------------------------------------------------------------- 3. history ---
