@@ -23,6 +23,7 @@ _spec.loader.exec_module(make_meshes)
 
 SQUARE = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
 CCW = [(0, 1), (1, 2), (2, 3), (3, 0)]
+CW = [(1, 0), (2, 1), (3, 2), (0, 3)]
 
 
 @contextlib.contextmanager
@@ -37,6 +38,14 @@ def gmsh_initialised():
         gmsh.finalize()
 
 
+def refusal(check, path):
+    """The message of the MeshError that ``check(path)`` must raise."""
+    with gmsh_initialised(), pytest.raises(make_meshes.MeshError) as info:
+        check(path)
+    assert isinstance(info.value, ValueError)  # what callers catch
+    return str(info.value)
+
+
 @pytest.mark.parametrize("name", make_meshes.MESHES)
 def test_shipped_meshes_pass_the_read_back_checks(name):
     with gmsh_initialised():
@@ -46,7 +55,7 @@ def test_shipped_meshes_pass_the_read_back_checks(name):
 
 BAD_LOOPS = {
     # name: (points, lines, what the message must say)
-    "clockwise": (SQUARE, [(1, 0), (2, 1), (3, 2), (0, 3)], "loop is not counter-clockwise"),
+    "clockwise": (SQUARE, CW, "loop is not counter-clockwise"),
     "open": (SQUARE, CCW[:3], "a node is not shared by exactly two segments"),
     "one_side_reversed": (SQUARE, [(0, 1), (2, 1), (2, 3), (3, 0)],
                           "segments are not consistently oriented"),
@@ -63,11 +72,7 @@ def test_check_loop_refuses_a_boundary_that_is_not_one_ccw_loop_naming_file_and_
     points, lines, problem = BAD_LOOPS[case]
     path = str(tmp_path / f"{case}.msh")
     write_mesh(path, points, lines)
-    with gmsh_initialised():
-        with pytest.raises(make_meshes.MeshError) as info:
-            make_meshes.check_loop(path)
-    assert str(info.value) == f"{path}: {problem}"
-    assert isinstance(info.value, ValueError)
+    assert refusal(make_meshes.check_loop, path) == f"{path}: {problem}"
 
 
 @pytest.mark.parametrize("kind, points, problem", [
@@ -84,10 +89,7 @@ def test_check_refuses_a_closed_loop_of_the_wrong_shape_for_its_name(tmp_path, k
     shape fails that kind's geometry."""
     path = str(tmp_path / f"{kind}.msh")
     write_mesh(path, points, CCW)
-    with gmsh_initialised():
-        with pytest.raises(make_meshes.MeshError) as info:
-            make_meshes.check(path)
-    assert str(info.value) == f"{path}: {problem}"
+    assert refusal(make_meshes.check, path) == f"{path}: {problem}"
 
 
 def test_check_command_fails_on_a_bad_mesh_even_under_python_O(tmp_path):
@@ -95,7 +97,7 @@ def test_check_command_fails_on_a_bad_mesh_even_under_python_O(tmp_path):
     naming the file and the problem (with asserts it printed the summary and
     exited 0)."""
     path = str(tmp_path / "clockwise.msh")
-    write_mesh(path, SQUARE, [(1, 0), (2, 1), (3, 2), (0, 3)])
+    write_mesh(path, SQUARE, CW)
     run = subprocess.run([sys.executable, "-O", os.path.join(MESHES, "make_meshes.py"),
                           "--check", path], cwd=ROOT, capture_output=True, text=True,
                          timeout=60)
