@@ -7,15 +7,16 @@ normal n points from j (grain or segment) towards grain i, its tangent is
 t = (-n_y, n_x); dn < 0 is an overlap.
 
 The analytic Hertz results used throughout (m* x'' = -kn x^1.5, x the
-overlap, x'(0) = v):
+overlap, x'(0) = v), from energy conservation m* x'^2 / 2 + (2/5) kn x^(5/2)
+= m* v^2 / 2:
 
     delta_max = (5 m* v^2 / (4 kn))^(2/5)
-    t_c = 2 delta_max / v * int_0^1 du / sqrt(1 - u^(5/2))
-        = 2 (2/5) (5/4)^(2/5) sqrt(pi) Gamma(2/5) / Gamma(9/10) (m*/kn)^(2/5) v^(-1/5)
-        = 3.2181 (m*/kn)^(2/5) v^(-1/5)
+    t_c = 2 int_0^delta_max dx / x' = 2 delta_max / v * int_0^1 du / sqrt(1 - u^(5/2))
+        = 2 (5/4)^(2/5) I (m*/kn)^(2/5) v^(-1/5),   I = int_0^1 du / sqrt(1 - u^(5/2))
 
-They are written out here, independently of mill's own helpers, so that the
-tests check those helpers too.
+I is computed here by Gauss-Legendre quadrature, not taken from mill's
+closed form (2/5) B(2/5, 1/2), so that the tests check mill's helpers and
+constant rather than repeat them.
 """
 
 import functools
@@ -25,15 +26,24 @@ import numpy as np
 import pytest
 
 import mill
-
-# 2 * (2/5) * (5/4)^(2/5) * sqrt(pi) * Gamma(2/5) / Gamma(9/10) = 3.21807
-HERTZ_TC = 0.8 * 1.25 ** 0.4 * math.sqrt(math.pi) * math.gamma(0.4) / math.gamma(0.9)
-RHO = 2500.0
-G = 9.81
+from conftest import (G, RHO, box_gas, disk_inertia, disk_mass, effective_mass,
+                      frictionless, polygon_drum, rectangle_box, square_box, tangent)
 
 
-def disk_mass(rho, r):
-    return rho * math.pi * r ** 2
+def hertz_integral(n):
+    """I = int_0^1 du / sqrt(1 - u^(5/2)) by n-point Gauss-Legendre.
+
+    u = 1 - s^2 removes the inverse square root at u = 1 (there
+    1 - u^(5/2) ~ (5/2) s^2, so du / sqrt(...) ~ 2 ds / sqrt(5/2)), leaving
+    an integrand analytic but for an s = 1 term in (1 - s)^(5/2): the error
+    falls as n^-7.  1 - (1 - s^2)^(5/2) is formed as -expm1(2.5 log1p(-s^2))
+    so that it keeps its digits at small s."""
+    s, w = np.polynomial.legendre.leggauss(n)
+    s, w = 0.5 * (s + 1.0), 0.5 * w  # [-1, 1] -> [0, 1]
+    return float(np.sum(w * 2.0 * s / np.sqrt(-np.expm1(2.5 * np.log1p(-s * s)))))
+
+
+HERTZ_TC = 2.0 * 1.25 ** 0.4 * hertz_integral(200)  # 3.21807
 
 
 def analytic_contact_time(kn, m_eff, v):
@@ -41,7 +51,8 @@ def analytic_contact_time(kn, m_eff, v):
 
 
 def analytic_max_overlap(kn, m_eff, v):
-    return (1.25 * m_eff * v ** 2 / kn) ** 0.4
+    # All the kinetic energy m* v^2 / 2 stored in the spring: (2/5) kn delta^(5/2).
+    return (0.5 * m_eff * v ** 2 / (0.4 * kn)) ** 0.4
 
 
 def beta(gn, kn, m_eff, v):
@@ -49,9 +60,28 @@ def beta(gn, kn, m_eff, v):
     return gn * kn ** -0.4 * m_eff ** -0.6 * v ** -0.2
 
 
-def test_analytic_hertz_constant_is_the_quoted_value():
-    # The brief quotes 3.2181; the closed form above must agree with it.
-    assert HERTZ_TC == pytest.approx(3.2181, abs=1e-4)
+def test_hertz_time_constant_equals_quadrature_of_the_impact_integral():
+    """mill.HERTZ_TIME_CONSTANT (and the 3.2181 its docs quote) against
+    2 (5/4)^(2/5) I, I by quadrature.  Doubling the points from 100 to 200
+    changes I by under 1e-13 (the n^-7 convergence makes the 200-point
+    error far smaller still, down to round-off ~1e-15), so rel 1e-12 is
+    ten times the quadrature's error bound."""
+    assert abs(hertz_integral(100) - hertz_integral(200)) < 1e-13
+    assert mill.HERTZ_TIME_CONSTANT == pytest.approx(HERTZ_TC, rel=1e-12)
+    assert HERTZ_TC == pytest.approx(3.2181, abs=5e-5)  # the quoted 4 decimals
+    # And mill's function scales as (m*/kn)^(2/5) v^(-1/5), over decades.
+    for kn, m_eff, v in [(1e9, 3.9e-3, 1.0), (3e7, 0.2, 0.05), (1e12, 1e-6, 30.0)]:
+        assert mill.hertz_contact_time(kn, m_eff, v) == pytest.approx(
+            analytic_contact_time(kn, m_eff, v), rel=1e-12)
+
+
+def test_hertz_max_overlap_function_stores_the_impact_energy_in_the_spring():
+    """At the largest overlap the whole kinetic energy m* v^2 / 2 is in the
+    spring, int_0^delta kn x^1.5 dx = (2/5) kn delta^(5/2): mill's helper
+    must satisfy that balance to round-off, over decades of kn, m* and v."""
+    for kn, m_eff, v in [(1e9, 3.9e-3, 1.0), (3e7, 0.2, 0.05), (1e12, 1e-6, 30.0)]:
+        delta = mill.hertz_max_overlap(kn, m_eff, v)
+        assert 0.4 * kn * delta ** 2.5 == pytest.approx(0.5 * m_eff * v ** 2, rel=1e-12)
 
 
 # ------------------------------------------------------ binary collisions ---
@@ -67,8 +97,8 @@ def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0,
     speed), analytic t_c, and whether the contact existed exactly at the steps
     where the centres overlap.
     """
-    m1, m2 = disk_mass(rho1, r1), disk_mass(rho2, r2)
-    m_eff = m1 * m2 / (m1 + m2)
+    m1, m2 = disk_mass(r1, rho1), disk_mass(r2, rho2)
+    m_eff = effective_mass(m1, m2)
     tc = analytic_contact_time(kn, m_eff, v)
     dt = tc / steps_per_tc
     u = np.array([math.cos(angle), math.sin(angle)])
@@ -76,7 +106,7 @@ def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0,
     x = np.array([[0.01, -0.02], [0.01, -0.02]]) + np.outer([0.0, r1 + r2 + gap0], u)
     vel = np.outer([v * m2 / (m1 + m2), -v * m1 / (m1 + m2)], u)
     sim = mill.Simulation(x, vel, np.zeros(2), np.array([r1, r2]), np.array([rho1, rho2]),
-                          [], [[kn, gn], [0.0, 0.0, 0.0]], dt, gravity=(0.0, 0.0))
+                          [], frictionless(kn, gn), dt, gravity=(0.0, 0.0))
 
     def gap():
         return float(np.hypot(*(sim.x[1] - sim.x[0]))) - r1 - r2
@@ -205,7 +235,7 @@ R_DASH = 1e-3
 
 
 def equal_pair_m_eff():
-    return disk_mass(RHO, R_DASH) / 2
+    return disk_mass(R_DASH) / 2
 
 
 def test_dashpot_restitution_depends_only_on_beta():
@@ -219,8 +249,7 @@ def test_dashpot_restitution_depends_only_on_beta():
     b = beta(gn_a, KN_DASH, equal_pair_m_eff(), v_a)
     e_a = binary_collision(R_DASH, R_DASH, RHO, RHO, v_a, KN_DASH, gn_a, 2000)["e"]
     r1, r2, rho1, rho2, kn_b, v_b = 1e-3, 1.5e-3, RHO, 7800.0, 4e9, 0.2
-    m1, m2 = disk_mass(rho1, r1), disk_mass(rho2, r2)
-    m_eff_b = m1 * m2 / (m1 + m2)
+    m_eff_b = effective_mass(disk_mass(r1, rho1), disk_mass(r2, rho2))
     gn_b = b * kn_b ** 0.4 * m_eff_b ** 0.6 * v_b ** 0.2
     assert gn_b != pytest.approx(gn_a, rel=0.1)  # a genuinely different collision
     e_b = binary_collision(r1, r2, rho1, rho2, v_b, kn_b, gn_b, 2000, 2.0, 3.75)["e"]
@@ -277,7 +306,7 @@ def test_sliding_disk_rolls_at_two_thirds_launch_speed(theta, v0):
     w = -v/r (clockwise for motion along +s: contact point velocity
     v_s + w r = 0 with the lever arm -r n)."""
     r, mu = 5e-3, 0.3
-    m = disk_mass(RHO, r)
+    m = disk_mass(r)
     s, n = floor_frame(theta)
     kn, kt = 1e9, 1e6
     overlap = (m * G / kn) ** (2 / 3)  # equilibrium: kn overlap^1.5 = m g
@@ -310,9 +339,13 @@ def test_sliding_disk_rolls_at_two_thirds_launch_speed(theta, v0):
     slip = np.abs(vs + w * r)
     t_roll = t[np.argmax(slip < 1e-3 * abs(v0))]
     assert t_roll == pytest.approx(t_star, rel=1e-2)
-    # Rolling without slipping afterwards.
-    assert vs[-1] == pytest.approx(2 * v0 / 3, rel=1e-2)
-    assert w[-1] == pytest.approx(-vs[-1] / r, rel=1e-2)
+    # Rolling without slipping afterwards.  Neither force changes
+    # m v_s r + I w (the tangential force ft has the lever arm r: torque
+    # -r ft), so once the slip v_s + w r is zero v_s = 2 v0/3 exactly; the
+    # tangential spring's oscillation left at the onset, half-critically
+    # damped over the ~20 periods that follow, is gone (measured 2e-14).
+    assert vs[-1] == pytest.approx(2 * v0 / 3, rel=1e-9)
+    assert w[-1] == pytest.approx(-vs[-1] / r, rel=1e-9)
     assert abs(float(sim.v[0] @ n)) < 1e-3 * abs(v0)  # still on the floor
 
 
@@ -328,7 +361,7 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
     sliding along +s, s = (n_y, -n_x), as on a floor along +x)."""
     r, mu, kn, gn = 5e-3, 0.1, 1e9, 300.0
     v_n, v_t = 0.5, 5.0 * direction  # slip reversal would need 3 mu (1+e) v_n = 0.3 < 5
-    m = disk_mass(RHO, r)
+    m = disk_mass(r)
     s, n = floor_frame(theta)
     tc = analytic_contact_time(kn, m, v_n)
     dt = tc / 100
@@ -346,7 +379,7 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
                 touched = True
                 _, _, _, normal, force = recs[0]
                 fn = float(force @ normal)
-                ft = float(force @ np.array([-normal[1], normal[0]]))
+                ft = float(force @ tangent(normal))
                 capped.append(abs(abs(ft) - mu * fn) <= 1e-9 * fn)
             elif touched:
                 break
@@ -357,8 +390,8 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
     e = float(sim.v[0] @ n) / v_n
     assert 0.3 < e < 0.9
     # The normal force does not depend on friction: same e without it.
-    frictionless, _ = impact([[kn, gn], [0.0, 0.0, 0.0]])
-    assert e == pytest.approx(float(frictionless.v[0] @ n) / v_n, rel=1e-9)
+    smooth, _ = impact(frictionless(kn, gn))
+    assert e == pytest.approx(float(smooth.v[0] @ n) / v_n, rel=1e-9)
     # With every step Coulomb-capped the discrete impulses obey the relations
     # to round-off; 1e-3 leaves room for a step or two uncapped at the ends.
     loss = direction * (v_t - float(sim.v[0] @ s))
@@ -368,46 +401,37 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
 
 # ------------------------------------------------------ energy conservation ---
 
-def square_box(length, origin=(0.0, 0.0)):
-    o = np.asarray(origin, dtype=float)
-    p = [o + length * np.array(c, dtype=float) for c in ((0, 0), (1, 0), (1, 1), (0, 1))]
-    return [[[p[k].copy(), p[(k + 1) % 4].copy()], [0.0, 0.0]] for k in range(4)]
-
-
 def test_undamped_frictionless_box_conserves_energy_over_thousands_of_collisions():
-    rng = np.random.default_rng(2)
-    n, phi, kn = 60, 0.55, 1e9
-    r = rng.uniform(0.8e-3, 1.2e-3, n)
-    length = math.sqrt(math.pi * (r ** 2).sum() / phi)
-    side = int(math.ceil(math.sqrt(n)))
-    pitch = length / side
-    gx, gy = np.meshgrid((np.arange(side) + 0.5) * pitch, (np.arange(side) + 0.5) * pitch)
-    x = np.stack([gx.ravel(), gy.ravel()], axis=1)[:n]
-    x += rng.uniform(-1, 1, x.shape) * 0.9 * (pitch / 2 - r.max())
-    heading = rng.uniform(0, 2 * np.pi, n)
-    v = np.stack([np.cos(heading), np.sin(heading)], axis=1) * rng.uniform(0.5, 1.0, n)[:, None]
+    """60 grains in a box, no dashpot, no friction, gravity on, at the
+    default step t_c/30 (stable_time_step's fraction): velocity Verlet keeps
+    the total energy within O((dt/t_c)^2) ~ 1e-3 of the energy of the grains
+    in contact during contacts and returns it after them, so over 20000
+    steps and thousands of impacts it stays within 1e-3 of the initial
+    kinetic energy (measured worst: 2e-4), and check_energy never fires at
+    that tolerance."""
+    x, v, r, length = box_gas(60, 0.5, seed=2)
+    n, kn = len(r), 1e9
     # The shortest contact: the lightest pair at 1.5x the largest head-on
     # relative speed, 2 * 1.5 * max|v| = 3 m/s.
-    m_eff_min = disk_mass(RHO, r.min()) / 2
-    dt = analytic_contact_time(kn, m_eff_min, 3.0) / 50
+    dt = analytic_contact_time(kn, disk_mass(r.min()) / 2, 3.0) / 30
     sim = mill.Simulation(x, v, np.zeros(n), r, RHO, square_box(length),
-                          [[kn, 0.0], [0.0, 0.0, 0.0]], dt, gravity=(0.0, -G))
+                          frictionless(kn), dt, gravity=(0.0, -G))
     e0 = sim.total_energy()
     ke0 = sim.kinetic_energy()
-    # A contact lasts at least t_c = 50 steps, so sampling every 10 steps
+    # A contact lasts at least t_c = 30 steps, so sampling every 10 steps
     # sees every contact that starts.
     energies, started, previous = [], 0, np.zeros(0, dtype=np.int64)
-    for _ in range(2500):
+    for _ in range(2000):
         sim.step(10)
+        sim.check_energy(tolerance=1e-3)
         kind, a, b = sim.contact[:3]
         keys = np.where(kind == 0, a * n + b, n * n + a * 4 + b)
         started += len(np.setdiff1d(keys, previous))
         previous = keys
         energies.append(sim.total_energy())
     energies = np.array(energies)
-    assert started >= 2000
+    assert started >= 2000, started
     assert np.all(np.abs(energies - e0) <= 1e-3 * ke0), np.abs(energies - e0).max() / ke0
-    assert np.all(np.abs(energies - e0) <= 1e-3 * e0)
     np.testing.assert_array_equal(sim.w, 0.0)  # no friction, no torque
     # Everybody stays in the box.
     assert np.all((sim.x > 0) & (sim.x < length))
@@ -425,7 +449,7 @@ def hex_pack(points_inside, lo, hi, pitch):
 
 R0 = 1e-3
 KN_FAST, KT_FAST = 1e9, 1e6
-M_EFF_FAST = disk_mass(RHO, R0) / 2
+M_EFF_FAST = disk_mass(R0) / 2
 DT_FAST = analytic_contact_time(KN_FAST, M_EFF_FAST, 1.0) / 50
 PARAM_FAST = [[KN_FAST, 100.0], [KT_FAST, math.sqrt(KT_FAST * M_EFF_FAST / 3), 0.5]]
 
@@ -439,9 +463,7 @@ def box_scene(rng):
                  & (p[:, 1] > edge - 1e-12), (edge, edge), (lx, 0.012), pitch)
     r = rng.uniform(0.9, 1.0, len(x)) * R0
     v = rng.normal(0.0, 0.3, x.shape) + [0.0, -0.5]
-    p = [np.array(c, dtype=float) for c in ((0, 0), (lx, 0), (lx, ly), (0, ly))]
-    segments = [[[p[k].copy(), p[(k + 1) % 4].copy()], [0.0, 0.0]] for k in range(4)]
-    return x, r, v, segments, 0.0
+    return x, r, v, rectangle_box(lx, ly), 0.0
 
 
 def drum_scene(rng):
@@ -449,10 +471,7 @@ def drum_scene(rng):
     a row of grains along its lowest third, touching the wall, and a
     hexagonal bed above it, all thrown outwards onto the wall."""
     radius, nseg, pitch = 0.02, 64, 1.95 * R0
-    angle = 2 * np.pi * np.arange(nseg) / nseg
-    pts = radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    segments = [[[pts[k].copy(), pts[(k + 1) % nseg].copy()], [0.0, 0.0]]
-                for k in range(nseg)]
+    segments = polygon_drum(radius, nseg)
     ring_radius = radius * math.cos(math.pi / nseg) - 0.93 * R0
     count = int(2.2 * ring_radius / pitch)
     phi = -np.pi / 2 + (np.arange(count) - (count - 1) / 2) * pitch / ring_radius
@@ -481,8 +500,7 @@ def test_fast_path_equals_list_loop(scene):
     n = len(x)
     assert 50 <= n <= 120
     w = rng.normal(0.0, 300.0, n)
-    mass = RHO * np.pi * r ** 2
-    inertia = 0.5 * mass * r ** 2
+    mass, inertia = disk_mass(r), disk_inertia(r)
     nsteps = 400
 
     sim = mill.Simulation(x, v, w, r, RHO, segments, PARAM_FAST, DT_FAST, gravity=(0.0, -G),
@@ -510,7 +528,7 @@ def test_fast_path_equals_list_loop(scene):
         wall_contacts += sum(rec[0] == 1 for rec in c)
         for rec in c:
             fn = float(rec[4] @ rec[3])
-            ft = float(rec[4] @ np.array([-rec[3][1], rec[3][0]]))
+            ft = float(rec[4] @ tangent(rec[3]))
             capped += fn > 0 and abs(abs(ft) - 0.5 * fn) <= 1e-12 * fn
     # The scene exercises what it should: many grain and wall contacts,
     # contacts forming, Coulomb sliding, neighbour-list rebuilds.
