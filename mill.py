@@ -1585,6 +1585,329 @@ def max_relative_overlap(dn, kind, a, b, r):
     return float(np.max(np.maximum(-dn, 0.0) / _smaller_radius(kind, a, b, r)))
 
 
+# ----------------------------------------------------------- result format ---
+
+# The result folder of a run, format version 1: millRun.py writes it,
+# millAnimate.py and millRun.py --resume read it, through the functions
+# below.  This section is the one place the format is written down.
+#
+# * ``meta.npz`` holds the scene, written once when a run starts, and one
+#   ``frame_NNNNN.npz`` per frame (``frame_path``: the number has five digits
+#   or more, so frame 100000 follows frame 99999; ``list_frames`` sorts by
+#   the number, never by the name).  Their keys, shapes and units are the
+#   tables META_KEYS and FRAME_KEYS; a size named by a letter must agree
+#   across the files: n grains, nseg segments, m stress-grid points, q
+#   contacts (q = n_contacts).  SI units per metre of depth, as everywhere
+#   in this module.
+# * Frame k lies at step round(k * frame_interval / dt): frames are
+#   frame_interval apart in simulated time, to within one step.
+# * Each file is written under a temporary name in its folder (a dot, the
+#   name, ".tmp": it never matches ``frame_<digits>.npz``), flushed to disk
+#   (fsync) and renamed to its name (os.replace, atomic): a reader, even one
+#   that follows a run still writing, sees whole files or none.
+# * Reading is strict: a file that cannot be used (missing, not an .npz,
+#   pickled/object data, another format_version, a key of the table
+#   missing, a wrong shape or type) raises ResultError, whose message names
+#   the file and the problem.  Keys beyond the tables are ignored.
+
+FORMAT_VERSION = 1
+
+META_KEYS = {
+    # key: (type, shape, meaning and unit)
+    "format_version": (int, (), "FORMAT_VERSION"),
+    "segments": (float, ("nseg", 2, 2), "wall segment ends at t = 0, m"),
+    "radius": (float, ("n",), "grain radii, m"),
+    "mass": (float, ("n",), "grain masses, kg/m"),
+    "density": (float, (), "grain density, kg/m^3"),
+    "param": (float, (5,), "kn (N/m^1.5 per m), gn (N s/m per m), kt (N/m per m), "
+                           "gt (N s/m per m), mu (-)"),
+    "dt": (float, (), "time step, s"),
+    "contact_time": (float, (), "estimated Hertz contact time t_c, s"),
+    "omega": (float, (), "mill angular velocity, rad/s, counter-clockwise > 0"),
+    "rotate_boundary": (bool, (), "True: the segments turn by omega*t; False: they stay "
+                                  "in place and only move with the rotation's velocity"),
+    "gravity": (float, (2,), "gravity, m/s^2"),
+    "grid": (float, ("m", 2), "stress points, m: stress_grid's lattice inside the "
+                              "boundary (m = 0: no stress computed)"),
+    "stress_radius": (float, (), "averaging radius R of the stress, m"),
+    "mesh": (str, (), "file name of the boundary mesh"),
+    "frame_interval": (float, (), "simulated time between frames, s"),
+}
+
+FRAME_KEYS = {
+    "time": (float, (), "simulated time, s"),
+    "step": (int, (), "time steps since t = 0"),
+    "x": (float, ("n", 2), "grain positions, m"),
+    "v": (float, ("n", 2), "grain velocities, m/s"),
+    "w": (float, ("n",), "grain spins, rad/s, counter-clockwise > 0"),
+    "segments": (float, ("nseg", 2, 2), "wall segment ends at this time, m"),
+    "force": (float, ("n", 2), "contact force on each grain, N/m (Simulation.force)"),
+    "torque": (float, ("n",), "contact torque on each grain, N (Simulation.torque)"),
+    "n_contacts": (int, (), "number of contacts, q"),
+    "contact_kind": (int, ("q",), "the contacts as Contacts: GRAIN or WALL"),
+    "contact_i": (int, ("q",), "grain i of each contact"),
+    "contact_j": (int, ("q",), "grain or segment j of each contact"),
+    "contact_dt": (float, ("q",), "tangential displacement of each contact, m (with "
+                                  "force and torque, what --resume needs to go on exactly)"),
+    "kinetic_energy": (float, (), "translational kinetic energy, J/m"),
+    "rotational_energy": (float, (), "rotational kinetic energy, J/m"),
+    "potential_energy": (float, (), "gravitational energy, J/m"),
+    "elastic_energy": (float, (), "energy in the contact springs, J/m"),
+    "dissipated_energy": (float, (), "energy dissipated since t = 0, J/m"),
+    "max_overlap": (float, (), "largest overlap over the smaller radius, -"),
+    "stress": (float, ("m", 2, 2), "stress at the grid points, Pa, compression positive "
+                                   "(zero with no stress computed)"),
+}
+
+# The dtype kinds a value of each type may be stored as.
+_DTYPE_KINDS = {int: "iu", float: "fiu", bool: "b", str: "U"}
+
+
+class ResultError(ValueError):
+    """A result folder or file that cannot be used; the message names the
+    file and the problem."""
+
+
+def frame_path(folder, number):
+    """The path of frame ``number`` (int >= 0) in ``folder``: frame_NNNNN.npz."""
+    if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or number < 0:
+        raise ValueError(f"a frame number must be an integer >= 0, got {number!r}")
+    return os.path.join(folder, f"frame_{int(number):05d}.npz")
+
+
+def frame_number(path):
+    """The number of a frame file ``frame_<digits>.npz`` (any folder), or
+    None for any other name (meta.npz, a ``.frame_*.npz.tmp`` being written)."""
+    name = os.path.basename(path)
+    digits = name[6:-4] if name.startswith("frame_") and name.endswith(".npz") else ""
+    # isascii: str.isdigit also takes other scripts' digits and superscripts.
+    return int(digits) if digits.isascii() and digits.isdigit() else None
+
+
+def list_frames(folder):
+    """The frame files of a result folder, sorted by frame number.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+
+    Returns
+    -------
+    list of str
+        Paths of the files named ``frame_<digits>.npz``, in the order of
+        their numbers (frame_100000.npz after frame_99999.npz).
+
+    Raises
+    ------
+    ResultError
+        If the folder cannot be listed.
+    """
+    try:
+        with os.scandir(folder) as entries:
+            found = [(frame_number(e.name), e.name) for e in entries if e.is_file()]
+    except OSError as err:
+        raise ResultError(f"cannot list the result folder {os.fspath(folder)}: "
+                          f"{err.strerror or err}") from None
+    return [os.path.join(folder, name) for number, name in sorted(
+        item for item in found if item[0] is not None)]
+
+
+def write_meta(folder, meta):
+    """Write ``meta.npz`` of a result folder atomically.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        An existing folder.
+    meta : dict
+        Exactly the keys of META_KEYS, of their shapes.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    path = os.path.join(folder, "meta.npz")
+    _write_npz(path, _checked(path, meta, META_KEYS, {}, exact=True))
+    return path
+
+
+def write_frame(folder, number, frame):
+    """Write frame ``number`` of a result folder atomically.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        An existing folder.
+    number : int
+        The frame number, >= 0; the file is ``frame_path(folder, number)``.
+    frame : dict
+        Exactly the keys of FRAME_KEYS, of their shapes.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    path = frame_path(folder, number)
+    frame = _checked(path, frame, FRAME_KEYS, {}, exact=True)
+    if frame["n_contacts"] != len(frame["contact_kind"]):
+        raise ResultError(f"{path}: n_contacts is {frame['n_contacts']} but there are "
+                          f"{len(frame['contact_kind'])} contacts")
+    _write_npz(path, frame)
+    return path
+
+
+def _write_npz(path, arrays):
+    """np.savez to ``.<name>.tmp`` beside ``path``, fsync, then rename over
+    ``path``: a reader sees the old file, the new one, or none, never half."""
+    folder, name = os.path.split(os.fspath(path))
+    tmp = os.path.join(folder, f".{name}.tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def read_meta(folder):
+    """Read and check ``meta.npz`` of a result folder.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+
+    Returns
+    -------
+    dict
+        The keys of META_KEYS: scalars as Python int, float, bool or str,
+        the rest as arrays (float arrays as float64).
+
+    Raises
+    ------
+    ResultError
+        If the folder or its meta.npz is missing or cannot be used.
+    """
+    folder = os.fspath(folder)
+    if not os.path.exists(folder):
+        raise ResultError(f"result folder {folder} does not exist")
+    if not os.path.isdir(folder):
+        raise ResultError(f"{folder} is not a folder")
+    path = os.path.join(folder, "meta.npz")
+    if not os.path.isfile(path):
+        raise ResultError(f"{folder} has no meta.npz: not a result folder (millRun.py "
+                          f"writes meta.npz when a run starts)")
+    data = _load_npz(path)
+    # The version first: another version may have other keys.
+    version = _checked(path, data, {"format_version": META_KEYS["format_version"]}, {})
+    if version["format_version"] != FORMAT_VERSION:
+        raise ResultError(f"{path} has format_version {version['format_version']}, this "
+                          f"mill.py reads format_version {FORMAT_VERSION}")
+    return _checked(path, data, META_KEYS, {})
+
+
+def read_frame(path, meta):
+    """Read and check one frame file against its folder's meta data.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``frame_NNNNN.npz`` file.
+    meta : dict
+        From :func:`read_meta`: gives the sizes n, nseg and m.
+
+    Returns
+    -------
+    dict
+        The keys of FRAME_KEYS: scalars as Python int or float, the rest as
+        arrays (float arrays as float64).
+
+    Raises
+    ------
+    ResultError
+        If the file is missing or cannot be used, or its shapes disagree
+        with ``meta``.
+    """
+    path = os.fspath(path)
+    where = "as in meta.npz"
+    sizes = {"n": (len(meta["radius"]), where), "nseg": (len(meta["segments"]), where),
+             "m": (len(meta["grid"]), where)}
+    frame = _checked(path, _load_npz(path), FRAME_KEYS, sizes)
+    if frame["n_contacts"] != len(frame["contact_kind"]):
+        raise ResultError(f"{path}: n_contacts is {frame['n_contacts']} but it holds "
+                          f"{len(frame['contact_kind'])} contacts")
+    return frame
+
+
+def _load_npz(path):
+    """All arrays of the .npz file ``path``, as a dict, or ResultError."""
+    import zipfile  # stdlib, imported here as the module imports only numpy at its top
+    if not os.path.isfile(path):
+        raise ResultError(f"{path} does not exist")
+    try:
+        if not zipfile.is_zipfile(path):
+            raise ResultError(f"{path} is not an .npz file (corrupt or half-written?)")
+        with np.load(path, allow_pickle=False) as data:
+            out = {}
+            for key in data.files:
+                try:
+                    out[key] = data[key]
+                except ValueError as err:
+                    if "allow_pickle" not in str(err):
+                        raise
+                    raise ResultError(f"{path}: {key} holds pickled (object) data, "
+                                      f"which is never loaded") from None
+            return out
+    except ResultError:
+        raise
+    except Exception as err:  # BadZipFile, zlib.error, EOFError, OSError...
+        reason = str(err) or type(err).__name__
+        raise ResultError(f"{path} cannot be read (corrupt or half-written?): {reason}") \
+            from None
+
+
+def _checked(path, data, table, sizes, exact=False):
+    """The values of ``table``'s keys in ``data``, checked and converted.
+
+    ``sizes`` maps the letters of the shapes to (value, where it came
+    from); a letter met for the first time is bound here (in place).  With
+    ``exact``, keys not in ``table`` are an error too (for writing).
+    """
+    missing = [key for key in table if key not in data]
+    if missing:
+        raise ResultError(f"{path} lacks {', '.join(missing)} (format version "
+                          f"{FORMAT_VERSION})")
+    if exact:
+        extra = sorted(set(data) - set(table))
+        if extra:
+            raise ResultError(f"{path}: {', '.join(extra)} not in the result format "
+                              f"(mill.py, section result format)")
+    out = {}
+    for key, (kind, shape, _) in table.items():
+        a = np.asarray(data[key])
+        if a.dtype.kind not in _DTYPE_KINDS[kind]:
+            raise ResultError(f"{path}: {key} has dtype {a.dtype}, expected "
+                              f"{kind.__name__}")
+        expected = []
+        for size in shape:
+            if isinstance(size, str):
+                if size not in sizes and len(expected) < a.ndim:
+                    sizes[size] = (a.shape[len(expected)], f"as in {key}")
+                size = sizes.get(size, (size, ""))[0]
+            expected.append(size)
+        if a.shape != tuple(expected):
+            letters = [s for s in shape if isinstance(s, str) and s in sizes]
+            binding = ", ".join(f"{s} = {sizes[s][0]} {sizes[s][1]}" for s in letters)
+            want = ", ".join(map(str, shape)) + ("," if len(shape) == 1 else "")
+            raise ResultError(f"{path}: {key} has shape {a.shape}, expected ({want})"
+                              + (f" with {binding}" if binding else ""))
+        if shape == ():
+            out[key] = kind(a)
+        else:
+            out[key] = a.astype(float, copy=False) if kind is float else a
+    return out
+
+
 # -------------------------------------------------------------- validation ---
 
 def _check_grains(x, r):
