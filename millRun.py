@@ -4,15 +4,13 @@
     python millRun.py --help           # every option, with units
     python millAnimate.py              # replay result/
 
-The result folder holds ``meta.npz`` (the scene: segments at t = 0, radii,
-masses, parameters, stress grid) and one ``frame_NNNNN.npz`` per frame
-(positions, velocities, spins, segments, contacts, stress, energies).  Each
-frame is written under a temporary name and renamed, so an interrupted run
-leaves only complete frames; ``--resume`` continues from the last one.
+The result folder (``meta.npz`` and ``frame_NNNNN.npz`` files) is written
+and read with mill.py's section "result format", where the format is
+documented; every file on disk is complete, so an interrupted run can go
+on with ``--resume`` from its last frame.
 """
 
 import argparse
-import glob
 import math
 import os
 import signal
@@ -23,7 +21,6 @@ import numpy as np
 
 import mill
 
-FORMAT_VERSION = 1
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT_MESH = os.path.join(HERE, "meshes", "mill.msh")
 
@@ -180,7 +177,7 @@ def build_scene(args):
     stress_radius = 2.0 * (rmin + rmax)
     if not args.no_stress:
         grid, stress_radius = mill.stress_grid(ends, rmin + rmax)
-    return dict(format_version=FORMAT_VERSION, segments=ends, radius=r, mass=mass,
+    return dict(format_version=mill.FORMAT_VERSION, segments=ends, radius=r, mass=mass,
                 density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
                 contact_time=tc, omega=omega,
                 rotate_boundary=args.rotate_boundary == "yes" or (
@@ -259,25 +256,6 @@ def lattice_inside(ends, n, rmax, mesh):
 
 # ------------------------------------------------------------------- frames ---
 
-def frame_path(folder, k):
-    return os.path.join(folder, f"frame_{k:05d}.npz")
-
-
-def write_atomic(path, **arrays):
-    """np.savez to a temporary name, then rename: readers see whole files."""
-    folder, name = os.path.split(path)
-    tmp = os.path.join(folder, f".{name}.tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def list_frames(folder):
-    return sorted(glob.glob(os.path.join(folder, "frame_[0-9][0-9][0-9][0-9][0-9].npz")))
-
-
 def make_simulation(meta, x, v, w, t, history=None, forces=None):
     """The Simulation of a scene's meta data and a state."""
     kn, gn, kt, gt, mu = meta["param"]
@@ -329,10 +307,10 @@ def run(args):
             os.makedirs(folder, exist_ok=True)
         except OSError as err:
             raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
-        for old in list_frames(folder):
+        for old in mill.list_frames(folder):
             os.remove(old)
         x0 = meta.pop("x0")
-        write_atomic(os.path.join(folder, "meta.npz"), **meta)
+        mill.write_meta(folder, meta)
         n = len(meta["radius"])
         state = dict(x=x0, v=np.zeros((n, 2)), w=np.zeros(n), t=0.0)
         first_frame = 0
@@ -367,7 +345,7 @@ def run(args):
     frame_no = first_frame
     try:
         if frame_no == 0:
-            write_atomic(frame_path(folder, 0), **frame_arrays(sim, meta, not args.no_stress))
+            mill.write_frame(folder, 0, frame_arrays(sim, meta, not args.no_stress))
             frame_no = 1
         while sim.steps < total_steps and not stop["now"]:
             nsteps = min(steps_per_frame - sim.steps % steps_per_frame, total_steps - sim.steps)
@@ -378,8 +356,7 @@ def run(args):
                 raise RunError(f"{err}. Frames 0 to {frame_no - 1} in {folder}/ are valid.") \
                     from None
             if sim.steps % steps_per_frame == 0:
-                write_atomic(frame_path(folder, frame_no),
-                             **frame_arrays(sim, meta, not args.no_stress))
+                mill.write_frame(folder, frame_no, frame_arrays(sim, meta, not args.no_stress))
                 frame_no += 1
             now = clock.perf_counter()
             if not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
@@ -411,29 +388,24 @@ def run(args):
 
 
 def load_for_resume(folder):
-    path = os.path.join(folder, "meta.npz")
-    if not os.path.isfile(path):
-        raise RunError(f"--resume: {path} does not exist: nothing to resume")
-    with np.load(path) as data:
-        meta = {k: data[k] for k in data.files}
-    if int(meta.get("format_version", -1)) != FORMAT_VERSION:
-        raise RunError(f"--resume: {path} has format version {meta.get('format_version')}, "
-                       f"this millRun.py writes {FORMAT_VERSION}")
-    meta["mesh"] = str(meta["mesh"])
-    for path in reversed(list_frames(folder)):
+    """The meta data and the state of the last readable frame of a result
+    folder, and the number of the frame to write next."""
+    try:
+        meta = mill.read_meta(folder)
+        paths = mill.list_frames(folder)
+    except mill.ResultError as err:
+        raise RunError(f"--resume: {err}: nothing to resume") from None
+    for path in reversed(paths):
         try:
-            with np.load(path) as f:
-                state = dict(x=f["x"], v=f["v"], w=f["w"], t=float(f["time"]),
-                             step=int(f["step"]),
-                             history=(f["contact_kind"], f["contact_i"], f["contact_j"],
-                                      f["contact_dt"]),
-                             forces=(f["force"], f["torque"]),
-                             dissipated=float(f["dissipated_energy"]))
-        except Exception as err:  # a damaged frame: try the one before
-            print(f"millRun: warning: skipping unreadable {path}: {err}", file=sys.stderr)
+            f = mill.read_frame(path, meta)
+        except mill.ResultError as err:  # a damaged frame: try the one before
+            print(f"millRun: warning: skipping {err}", file=sys.stderr)
             continue
-        number = int(os.path.basename(path)[6:11])
-        return meta, state, number + 1
+        state = dict(x=f["x"], v=f["v"], w=f["w"], t=f["time"], step=f["step"],
+                     history=(f["contact_kind"], f["contact_i"], f["contact_j"],
+                              f["contact_dt"]),
+                     forces=(f["force"], f["torque"]), dissipated=f["dissipated_energy"])
+        return meta, state, mill.frame_number(path) + 1
     raise RunError(f"--resume: no complete frame in {folder}")
 
 

@@ -23,7 +23,7 @@ def load_run(folder):
     with np.load(os.path.join(folder, "meta.npz")) as m:
         meta = {k: m[k] for k in m.files}
     frames = []
-    for path in millRun.list_frames(folder):
+    for path in mill.list_frames(folder):
         with np.load(path) as f:
             frames.append({k: f[k] for k in f.files})
     return meta, frames
@@ -80,7 +80,7 @@ def test_resume_continues_exactly_where_an_uninterrupted_run_goes(tmp_path):
     assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--out", whole]) == 0
     assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--out", part]) == 0
     # Drop the last two frames, as if the run had been killed after frame 2.
-    frames = millRun.list_frames(part)
+    frames = mill.list_frames(part)
     for path in frames[3:]:
         os.remove(path)
     assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--out", part,
@@ -100,7 +100,9 @@ def _run_until_frames(out, count, extra=()):
         "--time", "5", "--frames", "500", "--out", out] + list(extra)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while len(millRun.list_frames(out)) < count and time.time() < deadline:
+    # The folder appears when millRun has built its scene.
+    while (not os.path.isdir(out) or len(mill.list_frames(out)) < count) \
+            and time.time() < deadline:
         if proc.poll() is not None:
             raise AssertionError(f"millRun ended early: {proc.communicate()}")
         time.sleep(0.05)
@@ -112,7 +114,7 @@ def test_killed_run_leaves_only_complete_frames_and_resumes(tmp_path):
     proc = _run_until_frames(out, 3)
     proc.kill()
     proc.communicate()
-    frames = millRun.list_frames(out)
+    frames = mill.list_frames(out)
     assert len(frames) >= 3
     for path in frames:  # every frame present loads whole
         with np.load(path) as f:
@@ -122,7 +124,7 @@ def test_killed_run_leaves_only_complete_frames_and_resumes(tmp_path):
     target = last_time + 0.02
     assert millRun.main(TINY + ["--time", f"{target}", "--frames", "500", "--out", out,
                                 "--resume"]) == 0
-    after = millRun.list_frames(out)
+    after = mill.list_frames(out)
     assert len(after) > len(frames)
     times = [float(np.load(p)["time"]) for p in after]
     assert all(t1 > t0 for t0, t1 in zip(times, times[1:]))
@@ -138,7 +140,7 @@ def test_ctrl_c_ends_cleanly_with_a_message(tmp_path):
     assert proc.returncode == 130, stderr
     assert "interrupted" in stdout and "--resume" in stdout
     assert "Traceback" not in stderr
-    for path in millRun.list_frames(out):
+    for path in mill.list_frames(out):
         np.load(path)["x"]
 
 
@@ -166,3 +168,56 @@ def test_readme_module_example_runs_and_finds_the_contacts_it_claims(capsys, mon
     monkeypatch.chdir(ROOT)
     exec(compile(code, "README.md", "exec"), {})
     assert capsys.readouterr().out.strip() == claimed
+
+
+def corrupt_garbage(path):
+    path.write_bytes(b"\x80\x04 not an npz at all")         # np.load: "pickled data"
+
+
+def corrupt_truncated(path):
+    path.write_bytes(path.read_bytes()[:200])
+
+
+def corrupt_object_array(path):
+    with np.load(path) as m:
+        data = {k: m[k] for k in m.files}
+    data["mesh"] = np.array(["mill.msh", None], dtype=object)
+    with open(path, "wb") as fh:
+        np.savez(fh, **data)
+
+
+def corrupt_version(path):
+    with np.load(path) as m:
+        data = {k: m[k] for k in m.files}
+    data["format_version"] = 2
+    with open(path, "wb") as fh:
+        np.savez(fh, **data)
+
+
+def corrupt_missing_key(path):
+    with np.load(path) as m:
+        data = {k: m[k] for k in m.files if k != "frame_interval"}
+    with open(path, "wb") as fh:
+        np.savez(fh, **data)
+
+
+@pytest.mark.parametrize("corrupt, words", [
+    (corrupt_garbage, ["not an .npz file"]),
+    (corrupt_truncated, ["not an .npz file"]),
+    (corrupt_object_array, ["mesh", "pickled"]),
+    (corrupt_version, ["format_version 2"]),
+    (corrupt_missing_key, ["lacks frame_interval"]),
+])
+def test_resume_with_a_bad_meta_file_ends_in_one_clear_line(tmp_path, capsys, corrupt, words):
+    out = tmp_path / "run"
+    args = TINY + ["--time", "0.002", "--frames", "2", "--no-stress", "--out", str(out)]
+    assert millRun.main(args) == 0
+    corrupt(out / "meta.npz")
+    capsys.readouterr()
+    assert millRun.main(args + ["--resume"]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("millRun: error: --resume: ") and "meta.npz" in lines[0], err
+    for word in words:
+        assert word in lines[0], err

@@ -181,7 +181,7 @@ def test_energy_growth_that_the_step_checks_let_through_is_stopped_by_check_ener
 
 def load_frames(folder):
     frames = []
-    for path in millRun.list_frames(folder):
+    for path in mill.list_frames(folder):
         with np.load(path) as f:
             frames.append({k: f[k] for k in f.files})
     return frames
