@@ -78,7 +78,11 @@ def parse_args(argv=None):
                    help="time step (s); default: 1/30 of the estimated contact time")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
-    g.add_argument("--frames", type=int, default=60, help="number of frames to write")
+    g.add_argument("--frames", type=int, default=60, metavar="N",
+                   help="cut --time into N equal intervals and write a frame at each end: "
+                        "frames 0 (the start) to N, N + 1 files, each within one time "
+                        "step of k --time/N; --resume keeps the run's interval and goes "
+                        "on to --time (default: %(default)s)")
     g = p.add_argument_group("output")
     g.add_argument("--out", default="result", help="output folder")
     g.add_argument("--resume", action="store_true",
@@ -177,6 +181,11 @@ def build_scene(args):
     stress_radius = 2.0 * (rmin + rmax)
     if not args.no_stress:
         grid, stress_radius = mill.stress_grid(ends, rmin + rmax)
+    interval = args.time / args.frames
+    if interval < dt:
+        raise RunError(f"--frames {args.frames} over --time {args.time:g} s is a frame every "
+                       f"{interval:.3g} s, less than the time step {dt:.3g} s: ask for at most "
+                       f"{max(1, int(args.time / dt))} frames or a longer --time")
     return dict(format_version=mill.FORMAT_VERSION, segments=ends, radius=r, mass=mass,
                 density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
                 contact_time=tc, omega=omega,
@@ -184,12 +193,14 @@ def build_scene(args):
                     args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
                 gravity=np.array([0.0, -args.gravity]), grid=grid,
                 stress_radius=stress_radius, mesh=os.path.basename(args.mesh),
-                frame_interval=frame_steps(args.time, dt, args.frames) * dt, x0=x)
+                frame_interval=interval, x0=x)
 
 
-def frame_steps(duration, dt, frames):
-    """Steps between frames: ``frames`` equal intervals over ``duration``."""
-    return max(1, int(round(duration / dt)) // max(frames, 1))
+def frame_step(k, interval, dt):
+    """The step of frame k: frames ``interval`` apart in simulated time, each
+    on the step nearest to k*interval (at most half a step off, and with
+    interval >= dt never two frames on one step)."""
+    return int(round(k * interval / dt))
 
 
 def check_time_step(dt, tc, force):
@@ -324,13 +335,14 @@ def run(args):
         sim.steps = state["step"]
     dt = float(meta["dt"])
     interval = float(meta["frame_interval"])
-    steps_per_frame = max(1, int(round(interval / dt)))
-    # The run ends on a frame: --time rounded to a whole number of frames.
-    total_steps = steps_per_frame * max(1, int(round(args.time / (steps_per_frame * dt))))
+    # The run ends on a frame: --time rounded to a whole number of frame
+    # intervals (exactly --frames of them for a new run).
+    last_frame = max(1, int(round(args.time / interval)))
+    total_steps = frame_step(last_frame, interval, dt)
     n = len(sim.r)
     print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
           f"dt = {dt:.3g} s (t_c/{float(meta['contact_time']) / dt:.0f}), "
-          f"{total_steps} steps, a frame every {steps_per_frame} steps, "
+          f"{total_steps} steps, frames 0 to {last_frame} every {interval:.3g} s, "
           f"{'turning' if sim.rotate_boundary else 'fixed'} segments, "
           f"{'brief list API' if args.brief_api else 'fast path'} -> {folder}/")
 
@@ -347,17 +359,16 @@ def run(args):
         if frame_no == 0:
             mill.write_frame(folder, 0, frame_arrays(sim, meta, not args.no_stress))
             frame_no = 1
-        while sim.steps < total_steps and not stop["now"]:
-            nsteps = min(steps_per_frame - sim.steps % steps_per_frame, total_steps - sim.steps)
+        while frame_no <= last_frame and not stop["now"]:
+            nsteps = frame_step(frame_no, interval, dt) - sim.steps
             try:
                 sim.step(nsteps, brief_api=args.brief_api)
                 sim.check_energy()
             except mill.InstabilityError as err:
                 raise RunError(f"{err}. Frames 0 to {frame_no - 1} in {folder}/ are valid.") \
                     from None
-            if sim.steps % steps_per_frame == 0:
-                mill.write_frame(folder, frame_no, frame_arrays(sim, meta, not args.no_stress))
-                frame_no += 1
+            mill.write_frame(folder, frame_no, frame_arrays(sim, meta, not args.no_stress))
+            frame_no += 1
             now = clock.perf_counter()
             if not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
                 last_print = now

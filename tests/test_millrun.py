@@ -221,3 +221,26 @@ def test_resume_with_a_bad_meta_file_ends_in_one_clear_line(tmp_path, capsys, co
     assert lines[0].startswith("millRun: error: --resume: ") and "meta.npz" in lines[0], err
     for word in words:
         assert word in lines[0], err
+
+
+def test_frames_n_gives_frames_0_to_n_each_within_a_step_of_its_time(tmp_path):
+    """--time 0.01 --frames 60 is 5.5 steps a frame here: the frame interval
+    used to be rounded down to 5 steps, which wrote 67 frames, not 61."""
+    out = str(tmp_path / "short")
+    assert millRun.main(TINY + ["--time", "0.01", "--frames", "60", "--no-stress",
+                                "--out", out]) == 0
+    meta, frames = load_run(out)
+    assert [mill.frame_number(p) for p in mill.list_frames(out)] == list(range(61))
+    dt = float(meta["dt"])
+    times = np.array([float(f["time"]) for f in frames])
+    np.testing.assert_allclose(times, 0.01 * np.arange(61) / 60, atol=0.5 * dt + 1e-15)
+    assert float(meta["frame_interval"]) == pytest.approx(0.01 / 60)
+
+
+def test_more_frames_than_time_steps_is_refused_naming_frames(tmp_path, capsys):
+    status = millRun.main(TINY + ["--time", "1e-4", "--frames", "60",
+                                  "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert status == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("millRun: error: --frames 60"), err
