@@ -22,7 +22,7 @@ import numpy as np
 import mill
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_MESH = os.path.join(HERE, "meshes", "mill.msh")
+DEFAULT_MESH = os.path.join("meshes", "mill.msh")  # relative to this script
 
 
 class RunError(Exception):
@@ -32,22 +32,29 @@ class RunError(Exception):
 # ------------------------------------------------------------------ options ---
 
 def parse_args(argv=None):
+    # Defaults are written into the help texts by hand ("%(default)s" where
+    # the value itself says it): ArgumentDefaultsHelpFormatter would add
+    # "(default: None)" to every computed default.
     p = argparse.ArgumentParser(
         description="Simulate a tumbling mill with the discrete element method and write "
-                    "frames to a result folder (replay them with millAnimate.py).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "frames to a result folder (replay them with millAnimate.py).")
     g = p.add_argument_group("scene")
-    g.add_argument("--mesh", default=DEFAULT_MESH, help="gmsh .msh file of the boundary (m)")
+    g.add_argument("--mesh", help=f"gmsh .msh file of the boundary (m) (default: "
+                                  f"{DEFAULT_MESH}, beside millRun.py)")
     g.add_argument("--grains", type=int, default=None,
                    help="number of grains (default: from --fill)")
     g.add_argument("--fill", type=float, default=0.25,
                    help="fraction of the boundary's area covered by grains, used when "
-                        "--grains is not given")
+                        "--grains is not given (default: %(default)s)")
     g.add_argument("--radius", type=float, nargs=2, default=(2.5e-3, 3.5e-3),
-                   metavar=("RMIN", "RMAX"), help="grain radii, uniform in [RMIN, RMAX] (m)")
-    g.add_argument("--density", type=float, default=2500.0, help="grain density (kg/m^3)")
-    g.add_argument("--seed", type=int, default=0, help="random seed of the radii")
-    g.add_argument("--gravity", type=float, default=9.81, help="gravity, pointing -y (m/s^2)")
+                   metavar=("RMIN", "RMAX"),
+                   help="grain radii, uniform in [RMIN, RMAX] (m) (default: 2.5e-3 3.5e-3)")
+    g.add_argument("--density", type=float, default=2500.0,
+                   help="grain density (kg/m^3) (default: %(default)s)")
+    g.add_argument("--seed", type=int, default=0,
+                   help="random seed of the radii (default: %(default)s)")
+    g.add_argument("--gravity", type=float, default=9.81,
+                   help="gravity, pointing -y (m/s^2) (default: %(default)s)")
     g = p.add_argument_group("rotation (one of)")
     r = g.add_mutually_exclusive_group()
     r.add_argument("--omega", type=float, help="mill angular velocity (rad/s, >0 counter-clockwise)")
@@ -60,22 +67,25 @@ def parse_args(argv=None):
                         "place and only give them the rotation's velocity, as the brief "
                         "does (no: exact only for a boundary with rotational symmetry); "
                         "auto: no for a regular polygon centred on the origin (a smooth "
-                        "drum), yes otherwise (lifters)")
+                        "drum), yes otherwise (lifters) (default: %(default)s)")
     g = p.add_argument_group("contact law (Hertz + dashpot, tangential spring + Coulomb)")
-    g.add_argument("--kn", type=float, default=5e7, help="Hertz stiffness (N/m^1.5 per m)")
+    g.add_argument("--kn", type=float, default=5e7,
+                   help="Hertz stiffness (N/m^1.5 per m) (default: %(default)g)")
     g.add_argument("--gn", type=float, default=None,
-                   help="normal viscosity (N s/m per m); default: restitution 0.5 at 1 m/s "
-                        "for two mean grains")
+                   help="normal viscosity (N s/m per m) (default: restitution 0.5 at "
+                        "1 m/s for two mean grains)")
     g.add_argument("--kt", type=float, default=None,
-                   help="tangential stiffness (N/m per m); default 2/7 of the normal "
-                        "stiffness linearised at a 1 m/s impact")
-    g.add_argument("--gt", type=float, default=None, help="tangential viscosity (N s/m); "
-                   "default gn/2")
-    g.add_argument("--mu", type=float, default=0.5, help="Coulomb friction coefficient (-)")
+                   help="tangential stiffness (N/m per m) (default: 2/7 of the normal "
+                        "stiffness linearised at a 1 m/s impact)")
+    g.add_argument("--gt", type=float, default=None,
+                   help="tangential viscosity (N s/m per m) (default: gn/2)")
+    g.add_argument("--mu", type=float, default=0.5,
+                   help="Coulomb friction coefficient (-) (default: %(default)s)")
     g = p.add_argument_group("time")
-    g.add_argument("--time", type=float, default=2.0, help="simulated time (s)")
+    g.add_argument("--time", type=float, default=2.0,
+                   help="simulated time (s) (default: %(default)s)")
     g.add_argument("--dt", type=float, default=None,
-                   help="time step (s); default: 1/30 of the estimated contact time")
+                   help="time step (s) (default: 1/30 of the estimated contact time)")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
     g.add_argument("--frames", type=int, default=60, metavar="N",
@@ -84,7 +94,7 @@ def parse_args(argv=None):
                         "step of k --time/N; --resume keeps the run's interval and goes "
                         "on to --time (default: %(default)s)")
     g = p.add_argument_group("output")
-    g.add_argument("--out", default="result", help="output folder")
+    g.add_argument("--out", default="result", help="output folder (default: %(default)s)")
     g.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last frame, up to --time")
     g.add_argument("--brief-api", action="store_true",
@@ -93,6 +103,8 @@ def parse_args(argv=None):
     g.add_argument("--no-stress", action="store_true", help="do not compute the stress field")
     g.add_argument("--quiet", action="store_true", help="no progress line")
     args = p.parse_args(argv)
+    if args.mesh is None:
+        args.mesh = os.path.join(HERE, DEFAULT_MESH)
     return args
 
 

@@ -244,3 +244,16 @@ def test_more_frames_than_time_steps_is_refused_naming_frames(tmp_path, capsys):
     assert status == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("millRun: error: --frames 60"), err
+
+
+def test_help_shows_each_default_once_and_the_mesh_relative_to_the_script(capsys):
+    with pytest.raises(SystemExit) as exc:
+        millRun.parse_args(["--help"])
+    assert exc.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())   # undo the line wrapping
+    assert "(default: None)" not in text
+    assert ROOT not in text
+    assert "(default: meshes/mill.msh, beside millRun.py)" in text
+    # One default per option: no option's help holds two.
+    for chunk in text.split(" --")[1:]:
+        assert chunk.count("default") <= 1, chunk
