@@ -1,4 +1,5 @@
-"""Tests of millAnimate.py on small fake result folders (headless, fast)."""
+"""Tests of millAnimate.py on small hand-made result folders and on a real
+millRun.py run (headless, fast)."""
 
 import os
 import sys
@@ -15,7 +16,11 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from PIL import Image  # noqa: E402
 
+import mill  # noqa: E402
 import millAnimate  # noqa: E402
+import millRun  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 N_GRAINS = 20
 HALF = 0.05
@@ -26,25 +31,18 @@ def square_segments(half=HALF):
     return np.stack([c, np.roll(c, -1, axis=0)], axis=1)       # (4, 2, 2)
 
 
-def write_npz(path, **data):
-    """Write like millRun.py: to a dot-named temporary file, then rename."""
-    tmp = path.with_name("." + path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **data)
-    os.replace(tmp, path)
-
-
-def write_meta(folder, version=1, omega=0.5, grid=True):
+def write_meta(folder, omega=0.5, grid=True):
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(1)
     radius = rng.uniform(3e-3, 5e-3, N_GRAINS)
     g = np.array([[x, y] for y in (-0.025, 0.025) for x in (-0.025, 0.025)]) if grid \
         else np.zeros((0, 2))
-    write_npz(folder / "meta.npz", format_version=version, segments=square_segments(),
-              radius=radius, mass=1000 * np.pi * radius ** 2,
-              param=np.array([1e5, 1.0, 1e5, 1.0, 0.5]), dt=1e-5, omega=omega,
-              gravity=np.array([0.0, -9.81]), grid=g, stress_radius=0.02,
-              mesh="meshes/box.msh", frame_interval=0.01)
+    mill.write_meta(folder, dict(
+        format_version=mill.FORMAT_VERSION, segments=square_segments(), radius=radius,
+        mass=1000 * np.pi * radius ** 2, density=1000.0,
+        param=np.array([1e5, 1.0, 1e5, 1.0, 0.5]), dt=1e-5, contact_time=3e-4, omega=omega,
+        rotate_boundary=True, gravity=np.array([0.0, -9.81]), grid=g, stress_radius=0.02,
+        mesh="box.msh", frame_interval=0.01))
     return radius
 
 
@@ -59,11 +57,16 @@ def write_frame(folder, k, omega=0.5):
     stress[:, 0, 0] = [100.0 * (k + 1), 200, 300, 400]
     stress[:, 1, 1] = [150.0, 250, 350, 450]
     stress[:, 0, 1] = stress[:, 1, 0] = [10.0, -20, 30, -40]
-    write_npz(folder / f"frame_{k:05d}.npz", time=t, step=1000 * k, x=x, v=v, w=w,
-              segments=millAnimate.rotate(square_segments(), omega * t),
-              n_contacts=30 + k, stress=stress, kinetic_energy=0.5 * np.sum(v ** 2),
-              rotational_energy=0.01 * k, potential_energy=1.0, elastic_energy=0.1,
-              dissipated_energy=0.2 * k, max_overlap=0.01)
+    q = 30 + k
+    mill.write_frame(folder, k, dict(
+        time=t, step=1000 * k, x=x, v=v, w=w,
+        segments=mill.rotate_points(square_segments(), omega * t),
+        force=np.zeros((N_GRAINS, 2)), torque=np.zeros(N_GRAINS), n_contacts=q,
+        contact_kind=np.zeros(q, dtype=int), contact_i=np.zeros(q, dtype=int),
+        contact_j=np.ones(q, dtype=int), contact_dt=np.zeros(q), stress=stress,
+        kinetic_energy=0.5 * np.sum(v ** 2), rotational_energy=0.01 * k,
+        potential_energy=1.0, elastic_energy=0.1, dissipated_energy=0.2 * k,
+        max_overlap=0.01))
 
 
 @pytest.fixture
@@ -160,8 +163,10 @@ def test_no_frames(tmp_path, capsys):
 
 def test_wrong_format_version(tmp_path, capsys):
     folder = tmp_path / "v2"
-    write_meta(folder, version=2)
+    write_meta(folder)
     write_frame(folder, 0)
+    with np.load(folder / "meta.npz") as m:
+        np.savez(folder / "meta.npz", **dict({k: m[k] for k in m.files}, format_version=2))
     expect_error([str(folder), "--png", str(tmp_path / "a.png")], capsys,
                  "format_version 2")
 
@@ -190,18 +195,18 @@ def test_only_corrupt_frames(tmp_path, capsys):
 
 
 def test_bad_shape_frame(result, tmp_path, capsys):
-    np.savez(result / "frame_00003.npz", time=0.03, x=np.zeros((5, 2)), v=np.zeros((5, 2)),
-             w=np.zeros(5))
+    with np.load(result / "frame_00002.npz") as f:
+        np.savez(result / "frame_00003.npz", **dict({k: f[k] for k in f.files},
+                                                    x=np.zeros((5, 2))))
     expect_error([str(result), "--png", str(tmp_path / "a.png"), "--frame", "-1"], capsys,
-                 "frame_00003.npz", "meta.npz has 20")
+                 "frame_00003.npz", "x has shape (5, 2)", "n = 20 as in meta.npz")
 
 
-def test_list_frames_sorted(tmp_path):
-    for name in ("frame_00010.npz", "frame_00002.npz", "frame_100000.npz",
-                 ".frame_00011.npz.tmp", "meta.npz", "frame_x.npz"):
-        (tmp_path / name).write_bytes(b"")
-    names = [p.name for p in millAnimate.list_frames(tmp_path)]
-    assert names == ["frame_00002.npz", "frame_00010.npz", "frame_100000.npz"]
+def test_frame_lacking_a_key_is_an_error_naming_it(result, tmp_path, capsys):
+    with np.load(result / "frame_00002.npz") as f:
+        np.savez(result / "frame_00002.npz", **{k: f[k] for k in f.files if k != "segments"})
+    expect_error([str(result), "--png", str(tmp_path / "a.png"), "--frame", "2"], capsys,
+                 "frame_00002.npz", "lacks segments")
 
 
 def test_follower_picks_up_new_frames(tmp_path):
@@ -209,7 +214,7 @@ def test_follower_picks_up_new_frames(tmp_path):
     write_meta(folder)
     write_frame(folder, 0)
     write_frame(folder, 1)
-    meta = millAnimate.load_meta(folder)
+    meta = mill.read_meta(folder)
     now = [0.0]
     follower = millAnimate.FrameFollower(folder, meta, wait=3.0, poll=0.5,
                                          clock=lambda: now[0])
@@ -226,7 +231,7 @@ def test_follower_picks_up_new_frames(tmp_path):
 
 
 def test_follower_loop(result):
-    meta = millAnimate.load_meta(result)
+    meta = mill.read_meta(result)
     follower = millAnimate.FrameFollower(result, meta, wait=0.0, loop=True)
     numbers = []
     for frame in follower:
@@ -240,17 +245,6 @@ def test_stress_field():
     s = np.array([[[3.0, 1.0], [1.0, 1.0]]])
     assert millAnimate.stress_field(s, "pressure") == pytest.approx([2.0])
     assert millAnimate.stress_field(s, "shear") == pytest.approx([np.sqrt(2.0)])
-
-
-def test_missing_segments_follow_omega(result):
-    meta = millAnimate.load_meta(result)
-    path = result / "frame_00009.npz"
-    np.savez(path, time=np.pi, x=np.zeros((N_GRAINS, 2)), v=np.zeros((N_GRAINS, 2)),
-             w=np.zeros(N_GRAINS))
-    frame = millAnimate.load_frame(path, meta)
-    # omega = 0.5 rad/s for pi seconds: a quarter turn counter-clockwise.
-    expected = np.stack([-meta["segments"][..., 1], meta["segments"][..., 0]], axis=-1)
-    assert np.allclose(frame["segments"], expected)
 
 
 def test_unwritable_output(result, tmp_path, capsys):
@@ -289,3 +283,85 @@ def test_show_follows_live_run(result, monkeypatch):
     plt.close("all")
     assert played == [0, 1, 2, 3]
     assert np.allclose(energy, [0.0, 0.01, 0.02, 0.03])
+
+
+def test_showing_without_a_display_is_a_clear_error(result, capsys):
+    expect_error([str(result)], capsys, "no interactive display", "--save")
+
+
+# ------------------------------------------------- a real millRun.py folder ---
+
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory):
+    """A real millRun.py run: 20 grains in the smooth drum, frames 0 to 3."""
+    out = tmp_path_factory.mktemp("real") / "run"
+    assert millRun.main(["--mesh", os.path.join(ROOT, "meshes", "drum.msh"), "--grains", "20",
+                         "--time", "0.01", "--frames", "3", "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_real_run_reads_back_as_written(real_run):
+    meta = mill.read_meta(real_run)
+    assert len(meta["radius"]) == 20 and len(meta["grid"]) > 0
+    frames = list(millAnimate.FrameFollower(real_run, meta, wait=0.0))
+    assert [f["number"] for f in frames] == [0, 1, 2, 3]
+    times = np.array([f["time"] for f in frames])
+    np.testing.assert_allclose(times, [0.0, 0.01 / 3, 0.02 / 3, 0.01], atol=meta["dt"])
+    assert np.all(np.diff(times) > 0)
+    series = millAnimate.energy_series(mill.list_frames(real_run), meta)
+    np.testing.assert_array_equal(series["time"], times)
+    assert series["kinetic_energy"][0] == 0.0 < series["kinetic_energy"][-1]   # released at rest
+
+
+def test_real_run_figure_draws_each_grain_and_the_stress_inside(real_run):
+    import matplotlib.pyplot as plt
+    meta = mill.read_meta(real_run)
+    follower = millAnimate.FrameFollower(real_run, meta)
+    first, last = follower.load(follower.paths[0]), follower.load(follower.paths[-1])
+    fig, view = millAnimate.make_figure(meta, first, stress="pressure")
+    millAnimate.draw_frame(view, last)
+    np.testing.assert_array_equal(view["grains"].get_offsets(), last["x"])
+    np.testing.assert_allclose(view["grains"].get_array(), np.hypot(*last["v"].T))
+    shown = np.ma.masked_invalid(view["stress_art"].get_array())
+    assert shown.count() == len(meta["grid"])          # one cell per grid point
+    np.testing.assert_allclose(np.sort(shown.compressed()),
+                               np.sort(millAnimate.stress_field(last["stress"], "pressure")))
+    assert "frame 3" in view["text"].get_text()
+    plt.close(fig)
+
+
+def test_real_run_png_and_gif(real_run, tmp_path, capsys):
+    png = tmp_path / "real.png"
+    assert millAnimate.main([str(real_run), "--png", str(png), "--stress", "pressure",
+                             "--plot", "--dpi", "40"]) == 0
+    assert "t = 0.010 s" in capsys.readouterr().err              # the last frame
+    assert_not_blank(png)
+    assert_not_blank(tmp_path / "real_energy.png")
+    gif = tmp_path / "real.gif"
+    assert millAnimate.main([str(real_run), "--save", str(gif), "--color", "spin",
+                             "--dpi", "30"]) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == 4
+    assert "(4 frames)" in capsys.readouterr().err
+
+
+def test_frames_past_99999_are_last_for_the_animation_and_for_resume(real_run, tmp_path,
+                                                                      capsys):
+    """frame_100000.npz follows frame_99999.npz for every reader: millRun's
+    five-digit glob used to miss it, so --resume went on from frame 99999."""
+    import shutil
+    folder = tmp_path / "long"
+    shutil.copytree(real_run, folder)
+    os.rename(folder / "frame_00001.npz", folder / "frame_99999.npz")
+    os.rename(folder / "frame_00003.npz", folder / "frame_100000.npz")
+    os.remove(folder / "frame_00002.npz")
+    meta = mill.read_meta(folder)
+    numbers = [f["number"] for f in millAnimate.FrameFollower(folder, meta, wait=0.0)]
+    assert numbers == [0, 99999, 100000]
+    _, state, next_number = millRun.load_for_resume(str(folder))
+    assert next_number == 100001
+    last = mill.read_frame(folder / "frame_100000.npz", meta)
+    assert state["t"] == last["time"] and state["step"] == last["step"]
+    png = tmp_path / "last.png"
+    assert millAnimate.main([str(folder), "--png", str(png), "--dpi", "30"]) == 0
+    assert f"t = {last['time']:.3f} s" in capsys.readouterr().err
