@@ -4,15 +4,13 @@
     python millRun.py --help           # every option, with units
     python millAnimate.py              # replay result/
 
-The result folder holds ``meta.npz`` (the scene: segments at t = 0, radii,
-masses, parameters, stress grid) and one ``frame_NNNNN.npz`` per frame
-(positions, velocities, spins, segments, contacts, stress, energies).  Each
-frame is written under a temporary name and renamed, so an interrupted run
-leaves only complete frames; ``--resume`` continues from the last one.
+The result folder (``meta.npz`` and ``frame_NNNNN.npz`` files) is written
+and read with mill.py's section "result format", where the format is
+documented; every file on disk is complete, so an interrupted run can go
+on with ``--resume`` from its last frame.
 """
 
 import argparse
-import glob
 import math
 import os
 import signal
@@ -23,9 +21,8 @@ import numpy as np
 
 import mill
 
-FORMAT_VERSION = 1
 HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_MESH = os.path.join(HERE, "meshes", "mill.msh")
+DEFAULT_MESH = os.path.join("meshes", "mill.msh")  # relative to this script
 
 
 class RunError(Exception):
@@ -35,22 +32,29 @@ class RunError(Exception):
 # ------------------------------------------------------------------ options ---
 
 def parse_args(argv=None):
+    # Defaults are written into the help texts by hand ("%(default)s" where
+    # the value itself says it): ArgumentDefaultsHelpFormatter would add
+    # "(default: None)" to every computed default.
     p = argparse.ArgumentParser(
         description="Simulate a tumbling mill with the discrete element method and write "
-                    "frames to a result folder (replay them with millAnimate.py).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "frames to a result folder (replay them with millAnimate.py).")
     g = p.add_argument_group("scene")
-    g.add_argument("--mesh", default=DEFAULT_MESH, help="gmsh .msh file of the boundary (m)")
+    g.add_argument("--mesh", help=f"gmsh .msh file of the boundary (m) (default: "
+                                  f"{DEFAULT_MESH}, beside millRun.py)")
     g.add_argument("--grains", type=int, default=None,
                    help="number of grains (default: from --fill)")
     g.add_argument("--fill", type=float, default=0.25,
                    help="fraction of the boundary's area covered by grains, used when "
-                        "--grains is not given")
+                        "--grains is not given (default: %(default)s)")
     g.add_argument("--radius", type=float, nargs=2, default=(2.5e-3, 3.5e-3),
-                   metavar=("RMIN", "RMAX"), help="grain radii, uniform in [RMIN, RMAX] (m)")
-    g.add_argument("--density", type=float, default=2500.0, help="grain density (kg/m^3)")
-    g.add_argument("--seed", type=int, default=0, help="random seed of the radii")
-    g.add_argument("--gravity", type=float, default=9.81, help="gravity, pointing -y (m/s^2)")
+                   metavar=("RMIN", "RMAX"),
+                   help="grain radii, uniform in [RMIN, RMAX] (m) (default: 2.5e-3 3.5e-3)")
+    g.add_argument("--density", type=float, default=2500.0,
+                   help="grain density (kg/m^3) (default: %(default)s)")
+    g.add_argument("--seed", type=int, default=0,
+                   help="random seed of the radii (default: %(default)s)")
+    g.add_argument("--gravity", type=float, default=9.81,
+                   help="gravity, pointing -y (m/s^2) (default: %(default)s)")
     g = p.add_argument_group("rotation (one of)")
     r = g.add_mutually_exclusive_group()
     r.add_argument("--omega", type=float, help="mill angular velocity (rad/s, >0 counter-clockwise)")
@@ -63,27 +67,34 @@ def parse_args(argv=None):
                         "place and only give them the rotation's velocity, as the brief "
                         "does (no: exact only for a boundary with rotational symmetry); "
                         "auto: no for a regular polygon centred on the origin (a smooth "
-                        "drum), yes otherwise (lifters)")
+                        "drum), yes otherwise (lifters) (default: %(default)s)")
     g = p.add_argument_group("contact law (Hertz + dashpot, tangential spring + Coulomb)")
-    g.add_argument("--kn", type=float, default=5e7, help="Hertz stiffness (N/m^1.5 per m)")
+    g.add_argument("--kn", type=float, default=5e7,
+                   help="Hertz stiffness (N/m^1.5 per m) (default: %(default)g)")
     g.add_argument("--gn", type=float, default=None,
-                   help="normal viscosity (N s/m per m); default: restitution 0.5 at 1 m/s "
-                        "for two mean grains")
+                   help="normal viscosity (N s/m per m) (default: restitution 0.5 at "
+                        "1 m/s for two mean grains)")
     g.add_argument("--kt", type=float, default=None,
-                   help="tangential stiffness (N/m per m); default 2/7 of the normal "
-                        "stiffness linearised at a 1 m/s impact")
-    g.add_argument("--gt", type=float, default=None, help="tangential viscosity (N s/m); "
-                   "default gn/2")
-    g.add_argument("--mu", type=float, default=0.5, help="Coulomb friction coefficient (-)")
+                   help="tangential stiffness (N/m per m) (default: 2/7 of the normal "
+                        "stiffness linearised at a 1 m/s impact)")
+    g.add_argument("--gt", type=float, default=None,
+                   help="tangential viscosity (N s/m per m) (default: gn/2)")
+    g.add_argument("--mu", type=float, default=0.5,
+                   help="Coulomb friction coefficient (-) (default: %(default)s)")
     g = p.add_argument_group("time")
-    g.add_argument("--time", type=float, default=2.0, help="simulated time (s)")
+    g.add_argument("--time", type=float, default=2.0,
+                   help="simulated time (s) (default: %(default)s)")
     g.add_argument("--dt", type=float, default=None,
-                   help="time step (s); default: 1/30 of the estimated contact time")
+                   help="time step (s) (default: 1/30 of the estimated contact time)")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
-    g.add_argument("--frames", type=int, default=60, help="number of frames to write")
+    g.add_argument("--frames", type=int, default=60, metavar="N",
+                   help="cut --time into N equal intervals and write a frame at each end: "
+                        "frames 0 (the start) to N, N + 1 files, each within one time "
+                        "step of k --time/N; --resume keeps the run's interval and goes "
+                        "on to --time (default: %(default)s)")
     g = p.add_argument_group("output")
-    g.add_argument("--out", default="result", help="output folder")
+    g.add_argument("--out", default="result", help="output folder (default: %(default)s)")
     g.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last frame, up to --time")
     g.add_argument("--brief-api", action="store_true",
@@ -92,6 +103,8 @@ def parse_args(argv=None):
     g.add_argument("--no-stress", action="store_true", help="do not compute the stress field")
     g.add_argument("--quiet", action="store_true", help="no progress line")
     args = p.parse_args(argv)
+    if args.mesh is None:
+        args.mesh = os.path.join(HERE, DEFAULT_MESH)
     return args
 
 
@@ -180,19 +193,26 @@ def build_scene(args):
     stress_radius = 2.0 * (rmin + rmax)
     if not args.no_stress:
         grid, stress_radius = mill.stress_grid(ends, rmin + rmax)
-    return dict(format_version=FORMAT_VERSION, segments=ends, radius=r, mass=mass,
+    interval = args.time / args.frames
+    if interval < dt:
+        raise RunError(f"--frames {args.frames} over --time {args.time:g} s is a frame every "
+                       f"{interval:.3g} s, less than the time step {dt:.3g} s: ask for at most "
+                       f"{max(1, int(args.time / dt))} frames or a longer --time")
+    return dict(format_version=mill.FORMAT_VERSION, segments=ends, radius=r, mass=mass,
                 density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
                 contact_time=tc, omega=omega,
                 rotate_boundary=args.rotate_boundary == "yes" or (
                     args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
                 gravity=np.array([0.0, -args.gravity]), grid=grid,
                 stress_radius=stress_radius, mesh=os.path.basename(args.mesh),
-                frame_interval=frame_steps(args.time, dt, args.frames) * dt, x0=x)
+                frame_interval=interval, x0=x)
 
 
-def frame_steps(duration, dt, frames):
-    """Steps between frames: ``frames`` equal intervals over ``duration``."""
-    return max(1, int(round(duration / dt)) // max(frames, 1))
+def frame_step(k, interval, dt):
+    """The step of frame k: frames ``interval`` apart in simulated time, each
+    on the step nearest to k*interval (at most half a step off, and with
+    interval >= dt never two frames on one step)."""
+    return int(round(k * interval / dt))
 
 
 def check_time_step(dt, tc, force):
@@ -259,25 +279,6 @@ def lattice_inside(ends, n, rmax, mesh):
 
 # ------------------------------------------------------------------- frames ---
 
-def frame_path(folder, k):
-    return os.path.join(folder, f"frame_{k:05d}.npz")
-
-
-def write_atomic(path, **arrays):
-    """np.savez to a temporary name, then rename: readers see whole files."""
-    folder, name = os.path.split(path)
-    tmp = os.path.join(folder, f".{name}.tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def list_frames(folder):
-    return sorted(glob.glob(os.path.join(folder, "frame_[0-9][0-9][0-9][0-9][0-9].npz")))
-
-
 def make_simulation(meta, x, v, w, t, history=None, forces=None):
     """The Simulation of a scene's meta data and a state."""
     kn, gn, kt, gt, mu = meta["param"]
@@ -328,10 +329,10 @@ def run(args):
             os.makedirs(folder, exist_ok=True)
         except OSError as err:
             raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
-        for old in list_frames(folder):
+        for old in mill.list_frames(folder):
             os.remove(old)
         x0 = meta.pop("x0")
-        write_atomic(os.path.join(folder, "meta.npz"), **meta)
+        mill.write_meta(folder, meta)
         n = len(meta["radius"])
         state = dict(x=x0, v=np.zeros((n, 2)), w=np.zeros(n), t=0.0)
         first_frame = 0
@@ -345,13 +346,14 @@ def run(args):
         sim.steps = state["step"]
     dt = float(meta["dt"])
     interval = float(meta["frame_interval"])
-    steps_per_frame = max(1, int(round(interval / dt)))
-    # The run ends on a frame: --time rounded to a whole number of frames.
-    total_steps = steps_per_frame * max(1, int(round(args.time / (steps_per_frame * dt))))
+    # The run ends on a frame: --time rounded to a whole number of frame
+    # intervals (exactly --frames of them for a new run).
+    last_frame = max(1, int(round(args.time / interval)))
+    total_steps = frame_step(last_frame, interval, dt)
     n = len(sim.r)
     print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
           f"dt = {dt:.3g} s (t_c/{float(meta['contact_time']) / dt:.0f}), "
-          f"{total_steps} steps, a frame every {steps_per_frame} steps, "
+          f"{total_steps} steps, frames 0 to {last_frame} every {interval:.3g} s, "
           f"{'turning' if sim.rotate_boundary else 'fixed'} segments, "
           f"{'brief list API' if args.brief_api else 'fast path'} -> {folder}/")
 
@@ -366,20 +368,18 @@ def run(args):
     frame_no = first_frame
     try:
         if frame_no == 0:
-            write_atomic(frame_path(folder, 0), **frame_arrays(sim, meta, not args.no_stress))
+            mill.write_frame(folder, 0, frame_arrays(sim, meta, not args.no_stress))
             frame_no = 1
-        while sim.steps < total_steps and not stop["now"]:
-            nsteps = min(steps_per_frame - sim.steps % steps_per_frame, total_steps - sim.steps)
+        while frame_no <= last_frame and not stop["now"]:
+            nsteps = frame_step(frame_no, interval, dt) - sim.steps
             try:
                 sim.step(nsteps, brief_api=args.brief_api)
                 sim.check_energy()
             except mill.InstabilityError as err:
                 raise RunError(f"{err}. Frames 0 to {frame_no - 1} in {folder}/ are valid.") \
                     from None
-            if sim.steps % steps_per_frame == 0:
-                write_atomic(frame_path(folder, frame_no),
-                             **frame_arrays(sim, meta, not args.no_stress))
-                frame_no += 1
+            mill.write_frame(folder, frame_no, frame_arrays(sim, meta, not args.no_stress))
+            frame_no += 1
             now = clock.perf_counter()
             if not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
                 last_print = now
@@ -410,29 +410,24 @@ def run(args):
 
 
 def load_for_resume(folder):
-    path = os.path.join(folder, "meta.npz")
-    if not os.path.isfile(path):
-        raise RunError(f"--resume: {path} does not exist: nothing to resume")
-    with np.load(path) as data:
-        meta = {k: data[k] for k in data.files}
-    if int(meta.get("format_version", -1)) != FORMAT_VERSION:
-        raise RunError(f"--resume: {path} has format version {meta.get('format_version')}, "
-                       f"this millRun.py writes {FORMAT_VERSION}")
-    meta["mesh"] = str(meta["mesh"])
-    for path in reversed(list_frames(folder)):
+    """The meta data and the state of the last readable frame of a result
+    folder, and the number of the frame to write next."""
+    try:
+        meta = mill.read_meta(folder)
+        paths = mill.list_frames(folder)
+    except mill.ResultError as err:
+        raise RunError(f"--resume: {err}: nothing to resume") from None
+    for path in reversed(paths):
         try:
-            with np.load(path) as f:
-                state = dict(x=f["x"], v=f["v"], w=f["w"], t=float(f["time"]),
-                             step=int(f["step"]),
-                             history=(f["contact_kind"], f["contact_i"], f["contact_j"],
-                                      f["contact_dt"]),
-                             forces=(f["force"], f["torque"]),
-                             dissipated=float(f["dissipated_energy"]))
-        except Exception as err:  # a damaged frame: try the one before
-            print(f"millRun: warning: skipping unreadable {path}: {err}", file=sys.stderr)
+            f = mill.read_frame(path, meta)
+        except mill.ResultError as err:  # a damaged frame: try the one before
+            print(f"millRun: warning: skipping {err}", file=sys.stderr)
             continue
-        number = int(os.path.basename(path)[6:11])
-        return meta, state, number + 1
+        state = dict(x=f["x"], v=f["v"], w=f["w"], t=f["time"], step=f["step"],
+                     history=(f["contact_kind"], f["contact_i"], f["contact_j"],
+                              f["contact_dt"]),
+                     forces=(f["force"], f["torque"]), dissipated=f["dissipated_energy"])
+        return meta, state, mill.frame_number(path) + 1
     raise RunError(f"--resume: no complete frame in {folder}")
 
 
