@@ -1177,12 +1177,16 @@ def _normal_tangential(dv, normal, spin):
 
 
 def contact_force_vectors(normal, fn, ft):
-    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m."""
+    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m.
+
+    Returned as the transposed view of a (2, q) array, so that its columns
+    force[:, 0] and force[:, 1], which the sums and the walls' power read, are
+    contiguous (bincount and dot would copy strided ones)."""
     nx, ny = normal[:, 0], normal[:, 1]
-    force = np.empty((len(normal), 2))
-    force[:, 0] = fn * nx - ft * ny
-    force[:, 1] = fn * ny + ft * nx
-    return force
+    force = np.empty((2, len(normal)))
+    np.subtract(fn * nx, ft * ny, out=force[0])
+    np.add(fn * ny, ft * nx, out=force[1])
+    return force.T
 
 
 def sum_forces(n, r, i, j, g, force, ft):
@@ -1205,10 +1209,12 @@ def sum_forces(n, r, i, j, g, force, ft):
     return f, torque
 
 
-def wall_power(contacts, seg_velocity):
+def wall_power(contacts, seg_velocity, first=None):
     """Power of the moving segments on the grains they push, sum F.v_segment,
-    W/m, for ``Contacts`` with the grain pairs first (``_first_wall``)."""
-    first = _first_wall(contacts)
+    W/m, for ``Contacts`` with the grain pairs first; ``first``: the row of
+    the first wall contact, when known (else ``_first_wall``)."""
+    if first is None:
+        first = _first_wall(contacts)
     vw = _take(seg_velocity, contacts.j[first:])
     force = contacts.force[first:]
     return float(np.dot(force[:, 0], vw[:, 0]) + np.dot(force[:, 1], vw[:, 1]))
@@ -1326,8 +1332,8 @@ class Boundary:
 
 class NeighbourList:
     """The contact candidates of a ``Simulation`` (a Verlet list): grain pairs
-    (i, j) closer than r_i + r_j + skin and grain-segment pairs (g, k) closer
-    than r_g + skin, with the tangential displacement of each.
+    (i, j) closer than r_i + r_j + skin, then grain-segment pairs (g, k)
+    closer than r_g + skin, with the tangential displacement of each.
 
     Built at positions ``x_built`` and time ``time_built``; valid while no
     grain has moved more than skin/2 and the walls less than the rest of the
@@ -1338,30 +1344,33 @@ class NeighbourList:
 
     Attributes
     ----------
-    i, j : (p,) grain pairs, i < j.  radius_sum : (p,) r_i + r_j, m.
-    g, k : (pw,) grain-segment pairs.  corners : their ``corner_table``.
+    kind, a, b : (p + pw,) the candidates as contact identities, the p grain
+        pairs first (block order): ``contacts(rows)`` gathers rows of them.
+    i, j : (p,) grain pairs, i < j (views of a, b).  radius_sum : (p,) r_i + r_j, m.
+    g, k : (pw,) grain-segment pairs (views).  corners : their ``corner_table``.
     frames : ``segment_frames`` of the segments k (for fixed segments).
-    grain_displacement : (p,), wall_displacement : (pw,) tangential
-        displacements, m.
+    displacement : (p + pw,) tangential displacements, m.
+    previous_wall : indices into g, k of the wall contacts at the last step.
     """
 
     def __init__(self, x, r, boundary, skin, time, history=None):
         self.skin = skin
-        self.i, self.j = grain_pairs(x, r, skin)
-        self.g, self.k = wall_pairs(x, r, boundary.ends, skin)
-        self.radius_sum = r.take(self.i) + r.take(self.j)
-        self.corners = corner_table(self.g, self.k, boundary.vertex)
-        self.frames = segment_frames(_take(boundary.ends, self.k))
-        displacement = np.zeros(len(self.i) + len(self.g))
+        i, j = grain_pairs(x, r, skin)
+        g, k = wall_pairs(x, r, boundary.ends, skin)
+        self.grain_pairs = p = len(i)
+        self.kind = _kinds(p, len(g))
+        self.a, self.b = np.concatenate([i, g]), np.concatenate([j, k])
+        self.i, self.j, self.g, self.k = self.a[:p], self.b[:p], self.a[p:], self.b[p:]
+        self.radius_sum = r.take(i) + r.take(j)
+        self.corners = corner_table(g, k, boundary.vertex)
+        self.frames = segment_frames(_take(boundary.ends, k))
+        self.displacement = np.zeros(len(self.a))
         if history is not None:
-            kind = _kinds(len(self.i), len(self.g))
-            displacement = _carried_displacement(
-                history, kind, np.concatenate([self.i, self.g]),
-                np.concatenate([self.j, self.k]), len(r), len(boundary.ends))
-        self.grain_displacement = displacement[:len(self.i)]
-        self.wall_displacement = displacement[len(self.i):]
+            self.displacement = _carried_displacement(history, self.kind, self.a, self.b,
+                                                      len(r), len(boundary.ends))
         self.x_built = x.copy()
         self.time_built = time
+        self.previous_wall = None
 
     def needs_rebuild(self, x, boundary, time):
         """True when a pair closer than contact may be missing: twice the
@@ -1377,16 +1386,18 @@ class NeighbourList:
         """``segment_frames`` of the candidates' segments where they are now."""
         return segment_frames(_take(boundary.ends, self.k)) if boundary.rotates else self.frames
 
-    def keep_displacements(self, touching, wall, displacement):
+    def rows(self, touching, wall):
+        """Rows of the candidates (into kind, a, b, displacement) of the
+        touching grain pairs ``touching`` and the wall contacts ``wall``
+        (indices into i, j and into g, k)."""
+        return np.concatenate([touching, wall + self.grain_pairs])
+
+    def keep_displacements(self, rows, displacement):
         """Store the advanced tangential displacements of the touching
-        candidates (indices ``touching`` into the grain pairs, ``wall`` into
-        the grain-segment pairs; ``displacement`` in that order) and zero the
-        others: a broken contact forgets its spring."""
-        ng = len(touching)
-        self.grain_displacement = np.zeros(len(self.i))
-        self.grain_displacement.put(touching, displacement[:ng])
-        self.wall_displacement = np.zeros(len(self.g))
-        self.wall_displacement.put(wall, displacement[ng:])
+        candidates ``rows`` and zero the others: a broken contact forgets
+        its spring."""
+        self.displacement = np.zeros(len(self.a))
+        self.displacement.put(rows, displacement)
 
 
 class Simulation:
@@ -1544,6 +1555,7 @@ class Simulation:
                 segments_next)
             segments = segments_next
             self.contact = _record_arrays(self._records)
+            self._first_wall = _first_wall(self.contact)
             self._check_state()
             self._add_wall_work()
 
@@ -1562,7 +1574,7 @@ class Simulation:
         """Power of the moving walls on the grains, sum F.v_wall, W/m."""
         if self.omega_wall == 0.0:
             return 0.0
-        return wall_power(self.contact, self.boundary.velocity)
+        return wall_power(self.contact, self.boundary.velocity, self._first_wall)
 
     # -- neighbour list and forces -----------------------------------------
     def _build_neighbours(self, history=None):
@@ -1584,14 +1596,15 @@ class Simulation:
         touching, gap, normal = grain_contacts(x, r, nl.i, nl.j, nl.radius_sum)
         wall, wall_gap, wall_normal = wall_contacts(x, r, nl.wall_frames(self.boundary),
                                                     nl.g, nl.k, nl.corners)
-        i, j = nl.i.take(touching), nl.j.take(touching)
-        g, k = nl.g.take(wall), nl.k.take(wall)
+        rows = nl.rows(touching, wall)
+        a, b = nl.a.take(rows), nl.b.take(rows)
+        ng = len(touching)
+        i, j, g, k = a[:ng], b[:ng], a[ng:], b[ng:]
         dn = np.concatenate([gap, wall_gap])
         normal = np.concatenate([normal, wall_normal])
-        displacement = np.concatenate([nl.grain_displacement.take(touching),
-                                       nl.wall_displacement.take(wall)])
+        displacement = nl.displacement.take(rows)
         if commit:
-            self._carry_along_wall(g, k, wall_normal, displacement, len(i))
+            self._carry_along_wall(wall, g, k, wall_normal, displacement, ng)
         u_n, u_t = relative_velocity(i, j, g, k, normal, self.v, r * self.w,
                                      self.boundary.velocity)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
@@ -1600,16 +1613,21 @@ class Simulation:
         force = contact_force_vectors(normal, fn, ft)
         if commit:
             displacement = advanced
-            nl.keep_displacements(touching, wall, displacement)
-        self.contact = Contacts(_kinds(len(i), len(g)), np.concatenate([i, g]),
-                                np.concatenate([j, k]), dn, displacement, normal, force)
+            nl.keep_displacements(rows, displacement)
+        self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
+        self._first_wall = ng
         return sum_forces(len(r), r, i, j, g, force, ft)
 
-    def _carry_along_wall(self, g, k, normal, displacement, first):
+    def _carry_along_wall(self, wall, g, k, normal, displacement, first):
         """Wall contacts (g, k, normal) that start at this step take the
         tangential displacement of the same grain's contact that ended on a
         neighbouring segment (``_carry_along_wall``), compared with the
-        previous step's ``contact``; ``displacement[first:]`` is updated."""
+        previous step's ``contact``; ``displacement[first:]`` is updated.
+        ``wall``: the touching candidates of the neighbour list."""
+        nl = self.neighbours
+        previous, nl.previous_wall = nl.previous_wall, wall
+        if previous is not None and previous.tobytes() == wall.tobytes():
+            return  # the same candidates touch the walls as at the last step (bytes: fast)
         old = self.contact
         old_first = _first_wall(old)
         nseg = len(self.boundary.ends)
@@ -1677,7 +1695,7 @@ class Simulation:
                     f"is unstable or the time step {self.dt:.3g} s too large for this speed: "
                     f"lower dt", self.steps, fast)
         inside_side = self.boundary.inside_side
-        first = _first_wall(self.contact)
+        first = self._first_wall
         if inside_side is not None and first < len(gap):
             g, k = self.contact.i[first:], self.contact.j[first:]
             e = _take(self.boundary.ends, k)
