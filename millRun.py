@@ -82,21 +82,27 @@ def parse_args(argv=None):
     g.add_argument("--mu", type=float, default=0.5,
                    help="Coulomb friction coefficient (-) (default: %(default)s)")
     g = p.add_argument_group("time")
-    g.add_argument("--time", type=float, default=2.0,
-                   help="simulated time (s) (default: %(default)s)")
+    length = g.add_mutually_exclusive_group()
+    length.add_argument("--time", type=float, default=None,
+                        help="simulated time (s) (default: 2)")
+    length.add_argument("--turns", type=float, default=None, metavar="T",
+                        help="simulated time as T turns of the mill, T * 2 pi / |omega| "
+                             "(instead of --time), so that runs at different speeds turn "
+                             "alike")
     g.add_argument("--dt", type=float, default=None,
                    help="time step (s) (default: 1/30 of the estimated contact time)")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
     g.add_argument("--frames", type=int, default=60, metavar="N",
-                   help="cut --time into N equal intervals and write a frame at each end: "
-                        "frames 0 (the start) to N, N + 1 files, each within one time "
-                        "step of k --time/N; --resume keeps the run's interval and goes "
-                        "on to --time (default: %(default)s)")
+                   help="cut the run's length into N equal intervals and write a frame "
+                        "at each end: frames 0 (the start) to N, N + 1 files, each within "
+                        "one time step of k/N of the length; --resume keeps the run's "
+                        "interval and goes on to --time or --turns (default: %(default)s)")
     g = p.add_argument_group("output")
     g.add_argument("--out", default="result", help="output folder (default: %(default)s)")
     g.add_argument("--resume", action="store_true",
-                   help="continue the run in --out from its last frame, up to --time")
+                   help="continue the run in --out from its last frame, up to --time "
+                        "or --turns")
     g.add_argument("--brief-api", action="store_true",
                    help="drive the brief's plain list functions (detect_contacts, "
                         "solve_contacts) instead of the fast path (slow; for checking)")
@@ -122,7 +128,10 @@ def check_options(args):
             raise RunError(f"{option} must be a finite number{bound}, got {value}")
 
     positive("--density", args.density)
-    positive("--time", args.time)
+    if args.time is not None:
+        positive("--time", args.time)
+    if args.turns is not None:
+        positive("--turns", args.turns)
     positive("--kn", args.kn)
     finite("--gravity", args.gravity)
     finite("--mu", args.mu, 0.0)
@@ -193,11 +202,13 @@ def build_scene(args):
     stress_radius = 2.0 * (rmin + rmax)
     if not args.no_stress:
         grid, stress_radius = mill.stress_grid(ends, rmin + rmax)
-    interval = args.time / args.frames
+    length = run_length(args, omega)
+    interval = length / args.frames
     if interval < dt:
-        raise RunError(f"--frames {args.frames} over --time {args.time:g} s is a frame every "
-                       f"{interval:.3g} s, less than the time step {dt:.3g} s: ask for at most "
-                       f"{max(1, int(args.time / dt))} frames or a longer --time")
+        raise RunError(f"--frames {args.frames} over {length_option(args)} ({length:.3g} s) "
+                       f"is a frame every {interval:.3g} s, less than the time step "
+                       f"{dt:.3g} s: ask for at most {max(1, int(length / dt))} frames or a "
+                       f"longer run")
     return dict(format_version=mill.FORMAT_VERSION, segments=ends, radius=r, mass=mass,
                 density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
                 contact_time=tc, omega=omega,
@@ -226,6 +237,27 @@ def check_time_step(dt, tc, force):
         print(f"warning: --dt {dt:.3g} s is above t_c/10 = {tc / 10:.3g} s (t_c, the "
               f"estimated contact time, is {tc:.3g} s): expect overlaps and energy errors "
               f"of several percent", file=sys.stderr)
+
+
+DEFAULT_TIME = 2.0  # s, the length of a run given neither --time nor --turns
+
+
+def run_length(args, omega):
+    """The simulated time of a run, s: --time, or --turns turns of the mill
+    turning at ``omega`` (rad/s), or DEFAULT_TIME."""
+    if args.turns is None:
+        return DEFAULT_TIME if args.time is None else args.time
+    if omega == 0.0:
+        raise RunError(f"--turns {args.turns:g}: the mill does not turn (omega = 0), so "
+                       f"give the run's length with --time")
+    return args.turns * 2.0 * math.pi / abs(omega)
+
+
+def length_option(args):
+    """The option that gave the run's length, as the command line says it."""
+    if args.turns is not None:
+        return f"--turns {args.turns:g}"
+    return f"--time {DEFAULT_TIME if args.time is None else args.time:g}"
 
 
 def wall_speed(args, radius):
@@ -346,9 +378,9 @@ def run(args):
         sim.steps = state["step"]
     dt = float(meta["dt"])
     interval = float(meta["frame_interval"])
-    # The run ends on a frame: --time rounded to a whole number of frame
+    # The run ends on a frame: its length rounded to a whole number of frame
     # intervals (exactly --frames of them for a new run).
-    last_frame = max(1, int(round(args.time / interval)))
+    last_frame = max(1, int(round(run_length(args, float(meta["omega"])) / interval)))
     total_steps = frame_step(last_frame, interval, dt)
     n = len(sim.r)
     print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
@@ -398,7 +430,7 @@ def run(args):
     if stop["now"]:
         print(f"millRun: interrupted at t = {sim.time:.4g} s; frames 0 to {frame_no - 1} are "
               f"complete. Continue with: python millRun.py --resume --out {folder} "
-              f"--time {args.time}")
+              f"{length_option(args)}")
     us = 1e6 * wall / max(done * max(n, 1), 1)
     print(f"millRun: {done} steps in {wall:.1f} s ({us:.2f} us per grain-step), {frame_no} "
           f"frames in {folder}/; at t = {sim.time:.4g} s: kinetic {sim.kinetic_energy():.4g} J/m, "

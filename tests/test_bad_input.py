@@ -597,6 +597,8 @@ MILLRUN_CASES = {
     "dt_nan": (["--dt", "nan"], ["--dt", "nan"]),
     "time_negative": (["--time", "-1"], ["--time", "-1"]),
     "time_nan": (["--time", "nan"], ["--time", "nan"]),
+    "turns_zero": (["--time", None, "--turns", "0"], ["--turns", "0"]),
+    "turns_nan": (["--time", None, "--turns", "nan"], ["--turns", "nan"]),
     "frames_zero": (["--frames", "0"], ["--frames", "0"]),
     "gravity_nan": (["--gravity", "nan"], ["--gravity", "nan"]),
     "seed_negative": (["--seed", "-1"], ["--seed", "-1"]),

@@ -257,3 +257,29 @@ def test_help_shows_each_default_once_and_the_mesh_relative_to_the_script(capsys
     # One default per option: no option's help holds two.
     for chunk in text.split(" --")[1:]:
         assert chunk.count("default") <= 1, chunk
+
+
+def test_turns_sets_the_length_in_turns_of_the_mill(tmp_path, capsys):
+    out = str(tmp_path / "turns")
+    assert millRun.main(TINY + ["--omega", "20", "--turns", "0.01", "--frames", "2",
+                                "--no-stress", "--out", out]) == 0
+    meta, frames = load_run(out)
+    # 0.01 turns at 20 rad/s: 0.01 * 2 pi / 20 = 3.14 ms, to within a step.
+    assert float(frames[-1]["time"]) == pytest.approx(0.01 * 2 * np.pi / 20,
+                                                      abs=float(meta["dt"]))
+    assert len(frames) == 3
+    # A resumed run goes on to its --turns, counted from the mill's own omega.
+    assert millRun.main(TINY + ["--turns", "0.02", "--frames", "2", "--no-stress",
+                                "--out", out, "--resume"]) == 0
+    _, frames = load_run(out)
+    assert len(frames) == 5
+    assert float(frames[-1]["time"]) == pytest.approx(0.02 * 2 * np.pi / 20,
+                                                      abs=float(meta["dt"]))
+    capsys.readouterr()
+    assert millRun.main(TINY + ["--omega", "0", "--turns", "1", "--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("millRun: error: --turns 1") and "--time" in err, err
+    with pytest.raises(SystemExit) as exc:
+        millRun.main(TINY + ["--time", "1", "--turns", "1", "--out", out])
+    assert exc.value.code == 2
+    assert "not allowed with argument" in capsys.readouterr().err
