@@ -75,6 +75,8 @@ integration       step_lists (the list API's loop), then Simulation with its
                   Boundary and NeighbourList
 stress            compute_stress_tensor, stress_grid
 diagnostics       energies, largest overlap
+observables       motor torque and power, angles of repose, free-flight and
+                  co-rotating fractions, flow regime, block averages
 result format     the result folder millRun writes and millAnimate reads:
                   its keys, atomic writes, strict reads (ResultError)
 validation        the checks at the API's edge
@@ -103,6 +105,10 @@ __all__ = [
     "linearised_normal_stiffness", "tangential_stiffness", "contact_parameters",
     "stable_time_step", "kinetic_energy", "rotational_energy",
     "potential_energy", "elastic_energy", "max_relative_overlap",
+    "OBSERVABLES", "REGIMES", "contact_points", "motor_torque", "power_draw",
+    "centre_of_mass", "repose_angle_from_centre", "free_surface_angle",
+    "free_flight_fraction", "co_rotating_fraction", "observables", "classify_regime",
+    "regime_measures", "block_average",
     "FORMAT_VERSION", "META_KEYS", "FRAME_KEYS", "ResultError", "frame_path", "frame_number",
     "list_frames", "write_meta", "write_frame", "read_meta", "read_frame",
 ]
@@ -1770,6 +1776,18 @@ class Simulation:
         c = self.contact
         return max_relative_overlap(c.dn, c.kind, c.i, c.j, self.r)
 
+    def motor_torque(self):
+        """``motor_torque`` of the current contacts, N m/m."""
+        return motor_torque(self.contact, self.x, self.r)
+
+    def power_draw(self):
+        """``power_draw`` of the current contacts, W/m."""
+        return power_draw(self.contact, self.x, self.r, self.omega_wall)
+
+    def observables(self):
+        """``observables`` of the current state: dict of ``OBSERVABLES``."""
+        return observables(self)
+
 
 # ------------------------------------------------------------------ stress ---
 
@@ -1905,6 +1923,389 @@ def _smaller_radius(kind, a, b, r):
     """The smaller radius of each contact's grains (the grain's, for a wall)."""
     grain = kind == GRAIN
     return np.where(grain, np.minimum(r[a], r[np.where(grain, b, a)]), r[a])
+
+
+# ------------------------------------------------------------- observables ---
+#
+# What a mill user asks of a run: the torque and the power the motor gives,
+# the charge's dynamic angle of repose (from its centre of mass and from its
+# free surface), how many grains fly or ride with the wall, and from these
+# the flow regime (Mellmann 2001, Powder Technology 118, 251-270).
+#
+# Frame of reference, as millRun sets it up: the mill turns about the
+# origin, counter-clockwise for omega > 0, and gravity points along -y.  The
+# bottom of a counter-clockwise shell, at (0, -R), moves at omega x (0, -R)
+# = (omega R, 0), towards +x: it drags the charge up the right side.  So for
+# omega > 0 the centre of mass lies at x > 0, the angles of repose are
+# positive, and in a steady state the motor torque M g x_com and the power
+# omega M g x_com are positive (the torque balance, ``motor_torque``).
+
+OBSERVABLES = {
+    # key: (unit, meaning), the keys of ``observables``
+    "motor_torque": ("N m/m", "torque of the walls on the grains about the mill axis, "
+                              "counter-clockwise > 0: what the motor gives"),
+    "power": ("W/m", "power draw, omega * motor_torque"),
+    "com_x": ("m", "centre of mass of the charge, x"),
+    "com_y": ("m", "centre of mass of the charge, y"),
+    "angle_com": ("deg", "angle of repose from the centre of mass, atan2(x_com, -y_com), "
+                         "> 0 when the charge is lifted to +x"),
+    "angle_surface": ("deg", "angle of the least-squares free surface to the horizontal, "
+                             "> 0 rising to +x; NaN where undefined"),
+    "free_flight": ("-", "fraction of the grains without any contact"),
+    "co_rotating": ("-", "fraction of the grains moving with the wall's rigid rotation, "
+                         "to within 10 % of its speed"),
+    "kinetic_energy": ("J/m", "translational kinetic energy of the grains"),
+    "rotational_energy": ("J/m", "rotational kinetic energy of the grains"),
+}
+
+REGIMES = ("at rest", "slipping", "slumping", "rolling", "cascading", "cataracting",
+           "centrifuging")
+
+# Free surface (``free_surface_angle``).
+SURFACE_COLUMN_WIDTH = 2.0   # width of a column, in mean grain diameters
+SURFACE_TRIM = 0.15          # fraction of the surface's length left out at each end
+SURFACE_MIN_COLUMNS = 4      # fewer columns left: no surface
+SURFACE_MIN_OFFSET = 0.15    # |x_com| below this times mean |x|: no surface (a ring)
+
+# Regime criteria (``classify_regime``).
+REST_WALL_SPEED = 1e-9           # m/s: a wall slower than this does not turn
+CENTRIFUGING_CO_ROTATING = 0.9   # mean co-rotating fraction, at least
+CENTRIFUGING_COM_OFFSET = 0.15   # |x_com| / drum radius, at most
+SLIPPING_ANGLE = 5.0             # deg: mean angle_com (turned with omega) below it
+CATARACTING_FREE_FLIGHT = 0.05   # mean free-flight fraction, at least
+SLUMPING_ANGLE_SWING = 2.0       # deg: standard deviation of angle_com, at least
+SLUMPING_CO_ROTATING = 0.7       # mean co-rotating fraction, at least
+CASCADING_SHAPE = 4.0            # deg: angle_surface - angle_com, at least
+
+
+def contact_points(contacts, x, r):
+    """The point where each contact's force acts: the middle of the overlap,
+
+        p = x_i - (r_i - delta/2) n,   delta = -dn (the overlap),
+
+    for a grain pair (the same point seen from j: x_j + (r_j - delta/2) n)
+    and for a wall contact (halfway between grain i's surface and the
+    segment).  This must be the point whose lever arm ``sum_forces`` gives
+    the torque on a grain's spin, -(r - delta/2) ft: only then do the forces
+    of a grain pair exert no net torque about any axis, and the torque of the
+    walls (``motor_torque``) is all the charge's angular momentum changes by,
+    besides gravity.
+
+    Parameters
+    ----------
+    contacts : ``Contacts`` (kind, i, dn, normal are read).
+    x : (n, 2) positions, m.  r : (n,) radii, m.
+
+    Returns
+    -------
+    p : (q, 2) contact points, m.
+    """
+    lever = r.take(contacts.i) + 0.5 * contacts.dn
+    return _take(x, contacts.i) - lever[:, None] * contacts.normal
+
+
+def motor_torque(contacts, x, r):
+    """Torque about the mill axis (the origin) of the forces the walls exert
+    on the grains, N m per metre of depth:
+
+        T = sum over wall contacts of p x F = p_x F_y - p_y F_x,
+
+    F the contact force on the grain (``contacts.force``), p its point of
+    action (``contact_points``).  The grains push the walls back with -F,
+    so T is the torque the motor must give to keep the mill turning at
+    constant speed; counter-clockwise > 0.  In a steady state the walls'
+    torque balances gravity's on the charge, T = -sum m (x x g) = M g x_com
+    for g = (0, -g) (angular momentum about the axis, time-averaged).
+
+    Parameters
+    ----------
+    contacts : ``Contacts``; only its rows of kind WALL count.
+    x : (n, 2) positions, m.  r : (n,) radii, m.
+
+    Returns
+    -------
+    float, N m/m.
+    """
+    wall = _indices(contacts.kind == WALL)
+    if len(wall) == 0:
+        return 0.0
+    rows = Contacts(*(None if f is None else f.take(wall, axis=0) for f in contacts))
+    p = contact_points(rows, x, r)
+    force = rows.force
+    return float(np.dot(p[:, 0], force[:, 1]) - np.dot(p[:, 1], force[:, 0]))
+
+
+def power_draw(contacts, x, r, omega):
+    """Power the motor gives the mill, P = omega T, W per metre of depth:
+    ``omega`` (rad/s) times ``motor_torque`` (N m/m)."""
+    return float(omega) * motor_torque(contacts, x, r)
+
+
+def centre_of_mass(mass, x):
+    """Centre of mass of the grains, sum m x / sum m, (2,) m (NaN for no
+    grain).  ``mass`` (n,) kg/m, ``x`` (n, 2) m."""
+    mass = np.asarray(mass, dtype=float)
+    total = float(mass.sum())
+    if not total > 0:
+        return np.full(2, np.nan)
+    return np.array([np.dot(mass, x[:, 0]), np.dot(mass, x[:, 1])]) / total
+
+
+def repose_angle_from_centre(centre):
+    """Angle of repose from the centre of mass, radians:
+
+        theta = atan2(x_com, -y_com),
+
+    the angle between the downward vertical through the mill axis and the
+    line from the axis to the centre of mass (gravity along -y, axis at the
+    origin).  For a flat bed in a round drum it is the angle of the surface
+    to the horizontal, since a circular segment's centroid lies on the
+    perpendicular to its chord through the centre.  Positive when the charge
+    is lifted to +x, as a counter-clockwise mill (omega > 0) lifts it.
+    """
+    return math.atan2(float(centre[0]), -float(centre[1]))
+
+
+def free_surface_angle(x, r, contacts=None):
+    """Angle of the charge's free surface to the horizontal, radians, > 0
+    when the surface rises towards +x, from a least-squares line through
+    the surface grains.
+
+    The surface grains: the grains are cut into columns of width
+    ``SURFACE_COLUMN_WIDTH`` mean diameters perpendicular to the surface,
+    and each column's surface grain is the one whose top (its centre plus
+    its radius, along the surface's normal, away from the bed) reaches
+    farthest from the drum wall.  The columns of the outer
+    ``SURFACE_TRIM`` of the surface's length at each end (where it meets
+    the wall, or lifters hold grains above it) are left out, and the line
+    h = a + b s is fitted by least squares to the tops (s, h) of the
+    others.  The surface direction comes from the centre of mass first (a
+    flat bed's surface is perpendicular to the line from the axis to it),
+    then once more from that first fit.  With ``contacts``, grains without
+    any contact (in free flight above the bed) are left out.
+
+    Parameters
+    ----------
+    x : (n, 2) positions, m (axis at the origin, gravity along -y).
+    r : (n,) radii, m.
+    contacts : ``Contacts``, optional.
+
+    Returns
+    -------
+    (angle, ok) : angle in radians and True, or (NaN, False) where there is
+    no surface to fit: fewer than ``SURFACE_MIN_COLUMNS`` columns, or a
+    centre of mass within ``SURFACE_MIN_OFFSET`` times the grains' mean
+    distance of the axis (a ring of centrifuged grains, or a full drum).
+    """
+    x = np.asarray(x, dtype=float)
+    r = np.asarray(r, dtype=float)
+    if contacts is not None and len(x):
+        touching = _contact_counts(contacts, len(x)) > 0
+        x, r = x[touching], r[touching]
+    if len(x) < SURFACE_MIN_COLUMNS:
+        return math.nan, False
+    area = r * r
+    centre = centre_of_mass(area, x)
+    reach = float(np.dot(area, np.hypot(x[:, 0], x[:, 1]))) / float(area.sum())
+    if not math.hypot(centre[0], centre[1]) > SURFACE_MIN_OFFSET * reach:
+        return math.nan, False
+    angle = math.atan2(centre[1], centre[0]) + 0.5 * math.pi
+    width = SURFACE_COLUMN_WIDTH * 2.0 * float(r.mean())
+    for _ in range(2):
+        fit = _surface_fit(x, r, angle, width)
+        if fit is None:
+            return math.nan, False
+        angle += math.atan(fit)
+    return math.atan2(math.sin(angle), math.cos(angle)), True
+
+
+def _surface_fit(x, r, angle, width):
+    """Slope b of the least-squares line h = a + b s through the column tops
+    of grains (x, r), in the frame turned by ``angle`` (s along the surface,
+    h away from the bed); None with fewer than SURFACE_MIN_COLUMNS columns."""
+    c, s_ = math.cos(angle), math.sin(angle)
+    s = c * x[:, 0] + s_ * x[:, 1]
+    h = -s_ * x[:, 0] + c * x[:, 1] + r
+    column = np.floor((s - s.min()) / width).astype(np.int64)
+    order = np.lexsort((h, column))
+    column = column.take(order)
+    top = order[np.append(column[1:] != column[:-1], True)]
+    st, ht = s.take(top), h.take(top)
+    length = st.max() - st.min()
+    keep = (st >= st.min() + SURFACE_TRIM * length) & (st <= st.max() - SURFACE_TRIM * length)
+    if keep.sum() < SURFACE_MIN_COLUMNS:
+        return None
+    st, ht = st[keep], ht[keep]
+    ds = st - st.mean()
+    return float(np.dot(ds, ht - ht.mean()) / np.dot(ds, ds))
+
+
+def _contact_counts(contacts, n):
+    """Number of contacts of each of n grains, (n,): a grain pair counts for
+    both its grains, a wall contact for its grain."""
+    grain = contacts.kind == GRAIN
+    return (np.bincount(contacts.i, minlength=n)
+            + np.bincount(contacts.j[grain], minlength=n))
+
+
+def free_flight_fraction(contacts, n):
+    """Fraction of the n grains that touch nothing (no grain, no wall), -;
+    NaN for n = 0.  ``contacts``: ``Contacts``."""
+    if n == 0:
+        return math.nan
+    return float(np.count_nonzero(_contact_counts(contacts, n) == 0)) / n
+
+
+def co_rotating_fraction(x, v, omega, tolerance=0.1):
+    """Fraction of the grains moving with the wall's rigid rotation, -:
+    those whose velocity differs from omega x x = omega (-y, x) by at most
+    ``tolerance`` times that rigid speed,
+
+        |v - omega x x| <= tolerance |omega| |x|.
+
+    A grain at rest in a turning drum is not co-rotating (|v - omega x x| =
+    |omega| |x|); in a drum at rest (omega = 0) only grains at rest are.
+    ``x``, ``v``: (n, 2), m and m/s; ``omega``: rad/s.  NaN for no grain.
+    """
+    n = len(x)
+    if n == 0:
+        return math.nan
+    dx = v[:, 0] + omega * x[:, 1]
+    dy = v[:, 1] - omega * x[:, 0]
+    rigid2 = (tolerance * omega) ** 2 * (x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1])
+    return float(np.count_nonzero(dx * dx + dy * dy <= rigid2)) / n
+
+
+def observables(sim):
+    """The ``OBSERVABLES`` of a ``Simulation``'s current state, as a dict of
+    floats (units in ``OBSERVABLES``): motor torque and power (``motor_torque``,
+    ``power_draw``), centre of mass and the angle of repose from it
+    (``repose_angle_from_centre``, degrees), the free surface's angle
+    (``free_surface_angle`` with the contacts, degrees, NaN where undefined),
+    free-flight and co-rotating fractions, kinetic and rotational energies."""
+    contacts, x, r, omega = sim.contact, sim.x, sim.r, sim.omega_wall
+    torque = motor_torque(contacts, x, r)
+    centre = centre_of_mass(sim.mass, x)
+    surface, ok = free_surface_angle(x, r, contacts)
+    return {
+        "motor_torque": torque,
+        "power": omega * torque,
+        "com_x": float(centre[0]),
+        "com_y": float(centre[1]),
+        "angle_com": (math.degrees(repose_angle_from_centre(centre)) if len(x) else math.nan),
+        "angle_surface": math.degrees(surface) if ok else math.nan,
+        "free_flight": free_flight_fraction(contacts, len(x)),
+        "co_rotating": co_rotating_fraction(x, sim.v, omega),
+        "kinetic_energy": sim.kinetic_energy(),
+        "rotational_energy": sim.rotational_energy(),
+    }
+
+
+def classify_regime(series, omega, drum_radius, gravity=9.81):
+    """The flow regime of a steady window of a run, one of ``REGIMES``
+    (Mellmann 2001's names, with "at rest" for a drum that does not turn).
+
+    Parameters
+    ----------
+    series : dict of equal-length arrays, the keys of ``OBSERVABLES`` and
+        "time" (s), sampled over a window where the run is steady (the
+        caller's choice, e.g. its second half).
+    omega : the mill's angular velocity, rad/s.  drum_radius : m.
+    gravity : m/s^2 (gives the Froude number omega^2 R / g, reported with
+        the criteria in ``regime_measures``).
+
+    Returns
+    -------
+    str.  The first regime of this table whose criterion holds (means over
+    the window; angles turned with omega, so that a clockwise mill reads as
+    a counter-clockwise one)::
+
+        at rest       |omega| R < REST_WALL_SPEED (1e-9 m/s)
+        centrifuging  co_rotating >= CENTRIFUGING_CO_ROTATING (0.9) and
+                      |com| <= CENTRIFUGING_COM_OFFSET (0.15) R
+        slipping      angle_com < SLIPPING_ANGLE (5 deg): the wall turns but
+                      does not lift the charge
+        cataracting   free_flight >= CATARACTING_FREE_FLIGHT (0.05)
+        slumping      std(angle_com) >= SLUMPING_ANGLE_SWING (2 deg) and
+                      co_rotating >= SLUMPING_CO_ROTATING (0.7): the bed
+                      turns with the wall, then avalanches
+        cascading     angle_surface - angle_com >= CASCADING_SHAPE (4 deg):
+                      the surface is not the flat chord whose centroid
+                      gives angle_com (a kidney shape)
+        rolling       otherwise: a flat surface, flowing steadily
+    """
+    m = regime_measures(series, omega, drum_radius, gravity)
+    if m["wall_speed"] < REST_WALL_SPEED:
+        return "at rest"
+    if (m["co_rotating"] >= CENTRIFUGING_CO_ROTATING
+            and m["com_offset"] <= CENTRIFUGING_COM_OFFSET):
+        return "centrifuging"
+    if not m["angle_com"] >= SLIPPING_ANGLE:
+        return "slipping"
+    if m["free_flight"] >= CATARACTING_FREE_FLIGHT:
+        return "cataracting"
+    if (m["angle_swing"] >= SLUMPING_ANGLE_SWING
+            and m["co_rotating"] >= SLUMPING_CO_ROTATING):
+        return "slumping"
+    if m["shape"] >= CASCADING_SHAPE:
+        return "cascading"
+    return "rolling"
+
+
+def regime_measures(series, omega, drum_radius, gravity=9.81):
+    """The measures ``classify_regime`` compares with its thresholds, as a
+    dict of floats: wall_speed |omega| R (m/s), froude omega^2 R / g,
+    co_rotating and free_flight (window means), com_offset |mean com| / R,
+    angle_com (mean, deg, turned with omega), angle_swing (its standard
+    deviation, deg), shape (mean of angle_surface - angle_com over the
+    samples where the surface is defined, deg, turned with omega; NaN
+    where it never is)."""
+    sign = 1.0 if omega >= 0 else -1.0
+    com = np.array([np.mean(series["com_x"]), np.mean(series["com_y"])])
+    angle = sign * np.asarray(series["angle_com"], dtype=float)
+    shape = sign * (np.asarray(series["angle_surface"], dtype=float)
+                    - np.asarray(series["angle_com"], dtype=float))
+    shape = shape[np.isfinite(shape)]
+    return {
+        "wall_speed": abs(omega) * drum_radius,
+        "froude": omega * omega * drum_radius / gravity,
+        "co_rotating": float(np.mean(series["co_rotating"])),
+        "free_flight": float(np.mean(series["free_flight"])),
+        "com_offset": float(np.hypot(*com)) / drum_radius,
+        "angle_com": float(np.mean(angle)),
+        "angle_swing": float(np.std(angle)),
+        "shape": float(np.mean(shape)) if len(shape) else math.nan,
+    }
+
+
+def block_average(values, blocks=10):
+    """Mean of a time series and its standard error from block averages.
+
+    The finite values are cut into ``blocks`` consecutive blocks of equal
+    length (the first len % blocks values left out), and
+
+        mean = mean of the block means,
+        error = std(block means, ddof=1) / sqrt(blocks),
+
+    which holds for correlated samples as long as a block is longer than
+    the correlation time.  A series shorter than ``blocks`` uses one block
+    per value; with fewer than two values the error is NaN (and the mean
+    NaN for none).
+
+    Returns
+    -------
+    (mean, error) : floats, in the unit of ``values``.
+    """
+    a = np.asarray(values, dtype=float).ravel()
+    a = a[np.isfinite(a)]
+    if len(a) == 0:
+        return math.nan, math.nan
+    nb = max(1, min(int(blocks), len(a)))
+    size = len(a) // nb
+    means = a[len(a) - nb * size:].reshape(nb, size).mean(axis=1)
+    if nb < 2:
+        return float(means[0]), math.nan
+    return float(means.mean()), float(means.std(ddof=1) / math.sqrt(nb))
 
 
 # ----------------------------------------------------------- result format ---
