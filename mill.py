@@ -2310,7 +2310,7 @@ def block_average(values, blocks=10):
 
 # ----------------------------------------------------------- result format ---
 
-# The result folder of a run, format version 1: millRun.py writes it,
+# The result folder of a run, format version 2: millRun.py writes it,
 # millAnimate.py and millRun.py --resume read it, through the functions
 # below.  This section is the one place the format is written down.
 #
@@ -2332,8 +2332,26 @@ def block_average(values, blocks=10):
 #   pickled/object data, another format_version, a key of the table
 #   missing, a wrong shape or type) raises ResultError, whose message names
 #   the file and the problem.  Keys beyond the tables are ignored.
+# * Version 2 added the observables to every frame (OBSERVABLE_KEYS, the keys
+#   of section observables' ``observables``, whose OBSERVABLES table gives
+#   each one's formula) and ``summary.npz``.  A version-1 folder is still
+#   read, for replaying it: ``read_frame`` then gives FRAME_KEYS less the
+#   observables that version 1 did not have (``frame_keys(1)``).  Only
+#   version 2 is written, so a version-1 run cannot be resumed (millRun.py
+#   --resume says so): run it again.
+# * ``summary.npz`` (SUMMARY_KEYS) is written last, when a run has reached
+#   its end: the time averages of the observables over the run's
+#   measurement window (its second half) with their standard errors
+#   (``block_average``) and the regime (``classify_regime``).  A folder that
+#   holds one is a finished run; a run that starts or resumes removes it
+#   first.  Another number than FORMAT_VERSION in it is an error.
+# * A sweep (millRun.py with several speeds or fills) is a folder of result
+#   folders, one per run, and ``sweep.csv`` (SWEEP_COLUMNS, one row per run,
+#   a header line of the column names, then comma-separated values, NaN as
+#   "nan"), written when every run has finished.
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 
 META_KEYS = {
     # key: (type, shape, meaning and unit)
@@ -2380,7 +2398,70 @@ FRAME_KEYS = {
     "max_overlap": (float, (), "largest overlap over the smaller radius, -"),
     "stress": (float, ("m", 2, 2), "stress at the grid points, Pa, compression positive "
                                    "(zero with no stress computed)"),
+    # Since version 2: observables(sim) of the frame's state (kinetic_energy
+    # and rotational_energy, above, are two more of them).
+    "motor_torque": (float, (), "torque of the walls on the grains about the mill axis, "
+                                "N m/m, counter-clockwise > 0"),
+    "power": (float, (), "power draw, omega * motor_torque, W/m"),
+    "com_x": (float, (), "centre of mass of the grains, x, m"),
+    "com_y": (float, (), "centre of mass of the grains, y, m"),
+    "angle_com": (float, (), "angle of repose from the centre of mass, deg"),
+    "angle_surface": (float, (), "angle of the fitted free surface, deg (NaN: undefined)"),
+    "free_flight": (float, (), "fraction of the grains without contact, -"),
+    "co_rotating": (float, (), "fraction of the grains moving with the wall, -"),
 }
+
+# The keys of observables(sim) that every frame holds (version 2).
+OBSERVABLE_KEYS = ("motor_torque", "power", "com_x", "com_y", "angle_com", "angle_surface",
+                   "free_flight", "co_rotating", "kinetic_energy", "rotational_energy")
+_NEW_IN_VERSION_2 = OBSERVABLE_KEYS[:8]
+
+
+def frame_keys(version=FORMAT_VERSION):
+    """The FRAME_KEYS table of a frame of format ``version`` (one of
+    READABLE_VERSIONS): version 1 lacks the observables but the energies."""
+    if version == 1:
+        return {k: v for k, v in FRAME_KEYS.items() if k not in _NEW_IN_VERSION_2}
+    return FRAME_KEYS
+
+
+SUMMARY_KEYS = {
+    "format_version": (int, (), "FORMAT_VERSION"),
+    "window": (float, (2,), "start and end of the measurement window (the run's second "
+                            "half), s"),
+    "frames": (int, (), "number of frames in the window"),
+    "blocks": (int, (), "number of blocks of the block averages"),
+    "observables": (str, ("k",), "the keys averaged: OBSERVABLE_KEYS"),
+    "mean": (float, ("k",), "time average of each over the window, its unit "
+                            "(FRAME_KEYS); NaN where never defined"),
+    "standard_error": (float, ("k",), "standard error of each mean, from the spread of "
+                                      "block means (block_average); NaN with under two"),
+    "regime": (str, (), "classify_regime over the window"),
+}
+
+SWEEP_COLUMNS = {
+    # column: (type, meaning and unit); then <key>_mean and <key>_se for each
+    # of OBSERVABLE_KEYS, the unit of FRAME_KEYS[key].
+    "run": (str, "the run's subfolder of the sweep folder"),
+    "froude": (float, "Froude number omega^2 R / g, R the largest boundary radius, -"),
+    "critical_speed": (float, "speed as a percentage of the critical speed, 100 sqrt(Fr), %"),
+    "rpm": (float, "mill speed, revolutions per minute"),
+    "omega": (float, "mill angular velocity, rad/s"),
+    "fill": (float, "--fill of the run (fraction of the boundary's area; NaN with "
+                    "--grains), -"),
+    "grains": (int, "number of grains"),
+    "mass": (float, "mass of the charge, kg/m"),
+    "gravity": (float, "gravity, m/s^2"),
+    "drum_radius": (float, "largest boundary radius R, m"),
+    "window_start": (float, "start of the measurement window, s"),
+    "window_end": (float, "end of the measurement window (of the run), s"),
+    "regime": (str, "classify_regime over the window"),
+}
+for _key in OBSERVABLE_KEYS:
+    SWEEP_COLUMNS[f"{_key}_mean"] = (float, f"time average of {_key}, {OBSERVABLES[_key][0]}")
+    SWEEP_COLUMNS[f"{_key}_se"] = (float, f"standard error of {_key}_mean, "
+                                          f"{OBSERVABLES[_key][0]}")
+del _key
 
 # The dtype kinds a value of each type may be stored as.
 _DTYPE_KINDS = {int: "iu", float: "fiu", bool: "b", str: "U"}
@@ -2451,7 +2532,11 @@ def write_meta(folder, meta):
         The path written.
     """
     path = os.path.join(folder, "meta.npz")
-    _write_npz(path, _checked(path, meta, META_KEYS, {}, exact=True))
+    meta = _checked(path, meta, META_KEYS, {}, exact=True)
+    if meta["format_version"] != FORMAT_VERSION:
+        raise ResultError(f"{path}: format_version {meta['format_version']}, but only "
+                          f"format_version {FORMAT_VERSION} is written")
+    _write_npz(path, meta)
     return path
 
 
@@ -2523,10 +2608,11 @@ def read_meta(folder):
     data = _load_npz(path)
     # The version first: another version may have other keys.
     version = _checked(path, data, {"format_version": META_KEYS["format_version"]}, {})
-    if version["format_version"] != FORMAT_VERSION:
-        raise ResultError(f"{path} has format_version {version['format_version']}, this "
-                          f"mill.py reads format_version {FORMAT_VERSION}")
-    return _checked(path, data, META_KEYS, {})
+    version = version["format_version"]
+    if version not in READABLE_VERSIONS:
+        raise ResultError(f"{path} has format_version {version}, this mill.py reads "
+                          f"format_version {' or '.join(map(str, READABLE_VERSIONS))}")
+    return _checked(path, data, META_KEYS, {}, version=version)
 
 
 def read_frame(path, meta):
@@ -2542,7 +2628,8 @@ def read_frame(path, meta):
     Returns
     -------
     dict
-        The keys of FRAME_KEYS: scalars as Python int or float, the rest as
+        The keys of FRAME_KEYS (of ``frame_keys(meta["format_version"])``
+        for a version-1 folder): scalars as Python int or float, the rest as
         arrays (float arrays as float64).
 
     Raises
@@ -2555,7 +2642,8 @@ def read_frame(path, meta):
     where = "as in meta.npz"
     sizes = {"n": (len(meta["radius"]), where), "nseg": (len(meta["segments"]), where),
              "m": (len(meta["grid"]), where)}
-    frame = _checked(path, _load_npz(path), FRAME_KEYS, sizes)
+    version = meta["format_version"]
+    frame = _checked(path, _load_npz(path), frame_keys(version), sizes, version=version)
     if frame["n_contacts"] != len(frame["contact_kind"]):
         raise ResultError(f"{path}: n_contacts is {frame['n_contacts']} but it holds "
                           f"{len(frame['contact_kind'])} contacts")
@@ -2588,17 +2676,18 @@ def _load_npz(path):
             from None
 
 
-def _checked(path, data, table, sizes, exact=False):
+def _checked(path, data, table, sizes, exact=False, version=FORMAT_VERSION):
     """The values of ``table``'s keys in ``data``, checked and converted.
 
     ``sizes`` maps the letters of the shapes to (value, where it came
     from); a letter met for the first time is bound here (in place).  With
     ``exact``, keys not in ``table`` are an error too (for writing).
+    ``version``: the format version the file says it has (for messages).
     """
     missing = [key for key in table if key not in data]
     if missing:
         raise ResultError(f"{path} lacks {', '.join(missing)} (format version "
-                          f"{FORMAT_VERSION})")
+                          f"{version})")
     if exact:
         extra = sorted(set(data) - set(table))
         if extra:
@@ -2628,6 +2717,156 @@ def _checked(path, data, table, sizes, exact=False):
         else:
             out[key] = a.astype(float, copy=False) if kind is float else a
     return out
+
+
+def summary_path(folder):
+    """The path of a result folder's ``summary.npz``."""
+    return os.path.join(folder, "summary.npz")
+
+
+def write_summary(folder, summary):
+    """Write ``summary.npz`` of a finished run atomically.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The run's result folder.
+    summary : dict
+        Exactly the keys of SUMMARY_KEYS ("observables", "mean" and
+        "standard_error" of one length).
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    path = summary_path(folder)
+    _write_npz(path, _checked(path, summary, SUMMARY_KEYS, {}, exact=True))
+    return path
+
+
+def read_summary(folder):
+    """The summary of a finished run, or None if its folder has none.
+
+    Returns
+    -------
+    dict or None
+        The keys of SUMMARY_KEYS, and "averages": {key: (mean, standard
+        error)} for each of "observables".
+
+    Raises
+    ------
+    ResultError
+        If the summary.npz there cannot be used (damaged, another version).
+    """
+    path = summary_path(os.fspath(folder))
+    if not os.path.exists(path):
+        return None
+    data = _load_npz(path)
+    version = _checked(path, data, {"format_version": SUMMARY_KEYS["format_version"]},
+                       {})["format_version"]
+    if version != FORMAT_VERSION:
+        raise ResultError(f"{path} has format_version {version}, this mill.py reads "
+                          f"format_version {FORMAT_VERSION}")
+    out = _checked(path, data, SUMMARY_KEYS, {})
+    out["averages"] = {str(k): (float(m), float(e)) for k, m, e in zip(
+        out["observables"], out["mean"], out["standard_error"])}
+    return out
+
+
+def write_sweep(folder, rows):
+    """Write ``sweep.csv`` of a sweep folder atomically.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The sweep's folder.
+    rows : list of dict
+        One per run, each with exactly the keys of SWEEP_COLUMNS.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    path = os.path.join(folder, "sweep.csv")
+    lines = [",".join(SWEEP_COLUMNS)]
+    for row in rows:
+        if set(row) != set(SWEEP_COLUMNS):
+            wrong = sorted(set(row) ^ set(SWEEP_COLUMNS))
+            raise ResultError(f"{path}: a row's columns differ from SWEEP_COLUMNS in "
+                              f"{', '.join(wrong)}")
+        cells = []
+        for key, (kind, _) in SWEEP_COLUMNS.items():
+            value = row[key]
+            if kind is str and ("," in str(value) or "\n" in str(value)):
+                raise ResultError(f"{path}: {key} {value!r} holds a comma or a new line")
+            cells.append(f"{float(value):.10g}" if kind is float else str(kind(value)))
+        lines.append(",".join(cells))
+    folder_, name = os.path.split(path)
+    tmp = os.path.join(folder_, f".{name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def read_sweep(folder):
+    """Read and check ``sweep.csv`` of a sweep folder.
+
+    Returns
+    -------
+    dict
+        Each of SWEEP_COLUMNS as an array of one value per run (float, int
+        or str); columns beyond them are ignored.
+
+    Raises
+    ------
+    ResultError
+        If the file is missing, lacks a column, or a value is not of its
+        column's type.
+    """
+    path = os.path.join(os.fspath(folder), "sweep.csv")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = [line.rstrip("\n") for line in fh if line.strip()]
+    except OSError as err:
+        raise ResultError(f"cannot read {path}: {err.strerror or err}") from None
+    except UnicodeDecodeError:
+        raise ResultError(f"{path} is not a text file") from None
+    if not lines:
+        raise ResultError(f"{path} is empty (no header line)")
+    header = lines[0].split(",")
+    missing = [key for key in SWEEP_COLUMNS if key not in header]
+    if missing:
+        raise ResultError(f"{path} lacks the column{'s' * (len(missing) > 1)} "
+                          f"{', '.join(missing)}")
+    rows = [line.split(",") for line in lines[1:]]
+    for number, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise ResultError(f"{path}, line {number}: {len(row)} values for "
+                              f"{len(header)} columns")
+    out = {}
+    for key, (kind, _) in SWEEP_COLUMNS.items():
+        at = header.index(key)
+        try:
+            values = [kind(row[at]) for row in rows]
+        except ValueError:
+            bad = next(n for n, row in enumerate(rows, start=2) if not _parses(kind, row[at]))
+            raise ResultError(f"{path}, line {bad}: {key} {rows[bad - 2][at]!r} is not "
+                              f"{'an' if kind is int else 'a'} {kind.__name__}") from None
+        out[key] = np.array(values, dtype=kind)
+    return out
+
+
+def _parses(kind, text):
+    try:
+        kind(text)
+    except ValueError:
+        return False
+    return True
 
 
 # -------------------------------------------------------------- validation ---

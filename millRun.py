@@ -4,13 +4,16 @@
     python millRun.py --help           # every option, with units
     python millAnimate.py              # replay result/
 
-The result folder (``meta.npz`` and ``frame_NNNNN.npz`` files) is written
-and read with mill.py's section "result format", where the format is
-documented; every file on disk is complete, so an interrupted run can go
-on with ``--resume`` from its last frame.
+The result folder (``meta.npz``, ``frame_NNNNN.npz`` files and, once the run
+has ended, ``summary.npz``) is written and read with mill.py's section
+"result format", where the format is documented; every file on disk is
+complete, so an interrupted run can go on with ``--resume`` from its last
+frame.  Every frame holds the observables (``mill.observables``); the run
+ends with their averages over its second half and its flow regime.
 """
 
 import argparse
+import contextlib
 import math
 import os
 import signal
@@ -240,6 +243,7 @@ def check_time_step(dt, tc, force):
 
 
 DEFAULT_TIME = 2.0  # s, the length of a run given neither --time nor --turns
+DEFAULT_FROUDE = 0.3  # the speed of a run given no --froude, --rpm or --omega
 
 
 def run_length(args, omega):
@@ -266,7 +270,7 @@ def wall_speed(args, radius):
     elif args.rpm is not None:
         omega = args.rpm * 2.0 * math.pi / 60.0
     else:
-        froude = 0.3 if args.froude is None else args.froude
+        froude = DEFAULT_FROUDE if args.froude is None else args.froude
         omega = math.sqrt(froude * abs(args.gravity) / radius)
     return float(omega)
 
@@ -322,14 +326,16 @@ def make_simulation(meta, x, v, w, t, history=None, forces=None):
         forces=forces)
 
 
-def frame_arrays(sim, meta, stress):
+def frame_arrays(sim, meta, stress, observables):
+    """The arrays of a frame (mill.FRAME_KEYS) of ``sim``'s state, with its
+    ``observables`` (``sim.observables()``)."""
     kind, a, b, dn, disp, normal, force = sim.contact
     out = dict(time=sim.time, step=sim.steps, x=sim.x, v=sim.v, w=sim.w, segments=sim.ends,
                n_contacts=len(kind), force=sim.force, torque=sim.torque,
                contact_kind=kind, contact_i=a, contact_j=b, contact_dt=disp,
-               kinetic_energy=sim.kinetic_energy(), rotational_energy=sim.rotational_energy(),
                potential_energy=sim.potential_energy(), elastic_energy=sim.elastic_energy(),
                dissipated_energy=sim.dissipated_energy(), max_overlap=sim.max_overlap())
+    out.update(observables)
     grid = meta["grid"]
     if stress and len(grid):
         out["stress"] = mill.contact_stress(sim.contact, sim.x, grid,
@@ -337,6 +343,61 @@ def frame_arrays(sim, meta, stress):
     else:
         out["stress"] = np.zeros((len(grid), 2, 2))
     return out
+
+
+# ------------------------------------------------------------------ summary ---
+
+BLOCKS = 10  # blocks of the block averages of the summary
+
+
+def boundary_radius(ends):
+    """The largest distance of a segment end from the mill axis, m: the R of
+    the Froude number omega^2 R / g."""
+    return float(np.hypot(ends[..., 0], ends[..., 1]).max())
+
+
+def summarize(folder, meta, last_frame):
+    """The summary (mill.SUMMARY_KEYS) of a run that has written frames 0 to
+    ``last_frame``: the time averages of the observables over its second
+    half, frames last_frame/2 to last_frame, with standard errors from
+    BLOCKS block means (mill.block_average), and classify_regime over them."""
+    frames = []
+    for path in mill.list_frames(folder):
+        if last_frame / 2 <= mill.frame_number(path) <= last_frame:
+            try:
+                frames.append(mill.read_frame(path, meta))
+            except mill.ResultError as err:
+                raise RunError(f"cannot average the observables: {err}") from None
+    keys = mill.OBSERVABLE_KEYS
+    series = {key: np.array([f[key] for f in frames], dtype=float)
+              for key in ("time",) + keys}
+    averages = [mill.block_average(series[key], BLOCKS) for key in keys]
+    g = float(np.hypot(*meta["gravity"]))
+    # classify_regime divides by gravity for the Froude number it reports.
+    regime = mill.classify_regime(series, float(meta["omega"]),
+                                  boundary_radius(meta["segments"]),
+                                  gravity=g if g > 0 else math.nan)
+    return dict(format_version=mill.FORMAT_VERSION,
+                window=np.array([series["time"][0], series["time"][-1]]),
+                frames=len(frames), blocks=min(BLOCKS, len(frames)),
+                observables=np.array(keys), mean=np.array([m for m, _ in averages]),
+                standard_error=np.array([e for _, e in averages]), regime=regime)
+
+
+def summary_lines(summary):
+    """The summary as the lines millRun prints."""
+    start, end = summary["window"]
+    lines = [f"millRun: regime {summary['regime']}; averages over the second half, "
+             f"t = {start:.4g} to {end:.4g} s ({summary['frames']} frames), ± the standard "
+             f"error of {summary['blocks']} block means:"]
+    for key, (mean, error) in summary["averages"].items():
+        unit = mill.OBSERVABLES[key][0]
+        if math.isnan(mean):
+            value = "undefined in every frame"
+        else:
+            value = f"{mean:11.4g} ± {error:<9.2g} {'' if unit == '-' else unit}"
+        lines.append(f"  {key:18} {value}")
+    return lines
 
 
 # --------------------------------------------------------------------- main ---
@@ -350,7 +411,14 @@ def main(argv=None):
         return 2
 
 
-def run(args):
+def run(args, progress=None, stop=None):
+    """Run one scene (``args`` with one speed and one fill) into args.out.
+
+    ``progress(steps, total_steps)``, if given, is called after each frame
+    instead of printing the progress line; ``stop()``, if given, is asked
+    after each frame whether to end the run as Ctrl-C would (and then
+    Ctrl-C is left to the caller).  Returns the exit status: 0, or 130 when
+    stopped."""
     folder = args.out
     check_options(args)
     if args.resume:
@@ -368,6 +436,9 @@ def run(args):
         n = len(meta["radius"])
         state = dict(x=x0, v=np.zeros((n, 2)), w=np.zeros(n), t=0.0)
         first_frame = 0
+    # The summary says the run is finished: it is not while frames are added.
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(mill.summary_path(folder))
     try:
         sim = make_simulation(meta, state["x"], state["v"], state["w"], state["t"],
                               state.get("history"), state.get("forces"))
@@ -389,20 +460,33 @@ def run(args):
           f"{'turning' if sim.rotate_boundary else 'fixed'} segments, "
           f"{'brief list API' if args.brief_api else 'fast path'} -> {folder}/")
 
-    stop = {"now": False}
+    cost = {"observables": 0.0}
+
+    def record(number):
+        start = clock.perf_counter()
+        observables = sim.observables()
+        cost["observables"] += clock.perf_counter() - start
+        mill.write_frame(folder, number, frame_arrays(sim, meta, not args.no_stress,
+                                                      observables))
+
+    interrupted = {"now": False}
 
     def interrupt(signum, frame):
-        stop["now"] = True
-    previous = signal.signal(signal.SIGINT, interrupt)
+        interrupted["now"] = True
+
+    def stopped():
+        return interrupted["now"] or (stop is not None and stop())
+
+    previous = signal.signal(signal.SIGINT, interrupt) if stop is None else None
     start = clock.perf_counter()
     start_steps = sim.steps
     last_print = start
     frame_no = first_frame
     try:
         if frame_no == 0:
-            mill.write_frame(folder, 0, frame_arrays(sim, meta, not args.no_stress))
+            record(0)
             frame_no = 1
-        while frame_no <= last_frame and not stop["now"]:
+        while frame_no <= last_frame and not stopped():
             nsteps = frame_step(frame_no, interval, dt) - sim.steps
             try:
                 sim.step(nsteps, brief_api=args.brief_api)
@@ -410,10 +494,12 @@ def run(args):
             except mill.InstabilityError as err:
                 raise RunError(f"{err}. Frames 0 to {frame_no - 1} in {folder}/ are valid.") \
                     from None
-            mill.write_frame(folder, frame_no, frame_arrays(sim, meta, not args.no_stress))
+            record(frame_no)
             frame_no += 1
             now = clock.perf_counter()
-            if not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
+            if progress is not None:
+                progress(sim.steps, total_steps)
+            elif not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
                 last_print = now
                 done = sim.steps - start_steps
                 rate = done / (now - start)
@@ -422,12 +508,13 @@ def run(args):
                       f"{rate:8.0f} steps/s  ETA {eta:6.0f} s  contacts {len(sim.contact[0]):6d}",
                       end="", file=sys.stderr, flush=True)
     finally:
-        signal.signal(signal.SIGINT, previous)
-    if not args.quiet:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if not args.quiet and progress is None:
         print(file=sys.stderr)
     wall = clock.perf_counter() - start
     done = sim.steps - start_steps
-    if stop["now"]:
+    if stopped():
         print(f"millRun: interrupted at t = {sim.time:.4g} s; frames 0 to {frame_no - 1} are "
               f"complete. Continue with: python millRun.py --resume --out {folder} "
               f"{length_option(args)}")
@@ -438,7 +525,19 @@ def run(args):
           f"dissipated {sim.dissipated_energy():.4g} J/m, {len(sim.contact[0])} contacts, "
           f"largest overlap {sim.max_overlap():.2%} of a radius, {sim.rebuilds} neighbour-list "
           f"rebuilds.")
-    return 130 if stop["now"] else 0
+    if stopped():
+        return 130
+    start = clock.perf_counter()
+    mill.write_summary(folder, summarize(folder, meta, last_frame))
+    summary = mill.read_summary(folder)
+    cost["summary"] = clock.perf_counter() - start
+    spent = cost["observables"] + cost["summary"]
+    for line in summary_lines(summary):
+        print(line)
+    print(f"millRun: recording the observables took {cost['observables']:.3g} s and their "
+          f"summary {cost['summary']:.3g} s, {100 * spent / max(wall + cost['summary'], 1e-9):.2g}"
+          f" % of the run; summary in {mill.summary_path(folder)}")
+    return 0
 
 
 def load_for_resume(folder):
@@ -449,6 +548,11 @@ def load_for_resume(folder):
         paths = mill.list_frames(folder)
     except mill.ResultError as err:
         raise RunError(f"--resume: {err}: nothing to resume") from None
+    if meta["format_version"] != mill.FORMAT_VERSION:
+        raise RunError(f"--resume: {folder} is format version {meta['format_version']}, "
+                       f"written before the frames held the observables; it cannot be "
+                       f"continued in version {mill.FORMAT_VERSION}: run it again without "
+                       f"--resume (millAnimate.py still replays it)")
     for path in reversed(paths):
         try:
             f = mill.read_frame(path, meta)

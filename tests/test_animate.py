@@ -1,6 +1,7 @@
 """Tests of millAnimate.py on small hand-made result folders and on a real
 millRun.py run (headless, fast)."""
 
+import math
 import os
 import sys
 
@@ -66,7 +67,9 @@ def write_frame(folder, k, omega=0.5):
         contact_j=np.ones(q, dtype=int), contact_dt=np.zeros(q), stress=stress,
         kinetic_energy=0.5 * np.sum(v ** 2), rotational_energy=0.01 * k,
         potential_energy=1.0, elastic_energy=0.1, dissipated_energy=0.2 * k,
-        max_overlap=0.01))
+        max_overlap=0.01, motor_torque=0.1 + 0.01 * k, power=omega * (0.1 + 0.01 * k),
+        com_x=0.01, com_y=-0.02, angle_com=26.6, angle_surface=math.nan if k == 0 else 30.0,
+        free_flight=0.05, co_rotating=0.5))
 
 
 @pytest.fixture
@@ -162,13 +165,13 @@ def test_no_frames(tmp_path, capsys):
 
 
 def test_wrong_format_version(tmp_path, capsys):
-    folder = tmp_path / "v2"
+    folder = tmp_path / "v3"
     write_meta(folder)
     write_frame(folder, 0)
     with np.load(folder / "meta.npz") as m:
-        np.savez(folder / "meta.npz", **dict({k: m[k] for k in m.files}, format_version=2))
+        np.savez(folder / "meta.npz", **dict({k: m[k] for k in m.files}, format_version=3))
     expect_error([str(folder), "--png", str(tmp_path / "a.png")], capsys,
-                 "format_version 2")
+                 "format_version 3")
 
 
 def test_corrupt_frame_skipped(result, tmp_path, capsys):

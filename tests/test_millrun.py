@@ -142,6 +142,7 @@ def test_ctrl_c_ends_cleanly_with_a_message(tmp_path):
     assert "Traceback" not in stderr
     for path in mill.list_frames(out):
         np.load(path)["x"]
+    assert mill.read_summary(out) is None      # not finished
 
 
 def test_bad_scene_gets_a_clear_message(tmp_path, capsys):
@@ -189,7 +190,7 @@ def corrupt_object_array(path):
 def corrupt_version(path):
     with np.load(path) as m:
         data = {k: m[k] for k in m.files}
-    data["format_version"] = 2
+    data["format_version"] = 3
     with open(path, "wb") as fh:
         np.savez(fh, **data)
 
@@ -205,7 +206,7 @@ def corrupt_missing_key(path):
     (corrupt_garbage, ["not an .npz file"]),
     (corrupt_truncated, ["not an .npz file"]),
     (corrupt_object_array, ["mesh", "pickled"]),
-    (corrupt_version, ["format_version 2"]),
+    (corrupt_version, ["format_version 3"]),
     (corrupt_missing_key, ["lacks frame_interval"]),
 ])
 def test_resume_with_a_bad_meta_file_ends_in_one_clear_line(tmp_path, capsys, corrupt, words):
@@ -283,3 +284,74 @@ def test_turns_sets_the_length_in_turns_of_the_mill(tmp_path, capsys):
         millRun.main(TINY + ["--time", "1", "--turns", "1", "--out", out])
     assert exc.value.code == 2
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_frames_carry_the_observables_of_their_own_state(tmp_path):
+    out = str(tmp_path / "obs")
+    assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--no-stress",
+                                "--out", out]) == 0
+    meta = mill.read_meta(out)
+    mass, omega = meta["mass"], meta["omega"]
+    for path in mill.list_frames(out):
+        f = mill.read_frame(path, meta)
+        com = (mass[:, None] * f["x"]).sum(axis=0) / mass.sum()
+        assert f["com_x"] == pytest.approx(com[0], rel=1e-12, abs=1e-15)
+        assert f["com_y"] == pytest.approx(com[1], rel=1e-12, abs=1e-15)
+        assert f["angle_com"] == pytest.approx(np.degrees(np.arctan2(com[0], -com[1])))
+        assert f["power"] == pytest.approx(omega * f["motor_torque"], rel=1e-12, abs=1e-15)
+        assert f["kinetic_energy"] == pytest.approx(0.5 * np.sum(mass[:, None] * f["v"] ** 2))
+        # Grains that appear in no contact are in free flight.
+        grain = f["contact_kind"] == mill.GRAIN
+        touching = np.union1d(f["contact_i"], f["contact_j"][grain])
+        assert f["free_flight"] == pytest.approx(1.0 - len(touching) / len(mass))
+        assert 0.0 <= f["co_rotating"] <= 1.0
+    # Released at rest in a turning mill: no grain moves with the wall yet.
+    assert mill.read_frame(mill.list_frames(out)[0], meta)["co_rotating"] == 0.0
+
+
+def test_summary_prints_second_half_means_with_block_standard_errors(tmp_path, capsys):
+    out = str(tmp_path / "summary")
+    assert millRun.main(TINY + ["--time", "0.06", "--frames", "40", "--no-stress",
+                                "--out", out]) == 0
+    printed = capsys.readouterr().out
+    meta = mill.read_meta(out)
+    # The window: frames 20 to 40, the second half of the run.
+    window = [mill.read_frame(p, meta) for p in mill.list_frames(out)[20:]]
+    assert len(window) == 21
+    summary = mill.read_summary(out)
+    assert summary["frames"] == 21 and summary["blocks"] == 10
+    np.testing.assert_allclose(summary["window"], [window[0]["time"], window[-1]["time"]])
+    lines = {line.split()[0]: line for line in printed.splitlines() if line.startswith("  ")}
+    for key in mill.OBSERVABLE_KEYS:
+        values = np.array([f[key] for f in window])
+        if np.isnan(values).any():      # the free surface, undefined in some frames
+            continue
+        # 10 blocks of 2 frames, the first frame left out.
+        blocks = values[1:].reshape(10, 2).mean(axis=1)
+        mean, error = blocks.mean(), blocks.std(ddof=1) / np.sqrt(10)
+        assert summary["averages"][key] == pytest.approx((mean, error), rel=1e-9, abs=1e-15)
+        words = lines[key].split()
+        assert words[2] == "±", lines[key]
+        assert float(words[1]) == pytest.approx(mean, rel=1e-3, abs=1e-12)
+        assert float(words[3]) == pytest.approx(error, rel=5e-2, abs=1e-12)
+    series = {key: np.array([f[key] for f in window]) for key in
+              ("time",) + mill.OBSERVABLE_KEYS}
+    radius = np.hypot(*meta["segments"].reshape(-1, 2).T).max()
+    regime = mill.classify_regime(series, meta["omega"], radius)
+    assert summary["regime"] == regime and f"regime {regime};" in printed
+    assert "recording the observables took" in printed
+
+
+def test_a_version_1_folder_is_not_resumed_but_named(tmp_path, capsys):
+    out = tmp_path / "old"
+    args = TINY + ["--time", "0.002", "--frames", "2", "--no-stress", "--out", str(out)]
+    assert millRun.main(args) == 0
+    with np.load(out / "meta.npz") as m:
+        data = dict({k: m[k] for k in m.files}, format_version=1)
+    with open(out / "meta.npz", "wb") as fh:
+        np.savez(fh, **data)
+    capsys.readouterr()
+    assert millRun.main(args + ["--resume"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert "format version 1" in lines[0] and "without --resume" in lines[0], lines

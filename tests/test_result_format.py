@@ -30,7 +30,9 @@ def a_frame(k=0):
                 contact_j=np.array([1, 3]), contact_dt=np.array([1e-6, -2e-6]),
                 kinetic_energy=1.0, rotational_energy=0.5, potential_energy=-2.0,
                 elastic_energy=0.01, dissipated_energy=0.2, max_overlap=0.003,
-                stress=np.zeros((M, 2, 2)))
+                stress=np.zeros((M, 2, 2)), motor_torque=0.3, power=0.6, com_x=0.01,
+                com_y=-0.05, angle_com=11.3, angle_surface=np.nan, free_flight=0.0,
+                co_rotating=0.4)
 
 
 @pytest.fixture
@@ -131,7 +133,7 @@ def test_read_meta_refuses_a_folder_it_cannot_use(tmp_path):
     (lambda p: p.write_bytes(p.read_bytes()[:100]), ["not an .npz file"]),
     (lambda p: savez(p, **dict(a_meta(), mesh=np.array([None], dtype=object))),
      ["mesh", "pickled"]),
-    (lambda p: savez(p, **dict(a_meta(), format_version=2)), ["format_version 2"]),
+    (lambda p: savez(p, **dict(a_meta(), format_version=3)), ["format_version 3"]),
     (lambda p: savez(p, **{k: v for k, v in a_meta().items() if k != "format_version"}),
      ["lacks format_version"]),
     (lambda p: savez(p, **{k: v for k, v in a_meta().items() if k != "grid"}),
@@ -172,3 +174,90 @@ def test_read_frame_of_a_missing_or_damaged_file(folder):
     data = path.read_bytes()
     path.write_bytes(data[:len(data) // 2])
     expect([str(path), "corrupt"], mill.read_frame, path, meta)
+
+
+# ------------------------------------------------------------- version 2 ---
+
+def test_frames_hold_every_observable_with_its_unit():
+    assert set(mill.OBSERVABLE_KEYS) == set(mill.OBSERVABLES)
+    for key, (unit, _) in mill.OBSERVABLES.items():
+        kind, shape, meaning = mill.FRAME_KEYS[key]
+        assert kind is float and shape == () and unit in meaning, (key, meaning)
+
+
+def as_version_1(folder):
+    """Rewrite a version-2 folder as version 1 wrote it: format_version 1,
+    frames without the observables added in version 2."""
+    with np.load(folder / "meta.npz") as m:
+        savez(folder / "meta.npz", **dict({k: m[k] for k in m.files}, format_version=1))
+    for path in mill.list_frames(folder):
+        with np.load(path) as f:
+            savez(path, **{k: f[k] for k in f.files if k in mill.frame_keys(1)})
+
+
+def test_a_version_1_folder_reads_without_the_observables(folder):
+    mill.write_frame(folder, 0, a_frame(0))
+    as_version_1(folder)
+    meta = mill.read_meta(folder)
+    assert meta["format_version"] == 1
+    frame = mill.read_frame(folder / "frame_00000.npz", meta)
+    assert set(frame) == set(mill.FRAME_KEYS) - {"motor_torque", "power", "com_x", "com_y",
+                                                 "angle_com", "angle_surface", "free_flight",
+                                                 "co_rotating"}
+    assert frame["kinetic_energy"] == 1.0       # version 1 had the energies
+    # Version 2 frames in a version-2 folder must hold them all.
+    path = folder / "frame_00001.npz"
+    savez(path, **{k: v for k, v in a_frame(1).items() if k != "power"})
+    expect([str(path), "lacks power (format version 2)"], mill.read_frame, path,
+           dict(meta, format_version=2))
+    # Only the current version is written.
+    expect(["format_version 1", "only format_version 2"], mill.write_meta, folder,
+           dict(a_meta(), format_version=1))
+
+
+def a_summary(k=3):
+    keys = mill.OBSERVABLE_KEYS
+    return dict(format_version=mill.FORMAT_VERSION, window=np.array([1.0, 2.0]), frames=31,
+                blocks=10, observables=np.array(keys), mean=np.arange(len(keys)) + 0.5,
+                standard_error=np.full(len(keys), 0.1), regime="cascading")
+
+
+def test_summary_round_trip_and_absence(folder):
+    assert mill.read_summary(folder) is None
+    path = mill.write_summary(folder, a_summary())
+    assert path == os.path.join(folder, "summary.npz")
+    summary = mill.read_summary(folder)
+    assert summary["regime"] == "cascading" and summary["frames"] == 31
+    assert summary["averages"]["power"] == (1.5, 0.1)
+    assert list(summary["averages"]) == list(mill.OBSERVABLE_KEYS)
+    savez(path, **dict(a_summary(), format_version=1))
+    expect([path, "format_version 1"], mill.read_summary, folder)
+    savez(path, **{k: v for k, v in a_summary().items() if k != "regime"})
+    expect([path, "lacks regime"], mill.read_summary, folder)
+
+
+def a_row(name, froude):
+    row = {key: 0.0 for key, (kind, _) in mill.SWEEP_COLUMNS.items() if kind is float}
+    row.update(run=name, froude=froude, grains=7, regime="at rest", angle_surface_mean=np.nan)
+    return row
+
+
+def test_sweep_table_round_trip_and_its_errors(tmp_path):
+    rows = [a_row("froude0.1_fill0.2", 0.1), a_row("froude1_fill0.2", 1.0)]
+    path = mill.write_sweep(tmp_path, rows)
+    lines = open(path).read().splitlines()
+    assert lines[0].split(",") == list(mill.SWEEP_COLUMNS) and len(lines) == 3
+    table = mill.read_sweep(tmp_path)
+    assert list(table["run"]) == ["froude0.1_fill0.2", "froude1_fill0.2"]
+    np.testing.assert_array_equal(table["froude"], [0.1, 1.0])
+    assert table["grains"].dtype.kind == "i" and list(table["regime"]) == ["at rest"] * 2
+    assert np.isnan(table["angle_surface_mean"]).all()
+    with pytest.raises(mill.ResultError, match="differ from SWEEP_COLUMNS in regime"):
+        mill.write_sweep(tmp_path, [{k: v for k, v in rows[0].items() if k != "regime"}])
+    text = open(path).read()
+    open(path, "w").write(text.replace(",7,", ",seven,", 1))
+    expect([path, "line 2", "grains 'seven' is not an int"], mill.read_sweep, tmp_path)
+    open(path, "w").write(text.replace("froude,", "speed,", 1))
+    expect([path, "lacks the column froude"], mill.read_sweep, tmp_path)
+    os.remove(path)
+    expect([path, "cannot read"], mill.read_sweep, tmp_path)
