@@ -3,6 +3,7 @@
     python millRun.py                  # the default scene: meshes/mill.msh
     python millRun.py --help           # every option, with units
     python millAnimate.py              # replay result/
+    python millRun.py --froude 0.1 0.3 1 --fill 0.2 0.3 --turns 3 --out sweep
 
 The result folder (``meta.npz``, ``frame_NNNNN.npz`` files and, once the run
 has ended, ``summary.npz``) is written and read with mill.py's section
@@ -10,15 +11,22 @@ has ended, ``summary.npz``) is written and read with mill.py's section
 complete, so an interrupted run can go on with ``--resume`` from its last
 frame.  Every frame holds the observables (``mill.observables``); the run
 ends with their averages over its second half and its flow regime.
+
+Several values after a speed option or ``--fill`` make a sweep: every
+combination runs in its own subfolder of ``--out``, ``--jobs`` at a time in
+parallel, and ``sweep.csv`` tabulates them (section "sweep" below).
 """
 
 import argparse
 import contextlib
+import io
 import math
+import multiprocessing
 import os
 import signal
 import sys
 import time as clock
+import traceback
 
 import numpy as np
 
@@ -46,9 +54,9 @@ def parse_args(argv=None):
                                   f"{DEFAULT_MESH}, beside millRun.py)")
     g.add_argument("--grains", type=int, default=None,
                    help="number of grains (default: from --fill)")
-    g.add_argument("--fill", type=float, default=0.25,
+    g.add_argument("--fill", type=float, nargs="+", default=[0.25], metavar="FILL",
                    help="fraction of the boundary's area covered by grains, used when "
-                        "--grains is not given (default: %(default)s)")
+                        "--grains is not given; several values: a sweep (default: 0.25)")
     g.add_argument("--radius", type=float, nargs=2, default=(2.5e-3, 3.5e-3),
                    metavar=("RMIN", "RMAX"),
                    help="grain radii, uniform in [RMIN, RMAX] (m) (default: 2.5e-3 3.5e-3)")
@@ -60,11 +68,14 @@ def parse_args(argv=None):
                    help="gravity, pointing -y (m/s^2) (default: %(default)s)")
     g = p.add_argument_group("rotation (one of)")
     r = g.add_mutually_exclusive_group()
-    r.add_argument("--omega", type=float, help="mill angular velocity (rad/s, >0 counter-clockwise)")
-    r.add_argument("--froude", type=float,
+    r.add_argument("--omega", type=float, nargs="+", metavar="OMEGA",
+                   help="mill angular velocity (rad/s, >0 counter-clockwise)")
+    r.add_argument("--froude", type=float, nargs="+", metavar="FR",
                    help="Froude number omega^2 R / g (R the largest boundary radius); "
                         "1 is the centrifuging speed (default 0.3: cascading)")
-    r.add_argument("--rpm", type=float, help="mill speed in revolutions per minute")
+    r.add_argument("--rpm", type=float, nargs="+", metavar="RPM",
+                   help="mill speed in revolutions per minute. Several values of one of "
+                        "these options (or of --fill): a sweep")
     g.add_argument("--rotate-boundary", choices=("auto", "yes", "no"), default="auto",
                    help="turn the segment positions with the mill (yes), or keep them in "
                         "place and only give them the rotation's velocity, as the brief "
@@ -102,15 +113,25 @@ def parse_args(argv=None):
                         "one time step of k/N of the length; --resume keeps the run's "
                         "interval and goes on to --time or --turns (default: %(default)s)")
     g = p.add_argument_group("output")
-    g.add_argument("--out", default="result", help="output folder (default: %(default)s)")
+    g.add_argument("--out", default="result",
+                   help="output folder; a sweep's holds one subfolder per run "
+                        "(default: %(default)s)")
     g.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last frame, up to --time "
-                        "or --turns")
+                        "or --turns; a sweep runs only what is missing")
     g.add_argument("--brief-api", action="store_true",
                    help="drive the brief's plain list functions (detect_contacts, "
                         "solve_contacts) instead of the fast path (slow; for checking)")
     g.add_argument("--no-stress", action="store_true", help="do not compute the stress field")
     g.add_argument("--quiet", action="store_true", help="no progress line")
+    g = p.add_argument_group(
+        "sweep (several values of --froude, --rpm, --omega or --fill)",
+        "Every combination is a run of its own in a subfolder of --out named by its "
+        "values (froude0.3_fill0.25), each averaged over its second half (with --turns, "
+        "the last half of its turns); one progress line for the sweep, each run's output "
+        "in its run.log, and at the end sweep.csv in --out: one row per run.")
+    g.add_argument("--jobs", type=int, default=None, metavar="J",
+                   help="runs at a time, each in its own process (default: all cores)")
     args = p.parse_args(argv)
     if args.mesh is None:
         args.mesh = os.path.join(HERE, DEFAULT_MESH)
@@ -405,7 +426,10 @@ def summary_lines(summary):
 def main(argv=None):
     args = parse_args(argv)
     try:
-        return run(args)
+        plan = sweep_plan(args)
+        if plan is None:
+            return run(single_run_args(args))
+        return sweep(args, plan)
     except RunError as err:
         print(f"millRun: error: {err}", file=sys.stderr)
         return 2
@@ -565,6 +589,280 @@ def load_for_resume(folder):
                      forces=(f["force"], f["torque"]), dissipated=f["dissipated_energy"])
         return meta, state, mill.frame_number(path) + 1
     raise RunError(f"--resume: no complete frame in {folder}")
+
+
+# -------------------------------------------------------------------- sweep ---
+#
+# Several values after the speed option (--froude, --rpm or --omega) or after
+# --fill run every combination, each an ordinary run (the same frames and
+# summary) in its own subfolder of --out, named by its values, such as
+# froude0.3_fill0.25.  --jobs processes take the runs from a queue, the
+# longest first (simulated time / time step * grains); the parent prints one
+# progress line for them all, and each run's own output goes to run.log in
+# its folder.  Ctrl-C stops every run at its next frame (all frames on disk
+# stay complete).  When every run has finished, sweep.csv (mill.write_sweep)
+# tabulates their summaries.  With --resume, a run whose summary.npz covers
+# its length is finished and left alone, one with frames goes on from its
+# last frame, and the others start anew.
+
+SPEED_OPTIONS = ("froude", "rpm", "omega")
+
+
+def single_run_args(args):
+    """``args`` with each many-valued option (a speed, --fill) down to its one value."""
+    one = argparse.Namespace(**vars(args))
+    for option in SPEED_OPTIONS + ("fill",):
+        values = getattr(args, option)
+        if values is not None:
+            setattr(one, option, values[0])
+    return one
+
+
+def sweep_plan(args):
+    """None for a single run; for a sweep, the runs as a list of (name,
+    args of the run, its --fill or NaN with --grains)."""
+    option = next((o for o in SPEED_OPTIONS if getattr(args, o) is not None), None)
+    speeds = getattr(args, option) if option else [None]
+    if len(speeds) == 1 and len(args.fill) == 1:
+        return None
+    if args.grains is not None and len(args.fill) > 1:
+        raise RunError(f"--grains {args.grains} fixes the number of grains, so --fill "
+                       f"{' '.join(f'{f:g}' for f in args.fill)} cannot change it: give "
+                       f"one --fill, or leave --grains out")
+    if args.jobs is not None and args.jobs < 1:
+        raise RunError(f"--jobs must be >= 1, got {args.jobs}")
+    label = option or "froude"
+    plan, names = [], {}
+    for speed in speeds:
+        for fill in args.fill:
+            one = argparse.Namespace(**vars(args))
+            for other in SPEED_OPTIONS:
+                setattr(one, other, None)
+            value = DEFAULT_FROUDE if speed is None else speed
+            setattr(one, label, value)
+            one.fill = fill
+            name = f"{label}{value:g}" + ("" if args.grains is not None else f"_fill{fill:g}")
+            if name in names:
+                raise RunError(f"--{label} {names[name][0]!r} and {value!r} with --fill "
+                               f"{fill:g} both make the run {name}: give distinct values")
+            names[name] = (value, fill)
+            one.out = os.path.join(args.out, name)
+            one.quiet = True
+            plan.append((name, one, fill if args.grains is None else math.nan))
+    return plan
+
+
+def sweep(args, plan):
+    """Run the sweep ``plan`` (from sweep_plan) into args.out; write
+    sweep.csv when every run has finished.  Returns the exit status."""
+    began = clock.perf_counter()
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as err:
+        raise RunError(f"--out {args.out}: cannot make the folder: {err.strerror}") from None
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(os.path.join(args.out, "sweep.csv"))
+    tasks, done_before, warnings = [], 0, []
+    for index, (name, one, _) in enumerate(plan):
+        check_options(one)
+        captured = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(captured):
+                cost = prepare_run(one, args.resume)
+        except RunError as err:
+            raise RunError(f"{name}: {err}") from None
+        warnings += [line for line in captured.getvalue().splitlines() if line not in warnings]
+        if cost is None:
+            done_before += 1
+        else:
+            tasks.append((cost, index, name, one))
+    for line in warnings:
+        print(line, file=sys.stderr)
+    jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(tasks)))
+    print(f"millRun: sweep of {len(plan)} runs in {args.out}/"
+          + (f" ({done_before} finished before, {len(tasks)} to run)" if args.resume else "")
+          + f", {jobs} at a time; each run writes its output to run.log in its folder")
+    results, stopped = run_parallel(sorted(tasks, reverse=True), jobs, not args.quiet)
+    # A run without a result was not started (after Ctrl-C), or its process died.
+    lost = (130, "not started") if stopped else (1, "its process ended without a result")
+    outcome = {index: results.get(index, lost) for _, index, _, _ in tasks}
+    failed = [(name, outcome[index][1]) for _, index, name, _ in tasks
+              if outcome[index][0] not in (0, 130)]
+    for name, message in failed:
+        print(f"millRun: error: {name}: {message} (see {os.path.join(args.out, name)}/"
+              f"run.log)", file=sys.stderr)
+    wall = clock.perf_counter() - began
+    if stopped or failed:
+        missing = sum(1 for status, _ in outcome.values() if status != 0)
+        print(f"millRun: sweep {'interrupted' if stopped else 'incomplete'} after {wall:.0f} s: "
+              f"{len(plan) - missing} of {len(plan)} runs finished, no sweep.csv. The same "
+              f"command with --resume runs only what is missing.")
+        return 130 if stopped and not failed else 2
+    rows = [sweep_row(name, one.out, fill) for name, one, fill in plan]
+    path = mill.write_sweep(args.out, rows)
+    print(f"millRun: sweep of {len(plan)} runs done in {wall:.0f} s; table in {path}:")
+    for line in sweep_table(rows):
+        print(line)
+    return 0
+
+
+def prepare_run(one, resume):
+    """Set ``one.resume`` for a run of a sweep and return its cost (steps
+    times grains), or None for a finished run (with ``resume``).  A new
+    run's scene is built here once, so that a bad option stops the sweep
+    before anything runs."""
+    folder = one.out
+    meta = None
+    if resume and os.path.isfile(os.path.join(folder, "meta.npz")):
+        with contextlib.suppress(mill.ResultError):
+            meta = mill.read_meta(folder)
+    if meta is not None and meta["format_version"] == mill.FORMAT_VERSION:
+        end = run_length(one, float(meta["omega"]))
+        try:
+            summary = mill.read_summary(folder)
+        except mill.ResultError:
+            summary = None
+        if summary is not None and summary["window"][1] >= end - 0.5 * meta["frame_interval"]:
+            return None
+        if mill.list_frames(folder):
+            one.resume = True
+            return end / float(meta["dt"]) * len(meta["radius"])
+    one.resume = False
+    meta = build_scene(one)
+    return run_length(one, meta["omega"]) / meta["dt"] * len(meta["radius"])
+
+
+def sweep_worker(tasks, events, stop):
+    """A sweep's process: run the (index, args) of ``tasks`` until a None,
+    reporting ("start", index), ("progress", index, fraction) and ("done",
+    index, status, message) on ``events``; ``stop`` (an Event) ends it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's: it sets stop
+    for index, one in iter(tasks.get, None):
+        if stop.is_set():
+            break
+        events.put(("start", index))
+        last = [0.0]
+
+        def progress(steps, total):
+            now = clock.perf_counter()
+            if now - last[0] > 0.5:
+                last[0] = now
+                events.put(("progress", index, steps / max(total, 1)))
+        status, message = 1, None
+        try:
+            os.makedirs(one.out, exist_ok=True)
+            with open(os.path.join(one.out, "run.log"), "a" if one.resume else "w",
+                      encoding="utf-8") as log, \
+                    contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+                try:
+                    status = run(one, progress=progress, stop=stop.is_set)
+                except RunError as err:
+                    print(f"millRun: error: {err}")
+                    status, message = 2, str(err)
+                except Exception as err:   # a bug: report it, do not hang the sweep
+                    traceback.print_exc()
+                    status, message = 1, f"{type(err).__name__}: {err}"
+        except OSError as err:
+            message = f"cannot write {one.out}/run.log: {err.strerror or err}"
+        events.put(("done", index, status, message))
+
+
+def run_parallel(tasks, jobs, show):
+    """Run ``tasks`` [(cost, index, name, args)] in ``jobs`` processes, with
+    one progress line on stderr if ``show``.  Returns ({index: (status,
+    message)}, whether Ctrl-C stopped the sweep)."""
+    if not tasks:
+        return {}, False
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
+    queue, events, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
+    for _, index, _, one in tasks:
+        queue.put((index, one))
+    for _ in range(jobs):
+        queue.put(None)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)   # inherited by the workers
+    workers = [ctx.Process(target=sweep_worker, args=(queue, events, stop), daemon=True)
+               for _ in range(jobs)]
+    for worker in workers:
+        worker.start()
+
+    def interrupt(signum, frame):
+        stop.set()
+    signal.signal(signal.SIGINT, interrupt)
+    cost = {index: c for c, index, _, _ in tasks}
+    fraction, running, results = {}, set(), {}
+    began = last_print = clock.perf_counter()
+    try:
+        while len(results) < len(tasks):
+            try:
+                event = events.get(timeout=0.5)
+            except Exception:   # queue.Empty
+                if not any(w.is_alive() for w in workers):
+                    break
+                event = None
+            if event is not None:
+                kind, index, *rest = event
+                if kind == "start":
+                    running.add(index)
+                elif kind == "progress":
+                    fraction[index] = rest[0]
+                else:
+                    running.discard(index)
+                    results[index] = tuple(rest)
+                    if rest[0] == 0:
+                        fraction[index] = 1.0
+            now = clock.perf_counter()
+            if show and (now - last_print > 1.0 or len(results) == len(tasks)):
+                last_print = now
+                done = sum(cost[i] * f for i, f in fraction.items()) / sum(cost.values())
+                eta = f"{(now - began) * (1 - done) / done:5.0f} s" if done > 0 else "    ?"
+                finished = sum(1 for status, _ in results.values() if status == 0)
+                print(f"\r  sweep: {finished}/{len(tasks)} runs done, {len(running)} "
+                      f"running, {100 * done:5.1f}%, {now - began:5.0f} s, ETA {eta}"
+                      + ("  (stopping)" if stop.is_set() else ""),
+                      end="", file=sys.stderr, flush=True)
+    finally:
+        signal.signal(signal.SIGINT, interrupt)   # until the workers have stopped
+        for worker in workers:
+            worker.join()
+        signal.signal(signal.SIGINT, previous)
+        if show:
+            print(file=sys.stderr)
+    return results, stop.is_set()
+
+
+def sweep_row(name, folder, fill):
+    """The row of sweep.csv (mill.SWEEP_COLUMNS) of a finished run."""
+    meta, summary = mill.read_meta(folder), mill.read_summary(folder)
+    radius = boundary_radius(meta["segments"])
+    g = float(np.hypot(*meta["gravity"]))
+    omega = float(meta["omega"])
+    froude = omega * omega * radius / g if g > 0 else math.inf
+    row = dict(run=name, froude=froude, critical_speed=100.0 * math.sqrt(froude),
+               rpm=omega * 30.0 / math.pi, omega=omega, fill=fill,
+               grains=len(meta["radius"]), mass=float(meta["mass"].sum()), gravity=g,
+               drum_radius=radius, window_start=summary["window"][0],
+               window_end=summary["window"][1], regime=summary["regime"])
+    for key, (mean, error) in summary["averages"].items():
+        row[f"{key}_mean"], row[f"{key}_se"] = mean, error
+    return row
+
+
+def sweep_table(rows):
+    """The rows of sweep.csv as the Markdown table millRun prints."""
+    def pm(row, key, digits):
+        mean, error = row[f"{key}_mean"], row[f"{key}_se"]
+        return "–" if math.isnan(mean) else f"{mean:.{digits}f} ± {error:.{digits}f}"
+    lines = ["| run | Fr | % of critical | rpm | grains | regime | power (W/m) | "
+             "torque (N m/m) | angle_com (°) | angle_surface (°) | free flight | "
+             "co-rotating |", "|" + "---|" * 12]
+    for row in rows:
+        lines.append(f"| {row['run']} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
+                     f"{row['rpm']:.1f} | {row['grains']} | {row['regime']} | "
+                     f"{pm(row, 'power', 2)} | {pm(row, 'motor_torque', 3)} | "
+                     f"{pm(row, 'angle_com', 1)} | {pm(row, 'angle_surface', 1)} | "
+                     f"{row['free_flight_mean']:.3f} | {row['co_rotating_mean']:.2f} |")
+    return lines
 
 
 if __name__ == "__main__":

@@ -1,0 +1,138 @@
+"""millRun.py sweeps: several speeds and fills, each run in its own folder,
+in parallel, tabulated in sweep.csv, and --resume after an interruption."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import mill
+import millRun
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MILL = os.path.join(ROOT, "meshes", "mill.msh")
+# 24 and 48 grains, a few hundred steps a run.
+TINY = ["--mesh", MILL, "--radius", "4e-3", "5e-3", "--kn", "3e7", "--no-stress",
+        "--time", "0.02", "--frames", "4"]
+SWEEP = TINY + ["--froude", "0.2", "0.5", "--fill", "0.05", "0.1", "--jobs", "2"]
+NAMES = ["froude0.2_fill0.05", "froude0.2_fill0.1", "froude0.5_fill0.05", "froude0.5_fill0.1"]
+
+
+def summary_times(out):
+    return {name: os.stat(os.path.join(out, name, "summary.npz")).st_mtime_ns
+            for name in NAMES}
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("sweep") / "sweep")
+    assert millRun.main(SWEEP + ["--out", out]) == 0
+    return out
+
+
+def test_a_sweep_runs_every_combination_in_its_own_folder(swept):
+    assert sorted(os.listdir(swept)) == NAMES + ["sweep.csv"]
+    table = mill.read_sweep(swept)
+    assert list(table["run"]) == NAMES
+    np.testing.assert_allclose(table["froude"], [0.2, 0.2, 0.5, 0.5], rtol=1e-9)
+    np.testing.assert_allclose(table["critical_speed"], 100 * np.sqrt(table["froude"]))
+    np.testing.assert_allclose(table["fill"], [0.05, 0.1, 0.05, 0.1])
+    for k, name in enumerate(NAMES):
+        folder = os.path.join(swept, name)
+        meta, summary = mill.read_meta(folder), mill.read_summary(folder)
+        # Each run is a whole run of its own: frames 0 to 4, a summary, a log.
+        assert len(mill.list_frames(folder)) == 5
+        assert "millRun: regime" in open(os.path.join(folder, "run.log")).read()
+        radius = np.hypot(*meta["segments"].reshape(-1, 2).T).max()
+        assert meta["omega"] ** 2 * radius / 9.81 == pytest.approx(table["froude"][k])
+        assert table["rpm"][k] == pytest.approx(meta["omega"] * 60 / (2 * np.pi))
+        assert table["grains"][k] == len(meta["radius"])
+        assert table["mass"][k] == pytest.approx(meta["mass"].sum())
+        assert table["regime"][k] == summary["regime"]
+        for key, (mean, error) in summary["averages"].items():
+            np.testing.assert_allclose([table[f"{key}_mean"][k], table[f"{key}_se"][k]],
+                                       [mean, error], rtol=1e-9)
+    # The fill sets the number of grains, the speed does not.
+    assert table["grains"][0] == table["grains"][2] < table["grains"][1] == table["grains"][3]
+
+
+def test_resume_runs_only_the_run_that_is_missing(swept, tmp_path, capsys):
+    import shutil
+    out = str(tmp_path / "again")
+    shutil.copytree(swept, out)
+    before = summary_times(out)
+    shutil.rmtree(os.path.join(out, NAMES[1]))
+    os.remove(os.path.join(out, "sweep.csv"))
+    capsys.readouterr()
+    assert millRun.main(SWEEP + ["--out", out, "--resume"]) == 0
+    printed = capsys.readouterr().out
+    assert "(3 finished before, 1 to run)" in printed
+    after = summary_times(out)
+    assert [name for name in NAMES if after[name] != before[name]] == [NAMES[1]]
+    assert list(mill.read_sweep(out)["run"]) == NAMES
+    # Nothing missing: nothing runs, the table is written again.
+    assert millRun.main(SWEEP + ["--out", out, "--resume"]) == 0
+    assert "(4 finished before, 0 to run)" in capsys.readouterr().out
+    assert summary_times(out) == after
+
+
+def test_an_interrupted_sweep_keeps_whole_frames_and_resume_finishes_it(tmp_path):
+    out = str(tmp_path / "stopped")
+    args = TINY[:-4] + ["--time", "0.3", "--frames", "30", "--froude", "0.2", "0.5",
+                        "--fill", "0.05", "--jobs", "2", "--out", out]
+    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "millRun.py")] + args,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    folders = [os.path.join(out, name) for name in ("froude0.2_fill0.05", "froude0.5_fill0.05")]
+    deadline = time.time() + 60
+    while time.time() < deadline and not all(
+            os.path.isdir(f) and len(mill.list_frames(f)) >= 2 for f in folders):
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr and "interrupted" in stdout and "--resume" in stdout
+    # One progress line, rewritten in place (text mode reads its "\r" as new lines).
+    assert all(line.startswith("  sweep: ") for line in stderr.splitlines() if line), stderr
+    assert "0/2 runs done" in stderr.splitlines()[-1], stderr
+    assert not os.path.exists(os.path.join(out, "sweep.csv"))
+    for folder in folders:
+        assert mill.read_summary(folder) is None
+        frames = mill.list_frames(folder)
+        assert 2 <= len(frames) < 31
+        for path in frames:
+            mill.read_frame(path, mill.read_meta(folder))
+    assert millRun.main(args + ["--resume", "--quiet"]) == 0
+    table = mill.read_sweep(out)
+    assert len(table["run"]) == 2
+    np.testing.assert_allclose(table["window_end"], 0.3, atol=1e-4)
+
+
+def test_one_value_of_each_is_a_single_run_in_out_itself(tmp_path):
+    out = str(tmp_path / "single")
+    assert millRun.main(TINY + ["--froude", "0.2", "--fill", "0.05", "--quiet",
+                                "--out", out]) == 0
+    assert sorted(os.listdir(out)) == sorted(
+        ["meta.npz", "summary.npz"] + [f"frame_0000{k}.npz" for k in range(5)])
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--froude", "0.2", "0.5", "--grains", "20", "--fill", "0.1", "0.2"],
+     ["--grains 20", "--fill 0.1 0.2"]),
+    (["--froude", "0.2", "0.5", "--jobs", "0"], ["--jobs", "0"]),
+    (["--rpm", "30", "30.0000001"], ["rpm30", "give distinct values"]),
+    (["--froude", "0.2", "-1"], ["--froude", "-1"]),
+    (["--froude", "0.2", "0.5", "--fill", "0.95"], ["froude0.2_fill0.95", "--fill", "0.95"]),
+])
+def test_a_bad_sweep_is_one_clear_line_before_anything_runs(tmp_path, capsys, extra, words):
+    out = tmp_path / "bad"
+    assert millRun.main(TINY + extra + ["--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("millRun: error: "), lines
+    for word in words:
+        assert word in lines[0], lines
+    assert not out.exists() or not any(out.iterdir())
