@@ -5,11 +5,13 @@
     python millAnimate.py result --color spin --stress pressure
     python millAnimate.py result --save mill.gif --every 2 --plot
     python millAnimate.py result --png mill.png --frame -1
+    python millAnimate.py sweep --png sweep.png      # a millRun.py sweep folder
 
 The folder is read with mill.py's section "result format" (``read_meta``,
-``list_frames``, ``read_frame``), where the format is documented.  Playback
-follows a run that is still writing; ``python millAnimate.py --help`` tells
-every option.
+``list_frames``, ``read_frame``, ``read_sweep``), where the format is
+documented.  Playback follows a run that is still writing; a sweep folder
+(one with sweep.csv) is drawn as one figure of power, angle and torque
+against speed.  ``python millAnimate.py --help`` tells every option.
 """
 
 import argparse
@@ -48,23 +50,29 @@ def stress_field(stress, kind):
     raise ValueError(f"unknown stress field {kind!r}")
 
 
-ENERGY_KEYS = ("time", "kinetic_energy", "rotational_energy", "n_contacts")
+SERIES_KEYS = ("time", "kinetic_energy", "rotational_energy", "n_contacts", "motor_torque",
+               "angle_com", "angle_surface")
 
 
-def energy_series(paths, meta):
-    """Time (s), kinetic energies (J/m) and contact count of the frame files
-    ``paths`` (of the folder of ``meta``): a dict of the ENERGY_KEYS, each
-    (k,), sorted by time.  Files that cannot be read are left out (the
-    animation warns about them)."""
+def series_row(frame):
+    """The SERIES_KEYS of a frame as floats (NaN for the observables that a
+    format-version-1 frame lacks)."""
+    return [float(frame.get(key, math.nan)) for key in SERIES_KEYS]
+
+
+def time_series(paths, meta):
+    """Time (s), kinetic energies (J/m), contact count, motor torque (N m/m)
+    and angles of repose (deg) of the frame files ``paths`` (of the folder
+    of ``meta``): a dict of the SERIES_KEYS, each (k,), sorted by time.
+    Files that cannot be read are left out (the animation warns about them)."""
     rows = []
     for path in paths:
         try:
-            frame = mill.read_frame(path, meta)
+            rows.append(series_row(mill.read_frame(path, meta)))
         except mill.ResultError:
             continue
-        rows.append([float(frame[key]) for key in ENERGY_KEYS])
-    a = np.array(sorted(rows), dtype=float).reshape(-1, len(ENERGY_KEYS))
-    return dict(zip(ENERGY_KEYS, a.T))
+    a = np.array(sorted(rows), dtype=float).reshape(-1, len(SERIES_KEYS))
+    return dict(zip(SERIES_KEYS, a.T))
 
 
 class FrameFollower:
@@ -296,13 +304,16 @@ def draw_frame(view, frame):
     return changed
 
 
-def make_energy_figure(series):
-    """Figure of kinetic energy (J/m) and contact count against time (s)
-    of ``series`` (from :func:`energy_series`); returns the figure and
+def make_series_figure(series, meta):
+    """Figure of kinetic energy (J/m), contact count, motor torque (N m/m)
+    with the power draw omega * torque (W/m) on its right axis, and the
+    angles of repose (deg) against time (s) of ``series`` (from
+    :func:`time_series`) of the run of ``meta``; returns the figure and
     ``update(series)``, which redraws the curves with new data."""
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.0), layout="constrained")
+    fig, (ax1, ax2, ax3, ax4) = plt.subplots(4, 1, sharex=True, figsize=(7.0, 8.0),
+                                             layout="constrained")
     total, = ax1.plot([], [], "-", label="kinetic, total")
     trans, = ax1.plot([], [], "--", label="translational")
     rot, = ax1.plot([], [], ":", label="rotational")
@@ -311,8 +322,23 @@ def make_energy_figure(series):
     ax1.grid(alpha=0.3)
     contacts, = ax2.plot([], [], "-", color="C3")
     ax2.set_ylabel("contacts")
-    ax2.set_xlabel("time (s)")
-    ax2.grid(alpha=0.3)
+    torque, = ax3.plot([], [], "-", color="C4")
+    ax3.set_ylabel("motor torque (N m/m)")
+    omega = meta["omega"]
+    if omega != 0.0:   # the power is omega times the torque: one curve, two scales
+        ax3.secondary_yaxis("right", functions=(lambda t: omega * t, lambda p: p / omega)) \
+            .set_ylabel("power (W/m)")
+    com, = ax4.plot([], [], "-", label="from the centre of mass")
+    surface, = ax4.plot([], [], ".", ms=3, label="of the free surface")
+    ax4.set_ylabel("angle of repose (°)")
+    ax4.legend(loc="best", fontsize=8)
+    ax4.set_xlabel("time (s)")
+    if meta["format_version"] == 1:
+        for ax in (ax3, ax4):
+            ax.text(0.5, 0.5, "not recorded (result format version 1)", ha="center",
+                    va="center", transform=ax.transAxes, color="0.4")
+    for ax in (ax2, ax3, ax4):
+        ax.grid(alpha=0.3)
 
     def update(s):
         t, ke, re_ = s["time"], s["kinetic_energy"], s["rotational_energy"]
@@ -320,13 +346,106 @@ def make_energy_figure(series):
         trans.set_data(t, ke)
         rot.set_data(t, re_)
         contacts.set_data(t, s["n_contacts"])
-        for ax in (ax1, ax2):
+        torque.set_data(t, s["motor_torque"])
+        com.set_data(t, s["angle_com"])
+        surface.set_data(t, s["angle_surface"])
+        for ax in (ax1, ax2, ax3, ax4):
             ax.relim()
             ax.autoscale_view()
         fig.canvas.draw_idle()
 
     update(series)
     return fig, update
+
+
+# ------------------------------------------------------------ sweep figure ---
+
+REGIME_MARKERS = {"at rest": "x", "slipping": "v", "slumping": "s", "rolling": "o",
+                  "cascading": "D", "cataracting": "^", "centrifuging": "*"}
+
+
+def hogg_fuerstenau_torque(table):
+    """Hogg & Fuerstenau's (1972) torque of each run of a sweep table, N m/m:
+    M g r_com sin(angle_com), M the charge's mass per metre, r_com the
+    distance of its centre of mass from the axis and angle_com its angle of
+    repose, from the run's own time averages."""
+    r_com = np.hypot(table["com_x_mean"], table["com_y_mean"])
+    return (table["mass"] * table["gravity"] * r_com
+            * np.sin(np.radians(table["angle_com_mean"])))
+
+
+def make_sweep_figure(table, title):
+    """One figure of a sweep table (``mill.read_sweep``): power draw against
+    the fraction of the critical speed, angle of repose against Froude
+    number, and the motor torque beside Hogg & Fuerstenau's; one point per
+    run, its marker its regime, one colour per fill."""
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
+    fig.suptitle(title, fontsize=10)
+    t = table
+    speed, froude = t["critical_speed"], t["froude"]
+    # Each panel: axes, x, measured mean and error, the open markers beside (dashed: a model).
+    panels = [(ax1, speed, t["power_mean"], t["power_se"], None, ""),
+              (ax2, froude, t["angle_com_mean"], t["angle_com_se"], t["angle_surface_mean"], ""),
+              (ax3, speed, t["motor_torque_mean"], t["motor_torque_se"],
+               hogg_fuerstenau_torque(t), "--")]
+    fill = np.nan_to_num(t["fill"], nan=-1.0)           # -1: runs set by --grains
+    for colour, value in enumerate(np.unique(fill)):
+        runs = np.flatnonzero(fill == value)
+        runs, c = runs[np.argsort(speed[runs])], f"C{colour}"
+        label = f"fill {value:g}" if value >= 0 else "fill from --grains"
+        for ax, x, y, error, beside, style in panels:
+            ax.plot(x[runs], y[runs], "-", color=c, lw=1, label=label)
+            if style:
+                ax.plot(x[runs], beside[runs], style, color=c, lw=1)
+            for i in runs:
+                m = REGIME_MARKERS.get(t["regime"][i], "P")
+                ax.errorbar(x[i], y[i], error[i], fmt=m, color=c)
+                if beside is not None:
+                    ax.plot(x[i], beside[i], m, color=c, mfc="none")
+    ax1.axvspan(65, 80, color="0.92", zorder=0, label="ball mills, 65–80 %")
+    ax1.axvline(100, color="0.5", ls=":", lw=1)
+    ax1.set(xlabel="speed, % of critical (100 √Fr)", ylabel="power draw (W/m)")
+    if froude.min() > 0 and froude.max() > 10 * froude.min():
+        ax2.set_xscale("log")
+    ax2.set(xlabel="Froude number ω²R/g", ylabel="dynamic angle of repose (°)")
+    ax3.set(xlabel="speed, % of critical (100 √Fr)", ylabel="motor torque (N m/m)")
+    regimes = [r for r in REGIME_MARKERS if r in set(t["regime"])]
+    ax1.legend(handles=ax1.get_legend_handles_labels()[0] + [
+        Line2D([], [], color="k", marker=REGIME_MARKERS[r], ls="none", label=r)
+        for r in regimes], fontsize=7, loc="best")
+    ax2.legend(handles=[Line2D([], [], color="k", marker="o", label="from the centre of mass"),
+                        Line2D([], [], color="k", marker="o", mfc="none", ls="none",
+                               label="of the free surface")], fontsize=7)
+    ax3.legend(handles=[Line2D([], [], color="k", marker="o", label="measured ± s.e."),
+                        Line2D([], [], color="k", marker="o", mfc="none", ls="--",
+                               label="Hogg & Fuerstenau: M g r_com sin θ_com")], fontsize=7)
+    for ax in (ax1, ax2, ax3):
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def show_sweep(args):
+    """Draw the sweep folder ``args.folder`` (show it, or write --png)."""
+    if args.save or args.frame is not None:
+        raise mill.ResultError(f"{args.folder} is a sweep (it holds sweep.csv), drawn as one "
+                               f"figure: use --png FILE, or no option to show it")
+    table = mill.read_sweep(args.folder)
+    if not len(table["run"]):
+        raise mill.ResultError(f"{args.folder}/sweep.csv holds no runs")
+    if not args.png:
+        _check_display()
+    fig = make_sweep_figure(table, f"{args.folder}: {len(table['run'])} runs, "
+                                   f"{table['grains'].max()} grains at most")
+    if args.png:
+        _save_figure(fig, args.png, args.dpi)
+        print(f"{PROG}: wrote {args.png} ({len(table['run'])} runs)", file=sys.stderr)
+        return 0
+    import matplotlib.pyplot as plt
+    plt.show()
+    return 0
 
 
 # ------------------------------------------------------------- command line ---
@@ -354,7 +473,9 @@ def build_parser():
                "unless --wait is given. Unreadable frame files are skipped with a "
                "warning. Space pauses/resumes. Errors exit with status 2.")
     parser.add_argument("folder", nargs="?", default="result",
-                        help="result folder written by millRun.py (default: %(default)s)")
+                        help="result folder written by millRun.py, or a sweep folder "
+                             "(one with sweep.csv), drawn as one figure (default: "
+                             "%(default)s)")
     parser.add_argument("--color", choices=("speed", "spin"), default="speed",
                         help="colour grains by speed |v| or spin w (default: %(default)s)")
     parser.add_argument("--stress", choices=("pressure", "shear"),
@@ -389,26 +510,27 @@ def build_parser():
                         help="when showing, start again from the first frame instead "
                              "of stopping")
     parser.add_argument("--plot", action="store_true",
-                        help="also show kinetic energy and contact count against time; "
-                             "with --save or --png, write it as <stem>_energy.png next to FILE")
+                        help="also show kinetic energy, contact count, motor torque and "
+                             "power, and the angles of repose against time; with --save or "
+                             "--png, write it as <stem>_plot.png next to FILE")
     parser.add_argument("--dpi", type=_number(float, 0, True, "more than 0"), default=100.0,
                         help="resolution of --save and --png output (default: %(default)s)")
     return parser
 
 
-def make_updater(view, series=None, energy_update=None):
+def make_updater(view, series=None, series_update=None):
     """The per-frame callback of the on-screen animation: ``update(frame)``
     draws a frame (``None``, waiting for new frames, leaves the picture) and
-    with ``energy_update`` appends frames later than ``series``'s last time
-    to it and redraws the energy figure."""
+    with ``series_update`` appends frames later than ``series``'s last time
+    to it and redraws the time-series figure."""
     def update(frame):
         if frame is None:
             return []
-        if energy_update is not None and (not len(series["time"]) or
+        if series_update is not None and (not len(series["time"]) or
                                           frame["time"] > series["time"][-1]):
-            for key in ENERGY_KEYS:
-                series[key] = np.append(series[key], float(frame[key]))
-            energy_update(series)
+            for key, value in zip(SERIES_KEYS, series_row(frame)):
+                series[key] = np.append(series[key], value)
+            series_update(series)
         return draw_frame(view, frame)
 
     return update
@@ -453,10 +575,10 @@ def _save_figure(fig, path, dpi):
         plt.close(fig)
 
 
-def _save_energy(folder, meta, target, dpi):
-    """Write the energy figure as ``<stem of target>_energy.png``."""
-    fig, _ = make_energy_figure(energy_series(mill.list_frames(folder), meta))
-    path = Path(target).with_name(Path(target).stem + "_energy.png")
+def _save_series(folder, meta, target, dpi):
+    """Write the time-series figure as ``<stem of target>_plot.png``."""
+    fig, _ = make_series_figure(time_series(mill.list_frames(folder), meta), meta)
+    path = Path(target).with_name(Path(target).stem + "_plot.png")
     _save_figure(fig, path, dpi)
     print(f"{PROG}: wrote {path}", file=sys.stderr)
 
@@ -484,6 +606,8 @@ def run(args):
         raise mill.ResultError("--frame goes with --png")
     if args.png and Path(args.png).suffix.lower() != ".png":
         raise mill.ResultError(f"--png {args.png}: the file name must end in .png")
+    if (Path(args.folder) / "sweep.csv").is_file():
+        return show_sweep(args)
     writer = _writer(args.save, args.fps) if args.save else None
 
     meta = mill.read_meta(args.folder)
@@ -498,7 +622,7 @@ def run(args):
         _save_figure(fig, args.png, args.dpi)
         print(f"{PROG}: wrote {args.png} (t = {frame['time']:.3f} s)", file=sys.stderr)
         if args.plot:
-            _save_energy(args.folder, meta, args.png, args.dpi)
+            _save_series(args.folder, meta, args.png, args.dpi)
         return 0
 
     if not headless:
@@ -533,16 +657,16 @@ def run(args):
             plt.close(fig)
         print(f"{PROG}: wrote {args.save} ({count} frames)", file=sys.stderr)
         if args.plot:
-            _save_energy(args.folder, meta, args.save, args.dpi)
+            _save_series(args.folder, meta, args.save, args.dpi)
         return 0
 
     from matplotlib.animation import FuncAnimation
-    series = energy_update = None
+    series = series_update = None
     if args.plot:
-        series = energy_series(follower.paths, meta)
-        efig, energy_update = make_energy_figure(series)
-        efig.canvas.manager.set_window_title("millAnimate: energy")
-    update = make_updater(view, series, energy_update)
+        series = time_series(follower.paths, meta)
+        sfig, series_update = make_series_figure(series, meta)
+        sfig.canvas.manager.set_window_title("millAnimate: time series")
+    update = make_updater(view, series, series_update)
     fig.canvas.manager.set_window_title(f"millAnimate: {args.folder}")
     frame_ms = 1000.0 / args.fps
     wait_ms = max(frame_ms, 1000.0 * follower.poll)

@@ -105,7 +105,7 @@ def test_png_options(result, tmp_path, extra):
     assert millAnimate.main([str(result), "--png", str(out), "--dpi", "50"] + extra) == 0
     assert_not_blank(out)
     if "--plot" in extra:
-        assert_not_blank(tmp_path / "opt_energy.png")
+        assert_not_blank(tmp_path / "opt_plot.png")
 
 
 def test_save_gif(result, tmp_path):
@@ -115,7 +115,7 @@ def test_save_gif(result, tmp_path):
     assert out.read_bytes()[:4] == b"GIF8"
     with Image.open(out) as im:
         assert im.n_frames == 3
-    assert_not_blank(tmp_path / "anim_energy.png")
+    assert_not_blank(tmp_path / "anim_plot.png")
 
 
 def test_save_every(result, tmp_path):
@@ -311,7 +311,7 @@ def test_real_run_reads_back_as_written(real_run):
     times = np.array([f["time"] for f in frames])
     np.testing.assert_allclose(times, [0.0, 0.01 / 3, 0.02 / 3, 0.01], atol=meta["dt"])
     assert np.all(np.diff(times) > 0)
-    series = millAnimate.energy_series(mill.list_frames(real_run), meta)
+    series = millAnimate.time_series(mill.list_frames(real_run), meta)
     np.testing.assert_array_equal(series["time"], times)
     assert series["kinetic_energy"][0] == 0.0 < series["kinetic_energy"][-1]   # released at rest
 
@@ -339,7 +339,7 @@ def test_real_run_png_and_gif(real_run, tmp_path, capsys):
                              "--plot", "--dpi", "40"]) == 0
     assert "t = 0.010 s" in capsys.readouterr().err              # the last frame
     assert_not_blank(png)
-    assert_not_blank(tmp_path / "real_energy.png")
+    assert_not_blank(tmp_path / "real_plot.png")
     gif = tmp_path / "real.gif"
     assert millAnimate.main([str(real_run), "--save", str(gif), "--color", "spin",
                              "--dpi", "30"]) == 0
@@ -368,3 +368,79 @@ def test_frames_past_99999_are_last_for_the_animation_and_for_resume(real_run, t
     png = tmp_path / "last.png"
     assert millAnimate.main([str(folder), "--png", str(png), "--dpi", "30"]) == 0
     assert f"t = {last['time']:.3f} s" in capsys.readouterr().err
+
+
+def test_plot_shows_torque_power_and_angle_of_the_frames(real_run):
+    import matplotlib.pyplot as plt
+    meta = mill.read_meta(real_run)
+    frames = [mill.read_frame(p, meta) for p in mill.list_frames(real_run)]
+    series = millAnimate.time_series(mill.list_frames(real_run), meta)
+    fig, _ = millAnimate.make_series_figure(series, meta)
+    torque_ax, angle_ax = fig.axes[2], fig.axes[3]
+    assert torque_ax.get_ylabel() == "motor torque (N m/m)"
+    np.testing.assert_array_equal(torque_ax.lines[0].get_ydata(),
+                                  [f["motor_torque"] for f in frames])
+    # The power, omega times the torque, is the torque axis' right-hand scale.
+    power_axis = torque_ax.child_axes[0]
+    assert power_axis.get_ylabel() == "power (W/m)"
+    lo, hi = torque_ax.get_ylim()
+    np.testing.assert_allclose(power_axis.get_ylim(), (meta["omega"] * lo, meta["omega"] * hi))
+    com, surface = angle_ax.lines
+    np.testing.assert_array_equal(com.get_ydata(), [f["angle_com"] for f in frames])
+    np.testing.assert_array_equal(surface.get_ydata(), [f["angle_surface"] for f in frames])
+    plt.close(fig)
+
+
+def test_a_version_1_folder_replays_and_plots_without_observables(result, tmp_path, capsys):
+    for path in mill.list_frames(result):
+        with np.load(path) as f:
+            data = {k: f[k] for k in f.files if k in mill.frame_keys(1)}
+        np.savez(path, **data)
+    with np.load(result / "meta.npz") as m:
+        np.savez(result / "meta.npz", **dict({k: m[k] for k in m.files}, format_version=1))
+    png = tmp_path / "old.png"
+    assert millAnimate.main([str(result), "--png", str(png), "--plot", "--dpi", "40"]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    assert_not_blank(png)
+    assert_not_blank(tmp_path / "old_plot.png")
+
+
+@pytest.fixture(scope="module")
+def real_sweep(tmp_path_factory):
+    """A real millRun.py sweep: 3 speeds, 1 fill, very short runs."""
+    out = tmp_path_factory.mktemp("sweep") / "sweep"
+    assert millRun.main(["--mesh", os.path.join(ROOT, "meshes", "mill.msh"), "--radius",
+                         "4e-3", "5e-3", "--kn", "3e7", "--fill", "0.08", "--froude", "0.1",
+                         "0.4", "1.2", "--time", "0.02", "--frames", "4", "--no-stress",
+                         "--jobs", "2", "--quiet", "--out", str(out)]) == 0
+    return out
+
+
+def test_sweep_figure_has_one_point_per_run_and_the_model_beside(real_sweep, tmp_path, capsys):
+    import matplotlib.pyplot as plt
+    png = tmp_path / "sweep.png"
+    assert millAnimate.main([str(real_sweep), "--png", str(png), "--dpi", "40"]) == 0
+    assert "(3 runs)" in capsys.readouterr().err
+    assert_not_blank(png)
+    table = mill.read_sweep(real_sweep)
+    fig = millAnimate.make_sweep_figure(table, "")
+    power, angle, torque = fig.axes
+    points = {ax: np.array([c.lines[0].get_xydata()[0] for c in ax.containers])
+              for ax in fig.axes}
+    assert all(len(p) == 3 for p in points.values())
+    np.testing.assert_allclose(np.sort(points[power][:, 0]), 100 * np.sqrt([0.1, 0.4, 1.2]))
+    np.testing.assert_allclose(np.sort(points[angle][:, 0]), [0.1, 0.4, 1.2])
+    # Each regime's marker; the model from each run's own folder.
+    assert [c.lines[0].get_marker() for c in power.containers] == [
+        millAnimate.REGIME_MARKERS[r] for r in table["regime"]]
+    for k, run in enumerate(table["run"]):
+        meta, summary = mill.read_meta(real_sweep / run), mill.read_summary(real_sweep / run)
+        (x, _), (y, _), (angle_deg, _) = (summary["averages"][key] for key in
+                                           ("com_x", "com_y", "angle_com"))
+        model = meta["mass"].sum() * 9.81 * np.hypot(x, y) * np.sin(np.radians(angle_deg))
+        assert millAnimate.hogg_fuerstenau_torque(table)[k] == pytest.approx(model)
+        assert any(np.allclose(line.get_xydata(), [[table["critical_speed"][k], model]])
+                   for line in torque.lines if line.get_markerfacecolor() == "none")
+    plt.close(fig)
+    expect_error([str(real_sweep), "--save", str(tmp_path / "a.gif")], capsys,
+                 "is a sweep", "--png")
