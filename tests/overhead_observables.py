@@ -1,0 +1,68 @@
+"""What recording the observables costs a run of millRun.py.
+
+    python tests/overhead_observables.py [--time 0.5] [--pairs 3]
+
+Runs the default scene for --time seconds, --pairs times with the
+observables recorded and as many times without (``Simulation.observables``
+returning constants and no summary computed), alternating in one process so
+that both see the same machine, and prints each run's CPU time (this
+process's: on a shared machine wall time swings by more than the effect)
+and the median ratio.  Each run also prints its own count (the wall time
+spent in ``observables`` and in the summary).
+"""
+
+import argparse
+import contextlib
+import io
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import mill  # noqa: E402
+import millRun  # noqa: E402
+
+
+def timed_run(argv, record):
+    """CPU time (s) of millRun.main(argv), with or without the observables,
+    and the last line it printed."""
+    observables, summarize = mill.Simulation.observables, millRun.summarize
+    if not record:
+        constant = dict.fromkeys(mill.OBSERVABLE_KEYS, 0.0)
+        mill.Simulation.observables = lambda sim: constant
+        millRun.summarize = lambda folder, meta, last: dict(
+            format_version=mill.FORMAT_VERSION, window=[0.0, 0.0], frames=0, blocks=0,
+            observables=list(mill.OBSERVABLE_KEYS), mean=[0.0] * 10,
+            standard_error=[0.0] * 10, regime="at rest")
+    try:
+        start = time.process_time()
+        with contextlib.redirect_stdout(io.StringIO()) as out:
+            assert millRun.main(argv) == 0
+        return time.process_time() - start, out.getvalue().splitlines()[-1]
+    finally:
+        mill.Simulation.observables, millRun.summarize = observables, summarize
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--time", type=float, default=0.5, help="simulated time a run (s)")
+    p.add_argument("--pairs", type=int, default=3, help="runs with and without")
+    args = p.parse_args()
+    with tempfile.TemporaryDirectory() as folder:
+        argv = ["--time", str(args.time), "--quiet", "--out", folder]
+        ratios = []
+        for k in range(args.pairs):
+            with_, line = timed_run(argv, True)
+            without, _ = timed_run(argv, False)
+            ratios.append(with_ / without)
+            print(f"pair {k + 1}: with {with_:.2f} s, without {without:.2f} s, "
+                  f"ratio {with_ / without:.4f}; {line.split('; summary')[0]}")
+    print(f"median ratio {statistics.median(ratios):.4f} "
+          f"(range {min(ratios):.4f} - {max(ratios):.4f}) over {args.pairs} pairs")
+
+
+if __name__ == "__main__":
+    main()
