@@ -1962,20 +1962,23 @@ REGIMES = ("at rest", "slipping", "slumping", "rolling", "cascading", "cataracti
            "centrifuging")
 
 # Free surface (``free_surface_angle``).
-SURFACE_COLUMN_WIDTH = 2.0   # width of a column, in mean grain diameters
+SURFACE_COLUMN_WIDTH = 1.5   # width of a column, in mean grain diameters (> 1: each
+                             # column holds a grain of a top row of touching grains)
 SURFACE_TRIM = 0.15          # fraction of the surface's length left out at each end
 SURFACE_MIN_COLUMNS = 4      # fewer columns left: no surface
 SURFACE_MIN_OFFSET = 0.15    # |x_com| below this times mean |x|: no surface (a ring)
 
-# Regime criteria (``classify_regime``).
+# Regime criteria (``classify_regime``), measured on the scenes of
+# tests/test_observables.py (60 grains of radius 5-7 mm, restitution 0.5,
+# mu = 0.5, in meshes/drum.msh and meshes/mill.msh) and on millRun's default
+# scene; other materials may need other values, hence the names.
 REST_WALL_SPEED = 1e-9           # m/s: a wall slower than this does not turn
-CENTRIFUGING_CO_ROTATING = 0.9   # mean co-rotating fraction, at least
-CENTRIFUGING_COM_OFFSET = 0.15   # |x_com| / drum radius, at most
+CENTRIFUGING_CO_ROTATING = 0.5   # mean co-rotating fraction, at least
+CENTRIFUGING_COM_OFFSET = 0.15   # |mean centre of mass| / drum radius, at most
 SLIPPING_ANGLE = 5.0             # deg: mean angle_com (turned with omega) below it
-CATARACTING_FREE_FLIGHT = 0.05   # mean free-flight fraction, at least
-SLUMPING_ANGLE_SWING = 2.0       # deg: standard deviation of angle_com, at least
-SLUMPING_CO_ROTATING = 0.7       # mean co-rotating fraction, at least
-CASCADING_SHAPE = 4.0            # deg: angle_surface - angle_com, at least
+CATARACTING_FREE_FLIGHT = 0.25   # mean free-flight fraction, at least
+SLUMPING_CO_ROTATING = 0.5       # mean co-rotating fraction, at least
+CASCADING_FREE_FLIGHT = 0.08     # mean free-flight fraction, at least
 
 
 def contact_points(contacts, x, r):
@@ -2079,10 +2082,10 @@ def free_surface_angle(x, r, contacts=None):
     ``SURFACE_TRIM`` of the surface's length at each end (where it meets
     the wall, or lifters hold grains above it) are left out, and the line
     h = a + b s is fitted by least squares to the tops (s, h) of the
-    others.  The surface direction comes from the centre of mass first (a
-    flat bed's surface is perpendicular to the line from the axis to it),
-    then once more from that first fit.  With ``contacts``, grains without
-    any contact (in free flight above the bed) are left out.
+    others.  The surface direction comes from the centre of the grains'
+    areas first (a flat bed's surface is perpendicular to the line from the
+    axis to it), then once more from that first fit.  With ``contacts``,
+    grains without any contact (in free flight above the bed) are left out.
 
     Parameters
     ----------
@@ -2093,9 +2096,16 @@ def free_surface_angle(x, r, contacts=None):
     Returns
     -------
     (angle, ok) : angle in radians and True, or (NaN, False) where there is
-    no surface to fit: fewer than ``SURFACE_MIN_COLUMNS`` columns, or a
-    centre of mass within ``SURFACE_MIN_OFFSET`` times the grains' mean
-    distance of the axis (a ring of centrifuged grains, or a full drum).
+    no surface to fit:
+
+    * fewer than ``SURFACE_MIN_COLUMNS`` columns (an empty drum, a few
+      grains);
+    * a centre within ``SURFACE_MIN_OFFSET`` times the grains' mean
+      distance of the axis (a uniform ring of centrifuged grains, a full
+      drum);
+    * a surface passing above the axis with no grain within two mean
+      diameters of it: the column tops found lie beyond the axis, on the
+      far side of a ring (a centrifuged charge whose ring is uneven).
     """
     x = np.asarray(x, dtype=float)
     r = np.asarray(r, dtype=float)
@@ -2106,23 +2116,28 @@ def free_surface_angle(x, r, contacts=None):
         return math.nan, False
     area = r * r
     centre = centre_of_mass(area, x)
-    reach = float(np.dot(area, np.hypot(x[:, 0], x[:, 1]))) / float(area.sum())
+    distance = np.hypot(x[:, 0], x[:, 1])
+    reach = float(np.dot(area, distance)) / float(area.sum())
     if not math.hypot(centre[0], centre[1]) > SURFACE_MIN_OFFSET * reach:
         return math.nan, False
     angle = math.atan2(centre[1], centre[0]) + 0.5 * math.pi
-    width = SURFACE_COLUMN_WIDTH * 2.0 * float(r.mean())
+    diameter = 2.0 * float(r.mean())
     for _ in range(2):
-        fit = _surface_fit(x, r, angle, width)
+        fit = _surface_fit(x, r, angle, SURFACE_COLUMN_WIDTH * diameter)
         if fit is None:
             return math.nan, False
-        angle += math.atan(fit)
+        slope, height = fit
+        angle += math.atan(slope)
+    if height > 0 and not distance.min() < 2.0 * diameter:
+        return math.nan, False
     return math.atan2(math.sin(angle), math.cos(angle)), True
 
 
 def _surface_fit(x, r, angle, width):
-    """Slope b of the least-squares line h = a + b s through the column tops
-    of grains (x, r), in the frame turned by ``angle`` (s along the surface,
-    h away from the bed); None with fewer than SURFACE_MIN_COLUMNS columns."""
+    """The least-squares line h = a + b s through the column tops of grains
+    (x, r), in the frame turned by ``angle`` about the axis (s along the
+    surface, h away from the bed): (b, a), a the height of the line over the
+    axis, m; None with fewer than SURFACE_MIN_COLUMNS columns left."""
     c, s_ = math.cos(angle), math.sin(angle)
     s = c * x[:, 0] + s_ * x[:, 1]
     h = -s_ * x[:, 0] + c * x[:, 1] + r
@@ -2131,13 +2146,15 @@ def _surface_fit(x, r, angle, width):
     column = column.take(order)
     top = order[np.append(column[1:] != column[:-1], True)]
     st, ht = s.take(top), h.take(top)
-    length = st.max() - st.min()
-    keep = (st >= st.min() + SURFACE_TRIM * length) & (st <= st.max() - SURFACE_TRIM * length)
-    if keep.sum() < SURFACE_MIN_COLUMNS:
+    low, high = st.min(), st.max()
+    trim = SURFACE_TRIM * (high - low)
+    keep = (st >= low + trim) & (st <= high - trim)
+    if np.count_nonzero(keep) < SURFACE_MIN_COLUMNS:
         return None
     st, ht = st[keep], ht[keep]
     ds = st - st.mean()
-    return float(np.dot(ds, ht - ht.mean()) / np.dot(ds, ds))
+    slope = float(np.dot(ds, ht - ht.mean()) / np.dot(ds, ds))
+    return slope, float(ht.mean() - slope * st.mean())
 
 
 def _contact_counts(contacts, n):
@@ -2211,28 +2228,45 @@ def classify_regime(series, omega, drum_radius, gravity=9.81):
         "time" (s), sampled over a window where the run is steady (the
         caller's choice, e.g. its second half).
     omega : the mill's angular velocity, rad/s.  drum_radius : m.
-    gravity : m/s^2 (gives the Froude number omega^2 R / g, reported with
-        the criteria in ``regime_measures``).
+    gravity : m/s^2, for the Froude number omega^2 R / g that
+        ``regime_measures`` reports beside the criteria.
 
     Returns
     -------
-    str.  The first regime of this table whose criterion holds (means over
-    the window; angles turned with omega, so that a clockwise mill reads as
-    a counter-clockwise one)::
+    str: the first regime of this table whose criterion holds.  The
+    measures are ``regime_measures``: means over the window, angles turned
+    with omega (a clockwise mill reads as a counter-clockwise one)::
 
-        at rest       |omega| R < REST_WALL_SPEED (1e-9 m/s)
-        centrifuging  co_rotating >= CENTRIFUGING_CO_ROTATING (0.9) and
-                      |com| <= CENTRIFUGING_COM_OFFSET (0.15) R
-        slipping      angle_com < SLIPPING_ANGLE (5 deg): the wall turns but
-                      does not lift the charge
-        cataracting   free_flight >= CATARACTING_FREE_FLIGHT (0.05)
-        slumping      std(angle_com) >= SLUMPING_ANGLE_SWING (2 deg) and
-                      co_rotating >= SLUMPING_CO_ROTATING (0.7): the bed
-                      turns with the wall, then avalanches
-        cascading     angle_surface - angle_com >= CASCADING_SHAPE (4 deg):
-                      the surface is not the flat chord whose centroid
-                      gives angle_com (a kidney shape)
-        rolling       otherwise: a flat surface, flowing steadily
+        regime        criterion                          why
+        at rest       |omega| R < REST_WALL_SPEED        the wall does not move
+                      (1e-9 m/s)
+        centrifuging  co_rotating >= CENTRIFUGING_CO_    the charge turns with
+                      ROTATING (0.5) and |com| <=        the wall, spread round
+                      CENTRIFUGING_COM_OFFSET (0.15) R   the axis (a ring)
+        slipping      angle_com < SLIPPING_ANGLE (5 deg) the wall turns without
+                                                         lifting the charge
+        cataracting   free_flight >= CATARACTING_FREE_   grains thrown free
+                      FLIGHT (0.25)                      across the drum
+        slumping      co_rotating >= SLUMPING_CO_        the bed turns with the
+                      ROTATING (0.5)                     wall between avalanches
+        cascading     free_flight >= CASCADING_FREE_     the surface layer no
+                      FLIGHT (0.08)                      longer flows in lasting
+                                                         contact: grains hop
+        rolling       otherwise                          a steady dense flow
+                                                         down the surface
+
+    The free-flight thresholds sit between the scenes they were measured on
+    (mean free-flight fraction, 60 grains of radius 5-7 mm): rolling ones
+    0.02-0.05 (smooth drum at Froude 0.01-0.05, lifter mill at 0.01),
+    cascading ones 0.10-0.20 (smooth drum at 0.1, lifter mill at 0.03-0.1),
+    cataracting ones 0.37-0.46 (lifter mill at 0.3-0.8; millRun's default
+    scene, 269 grains at 0.3: 0.38), in line with Mellmann's Froude ranges
+    (rolling 1e-4 to 1e-2, cascading 1e-3 to 0.1, cataracting 0.1 to 1).
+    The shape of the surface, which Mellmann uses to tell rolling from
+    cascading, is not used: in beds a few grains deep its measure,
+    angle_com - angle_surface, is 2-7 deg in every scene, a bed at rest
+    included (grains climbing the wall at the ends of the surface), and
+    the surface angle of one frame scatters by 4-14 deg.
     """
     m = regime_measures(series, omega, drum_radius, gravity)
     if m["wall_speed"] < REST_WALL_SPEED:
@@ -2244,37 +2278,46 @@ def classify_regime(series, omega, drum_radius, gravity=9.81):
         return "slipping"
     if m["free_flight"] >= CATARACTING_FREE_FLIGHT:
         return "cataracting"
-    if (m["angle_swing"] >= SLUMPING_ANGLE_SWING
-            and m["co_rotating"] >= SLUMPING_CO_ROTATING):
+    if m["co_rotating"] >= SLUMPING_CO_ROTATING:
         return "slumping"
-    if m["shape"] >= CASCADING_SHAPE:
+    if m["free_flight"] >= CASCADING_FREE_FLIGHT:
         return "cascading"
     return "rolling"
 
 
 def regime_measures(series, omega, drum_radius, gravity=9.81):
-    """The measures ``classify_regime`` compares with its thresholds, as a
-    dict of floats: wall_speed |omega| R (m/s), froude omega^2 R / g,
-    co_rotating and free_flight (window means), com_offset |mean com| / R,
-    angle_com (mean, deg, turned with omega), angle_swing (its standard
-    deviation, deg), shape (mean of angle_surface - angle_com over the
-    samples where the surface is defined, deg, turned with omega; NaN
-    where it never is)."""
+    """The measures of a window of a run that ``classify_regime`` compares
+    with its thresholds, and a few more that describe it, as a dict of floats:
+
+    wall_speed : |omega| R, m/s.  froude : omega^2 R / g, -.
+    co_rotating, free_flight : means over the window, -.
+    com_offset : |mean centre of mass| / R, -.
+    angle_com : mean, deg, turned with omega (sign(omega) angle_com).
+    angle_swing : standard deviation of angle_com, deg.
+    avalanche_period : the window's duration over the number of times
+        angle_com falls through its mean (an avalanche of a slumping bed;
+        any large fluctuation otherwise), s; NaN when it never does.
+    angle_surface : mean where defined, deg, turned with omega; NaN if never.
+    """
     sign = 1.0 if omega >= 0 else -1.0
+    time = np.asarray(series["time"], dtype=float)
     com = np.array([np.mean(series["com_x"]), np.mean(series["com_y"])])
     angle = sign * np.asarray(series["angle_com"], dtype=float)
-    shape = sign * (np.asarray(series["angle_surface"], dtype=float)
-                    - np.asarray(series["angle_com"], dtype=float))
-    shape = shape[np.isfinite(shape)]
+    above = angle > angle.mean()
+    falls = int(np.count_nonzero(above[:-1] & ~above[1:]))
+    duration = float(time[-1] - time[0]) if len(time) else 0.0
+    surface = sign * np.asarray(series["angle_surface"], dtype=float)
+    surface = surface[np.isfinite(surface)]
     return {
         "wall_speed": abs(omega) * drum_radius,
         "froude": omega * omega * drum_radius / gravity,
         "co_rotating": float(np.mean(series["co_rotating"])),
         "free_flight": float(np.mean(series["free_flight"])),
-        "com_offset": float(np.hypot(*com)) / drum_radius,
+        "com_offset": float(np.hypot(com[0], com[1])) / drum_radius,
         "angle_com": float(np.mean(angle)),
         "angle_swing": float(np.std(angle)),
-        "shape": float(np.mean(shape)) if len(shape) else math.nan,
+        "avalanche_period": duration / falls if falls else math.nan,
+        "angle_surface": float(np.mean(surface)) if len(surface) else math.nan,
     }
 
 
