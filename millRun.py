@@ -133,6 +133,14 @@ def parse_args(argv=None):
     g.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="runs at a time, each in its own process (default: all cores)")
     args = p.parse_args(argv)
+    # The values of the options that take several (a sweep) stay in
+    # args.values; the options themselves hold the first, as for one run.
+    args.values = {}
+    for option in SPEED_OPTIONS + ("fill",):
+        values = getattr(args, option)
+        if values is not None:
+            args.values[option] = values
+            setattr(args, option, values[0])
     if args.mesh is None:
         args.mesh = os.path.join(HERE, DEFAULT_MESH)
     return args
@@ -428,7 +436,7 @@ def main(argv=None):
     try:
         plan = sweep_plan(args)
         if plan is None:
-            return run(single_run_args(args))
+            return run(args)
         return sweep(args, plan)
     except RunError as err:
         print(f"millRun: error: {err}", file=sys.stderr)
@@ -608,33 +616,24 @@ def load_for_resume(folder):
 SPEED_OPTIONS = ("froude", "rpm", "omega")
 
 
-def single_run_args(args):
-    """``args`` with each many-valued option (a speed, --fill) down to its one value."""
-    one = argparse.Namespace(**vars(args))
-    for option in SPEED_OPTIONS + ("fill",):
-        values = getattr(args, option)
-        if values is not None:
-            setattr(one, option, values[0])
-    return one
-
-
 def sweep_plan(args):
     """None for a single run; for a sweep, the runs as a list of (name,
     args of the run, its --fill or NaN with --grains)."""
-    option = next((o for o in SPEED_OPTIONS if getattr(args, o) is not None), None)
-    speeds = getattr(args, option) if option else [None]
-    if len(speeds) == 1 and len(args.fill) == 1:
+    option = next((o for o in SPEED_OPTIONS if o in args.values), None)
+    speeds = args.values[option] if option else [None]
+    fills = args.values["fill"]
+    if len(speeds) == 1 and len(fills) == 1:
         return None
-    if args.grains is not None and len(args.fill) > 1:
+    if args.grains is not None and len(fills) > 1:
         raise RunError(f"--grains {args.grains} fixes the number of grains, so --fill "
-                       f"{' '.join(f'{f:g}' for f in args.fill)} cannot change it: give "
+                       f"{' '.join(f'{f:g}' for f in fills)} cannot change it: give "
                        f"one --fill, or leave --grains out")
     if args.jobs is not None and args.jobs < 1:
         raise RunError(f"--jobs must be >= 1, got {args.jobs}")
     label = option or "froude"
     plan, names = [], {}
     for speed in speeds:
-        for fill in args.fill:
+        for fill in fills:
             one = argparse.Namespace(**vars(args))
             for other in SPEED_OPTIONS:
                 setattr(one, other, None)
