@@ -72,7 +72,7 @@ def parse_args(argv=None):
                    help="mill angular velocity (rad/s, >0 counter-clockwise)")
     r.add_argument("--froude", type=float, nargs="+", metavar="FR",
                    help="Froude number omega^2 R / g (R the largest boundary radius); "
-                        "1 is the centrifuging speed (default 0.3: cascading)")
+                        "1 is the nominal critical (centrifuging) speed (default 0.3)")
     r.add_argument("--rpm", type=float, nargs="+", metavar="RPM",
                    help="mill speed in revolutions per minute. Several values of one of "
                         "these options (or of --fill): a sweep")
