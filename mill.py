@@ -1977,7 +1977,8 @@ CENTRIFUGING_CO_ROTATING = 0.5   # mean co-rotating fraction, at least
 CENTRIFUGING_COM_OFFSET = 0.15   # |mean centre of mass| / drum radius, at most
 SLIPPING_ANGLE = 5.0             # deg: mean angle_com (turned with omega) below it
 CATARACTING_FREE_FLIGHT = 0.25   # mean free-flight fraction, at least
-SLUMPING_CO_ROTATING = 0.5       # mean co-rotating fraction, at least
+SLUMPING_RISE = 0.5              # fraction of the window angle_com rises with the wall
+RISE_BAND = (0.5, 1.5)           # ... at a rate within these multiples of omega
 CASCADING_FREE_FLIGHT = 0.08     # mean free-flight fraction, at least
 
 
@@ -1992,7 +1993,8 @@ def contact_points(contacts, x, r):
     the torque on a grain's spin, -(r - delta/2) ft: only then do the forces
     of a grain pair exert no net torque about any axis, and the torque of the
     walls (``motor_torque``) is all the charge's angular momentum changes by,
-    besides gravity.
+    besides gravity.  (``sum_forces`` is moving from the lever r to this
+    one; tests/test_observables.py checks that the two agree.)
 
     Parameters
     ----------
@@ -2247,8 +2249,8 @@ def classify_regime(series, omega, drum_radius, gravity=9.81):
                                                          lifting the charge
         cataracting   free_flight >= CATARACTING_FREE_   grains thrown free
                       FLIGHT (0.25)                      across the drum
-        slumping      co_rotating >= SLUMPING_CO_        the bed turns with the
-                      ROTATING (0.5)                     wall between avalanches
+        slumping      rise >= SLUMPING_RISE (0.5)        the bed turns with the
+                                                         wall between avalanches
         cascading     free_flight >= CASCADING_FREE_     the surface layer no
                       FLIGHT (0.08)                      longer flows in lasting
                                                          contact: grains hop
@@ -2262,7 +2264,9 @@ def classify_regime(series, omega, drum_radius, gravity=9.81):
     cataracting ones 0.37-0.46 (lifter mill at 0.3-0.8; millRun's default
     scene, 269 grains at 0.3: 0.38), in line with Mellmann's Froude ranges
     (rolling 1e-4 to 1e-2, cascading 1e-3 to 0.1, cataracting 0.1 to 1).
-    The shape of the surface, which Mellmann uses to tell rolling from
+    The rise of a slumping bed (smooth drum at Froude 3e-4 to 1e-3, 60
+    grains) is 0.61-0.76, and at most 0.35 in the rolling scenes, 0 in the
+    others.  The shape of the surface, which Mellmann uses to tell rolling from
     cascading, is not used: in beds a few grains deep its measure,
     angle_com - angle_surface, is 2-7 deg in every scene, a bed at rest
     included (grains climbing the wall at the ends of the surface), and
@@ -2278,7 +2282,7 @@ def classify_regime(series, omega, drum_radius, gravity=9.81):
         return "slipping"
     if m["free_flight"] >= CATARACTING_FREE_FLIGHT:
         return "cataracting"
-    if m["co_rotating"] >= SLUMPING_CO_ROTATING:
+    if m["rise"] >= SLUMPING_RISE:
         return "slumping"
     if m["free_flight"] >= CASCADING_FREE_FLIGHT:
         return "cascading"
@@ -2294,6 +2298,12 @@ def regime_measures(series, omega, drum_radius, gravity=9.81):
     com_offset : |mean centre of mass| / R, -.
     angle_com : mean, deg, turned with omega (sign(omega) angle_com).
     angle_swing : standard deviation of angle_com, deg.
+    rise : the fraction of the sample intervals over which angle_com grows
+        at between RISE_BAND (0.5 and 1.5) times omega: a slumping bed
+        turning with the wall (its angle of repose from the centre rises at
+        omega exactly while it does), -.  Grains co-rotating one by one
+        (co_rotating) tell this less well: at the slow speeds of slumping
+        their jitter exceeds 10 % of the wall's speed.
     avalanche_period : the window's duration over the number of times
         angle_com falls through its mean (an avalanche of a slumping bed;
         any large fluctuation otherwise), s; NaN when it never does.
@@ -2303,6 +2313,10 @@ def regime_measures(series, omega, drum_radius, gravity=9.81):
     time = np.asarray(series["time"], dtype=float)
     com = np.array([np.mean(series["com_x"]), np.mean(series["com_y"])])
     angle = sign * np.asarray(series["angle_com"], dtype=float)
+    rise = math.nan
+    if omega and len(angle) > 1:
+        rate = np.diff(angle) / np.diff(time) / math.degrees(abs(omega))
+        rise = float(np.mean((rate > RISE_BAND[0]) & (rate < RISE_BAND[1])))
     above = angle > angle.mean()
     falls = int(np.count_nonzero(above[:-1] & ~above[1:]))
     duration = float(time[-1] - time[0]) if len(time) else 0.0
@@ -2316,6 +2330,7 @@ def regime_measures(series, omega, drum_radius, gravity=9.81):
         "com_offset": float(np.hypot(com[0], com[1])) / drum_radius,
         "angle_com": float(np.mean(angle)),
         "angle_swing": float(np.std(angle)),
+        "rise": rise,
         "avalanche_period": duration / falls if falls else math.nan,
         "angle_surface": float(np.mean(surface)) if len(surface) else math.nan,
     }

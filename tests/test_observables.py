@@ -30,10 +30,12 @@ MILL_MESH = f"{MESHES}/mill.msh"
 
 # name: (millRun options, seconds to reach the steady state, seconds of the
 # window, seconds between samples).  kn 3e6 where the impacts are gentle (dt
-# 9e-5 s), 1e7 for the fast lifter mills, where 3e6 lets a grain sink 25 %
-# of its radius into a lifter.
+# 9e-5 s = t_c/36), 1e7 for the fast lifter mills, where 3e6 lets a grain
+# sink 25 % of its radius into a lifter; the slumping drum, slowest to reach
+# its avalanches and gentlest, steps at t_c/16.
 SCENES = {
     "rest": ("--mesh drum --omega 0", 0.3, 0.2, 0.01),
+    "slumping": ("--mesh drum --froude 1e-3 --dt 2e-4", 2.0, 3.0, 0.01),
     "slipping": ("--mesh drum --froude 0.1 --mu 0", 0.3, 0.6, 0.005),
     "drum": ("--mesh drum --froude 0.05", 0.8, 1.0, 0.005),
     "slow_mill": ("--mesh mill --froude 0.03", 0.8, 0.8, 0.005),
@@ -376,9 +378,8 @@ ABOVE, BELOW = 1.0 + 1e-9, 1.0 - 1e-9
 @pytest.mark.parametrize("key, threshold, above, below", [
     ("free_flight", mill.CASCADING_FREE_FLIGHT, "cascading", "rolling"),
     ("free_flight", mill.CATARACTING_FREE_FLIGHT, "cataracting", "cascading"),
-    ("co_rotating", mill.SLUMPING_CO_ROTATING, "slumping", "rolling"),
     ("angle_com", mill.SLIPPING_ANGLE, "rolling", "slipping"),
-], ids=["cascading", "cataracting", "slumping", "slipping"])
+], ids=["cascading", "cataracting", "slipping"])
 def test_each_regime_criterion_flips_at_its_threshold(key, threshold, above, below):
     """On a rolling window (angle 25 deg, free flight 0.02, co-rotation
     0.1), one measure set just above and just below its threshold (1e-9
@@ -392,36 +393,57 @@ def test_each_regime_criterion_flips_at_its_threshold(key, threshold, above, bel
         assert mill.classify_regime(series, -3.0, 0.1) == expected
 
 
+def test_slumping_flips_where_the_bed_rises_with_the_wall_half_the_time():
+    """angle_com rising at omega over k of 200 sample intervals and flat over
+    the others: k = 100 (rise 0.5 = SLUMPING_RISE) is slumping, k = 99 rolling."""
+    omega = 0.3
+    time = np.linspace(0.0, 2.0, 201)
+    for k, expected in ((100, "slumping"), (99, "rolling")):
+        rate = np.where(np.arange(200) < k, math.degrees(omega), 0.0)
+        angle = 25.0 + np.concatenate([[0.0], np.cumsum(rate * np.diff(time))])
+        series = synthetic(n=201, duration=2.0, angle_com=angle)
+        assert mill.classify_regime(series, omega, 0.1) == expected
+
+
 def test_a_charge_lifted_against_the_turn_or_ringing_the_axis():
     """A charge lifted to -x in a counter-clockwise mill is not lifted by the
     wall: slipping.  A charge co-rotating (just above the 0.5 of
     CENTRIFUGING_CO_ROTATING) with its centre at 0.15 R (just inside
-    CENTRIFUGING_COM_OFFSET) is a ring: centrifuging; at 0.16 R, a bed turning
-    with the wall: slumping."""
+    CENTRIFUGING_COM_OFFSET) is a ring: centrifuging; at 0.16 R, not (here
+    rolling)."""
     assert mill.classify_regime(synthetic(angle_com=-20.0), 3.0, 0.1) == "slipping"
     ring = dict(co_rotating=mill.CENTRIFUGING_CO_ROTATING * ABOVE, com_y=0.0)
     assert mill.classify_regime(synthetic(com_x=0.015 * BELOW, **ring), 3.0, 0.1) \
         == "centrifuging"
-    assert mill.classify_regime(synthetic(com_x=0.016, **ring), 3.0, 0.1) == "slumping"
+    assert mill.classify_regime(synthetic(com_x=0.016, **ring), 3.0, 0.1) == "rolling"
 
 
-def test_a_slumping_bed_turns_with_the_wall_and_avalanches_periodically():
+def test_a_sawtooth_of_avalanches_is_slumping_with_its_period():
     """A sawtooth: the bed turns with the wall from 30 to 36 deg at omega =
-    0.05 rad/s (2.1 s) and drops back in 0.2 s, co-rotating on the way up
-    and not in the avalanche: "slumping", with an avalanche period of 2.3 s
-    (to one sample, 0.01 s, over the 7 s window's 3 avalanches)."""
+    0.05 rad/s (2.1 s) and drops back in 0.2 s: "slumping", with an
+    avalanche period of 2.3 s (7 s over the window's 3 avalanches, to one
+    sample, 0.01 s)."""
     omega, rise, fall = 0.05, 2.094, 0.2
     time = np.arange(0.0, 7.0, 0.01)
     phase = time % (rise + fall)
     up = phase < rise
     angle = np.where(up, 30.0 + np.degrees(omega * phase),
                      36.0 - 6.0 * (phase - rise) / fall)
-    series = synthetic(n=len(time), duration=time[-1], angle_com=angle,
-                       co_rotating=np.where(up, 0.95, 0.3), free_flight=0.0)
+    series = synthetic(n=len(time), duration=time[-1], angle_com=angle, free_flight=0.0)
     series["time"] = time
     assert mill.classify_regime(series, omega, 0.1) == "slumping"
-    period = mill.regime_measures(series, omega, 0.1)["avalanche_period"]
-    assert period == pytest.approx(7.0 / 3, abs=0.01)
+    measures = mill.regime_measures(series, omega, 0.1)
+    assert measures["rise"] == pytest.approx(rise / (rise + fall), abs=0.01)
+    assert measures["avalanche_period"] == pytest.approx(7.0 / 3, abs=0.01)
+
+
+def test_a_slowly_turning_drum_slumps():
+    """Froude 1e-3 (omega 0.31 rad/s): the bed turns with the wall until it
+    avalanches, 10-15 deg at a time, about every second."""
+    meta, sim, series = scene("slumping")
+    m = mill.regime_measures(series, float(meta["omega"]), drum_radius(meta))
+    assert mill.classify_regime(series, float(meta["omega"]), drum_radius(meta)) \
+        == "slumping", m
 
 
 def test_a_drum_at_rest_is_at_rest():
