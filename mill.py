@@ -25,9 +25,19 @@ Units and conventions (the single place where they are written)
     it unchanged; it lives as long as the contact and is zero when it breaks.
   - ``force``: the contact force on grain i, fn*n + ft*t (the opposite acts
     on j).
+* Contact point: the middle of the overlap, for grain pairs and wall
+  contacts alike, reached from grain i by the lever arm (r_i + dn/2) along
+  -n and from grain j by (r_j + dn/2) along +n (dn/2 = -overlap/2).  The
+  force on i and its opposite on j then act at one point, so the contacts
+  between grains conserve angular momentum sum(m x cross v + I w) exactly
+  (lever arms of r_i and r_j would add a spurious torque overlap*ft per
+  pair).  A wall contact uses the same rule, so one rule serves every
+  contact and the mill's motor torque is taken at the point where the spin's
+  torque acts.
 * Relative velocity ``dv`` of a contact: velocity of grain i's contact point
-  minus that of grain j's (or of the segment): with lever arms -r_i n for i
-  and +r_j n for j, dv = v_i - v_j - (r_i w_i + r_j w_j) t.
+  minus that of grain j's (or of the segment), with the same lever arms:
+  dv = v_i - v_j - ((r_i + dn/2) w_i + (r_j + dn/2) w_j) t, so that a
+  contact's power is exactly fn u_n + ft u_t.
   u_n = dv.n (negative when approaching), u_t = dv.t.
 * Contact law (``hertz_kelvin_voigt_coulomb``)::
 
@@ -37,7 +47,8 @@ Units and conventions (the single place where they are written)
       when capped: dt = -(ft + gt*u_t)/kt   (kt = 0: no spring, dt = 0;
                                              mu = 0: ft = 0 and dt = 0)
 
-  The torque of a contact is -r_i*ft on grain i and -r_j*ft on grain j.
+  The torque of a contact is -(r_i + dn/2) ft on grain i and
+  -(r_j + dn/2) ft on grain j.
 * Segments of a polygon that share a vertex: a grain touching that vertex
   gets one contact there, not one per segment (see ``_merge_corner_contacts``).
 * The same wall contact: a contact is (kind, i, j), so a grain sliding or
@@ -1134,12 +1145,13 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     # keeps, so that both sum the forces in the same order.
     gi, wi = _indices(contacts.kind == GRAIN), _indices(contacts.kind != GRAIN)
     order = np.concatenate([gi, wi])
-    a, b = contacts.i, contacts.j
-    i, j, g, k = a.take(gi), b.take(gi), a.take(wi), b.take(wi)
+    a, b = contacts.i.take(order), contacts.j.take(order)
     normal = _take(contacts.normal, order)
-    u_n, u_t = relative_velocity(i, j, g, k, normal, v, r * spin, seg_velocity)
+    dn = contacts.dn.take(order)
+    u_n, u_t, arm_a, arm_b = relative_velocity(a, b, len(gi), normal, dn, v, spin, r,
+                                               seg_velocity)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
-        -contacts.dn.take(order), contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
+        -dn, contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
     force = contact_force_vectors(normal, fn, ft)
     record_force = np.empty((len(c), 2))
     record_force[order] = force
@@ -1148,23 +1160,40 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     for rec, d, fv in zip(c, record_displacement.tolist(), record_force):
         rec[2][1] = d
         rec[4] = fv
-    f, torque = sum_forces(n, r, i, j, g, force, ft)
+    f, torque = sum_forces(n, a, b[:len(gi)], force, -arm_a * ft, -arm_b * ft[:len(gi)])
     return f, torque.reshape(omega.shape)
 
 
-def relative_velocity(i, j, g, k, normal, v, spin_speed, seg_velocity):
-    """Normal and tangential relative velocities (u_n, u_t), (q,) each, of the
-    contact points of the grain pairs (i, j) followed by the grain-segment
-    pairs (g, k):
+def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
+    """Normal and tangential relative velocities of the contact points, and
+    the contacts' lever arms, for contacts in block order: the ``ng`` grain
+    pairs (i, j) = (a[:ng], b[:ng]), then the grain-segment pairs
+    (g, k) = (a[ng:], b[ng:]).  Each contact point is the middle of the
+    overlap, reached from grain i by the lever arm r_i + dn/2 along -n and
+    from grain j by r_j + dn/2 along +n (see the conventions):
 
-        dv = v_i - v_j - (r_i w_i + r_j w_j) t,   dv = v_g - v_k - r_g w_g t.
+        dv = v_i - v_j - ((r_i + dn/2) w_i + (r_j + dn/2) w_j) t,
+        dv = v_g - v_k - (r_g + dn/2) w_g t.
 
-    ``normal`` (q, 2) is in the same order; ``spin_speed`` is r*w of every
-    grain, m/s; ``seg_velocity`` (nseg, 2), m/s.
+    Parameters
+    ----------
+    a, b : (q,) contact indices; normal : (q, 2); dn : (q,) signed gaps, m.
+    v : (n, 2) m/s, w : (n,) rad/s, r : (n,) m of the grains.
+    seg_velocity : (nseg, 2), m/s.
+
+    Returns
+    -------
+    u_n, u_t : (q,) m/s; arm_a : (q,) lever arms of grains a, arm_b : (ng,)
+    of grains b[:ng], m.
     """
+    i, j, g, k = a[:ng], b[:ng], a[ng:], b[ng:]
     dv = np.concatenate([_take(v, i) - _take(v, j), _take(v, g) - _take(seg_velocity, k)])
-    spin = np.concatenate([spin_speed.take(i) + spin_speed.take(j), spin_speed.take(g)])
-    return _normal_tangential(dv, normal, spin)
+    half_gap = 0.5 * dn
+    arm_a = r.take(a) + half_gap
+    arm_b = r.take(j) + half_gap[:ng]
+    spin = arm_a * w.take(a)
+    spin[:ng] += arm_b * w.take(j)
+    return (*_normal_tangential(dv, normal, spin), arm_a, arm_b)
 
 
 def _normal_tangential(dv, normal, spin):
@@ -1189,24 +1218,24 @@ def contact_force_vectors(normal, fn, ft):
     return force.T
 
 
-def sum_forces(n, r, i, j, g, force, ft):
+def sum_forces(n, a, j, force, torque_a, torque_j):
     """Scatter contact forces and torques onto the n grains with np.bincount.
 
-    ``force`` (q, 2) and ``ft`` (q,) hold the grain pairs (i, j) first, then
-    the grain-segment pairs of grains g.  A force acts on i (or g), its
-    opposite on j; the torque of a contact is -r*ft on each of its grains.
+    ``force`` (q, 2) acts on the grains ``a`` (q,) (the grain pairs' i, then
+    the wall contacts' grains), its opposite on the grains ``j`` of the first
+    len(j) contacts (the pairs' j).  ``torque_a`` (q,) and ``torque_j``
+    (len(j),) are the contacts' torques on those grains, -(r + dn/2) ft.
 
     Returns f (n, 2), N/m, and the torques (n,), N m/m.
     """
-    ng = len(i)
+    if len(a) == 0:  # (np.bincount of nothing is an integer array)
+        return np.zeros((n, 2)), np.zeros(n)
+    ng = len(j)
     f = np.empty((n, 2))
     for axis in (0, 1):
         fa = force[:, axis]
-        f[:, axis] = (np.bincount(i, fa[:ng], n) - np.bincount(j, fa[:ng], n)
-                      + np.bincount(g, fa[ng:], n))
-    torque = -r * (np.bincount(i, ft[:ng], n) + np.bincount(j, ft[:ng], n)
-                   + np.bincount(g, ft[ng:], n))
-    return f, torque
+        f[:, axis] = np.bincount(a, fa, n) - np.bincount(j, fa[:ng], n)
+    return f, np.bincount(a, torque_a, n) + np.bincount(j, torque_j, n)
 
 
 def wall_power(contacts, seg_velocity, first=None):
@@ -1605,8 +1634,8 @@ class Simulation:
         displacement = nl.displacement.take(rows)
         if commit:
             self._carry_along_wall(wall, g, k, wall_normal, displacement, ng)
-        u_n, u_t = relative_velocity(i, j, g, k, normal, self.v, r * self.w,
-                                     self.boundary.velocity)
+        u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, self.v, self.w, r,
+                                                   self.boundary.velocity)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
                                                       self.gn, self.kt, self.gt, self.mu,
                                                       self.dt)
@@ -1616,7 +1645,7 @@ class Simulation:
             nl.keep_displacements(rows, displacement)
         self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
         self._first_wall = ng
-        return sum_forces(len(r), r, i, j, g, force, ft)
+        return sum_forces(len(r), a, j, force, -arm_a * ft, -arm_b * ft[:ng])
 
     def _carry_along_wall(self, wall, g, k, normal, displacement, first):
         """Wall contacts (g, k, normal) that start at this step take the

@@ -301,10 +301,12 @@ def floor_frame(theta):
 @pytest.mark.parametrize("theta, v0", [(0.0, 1.0), (0.6, -0.8)])
 def test_sliding_disk_rolls_at_two_thirds_launch_speed(theta, v0):
     """A disk launched without spin along a floor slides, friction mu m g
-    decelerates it (a = -mu g) and spins it up (alpha = 2 mu g / r) until the
-    contact point is at rest, at t* = |v0|/(3 mu g) with v = 2 v0/3 and
-    w = -v/r (clockwise for motion along +s: contact point velocity
-    v_s + w r = 0 with the lever arm -r n)."""
+    decelerates it (a = -mu g) and spins it up (alpha = 2 mu g a / r^2, a the
+    lever arm to the contact point, the middle of the overlap: a = r - d/2
+    for an overlap d) until the contact point is at rest, at
+    t* = |v0|/(3 mu g) (to O(d/r)) with v = v0 / (1 + r^2/(2 a^2)) (2 v0/3
+    for a rigid disk) and w = -v/a (clockwise for motion along +s: contact
+    point velocity v_s + w a = 0 with the lever arm -a n)."""
     r, mu = 5e-3, 0.3
     m = disk_mass(r)
     s, n = floor_frame(theta)
@@ -336,16 +338,18 @@ def test_sliding_disk_rolls_at_two_thirds_launch_speed(theta, v0):
     assert w[k] * r == pytest.approx(-sign * 2 * mu * G * t[k], rel=1e-2)
     # Onset of rolling: the slip speed falls by 3 mu g per second, 1e-3 v0 of
     # slip is left 3.4e-4 t* before t*; sampled every 10 steps (2.4e-3 t*).
-    slip = np.abs(vs + w * r)
+    arm = r + float(sim.contact.dn[0]) / 2  # r - overlap/2
+    assert arm == pytest.approx(r - overlap / 2, rel=1e-9)
+    slip = np.abs(vs + w * arm)
     t_roll = t[np.argmax(slip < 1e-3 * abs(v0))]
     assert t_roll == pytest.approx(t_star, rel=1e-2)
     # Rolling without slipping afterwards.  Neither force changes
-    # m v_s r + I w (the tangential force ft has the lever arm r: torque
-    # -r ft), so once the slip v_s + w r is zero v_s = 2 v0/3 exactly; the
-    # tangential spring's oscillation left at the onset, half-critically
-    # damped over the ~20 periods that follow, is gone (measured 2e-14).
-    assert vs[-1] == pytest.approx(2 * v0 / 3, rel=1e-9)
-    assert w[-1] == pytest.approx(-vs[-1] / r, rel=1e-9)
+    # m v_s a + I w (the tangential force ft has the lever arm a: torque
+    # -a ft), so once the slip v_s + w a is zero v_s = v0/(1 + I/(m a^2))
+    # exactly; the tangential spring's oscillation left at the onset,
+    # half-critically damped over the ~20 periods that follow, is gone.
+    assert vs[-1] == pytest.approx(v0 / (1 + r ** 2 / (2 * arm ** 2)), rel=1e-9)
+    assert w[-1] == pytest.approx(-vs[-1] / arm, rel=1e-9)
     assert abs(float(sim.v[0] @ n)) < 1e-3 * abs(v0)  # still on the floor
 
 
@@ -356,9 +360,11 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
     """Sliding throughout the contact, the tangential force is mu fn at every
     instant, so the tangential impulse is mu times the normal impulse
     m (1+e) v_n: the tangential speed drops by mu (1+e) v_n and, with the
-    lever arm r and I = m r^2/2, the spin changes by 2 mu (1+e) v_n / r, in
-    the sense that rolls the disk along its sliding direction (w < 0 when
-    sliding along +s, s = (n_y, -n_x), as on a floor along +x)."""
+    lever arm a = r - overlap/2 and I = m r^2/2, the spin changes by
+    I dw = -integral of a ft dt, which is 2 mu (1+e) v_n / r for a rigid disk
+    (up to the overlap's O(overlap/r) = 1.6e-2 here), in the sense that rolls
+    the disk along its sliding direction (w < 0 when sliding along +s,
+    s = (n_y, -n_x), as on a floor along +x)."""
     r, mu, kn, gn = 5e-3, 0.1, 1e9, 300.0
     v_n, v_t = 0.5, 5.0 * direction  # slip reversal would need 3 mu (1+e) v_n = 0.3 < 5
     m = disk_mass(r)
@@ -371,32 +377,35 @@ def test_oblique_impact_gross_sliding_loses_mu_one_plus_e_vn(theta, direction):
         sim = mill.Simulation(((r + 2 * v_n * dt) * n)[None],
                               (v_t * s - v_n * n)[None], np.zeros(1), np.array([r]), RHO,
                               wall, param, dt, gravity=(0.0, 0.0))
-        touched, capped = False, []
+        touched, capped, angular_impulse = False, [], 0.0
         for _ in range(10000):
             sim.step(1)
             recs = sim.contacts()
             if recs:
                 touched = True
-                _, _, _, normal, force = recs[0]
+                _, _, (dn, _), normal, force = recs[0]
                 fn = float(force @ normal)
                 ft = float(force @ tangent(normal))
                 capped.append(abs(abs(ft) - mu * fn) <= 1e-9 * fn)
+                angular_impulse -= (r + dn / 2) * ft * dt
             elif touched:
                 break
-        return sim, capped
+        return sim, capped, angular_impulse
 
-    sim, capped = impact([[kn, gn], [1e6, 50.0, mu]])
+    sim, capped, angular_impulse = impact([[kn, gn], [1e6, 50.0, mu]])
     assert all(capped), "the impact was not in gross sliding"
     e = float(sim.v[0] @ n) / v_n
     assert 0.3 < e < 0.9
     # The normal force does not depend on friction: same e without it.
-    smooth, _ = impact(frictionless(kn, gn))
+    smooth, _, _ = impact(frictionless(kn, gn))
     assert e == pytest.approx(float(smooth.v[0] @ n) / v_n, rel=1e-9)
     # With every step Coulomb-capped the discrete impulses obey the relations
     # to round-off; 1e-3 leaves room for a step or two uncapped at the ends.
     loss = direction * (v_t - float(sim.v[0] @ s))
     assert loss == pytest.approx(mu * (1 + e) * v_n, rel=1e-3)
-    assert float(sim.w[0]) == pytest.approx(-direction * 2 * mu * (1 + e) * v_n / r, rel=1e-3)
+    inertia = 0.5 * m * r ** 2
+    assert float(sim.w[0]) == pytest.approx(angular_impulse / inertia, rel=1e-3)
+    assert float(sim.w[0]) == pytest.approx(-direction * 2 * mu * (1 + e) * v_n / r, rel=2e-2)
 
 
 # ------------------------------------------------------ energy conservation ---

@@ -744,11 +744,13 @@ def random_contact_set(rng, n, nseg, q):
 
 
 def relative_velocity_reference(rec, v, w, r, s):
-    kind, (i, j), _, n, _ = rec
+    """dv of the contact points, both at the middle of the overlap: lever
+    arms r + dn/2 (mill's conventions)."""
+    kind, (i, j), (dn, _), n, _ = rec
     t = tangent(n)
     if kind == 0:
-        return v[i] - v[j] - (r[i] * w[i] + r[j] * w[j]) * t
-    return v[i] - np.asarray(s[j][1], float) - r[i] * w[i] * t
+        return v[i] - v[j] - ((r[i] + dn / 2) * w[i] + (r[j] + dn / 2) * w[j]) * t
+    return v[i] - np.asarray(s[j][1], float) - (r[i] + dn / 2) * w[i] * t
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -773,12 +775,12 @@ def test_contact_solve_and_solve_contacts_agree_on_random_contacts(seed):
     # Sums over the grains, by hand.
     f_ref, t_ref = np.zeros((n, 2)), np.zeros(n)
     for rec, ft in zip(one, fts):
-        kind, (i, j), _, _, force = rec
+        kind, (i, j), (dn, _), _, force = rec
         f_ref[i] += force
-        t_ref[i] -= r[i] * ft
+        t_ref[i] -= (r[i] + dn / 2) * ft
         if kind == 0:
             f_ref[j] -= force
-            t_ref[j] -= r[j] * ft
+            t_ref[j] -= (r[j] + dn / 2) * ft
     np.testing.assert_allclose(f, f_ref, rtol=1e-12, atol=1e-12 * np.abs(f_ref).max())
     np.testing.assert_allclose(np.reshape(t, -1), t_ref, rtol=1e-12,
                                atol=1e-12 * np.abs(t_ref).max())
@@ -802,13 +804,15 @@ def test_grain_grain_contact_forces_obey_newtons_third_law(seed):
     assert f.shape == (n, 2) and np.reshape(t, -1).shape == (n,)
     scale = max(np.hypot(*rec[4]) for rec in c)
     np.testing.assert_allclose(f.sum(axis=0), [0.0, 0.0], atol=1e-12 * scale * len(c))
-    # Every contact: torques -r_i ft and -r_j ft, ft read from the record.
+    # Every contact: torques -(r_i + dn/2) ft and -(r_j + dn/2) ft (lever arms
+    # to the middle of the overlap), ft read from the record.
     t_ref = np.zeros(n)
     for rec in c:
         i, j = rec[1]
+        dn = rec[2][0]
         ft = rec[4] @ tangent(rec[3])
-        t_ref[i] -= r[i] * ft
-        t_ref[j] -= r[j] * ft
+        t_ref[i] -= (r[i] + dn / 2) * ft
+        t_ref[j] -= (r[j] + dn / 2) * ft
     np.testing.assert_allclose(np.reshape(t, -1), t_ref, rtol=1e-10,
                                atol=1e-12 * np.abs(t_ref).max())
 
@@ -816,8 +820,8 @@ def test_grain_grain_contact_forces_obey_newtons_third_law(seed):
 @pytest.mark.parametrize("w_i,w_j", [(3.0, 0.0), (0.0, 3.0), (-2.0, 1.0), (1.0, -0.5)])
 def test_spin_enters_relative_velocity_with_documented_lever_arms(w_i, w_j):
     """Two touching grains at rest, spins only, viscous friction only:
-    u_t = -(r_i w_i + r_j w_j), ft = -gt u_t; (1, -0.5) with r_j = 2 r_i is
-    rolling without sliding: no tangential force."""
+    u_t = -((r_i + dn/2) w_i + (r_j + dn/2) w_j), the lever arms reaching the
+    middle of the overlap, and ft = -gt u_t."""
     gt = 5.0
     param = [[1e5, 0.0], [0.0, gt, 1e6]]
     x = np.array([[0.0, 0.0], [0.0, 0.299]])  # normal from j to i: (0, -1)
@@ -825,14 +829,16 @@ def test_spin_enters_relative_velocity_with_documented_lever_arms(w_i, w_j):
     c = detect(x, r, [])
     np.testing.assert_allclose(c[0][3], [0.0, -1.0])
     f, t = mill.solve_contacts(c, np.zeros((2, 2)), np.array([w_i, w_j]), r, [], param, STEP)
-    u_t = -(r[0] * w_i + r[1] * w_j)
+    half_gap = c[0][2][0] / 2  # -0.0005
+    arm = r + half_gap
+    u_t = -(arm[0] * w_i + arm[1] * w_j)
     ft = c[0][4] @ tangent(c[0][3])
     assert ft == pytest.approx(-gt * u_t, abs=1e-12)
     t_vec = tangent(c[0][3])  # (1, 0)
     fn = PARAM[0][0] * 0.001 ** 1.5
     np.testing.assert_allclose(f[0], fn * c[0][3] - gt * u_t * t_vec, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(f[1], -f[0], rtol=1e-15)
-    np.testing.assert_allclose(np.reshape(t, -1), [-r[0] * ft, -r[1] * ft], atol=1e-12)
+    np.testing.assert_allclose(np.reshape(t, -1), [-arm[0] * ft, -arm[1] * ft], atol=1e-12)
 
 
 def test_torque_opposes_the_spin_of_a_grain_spinning_on_a_fixed_floor():
@@ -842,9 +848,11 @@ def test_torque_opposes_the_spin_of_a_grain_spinning_on_a_fixed_floor():
     r = np.array([0.1])
     c = detect(x, r, s)
     f, t = mill.solve_contacts(c, np.zeros((1, 2)), np.array([4.0]), r, s, param, STEP)
-    # Spinning CCW, the bottom point moves along +x at r*w: friction -x.
-    assert f[0, 0] == pytest.approx(-5.0 * 0.1 * 4.0, rel=1e-12)
-    assert np.reshape(t, -1)[0] == pytest.approx(-0.1 * 5.0 * 0.1 * 4.0, rel=1e-12)
+    # Spinning CCW, the contact point (the middle of the overlap, lever arm
+    # r - overlap/2 = 0.0995) moves along +x at 0.0995 w: friction -x.
+    arm = 0.1 - 0.001 / 2
+    assert f[0, 0] == pytest.approx(-5.0 * arm * 4.0, rel=1e-9)
+    assert np.reshape(t, -1)[0] == pytest.approx(-arm * 5.0 * arm * 4.0, rel=1e-9)
 
 
 @pytest.mark.parametrize("omega", [2.0, -2.0])

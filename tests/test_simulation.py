@@ -52,7 +52,8 @@ def test_fast_path_contacts_are_the_records_read_back():
 
 def test_force_on_the_grains_is_the_sum_of_the_contact_forces():
     """sim.force is the contact forces summed onto the grains (action on i,
-    reaction on j for a grain pair), and sim.torque is -r*ft per contact."""
+    reaction on j for a grain pair), and sim.torque is -(r + dn/2) ft per
+    contact (the lever arm reaches the middle of the overlap)."""
     x, r = two_grains_on_a_floor()
     sim = mill.Simulation(x, np.array([[0.1, 0.0], [-0.05, 0.0]]), np.array([3.0, -2.0]), r,
                           2500.0, floor(), PARAM, DT)
@@ -60,13 +61,13 @@ def test_force_on_the_grains_is_the_sum_of_the_contact_forces():
     c = sim.contact
     expected = np.zeros((2, 2))
     torque = np.zeros(2)
-    for kind, a, b, force, normal in zip(c.kind, c.i, c.j, c.force, c.normal):
+    for kind, a, b, dn, force, normal in zip(c.kind, c.i, c.j, c.dn, c.force, c.normal):
         ft = force @ np.array([-normal[1], normal[0]])
         expected[a] += force
-        torque[a] -= r[a] * ft
+        torque[a] -= (r[a] + dn / 2) * ft
         if kind == mill.GRAIN:
             expected[b] -= force
-            torque[b] -= r[b] * ft
+            torque[b] -= (r[b] + dn / 2) * ft
     np.testing.assert_allclose(sim.force, expected, rtol=1e-12, atol=1e-12 * abs(expected).max())
     np.testing.assert_allclose(sim.torque, torque, rtol=1e-12, atol=1e-12 * abs(torque).max())
 
