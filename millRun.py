@@ -174,11 +174,9 @@ def build_scene(args):
     m_mean = args.density * np.pi * (0.5 * (rmin + rmax)) ** 2
     m_eff_mean = 0.5 * m_mean
     m_eff_min = 0.5 * args.density * np.pi * rmin ** 2
-    kn = args.kn
-    gn = args.gn if args.gn is not None else mill.dashpot_for_restitution(0.5, kn, m_eff_mean, 1.0)
-    kt = args.kt if args.kt is not None else mill.tangential_stiffness(kn, m_eff_mean, 1.0)
-    gt = args.gt if args.gt is not None else 0.5 * gn
-    param = [[kn, gn], [kt, gt, args.mu]]
+    param = mill.contact_parameters(args.kn, m_eff_mean, 1.0, e=0.5, mu=args.mu, gn=args.gn,
+                                    kt=args.kt, gt=args.gt)
+    (kn, gn), (kt, gt, _) = param
     try:
         mill._check_param(param)
     except ValueError as err:
