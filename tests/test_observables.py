@@ -30,9 +30,12 @@ MILL_MESH = f"{MESHES}/mill.msh"
 
 # name: (millRun options, seconds to reach the steady state, seconds of the
 # window, seconds between samples).  kn 3e6 where the impacts are gentle (dt
-# 9e-5 s = t_c/36), 1e7 for the fast lifter mills, where 3e6 lets a grain
-# sink 25 % of its radius into a lifter; the slumping drum, slowest to reach
-# its avalanches and gentlest, steps at t_c/16.
+# 9e-5 s = t_c/36), 1e7 for the lifter mill at Froude 0.64, where 3e6 lets
+# a grain sink 25 % of its radius into a lifter, and 3e7 at Froude 4, where
+# 1e7 does (a grain squeezed between a lifter and its neighbour); the
+# centrifuging window is one turn, 2 pi / omega = 0.32 s, over which the
+# uneven ring's centre goes round the axis.  The slumping drum, slowest to
+# reach its avalanches and gentlest, steps at t_c/16.
 SCENES = {
     "rest": ("--mesh drum --omega 0", 0.3, 0.2, 0.01),
     "slumping": ("--mesh drum --froude 1e-3 --dt 2e-4", 2.0, 3.0, 0.01),
@@ -40,7 +43,7 @@ SCENES = {
     "drum": ("--mesh drum --froude 0.05", 0.8, 1.0, 0.005),
     "slow_mill": ("--mesh mill --froude 0.03", 0.8, 0.8, 0.005),
     "cataracting": ("--mesh mill --froude 0.64 --kn 1e7", 0.5, 0.5, 0.005),
-    "centrifuging": ("--mesh mill --froude 4 --kn 1e7", 0.4, 0.3, 0.005),
+    "centrifuging": ("--mesh mill --froude 4 --kn 3e7", 0.4, 0.32, 0.005),
 }
 COMMON = "--grains 60 --radius 5e-3 7e-3 --no-stress --kn 3e6 --quiet"
 
@@ -525,12 +528,6 @@ def test_power_drawn_is_the_energy_dissipated_plus_the_grains_energy_gained(name
     assert mean > 10.0 * error
 
 
-LEVER_ARM = pytest.mark.xfail(
-    strict=True, reason="needs the lever-arm fix on main: sum_forces turns the spins with "
-                        "the lever r, contact_points (and the motor torque) use r - delta/2")
-
-
-@LEVER_ARM
 @pytest.mark.parametrize("name", ["drum", "slow_mill"])
 def test_contact_forces_turn_the_charge_by_the_motor_torque_alone(name):
     """Newton's third law for moments: a grain pair's forces act at one
@@ -544,7 +541,6 @@ def test_contact_forces_turn_the_charge_by_the_motor_torque_alone(name):
     assert abs(total - sim.motor_torque()) < 1e-9 * scale
 
 
-@LEVER_ARM
 def test_angular_momentum_changes_by_the_motor_and_gravity_torques_step_by_step():
     """Velocity Verlet keeps the discrete balance L(k+1) - L(k) = dt/2
     (tau(k) + tau(k+1)) exactly, tau the total torque about the axis; with
