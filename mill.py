@@ -2288,15 +2288,15 @@ def classify_regime(series, omega, drum_radius, gravity=9.81):
 
     The free-flight thresholds sit between the scenes they were measured on
     (mean free-flight fraction, 60 grains of radius 5-7 mm): rolling ones
-    0.02-0.05 (smooth drum at Froude 0.01-0.05, lifter mill at 0.01),
+    0.02-0.07 (smooth drum at Froude 0.01-0.05, lifter mill at 0.01),
     cascading ones 0.10-0.20 (smooth drum at 0.1, lifter mill at 0.03-0.1),
     cataracting ones 0.37-0.46 (lifter mill at 0.3-0.8; millRun's default
     scene, 269 grains at 0.3: 0.38), in line with Mellmann's Froude ranges
     (rolling 1e-4 to 1e-2, cascading 1e-3 to 0.1, cataracting 0.1 to 1).
     The rise of a slumping bed (smooth drum at Froude 3e-4 to 1e-3, 60
-    grains) is 0.61-0.76, and at most 0.35 in the rolling scenes, 0 in the
-    others.  The shape of the surface, which Mellmann uses to tell rolling from
-    cascading, is not used: in beds a few grains deep its measure,
+    grains) is 0.61-0.76, at most 0.36 in the rolling scenes, 0-0.05 in the
+    others.  The shape of the surface, which Mellmann uses to tell rolling
+    from cascading, is not used: in beds a few grains deep its measure,
     angle_com - angle_surface, is 2-7 deg in every scene, a bed at rest
     included (grains climbing the wall at the ends of the surface), and
     the surface angle of one frame scatters by 4-14 deg.
