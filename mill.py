@@ -88,8 +88,9 @@ stress            compute_stress_tensor, stress_grid
 diagnostics       energies, largest overlap
 observables       motor torque and power, angles of repose, free-flight and
                   co-rotating fractions, flow regime, block averages
-result format     the result folder millRun writes and millAnimate reads:
-                  its keys, atomic writes, strict reads (ResultError)
+result format     the result folder millRun writes and millAnimate reads (meta,
+                  frames, a run's summary, a sweep's table): keys, atomic
+                  writes, strict reads (ResultError)
 validation        the checks at the API's edge
 """
 
@@ -122,6 +123,8 @@ __all__ = [
     "regime_measures", "block_average",
     "FORMAT_VERSION", "META_KEYS", "FRAME_KEYS", "ResultError", "frame_path", "frame_number",
     "list_frames", "write_meta", "write_frame", "read_meta", "read_frame",
+    "SUMMARY_KEYS", "SWEEP_COLUMNS", "OBSERVABLE_KEYS", "READABLE_VERSIONS", "frame_keys",
+    "summary_path", "write_summary", "read_summary", "write_sweep", "read_sweep",
 ]
 
 
@@ -2353,7 +2356,7 @@ def regime_measures(series, omega, drum_radius, gravity=9.81):
     surface = surface[np.isfinite(surface)]
     return {
         "wall_speed": abs(omega) * drum_radius,
-        "froude": omega * omega * drum_radius / gravity,
+        "froude": omega * omega * drum_radius / gravity if gravity else math.inf,
         "co_rotating": float(np.mean(series["co_rotating"])),
         "free_flight": float(np.mean(series["free_flight"])),
         "com_offset": float(np.hypot(com[0], com[1])) / drum_radius,

@@ -399,11 +399,9 @@ def summarize(folder, meta, last_frame):
     series = {key: np.array([f[key] for f in frames], dtype=float)
               for key in ("time",) + keys}
     averages = [mill.block_average(series[key], BLOCKS) for key in keys]
-    g = float(np.hypot(*meta["gravity"]))
-    # classify_regime divides by gravity for the Froude number it reports.
     regime = mill.classify_regime(series, float(meta["omega"]),
                                   boundary_radius(meta["segments"]),
-                                  gravity=g if g > 0 else math.nan)
+                                  gravity=float(np.hypot(*meta["gravity"])))
     return dict(format_version=mill.FORMAT_VERSION,
                 window=np.array([series["time"][0], series["time"][-1]]),
                 frames=len(frames), blocks=min(BLOCKS, len(frames)),
