@@ -17,6 +17,15 @@ Running ``python meshes/make_meshes.py`` (re)writes, next to this script:
 rewrites only the named meshes.  ``--check FILE.msh ...`` only reads existing
 files back and checks them.
 
+``--shell-segment M`` and ``--lifter-segment M`` make the drum and the mill
+with other segment lengths (metres), into ``--out-dir DIR`` (required with
+them: the shipped meshes keep the constants below).  The check counts a
+mill's lifter nodes for the lifter segment length it was made with, so
+``--check`` takes ``--lifter-segment`` too.  From Python, with gmsh
+initialised, ``write_meshes(folder, ["mill"], shell_segment=...,
+lifter_segment=...)`` does the same (``tests/study_accuracy.py`` measures
+how long the mill's segments may be).
+
 All meshes hold 1D line elements only (``generate(1)``), written as MSH 4.1
 ASCII, with one physical group ``"wall"`` holding every curve.  Every boundary
 is one closed loop traversed counter-clockwise (the inside of the drum or box
@@ -91,14 +100,15 @@ def _finish(curves, path):
     gmsh.model.remove()
 
 
-def make_drum(path):
-    """Write the plain drum: four quarter arcs of radius ``DRUM_RADIUS``."""
+def make_drum(path, shell_segment=SHELL_SEGMENT):
+    """Write the plain drum: four quarter arcs of radius ``DRUM_RADIUS``, cut
+    into segments of at most ``shell_segment`` (metres)."""
     geo = _start("drum")
     r = DRUM_RADIUS
     centre = geo.addPoint(0, 0, 0)   # arc centre only: gets no mesh node
     pts = [geo.addPoint(r * math.cos(a), r * math.sin(a), 0)
            for a in (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)]
-    n = n_segments(0.5 * math.pi * r, SHELL_SEGMENT)
+    n = n_segments(0.5 * math.pi * r, shell_segment)
     curves = [(geo.addCircleArc(pts[i], centre, pts[(i + 1) % 4]), n)
               for i in range(4)]
     _finish(curves, path)
@@ -123,8 +133,10 @@ def lifter_corners(k):
     return b1, t1, t2, b2
 
 
-def make_mill(path):
-    """Write the drum with ``N_LIFTERS`` lifters as one closed polyline."""
+def make_mill(path, shell_segment=SHELL_SEGMENT, lifter_segment=LIFTER_SEGMENT):
+    """Write the drum with ``N_LIFTERS`` lifters as one closed polyline, the
+    shell arcs cut into segments of at most ``shell_segment``, the lifters'
+    sides and tops of at most ``lifter_segment`` (metres)."""
     if not 0 < LIFTER_WIDTH < 2 * DRUM_RADIUS * math.sin(math.pi / N_LIFTERS):
         raise ValueError("lifters are too wide for the drum")
     if not 0 < LIFTER_HEIGHT < DRUM_RADIUS:
@@ -134,10 +146,10 @@ def make_mill(path):
     corners = [[geo.addPoint(p[0], p[1], 0) for p in lifter_corners(k)]
                for k in range(N_LIFTERS)]
     gap = 2.0 * math.pi / N_LIFTERS - 2.0 * math.asin(0.5 * LIFTER_WIDTH / DRUM_RADIUS)
-    n_arc = n_segments(gap * DRUM_RADIUS, SHELL_SEGMENT)
+    n_arc = n_segments(gap * DRUM_RADIUS, shell_segment)
     side = math.dist(lifter_corners(0)[0], lifter_corners(0)[1])
-    n_side = n_segments(side, LIFTER_SEGMENT)
-    n_top = n_segments(LIFTER_WIDTH, LIFTER_SEGMENT)
+    n_side = n_segments(side, lifter_segment)
+    n_top = n_segments(LIFTER_WIDTH, lifter_segment)
     curves = []
     for k in range(N_LIFTERS):
         b1, t1, t2, b2 = corners[k]
@@ -221,9 +233,11 @@ def check_loop(path):
     return segments, conn, nodes
 
 
-def check(path):
+def check(path, lifter_segment=LIFTER_SEGMENT):
     """Read ``path`` back, check its geometry and return a summary line;
-    raise :class:`MeshError` naming the file and the problem if it fails."""
+    raise :class:`MeshError` naming the file and the problem if it fails.
+    A mill's lifter nodes are counted for ``lifter_segment``, the length it
+    was made with."""
     segments, conn, nodes = check_loop(path)
     xy = np.array(list(nodes.values()))
     r = np.hypot(xy[:, 0], xy[:, 1])
@@ -236,8 +250,8 @@ def check(path):
                  "node below the lifter tops")
         inner = np.abs(r - DRUM_RADIUS) >= TOL
         # Lifter nodes are off the circle (all but the two base corners).
-        n_side = n_segments(math.dist(*lifter_corners(0)[:2]), LIFTER_SEGMENT)
-        n_top = n_segments(LIFTER_WIDTH, LIFTER_SEGMENT)
+        n_side = n_segments(math.dist(*lifter_corners(0)[:2]), lifter_segment)
+        n_top = n_segments(LIFTER_WIDTH, lifter_segment)
         expected = N_LIFTERS * (2 * n_side + n_top - 1)
         _require(inner.sum() == expected, path,
                  f"{inner.sum()} lifter nodes, expected {expected}")
@@ -257,6 +271,41 @@ def check(path):
             f"closed loop, {os.path.getsize(path) / 1024:.1f} kB")
 
 
+def _makers(shell_segment, lifter_segment):
+    """Name -> function writing that mesh to a path, with these lengths."""
+    return {"drum": lambda path: make_drum(path, shell_segment),
+            "mill": lambda path: make_mill(path, shell_segment, lifter_segment),
+            "box": make_box}
+
+
+def write_meshes(folder, names=MESHES, shell_segment=SHELL_SEGMENT,
+                 lifter_segment=LIFTER_SEGMENT):
+    """Write the meshes ``names`` as ``folder/NAME.msh``, read each back and
+    check it.  Initialise gmsh first (``main`` does).
+
+    Returns the paths; raises :class:`MeshError` on a mesh that fails.
+    """
+    makers = _makers(shell_segment, lifter_segment)
+    paths = []
+    for name in names:
+        path = os.path.join(folder, name + ".msh")
+        makers[name](path)
+        check(path, lifter_segment)
+        paths.append(path)
+    return paths
+
+
+def positive_length(text):
+    """A segment length in metres, for argparse."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value < math.inf:
+        raise argparse.ArgumentTypeError(f"need a positive length in metres, got {text!r}")
+    return value
+
+
 def main(argv=None):
     """Write the requested meshes (all by default), check and summarise them."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -264,26 +313,42 @@ def main(argv=None):
                         help="drum, mill or box (default: all three)")
     parser.add_argument("--check", nargs="+", metavar="FILE",
                         help="only read these .msh files back and check them")
+    parser.add_argument("--shell-segment", type=positive_length, metavar="M",
+                        help=f"segment length along the shell, m (default {SHELL_SEGMENT:g}; "
+                             "needs --out-dir)")
+    parser.add_argument("--lifter-segment", type=positive_length, metavar="M",
+                        help=f"segment length on the lifters, m (default {LIFTER_SEGMENT:g}; "
+                             "needs --out-dir, or checks a --check FILE made with it)")
+    parser.add_argument("--out-dir", metavar="DIR",
+                        help="write the meshes here instead of next to this script")
     args = parser.parse_args(argv)
     unknown = sorted(set(args.which) - set(MESHES))
     if unknown:
         parser.error(f"unknown mesh {', '.join(unknown)}; choose from {', '.join(MESHES)}")
-    makers = {"drum": make_drum, "mill": make_mill, "box": make_box}
+    custom = args.shell_segment is not None or args.lifter_segment is not None
+    if custom and not args.check and args.out_dir is None:
+        parser.error("--shell-segment and --lifter-segment need --out-dir: the shipped meshes "
+                     "are made from the constants at the top of this script")
+    shell = SHELL_SEGMENT if args.shell_segment is None else args.shell_segment
+    lifter = LIFTER_SEGMENT if args.lifter_segment is None else args.lifter_segment
+    makers = _makers(shell, lifter)
+    folder = HERE if args.out_dir is None else args.out_dir
     gmsh.initialize(readConfigFiles=False)
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         if args.check:
             paths = args.check
         else:
+            os.makedirs(folder, exist_ok=True)
             paths = []
             for name in args.which or MESHES:
-                path = os.path.join(HERE, name + ".msh")
+                path = os.path.join(folder, name + ".msh")
                 makers[name](path)
                 paths.append(path)
         status = 0
         for path in paths:
             try:
-                print(check(path))
+                print(check(path, lifter))
             except MeshError as err:
                 print(f"CHECK FAILED {err}", file=sys.stderr)
                 status = 1

@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import MESHES, ROOT, write_mesh
@@ -105,3 +106,45 @@ def test_check_command_fails_on_a_bad_mesh_even_under_python_O(tmp_path):
     assert run.stderr.strip() == f"CHECK FAILED {path}: loop is not counter-clockwise"
     assert run.stdout == ""
 
+
+
+def shipped_meshes():
+    """The shipped mesh files' bytes, by name."""
+    return {name: open(os.path.join(MESHES, name + ".msh"), "rb").read()
+            for name in make_meshes.MESHES}
+
+
+def test_meshes_of_other_segment_lengths_go_to_their_own_folder_and_pass_the_checks(tmp_path):
+    """--shell-segment and --lifter-segment cut the drum and the mill into
+    segments of at most those lengths (the fewest that fit, so longer than
+    half of them), written to --out-dir; the check counts the lifter nodes
+    for the length asked, so the default count refuses that mill; the
+    shipped meshes are untouched."""
+    before = shipped_meshes()
+    shell, lifter = 6e-3, 4e-3
+    assert make_meshes.main(["drum", "mill", "--shell-segment", str(shell), "--lifter-segment",
+                             str(lifter), "--out-dir", str(tmp_path)]) == 0
+    assert shipped_meshes() == before
+    mill_path = str(tmp_path / "mill.msh")
+    with gmsh_initialised():
+        for name in ("drum", "mill"):
+            segments, _, _ = make_meshes.read_segments(str(tmp_path / f"{name}.msh"))
+            radius = np.hypot(segments[..., 0], segments[..., 1])
+            on_shell = np.all(np.abs(radius - make_meshes.DRUM_RADIUS) < 1e-9, axis=1)
+            length = np.hypot(*(segments[:, 1] - segments[:, 0]).T)
+            for part, target in ((on_shell, shell), (~on_shell, lifter)):
+                if part.any():
+                    # a chord of an arc cut in n is shorter than arc/n <= target
+                    assert length[part].max() <= target
+                    assert length[part].min() > 0.5 * target
+        assert make_meshes.check(mill_path, lifter).startswith("mill.msh: ")
+    assert "lifter nodes, expected" in refusal(make_meshes.check, mill_path)
+
+
+def test_other_segment_lengths_without_an_out_dir_are_refused(capsys):
+    before = shipped_meshes()
+    with pytest.raises(SystemExit) as stop:
+        make_meshes.main(["mill", "--shell-segment", "5e-3"])
+    assert stop.value.code == 2
+    assert "need --out-dir" in capsys.readouterr().err
+    assert shipped_meshes() == before
