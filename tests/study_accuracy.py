@@ -1,13 +1,16 @@
-"""Accuracy study: what a larger time step or softer grains cost in accuracy.
+"""Accuracy study: what a larger time step, softer grains or a coarser boundary
+cost in accuracy.
 
-    python tests/study_accuracy.py                 # full study, about 5 minutes on 2 cores
+    python tests/study_accuracy.py                 # full study, about 20 minutes on 2 cores
+    python tests/study_accuracy.py --parts collision drum   # parts 1-3, about 5 minutes
+    python tests/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part of part 4
     python tests/study_accuracy.py --quick         # a check of the machinery, < 1 minute
     python tests/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and
 it defines no test functions).  It prints Markdown tables, a summary of
 which settings buy which accuracy, and saves one figure (``--out``, default
-``study_accuracy.png`` in the current folder).
+``study_accuracy.png`` in the current folder) when parts 1 and 2 ran.
 
 1. Two-grain collision
 ----------------------
@@ -83,10 +86,53 @@ mass distance differs from the reference by more than 1 degree, 5 % or
 0.5 % beyond three standard errors, saying where the noise is too large to
 tell; the softest kn with a peak overlap below 1 % of a radius; and the cost
 of each choice against t_c/30 (millRun's default step) at kn = 1e8.
+
+4. Mesh resolution
+------------------
+How finely must a wall be cut?  Before issue 9 a wall contact's tangential
+displacement was keyed by (grain, segment), so a grain sliding or rolling
+along a polygon lost its spring at every vertex and a finer mesh gave a
+weaker wall; now the spring is carried to the neighbouring segment
+(``mill._carry_along_wall``).  Every boundary is run twice: with the "new"
+history, and with the "old" one, ``mill._carry_along_wall`` replaced by
+``old_history``, which carries nothing.
+
+* ``mesh-drum``: part 2's grains (400 by default, 0.8-1.2 mm, 35 % of a
+  drum of R = 33.8 mm) in regular polygons of 100, 250, 1,000 and 3,000
+  segments (vertices on the circle: 2.1, 0.85, 0.21 and 0.071 mm, or 1.06,
+  0.42, 0.11 and 0.035 mean diameters), fixed, with the rotation's velocity
+  (``rotate_boundary=False``, as millRun does for a smooth drum), at Froude
+  0.1, 1 and 2 (``--froude``).  kn = 1e7 (t_c about 0.42 ms), millRun's
+  contact law otherwise (as part 2), dt = t_c/10 (part 2: the bulk is the
+  same down to t_c/5).  The bed settles in the finest polygon at rest, turns
+  0.5 s with the new history and is cached; every run starts from that state
+  without its wall springs (their segment numbers belong to the finest
+  polygon), leaves out 0.2 s and averages 1.5 s, sampled every 4 ms.
+* ``mesh-mill``: the lifter mill of ``meshes/make_meshes.py`` (R = 0.1 m,
+  six lifters of 12 x 10 mm), made in a temporary folder with shell and
+  lifter segments of at most 10, 5, 2.5 (the shipped ``mill.msh``) and
+  1.25 mm (``make_meshes.write_meshes``), in millRun's default scene: 269
+  grains of 2.5-3.5 mm, kn = 5e7, Froude 0.3, turning segments; dt =
+  t_c/10.  Settled in the finest mesh, turned 1 s and cached; runs leave out
+  0.3 s and average 3 s.
+
+Measured: the grains' mean spin (signed, counter-clockwise, the drum's sense,
+positive), their rotational and translational kinetic energy per grain, the
+centre of mass's angle atan2(x, -y) from the downward vertical, the number
+of wall contacts, and the wall slip, the wall contacts' mean |u_t| over the
+wall speed: time means with standard errors from 10 batch means.  The
+tables give the values and the differences from the finest boundary with
+the new history, with the standard error of the difference and how many of
+them it is.  The summary says from which boundary on every statistic of the
+new history lies within 2 standard errors of the finest's ("fine enough")
+and within 3 (with this many comparisons 2 misses by chance somewhere with
+the probability it prints), and how far the old history's lie.  The
+scaled-down check is ``tests/test_wall_history.py``'s drum test.
 """
 
 import argparse
 import collections
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -465,12 +511,22 @@ def cached_bed(drum, cache_dir, warmup):
 
     Returns state, info (with ``cached`` and ``path``).
     """
-    path = os.path.join(cache_dir, f"bed-n{drum.n}-{drum.key(warmup)}.npz")
+    return cached_state(os.path.join(cache_dir, f"bed-n{drum.n}-{drum.key(warmup)}.npz"),
+                        drum.n, lambda: settle(drum, warmup))
+
+
+def cached_state(path, n, make):
+    """The State of ``n`` grains cached at ``path``, or ``make()`` (returning
+    state, info) now and cached there.
+
+    Returns state, info (with ``cached`` and ``path``).
+    """
+    cache_dir = os.path.dirname(path)
     if os.path.isfile(path):
         try:
             with np.load(path) as data:
                 arrays = {k: data[k] for k in data.files}
-            return (State.from_arrays(arrays, drum.n),
+            return (State.from_arrays(arrays, n),
                     dict(json.loads(str(arrays["info"])), cached=True, path=path))
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
             print(f"cached bed {path} is unreadable ({err}): settling anew", file=sys.stderr)
@@ -482,7 +538,7 @@ def cached_bed(drum, cache_dir, warmup):
         os.makedirs(cache_dir, exist_ok=True)
     except OSError as err:
         raise unwritable(err) from None
-    state, info = settle(drum, warmup)
+    state, info = make()
     try:
         fd, tmp = tempfile.mkstemp(suffix=".npz", dir=cache_dir)
         with os.fdopen(fd, "wb") as f:
@@ -579,12 +635,17 @@ class DrumRun:
     def error(self, quantity, reference):
         """Error of ``quantity`` against the run ``reference`` and its noise
         (the combined standard error of the two means), in the error unit."""
-        q, ref = quantity.key, reference
-        if quantity.relative:
-            scale = 100.0 / ref.mean[q]
-            return (self.mean[q] - ref.mean[q]) * scale, math.hypot(self.noise[q],
-                                                                    ref.noise[q]) * abs(scale)
-        return self.mean[q] - ref.mean[q], math.hypot(self.noise[q], ref.noise[q])
+        return difference(self, reference, quantity)
+
+
+def difference(run, reference, quantity):
+    """``run``'s mean of ``quantity`` less ``reference``'s, and the standard
+    error of that difference (the two runs' combined), in the quantity's
+    error unit (percent of the reference's mean when it is relative)."""
+    q, ref = quantity.key, reference
+    scale = 100.0 / abs(ref.mean[q]) if quantity.relative else 1.0
+    return ((run.mean[q] - ref.mean[q]) * scale,
+            math.hypot(run.noise[q], ref.noise[q]) * scale)
 
 
 def run_drum(drum, state, plan, kn, steps_per_contact):
@@ -732,6 +793,518 @@ def print_drum(study, plan):
             print("Unstable runs:\n" + "\n".join(notes))
 
 
+# ===================================================== 4. mesh resolution ===
+
+MESH_KN = 1e7                     # N/m^1.5 of the smooth drum: t_c of 0.4 ms
+MESH_STEPS = 10                   # dt = t_c/MESH_STEPS (part 2: the bulk is the same at t_c/5)
+MESH_SKIN = 1.5                   # neighbour-list skin, mean radii: fewer rebuilds
+MESH_AGREEMENT = 2.0              # standard errors of a difference: "fine enough"
+MILL_RADII = (2.5e-3, 3.5e-3)     # m, millRun's default grains
+MILL_KN = 5e7                     # N/m^1.5, millRun's default
+MILL_FROUDE = 0.3                 # millRun's default: cascading
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshPlan:
+    """The sizes of the mesh-resolution part (the full one or ``--quick``)."""
+
+    polygons: tuple               # segments of the smooth drum's polygons, coarse to fine
+    froude: tuple                 # of the smooth drum
+    grains: int                   # in the smooth drum
+    warmup: float                 # s turning before the bed is cached
+    transient: float              # s of each run left out
+    duration: float               # s of each run measured
+    sample_interval: float        # s between samples
+    mill_segments: tuple          # m, the mill's segment lengths (shell = lifter), coarse to fine
+    mill_grains: int
+    mill_warmup: float
+    mill_transient: float
+    mill_duration: float
+
+
+MESH_FULL = MeshPlan(polygons=(100, 250, 1000, 3000), froude=(0.1, 1.0, 2.0), grains=400,
+                     warmup=0.5, transient=0.2, duration=1.5, sample_interval=4e-3,
+                     mill_segments=(10e-3, 5e-3, 2.5e-3, 1.25e-3), mill_grains=269,
+                     mill_warmup=1.0, mill_transient=0.3, mill_duration=3.0)
+MESH_QUICK = MeshPlan(polygons=(250, 3000), froude=(1.0,), grains=150, warmup=0.05,
+                      transient=0.02, duration=0.1, sample_interval=2e-3,
+                      mill_segments=(10e-3, 2.5e-3), mill_grains=80, mill_warmup=0.05,
+                      mill_transient=0.02, mill_duration=0.1)
+
+
+def old_history(*args, **kwargs):
+    """``mill._carry_along_wall`` before issue 9: no wall contact takes the
+    spring of the one that ended on the neighbouring segment, so a wall
+    contact's tangential displacement is keyed by (grain, segment) and lost
+    at every vertex.  Swapped in for the runs labelled "old" only."""
+    return np.zeros(0, dtype=np.intp), np.zeros(0)
+
+
+@contextlib.contextmanager
+def wall_history(carry):
+    """With ``carry`` False, the old, keyed-by-segment history (``old_history``)."""
+    saved = mill._carry_along_wall
+    if not carry:
+        mill._carry_along_wall = old_history
+    try:
+        yield
+    finally:
+        mill._carry_along_wall = saved
+
+
+def regular_polygon(radius, nseg):
+    """The counter-clockwise regular ``nseg``-gon with its vertices on the
+    circle of ``radius``: ends (nseg, 2, 2)."""
+    angle = 2.0 * np.pi * np.arange(nseg + 1) / nseg
+    vertex = radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    return np.stack([vertex[:-1], vertex[1:]], axis=1)
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshScene:
+    """One boundary with its grains and contact law (see the module docstring)."""
+
+    r: np.ndarray                 # (n,) radii, m
+    ends: np.ndarray              # (nseg, 2, 2) the segments at t = 0
+    omega: float                  # rad/s, counter-clockwise
+    rotates: bool                 # the segments turn (the mill) or stay in place (a smooth drum)
+    param: tuple                  # (kn, gn, kt, gt, mu)
+    dt: float                     # s
+    lattice_radius: float         # m: the settle's lattice lies in this circle
+    wall_speed: float             # omega times the boundary's radius, m/s
+
+    @property
+    def diameter(self):
+        return 2.0 * float(self.r.mean())
+
+    def segment_length(self):
+        """The mean segment length, m."""
+        return float(np.hypot(*(self.ends[:, 1] - self.ends[:, 0]).T).mean())
+
+    def simulation(self, state, time=0.0, omega=None):
+        s = [[[e[0].copy(), e[1].copy()], [0.0, 0.0]] for e in self.ends]
+        omega = self.omega if omega is None else omega
+        mill.set_angular_velocity(s, omega)
+        kn, gn, kt, gt, mu = self.param
+        # The skin changes when the neighbour list is rebuilt, not the physics.
+        return mill.Simulation(state.x, state.v, state.w, self.r, DENSITY, s,
+                               [[kn, gn], [kt, gt, mu]], self.dt, gravity=(0.0, -GRAVITY),
+                               omega_wall=omega, rotate_boundary=self.rotates,
+                               skin=MESH_SKIN * 0.5 * self.diameter, time=time,
+                               history=state.history)
+
+    def key(self, warmup):
+        """Every number the cached bed depends on, as a short hash."""
+        record = dict(format=CACHE_FORMAT, n=len(self.r), radius_sum=float(self.r.sum()),
+                      ends=hashlib.sha1(np.ascontiguousarray(self.ends).tobytes()).hexdigest(),
+                      omega=self.omega, rotates=self.rotates, param=list(self.param),
+                      dt=self.dt, lattice=self.lattice_radius, density=DENSITY,
+                      gravity=GRAVITY, spacing=LATTICE_SPACING, tolerance=SETTLE_TOLERANCE,
+                      warmup=warmup, skin=MESH_SKIN)
+        return hashlib.sha1(json.dumps(record, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def drum_scene(grains, froude, nseg):
+    """The smooth drum of part 2's grains as a regular ``nseg``-gon at
+    ``froude``, with MESH_KN and millRun's contact law."""
+    drum = Drum.build(grains)
+    omega = math.sqrt(froude * GRAVITY / drum.radius)
+    # millRun's impact speed: free fall across the drum plus the wall speed
+    impact = math.sqrt(2.0 * GRAVITY * 2.0 * drum.radius) + omega * drum.radius
+    kn, gn, kt, gt, mu = contact_parameters(MESH_KN, drum.m_eff_mean)
+    m_eff_min = 0.5 * DENSITY * math.pi * RADIUS_RANGE[0] ** 2
+    dt = mill.stable_time_step(kn, kt, m_eff_min, impact, 1.0 / MESH_STEPS)
+    apothem = drum.radius * math.cos(math.pi / nseg)
+    return MeshScene(drum.r, regular_polygon(drum.radius, nseg), omega, False,
+                     (kn, gn, kt, gt, mu), dt, apothem - WALL_CLEARANCE * RADIUS_RANGE[1],
+                     omega * drum.radius)
+
+
+def load_make_meshes():
+    """meshes/make_meshes.py as a module (the folder is no package)."""
+    try:
+        import gmsh  # noqa: F401
+    except ImportError:
+        raise StudyError("the lifter mill's meshes need gmsh (pip install gmsh)") from None
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "make_meshes", os.path.join(ROOT, "meshes", "make_meshes.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def mill_meshes(lengths):
+    """The lifter mill of ``meshes/make_meshes.py`` cut into segments of at
+    most each of ``lengths`` (shell and lifters alike), made in a temporary
+    folder: {length: ends (nseg, 2, 2)}."""
+    make_meshes = load_make_meshes()
+    import gmsh
+    ends = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for length in lengths:
+            sub = os.path.join(folder, f"{length:g}")
+            os.mkdir(sub)
+            gmsh.initialize(readConfigFiles=False)
+            try:
+                gmsh.option.setNumber("General.Terminal", 0)
+                path, = make_meshes.write_meshes(sub, ["mill"], shell_segment=length,
+                                                 lifter_segment=length)
+            except make_meshes.MeshError as err:
+                raise StudyError(str(err)) from None
+            finally:
+                gmsh.finalize()
+            ends[length], _ = mill.segment_arrays(mill.set_segments(path))
+    return ends, make_meshes
+
+
+def mill_scene(grains, ends, make_meshes):
+    """The lifter mill with ``ends``: millRun's default grains, contact law
+    and Froude number; dt = t_c/MESH_STEPS."""
+    r = np.random.default_rng(SEED).uniform(*MILL_RADII, grains)
+    radius = float(np.hypot(ends[..., 0], ends[..., 1]).max())
+    omega = math.sqrt(MILL_FROUDE * GRAVITY / radius)
+    m_mean = DENSITY * math.pi * (0.5 * sum(MILL_RADII)) ** 2
+    kn, gn, kt, gt, mu = contact_parameters(MILL_KN, 0.5 * m_mean)
+    size = float(np.ptp(ends.reshape(-1, 2), axis=0).max())
+    impact = math.sqrt(2.0 * GRAVITY * size) + omega * radius  # millRun's
+    dt = mill.stable_time_step(kn, kt, 0.5 * DENSITY * math.pi * MILL_RADII[0] ** 2, impact,
+                               1.0 / MESH_STEPS)
+    inner = make_meshes.DRUM_RADIUS - make_meshes.LIFTER_HEIGHT  # the lifters' tops
+    return MeshScene(r, ends, omega, True, (kn, gn, kt, gt, mu), dt,
+                     inner - WALL_CLEARANCE * MILL_RADII[1], omega * radius)
+
+
+def settle_scene(scene, warmup):
+    """Settle the grains from a lattice with the boundary at rest, then turn
+    it for ``warmup`` seconds from t = 0, with the carry.
+
+    Returns state, info (with the time the state is at).
+    """
+    rmax = float(scene.r.max())
+    try:
+        x = hexagonal_fill(len(scene.r), scene.lattice_radius, LATTICE_SPACING * rmax)
+    except BenchmarkError as err:
+        raise StudyError(str(err)) from None
+    start = time.perf_counter()
+    sim = scene.simulation(State.at_rest(x), omega=0.0)
+    r_mean = float(scene.r.mean())
+    threshold = SETTLE_TOLERANCE * len(scene.r) * DENSITY * math.pi * r_mean ** 3 * GRAVITY
+    while sim.steps < SETTLE_MAX_STEPS:
+        sim.step(SETTLE_CHUNK)
+        if sim.kinetic_energy() + sim.rotational_energy() < threshold:
+            break
+    else:
+        raise StudyError(f"the bed of {len(scene.r)} grains did not settle in "
+                         f"{SETTLE_MAX_STEPS} steps")
+    turning = scene.simulation(State.of(sim))
+    turning.step(int(round(warmup / scene.dt)))
+    info = dict(settle_steps=sim.steps, settle_time=sim.time, warmup=turning.time,
+                time=turning.time, seconds=time.perf_counter() - start)
+    return State.of(turning), info
+
+
+def without_wall_history(state):
+    """``state`` less its wall contacts' springs: their segment numbers belong
+    to the boundary the state was made in."""
+    kind, a, b, disp = state.history
+    keep = kind == mill.GRAIN
+    return dataclasses.replace(state, history=(kind[keep], a[keep], b[keep], disp[keep]))
+
+
+MESH_QUANTITIES = (
+    Quantity("spin", "mean spin", "rad/s", 1.0, False),
+    Quantity("rotational", "rot. energy/grain", "µJ/m", 1e6, True),
+    Quantity("com_angle", "COM angle", "°", 1.0, False),
+    Quantity("wall_contacts", "wall contacts", "", 1.0, False),
+    Quantity("kinetic", "transl. KE/grain", "µJ/m", 1e6, True),
+    Quantity("slip", "wall slip/wall speed", "%", 100.0, False),
+)
+NO_GRAINS = np.zeros(0, dtype=np.intp)
+
+
+def mesh_measures(sim, wall_speed):
+    """The bulk statistics of the current state, keyed as MESH_QUANTITIES:
+    the grains' mean spin (signed, counter-clockwise positive), rotational
+    and translational kinetic energy per grain, the centre of mass's angle
+    atan2(x, -y) from the downward vertical, the number of wall contacts,
+    and the mean |u_t| of the wall contacts over the wall speed (how much
+    the grains slide or roll on the wall)."""
+    c, n = sim.contact, len(sim.r)
+    wall = c.kind == mill.WALL
+    g, k, normal = c.i[wall], c.j[wall], c.normal[wall]
+    _, u_t = mill.relative_velocity(NO_GRAINS, NO_GRAINS, g, k, normal, sim.v, sim.r * sim.w,
+                                    sim.boundary.velocity)
+    com = sim.mass @ sim.x / sim.mass.sum()
+    return dict(spin=float(sim.w.mean()), rotational=sim.rotational_energy() / n,
+                com_angle=math.degrees(math.atan2(com[0], -com[1])),
+                wall_contacts=float(len(g)), kinetic=sim.kinetic_energy() / n,
+                slip=float(np.abs(u_t).mean()) / wall_speed if len(g) else 0.0)
+
+
+@dataclasses.dataclass
+class MeshRun:
+    """One run of the mesh study: its boundary, history, means and standard
+    errors of the MESH_QUANTITIES, cost, or why it stopped."""
+
+    setting: float                # segments (the drum) or segment length, m (the mill)
+    carry: bool                   # False: the old, keyed-by-segment history
+    nseg: int
+    segment_length: float         # mean, m
+    mean: dict = None
+    noise: dict = None
+    seconds_per_second: float = None
+    unstable: str = None
+
+    @property
+    def history(self):
+        return "new" if self.carry else "old"
+
+
+def run_mesh(scene, state, start, transient, duration, interval, carry, setting):
+    """Run ``scene`` from ``state`` at time ``start`` with the carry on or
+    off; leave out ``transient``, then sample every ``interval`` for
+    ``duration``.  Returns a MeshRun."""
+    run = MeshRun(setting, carry, len(scene.ends), scene.segment_length())
+    every = max(1, int(round(interval / scene.dt)))
+    samples, seconds = [], 0.0
+    with wall_history(carry):
+        try:
+            sim = scene.simulation(without_wall_history(state), time=start)
+
+            def advance(steps):
+                nonlocal seconds
+                begin = time.perf_counter()
+                sim.step(steps)
+                seconds += time.perf_counter() - begin
+                sim.check_energy()
+
+            leave_out = int(round(transient / scene.dt))
+            for _ in range(leave_out // every):
+                advance(every)
+            advance(leave_out % every)
+            for _ in range(max(BATCHES, int(round(duration / (every * scene.dt))))):
+                advance(every)
+                samples.append(mesh_measures(sim, scene.wall_speed))
+        except mill.InstabilityError as err:
+            run.unstable = str(err)
+            return run
+        except ValueError as err:
+            run.unstable = f"refused at the start: {err}"
+            return run
+    run.seconds_per_second = seconds / (sim.time - start)
+    run.mean, run.noise = {}, {}
+    for q in MESH_QUANTITIES:
+        run.mean[q.key], run.noise[q.key] = mean_and_noise([s[q.key] for s in samples])
+    return run
+
+
+def mesh_sweep(scenes, state, start, plan_times, settings, on_progress):
+    """Both histories at every setting (coarse to fine), from one state.
+    Returns the runs, new history first at each setting."""
+    runs = []
+    for setting in settings:
+        for carry in (True, False):
+            run = run_mesh(scenes[setting], state, start, *plan_times, carry, setting)
+            runs.append(run)
+            on_progress(run)
+    return runs
+
+
+def mesh_study(plan, cache_dir, froude=None, parts=("drum", "mill")):
+    """The smooth drum at each Froude number and the lifter mill, each
+    boundary cut coarse to fine, with the new and the old history.
+
+    Returns a dict: ``drum``, {froude: dict(scene, runs, bed_info)} and
+    ``mill``, dict(scene, runs, bed_info, meshes), for the parts asked.
+    """
+    def progress(run):
+        label = (f"{run.nseg} segments" if isinstance(run.setting, int)
+                 else f"segments of {run.setting * 1e3:g} mm ({run.nseg})")
+        print(f"  {label}, {run.history} history: "
+              + ("unstable" if run.unstable else f"{run.seconds_per_second:.0f} s per simulated s"),
+              flush=True)
+
+    def bed(scene, warmup, name):
+        state, info = cached_state(os.path.join(
+            cache_dir, f"{name}-n{len(scene.r)}-{scene.key(warmup)}.npz"),
+            len(scene.r), lambda: settle_scene(scene, warmup))
+        print(("loaded the bed from " if info["cached"] else "settled and cached the bed in ")
+              + f"{info['path']} ({info['settle_steps']} settle steps, then "
+              f"{info['warmup']:.3f} s turning; {info['seconds']:.0f} s wall)", flush=True)
+        return state, info
+
+    study = {}
+    times = (plan.transient, plan.duration, plan.sample_interval)
+    if "drum" in parts:
+        study["drum"] = {}
+        for fr in plan.froude if froude is None else froude:
+            scenes = {nseg: drum_scene(plan.grains, fr, nseg) for nseg in plan.polygons}
+            finest = scenes[plan.polygons[-1]]
+            print(f"smooth drum, Froude {fr:g}:", flush=True)
+            state, info = bed(finest, plan.warmup, "mesh-drum")
+            runs = mesh_sweep(scenes, state, info["time"], times, plan.polygons, progress)
+            study["drum"][fr] = dict(scene=finest, runs=runs, bed_info=info)
+    if "mill" in parts:
+        meshes, make_meshes = mill_meshes(plan.mill_segments)
+        scenes = {length: mill_scene(plan.mill_grains, ends, make_meshes)
+                  for length, ends in meshes.items()}
+        finest = scenes[plan.mill_segments[-1]]
+        print("lifter mill:", flush=True)
+        state, info = bed(finest, plan.mill_warmup, "mesh-mill")
+        runs = mesh_sweep(scenes, state, info["time"],
+                          (plan.mill_transient, plan.mill_duration, plan.sample_interval),
+                          plan.mill_segments, progress)
+        study["mill"] = dict(scene=finest, runs=runs, bed_info=info, make_meshes=make_meshes)
+    return study
+
+
+def standard_errors_apart(run, reference, quantity):
+    """(run - reference) / the standard error of the difference."""
+    delta, noise = difference(run, reference, quantity)
+    return delta / noise if noise > 0 else (0.0 if delta == 0 else math.inf)
+
+
+def shown_difference(run, reference, quantity):
+    """``difference`` in the unit the tables show: percent for a relative
+    quantity, else the quantity's unit (scaled as its values)."""
+    delta, noise = difference(run, reference, quantity)
+    scale = 1.0 if quantity.relative else quantity.scale
+    return delta * scale, noise * scale
+
+
+def mesh_tables(runs, label):
+    """The values (± standard error) and the differences from the finest
+    boundary's run with the new history (± the standard error of the
+    difference, and how many of them it is), as two Markdown tables."""
+    reference = next(r for r in reversed(runs) if r.carry)
+    value_rows, difference_rows = [], []
+    for run in runs:
+        cells = [label(run), run.history, f"{run.nseg}", f"{run.segment_length * 1e3:.3g}"]
+        if run.unstable:
+            value_rows.append(cells + ["unstable"] + [""] * len(MESH_QUANTITIES))
+            difference_rows.append(cells + ["unstable"] + [""] * (len(MESH_QUANTITIES) - 1))
+            continue
+        value_rows.append(cells + [f"{run.seconds_per_second:.0f}"] + [
+            f"{run.mean[q.key] * q.scale:.4g} ± {run.noise[q.key] * q.scale:.2g}"
+            for q in MESH_QUANTITIES])
+        if reference.unstable or run is reference:
+            difference_rows.append(cells + ["ref." if run is reference else "-"]
+                                   * len(MESH_QUANTITIES))
+            continue
+        difference_rows.append(cells + [
+            "{:+.3g} ± {:.2g} ({:+.1f})".format(*shown_difference(run, reference, q),
+                                                standard_errors_apart(run, reference, q))
+            for q in MESH_QUANTITIES])
+    head = ["boundary", "history", "segments", "mean length (mm)"]
+    values = markdown_table(head + ["wall s/sim s"] + [f"{q.label} ({q.unit})" if q.unit
+                                                       else q.label for q in MESH_QUANTITIES],
+                            value_rows, text_columns=2)
+    differences = markdown_table(
+        head + [f"Δ {q.label} ({q.error_unit}; se apart)" if q.error_unit
+                else f"Δ {q.label} (se apart)" for q in MESH_QUANTITIES],
+        difference_rows, text_columns=2)
+    return values, differences
+
+
+def fine_enough(runs, describe, diameter):
+    """Summary lines of one sweep: from which setting on the new history's
+    statistics lie within MESH_AGREEMENT standard errors of the finest
+    boundary's (and within SIGNIFICANCE, what 2 could miss by chance over
+    this many comparisons), and how far the old history's lie from it."""
+    new = [r for r in runs if r.carry]
+    old = [r for r in runs if not r.carry]
+    reference = new[-1]
+    if reference.unstable:
+        return ["the finest boundary's run is unstable"]
+
+    def worst(run):
+        if run.unstable:
+            return math.inf, None
+        return max((abs(standard_errors_apart(run, reference, q)), q.label)
+                   for q in MESH_QUANTITIES)
+
+    def where(run):
+        return (f"{describe(run)} ({run.segment_length * 1e3:.3g} mm, "
+                f"{run.segment_length / diameter:.2g} mean diameters)")
+
+    lines = []
+    comparisons = (len(new) - 1) * len(MESH_QUANTITIES)
+    for limit in (MESH_AGREEMENT, SIGNIFICANCE):
+        found = coarsest(new, [worst(r)[0] < limit for r in new])
+        if found is None or found is reference:
+            z, name = worst(new[-2])
+            text = f"only the finest ({where(new[-2])} already: {name} {z:.1f} se apart)"
+        else:
+            kept = new[new.index(found):-1]
+            text = f"from {where(found)} on (largest: {max(worst(r) for r in kept)[0]:.1f} se)"
+        chance = 1.0 - (1.0 - math.erfc(limit / math.sqrt(2.0))) ** comparisons
+        lines.append(f"new history, every statistic within {limit:g} standard errors of "
+                     f"{describe(reference)}: {text} ({comparisons} comparisons: one or more "
+                     f"would miss by chance with a probability of {100 * chance:.0f} %)")
+    for run in old:
+        if run.unstable:
+            lines.append(f"old history, {describe(run)}: unstable")
+            continue
+        z, name = worst(run)
+        changes = ", ".join(f"{q.label} {shown_difference(run, reference, q)[0]:+.2g}"
+                            f"{' ' + q.error_unit if q.error_unit else ''} "
+                            f"({standard_errors_apart(run, reference, q):+.1f} se)"
+                            for q in MESH_QUANTITIES[:4])
+        lines.append(f"old history, {describe(run)}: {changes}; largest {name} {z:.1f} se")
+    return lines
+
+
+def print_mesh(study, plan):
+    print("\n## 4. Mesh resolution: the new wall history (a wall contact's spring carried from "
+          "segment to segment) against the old (keyed by segment: mill._carry_along_wall "
+          "replaced by old_history)")
+    for fr, part in study.get("drum", {}).items():
+        scene, runs = part["scene"], part["runs"]
+        kn, gn, kt, gt, mu = scene.param
+        print(f"\n### Smooth drum, Froude {fr:g}: {len(scene.r)} grains, radii "
+              f"{RADIUS_RANGE[0] * 1e3:g}-{RADIUS_RANGE[1] * 1e3:g} mm, drum R = "
+              f"{np.hypot(*scene.ends[0, 0]) * 1e3:.1f} mm as regular polygons of "
+              f"{', '.join(map(str, plan.polygons))} segments (fixed, with the rotation's "
+              f"velocity), omega = {scene.omega:.3g} rad/s; kn = {kn:g}, gn = {gn:.3g}, "
+              f"kt = {kt:.3g}, gt = {gt:.3g}, mu = {mu:g}, dt = {scene.dt * 1e6:.1f} µs "
+              f"(t_c/{MESH_STEPS}); {plan.transient:g} s left out, {plan.duration:g} s "
+              f"averaged (every {plan.sample_interval * 1e3:g} ms); ± is the standard error "
+              f"({BATCHES} batch means), of a difference in the second table")
+        values, differences = mesh_tables(runs, lambda r: f"{r.nseg}-gon")
+        print(f"\n{values}\n\nAgainst the {plan.polygons[-1]}-gon with the new history:\n"
+              f"{differences}")
+    if "mill" in study:
+        part = study["mill"]
+        scene, runs, mm = part["scene"], part["runs"], part["make_meshes"]
+        kn, gn, kt, gt, mu = scene.param
+        print(f"\n### Lifter mill (meshes/make_meshes.py: R = {mm.DRUM_RADIUS * 1e3:g} mm, "
+              f"{mm.N_LIFTERS} lifters {mm.LIFTER_HEIGHT * 1e3:g} x {mm.LIFTER_WIDTH * 1e3:g} "
+              f"mm; shell and lifter segments of at most "
+              f"{', '.join(f'{s * 1e3:g}' for s in plan.mill_segments)} mm; turning segments), "
+              f"{len(scene.r)} grains, radii {MILL_RADII[0] * 1e3:g}-{MILL_RADII[1] * 1e3:g} "
+              f"mm, Froude {MILL_FROUDE:g} (omega = {scene.omega:.3g} rad/s); kn = {kn:g}, "
+              f"gn = {gn:.3g}, kt = {kt:.3g}, gt = {gt:.3g}, mu = {mu:g}, dt = "
+              f"{scene.dt * 1e6:.1f} µs (t_c/{MESH_STEPS}); {plan.mill_transient:g} s left "
+              f"out, {plan.mill_duration:g} s averaged")
+        values, differences = mesh_tables(runs, lambda r: f"mill, ≤ {r.setting * 1e3:g} mm")
+        print(f"\n{values}\n\nAgainst the finest mesh with the new history:\n{differences}")
+
+
+def mesh_summary(study):
+    lines = []
+    for fr, part in study.get("drum", {}).items():
+        diameter = part["scene"].diameter
+        lines += [f"* smooth drum, Froude {fr:g}, {line}"
+                  for line in fine_enough(part["runs"], lambda r: f"{r.nseg}-gon", diameter)]
+    if "mill" in study:
+        part = study["mill"]
+        lines += [f"* lifter mill, {line}" for line in fine_enough(
+            part["runs"], lambda r: f"the mesh of {r.setting * 1e3:g} mm segments",
+            part["scene"].diameter)]
+    return lines
+
+
 # ================================================================ summary ===
 
 def coarsest(settings, passes):
@@ -816,8 +1389,11 @@ def sweep_summary(sweep, quantity, tolerance, baseline):
 
 
 def summary_lines(collisions, drum):
-    """The "which settings buy which accuracy" lines, from the numbers."""
-    lines = collision_summary(collisions)
+    """The "which settings buy which accuracy" lines, from the numbers (of
+    the parts that ran: either may be None)."""
+    lines = collision_summary(collisions) if collisions is not None else []
+    if drum is None:
+        return lines
     # Cost baseline: t_c/30, millRun's default step, at the reference kn.
     baseline = next((r for r in drum["kn"].runs if r.kn == REFERENCE_KN and not r.unstable),
                     None)
@@ -963,23 +1539,41 @@ def save_figure(path, collisions, drum):
 
 # ================================================================== main ===
 
+PARTS = ("collision", "drum", "mesh-drum", "mesh-mill")
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(
         description="Measure how mill's accuracy depends on the time step and on the grain "
-                    "stiffness: a two-grain collision and a small rolling drum bed.",
+                    "stiffness (a two-grain collision and a small rolling drum bed), and on "
+                    "how finely the boundary is cut (a smooth drum and the lifter mill).",
         epilog="  ".join(f"{name}: k = {' '.join(map(str, plan.steps_per_contact))} steps per "
                          f"contact time, kn = {' '.join(f'{kn:g}' for kn in plan.kn_values)}, "
                          f"{plan.grains} grains, runs of {plan.transient:g} s + {plan.duration:g}"
-                         " s measured." for name, plan in (("Full study", FULL),
-                                                            ("--quick", QUICK))))
+                         f" s measured; mesh: {', '.join(map(str, mesh.polygons))}-gons at "
+                         f"Froude {', '.join(f'{f:g}' for f in mesh.froude)}, {mesh.grains} "
+                         f"grains, {mesh.transient:g} s + {mesh.duration:g} s; the mill cut "
+                         f"into {', '.join(f'{x * 1e3:g}' for x in mesh.mill_segments)} mm, "
+                         f"{mesh.mill_grains} grains, {mesh.mill_transient:g} s + "
+                         f"{mesh.mill_duration:g} s."
+                         for name, plan, mesh in (("Full study", FULL, MESH_FULL),
+                                                  ("--quick", QUICK, MESH_QUICK))))
     p.add_argument("--quick", action="store_true", help="a check of the machinery (< 1 minute)")
     p.add_argument("--grains", type=int, help=f"grains in the drum (default {FULL.grains}; "
                    f"--quick {QUICK.grains})")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), metavar="PART",
+                   help=f"the parts to run, of {', '.join(PARTS)} (default: all; the figure "
+                        "needs collision and drum)")
+    p.add_argument("--froude", type=float, nargs="+", metavar="FR",
+                   help="the smooth drum's Froude numbers in part mesh-drum (default "
+                        f"{' '.join(f'{f:g}' for f in MESH_FULL.froude)})")
     p.add_argument("--out", default="study_accuracy.png", help="the figure (PNG)")
-    p.add_argument("--cache", default=DEFAULT_CACHE, help="folder of the settled bed")
+    p.add_argument("--cache", default=DEFAULT_CACHE, help="folder of the settled beds")
     args = p.parse_args(argv)
     if args.grains is not None and args.grains < 20:
         p.error(f"--grains must be at least 20, got {args.grains}")
+    if args.froude is not None and not all(0 < f < math.inf for f in args.froude):
+        p.error(f"--froude must be positive, got {' '.join(map(str, args.froude))}")
     args.cache = os.path.abspath(os.path.expanduser(args.cache))
     return args
 
@@ -987,27 +1581,41 @@ def parse_args(argv=None):
 def main(argv=None):
     args = parse_args(argv)
     plan = QUICK if args.quick else FULL
+    mesh_plan = MESH_QUICK if args.quick else MESH_FULL
     if args.grains is not None:
         plan = dataclasses.replace(plan, grains=args.grains)
+    parts = set(args.parts)
     start = time.perf_counter()
     print("\n".join(machine_lines()), flush=True)
+    collisions = drum = None
     try:
-        collisions = collision_study(plan)
-        print_collisions(collisions)
-        print(flush=True)
-        drum = drum_study(plan, args.cache, plan.grains)
-        print_drum(drum, plan)
-        print("\n## 3. Which settings buy which accuracy")
-        print("\n".join(summary_lines(collisions, drum)))
-        save_figure(args.out, collisions, drum)
+        if "collision" in parts:
+            collisions = collision_study(plan)
+            print_collisions(collisions)
+            print(flush=True)
+        if "drum" in parts:
+            drum = drum_study(plan, args.cache, plan.grains)
+            print_drum(drum, plan)
+        if collisions is not None or drum is not None:
+            print("\n## 3. Which settings buy which accuracy")
+            print("\n".join(summary_lines(collisions, drum)), flush=True)
+        mesh_parts = [part[len("mesh-"):] for part in PARTS if part.startswith("mesh-")
+                      and part in parts]
+        if mesh_parts:
+            mesh = mesh_study(mesh_plan, args.cache, args.froude, mesh_parts)
+            print_mesh(mesh, mesh_plan)
+            print("\nWhich boundary is fine enough:")
+            print("\n".join(mesh_summary(mesh)))
+        if collisions is not None and drum is not None:
+            save_figure(args.out, collisions, drum)
+            print(f"\nfigure: {os.path.abspath(args.out)}")
     except StudyError as err:
         print(f"study_accuracy.py: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("study_accuracy.py: interrupted", file=sys.stderr)
         return 130
-    print(f"\nfigure: {os.path.abspath(args.out)}")
-    print(f"machine: {platform.platform()}, {os.cpu_count()} cores, numpy {np.__version__}, "
+    print(f"\nmachine: {platform.platform()}, {os.cpu_count()} cores, numpy {np.__version__}, "
           f"python {platform.python_version()}")
     print(f"whole study: {time.perf_counter() - start:.0f} s wall")
     return 0
