@@ -1,9 +1,9 @@
 """Accuracy study: what a larger time step, softer grains or a coarser boundary
 cost in accuracy.
 
-    python tests/study_accuracy.py                 # full study, about 20 minutes on 2 cores
+    python tests/study_accuracy.py                 # full study, about 15 minutes on 2 cores
     python tests/study_accuracy.py --parts collision drum   # parts 1-3, about 5 minutes
-    python tests/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part of part 4
+    python tests/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part 4's drum, 5 min
     python tests/study_accuracy.py --quick         # a check of the machinery, < 1 minute
     python tests/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
 
@@ -98,23 +98,27 @@ history, and with the "old" one, ``mill._carry_along_wall`` replaced by
 ``old_history``, which carries nothing.
 
 * ``mesh-drum``: part 2's grains (400 by default, 0.8-1.2 mm, 35 % of a
-  drum of R = 33.8 mm) in regular polygons of 100, 250, 1,000 and 3,000
-  segments (vertices on the circle: 2.1, 0.85, 0.21 and 0.071 mm, or 1.06,
-  0.42, 0.11 and 0.035 mean diameters), fixed, with the rotation's velocity
+  drum of R = 34.2 mm) in regular polygons of 100, 250, 1,000 and 3,000
+  segments (vertices on the circle: 2.1, 0.86, 0.21 and 0.072 mm, or 1.07,
+  0.43, 0.11 and 0.036 mean diameters), fixed, with the rotation's velocity
   (``rotate_boundary=False``, as millRun does for a smooth drum), at Froude
   0.1, 1 and 2 (``--froude``).  kn = 1e7 (t_c about 0.42 ms), millRun's
   contact law otherwise (as part 2), dt = t_c/10 (part 2: the bulk is the
   same down to t_c/5).  The bed settles in the finest polygon at rest, turns
   0.5 s with the new history and is cached; every run starts from that state
   without its wall springs (their segment numbers belong to the finest
-  polygon), leaves out 0.2 s and averages 1.5 s, sampled every 4 ms.
+  polygon), leaves out 0.2 s and averages 1.5 s, sampled every 4 ms.  At
+  Froude 2 this bed lies between cascading and centrifuging (runs average
+  from 40 to 85 wall contacts) and may stay in either state for a whole
+  run: a difference there needs longer runs to be told from a change of
+  state.  About 4.5 minutes for Froude 0.1 and 1, 3 for 2.
 * ``mesh-mill``: the lifter mill of ``meshes/make_meshes.py`` (R = 0.1 m,
   six lifters of 12 x 10 mm), made in a temporary folder with shell and
   lifter segments of at most 10, 5, 2.5 (the shipped ``mill.msh``) and
   1.25 mm (``make_meshes.write_meshes``), in millRun's default scene: 269
   grains of 2.5-3.5 mm, kn = 5e7, Froude 0.3, turning segments; dt =
   t_c/10.  Settled in the finest mesh, turned 1 s and cached; runs leave out
-  0.3 s and average 3 s.
+  0.3 s and average 3 s.  About 3 minutes.
 
 Measured: the grains' mean spin (signed, counter-clockwise, the drum's sense,
 positive), their rotational and translational kinetic energy per grain, the

@@ -128,8 +128,8 @@ def test_contact_does_not_take_the_spring_of_a_contact_that_goes_on():
 
 # --------------------------------------------- a drum cut three ways, in bulk ---
 # 400 disks (radii uniform in 0.8-1.2 mm, RHO) fill 35 % of a drum of radius
-# 33.8 mm, a regular polygon of 250, 1,000 or 3,000 segments (0.42, 0.11 and
-# 0.035 mean diameters long) that stays in place with the rotation's velocity
+# 34.2 mm, a regular polygon of 250, 1,000 or 3,000 segments (0.43, 0.11 and
+# 0.036 mean diameters long) that stays in place with the rotation's velocity
 # (rotate_boundary=False, as millRun does for a smooth drum).  kn = 1e7, gn
 # for e = 0.5 at 1 m/s, mu = 0.5, dt = t_c/5 (the bulk flow does not change
 # down to t_c/5: study_accuracy.py, part 2; all polygons share the step).
