@@ -1637,7 +1637,7 @@ class Simulation:
         rows = nl.rows(touching, wall)
         a, b = nl.a.take(rows), nl.b.take(rows)
         ng = len(touching)
-        i, j, g, k = a[:ng], b[:ng], a[ng:], b[ng:]
+        j, g, k = b[:ng], a[ng:], b[ng:]  # (the pairs' i are a[:ng])
         dn = np.concatenate([gap, wall_gap])
         normal = np.concatenate([normal, wall_normal])
         displacement = nl.displacement.take(rows)

@@ -688,8 +688,7 @@ def run(args):
             paused[0] = not paused[0]
 
     fig.canvas.mpl_connect("key_press_event", on_key)
-    plt.show()
-    del anim
+    plt.show()  # (anim must stay referenced while the window is open)
     return 0
 
 
