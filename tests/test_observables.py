@@ -494,7 +494,14 @@ def test_a_lifter_mill_at_80_percent_of_critical_speed_cataracts():
 
 # ------------------------------------------------------------------ balances ---
 
-@pytest.mark.parametrize("name", ["drum", "slow_mill"])
+# The balances, for a smooth drum and for the lifter mill at two speeds; each
+# must be no 0 = 0: the torque (and power) at least this many standard errors
+# from zero (measured: 19, 26 and 10.6; the cataracting charge's torque swings
+# the most, with grains in flight).
+BALANCE_SCENES = {"drum": 10.0, "slow_mill": 10.0, "cataracting": 5.0}
+
+
+@pytest.mark.parametrize("name", list(BALANCE_SCENES))
 def test_steady_motor_torque_balances_the_gravity_torque_of_the_charge(name):
     """Angular momentum about the axis, averaged over a steady window: the
     walls' torque T balances gravity's, -sum m x x g = -M g x_com for g =
@@ -507,11 +514,11 @@ def test_steady_motor_torque_balances_the_gravity_torque_of_the_charge(name):
     mean, error = mill.block_average(torque - gravity)
     assert abs(mean) < 2.0 * error
     t_mean, t_error = mill.block_average(torque)
-    assert t_mean > 10.0 * t_error
+    assert t_mean > BALANCE_SCENES[name] * t_error
     assert np.mean(series["com_x"]) > 0 and np.mean(series["angle_com"]) > 0
 
 
-@pytest.mark.parametrize("name", ["drum", "slow_mill"])
+@pytest.mark.parametrize("name", list(BALANCE_SCENES))
 def test_power_drawn_is_the_energy_dissipated_plus_the_grains_energy_gained(name):
     """Energy over a steady window: the mean power omega T equals (energy
     dissipated + change of the grains' kinetic, potential and elastic energy)
@@ -525,7 +532,7 @@ def test_power_drawn_is_the_energy_dissipated_plus_the_grains_energy_gained(name
               + series["energy"][-1] - series["energy"][0])
     mean, error = mill.block_average(series["power"])
     assert abs(mean - gained / duration) < 2.0 * error
-    assert mean > 10.0 * error
+    assert mean > BALANCE_SCENES[name] * error
 
 
 @pytest.mark.parametrize("name", ["drum", "slow_mill"])
