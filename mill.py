@@ -64,7 +64,9 @@ Units and conventions (the single place where they are written)
 * Stress (``compute_stress_tensor``): compression positive,
   sigma = 1/(pi R^2) sum f (x) l over the contacts whose contact point lies
   within R of the grid point, f the force on grain i, l = x_i - x_j for two
-  grains and the vector from the contact point to grain i for a wall.
+  grains and, for a wall, the vector from the segment's closest point (the
+  wall's surface, not the contact point above: the branch ends on the wall)
+  to grain i.
 * Time integration (``Simulation``, ``step_lists``): velocity Verlet, with
   the half-step velocities fed to the damping terms (as LAMMPS' nve/sphere).
 
