@@ -1,6 +1,6 @@
 """Benchmark of mill's fast path (``Simulation``) and of the brief's list loop.
 
-    python tests/benchmark.py                     # N = 1,000, 4,000, 16,000 + features
+    python tests/benchmark.py                     # N = 250, 1,000, 4,000, 16,000 + features
     python tests/benchmark.py --quick             # N = 500, 1,000, 200 steps: < 1 minute
     python tests/benchmark.py --sizes 1000 4000 --repeats 1 --list-steps 50
     python tests/benchmark.py --profile 4000      # cProfile of the fast path's timed steps
@@ -142,7 +142,7 @@ DEFAULT_CACHE = os.path.join(os.path.expanduser("~"), ".cache", "mill-bench")
 # differ by round-off only (relative to the mean radius).
 ROUND_OFF = 1e-8
 
-DEFAULT_SIZES = (1000, 4000, 16000)
+DEFAULT_SIZES = (250, 1000, 4000, 16000)
 QUICK = dict(sizes=(500, 1000), steps=200, repeats=1, list_steps=20, features_n=1000)
 DEFAULTS = dict(sizes=DEFAULT_SIZES, steps=2000, repeats=3, list_steps=100, features_n=4000)
 
@@ -681,6 +681,8 @@ def run_all(args):
           + ";\npeak RSS of the process after the timed fast-path runs; tracemalloc peak over "
           "the same steps, traced in an untimed run")
     print(size_table(results))
+    for line in fit_lines(results):
+        print("  " + line)
     for r in results:
         info = settle_info[r["n"]]
         line = (f"  N = {r['n']:,}: dt = {r['dt'] * 1e6:.3g} µs, omega = {r['omega']:.3g} rad/s, "
@@ -700,6 +702,46 @@ def run_all(args):
         print("\nWARNING: mill.py changed during the benchmark (the rows may mix versions): "
               + ", ".join(sorted(versions.values())))
     print(f"\nwhole benchmark: {time.perf_counter() - start:.0f} s")
+
+
+def fixed_cost_fit(results):
+    """Fit of the fast path's time per step to t = a + b N over the sizes
+    measured: a, the fixed cost of a step's NumPy calls whatever N (µs), and
+    b, the cost per grain (µs).  Returns (a, b) of the medians and the
+    (min, max) of a and of b over the repeats, one fit per repeat index (the
+    spread of a measured in one run; the fit of the medians, which mixes
+    repeats, need not lie inside it), or None with fewer than two sizes."""
+    if len(results) < 2:
+        return None
+    n = np.array([r["n"] for r in results], dtype=float)
+    per_step = [np.array(r["fast_seconds"]) / r["steps"] * 1e6 for r in results]
+
+    def fit(t):
+        b, a = np.polyfit(n, t, 1)
+        return a, b
+    a, b = fit(np.array([np.median(t) for t in per_step]))
+    repeats = min(len(t) for t in per_step)
+    fits = [fit(np.array([t[k] for t in per_step])) for k in range(repeats)]
+    return a, b, (min(f[0] for f in fits), max(f[0] for f in fits)), \
+        (min(f[1] for f in fits), max(f[1] for f in fits))
+
+
+def fit_lines(results):
+    """The fit's lines for the report, and the smallest N's cost per
+    grain-step over N = 4,000's (issue 11's ratio), when both were run."""
+    lines = []
+    fitted = fixed_cost_fit(results)
+    if fitted:
+        a, b, (a_lo, a_hi), (b_lo, b_hi) = fitted
+        lines.append(f"fast path per step: t = a + b N, a = {a:.0f} µs (repeats {a_lo:.0f}-"
+                     f"{a_hi:.0f}), b = {b:.3f} µs per grain ({b_lo:.3f}-{b_hi:.3f}), "
+                     f"least squares over N = " + ", ".join(f"{r['n']:,}" for r in results))
+    by_n = {r["n"]: r["fast_us"] for r in results}
+    smallest = min(by_n)
+    if 4000 in by_n and smallest < 4000:
+        lines.append(f"cost per grain-step, N = {smallest:,} over N = 4,000: "
+                     f"{by_n[smallest] / by_n[4000]:.2f}x")
+    return lines
 
 
 def run_one(args, mode, n):
@@ -758,7 +800,7 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(
         description="Time mill's fast path (Simulation.step) and the brief's list loop "
                     "(step_lists) on a settled bed in a turning smooth drum.",
-        epilog="Defaults: sizes 1000 4000 16000, 2000 steps, 3 repeats, 100 list-loop steps, "
+        epilog="Defaults: sizes 250 1000 4000 16000, 2000 steps, 3 repeats, 100 list-loop steps, "
                "features for N = 4000.  --quick: sizes 500 1000, 200 steps, 1 repeat, "
                "20 list-loop steps, features for N = 1000 (options given override these).")
     p.add_argument("--quick", action="store_true", help="a fast check (under a minute)")
