@@ -111,7 +111,7 @@ import numpy as np
 __all__ = [
     "set_segments", "set_angular_velocity", "segment_arrays", "InstabilityError",
     "detect_contacts", "solve_contacts", "contact_solve",
-    "GRAIN", "WALL", "rotate_points", "points_inside", "Boundary", "NeighbourList",
+    "GRAIN", "WALL", "rotate_points", "boundary_radius", "points_inside", "Boundary", "NeighbourList",
     "hertz_kelvin_voigt_coulomb", "hertz_dashpot_normal_force",
     "spring_dashpot_coulomb_tangential_force", "Contacts", "Simulation", "step_lists",
     "compute_stress_tensor", "contact_stress", "stress_grid",
@@ -292,6 +292,13 @@ def rotate_points(points, angle):
     out[..., 0] = c * points[..., 0] - s_ * points[..., 1]
     out[..., 1] = s_ * points[..., 0] + c * points[..., 1]
     return out
+
+
+def boundary_radius(ends):
+    """The largest distance of a segment end (nseg, 2, 2) from the mill axis,
+    the origin, m (0 without segments): the R of the Froude number
+    omega^2 R / g and the radius a turning boundary sweeps."""
+    return float(np.hypot(ends[..., 0], ends[..., 1]).max()) if len(ends) else 0.0
 
 
 def points_inside(points, ends):
@@ -1350,8 +1357,7 @@ class Boundary:
         self.velocity = _rigid_velocity(self.ends, omega)
         self.vertex = _vertex_ids(self.ends)
         self.inside_side = _inside_sides(self.ends, self.vertex)
-        self.radius = (float(np.sqrt((self.ends ** 2).sum(axis=-1)).max())
-                       if len(self.ends) else 0.0)
+        self.radius = boundary_radius(self.ends)
 
     def turn_to(self, time):
         """Put turning segments where they are at ``time`` (s)."""

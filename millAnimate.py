@@ -170,7 +170,7 @@ def _limits(meta):
     """Axis limits that hold the walls in every position they take."""
     pts = meta["segments"].reshape(-1, 2)
     if meta["omega"] != 0.0 and meta["rotate_boundary"]:   # the walls turn
-        rmax = float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
+        rmax = mill.boundary_radius(meta["segments"])
         lo, hi = np.array([-rmax, -rmax]), np.array([rmax, rmax])
     else:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -231,8 +231,7 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
 
     grow = vmax is None
     if grow and color == "speed" and omega != 0.0:
-        pts = meta["segments"].reshape(-1, 2)
-        vmax, grow = abs(omega) * float(np.max(np.hypot(pts[:, 0], pts[:, 1]))), False
+        vmax, grow = abs(omega) * mill.boundary_radius(meta["segments"]), False
     if vmax is None:
         vmax = _nice_ceil(_scale(_grain_values(frame, color)))
     if color == "speed":

@@ -207,7 +207,7 @@ def build_scene(args):
     x = lattice_inside(ends, n, rmax, args.mesh)
     r = rng.uniform(rmin, rmax, n)
     mass = args.density * np.pi * r ** 2
-    radius_boundary = float(np.hypot(ends[..., 0], ends[..., 1]).max())
+    radius_boundary = mill.boundary_radius(ends)
     omega = wall_speed(args, radius_boundary)
 
     # Contact parameters: defaults from the physics of a 1 m/s impact of two
@@ -377,12 +377,6 @@ def frame_arrays(sim, meta, stress, observables):
 BLOCKS = 10  # blocks of the block averages of the summary
 
 
-def boundary_radius(ends):
-    """The largest distance of a segment end from the mill axis, m: the R of
-    the Froude number omega^2 R / g."""
-    return float(np.hypot(ends[..., 0], ends[..., 1]).max())
-
-
 def summarize(folder, meta, last_frame):
     """The summary (mill.SUMMARY_KEYS) of a run that has written frames 0 to
     ``last_frame``: the time averages of the observables over its second
@@ -400,7 +394,7 @@ def summarize(folder, meta, last_frame):
               for key in ("time",) + keys}
     averages = [mill.block_average(series[key], BLOCKS) for key in keys]
     regime = mill.classify_regime(series, float(meta["omega"]),
-                                  boundary_radius(meta["segments"]),
+                                  mill.boundary_radius(meta["segments"]),
                                   gravity=float(np.hypot(*meta["gravity"])))
     return dict(format_version=mill.FORMAT_VERSION,
                 window=np.array([series["time"][0], series["time"][-1]]),
@@ -829,7 +823,7 @@ def run_parallel(tasks, jobs, show):
 def sweep_row(name, folder, fill):
     """The row of sweep.csv (mill.SWEEP_COLUMNS) of a finished run."""
     meta, summary = mill.read_meta(folder), mill.read_summary(folder)
-    radius = boundary_radius(meta["segments"])
+    radius = mill.boundary_radius(meta["segments"])
     g = float(np.hypot(*meta["gravity"]))
     omega = float(meta["omega"])
     froude = omega * omega * radius / g if g > 0 else math.inf

@@ -79,7 +79,7 @@ def scene(name):
 
 
 def drum_radius(meta):
-    return float(np.hypot(meta["segments"][..., 0], meta["segments"][..., 1]).max())
+    return mill.boundary_radius(meta["segments"])
 
 
 def flat_bed(angle, radius=0.1, r=5e-3, depth=0.04, hexagonal=False, squeeze=1.0):
