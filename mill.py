@@ -2496,23 +2496,15 @@ FRAME_KEYS = {
     "max_overlap": (float, (), "largest overlap over the smaller radius, -"),
     "stress": (float, ("m", 2, 2), "stress at the grid points, Pa, compression positive "
                                    "(zero with no stress computed)"),
-    # Since version 2: observables(sim) of the frame's state (kinetic_energy
-    # and rotational_energy, above, are two more of them).
-    "motor_torque": (float, (), "torque of the walls on the grains about the mill axis, "
-                                "N m/m, counter-clockwise > 0"),
-    "power": (float, (), "power draw, omega * motor_torque, W/m"),
-    "com_x": (float, (), "centre of mass of the grains, x, m"),
-    "com_y": (float, (), "centre of mass of the grains, y, m"),
-    "angle_com": (float, (), "angle of repose from the centre of mass, deg"),
-    "angle_surface": (float, (), "angle of the fitted free surface, deg (NaN: undefined)"),
-    "free_flight": (float, (), "fraction of the grains without contact, -"),
-    "co_rotating": (float, (), "fraction of the grains moving with the wall, -"),
 }
 
-# The keys of observables(sim) that every frame holds (version 2).
-OBSERVABLE_KEYS = ("motor_torque", "power", "com_x", "com_y", "angle_com", "angle_surface",
-                   "free_flight", "co_rotating", "kinetic_energy", "rotational_energy")
-_NEW_IN_VERSION_2 = OBSERVABLE_KEYS[:8]
+# Since version 2 every frame also holds observables(sim) of its state, each
+# described once, in OBSERVABLES (kinetic_energy and rotational_energy, above,
+# are two of them, there since version 1).
+OBSERVABLE_KEYS = tuple(OBSERVABLES)
+_NEW_IN_VERSION_2 = tuple(key for key in OBSERVABLE_KEYS if key not in FRAME_KEYS)
+FRAME_KEYS.update((key, (float, (), f"{OBSERVABLES[key][1]}, {OBSERVABLES[key][0]}"))
+                  for key in _NEW_IN_VERSION_2)
 
 
 def frame_keys(version=FORMAT_VERSION):
