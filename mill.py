@@ -1206,12 +1206,19 @@ def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
     """
     i, j, g, k = a[:ng], b[:ng], a[ng:], b[ng:]
     dv = np.concatenate([_take(v, i) - _take(v, j), _take(v, g) - _take(seg_velocity, k)])
-    half_gap = 0.5 * dn
-    arm_a = r.take(a) + half_gap
-    arm_b = r.take(j) + half_gap[:ng]
+    arm_a = lever_arm(r, a, dn)
+    arm_b = lever_arm(r, j, dn[:ng])
     spin = arm_a * w.take(a)
     spin[:ng] += arm_b * w.take(j)
     return (*_normal_tangential(dv, normal, spin), arm_a, arm_b)
+
+
+def lever_arm(r, grains, dn):
+    """The lever arms r + dn/2 (m) from the centres of ``grains`` to their
+    contacts' points, the middle of each overlap (dn < 0): the one place of
+    the rule that the torques, the contact points' velocity and the motor
+    torque (``contact_points``) share (see the conventions)."""
+    return r.take(grains) + 0.5 * dn
 
 
 def _normal_tangential(dv, normal, spin):
@@ -2045,7 +2052,7 @@ def contact_points(contacts, x, r):
     -------
     p : (q, 2) contact points, m.
     """
-    lever = r.take(contacts.i) + 0.5 * contacts.dn
+    lever = lever_arm(r, contacts.i, contacts.dn)
     return _take(x, contacts.i) - lever[:, None] * contacts.normal
 
 
@@ -2074,9 +2081,8 @@ def motor_torque(contacts, x, r):
     wall = _indices(contacts.kind == WALL)
     if len(wall) == 0:
         return 0.0
-    rows = Contacts(*(None if f is None else f.take(wall, axis=0) for f in contacts))
-    p = contact_points(rows, x, r)
-    force = rows.force
+    p = _take(contact_points(contacts, x, r), wall)
+    force = _take(contacts.force, wall)
     return float(np.dot(p[:, 0], force[:, 1]) - np.dot(p[:, 1], force[:, 0]))
 
 
