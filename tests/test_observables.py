@@ -440,18 +440,23 @@ def test_a_sawtooth_of_avalanches_is_slumping_with_its_period():
     assert measures["avalanche_period"] == pytest.approx(7.0 / 3, abs=0.01)
 
 
+def assert_regime(name, *expected):
+    """Scene ``name`` is classified as (one of) ``expected``; on failure the
+    message gives the measures behind the classification."""
+    meta, sim, series = scene(name)
+    omega, radius = float(meta["omega"]), drum_radius(meta)
+    assert mill.classify_regime(series, omega, radius) in expected, \
+        mill.regime_measures(series, omega, radius)
+
+
 def test_a_slowly_turning_drum_slumps():
     """Froude 1e-3 (omega 0.31 rad/s): the bed turns with the wall until it
     avalanches, 10-15 deg at a time, about every second."""
-    meta, sim, series = scene("slumping")
-    m = mill.regime_measures(series, float(meta["omega"]), drum_radius(meta))
-    assert mill.classify_regime(series, float(meta["omega"]), drum_radius(meta)) \
-        == "slumping", m
+    assert_regime("slumping", "slumping")
 
 
 def test_a_drum_at_rest_is_at_rest():
-    meta, sim, series = scene("rest")
-    assert mill.classify_regime(series, float(meta["omega"]), drum_radius(meta)) == "at rest"
+    assert_regime("rest", "at rest")
 
 
 def test_a_frictionless_drum_slips_under_its_charge():
@@ -460,36 +465,26 @@ def test_a_frictionless_drum_slips_under_its_charge():
     segment, 1.25 mm): no mean torque (within two errors of the block
     average, itself under 2 % of M g R), and the charge's centre stays under
     the axis."""
+    assert_regime("slipping", "slipping")
     meta, sim, series = scene("slipping")
-    omega, radius = float(meta["omega"]), drum_radius(meta)
-    assert mill.classify_regime(series, omega, radius) == "slipping"
     mean, error = mill.block_average(series["motor_torque"])
-    assert abs(mean) < 2.0 * error < 0.02 * sim.mass.sum() * G * radius
+    assert abs(mean) < 2.0 * error < 0.02 * sim.mass.sum() * G * drum_radius(meta)
 
 
 def test_a_lifter_mill_far_above_critical_speed_centrifuges():
     """Froude 4: the charge rides the shell, co-rotating, its centre near the axis."""
-    meta, sim, series = scene("centrifuging")
-    m = mill.regime_measures(series, float(meta["omega"]), drum_radius(meta))
-    assert mill.classify_regime(series, float(meta["omega"]), drum_radius(meta)) \
-        == "centrifuging", m
+    assert_regime("centrifuging", "centrifuging")
 
 
 def test_a_slow_lifter_mill_rolls_or_cascades():
     """Froude 0.03: a lifted bed flowing down its surface."""
-    meta, sim, series = scene("slow_mill")
-    m = mill.regime_measures(series, float(meta["omega"]), drum_radius(meta))
-    assert mill.classify_regime(series, float(meta["omega"]), drum_radius(meta)) \
-        in ("rolling", "cascading"), m
+    assert_regime("slow_mill", "rolling", "cascading")
 
 
 def test_a_lifter_mill_at_80_percent_of_critical_speed_cataracts():
     """Froude 0.64 (omega 80 % of the centrifuging sqrt(g / R)): grains are
     thrown from the lifters across the drum."""
-    meta, sim, series = scene("cataracting")
-    m = mill.regime_measures(series, float(meta["omega"]), drum_radius(meta))
-    assert mill.classify_regime(series, float(meta["omega"]), drum_radius(meta)) \
-        == "cataracting", m
+    assert_regime("cataracting", "cataracting")
 
 
 # ------------------------------------------------------------------ balances ---
