@@ -1024,7 +1024,6 @@ MESH_QUANTITIES = (
     Quantity("kinetic", "transl. KE/grain", "µJ/m", 1e6, True),
     Quantity("slip", "wall slip/wall speed", "%", 100.0, False),
 )
-NO_GRAINS = np.zeros(0, dtype=np.intp)
 
 
 def mesh_measures(sim, wall_speed):
@@ -1036,9 +1035,9 @@ def mesh_measures(sim, wall_speed):
     the grains slide or roll on the wall)."""
     c, n = sim.contact, len(sim.r)
     wall = c.kind == mill.WALL
-    g, k, normal = c.i[wall], c.j[wall], c.normal[wall]
-    _, u_t = mill.relative_velocity(NO_GRAINS, NO_GRAINS, g, k, normal, sim.v, sim.r * sim.w,
-                                    sim.boundary.velocity)
+    g, k = c.i[wall], c.j[wall]
+    _, u_t, _, _ = mill.relative_velocity(g, k, 0, c.normal[wall], c.dn[wall], sim.v, sim.w,
+                                          sim.r, sim.boundary.velocity)
     com = sim.mass @ sim.x / sim.mass.sum()
     return dict(spin=float(sim.w.mean()), rotational=sim.rotational_energy() / n,
                 com_angle=math.degrees(math.atan2(com[0], -com[1])),
