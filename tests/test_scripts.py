@@ -1,0 +1,33 @@
+"""The study and benchmark scripts are not tests, but they must keep running
+as the module changes (a part of the study once called a function whose
+signature had changed, and nothing noticed): their quick modes, end to end,
+in a subprocess as a user runs them."""
+
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run_script(name, *args, tmp_path):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    done = subprocess.run([sys.executable, os.path.join(ROOT, "tests", name), *args],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    return done.stdout
+
+
+def test_accuracy_study_runs_every_part_and_writes_its_figure(tmp_path):
+    out = run_script("study_accuracy.py", "--quick", "--out", str(tmp_path / "study.png"),
+                     "--cache", str(tmp_path / "cache"), tmp_path=tmp_path)
+    assert (tmp_path / "study.png").stat().st_size > 10_000
+    for heading in ("smooth drum", "lifter mill"):
+        assert heading in out, out[-2000:]
+
+
+def test_benchmark_quick_prints_its_table_and_fixed_cost_fit(tmp_path):
+    out = run_script("benchmark.py", "--quick", "--no-features", "--cache",
+                     str(tmp_path / "cache"), tmp_path=tmp_path)
+    assert "fast path per step: t = a + b N" in out, out[-2000:]
+    assert "list loop vs fast path after" in out and "beyond round-off" not in out
