@@ -587,19 +587,14 @@ def detect_contacts(c, cold, x, r, s):
         tangential = _carried_displacement(old, kind, a, b, n, nseg)
         old_wall = _indices(old.kind == WALL)
         ng = len(touching)
-        wall_g, wall_k = a[ng:], b[ng:]
-        old_g, old_k = old.i.take(old_wall), old.j.take(old_wall)
-        changed = _wall_transitions(wall_g * nseg + wall_k, old_g * nseg + old_k)
-        if changed is not None:
-            started, ended = changed
-            ended_records = old_wall.take(ended)
-            old_normal = np.array([cold[q][3] for q in ended_records.tolist()],
-                                  dtype=float).reshape(-1, 2)
-            rows, carried = _carry_along_wall(
-                wall_g.take(started), wall_k.take(started), _take(wall_normal, started),
-                old_g.take(ended), old_k.take(ended), old_normal,
-                old.dt.take(ended_records), vertex)
-            tangential[ng + started.take(rows)] = carried
+
+        def old_normal_of(rows):
+            return np.array([cold[q][3] for q in old_wall.take(rows).tolist()],
+                            dtype=float).reshape(-1, 2)
+        rows, carried = _carry_along_wall(a[ng:], b[ng:], wall_normal, old.i.take(old_wall),
+                                          old.j.take(old_wall), old.dt.take(old_wall),
+                                          old_normal_of, vertex)
+        tangential[ng + rows] = carried
     contacts = Contacts(kind, a, b, np.concatenate([gap, wall_gap]), tangential,
                         np.concatenate([normal, wall_normal]).reshape(-1, 2), None)
     c.clear()
@@ -762,10 +757,41 @@ def _member(a, b):
     return sb.take(pos) == a
 
 
-def _carry_along_wall(g, k, normal, old_g, old_k, old_normal, old_dt, vertex):
-    """The tangential displacements that wall contacts starting at this step
-    take from contacts that ended at this step: the same contact, moved
+def _carry_along_wall(g, k, normal, old_g, old_k, old_dt, old_normal_of, vertex):
+    """The tangential displacements that the wall contacts starting at this
+    step take from contacts that ended at this step: the same contact, moved
     from one segment of a smooth wall to the next (see the conventions).
+    ``detect_contacts`` (from ``cold``) and ``Simulation`` (from the last
+    step's ``contact``) both call it.
+
+    Parameters
+    ----------
+    g, k : (q,) the wall contacts now (grain, segment); normal : (q, 2).
+    old_g, old_k, old_dt : (p,) the wall contacts of the previous step and
+        their displacements, m.
+    old_normal_of : a function of indices into old_g giving those contacts'
+        normals at the previous step, (e, 2): only the ended ones are asked
+        for (the list API reads them from the records).
+    vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
+
+    Returns
+    -------
+    rows : indices into g, k of the contacts that take a displacement;
+    displacement : (len(rows),) the displacements they take, m.
+    """
+    nseg = len(vertex)
+    changed = _wall_transitions(g * nseg + k, old_g * nseg + old_k)
+    if changed is None:
+        return np.zeros(0, dtype=np.intp), np.zeros(0)
+    started, ended = changed
+    rows, carried = _same_wall_contacts(
+        g.take(started), k.take(started), _take(normal, started), old_g.take(ended),
+        old_k.take(ended), old_normal_of(ended), old_dt.take(ended), vertex)
+    return started.take(rows), carried
+
+
+def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_dt, vertex):
+    """Which started wall contacts are ended ones moved on (``_carry_along_wall``).
 
     A started contact (grain g on segment k, unit normal ``normal``) takes
     the displacement of an ended contact of the same grain on a segment that
@@ -1683,17 +1709,12 @@ class Simulation:
             return  # the same candidates touch the walls as at the last step (bytes: fast)
         old = self.contact
         old_first = _first_wall(old)
-        nseg = len(self.boundary.ends)
-        old_g, old_k = old.i[old_first:], old.j[old_first:]
-        changed = _wall_transitions(g * nseg + k, old_g * nseg + old_k)
-        if changed is None:
-            return
-        started, ended = changed
-        rows, carried = _carry_along_wall(
-            g.take(started), k.take(started), _take(normal, started), old_g.take(ended),
-            old_k.take(ended), _take(old.normal[old_first:], ended),
-            old.dt[old_first:].take(ended), self.boundary.vertex)
-        displacement[first + started.take(rows)] = carried
+        old_normal = old.normal[old_first:]
+        rows, carried = _carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
+                                          old.dt[old_first:],
+                                          lambda ended: _take(old_normal, ended),
+                                          self.boundary.vertex)
+        displacement[first + rows] = carried
 
     # -- checks ------------------------------------------------------------
     def _worst_overlap(self):
