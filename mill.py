@@ -331,14 +331,22 @@ def _segment_distance(points, frames):
     Returns distance (q,), unit normal from the closest point towards the
     point (q, 2), and the segment parameter s in [0, 1] of the closest point.
     """
+    d, s = _offsets_from_segments(points, frames)
+    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    return dist, _unit(d, dist, frames[2], frames[3]), s
+
+
+def _offsets_from_segments(points, frames, out=None):
+    """The vectors (q, 2) from the closest points of segments (``segment_frames``)
+    to points (q, 2), pairwise, written into ``out`` when given, and the
+    segment parameter s (q,) in [0, 1] of each closest point."""
     ax, ay, abx, aby, inv_length2 = frames
     s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) * inv_length2
     np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)  # a clip (see speed idioms)
-    d = np.empty_like(points)  # from the closest point to the point
-    d[:, 0] = points[:, 0] - (ax + s * abx)
-    d[:, 1] = points[:, 1] - (ay + s * aby)
-    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    return dist, _unit(d, dist, abx, aby), s
+    d = np.empty_like(points) if out is None else out
+    np.subtract(points[:, 0], ax + s * abx, out=d[:, 0])
+    np.subtract(points[:, 1], ay + s * aby, out=d[:, 1])
+    return d, s
 
 
 def _unit(d, dist, along_x=None, along_y=None):
@@ -404,9 +412,9 @@ def _inside_sides(ends, vertex):
     return np.where(inside, 1.0, -1.0)
 
 
-def _rigid_velocity(ends, omega):
-    """omega x midpoint of each segment, (nseg, 2)."""
-    velocity = np.empty((len(ends), 2))
+def _rigid_velocity(ends, omega, out=None):
+    """omega x midpoint of each segment, (nseg, 2), written into ``out`` when given."""
+    velocity = np.empty((len(ends), 2)) if out is None else out
     velocity[:, 0] = -omega * (0.5 * (ends[:, 0, 1] + ends[:, 1, 1]))
     velocity[:, 1] = omega * (0.5 * (ends[:, 0, 0] + ends[:, 1, 0]))
     return velocity
@@ -572,21 +580,21 @@ def detect_contacts(c, cold, x, r, s):
     ends, _ = segment_arrays(s)
     n, nseg = len(x), len(ends)
     i, j = grain_pairs(x, r)
-    touching, gap, normal = grain_contacts(x, r, i, j)
     g, k = wall_pairs(x, r, ends)
     vertex = _vertex_ids(ends)
-    wall, wall_gap, wall_normal = wall_contacts(x, r, segment_frames(_take(ends, k)), g, k,
-                                                corner_table(g, k, vertex))
-    kind = _kinds(len(touching), len(wall))
-    a = np.concatenate([i.take(touching), g.take(wall)])
-    b = np.concatenate([j.take(touching), k.take(wall)])
+    rows, ng, gap, normal = touching_contacts(
+        x, i, j, g, segment_frames(_take(ends, k)),
+        np.concatenate([r.take(i) + r.take(j), r.take(g)]), corner_table(g, k, vertex, ends))
+    kind = _kinds(ng, len(rows) - ng)
+    a = np.concatenate([i, g]).take(rows)
+    b = np.concatenate([j, k]).take(rows)
+    wall_normal = normal[ng:]
     tangential = np.zeros(len(kind))
     if cold and len(kind):  # (a stale cold list is harmless when nothing touches)
         old = _record_arrays(cold, normals=False, forces=False, name="cold")
         _check_contact_indices(old.kind, old.i, old.j, n, nseg, name="cold")
         tangential = _carried_displacement(old, kind, a, b, n, nseg)
         old_wall = _indices(old.kind == WALL)
-        ng = len(touching)
 
         def old_normal_of(rows):
             return np.array([cold[q][3] for q in old_wall.take(rows).tolist()],
@@ -595,71 +603,71 @@ def detect_contacts(c, cold, x, r, s):
                                           old.j.take(old_wall), old.dt.take(old_wall),
                                           old_normal_of, vertex)
         tangential[ng + rows] = carried
-    contacts = Contacts(kind, a, b, np.concatenate([gap, wall_gap]), tangential,
-                        np.concatenate([normal, wall_normal]).reshape(-1, 2), None)
+    contacts = Contacts(kind, a, b, gap, tangential, normal, None)
     c.clear()
     c.extend(_records(contacts))
 
 
-def grain_contacts(x, r, i, j, radius_sum=None):
-    """The touching pairs among candidate grain pairs (i, j).
-
-    Parameters
-    ----------
-    x : (n, 2) positions, r : (n,) radii.  i, j : (p,) candidate pairs.
-    radius_sum : (p,) r_i + r_j, when the caller keeps it.
-
-    Returns
-    -------
-    touching : (q,) indices into i, j of the pairs that overlap;
-    gap : (q,) signed gaps (< 0), m; normal : (q, 2) unit normals from j to i.
-    """
-    d = _take(x, i)
-    d -= _take(x, j)
-    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    if radius_sum is None:
-        radius_sum = r.take(i) + r.take(j)
-    gap = dist - radius_sum
-    touching = _indices(gap < 0)
-    return touching, gap.take(touching), _unit(_take(d, touching), dist.take(touching))
-
-
-def wall_contacts(x, r, frames, g, k, corners):
-    """The contacts among candidate (grain, segment) pairs, without the
+def touching_contacts(x, i, j, g, frames, radius_sum, corners):
+    """The touching ones among candidate contacts in block order: the grain
+    pairs (i, j), then the grain-segment pairs (g, segment), without the
     duplicates that a polygon's corners would give.
 
     Parameters
     ----------
-    frames : ``segment_frames`` of the segments k.
-    g, k : candidate pairs (grain, segment).
-    corners : the candidates' corner table, ``corner_table(g, k, vertex)``.
+    x : (n, 2) positions, m.  i, j : (p,) candidate grain pairs.
+    g : (pw,) grains of the grain-segment candidates; frames : the
+        ``segment_frames`` of their segments.
+    radius_sum : (p + pw,) r_i + r_j of the pairs, then r_g, m.
+    corners : the grain-segment candidates' ``corner_table``.
 
     Returns
     -------
-    touching : (q,) indices into g, k of the contacts; gap : (q,) signed gaps,
-    normal : (q, 2) from the segment's closest point to the grain.
+    rows : (q,) indices into the candidates of the contacts, the ng grain
+    pairs first; ng : int; gap : (q,) signed gaps (< 0), m; normal : (q, 2)
+    unit normals from grain j, or from the segment's closest point, to grain i.
     """
-    dist, normal, s = _segment_distance(_take(x, g), frames)
-    gap = dist - r.take(g)
-    keep = gap < 0
-    p, q, end_p, end_q = corners
-    if len(p):
-        both = _indices(keep.take(p) & keep.take(q))
-        if len(both):
-            _merge_corner_contacts(keep, gap, normal, s, k, p.take(both), q.take(both),
-                                   end_p.take(both), end_q.take(both))
-    touching = _indices(keep)
-    return touching, gap.take(touching), _take(normal, touching)
+    p = len(i)
+    d = np.empty((p + len(g), 2))  # from j (or the closest point) to i
+    np.subtract(_take(x, i), _take(x, j), out=d[:p])
+    s = _offsets_from_segments(_take(x, g), frames, out=d[p:])[1]
+    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    gap = dist - radius_sum
+    touching = gap < 0
+    if len(corners[0]):
+        _merge_corner_contacts(touching[p:], gap[p:], s, *corners)
+    rows = _indices(touching)
+    ng = int(rows.searchsorted(p))
+    d, dist = _take(d, rows), dist.take(rows)
+    if len(rows) and dist.min() > 0:
+        normal = d / dist[:, None]
+    else:  # (a defined direction where a centre lies on the other's centre or segment)
+        walls = rows[ng:] - p
+        normal = np.concatenate([_unit(d[:ng], dist[:ng]),
+                                 _unit(d[ng:], dist[ng:], frames[2].take(walls),
+                                       frames[3].take(walls))])
+    return rows, ng, gap.take(rows), normal
 
 
-def corner_table(g, k, vertex):
+def corner_table(g, k, vertex, ends):
     """Pairs of candidates (p, q) of the same grain on two segments that
-    share a vertex, with the end (0 or 1) of each segment at that vertex.
+    share a vertex: the corners where ``_merge_corner_contacts`` may find one
+    contact seen twice.
 
     Parameters
     ----------
     g, k : candidate (grain, segment) pairs, sorted by grain.
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
+    ends : (nseg, 2, 2) the segments, m.
+
+    Returns
+    -------
+    p, q : indices into g, k, with k[p] < k[q];  end_p, end_q : the end
+    (0.0 or 1.0, the segment parameter s) of each segment at the shared
+    vertex;  smooth : whether the two segments continue each other within
+    ``CORNER_MERGE_ANGLE`` (the angle between their directions away from
+    the vertex is within that of 180 deg), so that the normals of a grain
+    on both faces differ by less than it.
     """
     empty = np.zeros(0, dtype=np.intp)
     ps, qs, eps, eqs = [empty], [empty], [empty], [empty]
@@ -676,7 +684,18 @@ def corner_table(g, k, vertex):
                     qs.append(q[shared])
                     eps.append(np.full(len(shared), ep, dtype=np.intp))
                     eqs.append(np.full(len(shared), eq, dtype=np.intp))
-    return tuple(np.concatenate(z) for z in (ps, qs, eps, eqs))
+    p, q, end_p, end_q = (np.concatenate(z) for z in (ps, qs, eps, eqs))
+    swap = k.take(q) < k.take(p)
+    p, q = np.where(swap, q, p), np.where(swap, p, q)
+    end_p, end_q = np.where(swap, end_q, end_p), np.where(swap, end_p, end_q)
+    # The directions from the shared vertex along each segment.
+    seg_p, seg_q = k.take(p), k.take(q)
+    along_p = ends[seg_p, 1 - end_p] - ends[seg_p, end_p]
+    along_q = ends[seg_q, 1 - end_q] - ends[seg_q, end_q]
+    length = np.hypot(along_p[:, 0], along_p[:, 1]) * np.hypot(along_q[:, 0], along_q[:, 1])
+    straightness = -(along_p[:, 0] * along_q[:, 0] + along_p[:, 1] * along_q[:, 1])
+    smooth = (length > 0) & (straightness > math.cos(CORNER_MERGE_ANGLE) * length)
+    return p, q, end_p.astype(float), end_q.astype(float), smooth
 
 
 # Two contacts of one grain with neighbouring segments whose normals differ by
@@ -685,36 +704,33 @@ def corner_table(g, k, vertex):
 CORNER_MERGE_ANGLE = math.radians(10.0)
 
 
-def _merge_corner_contacts(keep, gap, normal, s, k, p, q, end_p, end_q):
-    """Drop (in ``keep``) the duplicate contacts at polygon vertices, for
-    touching pairs of candidates (p, q) of one grain on segments sharing a
-    vertex V.
+def _merge_corner_contacts(keep, gap, s, p, q, end_p, end_q, smooth):
+    """Drop (in ``keep``) the duplicate contacts at polygon vertices, for the
+    corner pairs (p, q) of ``corner_table`` (q on the higher segment index)
+    whose two candidates both touch.
 
-    * Both closest points at V: one contact, kept on the lower segment index.
-    * Only p's closest point at V: V is not the grain's nearest boundary point
-      (q's face, or q's other end, is nearer), so p's vertex contact lies
-      inside another contact and is dropped.  A large grain over a straight
-      wall cut into short segments thus keeps only the contact below it.
-    * Both on their faces, with normals closer than ``CORNER_MERGE_ANGLE`` (a
-      polygon standing for a smooth wall): the shallower is dropped (ties: the
-      higher segment index).  Faces at a sharper angle (a lifter's corner) are
-      two real contacts.
+    * Both closest points at the shared vertex V: one contact, kept on the
+      lower segment index (p).
+    * Only one closest point at V: V is not the grain's nearest boundary
+      point (the other segment's face, or its other end, is nearer), so that
+      vertex contact lies inside another contact and is dropped.  A large
+      grain over a straight wall cut into short segments thus keeps only the
+      contact below it.
+    * Both on their faces at a ``smooth`` corner (normals closer than
+      ``CORNER_MERGE_ANGLE``: a polygon standing for a smooth wall): the
+      shallower is dropped (ties: q).  Faces at a sharper angle (a lifter's
+      corner) are two real contacts.
     """
+    both = keep.take(p) & keep.take(q)
+    if not both.any():
+        return
     sp, sq = s.take(p), s.take(q)
     at_p = sp == end_p  # the closest point of p is the shared vertex
     at_q = sq == end_q
-    on_face_p = (sp > 0.0) & (sp < 1.0)
-    on_face_q = (sq > 0.0) & (sq < 1.0)
-    higher_q = k.take(q) > k.take(p)
-    drop_p = at_p & (~at_q | ~higher_q)
-    drop_q = at_q & (~at_p | higher_q)
-    np_, nq = _take(normal, p), _take(normal, q)
-    cosine = np_[:, 0] * nq[:, 0] + np_[:, 1] * nq[:, 1]
-    parallel = on_face_p & on_face_q & (cosine > math.cos(CORNER_MERGE_ANGLE))
-    gp, gq = gap.take(p), gap.take(q)
-    q_shallower = (gq > gp) | ((gq == gp) & higher_q)
-    drop_p |= parallel & ~q_shallower
-    drop_q |= parallel & q_shallower
+    on_faces = smooth & (sp > 0.0) & (sp < 1.0) & (sq > 0.0) & (sq < 1.0)
+    q_deeper = gap.take(q) < gap.take(p)
+    drop_p = both & ((at_p & ~at_q) | (on_faces & q_deeper))
+    drop_q = both & (at_q | (on_faces & ~q_deeper))
     keep[p[drop_p]] = False
     keep[q[drop_q]] = False
 
@@ -1192,11 +1208,12 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     a, b = contacts.i.take(order), contacts.j.take(order)
     normal = _take(contacts.normal, order)
     dn = contacts.dn.take(order)
-    u_n, u_t, arm_a, arm_b = relative_velocity(a, b, len(gi), normal, dn, v, spin, r,
-                                               seg_velocity)
+    ng = len(gi)
+    u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, v, spin, r, seg_velocity)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
         -dn, contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
-    force = contact_force_vectors(normal, fn, ft)
+    wrench, reaction = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
+    force = wrench[:, :2]
     record_force = np.empty((len(c), 2))
     record_force[order] = force
     record_displacement = np.empty(len(c))
@@ -1204,8 +1221,8 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     for rec, d, fv in zip(c, record_displacement.tolist(), record_force):
         rec[2][1] = d
         rec[4] = fv
-    f, torque = sum_forces(n, a, b[:len(gi)], force, -arm_a * ft, -arm_b * ft[:len(gi)])
-    return f, torque.reshape(omega.shape)
+    total = sum_wrenches(n, wrench_bins(a), wrench, wrench_bins(b[:ng]), reaction)
+    return total[:, :2].copy(), total[:, 2].reshape(omega.shape)
 
 
 def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
@@ -1230,12 +1247,37 @@ def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
     u_n, u_t : (q,) m/s; arm_a : (q,) lever arms of grains a, arm_b : (ng,)
     of grains b[:ng], m.
     """
-    i, j, g, k = a[:ng], b[:ng], a[ng:], b[ng:]
-    dv = np.concatenate([_take(v, i) - _take(v, j), _take(v, g) - _take(seg_velocity, k)])
-    arm_a = lever_arm(r, a, dn)
-    arm_b = lever_arm(r, j, dn[:ng])
-    spin = arm_a * w.take(a)
-    spin[:ng] += arm_b * w.take(j)
+    n = len(r)
+    partner = np.concatenate([b[:ng], b[ng:] + n])
+    radius = np.concatenate([r, np.zeros(len(seg_velocity))])
+    u_n, u_t, arm_a, arm_b = _relative_velocity(a, partner, normal, dn,
+                                                motion_table(v, w, seg_velocity), radius)
+    return u_n, u_t, arm_a, arm_b[:ng]
+
+
+def motion_table(v, w, seg_velocity):
+    """The velocities of every body, grains then segments, as rows
+    [v_x, v_y, w] (n + nseg, 3) (a segment does not spin): the table
+    ``_relative_velocity`` gathers both partners of every contact from, so
+    that grain pairs and wall contacts go through one set of calls."""
+    n = len(v)
+    motion = np.zeros((n + len(seg_velocity), 3))
+    motion[:n, :2] = v
+    motion[:n, 2] = w
+    motion[n:, :2] = seg_velocity
+    return motion
+
+
+def _relative_velocity(a, partner, normal, dn, motion, radius):
+    """``relative_velocity`` on the table of every body: grain a (q,) and
+    its partner (q,), a row of ``motion_table`` (n + k for segment k), with
+    the bodies' radii (n + nseg,) (0 for a segment).  Returns u_n, u_t and
+    the lever arms of both (q,); a segment's arm multiplies its zero spin."""
+    motion_a, motion_b = _take(motion, a), _take(motion, partner)
+    dv = motion_a - motion_b  # (its spin column is not used)
+    arm_a = lever_arm(radius, a, dn)
+    arm_b = lever_arm(radius, partner, dn)
+    spin = arm_a * motion_a[:, 2] + arm_b * motion_b[:, 2]
     return (*_normal_tangential(dv, normal, spin), arm_a, arm_b)
 
 
@@ -1249,44 +1291,78 @@ def lever_arm(r, grains, dn):
 
 def _normal_tangential(dv, normal, spin):
     """u_n = dv.n and u_t = dv.t - spin (q,), for relative velocities dv
-    (q, 2), normals (q, 2) and the spin part r_i w_i + r_j w_j (q,) or 0."""
+    (q, 2) (or more columns), normals (q, 2) and the spin part
+    r_i w_i + r_j w_j (q,) or 0."""
     nx, ny = normal[:, 0], normal[:, 1]
     u_n = dv[:, 0] * nx + dv[:, 1] * ny
     u_t = dv[:, 1] * nx - dv[:, 0] * ny - spin
     return u_n, u_t
 
 
-def contact_force_vectors(normal, fn, ft):
-    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m.
-
-    Returned as the transposed view of a (2, q) array, so that its columns
-    force[:, 0] and force[:, 1], which the sums and the walls' power read, are
-    contiguous (bincount and dot would copy strided ones)."""
+def contact_force_vectors(normal, fn, ft, out=None):
+    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m,
+    written into ``out`` (q, 2) when given."""
     nx, ny = normal[:, 0], normal[:, 1]
-    force = np.empty((2, len(normal)))
-    np.subtract(fn * nx, ft * ny, out=force[0])
-    np.add(fn * ny, ft * nx, out=force[1])
-    return force.T
+    force = np.empty((len(normal), 2)) if out is None else out
+    np.subtract(fn * nx, ft * ny, out=force[:, 0])
+    np.add(fn * ny, ft * nx, out=force[:, 1])
+    return force
 
 
-def sum_forces(n, a, j, force, torque_a, torque_j):
-    """Scatter contact forces and torques onto the n grains with np.bincount.
+def contact_wrenches(normal, fn, ft, arm_a, arm_b, ng):
+    """What each contact does to its grains, as rows [f_x, f_y, torque].
 
-    ``force`` (q, 2) acts on the grains ``a`` (q,) (the grain pairs' i, then
-    the wall contacts' grains), its opposite on the grains ``j`` of the first
-    len(j) contacts (the pairs' j).  ``torque_a`` (q,) and ``torque_j``
-    (len(j),) are the contacts' torques on those grains, -(r + dn/2) ft.
+    Parameters
+    ----------
+    normal : (q, 2); fn, ft : (q,) force components, N/m; arm_a : (q,) lever
+        arms of grains i; arm_b : (ng,) or longer, those of the grains j of
+        the grain pairs, the first ng contacts, m.
 
-    Returns f (n, 2), N/m, and the torques (n,), N m/m.
+    Returns
+    -------
+    wrench : (q, 3) the force fn*n + ft*t on grain i and its torque
+    -(r_i + dn/2) ft; reaction : (ng, 3) minus the wrench on grain j of each
+    grain pair: the same force and the torque +(r_j + dn/2) ft (the torque on
+    j, -(r_j + dn/2) ft, has the sign of i's), so that ``sum_wrenches``
+    subtracts one table.
     """
-    if len(a) == 0:  # (np.bincount of nothing is an integer array)
-        return np.zeros((n, 2)), np.zeros(n)
-    ng = len(j)
-    f = np.empty((n, 2))
-    for axis in (0, 1):
-        fa = force[:, axis]
-        f[:, axis] = np.bincount(a, fa, n) - np.bincount(j, fa[:ng], n)
-    return f, np.bincount(a, torque_a, n) + np.bincount(j, torque_j, n)
+    wrench = np.empty((len(normal), 3))
+    contact_force_vectors(normal, fn, ft, out=wrench[:, :2])
+    np.multiply(-arm_a, ft, out=wrench[:, 2])
+    reaction = np.empty((ng, 3))
+    reaction[:, :2] = wrench[:ng, :2]
+    np.multiply(arm_b[:ng], ft[:ng], out=reaction[:, 2])
+    return wrench, reaction
+
+
+_WRENCH_COLUMNS = np.arange(3)
+
+
+def wrench_bins(grains):
+    """The bins 3*g + (0, 1, 2) (q, 3) of the wrench rows of ``grains`` (q,)
+    in ``sum_wrenches``' flat sums."""
+    return 3 * grains[:, None] + _WRENCH_COLUMNS
+
+
+def sum_wrenches(n, bins_a, wrench, bins_j, reaction):
+    """Add up the contacts' wrenches on the n grains with one np.bincount for
+    the grains i and one for the grains j (each sums in contact order, as a
+    bincount per column would).
+
+    Parameters
+    ----------
+    bins_a : (q, 3) ``wrench_bins`` of the grains i of the contacts; wrench :
+        (q, 3) ``contact_wrenches``' rows.  bins_j : (ng, 3) those of the
+        grain pairs' grains j; reaction : (ng, 3) minus their wrenches.
+
+    Returns (n, 3): the net force (x, y), N/m, and torque, N m/m, of each grain.
+    """
+    if len(wrench) == 0:  # (np.bincount of nothing is an integer array)
+        return np.zeros((n, 3))
+    total = np.bincount(bins_a.ravel(), wrench.ravel(), 3 * n)
+    if len(reaction):
+        total -= np.bincount(bins_j.ravel(), reaction.ravel(), 3 * n)
+    return total.reshape(n, 3)
 
 
 def wall_power(contacts, seg_velocity, first=None):
@@ -1339,13 +1415,13 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
         detect_contacts(first, c, x, r, s)
         c = [[k, list(ij), list(d), nrm, frc] for k, ij, d, nrm, frc in first]
         force, torque = solve_contacts(first, v, w, r, s, param, dt)
-    _kick(v, w, force, torque, terms, h)
+    _kick_lists(v, w, force, torque, terms, h)
     x += dt * v
     s = s if s_next is None else s_next
     new = []
     detect_contacts(new, c, x, r, s)
     force, torque = solve_contacts(new, v, w, r, s, param, dt)
-    _kick(v, w, force, torque, terms, h)
+    _kick_lists(v, w, force, torque, terms, h)
     return new, force, torque
 
 
@@ -1357,11 +1433,17 @@ def _kick_terms(mass, inertia, gravity):
             np.tile(np.asarray(gravity, dtype=float), (n, 1)))
 
 
-def _kick(v, w, force, torque, terms, h):
-    """Half a velocity-Verlet kick, in place: v += h (f/m + g), w += h t/I."""
+def _kick(velocity, load, inverse_inertia, gravity, h):
+    """Half a velocity-Verlet kick, in place: velocity += h (load/inertia + g),
+    that is v += h (f/m + g) and w += h t/I (g = 0), for any shape of arrays
+    (the fast path kicks its rows [v_x, v_y, w] at once)."""
+    velocity += h * (load * inverse_inertia + gravity)
+
+
+def _kick_lists(v, w, force, torque, terms, h):
     inv_mass, inv_inertia, gravity = terms
-    v += h * (force * inv_mass + gravity)
-    w += h * (torque * inv_inertia)
+    _kick(v, force, inv_mass, gravity, h)
+    _kick(w, torque, inv_inertia, 0.0, h)
 
 
 class Boundary:
@@ -1373,7 +1455,8 @@ class Boundary:
     ends0 : (nseg, 2, 2) the segments at time 0, m.
     ends : (nseg, 2, 2) the segments now (``ends0`` turned by omega*time when
         ``rotates``), m.
-    velocity : (nseg, 2) omega x midpoint of each segment, m/s.
+    velocity : (nseg, 2) omega x midpoint of each segment, m/s (updated in
+        place: ``Simulation`` keeps it as rows of its table of velocities).
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
     inside_side : (nseg,) +1 where a segment's left side is inside, -1 where
         it is outside, or None for an open boundary (``_inside_sides``).
@@ -1386,8 +1469,8 @@ class Boundary:
         self.omega = omega
         self.rotates = bool(rotates) and omega != 0.0
         self.ends = self.ends0.copy()
-        self.turn_to(time)
         self.velocity = _rigid_velocity(self.ends, omega)
+        self.turn_to(time)
         self.vertex = _vertex_ids(self.ends)
         self.inside_side = _inside_sides(self.ends, self.vertex)
         self.radius = boundary_radius(self.ends)
@@ -1396,7 +1479,7 @@ class Boundary:
         """Put turning segments where they are at ``time`` (s)."""
         if self.rotates:
             self.ends = rotate_points(self.ends0, self.omega * time)
-            self.velocity = _rigid_velocity(self.ends, self.omega)
+            _rigid_velocity(self.ends, self.omega, out=self.velocity)
 
     def travel(self, duration):
         """An upper bound of how far any wall point moves in ``duration``
@@ -1412,7 +1495,8 @@ class Boundary:
 class NeighbourList:
     """The contact candidates of a ``Simulation`` (a Verlet list): grain pairs
     (i, j) closer than r_i + r_j + skin, then grain-segment pairs (g, k)
-    closer than r_g + skin, with the tangential displacement of each.
+    closer than r_g + skin, with the tangential displacement of each, and
+    what every step needs of them prepared once.
 
     Built at positions ``x_built`` and time ``time_built``; valid while no
     grain has moved more than skin/2 and the walls less than the rest of the
@@ -1425,51 +1509,66 @@ class NeighbourList:
     ----------
     kind, a, b : (p + pw,) the candidates as contact identities, the p grain
         pairs first (block order): ``contacts(rows)`` gathers rows of them.
-    i, j : (p,) grain pairs, i < j (views of a, b).  radius_sum : (p,) r_i + r_j, m.
-    g, k : (pw,) grain-segment pairs (views).  corners : their ``corner_table``.
+    i, j : (p,) grain pairs, i < j (views of a, b).  g, k : (pw,) grain-segment
+        pairs (views).
+    partner : (p + pw,) the row of b in the simulation's table of body
+        velocities (``motion_table``): j, or n + k for segment k.
+    radius_sum : (p + pw,) r_i + r_j, then r_g, m.
+    bins_a, bins_j : ``wrench_bins`` of the grains a and j.
+    corners : the grain-segment pairs' ``corner_table``.
     frames : ``segment_frames`` of the segments k (for fixed segments).
+    inside_side : (pw,) the boundary's ``inside_side`` of the segments k, or None.
     displacement : (p + pw,) tangential displacements, m.
-    previous_wall : indices into g, k of the wall contacts at the last step.
+    moved : an upper bound of the largest grain displacement since the
+        build, m (``moved_by``).
+    previous_wall : the rows of the wall contacts at the last step.
     """
 
     def __init__(self, x, r, boundary, skin, time, history=None):
         self.skin = skin
+        n = len(r)
         i, j = grain_pairs(x, r, skin)
         g, k = wall_pairs(x, r, boundary.ends, skin)
         self.grain_pairs = p = len(i)
         self.kind = _kinds(p, len(g))
         self.a, self.b = np.concatenate([i, g]), np.concatenate([j, k])
         self.i, self.j, self.g, self.k = self.a[:p], self.b[:p], self.a[p:], self.b[p:]
-        self.radius_sum = r.take(i) + r.take(j)
-        self.corners = corner_table(g, k, boundary.vertex)
+        self.partner = np.concatenate([j, k + n])
+        self.radius_sum = np.concatenate([r.take(i) + r.take(j), r.take(g)])
+        self.bins_a, self.bins_j = wrench_bins(self.a), wrench_bins(j)
+        self.corners = corner_table(g, k, boundary.vertex, boundary.ends)
         self.frames = segment_frames(_take(boundary.ends, k))
+        self.inside_side = (None if boundary.inside_side is None
+                            else boundary.inside_side.take(k))
         self.displacement = np.zeros(len(self.a))
         if history is not None:
             self.displacement = _carried_displacement(history, self.kind, self.a, self.b,
-                                                      len(r), len(boundary.ends))
+                                                      n, len(boundary.ends))
         self.x_built = x.copy()
         self.time_built = time
+        self.moved = 0.0
         self.previous_wall = None
+
+    def moved_by(self, step):
+        """Note that no grain moved more than ``step`` (m) at this step."""
+        self.moved += step
 
     def needs_rebuild(self, x, boundary, time):
         """True when a pair closer than contact may be missing: twice the
         largest grain displacement since the build (two grains approaching)
-        plus the walls' travel exceeds the skin."""
-        if len(x) == 0:
+        plus the walls' travel exceeds the skin.  The displacements are
+        computed only once the bound ``moved`` allows it (a reduction over
+        the grains saved on most steps; the answer is the same)."""
+        travel = boundary.travel(time - self.time_built)
+        if 2.0 * self.moved * (1.0 + 1e-9) + travel <= self.skin or len(x) == 0:
             return False
         d = x - self.x_built
-        grain_move = math.sqrt(float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()))
-        return 2.0 * grain_move + boundary.travel(time - self.time_built) > self.skin
+        self.moved = math.sqrt(float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()))
+        return 2.0 * self.moved + travel > self.skin
 
     def wall_frames(self, boundary):
         """``segment_frames`` of the candidates' segments where they are now."""
         return segment_frames(_take(boundary.ends, self.k)) if boundary.rotates else self.frames
-
-    def rows(self, touching, wall):
-        """Rows of the candidates (into kind, a, b, displacement) of the
-        touching grain pairs ``touching`` and the wall contacts ``wall``
-        (indices into i, j and into g, k)."""
-        return np.concatenate([touching, wall + self.grain_pairs])
 
     def keep_displacements(self, rows, displacement):
         """Store the advanced tangential displacements of the touching
@@ -1479,6 +1578,10 @@ class NeighbourList:
         self.displacement.put(rows, displacement)
 
 
+# sqrt(2) max(|v_x|, |v_y|) bounds a grain's speed, with a margin for round-off.
+_SPEED_BOUND = math.sqrt(2.0) * (1.0 + 1e-12)
+
+
 class Simulation:
     """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
 
@@ -1486,7 +1589,11 @@ class Simulation:
     ``r_i + r_j + skin``, and grain-segment pairs closer than ``r + skin``),
     rebuilt only when twice the largest grain displacement plus the largest
     boundary displacement since the last build exceeds the skin.  The walls
-    are a ``Boundary``.
+    are a ``Boundary``.  Grain pairs and wall contacts go through one set of
+    kernels (``touching_contacts``, ``_relative_velocity``, the contact law,
+    ``contact_wrenches``, ``sum_wrenches``), the segments being extra rows of
+    the table of body velocities: a step costs a fixed few dozen NumPy calls
+    whatever the number of grains.
 
     Parameters
     ----------
@@ -1513,8 +1620,11 @@ class Simulation:
 
     Attributes
     ----------
-    x, v, w, r, mass, inertia : the grains' state and properties.
-    force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
+    x, v, w, r, mass, inertia : the grains' state and properties (v and w
+        are views of the rows of one table of body velocities; assigning to
+        them copies into it).
+    force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m
+        (views of one (n, 3) table).
     contact : ``Contacts`` of the current state, grain pairs first.
     boundary : ``Boundary``; neighbours : ``NeighbourList``.
     time (s), steps, rebuilds (neighbour-list builds), wall_work (J/m).
@@ -1531,8 +1641,8 @@ class Simulation:
         x, r = _check_grains(x, r)
         n = len(r)
         self.x, self.r = x.copy(), r.copy()
-        self.v = _check_array("v", v, (n, 2)).copy()
-        self.w = _check_array("w", np.reshape(w, -1), (n,)).copy()
+        v = _check_array("v", v, (n, 2))
+        w = _check_array("w", np.reshape(w, -1), (n,))
         rho = np.asarray(rho, dtype=float)
         if rho.ndim and rho.shape != (n,):
             raise ValueError(f"rho must be a density or one per grain, shape ({n},), got "
@@ -1547,11 +1657,22 @@ class Simulation:
         self.kn, self.gn, self.kt, self.gt, self.mu = _check_param(param)
         self.dt = _check_time_step(dt)
         self.gravity = _check_array("gravity", gravity, (2,))
-        self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
+        inv_mass, inv_inertia, gravity_rows = _kick_terms(self.mass, self.inertia, self.gravity)
+        self._kick_terms = (np.column_stack([inv_mass, inv_inertia]),
+                            np.column_stack([gravity_rows, np.zeros(n)]))
         self.omega_wall = _check_setting("omega_wall", omega_wall)
         self.time = _check_setting("time", time)
         self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
         self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time)
+        # One table of body velocities [v_x, v_y, w]: the grains, then the
+        # segments (which do not spin), with the bodies' radii (0 for a
+        # segment): a contact's two partners are two rows of it, whatever
+        # their kind (``_relative_velocity``).
+        self._motion = motion_table(v, w, self.boundary.velocity)
+        self._grain_motion = self._motion[:n]
+        self._velocity, self._spin = self._motion[:n, :2], self._motion[:n, 2]
+        self.boundary.velocity = self._motion[n:, :2]
+        self._radius = np.concatenate([self.r, np.zeros(len(self.boundary.ends))])
         if self.boundary.inside_side is not None and n:
             outside = _indices(~points_inside(self.x, self.boundary.ends))
             if len(outside):
@@ -1577,13 +1698,34 @@ class Simulation:
         self._build_neighbours(history)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
-        self.force, self.torque = self._contact_forces(commit=False)
+        self._load = self._contact_forces(commit=False)
         self._check_start()
         if forces is not None:
-            self.force = _check_array("forces[0]", forces[0], (n, 2)).copy()
-            self.torque = _check_array("forces[1]", np.reshape(forces[1], -1), (n,)).copy()
+            self.force = _check_array("forces[0]", forces[0], (n, 2))
+            self.torque = _check_array("forces[1]", np.reshape(forces[1], -1), (n,))
         self.energy0 = self.total_energy()
         self._wall_power = self._power_of_walls()
+
+    # The grains' velocities and the contact loads, as views of the tables
+    # the step works on.
+    def _set_v(self, value):
+        self._velocity[...] = value
+
+    def _set_w(self, value):
+        self._spin[...] = np.reshape(value, -1)
+
+    def _set_force(self, value):
+        self._load[:, :2] = value
+
+    def _set_torque(self, value):
+        self._load[:, 2] = np.reshape(value, -1)
+
+    v = property(lambda self: self._velocity, _set_v, doc="(n, 2) velocities, m/s.")
+    w = property(lambda self: self._spin, _set_w, doc="(n,) spins, rad/s.")
+    force = property(lambda self: self._load[:, :2], _set_force,
+                     doc="(n, 2) contact forces on the grains, N/m.")
+    torque = property(lambda self: self._load[:, 2], _set_torque,
+                      doc="(n,) contact torques on the grains, N m/m.")
 
     # The boundary's arrays, under the names the brief's functions use.
     rotate_boundary = property(lambda self: self.boundary.rotates)
@@ -1608,16 +1750,18 @@ class Simulation:
             # Back from list steps: their records hold the tangential history.
             self._build_neighbours(self.contact)
             self._records = None
-        h = 0.5 * self.dt
+        h, dt, x, velocity = 0.5 * self.dt, self.dt, self.x, self._velocity
+        inverse_inertia, gravity = self._kick_terms
         for _ in range(int(nsteps)):
-            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)  # kick
-            self.x += self.dt * self.v                                           # drift
-            self._advance_clock_and_boundary()                                   # boundary
-            if self.neighbours.needs_rebuild(self.x, self.boundary, self.time):
+            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h)  # kick
+            x += dt * velocity                                                  # drift
+            self._advance_clock_and_boundary()                                  # boundary
+            self._check_speed()
+            if self.neighbours.needs_rebuild(x, self.boundary, self.time):
                 self._build_neighbours(self.contact)
-            self.force, self.torque = self._contact_forces()                     # forces
+            self._load = self._contact_forces()                                 # forces
             self._check_state()
-            _kick(self.v, self.w, self.force, self.torque, self._kick_terms, h)  # kick
+            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h)  # kick
             self._add_wall_work()
 
     def _step_with_lists(self, nsteps):
@@ -1635,6 +1779,7 @@ class Simulation:
             segments = segments_next
             self.contact = _record_arrays(self._records)
             self._first_wall = _first_wall(self.contact)
+            self._check_speed()
             self._check_state()
             self._add_wall_work()
 
@@ -1668,41 +1813,40 @@ class Simulation:
         return c.kind, c.i, c.j, c.dt
 
     def _contact_forces(self, commit=True):
-        """Contact forces and torques on the grains at the current state, and
-        ``contact``; ``commit`` stores the advanced tangential displacements
-        (the start state's forces do not advance them)."""
-        x, r, nl = self.x, self.r, self.neighbours
-        touching, gap, normal = grain_contacts(x, r, nl.i, nl.j, nl.radius_sum)
-        wall, wall_gap, wall_normal = wall_contacts(x, r, nl.wall_frames(self.boundary),
-                                                    nl.g, nl.k, nl.corners)
-        rows = nl.rows(touching, wall)
-        a, b = nl.a.take(rows), nl.b.take(rows)
-        ng = len(touching)
-        j, g, k = b[:ng], a[ng:], b[ng:]  # (the pairs' i are a[:ng])
-        dn = np.concatenate([gap, wall_gap])
-        normal = np.concatenate([normal, wall_normal])
+        """The contacts of the current state (``contact``) and the net force
+        and torque on each grain, (n, 3); ``commit`` stores the advanced
+        tangential displacements (the start state's forces do not advance
+        them)."""
+        nl = self.neighbours
+        rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g,
+                                                 nl.wall_frames(self.boundary),
+                                                 nl.radius_sum, nl.corners)
+        a, b, partner = nl.a.take(rows), nl.b.take(rows), nl.partner.take(rows)
         displacement = nl.displacement.take(rows)
         if commit:
-            self._carry_along_wall(wall, g, k, wall_normal, displacement, ng)
-        u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, self.v, self.w, r,
-                                                   self.boundary.velocity)
+            self._carry_along_wall(rows[ng:], a[ng:], b[ng:], normal[ng:], displacement, ng)
+        u_n, u_t, arm_a, arm_b = _relative_velocity(a, partner, normal, dn, self._motion,
+                                                    self._radius)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
                                                       self.gn, self.kt, self.gt, self.mu,
                                                       self.dt)
-        force = contact_force_vectors(normal, fn, ft)
+        wrench, reaction = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
         if commit:
             displacement = advanced
             nl.keep_displacements(rows, displacement)
-        self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
+        self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal,
+                                wrench[:, :2])
         self._first_wall = ng
-        return sum_forces(len(r), a, j, force, -arm_a * ft, -arm_b * ft[:ng])
+        self._wall_rows = rows[ng:]
+        return sum_wrenches(len(self.r), _take(nl.bins_a, rows), wrench,
+                            _take(nl.bins_j, rows[:ng]), reaction)
 
     def _carry_along_wall(self, wall, g, k, normal, displacement, first):
         """Wall contacts (g, k, normal) that start at this step take the
         tangential displacement of the same grain's contact that ended on a
         neighbouring segment (``_carry_along_wall``), compared with the
         previous step's ``contact``; ``displacement[first:]`` is updated.
-        ``wall``: the touching candidates of the neighbour list."""
+        ``wall``: the touching candidates' rows in the neighbour list."""
         nl = self.neighbours
         previous, nl.previous_wall = nl.previous_wall, wall
         if previous is not None and previous.tobytes() == wall.tobytes():
@@ -1735,8 +1879,32 @@ class Simulation:
                 f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
                 f"{self.overlap_limit:.0%}: place the grains apart")
 
+    def _check_speed(self):
+        """Stop a run in which a grain moves more than half its radius in a
+        step (it could cross a wall unseen).  The bound on the step's
+        displacements it computes is also the neighbour list's (``moved_by``)."""
+        v = self._velocity
+        if len(v) == 0:
+            return
+        # |v| <= sqrt(2) max|v_x|, |v_y|: a cheap bound first, the exact check
+        # only when the bound says a grain may move half a radius in a step.
+        step = max(v.max(), -v.min()) * self.dt
+        self.neighbours.moved_by(_SPEED_BOUND * step)
+        if step <= 0.35 * self._rmin:
+            return
+        speed2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]
+        step_length = np.sqrt(speed2) * self.dt / self.r
+        fast = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
+        if not step_length[fast] <= 0.5:
+            raise InstabilityError(
+                f"step {self.steps} (t = {self.time:.6g} s): grain {fast} moves "
+                f"{step_length[fast]:.2g} of its radius per step (speed "
+                f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the run "
+                f"is unstable or the time step {self.dt:.3g} s too large for this speed: "
+                f"lower dt", self.steps, fast)
+
     def _check_state(self):
-        """Stop a run that went unstable, naming the step, grain and cause."""
+        """Stop a run whose contacts went unstable, naming the step, grain and cause."""
         gap = self.contact.dn
         if len(gap) and not gap.min() >= -self.overlap_limit * self._rmin:  # and NaN
             overlap, kind, i, j = self._worst_overlap()
@@ -1754,20 +1922,6 @@ class Simulation:
                     f"step {self.steps} (t = {self.time:.6g} s): grain {i} overlaps "
                     f"{'grain' if kind == GRAIN else 'segment'} {j} by {overlap:.0%} of its "
                     f"radius (limit {self.overlap_limit:.0%}): {cause}", self.steps, i)
-        # |v| <= sqrt(2) max|v_x|, |v_y|: a cheap bound first, the exact check
-        # only when the bound says a grain may move half a radius in a step.
-        if len(self.v) and not (max(self.v.max(), -self.v.min()) * self.dt
-                                <= 0.35 * self._rmin):
-            speed2 = self.v[:, 0] * self.v[:, 0] + self.v[:, 1] * self.v[:, 1]
-            step_length = np.sqrt(speed2) * self.dt / self.r
-            fast = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
-            if not step_length[fast] <= 0.5:
-                raise InstabilityError(
-                    f"step {self.steps} (t = {self.time:.6g} s): grain {fast} moves "
-                    f"{step_length[fast]:.2g} of its radius per step (speed "
-                    f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the run "
-                    f"is unstable or the time step {self.dt:.3g} s too large for this speed: "
-                    f"lower dt", self.steps, fast)
         inside_side = self.boundary.inside_side
         first = self._first_wall
         if inside_side is not None and first < len(gap):
