@@ -317,9 +317,17 @@ def segment_frames(ends):
     """Per segment (q, 2, 2): start point, direction and 1/length^2, the
     arrays ``_segment_distance`` works with, as a tuple (ax, ay, abx, aby,
     inv_length2); a zero-length segment gets inv_length2 = 0 (a point)."""
-    ax, ay = ends[:, 0, 0], ends[:, 0, 1]
-    abx, aby = ends[:, 1, 0] - ax, ends[:, 1, 1] - ay
+    return _frames_of(ends[:, :, 0], ends[:, :, 1])
+
+
+def _frames_of(x, y):
+    """``segment_frames`` of segments given by the x and y coordinates
+    (q, 2) of their two ends."""
+    ax, ay = x[:, 0], y[:, 0]
+    abx, aby = x[:, 1] - ax, y[:, 1] - ay
     length2 = abx * abx + aby * aby
+    if length2.min(initial=math.inf) > 0:
+        return ax, ay, abx, aby, 1.0 / length2
     inv_length2 = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
     return ax, ay, abx, aby, inv_length2
 
@@ -662,29 +670,25 @@ def corner_table(g, k, vertex, ends):
 
     Returns
     -------
-    p, q : indices into g, k, with k[p] < k[q];  end_p, end_q : the end
-    (0.0 or 1.0, the segment parameter s) of each segment at the shared
-    vertex;  smooth : whether the two segments continue each other within
-    ``CORNER_MERGE_ANGLE`` (the angle between their directions away from
-    the vertex is within that of 180 deg), so that the normals of a grain
-    on both faces differ by less than it.
+    p, q : indices into g, k, with k[p] < k[q];  end_p, end_q : the segment
+    parameter s (0.0 or 1.0) of each segment's end at the shared vertex;
+    far_p, far_q : that of its other end (1 - end);  smooth : whether the two
+    segments continue each other within ``CORNER_MERGE_ANGLE`` (the angle
+    between their directions away from the vertex is within that of 180 deg),
+    so that the normals of a grain on both faces differ by less than it.
     """
-    empty = np.zeros(0, dtype=np.intp)
-    ps, qs, eps, eqs = [empty], [empty], [empty], [empty]
-    if len(g) > 1:
-        group = np.bincount(g).max()
-        for offset in range(1, int(group)):
-            p = _indices(g[:-offset] == g[offset:])
-            q = p + offset
-            vp, vq = vertex[k[p]], vertex[k[q]]
-            for ep in (0, 1):
-                for eq in (0, 1):
-                    shared = _indices((vp[:, ep] == vq[:, eq]) & (k[p] != k[q]))
-                    ps.append(p[shared])
-                    qs.append(q[shared])
-                    eps.append(np.full(len(shared), ep, dtype=np.intp))
-                    eqs.append(np.full(len(shared), eq, dtype=np.intp))
-    p, q, end_p, end_q = (np.concatenate(z) for z in (ps, qs, eps, eqs))
+    # Every pair of candidates of one grain (g is sorted: a grain's are a run).
+    first = np.searchsorted(g, g, "left")
+    stop = np.searchsorted(g, g, "right")
+    p, position = _expand_ranges(np.arange(len(g)) + 1, stop)
+    del first
+    q = position.astype(np.intp)
+    p, q = p.astype(np.intp), q
+    kp, kq = k.take(p), k.take(q)
+    # Which ends coincide: (pairs, end of p, end of q).
+    pair, end_p, end_q = np.nonzero((vertex[kp][:, :, None] == vertex[kq][:, None, :])
+                                    & (kp != kq)[:, None, None])
+    p, q = p.take(pair), q.take(pair)
     swap = k.take(q) < k.take(p)
     p, q = np.where(swap, q, p), np.where(swap, p, q)
     end_p, end_q = np.where(swap, end_q, end_p), np.where(swap, end_p, end_q)
@@ -695,7 +699,8 @@ def corner_table(g, k, vertex, ends):
     length = np.hypot(along_p[:, 0], along_p[:, 1]) * np.hypot(along_q[:, 0], along_q[:, 1])
     straightness = -(along_p[:, 0] * along_q[:, 0] + along_p[:, 1] * along_q[:, 1])
     smooth = (length > 0) & (straightness > math.cos(CORNER_MERGE_ANGLE) * length)
-    return p, q, end_p.astype(float), end_q.astype(float), smooth
+    end_p, end_q = end_p.astype(float), end_q.astype(float)
+    return p, q, end_p, end_q, 1.0 - end_p, 1.0 - end_q, smooth
 
 
 # Two contacts of one grain with neighbouring segments whose normals differ by
@@ -704,7 +709,7 @@ def corner_table(g, k, vertex, ends):
 CORNER_MERGE_ANGLE = math.radians(10.0)
 
 
-def _merge_corner_contacts(keep, gap, s, p, q, end_p, end_q, smooth):
+def _merge_corner_contacts(keep, gap, s, p, q, end_p, end_q, far_p, far_q, smooth):
     """Drop (in ``keep``) the duplicate contacts at polygon vertices, for the
     corner pairs (p, q) of ``corner_table`` (q on the higher segment index)
     whose two candidates both touch.
@@ -725,14 +730,12 @@ def _merge_corner_contacts(keep, gap, s, p, q, end_p, end_q, smooth):
     if not both.any():
         return
     sp, sq = s.take(p), s.take(q)
-    at_p = sp == end_p  # the closest point of p is the shared vertex
-    at_q = sq == end_q
-    on_faces = smooth & (sp > 0.0) & (sp < 1.0) & (sq > 0.0) & (sq < 1.0)
-    q_deeper = gap.take(q) < gap.take(p)
-    drop_p = both & ((at_p & ~at_q) | (on_faces & q_deeper))
-    drop_q = both & (at_q | (on_faces & ~q_deeper))
-    keep[p[drop_p]] = False
-    keep[q[drop_q]] = False
+    at_p, at_q = sp == end_p, sq == end_q  # the closest point is the shared vertex
+    # Neither at V: both on their faces unless one is at its far end.
+    on_faces = np.greater(smooth, (sp == far_p) | (sq == far_q))  # (a & ~b)
+    merged = both & (at_p | at_q | on_faces)
+    drop_p = np.greater((gap.take(q) < gap.take(p)) | at_p, at_q)
+    keep[np.where(drop_p, p, q)[merged]] = False
 
 
 def _kinds(grain_contacts, wall_contacts):
@@ -967,6 +970,13 @@ def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
     overlap (m), u_n (m/s, < 0 approaching), kn (N/m^1.5), gn (N s/m);
     returns fn (N, per metre of depth).
     """
+    overlap = np.asarray(overlap, dtype=float)
+    if overlap.ndim and overlap.min(initial=math.inf) > 0:
+        # Every one overlaps (as the contacts of a step do): no masks needed.
+        fn = kn * overlap * np.sqrt(overlap)
+        if gn:
+            fn -= gn * u_n
+        return np.maximum(fn, 0.0, out=fn)
     touching = overlap > 0
     overlap = np.maximum(overlap, 0.0)
     fn = kn * overlap * np.sqrt(overlap)
@@ -998,21 +1008,25 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     -------
     ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt, m.
     """
+    fn = np.asarray(fn, dtype=float)
     if mu == 0 or (kt == 0 and gt == 0):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
         return zero, zero
+    damping = gt * u_t if gt else 0.0
     if kt > 0:
         displacement = tangential_displacement + u_t * time_step
-        ft = -kt * displacement - gt * u_t if gt else -kt * displacement
+        ft = -kt * displacement - damping if gt else -kt * displacement
     else:
         displacement = np.zeros_like(fn)
-        ft = -gt * u_t
+        ft = -damping
     cap = mu * fn
     capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
     if kt > 0:
-        capped = capped_ft != ft
-        displacement = np.where(capped, -(capped_ft + gt * u_t) / kt, displacement)
+        # Where capped, the spring keeps the stretch the capped force allows.
+        if type(displacement) is not np.ndarray or displacement.ndim == 0:
+            displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
+        np.divide(capped_ft + damping, -kt, out=displacement, where=capped_ft != ft)
     return capped_ft, displacement
 
 
@@ -1433,11 +1447,17 @@ def _kick_terms(mass, inertia, gravity):
             np.tile(np.asarray(gravity, dtype=float), (n, 1)))
 
 
-def _kick(velocity, load, inverse_inertia, gravity, h):
+def _kick(velocity, load, inverse_inertia, gravity, h, work=None):
     """Half a velocity-Verlet kick, in place: velocity += h (load/inertia + g),
     that is v += h (f/m + g) and w += h t/I (g = 0), for any shape of arrays
-    (the fast path kicks its rows [v_x, v_y, w] at once)."""
-    velocity += h * (load * inverse_inertia + gravity)
+    (the fast path kicks its rows [v_x, v_y, w] at once, in the buffer ``work``)."""
+    if work is None:
+        velocity += h * (load * inverse_inertia + gravity)
+        return
+    np.multiply(load, inverse_inertia, out=work)
+    work += gravity
+    work *= h
+    velocity += work
 
 
 def _kick_lists(v, w, force, torque, terms, h):
@@ -1468,18 +1488,38 @@ class Boundary:
         self.ends0, _ = segment_arrays(segments)
         self.omega = omega
         self.rotates = bool(rotates) and omega != 0.0
-        self.ends = self.ends0.copy()
-        self.velocity = _rigid_velocity(self.ends, omega)
+        # The ends' coordinates, each (nseg, 2) [start, end] and contiguous:
+        # a turn is then six calls on whole arrays (``rotate_points``' formula).
+        self._x0, self._y0 = self.ends0[:, :, 0].copy(), self.ends0[:, :, 1].copy()
+        self.x, self.y, self._ends = self._x0, self._y0, self.ends0.copy()
+        self.velocity = _rigid_velocity(self.ends0, omega)
         self.turn_to(time)
         self.vertex = _vertex_ids(self.ends)
         self.inside_side = _inside_sides(self.ends, self.vertex)
         self.radius = boundary_radius(self.ends)
 
+    @property
+    def ends(self):
+        """(nseg, 2, 2) the segments now, m (assembled when asked for)."""
+        if self._ends is None:
+            self._ends = np.stack([self.x, self.y], axis=-1)
+        return self._ends
+
     def turn_to(self, time):
         """Put turning segments where they are at ``time`` (s)."""
         if self.rotates:
-            self.ends = rotate_points(self.ends0, self.omega * time)
-            _rigid_velocity(self.ends, self.omega, out=self.velocity)
+            angle = self.omega * time
+            c, s = math.cos(angle), math.sin(angle)
+            self.x = c * self._x0 - s * self._y0
+            self.y = s * self._x0 + c * self._y0
+            self._ends = None
+            velocity = self.velocity  # omega x midpoint, as _rigid_velocity
+            np.multiply(-self.omega, 0.5 * (self.y[:, 0] + self.y[:, 1]), out=velocity[:, 0])
+            np.multiply(self.omega, 0.5 * (self.x[:, 0] + self.x[:, 1]), out=velocity[:, 1])
+
+    def frames(self, segments):
+        """``segment_frames`` of the segments (q,) where they are now."""
+        return _frames_of(_take(self.x, segments), _take(self.y, segments))
 
     def travel(self, duration):
         """An upper bound of how far any wall point moves in ``duration``
@@ -1568,7 +1608,7 @@ class NeighbourList:
 
     def wall_frames(self, boundary):
         """``segment_frames`` of the candidates' segments where they are now."""
-        return segment_frames(_take(boundary.ends, self.k)) if boundary.rotates else self.frames
+        return boundary.frames(self.k) if boundary.rotates else self.frames
 
     def keep_displacements(self, rows, displacement):
         """Store the advanced tangential displacements of the touching
@@ -1752,16 +1792,17 @@ class Simulation:
             self._records = None
         h, dt, x, velocity = 0.5 * self.dt, self.dt, self.x, self._velocity
         inverse_inertia, gravity = self._kick_terms
+        kick, drift = np.empty(self._grain_motion.shape), np.empty(x.shape)
         for _ in range(int(nsteps)):
-            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h)  # kick
-            x += dt * velocity                                                  # drift
-            self._advance_clock_and_boundary()                                  # boundary
-            self._check_speed()
+            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
+            x += np.multiply(velocity, dt, out=drift)                                # drift
+            self._advance_clock_and_boundary()                                       # boundary
+            self._check_speed(drift)
             if self.neighbours.needs_rebuild(x, self.boundary, self.time):
                 self._build_neighbours(self.contact)
             self._load = self._contact_forces()                                 # forces
             self._check_state()
-            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h)  # kick
+            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
             self._add_wall_work()
 
     def _step_with_lists(self, nsteps):
@@ -1818,8 +1859,8 @@ class Simulation:
         tangential displacements (the start state's forces do not advance
         them)."""
         nl = self.neighbours
-        rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g,
-                                                 nl.wall_frames(self.boundary),
+        self._wall_frames = nl.wall_frames(self.boundary)
+        rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g, self._wall_frames,
                                                  nl.radius_sum, nl.corners)
         a, b, partner = nl.a.take(rows), nl.b.take(rows), nl.partner.take(rows)
         displacement = nl.displacement.take(rows)
@@ -1879,16 +1920,20 @@ class Simulation:
                 f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
                 f"{self.overlap_limit:.0%}: place the grains apart")
 
-    def _check_speed(self):
+    def _check_speed(self, drift=None):
         """Stop a run in which a grain moves more than half its radius in a
         step (it could cross a wall unseen).  The bound on the step's
-        displacements it computes is also the neighbour list's (``moved_by``)."""
+        displacements it computes is also the neighbour list's (``moved_by``).
+        ``drift``: the step's displacements dt*v (n, 2), when at hand."""
         v = self._velocity
         if len(v) == 0:
             return
-        # |v| <= sqrt(2) max|v_x|, |v_y|: a cheap bound first, the exact check
+        # |dx| <= sqrt(2) max|dx|, |dy|: a cheap bound first, the exact check
         # only when the bound says a grain may move half a radius in a step.
-        step = max(v.max(), -v.min()) * self.dt
+        if drift is None:
+            step = max(v.max(), -v.min()) * self.dt
+        else:  # (a contiguous array reduces faster than v, a view)
+            step = max(drift.max(), -drift.min())
         self.neighbours.moved_by(_SPEED_BOUND * step)
         if step <= 0.35 * self._rmin:
             return
@@ -1922,15 +1967,22 @@ class Simulation:
                     f"step {self.steps} (t = {self.time:.6g} s): grain {i} overlaps "
                     f"{'grain' if kind == GRAIN else 'segment'} {j} by {overlap:.0%} of its "
                     f"radius (limit {self.overlap_limit:.0%}): {cause}", self.steps, i)
-        inside_side = self.boundary.inside_side
         first = self._first_wall
-        if inside_side is not None and first < len(gap):
+        if self.boundary.inside_side is not None and first < len(gap):
+            # The side of each wall contact's grain: the sign of AB x (x_g - A),
+            # which is that of AB x normal (the closest point lies on AB).
             g, k = self.contact.i[first:], self.contact.j[first:]
-            e = _take(self.boundary.ends, k)
-            abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
-            p = _take(self.x, g)
-            side = inside_side.take(k) * (abx * (p[:, 1] - e[:, 0, 1])
-                                          - aby * (p[:, 0] - e[:, 0, 0]))
+            if self._records is None:  # the neighbour list's rows of the wall contacts
+                nl = self.neighbours
+                walls = self._wall_rows - nl.grain_pairs
+                inside_side = nl.inside_side.take(walls)
+                abx, aby = self._wall_frames[2].take(walls), self._wall_frames[3].take(walls)
+            else:
+                inside_side = self.boundary.inside_side.take(k)
+                e = _take(self.boundary.ends, k)
+                abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
+            normal = self.contact.normal[first:]
+            side = inside_side * (abx * normal[:, 1] - aby * normal[:, 0])
             if side.min() < 0:
                 q = int(np.argmin(side))
                 raise InstabilityError(
