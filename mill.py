@@ -862,46 +862,78 @@ def _lookup(old_keys, old_values, keys):
 _ZERO_FORCE = np.zeros(2)
 _ZERO_FORCE.flags.writeable = False
 _FIELDS = [operator.itemgetter(f) for f in range(5)]
+# The normal arrays of the last records built (``_records``): (rows, the
+# list of their row views).  A list whose records still hold exactly these
+# views, in order, has these normals (views share their memory, so an edit in
+# place shows in ``rows``), and ``_record_arrays`` reads them as ``rows``
+# instead of gathering one array per record.  Strong references: the views
+# cannot be freed and their ids reused while they are compared by identity.
+_LAST_NORMALS = (None, ())
+
+
+class _GcPaused:
+    """``with _GcPaused():`` pauses the cyclic garbage collector.  Building
+    or transposing tens of thousands of lists (records, or zip's iterators)
+    would otherwise trigger it many times over, and each collection scans
+    every young record; these objects hold no cycles."""
+
+    def __enter__(self):
+        self.collecting = gc.isenabled()
+        gc.disable()
+
+    def __exit__(self, *exc):
+        if self.collecting:
+            gc.enable()
 
 
 def _records(contacts):
     """Build the brief's contact records from ``Contacts``: the one
     per-contact Python work that the list API cannot avoid, done with C-level
-    iteration (tolist, map, zip).  The rows of ``normal`` and ``force``
-    become the records' arrays (views); with ``force`` None every record
-    gets the read-only ``_ZERO_FORCE``."""
-    # Tens of thousands of new lists would trigger the cyclic garbage
-    # collector many times over (it then scans every live record: up to half
-    # the cost); these lists hold no cycles, so it is paused meanwhile.
-    collecting = gc.isenabled()
-    gc.disable()
-    try:
+    iteration (tolist, map, zip), the garbage collector paused.  The rows of
+    ``normal`` and ``force`` become the records' arrays (views); with
+    ``force`` None every record gets the read-only ``_ZERO_FORCE``."""
+    global _LAST_NORMALS
+    with _GcPaused():
         kind, a, b, dn, dt, normal, force = contacts
         pairs = np.stack([a, b], axis=1).tolist()
         disp = np.stack([dn, dt], axis=1).tolist()
+        normal_rows = list(normal)
         force_rows = itertools.repeat(_ZERO_FORCE) if force is None else list(force)
-        return list(map(list, zip(kind.tolist(), pairs, disp, list(normal), force_rows)))
-    finally:
-        if collecting:
-            gc.enable()
+        records = list(map(list, zip(kind.tolist(), pairs, disp, normal_rows, force_rows)))
+    _LAST_NORMALS = (normal, normal_rows)
+    return records
 
 
-def _record_arrays(c, normals=True, forces=True, name="c"):
+def _record_arrays(c, normals=True, forces=True, name="c", shared_normals=False):
     """``Contacts`` read from contact records (in their order); normal and
     force are None unless asked for.  A malformed record is named in the
-    error as ``name[q]``."""
+    error as ``name[q]``.  With ``shared_normals``, ``normal`` may be the
+    array whose row views the records hold (``_LAST_NORMALS``), not a copy:
+    for reading only."""
     q = len(c)
     if q == 0:
         z, zi, z2 = np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros((0, 2))
         return Contacts(zi, zi, zi, z, z, z2 if normals else None, z2 if forces else None)
     chain = itertools.chain.from_iterable
     try:
-        force_rows = list(map(_FIELDS[4], c))  # every record has its five fields
-        kind = np.fromiter(map(_FIELDS[0], c), dtype=np.intp, count=q)
-        pair = np.fromiter(chain(map(_FIELDS[1], c)), dtype=np.intp)
-        disp = np.fromiter(chain(map(_FIELDS[2], c)), dtype=float)
-        normal = (np.concatenate(list(map(_FIELDS[3], c)), dtype=float)
-                  if normals else np.zeros(2 * q))
+        with _GcPaused():
+            # One pass over the records for their five columns (zip checks
+            # that every record has at least five fields).
+            columns = list(zip(*c))
+        if len(columns) < 5:
+            raise ValueError
+        kinds, pairs, disps, normal_rows, force_rows = columns[:5]
+        kind = np.fromiter(kinds, dtype=np.intp, count=q)
+        pair = np.fromiter(chain(pairs), dtype=np.intp)
+        disp = np.fromiter(chain(disps), dtype=float)
+        normal = np.zeros(2 * q)
+        if normals:
+            rows, views = _LAST_NORMALS
+            if shared_normals and len(views) == q and all(map(operator.is_, normal_rows,
+                                                                views)):
+                normal = rows.reshape(-1)
+            else:
+                normal = np.concatenate(normal_rows, dtype=float)
         force = np.concatenate(force_rows, dtype=float) if forces else np.zeros(2 * q)
         if not (len(pair) == len(disp) == len(normal) == len(force) == 2 * q):
             raise ValueError
@@ -1182,7 +1214,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     _check_finite_rows("v", v)
     _check_finite_rows("omega", spin)
     _, seg_velocity = segment_arrays(s)
-    contacts = _record_arrays(c, forces=False)
+    contacts = _record_arrays(c, forces=False, shared_normals=True)
     _check_contact_indices(contacts.kind, contacts.i, contacts.j, n, len(seg_velocity))
     _check_record_geometry(contacts.dn, contacts.normal, "c")
     # Work in block order, the grain pairs first: the order the fast path
