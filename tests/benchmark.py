@@ -4,6 +4,8 @@
     python tests/benchmark.py --quick             # N = 500, 1,000, 200 steps: < 1 minute
     python tests/benchmark.py --sizes 1000 4000 --repeats 1 --list-steps 50
     python tests/benchmark.py --profile 4000      # cProfile of the fast path's timed steps
+    python tests/benchmark.py --mill /tmp/base    # the same, with another tree's mill.py
+    python tests/benchmark.py --record-floor      # CPython's floor for the list records
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and it
 defines no test functions).
@@ -64,6 +66,14 @@ exec) stays below the child's own.
   of ``--repeats``, microseconds per grain-step.  Its final positions are
   checked against the fast path's after as many steps (they agree to
   round-off).
+* default scene: ``millRun.py``'s default scene (``meshes/mill.msh``, the
+  lifter mill with its default grains and time step, segments turned every
+  step), built with ``millRun.build_scene(millRun.parse_args([]))`` and
+  ``millRun.make_simulation``, spun up from rest in the child for
+  ``SCENE_SPINUP`` steps (a few seconds, so not cached), then ``--steps``
+  fast-path steps timed (median of ``--repeats``) and ``SCENE_LIST_STEPS``
+  steps of ``sim.step(k, brief_api=True)``, the list loop of
+  ``millRun.py --brief-api``; ``--no-scene`` skips it.
 * features (``--features-n``, 4,000 by default): the fast path with
   everything as above, with mu = 0, with kt = 0, with ``rotate_boundary=True``
   (segments rotated every step, as a lifter mill needs) and with the drum at
@@ -72,14 +82,39 @@ exec) stays below the child's own.
 
 The machine (processor, cores, NumPy and Python versions, load average) is
 printed first, the tables in Markdown, ready for the README.
+
+Another mill.py
+---------------
+``--mill PATH`` (a folder holding ``mill.py``, or the file) runs everything
+with that ``mill.py`` instead of this tree's, in this process and in every
+child (and that folder's ``millRun.py`` for the default scene, when it has
+one), so that a before/after pair is two runs of the same benchmark, e.g.
+``--mill /tmp/base`` for an archive of main.  The settled beds are shared:
+their cache key holds the scene's numbers, not the module's version.  The
+mill.py sha1 printed with each table says which module ran.
+
+The record floor
+----------------
+``--record-floor`` measures, on ``FLOOR_RECORDS`` synthetic records shaped
+as the N = 4,000 bed's, the least CPython work per record that the brief's
+list API implies (prepared Python values and NumPy views, C-level
+iteration: map, zip, fromiter), next to mill's own functions on the same
+records, in ns per record (median of ``--repeats``, at least 5, in one
+process): building ``[kind, [i, j], [dn, dt], normal, force]``, one NumPy
+view per record, the garbage collector's scan of the new lists, reading
+the numbers back, writing ``rec[2][1] = d; rec[4] = f`` and freeing them.
 """
 
 import argparse
 import cProfile
 import dataclasses
+import gc
 import hashlib
+import importlib.util
+import itertools
 import json
 import math
+import operator
 import os
 import platform
 import pstats
@@ -105,9 +140,32 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 import mill  # noqa: E402
 
-with open(mill.__file__, "rb") as _source:
-    # The mill.py this process runs (other work may be editing the file).
-    MILL_SHA1 = hashlib.sha1(_source.read()).hexdigest()[:10]
+
+def _sha1(path):
+    with open(path, "rb") as source:
+        return hashlib.sha1(source.read()).hexdigest()[:10]
+
+
+# The mill.py this process runs (other work may be editing the file).
+MILL_SHA1 = _sha1(mill.__file__)
+MILL_TREE = ROOT  # the folder of that mill.py (``--mill``), and of millRun.py
+
+
+def use_mill(path):
+    """Run with the mill.py at ``path`` (a folder holding it, or the file)
+    instead of this tree's: it replaces the module ``mill`` here and in
+    ``sys.modules``, so that millRun imports it too (``--mill``)."""
+    global mill, MILL_SHA1, MILL_TREE
+    path = os.path.abspath(os.path.expanduser(path))
+    if os.path.isdir(path):
+        path = os.path.join(path, "mill.py")
+    if not os.path.isfile(path):
+        raise BenchmarkError(f"--mill: no mill.py at {path}")
+    spec = importlib.util.spec_from_file_location("mill", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["mill"] = module
+    spec.loader.exec_module(module)
+    mill, MILL_SHA1, MILL_TREE = module, _sha1(path), os.path.dirname(path)
 
 # -------------------------------------------------------------- the scene ---
 RADIUS_RANGE = (0.8e-3, 1.2e-3)   # m, uniform
@@ -145,6 +203,16 @@ ROUND_OFF = 1e-8
 DEFAULT_SIZES = (250, 1000, 4000, 16000)
 QUICK = dict(sizes=(500, 1000), steps=200, repeats=1, list_steps=20, features_n=1000)
 DEFAULTS = dict(sizes=DEFAULT_SIZES, steps=2000, repeats=3, list_steps=100, features_n=4000)
+# The default millRun scene: steps from rest before the timing (the grains
+# fall from their lattice and the lifters start to carry them), and list-loop
+# steps per timed run.
+SCENE_SPINUP = 3000
+SCENE_LIST_STEPS = 200
+QUICK_SCENE = dict(spinup=300, list_steps=20)
+# --record-floor: records as many as the N = 4,000 bed's contacts, a tenth of
+# them with a wall.
+FLOOR_RECORDS = 6500
+FLOOR_GRAINS = 4000
 
 # Fast-path variants of the features table: label -> Scene.simulation keywords.
 FEATURES = {
@@ -535,6 +603,228 @@ def measure_features(scene, state, steps, repeats):
             for label, s in seconds.items()}
 
 
+def millrun_module():
+    """millRun, from the tree of the mill.py that runs (``--mill``) when it
+    has one, else from this tree; it imports ``mill`` from ``sys.modules``."""
+    path = os.path.join(MILL_TREE, "millRun.py")
+    if not os.path.isfile(path):
+        path = os.path.join(ROOT, "millRun.py")
+    spec = importlib.util.spec_from_file_location("millRun", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["millRun"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def default_scene(spinup):
+    """millRun's default scene as a Simulation spun up from rest for
+    ``spinup`` steps, and its meta data."""
+    millrun = millrun_module()
+    meta = millrun.build_scene(millrun.parse_args([]))
+    x0 = meta.pop("x0")
+    n = len(meta["radius"])
+    sim = millrun.make_simulation(meta, x0, np.zeros((n, 2)), np.zeros(n), 0.0)
+    sim.step(spinup)
+    return sim, meta
+
+
+def measure_scene(steps, repeats, list_steps, spinup):
+    """The default millRun scene's row (run in a fresh process): fast path
+    and list loop from the same spun-up state, each timed run on a copy."""
+    import copy
+    start = time.perf_counter()
+    sim0, meta = default_scene(spinup)
+    spun = time.perf_counter() - start
+    fast, rebuilds, lists = [], [], []
+    for _ in range(repeats):
+        sim = copy.deepcopy(sim0)
+        built = sim.rebuilds
+        start = time.perf_counter()
+        sim.step(steps)
+        fast.append(time.perf_counter() - start)
+        rebuilds.append(sim.rebuilds - built)
+    for _ in range(repeats if list_steps else 0):
+        sim = copy.deepcopy(sim0)
+        start = time.perf_counter()
+        sim.step(list_steps, brief_api=True)
+        lists.append(time.perf_counter() - start)
+    n = len(sim0.r)
+    result = dict(n=n, nseg=len(meta["segments"]), dt=float(meta["dt"]),
+                  omega=float(meta["omega"]), rotate_boundary=bool(sim0.rotate_boundary),
+                  spinup=spinup, spinup_seconds=spun, contacts=len(sim0.contact.kind),
+                  steps=steps, fast_seconds=fast,
+                  fast_us_step=statistics.median(fast) / steps * 1e6,
+                  fast_us=us_per_grain_step(statistics.median(fast), steps, n),
+                  rebuilds_per_1000=1000.0 * rebuilds[0] / steps, list_steps=list_steps)
+    if lists:
+        result.update(list_seconds=lists,
+                      list_us_step=statistics.median(lists) / list_steps * 1e6,
+                      list_us=us_per_grain_step(statistics.median(lists), list_steps, n))
+    return result
+
+
+def scene_table(r):
+    headers = ["default scene", "N", "segments", "contacts at start", "fast µs/step",
+               "fast µs/grain-step", "list µs/step", "list µs/grain-step",
+               "rebuilds/1000 steps"]
+    row = ["meshes/mill.msh" + (", turning segments" if r["rotate_boundary"] else ""),
+           f"{r['n']:,}", r["nseg"], r["contacts"], f"{r['fast_us_step']:.0f}",
+           f"{r['fast_us']:.2f}", f"{r['list_us_step']:.0f}" if "list_us" in r else "-",
+           f"{r['list_us']:.2f}" if "list_us" in r else "-", f"{r['rebuilds_per_1000']:.1f}"]
+    return markdown_table(headers, [row], text_columns=1)
+
+
+def _time_once(work, setup=None):
+    """Seconds of one ``work(setup())`` (``work()`` without setup), with the
+    collector emptied first and paused (``setup``'s objects stay young, for
+    the collector's scan)."""
+    gc.collect()
+    gc.disable()
+    try:
+        arg = setup() if setup else None
+        start = time.perf_counter()
+        if setup:
+            work(arg)
+        else:
+            work()
+        return time.perf_counter() - start
+    finally:
+        gc.enable()
+
+
+def _interleaved_ns(jobs, repeats, q, per=None):
+    """{name: median ns per record} of ``jobs`` {name: (work, setup)}, timed
+    round-robin ``repeats`` times after one untimed round, so that a change
+    of the machine's speed hits them alike; ``per`` {name: records} for jobs
+    of another count than ``q``."""
+    times = {name: [] for name in jobs}
+    for k in range(repeats + 1):
+        for name, (work, setup) in jobs.items():
+            seconds = _time_once(work, setup)
+            if k:
+                times[name].append(seconds)
+    per = per or {}
+    return {name: statistics.median(t) / per.get(name, q) * 1e9 for name, t in times.items()}
+
+
+def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None, steps=5):
+    """``--record-floor``: the least CPython work per contact record that the
+    brief's list API implies, against mill's helpers on the same records;
+    returns {label: (floor, mill)} in ns per record (None: not measured).
+    With ``bed`` (Scene, State), the list loop's ``steps`` steps on it are
+    timed in the same rounds, per contact and step, gc on as a user has it."""
+    rng = np.random.default_rng(seed)
+    walls = q // 10
+    kind = np.repeat(np.array([mill.GRAIN, mill.WALL], dtype=np.intp), (q - walls, walls))
+    a = rng.integers(0, n, q).astype(np.intp)
+    b = np.concatenate([rng.integers(0, n, q - walls),
+                        rng.integers(0, 300, walls)]).astype(np.intp)
+    dn, dt = -1e-5 * rng.random(q), 1e-6 * rng.standard_normal(q)
+    angle = 2 * np.pi * rng.random(q)
+    normal = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    force = rng.standard_normal((q, 2))
+    contacts = mill.Contacts(kind, a, b, dn, dt, normal, None)
+    # Prepared Python values: the floor's build makes only the lists.
+    K = kind.tolist()
+    normal_rows, force_rows = list(normal), list(force)
+    zero = np.zeros(2)
+    new_dt = (dt + 1e-9).tolist()
+    chain, repeat = itertools.chain.from_iterable, itertools.repeat
+    field = [operator.itemgetter(f) for f in range(5)]
+
+    pairs, disps = np.stack([a, b], axis=1).tolist(), np.stack([dn, dt], axis=1).tolist()
+
+    def lists():  # the records' outer lists, of prepared inner lists and views
+        return list(map(list, zip(K, pairs, disps, normal_rows, repeat(zero))))
+
+    def records():  # records as detect_contacts makes them (new numbers, views)
+        return list(map(list, zip(kind.tolist(), np.stack([a, b], axis=1).tolist(),
+                                  np.stack([dn, dt], axis=1).tolist(), list(normal),
+                                  repeat(zero))))
+
+    def read(c):  # kind, i, j, dn, dt
+        return (np.fromiter(map(field[0], c), dtype=np.intp, count=q),
+                np.fromiter(chain(map(field[1], c)), dtype=np.intp, count=2 * q),
+                np.fromiter(chain(map(field[2], c)), dtype=float, count=2 * q))
+
+    def read_normals(c):
+        return read(c), np.concatenate(list(map(field[3], c)))
+
+    def write(c):  # prepared floats and force views
+        for rec, d, f in zip(c, new_dt, force_rows):
+            rec[2][1] = d
+            rec[4] = f
+
+    def write_views(c):  # the force views made on the way (solve_contacts)
+        for rec, d, f in zip(c, new_dt, force):
+            rec[2][1] = d
+            rec[4] = f
+
+    def made():
+        return mill._records(contacts)
+
+    def mill_read_normals(c):
+        if "shared_normals" in mill._record_arrays.__code__.co_varnames:  # (newer mills)
+            return mill._record_arrays(c, forces=False, shared_normals=True)
+        return mill._record_arrays(c, forces=False)
+
+    jobs, per = {}, {}
+    if bed is not None:
+        scene, state = bed
+        sim = scene.simulation(state)
+        sim.step(steps)  # the contacts of those steps, about
+        per["loop"] = steps * len(sim.contact.kind)
+
+        def loop():
+            gc.enable()  # as the list loop runs for a user
+            run_list_loop(scene, state, steps)
+        jobs["loop"] = (loop, None)
+    t = _interleaved_ns(dict(jobs,
+        lists=(lists, None),
+        numbers=(lambda: (np.stack([a, b], axis=1).tolist(),
+                          np.stack([dn, dt], axis=1).tolist()), None),
+        views=(lambda: list(normal), None),
+        scan=(lambda c: gc.collect(0), records),
+        read=(read, records), read_normals=(read_normals, records),
+        write=(write, records), write_views=(write_views, records),
+        free=(lambda c: c.clear(), records),
+        mill_build=(made, None),
+        mill_read=(lambda c: mill._record_arrays(c, normals=False, forces=False), made),
+        mill_read_normals=(mill_read_normals, made)), repeats, q, per)
+    floor = t
+    ours = dict(build=t["mill_build"], read=t["mill_read"],
+                read_normals=t["mill_read_normals"])
+    build = floor["lists"] + floor["numbers"] + floor["views"]
+    step = (build + floor["scan"] + floor["read"] + floor["read_normals"]
+            + floor["write_views"] + floor["free"])
+    return {
+        "build: the outer lists, of prepared items (map(list, zip(...)))":
+            (floor["lists"], None),
+        "build: the inner lists [i, j], [dn, dt] and their numbers (tolist)":
+            (floor["numbers"], None),
+        "build: one NumPy view per record (list(normal))": (floor["views"], None),
+        "build: all of it (detect_contacts: _records)": (build, ours["build"]),
+        "collector: one gen-0 scan of the new records": (floor["scan"], None),
+        "read kind, i, j, dn, dt (fromiter; detect_contacts' cold)":
+            (floor["read"], ours["read"]),
+        "read them and the normals (concatenate; mill: solve_contacts' c)":
+            (floor["read_normals"], ours["read_normals"]),
+        "write back rec[2][1] = d; rec[4] = f, prepared views": (floor["write"], None),
+        "write back, making the force views (solve_contacts)": (floor["write_views"], None),
+        "free the records": (floor["free"], None),
+        "per contact and step: build, scan, read twice, write back, free": (step, None),
+    } | ({f"list loop (step_lists) on the N = {bed[0].n:,} bed, per contact and step":
+          (None, t["loop"])} if bed is not None else {})
+
+
+def floor_lines(figures, q=FLOOR_RECORDS):
+    rows = [[label, "-" if f is None else f"{f:.0f}", "-" if m is None else f"{m:.0f}"]
+            for label, (f, m) in figures.items()]
+    return [f"Record floor: {q:,} synthetic records [kind, [i, j], [dn, dt], normal, force] "
+            f"(N = {FLOOR_GRAINS:,}), ns per record, median, collector paused:",
+            markdown_table(["work per record", "floor", "mill"], rows, text_columns=1)]
+
+
 def profile_fast_path(scene, state, steps, lines=25):
     """Print cProfile's top ``lines`` functions by own time over ``steps``
     fast-path steps."""
@@ -556,6 +846,10 @@ def child_command(args, mode, n, json_out):
                "--steps", str(args.steps), "--repeats", str(args.repeats),
                "--list-steps", str(args.list_steps), "--warmup", str(args.warmup),
                "--cache", args.cache, "--json-out", json_out]
+    if args.mill:
+        command += ["--mill", args.mill]
+    if args.quick:
+        command += ["--quick"]
     return (command + (["--no-list"] if args.no_list else [])
             + (["--no-cache"] if args.no_cache else []))
 
@@ -585,7 +879,7 @@ def mill_version():
     the working tree."""
     try:
         def git(*words):
-            return subprocess.run(["git", "-C", ROOT, *words], capture_output=True,
+            return subprocess.run(["git", "-C", MILL_TREE, *words], capture_output=True,
                                   text=True, timeout=10)
         commit = git("rev-parse", "--short", "HEAD").stdout.strip()
         dirty = git("diff", "--quiet", "HEAD", "--", mill.__file__).returncode == 1
@@ -669,11 +963,15 @@ def run_all(args):
     for n in sizes:
         print(f"measuring N = {n:,} ...", flush=True)
         results.append(run_child(args, "--one", n))
+    scene = None
+    if not args.no_scene:
+        print("measuring the default millRun scene ...", flush=True)
+        scene = run_child(args, "--scene-one", 0)
     features = None
     if features_n:
         print(f"measuring the features for N = {features_n:,} ...", flush=True)
         features = run_child(args, "--features-one", features_n)
-    versions.update((r["mill_sha1"], r["mill"]) for r in results + [features] if r)
+    versions.update((r["mill_sha1"], r["mill"]) for r in results + [features, scene] if r)
 
     print("\n".join([""] + machine_lines()))
     print(f"\nFast path: sim.step({args.steps}), median of {args.repeats}; list loop: "
@@ -694,6 +992,13 @@ def run_all(args):
                      f"{r['list_vs_fast']:.1e}"
                      + (" (beyond round-off!)" if r["list_vs_fast"] > ROUND_OFF else ""))
         print(line)
+    if scene:
+        print(f"\nDefault scene (millRun.py's defaults): spun up {scene['spinup']} steps from "
+              f"rest ({scene['spinup_seconds']:.1f} s), then fast path sim.step({scene['steps']}) "
+              f"and list loop sim.step({scene['list_steps']}, brief_api=True), median of "
+              f"{args.repeats}; dt = {scene['dt'] * 1e6:.3g} µs, omega = {scene['omega']:.3g} "
+              f"rad/s, mill.py sha1 {scene['mill_sha1']}")
+        print(scene_table(scene))
     if features:
         print(f"\nFeatures, N = {features_n:,}: fast path sim.step({args.steps}), "
               f"median of {args.repeats}, mill.py sha1 {features['mill_sha1']}")
@@ -746,7 +1051,17 @@ def fit_lines(results):
 
 def run_one(args, mode, n):
     """A subprocess's work for one N (``mode`` "settle", "one" or
-    "features"), its result written as JSON to --json-out."""
+    "features"), or for the default millRun scene ("scene", ``n`` unused),
+    its result written as JSON to --json-out."""
+    if mode == "scene":
+        spinup, list_steps = ((QUICK_SCENE["spinup"], QUICK_SCENE["list_steps"]) if args.quick
+                              else (SCENE_SPINUP, SCENE_LIST_STEPS))
+        result = measure_scene(args.steps, args.repeats, 0 if args.no_list else list_steps,
+                               spinup)
+        result.update(mill=mill_version(), mill_sha1=MILL_SHA1)
+        with open(args.json_out, "w") as f:
+            json.dump(result, f)
+        return
     scene = Scene.build(n)
     if mode == "settle":
         _, result = settled_bed(scene, args.cache, args.warmup, args.no_cache)
@@ -812,6 +1127,15 @@ def parse_args(argv=None):
     p.add_argument("--features-n", type=grain_count, metavar="N",
                    help="grain count of the features table")
     p.add_argument("--no-features", action="store_true", help="skip the features table")
+    p.add_argument("--no-scene", action="store_true",
+                   help="skip the default millRun scene (meshes/mill.msh)")
+    p.add_argument("--mill", metavar="PATH",
+                   help="run with the mill.py in PATH (a folder, or the file) instead of this "
+                        "tree's, here and in the children (and PATH's millRun.py for the "
+                        "default scene), e.g. an archive of main for a before/after pair")
+    p.add_argument("--record-floor", action="store_true",
+                   help="only measure CPython's floor for building, reading and writing the "
+                        "brief's contact records (ns per record), against mill's helpers")
     p.add_argument("--profile", type=grain_count, metavar="N",
                    help="only profile the fast path's --steps steps for N grains (cProfile, "
                         "top 25 by tottime)")
@@ -824,6 +1148,7 @@ def parse_args(argv=None):
     p.add_argument("--settle-one", type=grain_count, help=argparse.SUPPRESS)
     p.add_argument("--one", type=grain_count, help=argparse.SUPPRESS)
     p.add_argument("--features-one", type=grain_count, help=argparse.SUPPRESS)
+    p.add_argument("--scene-one", type=int, help=argparse.SUPPRESS)
     p.add_argument("--json-out", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     for name, value in (QUICK if args.quick else DEFAULTS).items():
@@ -831,8 +1156,11 @@ def parse_args(argv=None):
             setattr(args, name, value)
     if args.warmup < 0:
         p.error(f"--warmup must be >= 0, got {args.warmup}")
-    if (args.settle_one or args.one or args.features_one) and not args.json_out:
-        p.error("--settle-one, --one and --features-one need --json-out")
+    if (args.settle_one or args.one or args.features_one or args.scene_one is not None) \
+            and not args.json_out:
+        p.error("--settle-one, --one, --features-one and --scene-one need --json-out")
+    if args.mill:
+        args.mill = os.path.abspath(os.path.expanduser(args.mill))
     args.cache = os.path.abspath(os.path.expanduser(args.cache))
     return args
 
@@ -840,7 +1168,16 @@ def parse_args(argv=None):
 def main(argv=None):
     args = parse_args(argv)
     try:
-        if args.settle_one:
+        if args.mill:
+            use_mill(args.mill)
+        if args.record_floor:
+            scene = Scene.build(FLOOR_GRAINS)
+            bed = load_bed(cache_path(args.cache, scene, args.warmup), scene)
+            print("\n".join(machine_lines() + [""] + floor_lines(record_floor(
+                repeats=max(5, args.repeats), bed=None if bed is None else (scene, bed[0])))))
+        elif args.scene_one is not None:
+            run_one(args, "scene", 0)
+        elif args.settle_one:
             run_one(args, "settle", args.settle_one)
         elif args.one:
             run_one(args, "one", args.one)

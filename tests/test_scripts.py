@@ -31,3 +31,25 @@ def test_benchmark_quick_prints_its_table_and_fixed_cost_fit(tmp_path):
                      str(tmp_path / "cache"), tmp_path=tmp_path)
     assert "fast path per step: t = a + b N" in out, out[-2000:]
     assert "list loop vs fast path after" in out and "beyond round-off" not in out
+    assert "Default scene" in out and "meshes/mill.msh" in out, out[-2000:]
+
+
+def test_benchmark_record_floor_prints_the_floor_next_to_mill(tmp_path):
+    out = run_script("benchmark.py", "--record-floor", "--repeats", "1", "--cache",
+                     str(tmp_path / "cache"), tmp_path=tmp_path)
+    assert "Record floor" in out and "per contact and step" in out, out[-2000:]
+
+
+def test_benchmark_runs_another_trees_mill(tmp_path):
+    """--mill loads that folder's mill.py in the children too: the sha1 they
+    report is the copy's (the copy differs from this tree's by a comment)."""
+    copy = tmp_path / "other"
+    copy.mkdir()
+    source = open(os.path.join(ROOT, "mill.py")).read() + "\n# a copy\n"
+    (copy / "mill.py").write_text(source)
+    out = run_script("benchmark.py", "--quick", "--no-features", "--no-scene", "--no-list",
+                     "--sizes", "500", "--steps", "20", "--mill", str(copy), "--cache",
+                     str(tmp_path / "cache"), tmp_path=tmp_path)
+    import hashlib
+    sha1 = hashlib.sha1(source.encode()).hexdigest()[:10]
+    assert f"mill.py sha1 {sha1}" in out, out[-2000:]
