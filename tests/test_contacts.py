@@ -1021,3 +1021,35 @@ def test_set_segments_reads_the_four_sides_of_a_square_mesh(tmp_path):
     # The segments are usable: a grain on the bottom side touches segment 0.
     (rec,) = detect(np.array([[1.0, 0.09]]), [0.1], s)
     assert rec[1] == [0, 0]
+
+
+def test_solve_contacts_reads_the_normals_the_records_hold_after_edits_in_place_or_swaps():
+    """solve_contacts takes the normals of the records detect_contacts just
+    built from the array behind their views, when the records still hold
+    those views: an edit in place of a view, a swapped-in array and a
+    reordered list must all be read as the records say."""
+    rng = np.random.default_rng(3)
+    x, r = random_packing(rng, 60, 0.8e-3, 1.5, 0.03)
+    s = square_box(0.03)
+    v, w = rng.standard_normal((len(x), 2)) * 0.01, rng.standard_normal(len(x))
+    param, dt = [[1e8, 1.0], [1e5, 0.5, 0.5]], 1e-6
+    c = detect(x, r, s)
+    assert len(c) > 3
+
+    def solved(records):  # from fresh arrays, no shared views
+        fresh = [[k, list(ij), list(d), np.array(nrm), np.array(f)] for k, ij, d, nrm, f in records]
+        return mill.solve_contacts(fresh, v, w, r, s, param, dt)
+
+    turned = np.array([[math.cos(0.1), -math.sin(0.1)], [math.sin(0.1), math.cos(0.1)]])
+    edits = {
+        "in place": lambda c: c[1][3].__setitem__(slice(None), turned @ c[1][3]),
+        "swapped": lambda c: c.__setitem__(2, c[2][:3] + [turned @ c[2][3], c[2][4]]),
+        "reordered": lambda c: c.reverse(),
+    }
+    for name, edit in edits.items():
+        c = detect(x, r, s)
+        edit(c)
+        want = solved(c)
+        got = mill.solve_contacts(c, v, w, r, s, param, dt)
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a, b, err_msg=name)
