@@ -678,12 +678,8 @@ def corner_table(g, k, vertex, ends):
     so that the normals of a grain on both faces differ by less than it.
     """
     # Every pair of candidates of one grain (g is sorted: a grain's are a run).
-    first = np.searchsorted(g, g, "left")
-    stop = np.searchsorted(g, g, "right")
-    p, position = _expand_ranges(np.arange(len(g)) + 1, stop)
-    del first
-    q = position.astype(np.intp)
-    p, q = p.astype(np.intp), q
+    p, q = _expand_ranges(np.arange(1, len(g) + 1), np.searchsorted(g, g, "right"))
+    p, q = p.astype(np.intp), q.astype(np.intp)
     kp, kq = k.take(p), k.take(q)
     # Which ends coincide: (pairs, end of p, end of q).
     pair, end_p, end_q = np.nonzero((vertex[kp][:, :, None] == vertex[kq][:, None, :])
@@ -1741,9 +1737,7 @@ class Simulation:
         # segment): a contact's two partners are two rows of it, whatever
         # their kind (``_relative_velocity``).
         self._motion = motion_table(v, w, self.boundary.velocity)
-        self._grain_motion = self._motion[:n]
-        self._velocity, self._spin = self._motion[:n, :2], self._motion[:n, 2]
-        self.boundary.velocity = self._motion[n:, :2]
+        self._link_views()
         self._radius = np.concatenate([self.r, np.zeros(len(self.boundary.ends))])
         if self.boundary.inside_side is not None and n:
             outside = _indices(~points_inside(self.x, self.boundary.ends))
@@ -1779,7 +1773,22 @@ class Simulation:
         self._wall_power = self._power_of_walls()
 
     # The grains' velocities and the contact loads, as views of the tables
-    # the step works on.
+    # the step works on.  A copy (copy.deepcopy, pickle) links its own.
+    _VIEWS = ("_grain_motion", "_velocity", "_spin")
+
+    def _link_views(self):
+        n = len(self.r)
+        self._grain_motion = self._motion[:n]
+        self._velocity, self._spin = self._motion[:n, :2], self._motion[:n, 2]
+        self.boundary.velocity = self._motion[n:, :2]
+
+    def __getstate__(self):
+        return {key: value for key, value in self.__dict__.items() if key not in self._VIEWS}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._link_views()
+
     def _set_v(self, value):
         self._velocity[...] = value
 

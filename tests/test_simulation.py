@@ -140,3 +140,24 @@ def test_step_lists_and_the_fast_path_agree_with_omega_of_either_shape(omega_sha
                                DT)
     assert t.shape == omega_shape
     np.testing.assert_allclose(t.reshape(-1), sim.torque, rtol=1e-12)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copied_simulation_steps_exactly_as_the_original(how):
+    """Simulation keeps v, w and the walls' velocities as views of one table;
+    a copy must link its own views, not step stale ones (a copy that lost the
+    link drifts with velocities its kicks never change)."""
+    import copy
+    import pickle
+    x, r = two_grains_on_a_floor()
+    v0 = np.array([[0.1, -0.2], [0.0, 0.0]])
+    sim = mill.Simulation(x, v0, np.zeros(2), r, 2500.0, floor(), PARAM, DT,
+                          omega_wall=3.0, rotate_boundary=True)
+    sim.step(20)
+    twin = copy.deepcopy(sim) if how == "deepcopy" else pickle.loads(pickle.dumps(sim))
+    sim.step(200)
+    twin.step(200)
+    assert np.count_nonzero(sim.v) and sim.steps == twin.steps
+    for name in ("x", "v", "w", "force", "torque"):
+        np.testing.assert_array_equal(getattr(twin, name), getattr(sim, name), err_msg=name)
+    assert twin.wall_work == sim.wall_work
