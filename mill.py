@@ -489,7 +489,9 @@ def wall_pairs(x, r, ends, reach=0.0):
     seg_hi = np.maximum(ends[:, 0], ends[:, 1]) + grow
     lo = np.minimum(_bounds(x)[0], _bounds(seg_lo)[0])
     hi = np.maximum(_bounds(x)[1], _bounds(seg_hi)[1])
-    cell = max(2.0 * grow, float(np.median(np.abs(ends[:, 1] - ends[:, 0]).max(axis=1))))
+    extent = np.abs(ends[:, 1] - ends[:, 0]).max(axis=1)
+    middle = len(extent) // 2  # (a median of the segments' extents, without np.median's wrapper)
+    cell = max(2.0 * grow, float(np.partition(extent, middle)[middle]))
     grid = _CellGrid(lo, hi, cell)
     c_lo, c_hi = grid.coords(seg_lo), grid.coords(seg_hi)
     # Every segment covers a rectangle of cells: list (cell, segment) entries.
@@ -526,8 +528,9 @@ class _CellGrid:
         c = np.empty(points.shape, dtype=np.int64)
         for axis in (0, 1):  # column by column (see speed idioms)
             c[:, axis] = np.floor((points[:, axis] - self.lo[axis]) / self.cell)
-        np.clip(c[:, 0], 1, self.shape[0] - 2, out=c[:, 0])
-        np.clip(c[:, 1], 1, self.shape[1] - 2, out=c[:, 1])
+        for axis in (0, 1):  # a clip to the cells inside the margin (see speed idioms)
+            np.minimum(np.maximum(c[:, axis], 1, out=c[:, axis]), self.shape[axis] - 2,
+                       out=c[:, axis])
         return c
 
     def keys(self, points):
@@ -1255,7 +1258,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
         -dn, contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
     wrench, reaction = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
-    force = wrench[:, :2]
+    force = wrench[:2].T
     record_force = np.empty((len(c), 2))
     record_force[order] = force
     record_displacement = np.empty(len(c))
@@ -1263,8 +1266,8 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     for rec, d, fv in zip(c, record_displacement.tolist(), record_force):
         rec[2][1] = d
         rec[4] = fv
-    total = sum_wrenches(n, wrench_bins(a), wrench, wrench_bins(b[:ng]), reaction)
-    return total[:, :2].copy(), total[:, 2].reshape(omega.shape)
+    total = sum_wrenches(n, a, wrench, b[:ng], reaction)
+    return total[:2].T.copy(), total[2].reshape(omega.shape)
 
 
 def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
@@ -1292,8 +1295,8 @@ def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
     n = len(r)
     partner = np.concatenate([b[:ng], b[ng:] + n])
     radius = np.concatenate([r, np.zeros(len(seg_velocity))])
-    u_n, u_t, arm_a, arm_b = _relative_velocity(a, partner, normal, dn,
-                                                motion_table(v, w, seg_velocity), radius)
+    u_n, u_t, arm_a, arm_b, _ = _relative_velocity(a, partner, normal, dn,
+                                                   motion_table(v, w, seg_velocity), radius)
     return u_n, u_t, arm_a, arm_b[:ng]
 
 
@@ -1313,14 +1316,15 @@ def motion_table(v, w, seg_velocity):
 def _relative_velocity(a, partner, normal, dn, motion, radius):
     """``relative_velocity`` on the table of every body: grain a (q,) and
     its partner (q,), a row of ``motion_table`` (n + k for segment k), with
-    the bodies' radii (n + nseg,) (0 for a segment).  Returns u_n, u_t and
-    the lever arms of both (q,); a segment's arm multiplies its zero spin."""
+    the bodies' radii (n + nseg,) (0 for a segment).  Returns u_n, u_t, the
+    lever arms of both (q,) (a segment's multiplies its zero spin) and the
+    partners' rows of ``motion`` (q, 3)."""
     motion_a, motion_b = _take(motion, a), _take(motion, partner)
     dv = motion_a - motion_b  # (its spin column is not used)
     arm_a = lever_arm(radius, a, dn)
     arm_b = lever_arm(radius, partner, dn)
     spin = arm_a * motion_a[:, 2] + arm_b * motion_b[:, 2]
-    return (*_normal_tangential(dv, normal, spin), arm_a, arm_b)
+    return (*_normal_tangential(dv, normal, spin), arm_a, arm_b, motion_b)
 
 
 def lever_arm(r, grains, dn):
@@ -1342,17 +1346,19 @@ def _normal_tangential(dv, normal, spin):
 
 
 def contact_force_vectors(normal, fn, ft, out=None):
-    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m,
-    written into ``out`` (q, 2) when given."""
+    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m:
+    the transposed view of its components (2, q), written into ``out``
+    (2, q) when given."""
     nx, ny = normal[:, 0], normal[:, 1]
-    force = np.empty((len(normal), 2)) if out is None else out
-    np.subtract(fn * nx, ft * ny, out=force[:, 0])
-    np.add(fn * ny, ft * nx, out=force[:, 1])
-    return force
+    force = np.empty((2, len(normal))) if out is None else out
+    np.subtract(fn * nx, ft * ny, out=force[0])
+    np.add(fn * ny, ft * nx, out=force[1])
+    return force.T
 
 
 def contact_wrenches(normal, fn, ft, arm_a, arm_b, ng):
-    """What each contact does to its grains, as rows [f_x, f_y, torque].
+    """What each contact does to its grains: the components f_x, f_y and
+    the torque, each a row of contacts (3, q) (contiguous rows).
 
     Parameters
     ----------
@@ -1362,60 +1368,52 @@ def contact_wrenches(normal, fn, ft, arm_a, arm_b, ng):
 
     Returns
     -------
-    wrench : (q, 3) the force fn*n + ft*t on grain i and its torque
-    -(r_i + dn/2) ft; reaction : (ng, 3) minus the wrench on grain j of each
+    wrench : (3, q) the force fn*n + ft*t on grain i and its torque
+    -(r_i + dn/2) ft; reaction : (3, ng) minus the wrench on grain j of each
     grain pair: the same force and the torque +(r_j + dn/2) ft (the torque on
     j, -(r_j + dn/2) ft, has the sign of i's), so that ``sum_wrenches``
     subtracts one table.
     """
-    wrench = np.empty((len(normal), 3))
-    contact_force_vectors(normal, fn, ft, out=wrench[:, :2])
-    np.multiply(-arm_a, ft, out=wrench[:, 2])
-    reaction = np.empty((ng, 3))
-    reaction[:, :2] = wrench[:ng, :2]
-    np.multiply(arm_b[:ng], ft[:ng], out=reaction[:, 2])
+    wrench = np.empty((3, len(normal)))
+    contact_force_vectors(normal, fn, ft, out=wrench[:2])
+    np.multiply(-arm_a, ft, out=wrench[2])
+    reaction = np.empty((3, ng))
+    reaction[:2] = wrench[:2, :ng]
+    np.multiply(arm_b[:ng], ft[:ng], out=reaction[2])
     return wrench, reaction
 
 
-_WRENCH_COLUMNS = np.arange(3)
-
-
-def wrench_bins(grains):
-    """The bins 3*g + (0, 1, 2) (q, 3) of the wrench rows of ``grains`` (q,)
-    in ``sum_wrenches``' flat sums."""
-    return 3 * grains[:, None] + _WRENCH_COLUMNS
-
-
-def sum_wrenches(n, bins_a, wrench, bins_j, reaction):
+def sum_wrenches(n, a, wrench, j, reaction):
     """Add up the contacts' wrenches on the n grains with one np.bincount for
     the grains i and one for the grains j (each sums in contact order, as a
-    bincount per column would).
+    bincount per component would).
 
     Parameters
     ----------
-    bins_a : (q, 3) ``wrench_bins`` of the grains i of the contacts; wrench :
-        (q, 3) ``contact_wrenches``' rows.  bins_j : (ng, 3) those of the
-        grain pairs' grains j; reaction : (ng, 3) minus their wrenches.
+    a : (q,) the grains i of the contacts; wrench : (3, q) ``contact_wrenches``'
+        rows.  j : (ng,) the grain pairs' grains j; reaction : (3, ng) minus
+        their wrenches.
 
-    Returns (n, 3): the net force (x, y), N/m, and torque, N m/m, of each grain.
+    Returns (3, n): the net force (x, y), N/m, and torque, N m/m, of each
+    grain, as rows.
     """
-    if len(wrench) == 0:  # (np.bincount of nothing is an integer array)
-        return np.zeros((n, 3))
-    total = np.bincount(bins_a.ravel(), wrench.ravel(), 3 * n)
-    if len(reaction):
-        total -= np.bincount(bins_j.ravel(), reaction.ravel(), 3 * n)
-    return total.reshape(n, 3)
+    if wrench.shape[1] == 0:  # (np.bincount of nothing is an integer array)
+        return np.zeros((3, n))
+    rows = _WRENCH_ROWS * n  # the bin of component c of grain g is c*n + g
+    total = np.bincount((a + rows).ravel(), wrench.ravel(), 3 * n)
+    if len(j):
+        total -= np.bincount((j + rows).ravel(), reaction.ravel(), 3 * n)
+    return total.reshape(3, n)
 
 
-def wall_power(contacts, seg_velocity, first=None):
-    """Power of the moving segments on the grains they push, sum F.v_segment,
-    W/m, for ``Contacts`` with the grain pairs first; ``first``: the row of
-    the first wall contact, when known (else ``_first_wall``)."""
-    if first is None:
-        first = _first_wall(contacts)
-    vw = _take(seg_velocity, contacts.j[first:])
-    force = contacts.force[first:]
-    return float(np.dot(force[:, 0], vw[:, 0]) + np.dot(force[:, 1], vw[:, 1]))
+_WRENCH_ROWS = np.arange(3).reshape(3, 1)
+
+
+def wall_power(force, velocity):
+    """Power of moving segments on the grains they push, sum F.v_segment,
+    W/m, for the wall contacts' forces (q, 2) and their segments' velocities
+    (q, 2)."""
+    return float((force * velocity).sum())
 
 
 def _first_wall(contacts):
@@ -1582,7 +1580,6 @@ class NeighbourList:
     partner : (p + pw,) the row of b in the simulation's table of body
         velocities (``motion_table``): j, or n + k for segment k.
     radius_sum : (p + pw,) r_i + r_j, then r_g, m.
-    bins_a, bins_j : ``wrench_bins`` of the grains a and j.
     corners : the grain-segment pairs' ``corner_table``.
     frames : ``segment_frames`` of the segments k (for fixed segments).
     inside_side : (pw,) the boundary's ``inside_side`` of the segments k, or None.
@@ -1603,7 +1600,6 @@ class NeighbourList:
         self.i, self.j, self.g, self.k = self.a[:p], self.b[:p], self.a[p:], self.b[p:]
         self.partner = np.concatenate([j, k + n])
         self.radius_sum = np.concatenate([r.take(i) + r.take(j), r.take(g)])
-        self.bins_a, self.bins_j = wrench_bins(self.a), wrench_bins(j)
         self.corners = corner_table(g, k, boundary.vertex, boundary.ends)
         self.frames = segment_frames(_take(boundary.ends, k))
         self.inside_side = (None if boundary.inside_side is None
@@ -1796,16 +1792,16 @@ class Simulation:
         self._spin[...] = np.reshape(value, -1)
 
     def _set_force(self, value):
-        self._load[:, :2] = value
+        self._load[:2] = np.transpose(value)
 
     def _set_torque(self, value):
-        self._load[:, 2] = np.reshape(value, -1)
+        self._load[2] = np.reshape(value, -1)
 
     v = property(lambda self: self._velocity, _set_v, doc="(n, 2) velocities, m/s.")
     w = property(lambda self: self._spin, _set_w, doc="(n,) spins, rad/s.")
-    force = property(lambda self: self._load[:, :2], _set_force,
+    force = property(lambda self: self._load[:2].T, _set_force,
                      doc="(n, 2) contact forces on the grains, N/m.")
-    torque = property(lambda self: self._load[:, 2], _set_torque,
+    torque = property(lambda self: self._load[2], _set_torque,
                       doc="(n,) contact torques on the grains, N m/m.")
 
     # The boundary's arrays, under the names the brief's functions use.
@@ -1835,7 +1831,7 @@ class Simulation:
         inverse_inertia, gravity = self._kick_terms
         kick, drift = np.empty(self._grain_motion.shape), np.empty(x.shape)
         for _ in range(int(nsteps)):
-            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
+            _kick(self._grain_motion, self._load.T, inverse_inertia, gravity, h, kick)  # kick
             x += np.multiply(velocity, dt, out=drift)                                # drift
             self._advance_clock_and_boundary()                                       # boundary
             self._check_speed(drift)
@@ -1843,7 +1839,7 @@ class Simulation:
                 self._build_neighbours(self.contact)
             self._load = self._contact_forces()                                 # forces
             self._check_state()
-            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
+            _kick(self._grain_motion, self._load.T, inverse_inertia, gravity, h, kick)  # kick
             self._add_wall_work()
 
     def _step_with_lists(self, nsteps):
@@ -1880,7 +1876,10 @@ class Simulation:
         """Power of the moving walls on the grains, sum F.v_wall, W/m."""
         if self.omega_wall == 0.0:
             return 0.0
-        return wall_power(self.contact, self.boundary.velocity, self._first_wall)
+        if self._records is None:
+            return self._power  # (taken with the forces)
+        first, c = self._first_wall, self.contact
+        return wall_power(c.force[first:], _take(self.boundary.velocity, c.j[first:]))
 
     # -- neighbour list and forces -----------------------------------------
     def _build_neighbours(self, history=None):
@@ -1907,8 +1906,8 @@ class Simulation:
         displacement = nl.displacement.take(rows)
         if commit:
             self._carry_along_wall(rows[ng:], a[ng:], b[ng:], normal[ng:], displacement, ng)
-        u_n, u_t, arm_a, arm_b = _relative_velocity(a, partner, normal, dn, self._motion,
-                                                    self._radius)
+        u_n, u_t, arm_a, arm_b, motion_b = _relative_velocity(a, partner, normal, dn,
+                                                              self._motion, self._radius)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
                                                       self.gn, self.kt, self.gt, self.mu,
                                                       self.dt)
@@ -1916,12 +1915,13 @@ class Simulation:
         if commit:
             displacement = advanced
             nl.keep_displacements(rows, displacement)
-        self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal,
-                                wrench[:, :2])
+        force = wrench[:2].T
+        self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
         self._first_wall = ng
         self._wall_rows = rows[ng:]
-        return sum_wrenches(len(self.r), _take(nl.bins_a, rows), wrench,
-                            _take(nl.bins_j, rows[:ng]), reaction)
+        if self.omega_wall != 0.0:  # (the partners of the wall contacts are their segments)
+            self._power = wall_power(force[ng:], motion_b[ng:, :2])
+        return sum_wrenches(len(self.r), a, wrench, b[:ng], reaction)
 
     def _carry_along_wall(self, wall, g, k, normal, displacement, first):
         """Wall contacts (g, k, normal) that start at this step take the
