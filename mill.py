@@ -651,7 +651,9 @@ def touching_contacts(x, i, j, g, frames, radius_sum, corners):
     ng = int(rows.searchsorted(p))
     d, dist = _take(d, rows), dist.take(rows)
     if len(rows) and dist.min() > 0:
-        normal = d / dist[:, None]
+        normal = np.empty_like(d)  # (column by column: see speed idioms)
+        np.divide(d[:, 0], dist, out=normal[:, 0])
+        np.divide(d[:, 1], dist, out=normal[:, 1])
     else:  # (a defined direction where a centre lies on the other's centre or segment)
         walls = rows[ng:] - p
         normal = np.concatenate([_unit(d[:ng], dist[:ng]),
@@ -1258,7 +1260,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
         -dn, contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
     wrench, reaction = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
-    force = wrench[:2].T
+    force = wrench[:, :2]
     record_force = np.empty((len(c), 2))
     record_force[order] = force
     record_displacement = np.empty(len(c))
@@ -1266,8 +1268,8 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     for rec, d, fv in zip(c, record_displacement.tolist(), record_force):
         rec[2][1] = d
         rec[4] = fv
-    total = sum_wrenches(n, a, wrench, b[:ng], reaction)
-    return total[:2].T.copy(), total[2].reshape(omega.shape)
+    total = sum_wrenches(n, wrench_bins(a), wrench, wrench_bins(b[:ng]), reaction)
+    return total[:, :2].copy(), total[:, 2].reshape(omega.shape)
 
 
 def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
@@ -1346,19 +1348,17 @@ def _normal_tangential(dv, normal, spin):
 
 
 def contact_force_vectors(normal, fn, ft, out=None):
-    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m:
-    the transposed view of its components (2, q), written into ``out``
-    (2, q) when given."""
+    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m,
+    written into ``out`` (q, 2) when given."""
     nx, ny = normal[:, 0], normal[:, 1]
-    force = np.empty((2, len(normal))) if out is None else out
-    np.subtract(fn * nx, ft * ny, out=force[0])
-    np.add(fn * ny, ft * nx, out=force[1])
-    return force.T
+    force = np.empty((len(normal), 2)) if out is None else out
+    np.subtract(fn * nx, ft * ny, out=force[:, 0])
+    np.add(fn * ny, ft * nx, out=force[:, 1])
+    return force
 
 
 def contact_wrenches(normal, fn, ft, arm_a, arm_b, ng):
-    """What each contact does to its grains: the components f_x, f_y and
-    the torque, each a row of contacts (3, q) (contiguous rows).
+    """What each contact does to its grains, as rows [f_x, f_y, torque].
 
     Parameters
     ----------
@@ -1368,45 +1368,49 @@ def contact_wrenches(normal, fn, ft, arm_a, arm_b, ng):
 
     Returns
     -------
-    wrench : (3, q) the force fn*n + ft*t on grain i and its torque
-    -(r_i + dn/2) ft; reaction : (3, ng) minus the wrench on grain j of each
+    wrench : (q, 3) the force fn*n + ft*t on grain i and its torque
+    -(r_i + dn/2) ft; reaction : (ng, 3) minus the wrench on grain j of each
     grain pair: the same force and the torque +(r_j + dn/2) ft (the torque on
     j, -(r_j + dn/2) ft, has the sign of i's), so that ``sum_wrenches``
     subtracts one table.
     """
-    wrench = np.empty((3, len(normal)))
-    contact_force_vectors(normal, fn, ft, out=wrench[:2])
-    np.multiply(-arm_a, ft, out=wrench[2])
-    reaction = np.empty((3, ng))
-    reaction[:2] = wrench[:2, :ng]
-    np.multiply(arm_b[:ng], ft[:ng], out=reaction[2])
+    wrench = np.empty((len(normal), 3))
+    contact_force_vectors(normal, fn, ft, out=wrench[:, :2])
+    np.multiply(-arm_a, ft, out=wrench[:, 2])
+    reaction = np.empty((ng, 3))
+    reaction[:, :2] = wrench[:ng, :2]
+    np.multiply(arm_b[:ng], ft[:ng], out=reaction[:, 2])
     return wrench, reaction
 
 
-def sum_wrenches(n, a, wrench, j, reaction):
+_WRENCH_COLUMNS = np.arange(3)
+
+
+def wrench_bins(grains):
+    """The bins 3*g + (0, 1, 2) (q, 3) of the wrench rows of ``grains`` (q,)
+    in ``sum_wrenches``' flat sums (the neighbour list keeps its candidates')."""
+    return 3 * grains[:, None] + _WRENCH_COLUMNS
+
+
+def sum_wrenches(n, bins_a, wrench, bins_j, reaction):
     """Add up the contacts' wrenches on the n grains with one np.bincount for
     the grains i and one for the grains j (each sums in contact order, as a
-    bincount per component would).
+    bincount per column would, into one grain's three entries side by side).
 
     Parameters
     ----------
-    a : (q,) the grains i of the contacts; wrench : (3, q) ``contact_wrenches``'
-        rows.  j : (ng,) the grain pairs' grains j; reaction : (3, ng) minus
-        their wrenches.
+    bins_a : (q, 3) ``wrench_bins`` of the grains i of the contacts; wrench :
+        (q, 3) ``contact_wrenches``' rows.  bins_j : (ng, 3) those of the
+        grain pairs' grains j; reaction : (ng, 3) minus their wrenches.
 
-    Returns (3, n): the net force (x, y), N/m, and torque, N m/m, of each
-    grain, as rows.
+    Returns (n, 3): the net force (x, y), N/m, and torque, N m/m, of each grain.
     """
-    if wrench.shape[1] == 0:  # (np.bincount of nothing is an integer array)
-        return np.zeros((3, n))
-    rows = _WRENCH_ROWS * n  # the bin of component c of grain g is c*n + g
-    total = np.bincount((a + rows).ravel(), wrench.ravel(), 3 * n)
-    if len(j):
-        total -= np.bincount((j + rows).ravel(), reaction.ravel(), 3 * n)
-    return total.reshape(3, n)
-
-
-_WRENCH_ROWS = np.arange(3).reshape(3, 1)
+    if len(wrench) == 0:  # (np.bincount of nothing is an integer array)
+        return np.zeros((n, 3))
+    total = np.bincount(bins_a.ravel(), wrench.ravel(), 3 * n)
+    if len(reaction):
+        total -= np.bincount(bins_j.ravel(), reaction.ravel(), 3 * n)
+    return total.reshape(n, 3)
 
 
 def wall_power(force, velocity):
@@ -1580,6 +1584,7 @@ class NeighbourList:
     partner : (p + pw,) the row of b in the simulation's table of body
         velocities (``motion_table``): j, or n + k for segment k.
     radius_sum : (p + pw,) r_i + r_j, then r_g, m.
+    bins_a, bins_j : ``wrench_bins`` of the grains a and j.
     corners : the grain-segment pairs' ``corner_table``.
     frames : ``segment_frames`` of the segments k (for fixed segments).
     inside_side : (pw,) the boundary's ``inside_side`` of the segments k, or None.
@@ -1600,6 +1605,7 @@ class NeighbourList:
         self.i, self.j, self.g, self.k = self.a[:p], self.b[:p], self.a[p:], self.b[p:]
         self.partner = np.concatenate([j, k + n])
         self.radius_sum = np.concatenate([r.take(i) + r.take(j), r.take(g)])
+        self.bins_a, self.bins_j = wrench_bins(self.a), wrench_bins(j)
         self.corners = corner_table(g, k, boundary.vertex, boundary.ends)
         self.frames = segment_frames(_take(boundary.ends, k))
         self.inside_side = (None if boundary.inside_side is None
@@ -1792,16 +1798,16 @@ class Simulation:
         self._spin[...] = np.reshape(value, -1)
 
     def _set_force(self, value):
-        self._load[:2] = np.transpose(value)
+        self._load[:, :2] = value
 
     def _set_torque(self, value):
-        self._load[2] = np.reshape(value, -1)
+        self._load[:, 2] = np.reshape(value, -1)
 
     v = property(lambda self: self._velocity, _set_v, doc="(n, 2) velocities, m/s.")
     w = property(lambda self: self._spin, _set_w, doc="(n,) spins, rad/s.")
-    force = property(lambda self: self._load[:2].T, _set_force,
+    force = property(lambda self: self._load[:, :2], _set_force,
                      doc="(n, 2) contact forces on the grains, N/m.")
-    torque = property(lambda self: self._load[2], _set_torque,
+    torque = property(lambda self: self._load[:, 2], _set_torque,
                       doc="(n,) contact torques on the grains, N m/m.")
 
     # The boundary's arrays, under the names the brief's functions use.
@@ -1831,7 +1837,7 @@ class Simulation:
         inverse_inertia, gravity = self._kick_terms
         kick, drift = np.empty(self._grain_motion.shape), np.empty(x.shape)
         for _ in range(int(nsteps)):
-            _kick(self._grain_motion, self._load.T, inverse_inertia, gravity, h, kick)  # kick
+            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
             x += np.multiply(velocity, dt, out=drift)                                # drift
             self._advance_clock_and_boundary()                                       # boundary
             self._check_speed(drift)
@@ -1839,7 +1845,7 @@ class Simulation:
                 self._build_neighbours(self.contact)
             self._load = self._contact_forces()                                 # forces
             self._check_state()
-            _kick(self._grain_motion, self._load.T, inverse_inertia, gravity, h, kick)  # kick
+            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
             self._add_wall_work()
 
     def _step_with_lists(self, nsteps):
@@ -1915,13 +1921,14 @@ class Simulation:
         if commit:
             displacement = advanced
             nl.keep_displacements(rows, displacement)
-        force = wrench[:2].T
+        force = wrench[:, :2]
         self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
         self._first_wall = ng
         self._wall_rows = rows[ng:]
         if self.omega_wall != 0.0:  # (the partners of the wall contacts are their segments)
             self._power = wall_power(force[ng:], motion_b[ng:, :2])
-        return sum_wrenches(len(self.r), a, wrench, b[:ng], reaction)
+        return sum_wrenches(len(self.r), _take(nl.bins_a, rows), wrench,
+                            _take(nl.bins_j, rows[:ng]), reaction)
 
     def _carry_along_wall(self, wall, g, k, normal, displacement, first):
         """Wall contacts (g, k, normal) that start at this step take the
