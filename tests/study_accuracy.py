@@ -144,6 +144,7 @@ import inspect
 import json
 import math
 import os
+import pickle
 import platform
 import sys
 import tempfile
@@ -207,7 +208,8 @@ SIGNIFICANCE = 3.0
 class Plan:
     """The sizes of one study (the full one or ``--quick``)."""
 
-    steps_per_contact: tuple      # k of dt = t_c/k, coarse to fine
+    steps_per_contact: tuple      # k of dt = t_c/k in the drum, coarse to fine
+    collision_steps: tuple        # k of dt = t_c/k in the collision, coarse to fine
     kn_values: tuple              # N/m^1.5, soft to stiff
     grains: int
     warmup: float                 # s turning before the bed is cached
@@ -215,13 +217,18 @@ class Plan:
     duration: float               # s of each run measured
     sample_interval: float        # s between samples
     phases: int                   # start phases per collision
+    replicas: int                 # independent start states of the time-step sweep
+    replica_spacing: float        # s turning between two start states
+    kn_replicas: int              # of those, the stiffness sweep's
 
 
-FULL = Plan(steps_per_contact=(5, 10, 20, 50, 100), kn_values=(1e6, 1e7, 1e8, 1e9),
-            grains=400, warmup=0.6, transient=0.05, duration=0.6, sample_interval=2.5e-3,
-            phases=8)
-QUICK = Plan(steps_per_contact=(10, 50), kn_values=(1e7, 1e8), grains=150, warmup=0.05,
-             transient=0.02, duration=0.08, sample_interval=2e-3, phases=4)
+FULL = Plan(steps_per_contact=(5, 10, 20, 30, 100), collision_steps=(5, 10, 20, 30, 50, 100),
+            kn_values=(1e6, 1e7, 1e8, 1e9), grains=400, warmup=0.6, transient=0.05,
+            duration=0.6, sample_interval=2.5e-3, phases=8, replicas=8, replica_spacing=0.3,
+            kn_replicas=1)
+QUICK = Plan(steps_per_contact=(10, 30), collision_steps=(10, 30), kn_values=(1e7, 1e8),
+             grains=150, warmup=0.05, transient=0.02, duration=0.06, sample_interval=2e-3,
+             phases=4, replicas=3, replica_spacing=0.02, kn_replicas=1)
 
 
 class StudyError(Exception):
@@ -376,7 +383,7 @@ def collision_study(plan):
     for case in cases.values():
         case["rows"] = [CollisionRow(k, tc / k, [simulate_collision(kn, case["gn"], tc / k, p)
                                                  for p in phases], case["reference"])
-                        for k in tuple(plan.steps_per_contact) + (CONVERGED_STEPS,)]
+                        for k in tuple(plan.collision_steps) + (CONVERGED_STEPS,)]
     return dict(cases, kn=kn, m_eff=m_eff, tc=tc, phases=plan.phases)
 
 
@@ -624,12 +631,14 @@ def mean_and_noise(samples, batches=BATCHES):
 
 @dataclasses.dataclass
 class DrumRun:
-    """One run of a sweep: its settings, means and standard errors of the
-    QUANTITIES, peak overlap, cost, or why it stopped."""
+    """One setting of a sweep, run from each of the study's start states
+    (replicas): its settings, means and standard errors of the QUANTITIES
+    over the replicas, peak overlap, cost, or why it stopped."""
 
     kn: float
     steps_per_contact: int
     dt: float
+    replicas: list = dataclasses.field(default_factory=list)  # of dict(mean, noise)
     mean: dict = None
     noise: dict = None
     peak_overlap: float = None
@@ -638,56 +647,102 @@ class DrumRun:
 
     def error(self, quantity, reference):
         """Error of ``quantity`` against the run ``reference`` and its noise
-        (the combined standard error of the two means), in the error unit."""
+        (the standard error of the difference), in the error unit."""
         return difference(self, reference, quantity)
+
+    def combine(self):
+        """Set ``mean`` and ``noise`` from the replicas: the mean of the
+        replicas' time means, and its standard error, from the spread of
+        those means when there are at least MIN_SPREAD replicas (they are
+        independent: honest whatever the time correlation within a run),
+        else from the replicas' batch means."""
+        self.mean, self.noise = {}, {}
+        for q in QUANTITIES:
+            means = np.array([rep["mean"][q.key] for rep in self.replicas])
+            self.mean[q.key] = float(means.mean())
+            if len(means) >= MIN_SPREAD:
+                self.noise[q.key] = float(means.std(ddof=1) / math.sqrt(len(means)))
+            else:
+                self.noise[q.key] = float(math.sqrt(sum(rep["noise"][q.key] ** 2
+                                                        for rep in self.replicas))
+                                          / len(means))
+
+    def subset(self, count):
+        """This run restricted to its first ``count`` replicas."""
+        run = dataclasses.replace(self, replicas=self.replicas[:count])
+        if not run.unstable:
+            run.combine()
+        return run
+
+
+# Replicas from which a standard error is taken from their spread (below it,
+# from the batch means within each run).
+MIN_SPREAD = 3
 
 
 def difference(run, reference, quantity):
     """``run``'s mean of ``quantity`` less ``reference``'s, and the standard
-    error of that difference (the two runs' combined), in the quantity's
-    error unit (percent of the reference's mean when it is relative)."""
+    error of that difference, in the quantity's error unit (percent of the
+    reference's mean when it is relative).
+
+    When both ran from the same MIN_SPREAD or more start states, the
+    difference is paired: the mean of the replicas' differences, and the
+    standard error from their spread (a pair starts from one state, so it
+    shares its first moments; the spread counts that correlation in).
+    Else the two means' standard errors are combined as independent."""
     q, ref = quantity.key, reference
     scale = 100.0 / abs(ref.mean[q]) if quantity.relative else 1.0
+    pairs = min(len(run.replicas), len(ref.replicas))
+    if pairs >= MIN_SPREAD and len(run.replicas) == len(ref.replicas):
+        d = np.array([a["mean"][q] - b["mean"][q] for a, b in zip(run.replicas, ref.replicas)])
+        return float(d.mean()) * scale, float(d.std(ddof=1) / math.sqrt(pairs)) * scale
     return ((run.mean[q] - ref.mean[q]) * scale,
             math.hypot(run.noise[q], ref.noise[q]) * scale)
 
 
-def run_drum(drum, state, plan, kn, steps_per_contact):
-    """Run the drum from ``state`` at stiffness kn with dt = t_c/k; leave out
-    plan.transient, then sample the bed every plan.sample_interval for
-    plan.duration.  Returns a DrumRun (``unstable`` set if it went unstable)."""
+def run_drum(drum, states, plan, kn, steps_per_contact):
+    """Run the drum from each of ``states`` at stiffness kn with dt = t_c/k;
+    leave out plan.transient, then sample the bed every plan.sample_interval
+    for plan.duration.  Returns a DrumRun (``unstable`` set if any replica
+    went unstable)."""
     dt = drum.contact_time(kn) / steps_per_contact
     run = DrumRun(kn, steps_per_contact, dt)
     per_sample = max(1, int(round(plan.sample_interval / dt)))
-    samples, seconds = [], 0.0
-    try:
-        sim = drum.simulation(state, kn, dt)
+    seconds, simulated, peak = 0.0, 0.0, 0.0
+    for state in states:
+        samples = []
+        try:
+            sim = drum.simulation(state, kn, dt)
 
-        def advance(steps):
-            nonlocal seconds
-            start = time.perf_counter()
-            sim.step(steps)
-            seconds += time.perf_counter() - start
-            sim.check_energy()  # as millRun does: a run that creates energy is unstable
+            def advance(steps):
+                nonlocal seconds
+                start = time.perf_counter()
+                sim.step(steps)
+                seconds += time.perf_counter() - start
+                sim.check_energy()  # as millRun does: a run that creates energy is unstable
 
-        transient = int(round(plan.transient / dt))
-        for _ in range(transient // per_sample):  # in chunks: stop an unstable run early
-            advance(per_sample)
-        advance(transient % per_sample)
-        for _ in range(max(1, int(round(plan.duration / (per_sample * dt))))):
-            advance(per_sample)
-            samples.append(bed_measures(sim, drum.radius))
-    except mill.InstabilityError as err:
-        run.unstable = str(err)
-        return run
-    except ValueError as err:  # a start the Simulation refuses
-        run.unstable = f"refused at the start: {err}"
-        return run
-    run.seconds_per_second = seconds / sim.time
-    run.mean, run.noise = {}, {}
-    for q in QUANTITIES:
-        run.mean[q.key], run.noise[q.key] = mean_and_noise([s[q.key] for s in samples])
-    run.peak_overlap = max(s["overlap"] for s in samples)
+            transient = int(round(plan.transient / dt))
+            for _ in range(transient // per_sample):  # in chunks: stop an unstable run early
+                advance(per_sample)
+            advance(transient % per_sample)
+            for _ in range(max(1, int(round(plan.duration / (per_sample * dt))))):
+                advance(per_sample)
+                samples.append(bed_measures(sim, drum.radius))
+        except mill.InstabilityError as err:
+            run.unstable = str(err)
+            return run
+        except ValueError as err:  # a start the Simulation refuses
+            run.unstable = f"refused at the start: {err}"
+            return run
+        simulated += sim.time
+        mean, noise = {}, {}
+        for q in QUANTITIES:
+            mean[q.key], noise[q.key] = mean_and_noise([s[q.key] for s in samples])
+        run.replicas.append(dict(mean=mean, noise=noise))
+        peak = max(peak, max(s["overlap"] for s in samples))
+    run.seconds_per_second = seconds / simulated
+    run.peak_overlap = peak
+    run.combine()
     return run
 
 
@@ -711,11 +766,41 @@ class Sweep:
         return f"kn = {run.kn:g}" if self.by_kn else f"t_c/{run.steps_per_contact}"
 
 
-def drum_study(plan, cache_dir, grains):
-    """Both sweeps from one cached bed.
+REPLICA_STEPS = 10                # steps per t_c while turning between two start states
 
-    Returns a dict: ``drum``, ``bed_info``, and the Sweeps ``dt`` (at
-    REFERENCE_KN) and ``kn`` (at t_c/KN_SWEEP_STEPS).
+
+def replica_states(drum, cache_dir, plan, first):
+    """plan.replicas start states: the cached bed ``first``, then each
+    further one plan.replica_spacing of turning (at t_c/REPLICA_STEPS: only
+    the end state matters) after the one before, each cached.
+
+    Returns the States and the wall seconds spent making them now."""
+    states, made = [first], 0.0
+    tc = drum.contact_time(REFERENCE_KN)
+    for i in range(1, plan.replicas):
+        def make(before=states[-1]):
+            start = time.perf_counter()
+            sim = drum.simulation(before, REFERENCE_KN, tc / REPLICA_STEPS)
+            sim.step(int(round(plan.replica_spacing / sim.dt)))
+            return State.of(sim), dict(seconds=time.perf_counter() - start)
+
+        path = os.path.join(cache_dir, f"bed-n{drum.n}-{drum.key(plan.warmup)}-replica{i}-"
+                                       f"{plan.replica_spacing:g}s.npz")
+        state, info = cached_state(path, drum.n, make)
+        if not info["cached"]:
+            made += info["seconds"]
+        states.append(state)
+    return states, made
+
+
+def drum_study(plan, cache_dir, grains):
+    """Both sweeps from the cached start states: the time-step sweep from
+    all plan.replicas of them, the stiffness sweep from the first
+    plan.kn_replicas (its run at REFERENCE_KN and t_c/KN_SWEEP_STEPS is the
+    time-step sweep's, when that has it).
+
+    Returns a dict: ``drum``, ``bed_info``, ``replicas``, and the Sweeps
+    ``dt`` (at REFERENCE_KN) and ``kn`` (at t_c/KN_SWEEP_STEPS).
     """
     drum = Drum.build(grains)
     state, info = cached_bed(drum, cache_dir, plan.warmup)
@@ -723,22 +808,33 @@ def drum_study(plan, cache_dir, grains):
           + f"{info['path']} ({info['settle_steps']} settle steps, {info['settle_time']:.3f} s "
           f"simulated, then {info['warmup']:.3f} s turning; {info['seconds']:.0f} s wall)",
           flush=True)
-    plans = {
-        "dt": (Sweep(False, f"Time step, kn = {REFERENCE_KN:g}: dt = t_c/k; errors against "
-                            f"t_c/{plan.steps_per_contact[-1]}"),
-               [(REFERENCE_KN, k) for k in plan.steps_per_contact]),
-        "kn": (Sweep(True, f"Stiffness, dt = t_c(kn)/{KN_SWEEP_STEPS}: errors against "
-                           f"kn = {plan.kn_values[-1]:g}"),
-               [(kn, KN_SWEEP_STEPS) for kn in plan.kn_values]),
-    }
-    for sweep, settings in plans.values():
-        for kn, k in settings:
-            run = run_drum(drum, state, plan, kn, k)
-            sweep.runs.append(run)
-            print(f"  kn = {kn:g}, dt = t_c/{k}: "
-                  + ("unstable" if run.unstable else
-                     f"{run.seconds_per_second:.0f} s per simulated s"), flush=True)
-    return dict({name: sweep for name, (sweep, _) in plans.items()}, drum=drum, bed_info=info)
+    states, made = replica_states(drum, cache_dir, plan, state)
+    print(f"{len(states)} start states, {plan.replica_spacing:g} s of turning apart "
+          f"({made:.0f} s wall to make the uncached ones)", flush=True)
+    dt_sweep = Sweep(False, f"Time step, kn = {REFERENCE_KN:g}: dt = t_c/k; errors against "
+                            f"t_c/{plan.steps_per_contact[-1]}")
+    kn_sweep = Sweep(True, f"Stiffness, dt = t_c(kn)/{KN_SWEEP_STEPS}: errors against "
+                           f"kn = {plan.kn_values[-1]:g}")
+
+    def report(run, count):
+        print(f"  kn = {run.kn:g}, dt = t_c/{run.steps_per_contact}, {count} start states: "
+              + ("unstable" if run.unstable else
+                 f"{run.seconds_per_second:.0f} s per simulated s"), flush=True)
+
+    for k in plan.steps_per_contact:
+        dt_sweep.runs.append(run_drum(drum, states, plan, REFERENCE_KN, k))
+        report(dt_sweep.runs[-1], len(states))
+    kn_states = states[:plan.kn_replicas]
+    for kn in plan.kn_values:
+        shared = next((r for r in dt_sweep.runs if kn == REFERENCE_KN
+                       and r.steps_per_contact == KN_SWEEP_STEPS), None)
+        if shared is not None:
+            kn_sweep.runs.append(shared.subset(len(kn_states)))
+            continue
+        kn_sweep.runs.append(run_drum(drum, kn_states, plan, kn, KN_SWEEP_STEPS))
+        report(kn_sweep.runs[-1], len(kn_states))
+    return dict(dt=dt_sweep, kn=kn_sweep, drum=drum, bed_info=info, replicas=len(states),
+                kn_replicas=len(kn_states))
 
 
 # ----------------------------------------------------------------- tables ---
@@ -785,10 +881,14 @@ def print_drum(study, plan):
           f"mu = {mu:g}, e = {RESTITUTION:g} at {REFERENCE_SPEED:g} m/s")
     print(f"At kn = {kn:g}: gn = {gn:.4g} N s/m, kt = {kt:.4g} N/m, gt = {gt:.4g} N s/m, "
           f"t_c = {drum.contact_time(kn) * 1e6:.1f} µs (impact speed {drum.impact_speed:.2f} "
-          f"m/s).  Every run starts from one bed (settled, then {info['warmup']:.2f} s turning "
-          f"at kn = {REFERENCE_KN:g}), leaves out {plan.transient:g} s and averages "
-          f"{plan.duration:g} s, sampled every {plan.sample_interval * 1e3:g} ms; ± is the "
-          f"standard error of a time mean ({BATCHES} batch means), and of a difference.")
+          f"m/s).  Every setting runs from each of {study['replicas']} start states (the time "
+          f"step; the stiffness from the first {study['kn_replicas']}): a settled bed turned "
+          f"{info['warmup']:.2f} s at kn = {REFERENCE_KN:g}, then {plan.replica_spacing:g} s "
+          f"more for each next state; each run leaves out {plan.transient:g} s and averages "
+          f"{plan.duration:g} s, sampled every {plan.sample_interval * 1e3:g} ms.  Values: the "
+          f"mean over the start states; ± the standard error, from the spread of the start "
+          f"states' means (with {MIN_SPREAD} or more, else from {BATCHES} batch means of each "
+          f"run); a difference is paired, start state by start state.")
     for name in ("dt", "kn"):
         sweep = study[name]
         values, errors, notes = drum_tables(sweep)
@@ -1572,17 +1672,54 @@ def parse_args(argv=None):
                         f"{' '.join(f'{f:g}' for f in MESH_FULL.froude)})")
     p.add_argument("--out", default="study_accuracy.png", help="the figure (PNG)")
     p.add_argument("--cache", default=DEFAULT_CACHE, help="folder of the settled beds")
+    p.add_argument("--results", metavar="FILE",
+                   help="where to keep the measured numbers of parts collision and drum, for "
+                        "--replot (a pickle; default: --out with the suffix .pkl)")
+    p.add_argument("--replot", metavar="FILE",
+                   help="run nothing: draw the figure (--out) from the numbers a run kept "
+                        "in FILE (--results)")
     args = p.parse_args(argv)
     if args.grains is not None and args.grains < 20:
         p.error(f"--grains must be at least 20, got {args.grains}")
     if args.froude is not None and not all(0 < f < math.inf for f in args.froude):
         p.error(f"--froude must be positive, got {' '.join(map(str, args.froude))}")
     args.cache = os.path.abspath(os.path.expanduser(args.cache))
+    if args.results is None:
+        args.results = os.path.splitext(args.out)[0] + ".pkl"
     return args
+
+
+def keep_results(path, collisions, drum):
+    """Pickle the two parts' numbers for --replot (the figure can then be
+    redrawn without running the study again)."""
+    try:
+        with open(path, "wb") as f:
+            pickle.dump(dict(collisions=collisions, drum=drum), f)
+    except OSError as err:
+        raise StudyError(f"cannot write the results {path}: {err}") from None
+
+
+def replot(args):
+    """--replot: the figure from kept numbers."""
+    try:
+        with open(args.replot, "rb") as f:
+            kept = pickle.load(f)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as err:
+        print(f"study_accuracy.py: error: cannot read {args.replot}: {err}", file=sys.stderr)
+        return 1
+    try:
+        save_figure(args.out, kept["collisions"], kept["drum"])
+    except StudyError as err:
+        print(f"study_accuracy.py: error: {err}", file=sys.stderr)
+        return 1
+    print(f"figure: {os.path.abspath(args.out)}")
+    return 0
 
 
 def main(argv=None):
     args = parse_args(argv)
+    if args.replot:
+        return replot(args)
     plan = QUICK if args.quick else FULL
     mesh_plan = MESH_QUICK if args.quick else MESH_FULL
     if args.grains is not None:
@@ -1610,6 +1747,7 @@ def main(argv=None):
             print("\nWhich boundary is fine enough:")
             print("\n".join(mesh_summary(mesh)))
         if collisions is not None and drum is not None:
+            keep_results(args.results, collisions, drum)
             save_figure(args.out, collisions, drum)
             print(f"\nfigure: {os.path.abspath(args.out)}")
     except StudyError as err:
