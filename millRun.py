@@ -42,6 +42,36 @@ class RunError(Exception):
 
 # ------------------------------------------------------------------ options ---
 
+class Preset:
+    """A time step chosen by what a run is for (``--accuracy``): dt = 1/steps
+    of the shortest contact time scale (``mill.stable_time_step``); ``note``
+    for the run's header, ``help`` for --help; their numbers are measured by
+    tests/study_accuracy.py (parts collision and drum; see the README's
+    "Accuracy against speed")."""
+
+    def __init__(self, steps, note, help):
+        self.steps, self.note, self.help = steps, note, help
+
+
+ACCURACY = {
+    "bulk": Preset(
+        10,
+        "bulk statistics within noise of t_c/100; a collision's restitution off by "
+        "-1.3 +- 5.1 %",
+        "bulk flow statistics (angle of repose, kinetic energy, centre of mass) as at "
+        "t_c/100 within the study's noise (BULKNOTE), about 2.6x faster than t_c/30; a "
+        "single collision's restitution is off by -1.3 +- 5.1 %% and its duration by -3.3 %%"),
+    "collision": Preset(
+        100,
+        "restitution within 1 % in every collision",
+        "collision-level accuracy: restitution within 1 %% in every collision (-0.17 +- "
+        "0.47 %%), contact duration -0.27 %%; about 3.2x slower than t_c/30"),
+}
+# The run's step without --dt or --accuracy, in steps per contact time: the
+# default of mill.stable_time_step.
+DEFAULT_STEPS = 30
+
+
 def parse_args(argv=None):
     # Defaults are written into the help texts by hand ("%(default)s" where
     # the value itself says it): ArgumentDefaultsHelpFormatter would add
@@ -105,6 +135,12 @@ def parse_args(argv=None):
                              "alike")
     g.add_argument("--dt", type=float, default=None,
                    help="time step (s) (default: 1/30 of the estimated contact time)")
+    g.add_argument("--accuracy", choices=tuple(ACCURACY), default=None,
+                   help="set the time step for what the run is for, instead of --dt: "
+                        + "; ".join(f"{name}: t_c/{preset.steps}, {preset.help}"
+                                    for name, preset in ACCURACY.items())
+                        + " (t_c: the estimated contact time; errors and speeds from "
+                          "tests/study_accuracy.py, see the README)")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
     g.add_argument("--frames", type=int, default=60, metavar="N",
@@ -177,6 +213,10 @@ def check_options(args):
             finite(f"--{option}", value, 0.0 if option == "froude" else -math.inf)
     if args.dt is not None:
         positive("--dt", args.dt)
+        if args.accuracy is not None:
+            raise RunError(f"--dt and --accuracy both set the time step: give one (--dt "
+                           f"{args.dt:g} s, or --accuracy {args.accuracy} for t_c/"
+                           f"{ACCURACY[args.accuracy].steps})")
     if args.frames < 1:
         raise RunError(f"--frames must be >= 1, got {args.frames}")
     if args.seed < 0:
@@ -225,7 +265,13 @@ def build_scene(args):
     size = float(np.ptp(ends.reshape(-1, 2), axis=0).max())
     impact = math.sqrt(2.0 * abs(args.gravity) * size) + abs(omega) * radius_boundary
     tc = mill.hertz_contact_time(kn, m_eff_min, max(impact, 1e-3))
-    dt = args.dt if args.dt is not None else mill.stable_time_step(kn, kt, m_eff_min, impact)
+    if args.dt is not None:
+        dt = args.dt
+    elif args.accuracy is not None:
+        dt = mill.stable_time_step(kn, kt, m_eff_min, impact,
+                                   fraction=1.0 / ACCURACY[args.accuracy].steps)
+    else:
+        dt = mill.stable_time_step(kn, kt, m_eff_min, impact)
     check_time_step(dt, tc, args.force_dt)
 
     grid = np.zeros((0, 2))
@@ -256,6 +302,27 @@ def frame_step(k, interval, dt):
     return int(round(k * interval / dt))
 
 
+def time_step_note(args, meta):
+    """What set the run's time step, for its header: "t_c/NN" (t_c, the
+    contact time of the meta), and the --accuracy preset that chose it.
+    The result format keeps dt and t_c, not the preset: a resumed run names
+    its preset when its dt is that preset's fraction of t_c (as it is when
+    the Hertz time is the shortest time scale, in millRun's default scenes)."""
+    dt, tc = float(meta["dt"]), float(meta["contact_time"])
+    note = f"t_c/{tc / dt:.0f}"
+    if args.resume:
+        name = next((name for name, preset in ACCURACY.items()
+                     if math.isclose(tc / dt, preset.steps, rel_tol=1e-9)), None)
+        if args.accuracy is not None and name != args.accuracy:
+            print(f"warning: --resume keeps the run's time step, dt = {dt:.3g} s ({note}); "
+                  f"--accuracy {args.accuracy} is not used", file=sys.stderr)
+    else:
+        name = args.accuracy
+    if name is not None:
+        note += f", --accuracy {name}: {ACCURACY[name].note}"
+    return note
+
+
 def check_time_step(dt, tc, force):
     if not (dt > 0 and math.isfinite(dt)):
         raise RunError(f"--dt must be a positive time step, got {dt}")
@@ -263,7 +330,7 @@ def check_time_step(dt, tc, force):
         raise RunError(f"--dt {dt:.3g} s is above half the estimated contact time "
                        f"t_c = {tc:.3g} s: the explicit scheme is unstable there. Use a "
                        f"smaller --dt (default t_c/30), a softer --kn, or --force-dt.")
-    if dt > tc / 10:
+    if dt > tc / 10 * (1.0 + 1e-9):  # not at t_c/10 itself (--accuracy bulk), to round-off
         print(f"warning: --dt {dt:.3g} s is above t_c/10 = {tc / 10:.3g} s (t_c, the "
               f"estimated contact time, is {tc:.3g} s): expect overlaps and energy errors "
               f"of several percent", file=sys.stderr)
@@ -477,7 +544,7 @@ def run(args, progress=None, stop=None):
     total_steps = frame_step(last_frame, interval, dt)
     n = len(sim.r)
     print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
-          f"dt = {dt:.3g} s (t_c/{float(meta['contact_time']) / dt:.0f}), "
+          f"dt = {dt:.3g} s ({time_step_note(args, meta)}), "
           f"{total_steps} steps, frames 0 to {last_frame} every {interval:.3g} s, "
           f"{'turning' if sim.rotate_boundary else 'fixed'} segments, "
           f"{'brief list API' if args.brief_api else 'fast path'} -> {folder}/")
