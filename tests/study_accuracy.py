@@ -1,8 +1,9 @@
 """Accuracy study: what a larger time step, softer grains or a coarser boundary
 cost in accuracy.
 
-    python tests/study_accuracy.py                 # full study, about 15 minutes on 2 cores
-    python tests/study_accuracy.py --parts collision drum   # parts 1-3, about 5 minutes
+    python tests/study_accuracy.py                 # full study, about 30 minutes on 2 cores
+    python tests/study_accuracy.py --parts collision drum   # parts 1-3, about 17 minutes
+    python tests/study_accuracy.py --replot study_accuracy.pkl   # the figure again, seconds
     python tests/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part 4's drum, 5 min
     python tests/study_accuracy.py --quick         # a check of the machinery, < 1 minute
     python tests/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
@@ -10,7 +11,12 @@ cost in accuracy.
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and
 it defines no test functions).  It prints Markdown tables, a summary of
 which settings buy which accuracy, and saves one figure (``--out``, default
-``study_accuracy.png`` in the current folder) when parts 1 and 2 ran.
+``study_accuracy.png`` in the current folder) when parts 1 and 2 ran: the
+trade itself, each setting's error against the drum's wall time per
+simulated second, a panel per unit, with millRun's time-step presets
+(``--accuracy bulk|collision``) and default marked.  The numbers behind it
+are kept (``--results``, default the figure's name with ``.pkl``) so that
+``--replot`` redraws it without running anything.
 
 1. Two-grain collision
 ----------------------
@@ -52,13 +58,23 @@ The bed is settled once, at kn = 1e8 (the drum at rest, steps of t_c/10:
 only the end state matters), then turned for a 0.6 s warm-up at t_c/30, by
 when its angle of repose and kinetic energy have stopped drifting; that state
 is cached (``--cache``, default ``~/.cache/mill-study``, the file name
-carrying a hash of every number it depends on) and every run of both sweeps
-starts from it:
+carrying a hash of every number it depends on).  From it, 7 more start
+states (replicas), each 0.3 s of turning (at t_c/10) after the one before,
+are cached too: a bed's angle of repose fluctuates by 3.5 degrees with a
+correlation time of about 30 ms (its kinetic energy by 19 %, about 0.1 s),
+so that one 0.6 s average is uncertain by about 1 degree, as large as the
+tolerance; 8 independent runs of 0.6 s bring the standard error of a
+difference to about 0.3-0.5 degree.  Every setting runs from each start
+state:
 
-* time step: kn = 1e8, dt = t_c/k for k = 5, 10, 20, 50, 100;
+* time step: kn = 1e8, dt = t_c/k for k = 5, 10, 20, 30 (millRun's default),
+  100 (the reference), from all 8 start states;
 * stiffness: kn = 1e6, 1e7, 1e8, 1e9, each with dt = t_c(kn)/30 and its own
   gn, kt and gt (chosen as above, so that the restitution and the friction
-  stay the same).  Soft grains first sink into the bed a little.
+  stay the same), from the first start state only (kn = 1e8 is the time
+  step sweep's t_c/30 run, restricted to it): its noise is that of one
+  0.6 s run, enough for the overlaps and the centre of mass distance, not
+  for the angle.  Soft grains first sink into the bed a little.
 
 Each run leaves out a transient (0.05 s simulated: the start state is
 already turning, and soft grains sink within a few of their contact times)
@@ -70,9 +86,14 @@ towards the rising side), and the largest overlap over the smaller radius
 Errors are against the finest run of each sweep (k = 100; the stiffest kn).
 The bed is chaotic: runs that differ in dt drift apart, so even a perfect
 integrator would show differences of the order of the statistical noise of
-a time mean.  That noise is estimated (the standard error of a mean from 10
-batch means) and printed with each error; an error within about three times
-it is not resolved by runs this short.  A run that goes unstable
+a time mean.  A setting's value is the mean over its start states, and a
+difference is paired: the mean over the start states of (run - reference)
+from the same state, with the standard error from the spread of those
+differences (independent states: honest whatever the correlation within a
+run).  With fewer than 3 start states (the stiffness sweep, ``--quick``)
+the standard error is that of each run's 10 batch means, which for the
+kinetic energy (0.06 s batches, about its correlation time) is too small.
+An error within about three standard errors is not resolved.  A run that goes unstable
 (``mill.InstabilityError``, or a start the Simulation refuses) is recorded
 as unstable, its message printed under the table.
 
@@ -1539,101 +1560,216 @@ def softness_note(sweep, run):
 
 # ================================================================= figure ===
 
-def plot_collisions(ax, collisions):
-    """Worst |error| over the start phases against steps per contact, and
-    the phase mean of the damped restitution's error."""
-    ks = [row.steps_per_contact for row in collisions["damped"]["rows"]]
-    for case, style in (("undamped", "--"), ("damped", "-")):
-        rows = collisions[case]["rows"]
-        for (field, label), marker in zip(COLLISION_FIELDS, "osd"):
-            worst = np.array([row.worst(field) for row in rows])
-            if worst.max() < 1e-6:
-                continue  # nothing to draw on a log scale
-            ax.loglog(ks, np.maximum(worst, 1e-6), style, marker=marker,
-                      label=f"{case} {label}")
-    damped = collisions["damped"]["rows"]
-    ax.loglog(ks, [max(abs(row.errors("e").mean()), 1e-6) for row in damped], ":",
-              marker="x", color="k", label="damped restitution, phase mean")
-    # Order guides through the coarsest points: the damped errors converge
-    # at first order (the dashpot force starts on the step grid), the
-    # undamped at second.
-    ends = np.array([ks[0], ks[-1]], dtype=float)
-    for case, field, order, style in (("damped", "e", 1, ":"), ("undamped", "duration", 2, "-.")):
-        start = collisions[case]["rows"][0].worst(field)
-        ax.loglog(ends, start * (ends / ends[0]) ** -order, style, color="grey", lw=2,
-                  alpha=0.6, label=f"slope -{order}")
-    ax.axhline(COLLISION_TOLERANCE, color="k", lw=0.8)
-    ax.set(xlabel="steps per contact time k (dt = t_c/k)",
-           ylabel="|error| (%), the worst start phase (x: the phase mean)",
-           title=f"(a) two-grain collision, kn = {collisions['kn']:g}")
-    plain_ticks(ax.xaxis, ks)
-    ax.legend(fontsize=7)
+def preset_steps():
+    """millRun's time-step presets as (label, steps per t_c, colour), its
+    default among them (the figure marks them)."""
+    import millRun
+    presets = [(f"--accuracy {name}", preset.steps) for name, preset in millRun.ACCURACY.items()]
+    presets.append(("default", millRun.DEFAULT_STEPS))
+    colours = {"--accuracy bulk": "tab:green", "--accuracy collision": "tab:purple"}
+    return [(label, k, colours.get(label, "0.35")) for label, k in sorted(presets,
+                                                                         key=lambda p: p[1])]
 
 
-def plain_ticks(axis, values):
-    """Ticks at ``values``, labelled as plain numbers (not 2x10^1)."""
+def drum_cost(sweep):
+    """k -> the drum's wall s per simulated s at dt = t_c/k (kn =
+    REFERENCE_KN), measured where the time-step sweep ran k, else from a
+    power law fitted to the sweep (returns cost, measured)."""
+    runs = [r for r in sweep.runs if not r.unstable]
+    measured = {r.steps_per_contact: r.seconds_per_second for r in runs}
+    if len(runs) >= 2:
+        slope, offset = np.polyfit(np.log(list(measured)), np.log(list(measured.values())), 1)
+    else:
+        slope, offset = 1.0, math.log(next(iter(measured.values()), 1.0))
+
+    def cost(k):
+        if k in measured:
+            return measured[k], True
+        return math.exp(offset + slope * math.log(k)), False
+    return cost
+
+
+def mark_presets(ax, cost):
+    """Vertical lines at the drum cost of millRun's presets and default."""
+    for label, k, colour in preset_steps():
+        x, _ = cost(k)
+        ax.axvline(x, color=colour, lw=6, alpha=0.25, zorder=-2)
+        ax.text(x, 0.99, f"{label} (t_c/{k})", color=colour, fontsize=8, rotation=90,
+                transform=ax.get_xaxis_transform(), ha="center", va="top",
+                bbox=dict(fc="white", ec="none", alpha=0.7, pad=1))
+
+
+def plain_log_ticks(axis):
+    """Log-axis tick labels as plain numbers (0.5, 2, 30: not 5x10^-1)."""
     from matplotlib import ticker
-    axis.set_major_locator(ticker.FixedLocator(values))
-    axis.set_major_formatter(ticker.FixedFormatter([f"{v:g}" for v in values]))
-    axis.set_minor_formatter(ticker.NullFormatter())
-
-
-def plot_sweep(ax, sweep, xlabel, title):
-    """Errors of the bulk measures against the reference (± the noise of
-    the difference); the wall time on a second axis."""
-    from matplotlib import ticker
-    stable = [r for r in sweep.runs if not r.unstable]
-    xs = [sweep.setting(r) for r in stable]
-    settings = [sweep.setting(r) for r in sweep.runs]
-    ax.set_xscale("log")
-    ax.set(xlabel=xlabel, title=title, xlim=(min(settings) / 1.3, max(settings) * 1.3))
-    for r in sweep.runs:
-        if r.unstable:
-            ax.axvline(sweep.setting(r), color="r", ls=":", lw=1.5, label="unstable")
-    if sweep.reference.unstable or not stable:
-        ax.text(0.5, 0.5, "reference run unstable", transform=ax.transAxes, ha="center")
-        return
-    others = [r for r in stable if r is not sweep.reference]
-    for q, marker in zip(QUANTITIES, "osd^v"):
-        err = np.array([r.error(q, sweep.reference) for r in others]).reshape(-1, 2)
-        ax.errorbar([sweep.setting(r) for r in others], err[:, 0], yerr=err[:, 1],
-                    marker=marker, capsize=2,
-                    label=f"Δ {q.label} ({q.error_unit.replace('°', 'deg')})")
-    ax.axvline(sweep.setting(sweep.reference), color="grey", lw=1, label="reference")
-    tolerance = DRUM_TOLERANCES["angle"]
-    ax.axhspan(-tolerance, tolerance, color="0.9", zorder=0)  # the angle's tolerance
-    # symlog: noise-sized errors (|x| < 1, linear) and the large overlap
-    # changes of soft grains (logarithmic) on one axis.
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_ylabel("error vs the reference (deg or %), ± noise")
-    cost = ax.twinx()
-    cost.loglog(xs, [r.seconds_per_second for r in stable], "k--", lw=1)
-    cost.set_ylabel("wall s per simulated s (black dashes)")
     plain = ticker.FuncFormatter(lambda value, _: f"{value:.3g}")
-    cost.yaxis.set_major_formatter(plain)
-    cost.yaxis.set_minor_formatter(plain)
-    # After the twin's log plot, which resets the shared x axis's ticks.
-    plain_ticks(ax.xaxis, settings)
-    if sweep.by_kn:
-        ax.xaxis.set_major_formatter(ticker.FixedFormatter([f"{kn:.0e}" for kn in settings]))
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3)
+    axis.set_major_formatter(plain)
+    axis.set_minor_formatter(ticker.FuncFormatter(
+        lambda value, _: f"{value:.3g}" if f"{value:.1g}"[0] in "25" else ""))
+
+
+def label_points(ax, xs, ys, labels, colour):
+    for x, y, text in zip(xs, ys, labels):
+        ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7,
+                    color=colour)
+
+
+def plot_collisions(ax, collisions, cost):
+    """The damped collision's worst |error| over the start phases (and the
+    restitution's phase mean) against the drum's cost at the same step."""
+    rows = collisions["damped"]["rows"][:-1]  # without the converged row
+    ks = [row.steps_per_contact for row in rows]
+    xs = np.array([cost(k)[0] for k in ks])
+    estimated = [not cost(k)[1] for k in ks]
+    for (field, worst, label), marker, colour in zip(
+            (("e", True, "restitution, worst start phase"),
+             ("e", False, "restitution, mean over start phases"),
+             ("duration", True, "contact duration, worst start phase")),
+            "osd", ("tab:blue", "tab:cyan", "tab:orange")):
+        ys = np.array([row.worst(field) if worst else abs(row.errors(field).mean())
+                       for row in rows])
+        ax.plot(xs, ys, "-", color=colour, marker=marker, label=label)
+        if any(estimated):
+            ax.plot(xs[estimated], ys[estimated], marker, color="white", mec=colour, ms=5)
+        if field == "e" and worst:
+            label_points(ax, xs, ys, [f"t_c/{k}" for k in ks], colour)
+    ax.axhline(COLLISION_TOLERANCE, color="k", lw=0.8, ls="--",
+               label=f"{COLLISION_TOLERANCE:g} % (the collision preset's aim)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set(xlabel="drum wall s per simulated s at that step (open: interpolated)",
+           ylabel="|error| (%)",
+           title=f"(a) two-grain collision, damped (e = {RESTITUTION:g}): error vs cost")
+    mark_presets(ax, cost)
+    plain_log_ticks(ax.xaxis)
+    plain_log_ticks(ax.yaxis)
+    ax.legend(fontsize=7, loc="lower left")
+
+
+def preset_text(ax, collisions, drum):
+    """What each of millRun's presets and its default measured, as text."""
+    ax.axis("off")
+    rows = {row.steps_per_contact: row for row in collisions["damped"]["rows"]}
+    sweep = drum["dt"]
+    ref = sweep.reference
+    runs = {r.steps_per_contact: r for r in sweep.runs if not r.unstable}
+    lines = []
+    for label, k, colour in preset_steps():
+        text = [f"{label}: dt = t_c/{k}"]
+        if k in rows:
+            row = rows[k]
+            text.append(f"  collision: restitution {row.errors('e').mean():+.2f} ± "
+                        f"{row.errors('e').std():.2f} % (worst {row.worst('e'):.2g} %),")
+            text.append(f"    duration {row.errors('duration').mean():+.2f} % (worst "
+                        f"{row.worst('duration'):.2g} %)")
+        run = runs.get(k)
+        if run is not None and not ref.unstable:
+            if run is ref:
+                text.append(f"  drum: the reference; {run.seconds_per_second:.0f} wall s per "
+                            "simulated s")
+            else:
+                parts = ["{} {:+.2f} ± {:.2f} {}".format(q.label, *run.error(q, ref),
+                                                         q.error_unit)
+                         for q in QUANTITIES if q.key in DRUM_TOLERANCES]
+                text.append(f"  drum vs {sweep.label(ref)} "
+                            f"({run.seconds_per_second / ref.seconds_per_second:.2f}x its "
+                            "wall time):")
+                text += [f"    {part}" for part in parts]
+        lines.append(("\n".join(text), colour))
+    y = 0.9
+    ax.text(0.0, 1.0, "(f) millRun's presets, as measured here\n(collision: ± over the start "
+                      "phases; drum: ± standard error)", fontsize=9.5, va="top",
+            transform=ax.transAxes)
+    for text, colour in lines:
+        ax.text(0.0, y - 0.02, text, fontsize=8.5, va="top", color=colour,
+                transform=ax.transAxes, family="monospace")
+        y -= 0.037 * (text.count("\n") + 1) + 0.04
+
+
+def plot_drum(ax, drum, keys, unit, title, tolerance):
+    """Differences of the drum's bulk measures ``keys`` (all in ``unit``)
+    from their sweep's reference, ± the standard error of the difference,
+    against the wall time per simulated second: the time-step sweep filled,
+    the stiffness sweep open."""
+    quantities = [q for q in QUANTITIES if q.key in keys]
+    colours = ("tab:blue", "tab:orange")
+    for sweep, filled in ((drum["dt"], True), (drum["kn"], False)):
+        ref = sweep.reference
+        if ref.unstable:
+            continue
+        runs = [r for r in sweep.runs if not r.unstable]
+        xs = np.array([r.seconds_per_second for r in runs])
+        offsets = (1 / 1.03, 1.03) if len(quantities) > 1 else (1.0,)
+        for q, colour, offset in zip(quantities, colours, offsets):
+            err = np.array([(0.0, 0.0) if r is ref else r.error(q, ref) for r in runs])
+            what = (f"time step (kn = {REFERENCE_KN:g}; vs t_c/{ref.steps_per_contact}; "
+                    f"{len(ref.replicas)} start states)" if filled else
+                    f"stiffness (t_c/{KN_SWEEP_STEPS}; vs kn = {ref.kn:g}; "
+                    f"{len(ref.replicas)} start state{'s' if len(ref.replicas) > 1 else ''})")
+            ax.errorbar(xs * offset, err[:, 0], yerr=err[:, 1], color=colour, capsize=2,
+                        marker="o" if filled else "s", ls="-" if filled else ":",
+                        mfc=colour if filled else "white", label=f"Δ {q.label}, {what}")
+            if q is quantities[0]:
+                label_points(ax, xs * offset, err[:, 0],
+                             [sweep.label(r).replace("kn = ", "kn ") for r in runs], colour)
+    ax.axhspan(-tolerance, tolerance, color="0.92", zorder=-1)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xscale("log")
+    ax.set(xlabel="wall s per simulated s (the 400-grain drum)",
+           ylabel=f"difference from the reference ({unit}), ± standard error", title=title)
+    plain_log_ticks(ax.xaxis)
+    ax.legend(fontsize=7, loc="lower left")
+
+
+def plot_overlap(ax, drum):
+    """The peak overlap against the wall time: the stiffness's trade."""
+    for sweep, marker, colour in ((drum["dt"], "o", "tab:blue"), (drum["kn"], "s", "tab:red")):
+        runs = [r for r in sweep.runs if not r.unstable]
+        xs = [r.seconds_per_second for r in runs]
+        ys = [100 * r.peak_overlap for r in runs]
+        ax.plot(xs, ys, "-", marker=marker, color=colour,
+                label="time step" if sweep is drum["dt"] else "stiffness")
+        label_points(ax, xs, ys, [sweep.label(r).replace("kn = ", "kn ") for r in runs], colour)
+        for r in sweep.runs:
+            if r.unstable:
+                ax.annotate(f"{sweep.label(r)}: unstable", (0.02, 0.95), xycoords="axes fraction",
+                            fontsize=7, color=colour, va="top")
+    ax.axhline(OVERLAP_LIMIT, color="k", lw=0.8, ls="--", label=f"{OVERLAP_LIMIT:g} % of a radius")
+    ax.set(xscale="log", yscale="log", xlabel="wall s per simulated s (the 400-grain drum)",
+           ylabel="peak overlap / radius (%)", title="(e) drum: the largest overlap vs cost")
+    plain_log_ticks(ax.xaxis)
+    plain_log_ticks(ax.yaxis)
+    ax.legend(fontsize=7, loc="upper right")
 
 
 def save_figure(path, collisions, drum):
-    """The three panels, as a PNG at ``path``."""
+    """The trade as a PNG at ``path``: error against wall time per
+    simulated second, one point per setting, a panel per unit."""
     import matplotlib
     matplotlib.use("Agg")  # no display needed
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(18, 6.2))
-    plot_collisions(axes[0], collisions)
-    plot_sweep(axes[1], drum["dt"], "steps per contact time k (dt = t_c/k)",
-               f"(b) drum, time step, kn = {REFERENCE_KN:g}")
-    plot_sweep(axes[2], drum["kn"], "kn (N/m^1.5 per m)",
-               f"(c) drum, stiffness, dt = t_c/{KN_SWEEP_STEPS}")
-    fig.tight_layout()
+    cost = drum_cost(drum["dt"])
+    fig, axes = plt.subplots(2, 3, figsize=(19, 11.5))
+    plot_collisions(axes[0, 0], collisions, cost)
+    tolerance = DRUM_TOLERANCES
+    plot_drum(axes[0, 1], drum, ("angle", "com_angle"), "deg",
+              "(b) drum: angles (repose, centre of mass) vs cost", tolerance["angle"])
+    plot_drum(axes[0, 2], drum, ("energy",), "%", "(c) drum: kinetic energy vs cost",
+              tolerance["energy"])
+    plot_drum(axes[1, 0], drum, ("com_distance",), "%",
+              "(d) drum: centre-of-mass distance from the axis vs cost",
+              tolerance["com_distance"])
+    plot_overlap(axes[1, 1], drum)
+    for ax in axes.flat[1:5]:
+        mark_presets(ax, cost)
+    preset_text(axes[1, 2], collisions, drum)
+    fig.suptitle("Accuracy against speed: each point a setting (filled: the time step; open: "
+                 "the stiffness); shaded, the tolerance; vertical bands, millRun's time-step "
+                 "presets and default", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     try:
-        fig.savefig(path, dpi=100)
+        fig.savefig(path, dpi=90)
     except OSError as err:
         raise StudyError(f"cannot write the figure {path}: {err}") from None
     finally:
