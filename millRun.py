@@ -56,16 +56,19 @@ class Preset:
 ACCURACY = {
     "bulk": Preset(
         10,
-        "bulk statistics within noise of t_c/100; a collision's restitution off by "
-        "-1.3 +- 5.1 %",
-        "bulk flow statistics (angle of repose, kinetic energy, centre of mass) as at "
-        "t_c/100 within the study's noise (BULKNOTE), about 2.6x faster than t_c/30; a "
-        "single collision's restitution is off by -1.3 +- 5.1 %% and its duration by -3.3 %%"),
+        "bulk statistics as at t_c/100 within noise; a collision's restitution off by "
+        "-1.3 ± 5.1 %",
+        "for bulk flow statistics: in the study's drum the angle of repose, kinetic "
+        "energy and centre of mass are those of t_c/100 within its standard errors "
+        "(-0.56 ± 0.36 deg, +2.3 ± 4.3 %%, -0.16 ± 0.08 %% of the radius), and the "
+        "default scene runs 2.1-2.4x faster than at t_c/30; but a collision's "
+        "restitution is off by -1.3 ± 5.1 %% (8.4 %% at worst), its duration by -3.3 %%"),
     "collision": Preset(
         100,
         "restitution within 1 % in every collision",
-        "collision-level accuracy: restitution within 1 %% in every collision (-0.17 +- "
-        "0.47 %%), contact duration -0.27 %%; about 3.2x slower than t_c/30"),
+        "for collision-level accuracy: restitution within 1 %% in every collision "
+        "(-0.17 ± 0.47 %%, 0.89 %% at worst), contact duration -0.27 %%; 2.4-3.3x slower "
+        "than t_c/30"),
 }
 # The run's step without --dt or --accuracy, in steps per contact time: the
 # default of mill.stable_time_step.
@@ -136,11 +139,12 @@ def parse_args(argv=None):
     g.add_argument("--dt", type=float, default=None,
                    help="time step (s) (default: 1/30 of the estimated contact time)")
     g.add_argument("--accuracy", choices=tuple(ACCURACY), default=None,
-                   help="set the time step for what the run is for, instead of --dt: "
-                        + "; ".join(f"{name}: t_c/{preset.steps}, {preset.help}"
+                   help="set the time step for what the run is for, instead of --dt. "
+                        + "  ".join(f"{name}: t_c/{preset.steps}, {preset.help}."
                                     for name, preset in ACCURACY.items())
-                        + " (t_c: the estimated contact time; errors and speeds from "
-                          "tests/study_accuracy.py, see the README)")
+                        + "  (t_c: the estimated contact time; errors from "
+                          "tests/study_accuracy.py, see the README's \"Accuracy against "
+                          "speed\")")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
     g.add_argument("--frames", type=int, default=60, metavar="N",

@@ -713,9 +713,11 @@ def difference(run, reference, quantity):
     Else the two means' standard errors are combined as independent."""
     q, ref = quantity.key, reference
     scale = 100.0 / abs(ref.mean[q]) if quantity.relative else 1.0
-    pairs = min(len(run.replicas), len(ref.replicas))
-    if pairs >= MIN_SPREAD and len(run.replicas) == len(ref.replicas):
-        d = np.array([a["mean"][q] - b["mean"][q] for a, b in zip(run.replicas, ref.replicas)])
+    # The mesh study's runs (MeshRun) have no replicas: unpaired.
+    mine, theirs = getattr(run, "replicas", ()), getattr(ref, "replicas", ())
+    pairs = len(mine)
+    if pairs >= MIN_SPREAD and len(theirs) == pairs:
+        d = np.array([a["mean"][q] - b["mean"][q] for a, b in zip(mine, theirs)])
         return float(d.mean()) * scale, float(d.std(ddof=1) / math.sqrt(pairs)) * scale
     return ((run.mean[q] - ref.mean[q]) * scale,
             math.hypot(run.noise[q], ref.noise[q]) * scale)
