@@ -1,8 +1,9 @@
 """Accuracy study: what a larger time step, softer grains or a coarser boundary
 cost in accuracy.
 
-    python tests/study_accuracy.py                 # full study, about 15 minutes on 2 cores
-    python tests/study_accuracy.py --parts collision drum   # parts 1-3, about 5 minutes
+    python tests/study_accuracy.py                 # full study, about 30 minutes on 2 cores
+    python tests/study_accuracy.py --parts collision drum   # parts 1-3, about 17 minutes
+    python tests/study_accuracy.py --replot study_accuracy.pkl   # the figure again, seconds
     python tests/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part 4's drum, 5 min
     python tests/study_accuracy.py --quick         # a check of the machinery, < 1 minute
     python tests/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
@@ -10,7 +11,12 @@ cost in accuracy.
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and
 it defines no test functions).  It prints Markdown tables, a summary of
 which settings buy which accuracy, and saves one figure (``--out``, default
-``study_accuracy.png`` in the current folder) when parts 1 and 2 ran.
+``study_accuracy.png`` in the current folder) when parts 1 and 2 ran: the
+trade itself, each setting's error against the drum's wall time per
+simulated second, a panel per unit, with millRun's time-step presets
+(``--accuracy bulk|collision``) and default marked.  The numbers behind it
+are kept (``--results``, default the figure's name with ``.pkl``) so that
+``--replot`` redraws it without running anything.
 
 1. Two-grain collision
 ----------------------
@@ -52,13 +58,23 @@ The bed is settled once, at kn = 1e8 (the drum at rest, steps of t_c/10:
 only the end state matters), then turned for a 0.6 s warm-up at t_c/30, by
 when its angle of repose and kinetic energy have stopped drifting; that state
 is cached (``--cache``, default ``~/.cache/mill-study``, the file name
-carrying a hash of every number it depends on) and every run of both sweeps
-starts from it:
+carrying a hash of every number it depends on).  From it, 7 more start
+states (replicas), each 0.3 s of turning (at t_c/10) after the one before,
+are cached too: a bed's angle of repose fluctuates by 3.5 degrees with a
+correlation time of about 30 ms (its kinetic energy by 19 %, about 0.1 s),
+so that one 0.6 s average is uncertain by about 1 degree, as large as the
+tolerance; 8 independent runs of 0.6 s bring the standard error of a
+difference to about 0.3-0.5 degree.  Every setting runs from each start
+state:
 
-* time step: kn = 1e8, dt = t_c/k for k = 5, 10, 20, 50, 100;
+* time step: kn = 1e8, dt = t_c/k for k = 5, 10, 20, 30 (millRun's default),
+  100 (the reference), from all 8 start states;
 * stiffness: kn = 1e6, 1e7, 1e8, 1e9, each with dt = t_c(kn)/30 and its own
   gn, kt and gt (chosen as above, so that the restitution and the friction
-  stay the same).  Soft grains first sink into the bed a little.
+  stay the same), from the first start state only (kn = 1e8 is the time
+  step sweep's t_c/30 run, restricted to it): its noise is that of one
+  0.6 s run, enough for the overlaps and the centre of mass distance, not
+  for the angle.  Soft grains first sink into the bed a little.
 
 Each run leaves out a transient (0.05 s simulated: the start state is
 already turning, and soft grains sink within a few of their contact times)
@@ -70,9 +86,14 @@ towards the rising side), and the largest overlap over the smaller radius
 Errors are against the finest run of each sweep (k = 100; the stiffest kn).
 The bed is chaotic: runs that differ in dt drift apart, so even a perfect
 integrator would show differences of the order of the statistical noise of
-a time mean.  That noise is estimated (the standard error of a mean from 10
-batch means) and printed with each error; an error within about three times
-it is not resolved by runs this short.  A run that goes unstable
+a time mean.  A setting's value is the mean over its start states, and a
+difference is paired: the mean over the start states of (run - reference)
+from the same state, with the standard error from the spread of those
+differences (independent states: honest whatever the correlation within a
+run).  With fewer than 3 start states (the stiffness sweep, ``--quick``)
+the standard error is that of each run's 10 batch means, which for the
+kinetic energy (0.06 s batches, about its correlation time) is too small.
+An error within about three standard errors is not resolved.  A run that goes unstable
 (``mill.InstabilityError``, or a start the Simulation refuses) is recorded
 as unstable, its message printed under the table.
 
@@ -144,6 +165,7 @@ import inspect
 import json
 import math
 import os
+import pickle
 import platform
 import sys
 import tempfile
@@ -207,7 +229,8 @@ SIGNIFICANCE = 3.0
 class Plan:
     """The sizes of one study (the full one or ``--quick``)."""
 
-    steps_per_contact: tuple      # k of dt = t_c/k, coarse to fine
+    steps_per_contact: tuple      # k of dt = t_c/k in the drum, coarse to fine
+    collision_steps: tuple        # k of dt = t_c/k in the collision, coarse to fine
     kn_values: tuple              # N/m^1.5, soft to stiff
     grains: int
     warmup: float                 # s turning before the bed is cached
@@ -215,13 +238,18 @@ class Plan:
     duration: float               # s of each run measured
     sample_interval: float        # s between samples
     phases: int                   # start phases per collision
+    replicas: int                 # independent start states of the time-step sweep
+    replica_spacing: float        # s turning between two start states
+    kn_replicas: int              # of those, the stiffness sweep's
 
 
-FULL = Plan(steps_per_contact=(5, 10, 20, 50, 100), kn_values=(1e6, 1e7, 1e8, 1e9),
-            grains=400, warmup=0.6, transient=0.05, duration=0.6, sample_interval=2.5e-3,
-            phases=8)
-QUICK = Plan(steps_per_contact=(10, 50), kn_values=(1e7, 1e8), grains=150, warmup=0.05,
-             transient=0.02, duration=0.08, sample_interval=2e-3, phases=4)
+FULL = Plan(steps_per_contact=(5, 10, 20, 30, 100), collision_steps=(5, 10, 20, 30, 50, 100),
+            kn_values=(1e6, 1e7, 1e8, 1e9), grains=400, warmup=0.6, transient=0.05,
+            duration=0.6, sample_interval=2.5e-3, phases=8, replicas=8, replica_spacing=0.3,
+            kn_replicas=1)
+QUICK = Plan(steps_per_contact=(10, 30), collision_steps=(10, 30), kn_values=(1e7, 1e8),
+             grains=150, warmup=0.05, transient=0.02, duration=0.06, sample_interval=2e-3,
+             phases=4, replicas=3, replica_spacing=0.02, kn_replicas=1)
 
 
 class StudyError(Exception):
@@ -376,7 +404,7 @@ def collision_study(plan):
     for case in cases.values():
         case["rows"] = [CollisionRow(k, tc / k, [simulate_collision(kn, case["gn"], tc / k, p)
                                                  for p in phases], case["reference"])
-                        for k in tuple(plan.steps_per_contact) + (CONVERGED_STEPS,)]
+                        for k in tuple(plan.collision_steps) + (CONVERGED_STEPS,)]
     return dict(cases, kn=kn, m_eff=m_eff, tc=tc, phases=plan.phases)
 
 
@@ -624,12 +652,14 @@ def mean_and_noise(samples, batches=BATCHES):
 
 @dataclasses.dataclass
 class DrumRun:
-    """One run of a sweep: its settings, means and standard errors of the
-    QUANTITIES, peak overlap, cost, or why it stopped."""
+    """One setting of a sweep, run from each of the study's start states
+    (replicas): its settings, means and standard errors of the QUANTITIES
+    over the replicas, peak overlap, cost, or why it stopped."""
 
     kn: float
     steps_per_contact: int
     dt: float
+    replicas: list = dataclasses.field(default_factory=list)  # of dict(mean, noise)
     mean: dict = None
     noise: dict = None
     peak_overlap: float = None
@@ -638,56 +668,104 @@ class DrumRun:
 
     def error(self, quantity, reference):
         """Error of ``quantity`` against the run ``reference`` and its noise
-        (the combined standard error of the two means), in the error unit."""
+        (the standard error of the difference), in the error unit."""
         return difference(self, reference, quantity)
+
+    def combine(self):
+        """Set ``mean`` and ``noise`` from the replicas: the mean of the
+        replicas' time means, and its standard error, from the spread of
+        those means when there are at least MIN_SPREAD replicas (they are
+        independent: honest whatever the time correlation within a run),
+        else from the replicas' batch means."""
+        self.mean, self.noise = {}, {}
+        for q in QUANTITIES:
+            means = np.array([rep["mean"][q.key] for rep in self.replicas])
+            self.mean[q.key] = float(means.mean())
+            if len(means) >= MIN_SPREAD:
+                self.noise[q.key] = float(means.std(ddof=1) / math.sqrt(len(means)))
+            else:
+                self.noise[q.key] = float(math.sqrt(sum(rep["noise"][q.key] ** 2
+                                                        for rep in self.replicas))
+                                          / len(means))
+
+    def subset(self, count):
+        """This run restricted to its first ``count`` replicas."""
+        run = dataclasses.replace(self, replicas=self.replicas[:count])
+        if not run.unstable:
+            run.combine()
+        return run
+
+
+# Replicas from which a standard error is taken from their spread (below it,
+# from the batch means within each run).
+MIN_SPREAD = 3
 
 
 def difference(run, reference, quantity):
     """``run``'s mean of ``quantity`` less ``reference``'s, and the standard
-    error of that difference (the two runs' combined), in the quantity's
-    error unit (percent of the reference's mean when it is relative)."""
+    error of that difference, in the quantity's error unit (percent of the
+    reference's mean when it is relative).
+
+    When both ran from the same MIN_SPREAD or more start states, the
+    difference is paired: the mean of the replicas' differences, and the
+    standard error from their spread (a pair starts from one state, so it
+    shares its first moments; the spread counts that correlation in).
+    Else the two means' standard errors are combined as independent."""
     q, ref = quantity.key, reference
     scale = 100.0 / abs(ref.mean[q]) if quantity.relative else 1.0
+    # The mesh study's runs (MeshRun) have no replicas: unpaired.
+    mine, theirs = getattr(run, "replicas", ()), getattr(ref, "replicas", ())
+    pairs = len(mine)
+    if pairs >= MIN_SPREAD and len(theirs) == pairs:
+        d = np.array([a["mean"][q] - b["mean"][q] for a, b in zip(mine, theirs)])
+        return float(d.mean()) * scale, float(d.std(ddof=1) / math.sqrt(pairs)) * scale
     return ((run.mean[q] - ref.mean[q]) * scale,
             math.hypot(run.noise[q], ref.noise[q]) * scale)
 
 
-def run_drum(drum, state, plan, kn, steps_per_contact):
-    """Run the drum from ``state`` at stiffness kn with dt = t_c/k; leave out
-    plan.transient, then sample the bed every plan.sample_interval for
-    plan.duration.  Returns a DrumRun (``unstable`` set if it went unstable)."""
+def run_drum(drum, states, plan, kn, steps_per_contact):
+    """Run the drum from each of ``states`` at stiffness kn with dt = t_c/k;
+    leave out plan.transient, then sample the bed every plan.sample_interval
+    for plan.duration.  Returns a DrumRun (``unstable`` set if any replica
+    went unstable)."""
     dt = drum.contact_time(kn) / steps_per_contact
     run = DrumRun(kn, steps_per_contact, dt)
     per_sample = max(1, int(round(plan.sample_interval / dt)))
-    samples, seconds = [], 0.0
-    try:
-        sim = drum.simulation(state, kn, dt)
+    seconds, simulated, peak = 0.0, 0.0, 0.0
+    for state in states:
+        samples = []
+        try:
+            sim = drum.simulation(state, kn, dt)
 
-        def advance(steps):
-            nonlocal seconds
-            start = time.perf_counter()
-            sim.step(steps)
-            seconds += time.perf_counter() - start
-            sim.check_energy()  # as millRun does: a run that creates energy is unstable
+            def advance(steps):
+                nonlocal seconds
+                start = time.perf_counter()
+                sim.step(steps)
+                seconds += time.perf_counter() - start
+                sim.check_energy()  # as millRun does: a run that creates energy is unstable
 
-        transient = int(round(plan.transient / dt))
-        for _ in range(transient // per_sample):  # in chunks: stop an unstable run early
-            advance(per_sample)
-        advance(transient % per_sample)
-        for _ in range(max(1, int(round(plan.duration / (per_sample * dt))))):
-            advance(per_sample)
-            samples.append(bed_measures(sim, drum.radius))
-    except mill.InstabilityError as err:
-        run.unstable = str(err)
-        return run
-    except ValueError as err:  # a start the Simulation refuses
-        run.unstable = f"refused at the start: {err}"
-        return run
-    run.seconds_per_second = seconds / sim.time
-    run.mean, run.noise = {}, {}
-    for q in QUANTITIES:
-        run.mean[q.key], run.noise[q.key] = mean_and_noise([s[q.key] for s in samples])
-    run.peak_overlap = max(s["overlap"] for s in samples)
+            transient = int(round(plan.transient / dt))
+            for _ in range(transient // per_sample):  # in chunks: stop an unstable run early
+                advance(per_sample)
+            advance(transient % per_sample)
+            for _ in range(max(1, int(round(plan.duration / (per_sample * dt))))):
+                advance(per_sample)
+                samples.append(bed_measures(sim, drum.radius))
+        except mill.InstabilityError as err:
+            run.unstable = str(err)
+            return run
+        except ValueError as err:  # a start the Simulation refuses
+            run.unstable = f"refused at the start: {err}"
+            return run
+        simulated += sim.time
+        mean, noise = {}, {}
+        for q in QUANTITIES:
+            mean[q.key], noise[q.key] = mean_and_noise([s[q.key] for s in samples])
+        run.replicas.append(dict(mean=mean, noise=noise))
+        peak = max(peak, max(s["overlap"] for s in samples))
+    run.seconds_per_second = seconds / simulated
+    run.peak_overlap = peak
+    run.combine()
     return run
 
 
@@ -711,11 +789,41 @@ class Sweep:
         return f"kn = {run.kn:g}" if self.by_kn else f"t_c/{run.steps_per_contact}"
 
 
-def drum_study(plan, cache_dir, grains):
-    """Both sweeps from one cached bed.
+REPLICA_STEPS = 10                # steps per t_c while turning between two start states
 
-    Returns a dict: ``drum``, ``bed_info``, and the Sweeps ``dt`` (at
-    REFERENCE_KN) and ``kn`` (at t_c/KN_SWEEP_STEPS).
+
+def replica_states(drum, cache_dir, plan, first):
+    """plan.replicas start states: the cached bed ``first``, then each
+    further one plan.replica_spacing of turning (at t_c/REPLICA_STEPS: only
+    the end state matters) after the one before, each cached.
+
+    Returns the States and the wall seconds spent making them now."""
+    states, made = [first], 0.0
+    tc = drum.contact_time(REFERENCE_KN)
+    for i in range(1, plan.replicas):
+        def make(before=states[-1]):
+            start = time.perf_counter()
+            sim = drum.simulation(before, REFERENCE_KN, tc / REPLICA_STEPS)
+            sim.step(int(round(plan.replica_spacing / sim.dt)))
+            return State.of(sim), dict(seconds=time.perf_counter() - start)
+
+        path = os.path.join(cache_dir, f"bed-n{drum.n}-{drum.key(plan.warmup)}-replica{i}-"
+                                       f"{plan.replica_spacing:g}s.npz")
+        state, info = cached_state(path, drum.n, make)
+        if not info["cached"]:
+            made += info["seconds"]
+        states.append(state)
+    return states, made
+
+
+def drum_study(plan, cache_dir, grains):
+    """Both sweeps from the cached start states: the time-step sweep from
+    all plan.replicas of them, the stiffness sweep from the first
+    plan.kn_replicas (its run at REFERENCE_KN and t_c/KN_SWEEP_STEPS is the
+    time-step sweep's, when that has it).
+
+    Returns a dict: ``drum``, ``bed_info``, ``replicas``, and the Sweeps
+    ``dt`` (at REFERENCE_KN) and ``kn`` (at t_c/KN_SWEEP_STEPS).
     """
     drum = Drum.build(grains)
     state, info = cached_bed(drum, cache_dir, plan.warmup)
@@ -723,22 +831,33 @@ def drum_study(plan, cache_dir, grains):
           + f"{info['path']} ({info['settle_steps']} settle steps, {info['settle_time']:.3f} s "
           f"simulated, then {info['warmup']:.3f} s turning; {info['seconds']:.0f} s wall)",
           flush=True)
-    plans = {
-        "dt": (Sweep(False, f"Time step, kn = {REFERENCE_KN:g}: dt = t_c/k; errors against "
-                            f"t_c/{plan.steps_per_contact[-1]}"),
-               [(REFERENCE_KN, k) for k in plan.steps_per_contact]),
-        "kn": (Sweep(True, f"Stiffness, dt = t_c(kn)/{KN_SWEEP_STEPS}: errors against "
-                           f"kn = {plan.kn_values[-1]:g}"),
-               [(kn, KN_SWEEP_STEPS) for kn in plan.kn_values]),
-    }
-    for sweep, settings in plans.values():
-        for kn, k in settings:
-            run = run_drum(drum, state, plan, kn, k)
-            sweep.runs.append(run)
-            print(f"  kn = {kn:g}, dt = t_c/{k}: "
-                  + ("unstable" if run.unstable else
-                     f"{run.seconds_per_second:.0f} s per simulated s"), flush=True)
-    return dict({name: sweep for name, (sweep, _) in plans.items()}, drum=drum, bed_info=info)
+    states, made = replica_states(drum, cache_dir, plan, state)
+    print(f"{len(states)} start states, {plan.replica_spacing:g} s of turning apart "
+          f"({made:.0f} s wall to make the uncached ones)", flush=True)
+    dt_sweep = Sweep(False, f"Time step, kn = {REFERENCE_KN:g}: dt = t_c/k; errors against "
+                            f"t_c/{plan.steps_per_contact[-1]}")
+    kn_sweep = Sweep(True, f"Stiffness, dt = t_c(kn)/{KN_SWEEP_STEPS}: errors against "
+                           f"kn = {plan.kn_values[-1]:g}")
+
+    def report(run, count):
+        print(f"  kn = {run.kn:g}, dt = t_c/{run.steps_per_contact}, {count} start states: "
+              + ("unstable" if run.unstable else
+                 f"{run.seconds_per_second:.0f} s per simulated s"), flush=True)
+
+    for k in plan.steps_per_contact:
+        dt_sweep.runs.append(run_drum(drum, states, plan, REFERENCE_KN, k))
+        report(dt_sweep.runs[-1], len(states))
+    kn_states = states[:plan.kn_replicas]
+    for kn in plan.kn_values:
+        shared = next((r for r in dt_sweep.runs if kn == REFERENCE_KN
+                       and r.steps_per_contact == KN_SWEEP_STEPS), None)
+        if shared is not None:
+            kn_sweep.runs.append(shared.subset(len(kn_states)))
+            continue
+        kn_sweep.runs.append(run_drum(drum, kn_states, plan, kn, KN_SWEEP_STEPS))
+        report(kn_sweep.runs[-1], len(kn_states))
+    return dict(dt=dt_sweep, kn=kn_sweep, drum=drum, bed_info=info, replicas=len(states),
+                kn_replicas=len(kn_states))
 
 
 # ----------------------------------------------------------------- tables ---
@@ -785,10 +904,14 @@ def print_drum(study, plan):
           f"mu = {mu:g}, e = {RESTITUTION:g} at {REFERENCE_SPEED:g} m/s")
     print(f"At kn = {kn:g}: gn = {gn:.4g} N s/m, kt = {kt:.4g} N/m, gt = {gt:.4g} N s/m, "
           f"t_c = {drum.contact_time(kn) * 1e6:.1f} µs (impact speed {drum.impact_speed:.2f} "
-          f"m/s).  Every run starts from one bed (settled, then {info['warmup']:.2f} s turning "
-          f"at kn = {REFERENCE_KN:g}), leaves out {plan.transient:g} s and averages "
-          f"{plan.duration:g} s, sampled every {plan.sample_interval * 1e3:g} ms; ± is the "
-          f"standard error of a time mean ({BATCHES} batch means), and of a difference.")
+          f"m/s).  Every setting runs from each of {study['replicas']} start states (the time "
+          f"step; the stiffness from the first {study['kn_replicas']}): a settled bed turned "
+          f"{info['warmup']:.2f} s at kn = {REFERENCE_KN:g}, then {plan.replica_spacing:g} s "
+          f"more for each next state; each run leaves out {plan.transient:g} s and averages "
+          f"{plan.duration:g} s, sampled every {plan.sample_interval * 1e3:g} ms.  Values: the "
+          f"mean over the start states; ± the standard error, from the spread of the start "
+          f"states' means (with {MIN_SPREAD} or more, else from {BATCHES} batch means of each "
+          f"run); a difference is paired, start state by start state.")
     for name in ("dt", "kn"):
         sweep = study[name]
         values, errors, notes = drum_tables(sweep)
@@ -1439,101 +1562,216 @@ def softness_note(sweep, run):
 
 # ================================================================= figure ===
 
-def plot_collisions(ax, collisions):
-    """Worst |error| over the start phases against steps per contact, and
-    the phase mean of the damped restitution's error."""
-    ks = [row.steps_per_contact for row in collisions["damped"]["rows"]]
-    for case, style in (("undamped", "--"), ("damped", "-")):
-        rows = collisions[case]["rows"]
-        for (field, label), marker in zip(COLLISION_FIELDS, "osd"):
-            worst = np.array([row.worst(field) for row in rows])
-            if worst.max() < 1e-6:
-                continue  # nothing to draw on a log scale
-            ax.loglog(ks, np.maximum(worst, 1e-6), style, marker=marker,
-                      label=f"{case} {label}")
-    damped = collisions["damped"]["rows"]
-    ax.loglog(ks, [max(abs(row.errors("e").mean()), 1e-6) for row in damped], ":",
-              marker="x", color="k", label="damped restitution, phase mean")
-    # Order guides through the coarsest points: the damped errors converge
-    # at first order (the dashpot force starts on the step grid), the
-    # undamped at second.
-    ends = np.array([ks[0], ks[-1]], dtype=float)
-    for case, field, order, style in (("damped", "e", 1, ":"), ("undamped", "duration", 2, "-.")):
-        start = collisions[case]["rows"][0].worst(field)
-        ax.loglog(ends, start * (ends / ends[0]) ** -order, style, color="grey", lw=2,
-                  alpha=0.6, label=f"slope -{order}")
-    ax.axhline(COLLISION_TOLERANCE, color="k", lw=0.8)
-    ax.set(xlabel="steps per contact time k (dt = t_c/k)",
-           ylabel="|error| (%), the worst start phase (x: the phase mean)",
-           title=f"(a) two-grain collision, kn = {collisions['kn']:g}")
-    plain_ticks(ax.xaxis, ks)
-    ax.legend(fontsize=7)
+def preset_steps():
+    """millRun's time-step presets as (label, steps per t_c, colour), its
+    default among them (the figure marks them)."""
+    import millRun
+    presets = [(f"--accuracy {name}", preset.steps) for name, preset in millRun.ACCURACY.items()]
+    presets.append(("default", millRun.DEFAULT_STEPS))
+    colours = {"--accuracy bulk": "tab:green", "--accuracy collision": "tab:purple"}
+    return [(label, k, colours.get(label, "0.35")) for label, k in sorted(presets,
+                                                                         key=lambda p: p[1])]
 
 
-def plain_ticks(axis, values):
-    """Ticks at ``values``, labelled as plain numbers (not 2x10^1)."""
+def drum_cost(sweep):
+    """k -> the drum's wall s per simulated s at dt = t_c/k (kn =
+    REFERENCE_KN), measured where the time-step sweep ran k, else from a
+    power law fitted to the sweep (returns cost, measured)."""
+    runs = [r for r in sweep.runs if not r.unstable]
+    measured = {r.steps_per_contact: r.seconds_per_second for r in runs}
+    if len(runs) >= 2:
+        slope, offset = np.polyfit(np.log(list(measured)), np.log(list(measured.values())), 1)
+    else:
+        slope, offset = 1.0, math.log(next(iter(measured.values()), 1.0))
+
+    def cost(k):
+        if k in measured:
+            return measured[k], True
+        return math.exp(offset + slope * math.log(k)), False
+    return cost
+
+
+def mark_presets(ax, cost):
+    """Vertical lines at the drum cost of millRun's presets and default."""
+    for label, k, colour in preset_steps():
+        x, _ = cost(k)
+        ax.axvline(x, color=colour, lw=6, alpha=0.25, zorder=-2)
+        ax.text(x, 0.99, f"{label} (t_c/{k})", color=colour, fontsize=8, rotation=90,
+                transform=ax.get_xaxis_transform(), ha="center", va="top",
+                bbox=dict(fc="white", ec="none", alpha=0.7, pad=1))
+
+
+def plain_log_ticks(axis):
+    """Log-axis tick labels as plain numbers (0.5, 2, 30: not 5x10^-1)."""
     from matplotlib import ticker
-    axis.set_major_locator(ticker.FixedLocator(values))
-    axis.set_major_formatter(ticker.FixedFormatter([f"{v:g}" for v in values]))
-    axis.set_minor_formatter(ticker.NullFormatter())
-
-
-def plot_sweep(ax, sweep, xlabel, title):
-    """Errors of the bulk measures against the reference (± the noise of
-    the difference); the wall time on a second axis."""
-    from matplotlib import ticker
-    stable = [r for r in sweep.runs if not r.unstable]
-    xs = [sweep.setting(r) for r in stable]
-    settings = [sweep.setting(r) for r in sweep.runs]
-    ax.set_xscale("log")
-    ax.set(xlabel=xlabel, title=title, xlim=(min(settings) / 1.3, max(settings) * 1.3))
-    for r in sweep.runs:
-        if r.unstable:
-            ax.axvline(sweep.setting(r), color="r", ls=":", lw=1.5, label="unstable")
-    if sweep.reference.unstable or not stable:
-        ax.text(0.5, 0.5, "reference run unstable", transform=ax.transAxes, ha="center")
-        return
-    others = [r for r in stable if r is not sweep.reference]
-    for q, marker in zip(QUANTITIES, "osd^v"):
-        err = np.array([r.error(q, sweep.reference) for r in others]).reshape(-1, 2)
-        ax.errorbar([sweep.setting(r) for r in others], err[:, 0], yerr=err[:, 1],
-                    marker=marker, capsize=2,
-                    label=f"Δ {q.label} ({q.error_unit.replace('°', 'deg')})")
-    ax.axvline(sweep.setting(sweep.reference), color="grey", lw=1, label="reference")
-    tolerance = DRUM_TOLERANCES["angle"]
-    ax.axhspan(-tolerance, tolerance, color="0.9", zorder=0)  # the angle's tolerance
-    # symlog: noise-sized errors (|x| < 1, linear) and the large overlap
-    # changes of soft grains (logarithmic) on one axis.
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_ylabel("error vs the reference (deg or %), ± noise")
-    cost = ax.twinx()
-    cost.loglog(xs, [r.seconds_per_second for r in stable], "k--", lw=1)
-    cost.set_ylabel("wall s per simulated s (black dashes)")
     plain = ticker.FuncFormatter(lambda value, _: f"{value:.3g}")
-    cost.yaxis.set_major_formatter(plain)
-    cost.yaxis.set_minor_formatter(plain)
-    # After the twin's log plot, which resets the shared x axis's ticks.
-    plain_ticks(ax.xaxis, settings)
-    if sweep.by_kn:
-        ax.xaxis.set_major_formatter(ticker.FixedFormatter([f"{kn:.0e}" for kn in settings]))
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3)
+    axis.set_major_formatter(plain)
+    axis.set_minor_formatter(ticker.FuncFormatter(
+        lambda value, _: f"{value:.3g}" if f"{value:.1g}"[0] in "25" else ""))
+
+
+def label_points(ax, xs, ys, labels, colour):
+    for x, y, text in zip(xs, ys, labels):
+        ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7,
+                    color=colour)
+
+
+def plot_collisions(ax, collisions, cost):
+    """The damped collision's worst |error| over the start phases (and the
+    restitution's phase mean) against the drum's cost at the same step."""
+    rows = collisions["damped"]["rows"][:-1]  # without the converged row
+    ks = [row.steps_per_contact for row in rows]
+    xs = np.array([cost(k)[0] for k in ks])
+    estimated = [not cost(k)[1] for k in ks]
+    for (field, worst, label), marker, colour in zip(
+            (("e", True, "restitution, worst start phase"),
+             ("e", False, "restitution, mean over start phases"),
+             ("duration", True, "contact duration, worst start phase")),
+            "osd", ("tab:blue", "tab:cyan", "tab:orange")):
+        ys = np.array([row.worst(field) if worst else abs(row.errors(field).mean())
+                       for row in rows])
+        ax.plot(xs, ys, "-", color=colour, marker=marker, label=label)
+        if any(estimated):
+            ax.plot(xs[estimated], ys[estimated], marker, color="white", mec=colour, ms=5)
+        if field == "e" and worst:
+            label_points(ax, xs, ys, [f"t_c/{k}" for k in ks], colour)
+    ax.axhline(COLLISION_TOLERANCE, color="k", lw=0.8, ls="--",
+               label=f"{COLLISION_TOLERANCE:g} % (the collision preset's aim)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set(xlabel="drum wall s per simulated s at that step (open: interpolated)",
+           ylabel="|error| (%)",
+           title=f"(a) two-grain collision, damped (e = {RESTITUTION:g}): error vs cost")
+    mark_presets(ax, cost)
+    plain_log_ticks(ax.xaxis)
+    plain_log_ticks(ax.yaxis)
+    ax.legend(fontsize=7, loc="lower left")
+
+
+def preset_text(ax, collisions, drum):
+    """What each of millRun's presets and its default measured, as text."""
+    ax.axis("off")
+    rows = {row.steps_per_contact: row for row in collisions["damped"]["rows"]}
+    sweep = drum["dt"]
+    ref = sweep.reference
+    runs = {r.steps_per_contact: r for r in sweep.runs if not r.unstable}
+    lines = []
+    for label, k, colour in preset_steps():
+        text = [f"{label}: dt = t_c/{k}"]
+        if k in rows:
+            row = rows[k]
+            text.append(f"  collision: restitution {row.errors('e').mean():+.2f} ± "
+                        f"{row.errors('e').std():.2f} % (worst {row.worst('e'):.2g} %),")
+            text.append(f"    duration {row.errors('duration').mean():+.2f} % (worst "
+                        f"{row.worst('duration'):.2g} %)")
+        run = runs.get(k)
+        if run is not None and not ref.unstable:
+            if run is ref:
+                text.append(f"  drum: the reference; {run.seconds_per_second:.0f} wall s per "
+                            "simulated s")
+            else:
+                parts = ["{} {:+.2f} ± {:.2f} {}".format(q.label, *run.error(q, ref),
+                                                         q.error_unit)
+                         for q in QUANTITIES if q.key in DRUM_TOLERANCES]
+                text.append(f"  drum vs {sweep.label(ref)} "
+                            f"({run.seconds_per_second / ref.seconds_per_second:.2f}x its "
+                            "wall time):")
+                text += [f"    {part}" for part in parts]
+        lines.append(("\n".join(text), colour))
+    y = 0.9
+    ax.text(0.0, 1.0, "(f) millRun's presets, as measured here\n(collision: ± over the start "
+                      "phases; drum: ± standard error)", fontsize=9.5, va="top",
+            transform=ax.transAxes)
+    for text, colour in lines:
+        ax.text(0.0, y - 0.02, text, fontsize=8.5, va="top", color=colour,
+                transform=ax.transAxes, family="monospace")
+        y -= 0.037 * (text.count("\n") + 1) + 0.04
+
+
+def plot_drum(ax, drum, keys, unit, title, tolerance):
+    """Differences of the drum's bulk measures ``keys`` (all in ``unit``)
+    from their sweep's reference, ± the standard error of the difference,
+    against the wall time per simulated second: the time-step sweep filled,
+    the stiffness sweep open."""
+    quantities = [q for q in QUANTITIES if q.key in keys]
+    colours = ("tab:blue", "tab:orange")
+    for sweep, filled in ((drum["dt"], True), (drum["kn"], False)):
+        ref = sweep.reference
+        if ref.unstable:
+            continue
+        runs = [r for r in sweep.runs if not r.unstable]
+        xs = np.array([r.seconds_per_second for r in runs])
+        offsets = (1 / 1.03, 1.03) if len(quantities) > 1 else (1.0,)
+        for q, colour, offset in zip(quantities, colours, offsets):
+            err = np.array([(0.0, 0.0) if r is ref else r.error(q, ref) for r in runs])
+            what = (f"time step (kn = {REFERENCE_KN:g}; vs t_c/{ref.steps_per_contact}; "
+                    f"{len(ref.replicas)} start states)" if filled else
+                    f"stiffness (t_c/{KN_SWEEP_STEPS}; vs kn = {ref.kn:g}; "
+                    f"{len(ref.replicas)} start state{'s' if len(ref.replicas) > 1 else ''})")
+            ax.errorbar(xs * offset, err[:, 0], yerr=err[:, 1], color=colour, capsize=2,
+                        marker="o" if filled else "s", ls="-" if filled else ":",
+                        mfc=colour if filled else "white", label=f"Δ {q.label}, {what}")
+            if q is quantities[0]:
+                label_points(ax, xs * offset, err[:, 0],
+                             [sweep.label(r).replace("kn = ", "kn ") for r in runs], colour)
+    ax.axhspan(-tolerance, tolerance, color="0.92", zorder=-1)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xscale("log")
+    ax.set(xlabel="wall s per simulated s (the 400-grain drum)",
+           ylabel=f"difference from the reference ({unit}), ± standard error", title=title)
+    plain_log_ticks(ax.xaxis)
+    ax.legend(fontsize=7, loc="lower left")
+
+
+def plot_overlap(ax, drum):
+    """The peak overlap against the wall time: the stiffness's trade."""
+    for sweep, marker, colour in ((drum["dt"], "o", "tab:blue"), (drum["kn"], "s", "tab:red")):
+        runs = [r for r in sweep.runs if not r.unstable]
+        xs = [r.seconds_per_second for r in runs]
+        ys = [100 * r.peak_overlap for r in runs]
+        ax.plot(xs, ys, "-", marker=marker, color=colour,
+                label="time step" if sweep is drum["dt"] else "stiffness")
+        label_points(ax, xs, ys, [sweep.label(r).replace("kn = ", "kn ") for r in runs], colour)
+        for r in sweep.runs:
+            if r.unstable:
+                ax.annotate(f"{sweep.label(r)}: unstable", (0.02, 0.95), xycoords="axes fraction",
+                            fontsize=7, color=colour, va="top")
+    ax.axhline(OVERLAP_LIMIT, color="k", lw=0.8, ls="--", label=f"{OVERLAP_LIMIT:g} % of a radius")
+    ax.set(xscale="log", yscale="log", xlabel="wall s per simulated s (the 400-grain drum)",
+           ylabel="peak overlap / radius (%)", title="(e) drum: the largest overlap vs cost")
+    plain_log_ticks(ax.xaxis)
+    plain_log_ticks(ax.yaxis)
+    ax.legend(fontsize=7, loc="upper right")
 
 
 def save_figure(path, collisions, drum):
-    """The three panels, as a PNG at ``path``."""
+    """The trade as a PNG at ``path``: error against wall time per
+    simulated second, one point per setting, a panel per unit."""
     import matplotlib
     matplotlib.use("Agg")  # no display needed
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(18, 6.2))
-    plot_collisions(axes[0], collisions)
-    plot_sweep(axes[1], drum["dt"], "steps per contact time k (dt = t_c/k)",
-               f"(b) drum, time step, kn = {REFERENCE_KN:g}")
-    plot_sweep(axes[2], drum["kn"], "kn (N/m^1.5 per m)",
-               f"(c) drum, stiffness, dt = t_c/{KN_SWEEP_STEPS}")
-    fig.tight_layout()
+    cost = drum_cost(drum["dt"])
+    fig, axes = plt.subplots(2, 3, figsize=(19, 11.5))
+    plot_collisions(axes[0, 0], collisions, cost)
+    tolerance = DRUM_TOLERANCES
+    plot_drum(axes[0, 1], drum, ("angle", "com_angle"), "deg",
+              "(b) drum: angles (repose, centre of mass) vs cost", tolerance["angle"])
+    plot_drum(axes[0, 2], drum, ("energy",), "%", "(c) drum: kinetic energy vs cost",
+              tolerance["energy"])
+    plot_drum(axes[1, 0], drum, ("com_distance",), "%",
+              "(d) drum: centre-of-mass distance from the axis vs cost",
+              tolerance["com_distance"])
+    plot_overlap(axes[1, 1], drum)
+    for ax in axes.flat[1:5]:
+        mark_presets(ax, cost)
+    preset_text(axes[1, 2], collisions, drum)
+    fig.suptitle("Accuracy against speed: each point a setting (filled: the time step; open: "
+                 "the stiffness); shaded, the tolerance; vertical bands, millRun's time-step "
+                 "presets and default", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     try:
-        fig.savefig(path, dpi=100)
+        fig.savefig(path, dpi=90)
     except OSError as err:
         raise StudyError(f"cannot write the figure {path}: {err}") from None
     finally:
@@ -1572,17 +1810,54 @@ def parse_args(argv=None):
                         f"{' '.join(f'{f:g}' for f in MESH_FULL.froude)})")
     p.add_argument("--out", default="study_accuracy.png", help="the figure (PNG)")
     p.add_argument("--cache", default=DEFAULT_CACHE, help="folder of the settled beds")
+    p.add_argument("--results", metavar="FILE",
+                   help="where to keep the measured numbers of parts collision and drum, for "
+                        "--replot (a pickle; default: --out with the suffix .pkl)")
+    p.add_argument("--replot", metavar="FILE",
+                   help="run nothing: draw the figure (--out) from the numbers a run kept "
+                        "in FILE (--results)")
     args = p.parse_args(argv)
     if args.grains is not None and args.grains < 20:
         p.error(f"--grains must be at least 20, got {args.grains}")
     if args.froude is not None and not all(0 < f < math.inf for f in args.froude):
         p.error(f"--froude must be positive, got {' '.join(map(str, args.froude))}")
     args.cache = os.path.abspath(os.path.expanduser(args.cache))
+    if args.results is None:
+        args.results = os.path.splitext(args.out)[0] + ".pkl"
     return args
+
+
+def keep_results(path, collisions, drum):
+    """Pickle the two parts' numbers for --replot (the figure can then be
+    redrawn without running the study again)."""
+    try:
+        with open(path, "wb") as f:
+            pickle.dump(dict(collisions=collisions, drum=drum), f)
+    except OSError as err:
+        raise StudyError(f"cannot write the results {path}: {err}") from None
+
+
+def replot(args):
+    """--replot: the figure from kept numbers."""
+    try:
+        with open(args.replot, "rb") as f:
+            kept = pickle.load(f)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as err:
+        print(f"study_accuracy.py: error: cannot read {args.replot}: {err}", file=sys.stderr)
+        return 1
+    try:
+        save_figure(args.out, kept["collisions"], kept["drum"])
+    except StudyError as err:
+        print(f"study_accuracy.py: error: {err}", file=sys.stderr)
+        return 1
+    print(f"figure: {os.path.abspath(args.out)}")
+    return 0
 
 
 def main(argv=None):
     args = parse_args(argv)
+    if args.replot:
+        return replot(args)
     plan = QUICK if args.quick else FULL
     mesh_plan = MESH_QUICK if args.quick else MESH_FULL
     if args.grains is not None:
@@ -1610,6 +1885,7 @@ def main(argv=None):
             print("\nWhich boundary is fine enough:")
             print("\n".join(mesh_summary(mesh)))
         if collisions is not None and drum is not None:
+            keep_results(args.results, collisions, drum)
             save_figure(args.out, collisions, drum)
             print(f"\nfigure: {os.path.abspath(args.out)}")
     except StudyError as err:
