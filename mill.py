@@ -1259,8 +1259,8 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, v, spin, r, seg_velocity)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
         -dn, contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
-    wrench, reaction = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
-    force = wrench[:, :2]
+    wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
+    force = wrench[:2].T
     record_force = np.empty((len(c), 2))
     record_force[order] = force
     record_displacement = np.empty(len(c))
@@ -1268,8 +1268,8 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     for rec, d, fv in zip(c, record_displacement.tolist(), record_force):
         rec[2][1] = d
         rec[4] = fv
-    total = sum_wrenches(n, wrench_bins(a), wrench, wrench_bins(b[:ng]), reaction)
-    return total[:, :2].copy(), total[:, 2].reshape(omega.shape)
+    f, torque = sum_wrenches(n, a, wrench, b[:ng], torque_j)
+    return f, torque.reshape(omega.shape)
 
 
 def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
@@ -1298,35 +1298,34 @@ def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
     partner = np.concatenate([b[:ng], b[ng:] + n])
     radius = np.concatenate([r, np.zeros(len(seg_velocity))])
     u_n, u_t, arm_a, arm_b, _ = _relative_velocity(a, partner, normal, dn,
-                                                   motion_table(v, w, seg_velocity), radius)
+                                                   *body_velocities(v, w, seg_velocity), radius)
     return u_n, u_t, arm_a, arm_b[:ng]
 
 
-def motion_table(v, w, seg_velocity):
-    """The velocities of every body, grains then segments, as rows
-    [v_x, v_y, w] (n + nseg, 3) (a segment does not spin): the table
+def body_velocities(v, w, seg_velocity):
+    """The velocities (n + nseg, 2) and spins (n + nseg,) of every body,
+    grains then segments (a segment does not spin): the tables
     ``_relative_velocity`` gathers both partners of every contact from, so
     that grain pairs and wall contacts go through one set of calls."""
     n = len(v)
-    motion = np.zeros((n + len(seg_velocity), 3))
-    motion[:n, :2] = v
-    motion[:n, 2] = w
-    motion[n:, :2] = seg_velocity
-    return motion
+    velocities = np.concatenate([np.asarray(v, dtype=float).reshape(n, 2), seg_velocity])
+    spins = np.zeros(len(velocities))
+    spins[:n] = w
+    return velocities, spins
 
 
-def _relative_velocity(a, partner, normal, dn, motion, radius):
-    """``relative_velocity`` on the table of every body: grain a (q,) and
-    its partner (q,), a row of ``motion_table`` (n + k for segment k), with
-    the bodies' radii (n + nseg,) (0 for a segment).  Returns u_n, u_t, the
-    lever arms of both (q,) (a segment's multiplies its zero spin) and the
-    partners' rows of ``motion`` (q, 3)."""
-    motion_a, motion_b = _take(motion, a), _take(motion, partner)
-    dv = motion_a - motion_b  # (its spin column is not used)
+def _relative_velocity(a, partner, normal, dn, velocities, spins, radius):
+    """``relative_velocity`` on the tables of every body (``body_velocities``):
+    grain a (q,) and its partner (q,), a row of the tables (n + k for segment
+    k), with the bodies' radii (n + nseg,) (0 for a segment).  Returns u_n,
+    u_t, the lever arms of both (q,) (a segment's multiplies its zero spin)
+    and the partners' velocities (q, 2)."""
+    velocity_b = _take(velocities, partner)
+    dv = _take(velocities, a) - velocity_b
     arm_a = lever_arm(radius, a, dn)
     arm_b = lever_arm(radius, partner, dn)
-    spin = arm_a * motion_a[:, 2] + arm_b * motion_b[:, 2]
-    return (*_normal_tangential(dv, normal, spin), arm_a, arm_b, motion_b)
+    spin = arm_a * spins.take(a) + arm_b * spins.take(partner)
+    return (*_normal_tangential(dv, normal, spin), arm_a, arm_b, velocity_b)
 
 
 def lever_arm(r, grains, dn):
@@ -1348,17 +1347,22 @@ def _normal_tangential(dv, normal, spin):
 
 
 def contact_force_vectors(normal, fn, ft, out=None):
-    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m,
-    written into ``out`` (q, 2) when given."""
+    """The force on grain i, fn*n + ft*t with t = (-n_y, n_x), (q, 2), N/m:
+    the transposed view of its components (2, q), written into ``out``
+    (2, q) when given (contiguous rows: see ``contact_wrenches``)."""
     nx, ny = normal[:, 0], normal[:, 1]
-    force = np.empty((len(normal), 2)) if out is None else out
-    np.subtract(fn * nx, ft * ny, out=force[:, 0])
-    np.add(fn * ny, ft * nx, out=force[:, 1])
-    return force
+    force = np.empty((2, len(normal))) if out is None else out
+    np.subtract(fn * nx, ft * ny, out=force[0])
+    np.add(fn * ny, ft * nx, out=force[1])
+    return force.T
 
 
 def contact_wrenches(normal, fn, ft, arm_a, arm_b, ng):
-    """What each contact does to its grains, as rows [f_x, f_y, torque].
+    """What each contact does to its grains: the force components f_x, f_y
+    and the torque on grain i, as rows (3, q), and the torque on grain j of
+    the grain pairs.  (Rows, not columns: their writes and ``sum_wrenches``'
+    sums run over contiguous memory, which counts from a few thousand
+    contacts up.)
 
     Parameters
     ----------
@@ -1368,49 +1372,36 @@ def contact_wrenches(normal, fn, ft, arm_a, arm_b, ng):
 
     Returns
     -------
-    wrench : (q, 3) the force fn*n + ft*t on grain i and its torque
-    -(r_i + dn/2) ft; reaction : (ng, 3) minus the wrench on grain j of each
-    grain pair: the same force and the torque +(r_j + dn/2) ft (the torque on
-    j, -(r_j + dn/2) ft, has the sign of i's), so that ``sum_wrenches``
-    subtracts one table.
+    wrench : (3, q) the force fn*n + ft*t on grain i and its torque
+    -(r_i + dn/2) ft; torque_j : (ng,) the torque -(r_j + dn/2) ft on grain j
+    of each grain pair (the force on j is minus i's).
     """
-    wrench = np.empty((len(normal), 3))
-    contact_force_vectors(normal, fn, ft, out=wrench[:, :2])
-    np.multiply(-arm_a, ft, out=wrench[:, 2])
-    reaction = np.empty((ng, 3))
-    reaction[:, :2] = wrench[:ng, :2]
-    np.multiply(arm_b[:ng], ft[:ng], out=reaction[:, 2])
-    return wrench, reaction
+    wrench = np.empty((3, len(normal)))
+    contact_force_vectors(normal, fn, ft, out=wrench[:2])
+    np.multiply(-arm_a, ft, out=wrench[2])
+    return wrench, -arm_b[:ng] * ft[:ng]
 
 
-_WRENCH_COLUMNS = np.arange(3)
-
-
-def wrench_bins(grains):
-    """The bins 3*g + (0, 1, 2) (q, 3) of the wrench rows of ``grains`` (q,)
-    in ``sum_wrenches``' flat sums (the neighbour list keeps its candidates')."""
-    return 3 * grains[:, None] + _WRENCH_COLUMNS
-
-
-def sum_wrenches(n, bins_a, wrench, bins_j, reaction):
-    """Add up the contacts' wrenches on the n grains with one np.bincount for
-    the grains i and one for the grains j (each sums in contact order, as a
-    bincount per column would, into one grain's three entries side by side).
+def sum_wrenches(n, a, wrench, j, torque_j):
+    """Add up the contacts' forces and torques on the n grains, one
+    np.bincount per component and side (each sums in contact order).
 
     Parameters
     ----------
-    bins_a : (q, 3) ``wrench_bins`` of the grains i of the contacts; wrench :
-        (q, 3) ``contact_wrenches``' rows.  bins_j : (ng, 3) those of the
-        grain pairs' grains j; reaction : (ng, 3) minus their wrenches.
+    a : (q,) the grains i of the contacts; wrench : (3, q) ``contact_wrenches``'
+        rows.  j : (ng,) the grains j of the grain pairs, the first ng
+        contacts; torque_j : (ng,) their torques.
 
-    Returns (n, 3): the net force (x, y), N/m, and torque, N m/m, of each grain.
+    Returns the net force (n, 2), N/m, and torque (n,), N m/m, of each grain.
     """
-    if len(wrench) == 0:  # (np.bincount of nothing is an integer array)
-        return np.zeros((n, 3))
-    total = np.bincount(bins_a.ravel(), wrench.ravel(), 3 * n)
-    if len(reaction):
-        total -= np.bincount(bins_j.ravel(), reaction.ravel(), 3 * n)
-    return total.reshape(n, 3)
+    if wrench.shape[1] == 0:  # (np.bincount of nothing is an integer array)
+        return np.zeros((n, 2)), np.zeros(n)
+    ng = len(j)
+    force = np.empty((n, 2))
+    for axis in (0, 1):  # the force on j is minus that on i
+        np.subtract(np.bincount(a, wrench[axis], n), np.bincount(j, wrench[axis, :ng], n),
+                    out=force[:, axis])
+    return force, np.bincount(a, wrench[2], n) + np.bincount(j, torque_j, n)
 
 
 def wall_power(force, velocity):
@@ -1479,13 +1470,14 @@ def _kick_terms(mass, inertia, gravity):
 
 def _kick(velocity, load, inverse_inertia, gravity, h, work=None):
     """Half a velocity-Verlet kick, in place: velocity += h (load/inertia + g),
-    that is v += h (f/m + g) and w += h t/I (g = 0), for any shape of arrays
-    (the fast path kicks its rows [v_x, v_y, w] at once, in the buffer ``work``)."""
+    that is v += h (f/m + g) and, without gravity (None), w += h t/I; in the
+    buffer ``work`` when given (the fast path's, which allocates nothing)."""
     if work is None:
-        velocity += h * (load * inverse_inertia + gravity)
-        return
-    np.multiply(load, inverse_inertia, out=work)
-    work += gravity
+        work = load * inverse_inertia
+    else:
+        np.multiply(load, inverse_inertia, out=work)
+    if gravity is not None:
+        work += gravity
     work *= h
     velocity += work
 
@@ -1493,7 +1485,7 @@ def _kick(velocity, load, inverse_inertia, gravity, h, work=None):
 def _kick_lists(v, w, force, torque, terms, h):
     inv_mass, inv_inertia, gravity = terms
     _kick(v, force, inv_mass, gravity, h)
-    _kick(w, torque, inv_inertia, 0.0, h)
+    _kick(w, torque, inv_inertia, None, h)
 
 
 class Boundary:
@@ -1581,10 +1573,9 @@ class NeighbourList:
         pairs first (block order): ``contacts(rows)`` gathers rows of them.
     i, j : (p,) grain pairs, i < j (views of a, b).  g, k : (pw,) grain-segment
         pairs (views).
-    partner : (p + pw,) the row of b in the simulation's table of body
-        velocities (``motion_table``): j, or n + k for segment k.
+    partner : (p + pw,) the row of b in the simulation's tables of body
+        velocities (``body_velocities``): j, or n + k for segment k.
     radius_sum : (p + pw,) r_i + r_j, then r_g, m.
-    bins_a, bins_j : ``wrench_bins`` of the grains a and j.
     corners : the grain-segment pairs' ``corner_table``.
     frames : ``segment_frames`` of the segments k (for fixed segments).
     inside_side : (pw,) the boundary's ``inside_side`` of the segments k, or None.
@@ -1605,7 +1596,6 @@ class NeighbourList:
         self.i, self.j, self.g, self.k = self.a[:p], self.b[:p], self.a[p:], self.b[p:]
         self.partner = np.concatenate([j, k + n])
         self.radius_sum = np.concatenate([r.take(i) + r.take(j), r.take(g)])
-        self.bins_a, self.bins_j = wrench_bins(self.a), wrench_bins(j)
         self.corners = corner_table(g, k, boundary.vertex, boundary.ends)
         self.frames = segment_frames(_take(boundary.ends, k))
         self.inside_side = (None if boundary.inside_side is None
@@ -1727,18 +1717,16 @@ class Simulation:
         self.kn, self.gn, self.kt, self.gt, self.mu = _check_param(param)
         self.dt = _check_time_step(dt)
         self.gravity = _check_array("gravity", gravity, (2,))
-        inv_mass, inv_inertia, gravity_rows = _kick_terms(self.mass, self.inertia, self.gravity)
-        self._kick_terms = (np.column_stack([inv_mass, inv_inertia]),
-                            np.column_stack([gravity_rows, np.zeros(n)]))
+        self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
         self.omega_wall = _check_setting("omega_wall", omega_wall)
         self.time = _check_setting("time", time)
         self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
         self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time)
-        # One table of body velocities [v_x, v_y, w]: the grains, then the
-        # segments (which do not spin), with the bodies' radii (0 for a
-        # segment): a contact's two partners are two rows of it, whatever
-        # their kind (``_relative_velocity``).
-        self._motion = motion_table(v, w, self.boundary.velocity)
+        # The velocities and spins of every body, the grains then the segments
+        # (which do not spin), with the bodies' radii (0 for a segment): a
+        # contact's two partners are two rows of them, whatever their kind
+        # (``_relative_velocity``).  v, w and the walls' velocities are views.
+        self._velocities, self._spins = body_velocities(v, w, self.boundary.velocity)
         self._link_views()
         self._radius = np.concatenate([self.r, np.zeros(len(self.boundary.ends))])
         if self.boundary.inside_side is not None and n:
@@ -1766,7 +1754,7 @@ class Simulation:
         self._build_neighbours(history)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
-        self._load = self._contact_forces(commit=False)
+        self.force, self.torque = self._contact_forces(commit=False)
         self._check_start()
         if forces is not None:
             self.force = _check_array("forces[0]", forces[0], (n, 2))
@@ -1774,15 +1762,14 @@ class Simulation:
         self.energy0 = self.total_energy()
         self._wall_power = self._power_of_walls()
 
-    # The grains' velocities and the contact loads, as views of the tables
-    # the step works on.  A copy (copy.deepcopy, pickle) links its own.
-    _VIEWS = ("_grain_motion", "_velocity", "_spin")
+    # The grains' velocities and spins, as views of the tables the step
+    # works on.  A copy (copy.deepcopy, pickle) links its own.
+    _VIEWS = ("_velocity", "_spin")
 
     def _link_views(self):
         n = len(self.r)
-        self._grain_motion = self._motion[:n]
-        self._velocity, self._spin = self._motion[:n, :2], self._motion[:n, 2]
-        self.boundary.velocity = self._motion[n:, :2]
+        self._velocity, self._spin = self._velocities[:n], self._spins[:n]
+        self.boundary.velocity = self._velocities[n:]
 
     def __getstate__(self):
         return {key: value for key, value in self.__dict__.items() if key not in self._VIEWS}
@@ -1797,18 +1784,8 @@ class Simulation:
     def _set_w(self, value):
         self._spin[...] = np.reshape(value, -1)
 
-    def _set_force(self, value):
-        self._load[:, :2] = value
-
-    def _set_torque(self, value):
-        self._load[:, 2] = np.reshape(value, -1)
-
     v = property(lambda self: self._velocity, _set_v, doc="(n, 2) velocities, m/s.")
     w = property(lambda self: self._spin, _set_w, doc="(n,) spins, rad/s.")
-    force = property(lambda self: self._load[:, :2], _set_force,
-                     doc="(n, 2) contact forces on the grains, N/m.")
-    torque = property(lambda self: self._load[:, 2], _set_torque,
-                      doc="(n,) contact torques on the grains, N m/m.")
 
     # The boundary's arrays, under the names the brief's functions use.
     rotate_boundary = property(lambda self: self.boundary.rotates)
@@ -1833,19 +1810,21 @@ class Simulation:
             # Back from list steps: their records hold the tangential history.
             self._build_neighbours(self.contact)
             self._records = None
-        h, dt, x, velocity = 0.5 * self.dt, self.dt, self.x, self._velocity
-        inverse_inertia, gravity = self._kick_terms
-        kick, drift = np.empty(self._grain_motion.shape), np.empty(x.shape)
+        h, dt, x, v, w = 0.5 * self.dt, self.dt, self.x, self._velocity, self._spin
+        inv_mass, inv_inertia, gravity = self._kick_terms
+        work, spin_work, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
         for _ in range(int(nsteps)):
-            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
-            x += np.multiply(velocity, dt, out=drift)                                # drift
-            self._advance_clock_and_boundary()                                       # boundary
+            _kick(v, self.force, inv_mass, gravity, h, work)                    # kick
+            _kick(w, self.torque, inv_inertia, None, h, spin_work)
+            x += np.multiply(v, dt, out=drift)                                  # drift
+            self._advance_clock_and_boundary()                                  # boundary
             self._check_speed(drift)
             if self.neighbours.needs_rebuild(x, self.boundary, self.time):
                 self._build_neighbours(self.contact)
-            self._load = self._contact_forces()                                 # forces
+            self.force, self.torque = self._contact_forces()                    # forces
             self._check_state()
-            _kick(self._grain_motion, self._load, inverse_inertia, gravity, h, kick)  # kick
+            _kick(v, self.force, inv_mass, gravity, h, work)                    # kick
+            _kick(w, self.torque, inv_inertia, None, h, spin_work)
             self._add_wall_work()
 
     def _step_with_lists(self, nsteps):
@@ -1912,23 +1891,22 @@ class Simulation:
         displacement = nl.displacement.take(rows)
         if commit:
             self._carry_along_wall(rows[ng:], a[ng:], b[ng:], normal[ng:], displacement, ng)
-        u_n, u_t, arm_a, arm_b, motion_b = _relative_velocity(a, partner, normal, dn,
-                                                              self._motion, self._radius)
+        u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
+            a, partner, normal, dn, self._velocities, self._spins, self._radius)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
                                                       self.gn, self.kt, self.gt, self.mu,
                                                       self.dt)
-        wrench, reaction = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
+        wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
         if commit:
             displacement = advanced
             nl.keep_displacements(rows, displacement)
-        force = wrench[:, :2]
+        force = wrench[:2].T
         self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
         self._first_wall = ng
         self._wall_rows = rows[ng:]
         if self.omega_wall != 0.0:  # (the partners of the wall contacts are their segments)
-            self._power = wall_power(force[ng:], motion_b[ng:, :2])
-        return sum_wrenches(len(self.r), _take(nl.bins_a, rows), wrench,
-                            _take(nl.bins_j, rows[:ng]), reaction)
+            self._power = wall_power(force[ng:], velocity_b[ng:])
+        return sum_wrenches(len(self.r), a, wrench, b[:ng], torque_j)
 
     def _carry_along_wall(self, wall, g, k, normal, displacement, first):
         """Wall contacts (g, k, normal) that start at this step take the
