@@ -172,6 +172,20 @@ class InstabilityError(RuntimeError):
 #   ``_indices(mask)`` instead of np.flatnonzero: the same C loops without
 #   their Python-level wrappers, which cost more than the work on small arrays.
 # * Sums onto grains with ``np.bincount(index, weights, n)``, not np.add.at.
+# * One set of calls for grain pairs and wall contacts: the segments are extra
+#   rows of the tables of body velocities (``body_velocities``), so a contact's
+#   partner is a row whatever its kind, and each kernel runs once per step.
+# * What a step would recompute from the neighbour list (partner rows, radius
+#   sums, the corner table with its orientation and smoothness) is made once
+#   at its build.
+# * A cheap bound before an exact reduction: the rebuild test and the speed
+#   check compute the grains' displacements only when a bound (the step's
+#   largest component) says they may matter; the contact law drops its masks
+#   when every overlap is positive.
+# * No strided views with a short inner dimension on large arrays (an (n, 2)
+#   view of an (n, 3) table, a (q, 2) / (q, 1) broadcast): NumPy then loops
+#   two elements at a time, up to 7x slower at 16,000 grains.  The arrays
+#   the step works on stay contiguous.
 # * The list API's records are built and read with C-level iteration
 #   (tolist, map, zip, np.fromiter), with the cyclic garbage collector paused
 #   while tens of thousands of lists are made (``_records``).
@@ -1496,7 +1510,7 @@ class Boundary:
     ----------
     ends0 : (nseg, 2, 2) the segments at time 0, m.
     ends : (nseg, 2, 2) the segments now (``ends0`` turned by omega*time when
-        ``rotates``), m.
+        ``rotates``), m.  x, y : (nseg, 2) their ends' coordinates [start, end].
     velocity : (nseg, 2) omega x midpoint of each segment, m/s (updated in
         place: ``Simulation`` keeps it as rows of its table of velocities).
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
@@ -1681,10 +1695,9 @@ class Simulation:
     Attributes
     ----------
     x, v, w, r, mass, inertia : the grains' state and properties (v and w
-        are views of the rows of one table of body velocities; assigning to
-        them copies into it).
-    force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m
-        (views of one (n, 3) table).
+        are the first n rows of the tables of body velocities and spins,
+        ``body_velocities``; assigning to them copies into those).
+    force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
     contact : ``Contacts`` of the current state, grain pairs first.
     boundary : ``Boundary``; neighbours : ``NeighbourList``.
     time (s), steps, rebuilds (neighbour-list builds), wall_work (J/m).

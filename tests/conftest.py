@@ -125,3 +125,13 @@ def write_mesh(path, points, lines, dim=1):
         gmsh.write(str(path))
     finally:
         gmsh.finalize()
+
+
+def load_frames(folder):
+    """Every frame of a result folder, in order, as dicts of arrays."""
+    import mill
+    frames = []
+    for path in mill.list_frames(folder):
+        with np.load(path) as f:
+            frames.append({k: f[k] for k in f.files})
+    return frames

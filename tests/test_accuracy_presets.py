@@ -4,7 +4,6 @@ check that the coarse ``bulk`` step is stable (the full measurement of what
 each preset costs and buys is tests/study_accuracy.py, parts collision and
 drum)."""
 
-import math
 import os
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 
 import mill
 import millRun
+from conftest import load_frames
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MILL = os.path.join(ROOT, "meshes", "mill.msh")
@@ -23,14 +23,6 @@ TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3
 def load_meta(folder):
     with np.load(os.path.join(folder, "meta.npz")) as m:
         return {k: m[k] for k in m.files}
-
-
-def load_frames(folder):
-    frames = []
-    for path in mill.list_frames(folder):
-        with np.load(path) as f:
-            frames.append({k: f[k] for k in f.files})
-    return frames
 
 
 def header(out):

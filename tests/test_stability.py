@@ -26,7 +26,7 @@ import pytest
 import mill
 import millRun
 from conftest import (G, MILL_MESH, RHO, box_gas, closed_loop, disk_mass, frictionless,
-                      polygon_drum, segment, square_box)
+                      load_frames, polygon_drum, segment, square_box)
 
 # The tiny millRun scene of test_millrun.py: 40 grains in the lifter mill.
 TINY = ["--mesh", MILL_MESH, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7",
@@ -106,14 +106,6 @@ def test_energy_growth_that_the_step_checks_let_through_is_stopped_by_check_ener
     assert "energy" in str(err), str(err)
     assert sim.total_energy() > sim.energy0  # it did create energy
     assert_finite_state(sim)
-
-
-def load_frames(folder):
-    frames = []
-    for path in mill.list_frames(folder):
-        with np.load(path) as f:
-            frames.append({k: f[k] for k in f.files})
-    return frames
 
 
 @pytest.mark.parametrize("dt", ["2e-3", "5e-3"])
