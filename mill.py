@@ -1655,6 +1655,11 @@ class NeighbourList:
 # sqrt(2) max(|v_x|, |v_y|) bounds a grain's speed, with a margin for round-off.
 _SPEED_BOUND = math.sqrt(2.0) * (1.0 + 1e-12)
 
+# The default skin's range, in mean radii, and the neighbour list's life in
+# steps below which it grows (``Simulation._adapt_skin``).
+SKIN_RADII = (0.6, 2.0)
+SKIN_STEPS = 40
+
 
 class Simulation:
     """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
@@ -1682,7 +1687,11 @@ class Simulation:
         velocities stored in ``segments`` are not used.
     rotate_boundary : move the segments with the rotation (needed for a
         boundary without rotational symmetry, such as a mill with lifters).
-    skin : neighbour-list skin, m (default 0.6 * mean radius).
+    skin : neighbour-list skin, m.  Default: adaptive, from 0.6 mean radii,
+        grown (up to 2) while the list lasts fewer than ``SKIN_STEPS`` steps
+        and shrunk back while it lasts more than 4 times as many: large steps
+        and fast grains rebuild the list less often.  The physics does not
+        depend on the skin (the trajectories are the same to the bit).
     time : simulated time of the given state, s (the boundary is ``segments``
         turned by omega_wall*time).
     history, forces : for a resumed run, the tangential history (``Contacts``
@@ -1748,8 +1757,11 @@ class Simulation:
                 g = int(outside[0])
                 raise ValueError(f"x: grain {g} at {self.x[g]} is outside the boundary "
                                  f"({len(outside)} grains are)")
+        self._skin_range = None
         if skin is None:
-            skin = 0.6 * float(self.r.mean()) if n else 0.0
+            mean_radius = float(self.r.mean()) if n else 0.0
+            self._skin_range = (SKIN_RADII[0] * mean_radius, SKIN_RADII[1] * mean_radius)
+            skin = self._skin_range[0]
         self.skin = _check_setting("skin", skin, low=0.0)
         self.steps = 0
         self.rebuilds = 0
@@ -1881,9 +1893,23 @@ class Simulation:
 
     # -- neighbour list and forces -----------------------------------------
     def _build_neighbours(self, history=None):
+        if self._skin_range is not None and self.rebuilds:
+            self._adapt_skin(self.steps - self.neighbours.built_at_step)
         self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
                                         history)
+        self.neighbours.built_at_step = self.steps
         self.rebuilds += 1
+
+    def _adapt_skin(self, lasted):
+        """The default skin: grown by a quarter when the list lasted fewer
+        than ``SKIN_STEPS`` steps, shrunk by as much when it lasted more than
+        4 times as many, within ``SKIN_RADII`` mean radii (a build costs
+        some 5 to 10 steps; a larger skin, more candidates every step)."""
+        low, high = self._skin_range
+        if lasted < SKIN_STEPS:
+            self.skin = min(high, 1.25 * self.skin)
+        elif lasted > 4 * SKIN_STEPS:
+            self.skin = max(low, self.skin / 1.25)
 
     def history(self):
         """The tangential history of the current contacts, (kind, i, j, dt):

@@ -161,3 +161,43 @@ def test_a_copied_simulation_steps_exactly_as_the_original(how):
     for name in ("x", "v", "w", "force", "torque"):
         np.testing.assert_array_equal(getattr(twin, name), getattr(sim, name), err_msg=name)
     assert twin.wall_work == sim.wall_work
+
+
+def test_default_skin_grows_for_fast_grains_without_changing_the_trajectory():
+    """The default skin adapts to how long the neighbour list lasts: a hot
+    gas (grains at 3-5 m/s, the list lasting a few steps at 0.6 mean radii)
+    grows it towards 2 mean radii and rebuilds less often, and the
+    trajectory is the same to the bit as with the fixed 0.6 (the skin only
+    chooses candidates; contacts and their history do not depend on it)."""
+    from conftest import box_gas, square_box
+    x, v, r, length = box_gas(100, 0.3, seed=3, speed=(3.0, 5.0))
+    args = (x, v, np.zeros(len(x)), r, 2500.0, square_box(length), [[1e10, 0.0], [3e6, 0.0, 0.5]],
+            2e-6)
+    fixed = mill.Simulation(*args, gravity=(0.0, 0.0), skin=0.6 * r.mean())
+    adaptive = mill.Simulation(*args, gravity=(0.0, 0.0))
+    fixed.step(1500)
+    adaptive.step(1500)
+    assert fixed.rebuilds > 1500 / mill.SKIN_STEPS  # the fixed list lasts fewer steps
+    assert adaptive.skin > 1.2 * r.mean() and adaptive.rebuilds < 0.7 * fixed.rebuilds
+    assert adaptive.skin <= mill.SKIN_RADII[1] * r.mean() * (1 + 1e-12)
+    np.testing.assert_array_equal(adaptive.x, fixed.x)
+    np.testing.assert_array_equal(adaptive.w, fixed.w)
+    assert np.count_nonzero(fixed.history()[3])  # frictional contacts were carried
+
+
+def test_default_skin_shrinks_back_when_the_grains_slow_down():
+    """A list that lasts more than 4 * SKIN_STEPS steps shrinks the skin back
+    to 0.6 mean radii (fewer candidates per step)."""
+    x, r = two_grains_on_a_floor()
+    sim = mill.Simulation(x, np.array([[1e-3, 0.0], [0.0, 0.0]]), np.zeros(2), r, 2500.0,
+                          floor(), PARAM, DT, gravity=(0.0, 0.0))
+    sim.skin = mill.SKIN_RADII[1] * r.mean()  # as if grown
+    sim._build_neighbours()  # a build right after the last: would grow it
+    grown = sim.skin
+    sim.neighbours.built_at_step = sim.steps - 10 * mill.SKIN_STEPS
+    sim._build_neighbours()
+    assert sim.skin == pytest.approx(grown / 1.25)
+    for _ in range(10):
+        sim.neighbours.built_at_step = sim.steps - 10 * mill.SKIN_STEPS
+        sim._build_neighbours()
+    assert sim.skin == pytest.approx(mill.SKIN_RADII[0] * r.mean())
