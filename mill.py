@@ -329,7 +329,7 @@ def points_inside(points, ends):
 
 def segment_frames(ends):
     """Per segment (q, 2, 2): start point, direction and 1/length^2, the
-    arrays ``_segment_distance`` works with, as a tuple (ax, ay, abx, aby,
+    arrays ``_offsets_from_segments`` works with, as a tuple (ax, ay, abx, aby,
     inv_length2); a zero-length segment gets inv_length2 = 0 (a point)."""
     return _frames_of(ends[:, :, 0], ends[:, :, 1])
 
@@ -344,18 +344,6 @@ def _frames_of(x, y):
         return ax, ay, abx, aby, 1.0 / length2
     inv_length2 = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
     return ax, ay, abx, aby, inv_length2
-
-
-def _segment_distance(points, frames):
-    """Distance from points (q, 2) to segments given by ``segment_frames``,
-    pairwise.
-
-    Returns distance (q,), unit normal from the closest point towards the
-    point (q, 2), and the segment parameter s in [0, 1] of the closest point.
-    """
-    d, s = _offsets_from_segments(points, frames)
-    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    return dist, _unit(d, dist, frames[2], frames[3]), s
 
 
 def _offsets_from_segments(points, frames, out=None):
@@ -517,7 +505,8 @@ def wall_pairs(x, r, ends, reach=0.0):
     order = grid.bin(cx * grid.shape[1] + cy)
     g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
     k = k.take(order.take(position))
-    dist, _, _ = _segment_distance(_take(x, g), segment_frames(_take(ends, k)))
+    d, _ = _offsets_from_segments(_take(x, g), segment_frames(_take(ends, k)))
+    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
     close = _indices(dist < r.take(g) + reach)
     g, k = g.take(close), k.take(close)
     sort = np.argsort(g * np.int64(len(ends)) + k)
