@@ -2319,7 +2319,7 @@ def contact_points(contacts, x, r):
     and for a wall contact (halfway between grain i's surface and the
     segment).  This must be the point whose lever arm turns the grain's
     spin (``relative_velocity``'s arms r + dn/2, whose torques -(r + dn/2) ft
-    ``sum_forces`` adds up): only then do the forces of a grain pair exert
+    ``sum_wrenches`` adds up): only then do the forces of a grain pair exert
     no net torque about any axis, and the torque of the walls
     (``motor_torque``) is all the charge's angular momentum changes by,
     besides gravity (tests/test_observables.py checks both to round-off).
