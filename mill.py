@@ -301,11 +301,15 @@ def segment_arrays(s):
 
 def rotate_points(points, angle):
     """Rotate points (..., 2) about the origin by ``angle`` (rad, CCW)."""
-    c, s_ = math.cos(angle), math.sin(angle)
     out = np.empty_like(points)
-    out[..., 0] = c * points[..., 0] - s_ * points[..., 1]
-    out[..., 1] = s_ * points[..., 0] + c * points[..., 1]
+    out[..., 0], out[..., 1] = _rotated(points[..., 0], points[..., 1], angle)
     return out
+
+
+def _rotated(x, y, angle):
+    """The coordinates x, y (any shape) turned about the origin by ``angle``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return c * x - s * y, s * x + c * y
 
 
 def boundary_radius(ends):
@@ -423,10 +427,13 @@ def _inside_sides(ends, vertex):
 
 
 def _rigid_velocity(ends, omega, out=None):
-    """omega x midpoint of each segment, (nseg, 2), written into ``out`` when given."""
-    velocity = np.empty((len(ends), 2)) if out is None else out
-    velocity[:, 0] = -omega * (0.5 * (ends[:, 0, 1] + ends[:, 1, 1]))
-    velocity[:, 1] = omega * (0.5 * (ends[:, 0, 0] + ends[:, 1, 0]))
+    """omega x midpoint of each segment, (nseg, 2), written into ``out`` when
+    given; ``ends`` (nseg, 2, 2), or the tuple (x, y) of its coordinates
+    (nseg, 2) [start, end]."""
+    x, y = (ends[:, :, 0], ends[:, :, 1]) if isinstance(ends, np.ndarray) else ends
+    velocity = np.empty((len(x), 2)) if out is None else out
+    np.multiply(-omega, 0.5 * (y[:, 0] + y[:, 1]), out=velocity[:, 0])
+    np.multiply(omega, 0.5 * (x[:, 0] + x[:, 1]), out=velocity[:, 1])
     return velocity
 
 
@@ -1341,7 +1348,7 @@ def lever_arm(r, grains, dn):
 
 def _normal_tangential(dv, normal, spin):
     """u_n = dv.n and u_t = dv.t - spin (q,), for relative velocities dv
-    (q, 2) (or more columns), normals (q, 2) and the spin part
+    (q, 2), normals (q, 2) and the spin part
     r_i w_i + r_j w_j (q,) or 0."""
     nx, ny = normal[:, 0], normal[:, 1]
     u_n = dv[:, 0] * nx + dv[:, 1] * ny
@@ -1501,7 +1508,7 @@ class Boundary:
     ends : (nseg, 2, 2) the segments now (``ends0`` turned by omega*time when
         ``rotates``), m.  x, y : (nseg, 2) their ends' coordinates [start, end].
     velocity : (nseg, 2) omega x midpoint of each segment, m/s (updated in
-        place: ``Simulation`` keeps it as rows of its table of velocities).
+        place: ``Simulation`` keeps it as rows of its tables of velocities).
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
     inside_side : (nseg,) +1 where a segment's left side is inside, -1 where
         it is outside, or None for an open boundary (``_inside_sides``).
@@ -1533,14 +1540,9 @@ class Boundary:
     def turn_to(self, time):
         """Put turning segments where they are at ``time`` (s)."""
         if self.rotates:
-            angle = self.omega * time
-            c, s = math.cos(angle), math.sin(angle)
-            self.x = c * self._x0 - s * self._y0
-            self.y = s * self._x0 + c * self._y0
+            self.x, self.y = _rotated(self._x0, self._y0, self.omega * time)
             self._ends = None
-            velocity = self.velocity  # omega x midpoint, as _rigid_velocity
-            np.multiply(-self.omega, 0.5 * (self.y[:, 0] + self.y[:, 1]), out=velocity[:, 0])
-            np.multiply(self.omega, 0.5 * (self.x[:, 0] + self.x[:, 1]), out=velocity[:, 1])
+            _rigid_velocity((self.x, self.y), self.omega, out=self.velocity)
 
     def frames(self, segments):
         """``segment_frames`` of the segments (q,) where they are now."""
@@ -1563,7 +1565,8 @@ class NeighbourList:
     closer than r_g + skin, with the tangential displacement of each, and
     what every step needs of them prepared once.
 
-    Built at positions ``x_built`` and time ``time_built``; valid while no
+    Built at positions ``x_built``, time ``time_built`` and step
+    ``step_built`` (of the simulation's count); valid while no
     grain has moved more than skin/2 and the walls less than the rest of the
     skin (``needs_rebuild``).  A candidate's tangential displacement is
     carried over from ``history`` (``Contacts``, or (kind, i, j, dt)) at build
@@ -1581,14 +1584,13 @@ class NeighbourList:
     radius_sum : (p + pw,) r_i + r_j, then r_g, m.
     corners : the grain-segment pairs' ``corner_table``.
     frames : ``segment_frames`` of the segments k (for fixed segments).
-    inside_side : (pw,) the boundary's ``inside_side`` of the segments k, or None.
     displacement : (p + pw,) tangential displacements, m.
     moved : an upper bound of the largest grain displacement since the
         build, m (``moved_by``).
     previous_wall : the rows of the wall contacts at the last step.
     """
 
-    def __init__(self, x, r, boundary, skin, time, history=None):
+    def __init__(self, x, r, boundary, skin, time, history=None, step=0):
         self.skin = skin
         n = len(r)
         i, j = grain_pairs(x, r, skin)
@@ -1601,14 +1603,12 @@ class NeighbourList:
         self.radius_sum = np.concatenate([r.take(i) + r.take(j), r.take(g)])
         self.corners = corner_table(g, k, boundary.vertex, boundary.ends)
         self.frames = segment_frames(_take(boundary.ends, k))
-        self.inside_side = (None if boundary.inside_side is None
-                            else boundary.inside_side.take(k))
         self.displacement = np.zeros(len(self.a))
         if history is not None:
             self.displacement = _carried_displacement(history, self.kind, self.a, self.b,
                                                       n, len(boundary.ends))
         self.x_built = x.copy()
-        self.time_built = time
+        self.time_built, self.step_built = time, step
         self.moved = 0.0
         self.previous_wall = None
 
@@ -1660,8 +1660,8 @@ class Simulation:
     are a ``Boundary``.  Grain pairs and wall contacts go through one set of
     kernels (``touching_contacts``, ``_relative_velocity``, the contact law,
     ``contact_wrenches``, ``sum_wrenches``), the segments being extra rows of
-    the table of body velocities: a step costs a fixed few dozen NumPy calls
-    whatever the number of grains.
+    the tables of body velocities: a step's fixed cost is some 300 NumPy
+    operations whatever the number of grains (the README's Speed section).
 
     Parameters
     ----------
@@ -1883,10 +1883,9 @@ class Simulation:
     # -- neighbour list and forces -----------------------------------------
     def _build_neighbours(self, history=None):
         if self._skin_range is not None and self.rebuilds:
-            self._adapt_skin(self.steps - self.neighbours.built_at_step)
+            self._adapt_skin(self.steps - self.neighbours.step_built)
         self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
-                                        history)
-        self.neighbours.built_at_step = self.steps
+                                        history, self.steps)
         self.rebuilds += 1
 
     def _adapt_skin(self, lasted):
@@ -1908,7 +1907,7 @@ class Simulation:
 
     def _contact_forces(self, commit=True):
         """The contacts of the current state (``contact``) and the net force
-        and torque on each grain, (n, 3); ``commit`` stores the advanced
+        (n, 2) and torque (n,) on each grain; ``commit`` stores the advanced
         tangential displacements (the start state's forces do not advance
         them)."""
         nl = self.neighbours
@@ -2026,17 +2025,13 @@ class Simulation:
             # The side of each wall contact's grain: the sign of AB x (x_g - A),
             # which is that of AB x normal (the closest point lies on AB).
             g, k = self.contact.i[first:], self.contact.j[first:]
-            if self._records is None:  # the neighbour list's rows of the wall contacts
-                nl = self.neighbours
-                walls = self._wall_rows - nl.grain_pairs
-                inside_side = nl.inside_side.take(walls)
+            if self._records is None:  # the step's frames, at the wall contacts' rows
+                walls = self._wall_rows - self.neighbours.grain_pairs
                 abx, aby = self._wall_frames[2].take(walls), self._wall_frames[3].take(walls)
             else:
-                inside_side = self.boundary.inside_side.take(k)
-                e = _take(self.boundary.ends, k)
-                abx, aby = e[:, 1, 0] - e[:, 0, 0], e[:, 1, 1] - e[:, 0, 1]
+                abx, aby = self.boundary.frames(k)[2:4]
             normal = self.contact.normal[first:]
-            side = inside_side * (abx * normal[:, 1] - aby * normal[:, 0])
+            side = self.boundary.inside_side.take(k) * (abx * normal[:, 1] - aby * normal[:, 0])
             if side.min() < 0:
                 q = int(np.argmin(side))
                 raise InstabilityError(
@@ -2467,9 +2462,8 @@ def _surface_fit(x, r, angle, width):
     (x, r), in the frame turned by ``angle`` about the axis (s along the
     surface, h away from the bed): (b, a), a the height of the line over the
     axis, m; None with fewer than SURFACE_MIN_COLUMNS columns left."""
-    c, s_ = math.cos(angle), math.sin(angle)
-    s = c * x[:, 0] + s_ * x[:, 1]
-    h = -s_ * x[:, 0] + c * x[:, 1] + r
+    s, h = _rotated(x[:, 0], x[:, 1], -angle)
+    h = h + r
     column = np.floor((s - s.min()) / width).astype(np.int64)
     order = np.lexsort((h, column))
     column = column.take(order)

@@ -70,8 +70,8 @@ ACCURACY = {
         "(-0.17 ± 0.47 %%, 0.89 %% at worst), contact duration -0.27 %%; 2.4-3.3x slower "
         "than t_c/30"),
 }
-# The run's step without --dt or --accuracy, in steps per contact time: the
-# default of mill.stable_time_step.
+# The run's step without --dt or --accuracy, in steps per contact time (as
+# mill.stable_time_step's default).
 DEFAULT_STEPS = 30
 
 
@@ -271,11 +271,9 @@ def build_scene(args):
     tc = mill.hertz_contact_time(kn, m_eff_min, max(impact, 1e-3))
     if args.dt is not None:
         dt = args.dt
-    elif args.accuracy is not None:
-        dt = mill.stable_time_step(kn, kt, m_eff_min, impact,
-                                   fraction=1.0 / ACCURACY[args.accuracy].steps)
     else:
-        dt = mill.stable_time_step(kn, kt, m_eff_min, impact)
+        steps = DEFAULT_STEPS if args.accuracy is None else ACCURACY[args.accuracy].steps
+        dt = mill.stable_time_step(kn, kt, m_eff_min, impact, fraction=1.0 / steps)
     check_time_step(dt, tc, args.force_dt)
 
     grid = np.zeros((0, 2))

@@ -194,10 +194,10 @@ def test_default_skin_shrinks_back_when_the_grains_slow_down():
     sim.skin = mill.SKIN_RADII[1] * r.mean()  # as if grown
     sim._build_neighbours()  # a build right after the last: would grow it
     grown = sim.skin
-    sim.neighbours.built_at_step = sim.steps - 10 * mill.SKIN_STEPS
+    sim.neighbours.step_built = sim.steps - 10 * mill.SKIN_STEPS
     sim._build_neighbours()
     assert sim.skin == pytest.approx(grown / 1.25)
     for _ in range(10):
-        sim.neighbours.built_at_step = sim.steps - 10 * mill.SKIN_STEPS
+        sim.neighbours.step_built = sim.steps - 10 * mill.SKIN_STEPS
         sim._build_neighbours()
     assert sim.skin == pytest.approx(mill.SKIN_RADII[0] * r.mean())
