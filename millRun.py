@@ -23,7 +23,9 @@ import io
 import math
 import multiprocessing
 import os
+import shutil
 import signal
+import subprocess
 import sys
 import time as clock
 import traceback
@@ -163,6 +165,17 @@ def parse_args(argv=None):
                    help="drive the brief's plain list functions (detect_contacts, "
                         "solve_contacts) instead of the fast path (slow; for checking)")
     g.add_argument("--no-stress", action="store_true", help="do not compute the stress field")
+    g = p.add_argument_group("engine")
+    g.add_argument("--engine", choices=("mill", "lammps"), default="mill",
+                   help="mill: the built-in NumPy engine; lammps: the same scene and law "
+                        "on LAMMPS (pip install \".[lammps]\"), its files in OUT/lammps/ "
+                        "(default: %(default)s)")
+    g.add_argument("--ranks", type=int, default=1, metavar="N",
+                   help="MPI ranks of a LAMMPS run (default: %(default)s)")
+    g.add_argument("--radius-classes", type=int, default=None, metavar="K",
+                   help="LAMMPS atom types by radius (its Hertz coefficient follows the "
+                        "radii per pair of types) (default: the fewest that keep kn within "
+                        f"{100 * KN_TOLERANCE:g} %%)")
     g.add_argument("--quiet", action="store_true", help="no progress line")
     g = p.add_argument_group(
         "sweep (several values of --froude, --rpm, --omega or --fill)",
@@ -488,6 +501,512 @@ def summary_lines(summary):
     return lines
 
 
+# ----------------------------------------------------------- LAMMPS engine ---
+#
+# The same scene on LAMMPS (its GRANULAR package), for scenes that outgrow one
+# process: millRun writes a data file and an input script into
+# <out>/lammps/, runs them (``mpirun -np RANKS lmp -in in.mill``) and turns
+# each frame's dumps into a frame of the result folder, so millAnimate.py and
+# the summary read it as any other.  The brief's law in LAMMPS' terms (the
+# README's table):
+#
+#   fn = max(0, kn d^1.5 - gn u_n)   pair_style granular: hertz k gn, with
+#                                    k = kn / sqrt(R*) (lammps_hertz_coefficient),
+#                                    damping velocity, limit_damping
+#   ft = -kt dt - gt u_t, |ft|<=mu fn  tangential linear_history kt gt/gn mu
+#
+# LAMMPS' k multiplies sqrt(R*), R* = r_i r_j / (r_i + r_j), which the brief's
+# kn does not: grains are given atom types by radius class and each pair of
+# classes the k of its class radii (radius_classes bounds the error of kn).  A
+# wall's R* is the grain's radius against a flat face and 2 r Rd / (2 Rd - r)
+# against LAMMPS' cylinder (cylinder_effective_radius), so every radius class
+# has a wall fix of its own per kind of face.
+
+LAMMPS_FOLDER = "lammps"  # subfolder of --out: data file, input script, dumps, log
+KN_TOLERANCE = 0.005      # largest relative error of kn that the radius classes allow
+LAMMPS_INSTALL = ('pip install ".[lammps]" in this project (the PyPI package lammps '
+                  'with MPI, lammps[mpi]), or put a LAMMPS executable built with the '
+                  'GRANULAR package on the PATH as lmp')
+
+
+def lammps_hertz_coefficient(kn, reff):
+    """LAMMPS' ``hertz`` k for the brief's kn: LAMMPS' normal force is
+    k sqrt(R*) d^1.5 and the brief's kn d^1.5, so k = kn / sqrt(R*) (R*, m)."""
+    return kn / np.sqrt(reff)
+
+
+def cylinder_effective_radius(r, drum_radius):
+    """R* of a grain of radius r against LAMMPS' ``region cylinder`` seen from
+    inside: LAMMPS gives the concave wall the radius -2 Rd, so
+    R* = r (-2 Rd) / (r - 2 Rd) = 2 r Rd / (2 Rd - r), m."""
+    return 2.0 * r * drum_radius / (2.0 * drum_radius - r)
+
+
+def radius_classes(r, classes=None, tolerance=KN_TOLERANCE):
+    """Atom types by radius class: ``classes`` geometric bins between the
+    smallest and largest radius, each with the geometric middle of its bin as
+    its radius.  A grain's radius is then within a factor q^(1/2) of its
+    class radius (q, the bins' ratio), and so is a pair's R*, so the kn that
+    LAMMPS applies is within a factor q^(1/4) of the brief's: the default
+    number of classes is the fewest for which q^(1/4) - 1 <= ``tolerance``.
+
+    Returns the class of each grain (n,) (0-based), the class radii (K,) and
+    the bound on the relative error of kn, q^(1/4) - 1."""
+    r = np.asarray(r, dtype=float)
+    rmin, rmax = (float(r.min()), float(r.max())) if len(r) else (1.0, 1.0)
+    spread = math.log(rmax / rmin)
+    if classes is None:
+        classes = max(1, math.ceil(spread / (4.0 * math.log1p(tolerance)) - 1e-9))
+    step = spread / classes
+    grain_class = (np.minimum((np.log(r / rmin) / step).astype(int), classes - 1)
+                   if step > 0 else np.zeros(len(r), dtype=int))
+    radii = rmin * np.exp(step * (np.arange(classes) + 0.5))
+    return grain_class, radii, math.expm1(0.25 * step)
+
+
+def lammps_boundary(ends, mesh):
+    """The boundary as LAMMPS regions: a dict with ``drum_radius`` (m) and
+    ``lifters``, a list of (angle, top, half_width) for rectangular lifter bars
+    (centre line's angle, rad; the top face's distance from the axis and half
+    the bar's width, m).  What it accepts: a regular polygon centred on the
+    origin (a smooth drum: LAMMPS' circle through its vertices), and that
+    circle's polygon with rectangular bars whose sides are parallel to their
+    centre lines (``meshes/make_meshes.py``'s mill).  Anything else is refused
+    with a RunError naming the problem."""
+    refuse = (f"--engine lammps runs a drum (a regular polygon centred on the origin) or "
+              f"a drum with rectangular lifters (meshes/make_meshes.py's mill); {mesh} ")
+    radius = np.hypot(ends[..., 0], ends[..., 1])
+    drum = float(radius.max())
+    tol = 1e-6 * drum
+    on_shell = radius >= drum - tol
+    if is_smooth_drum(ends):
+        return dict(drum_radius=drum, lifters=[])
+    if not on_shell.any(axis=1).any() or on_shell.all():
+        raise RunError(refuse + "is neither: its segments are not those of a circle about "
+                                "the origin")
+    lifter_segments = ~on_shell.all(axis=1)
+    # Chains of consecutive lifter segments (the mesh is one closed loop).
+    chains, current = [], []
+    for k in range(len(ends)):
+        if lifter_segments[k]:
+            current.append(k)
+        elif current:
+            chains.append(current)
+            current = []
+    if current:
+        if chains and lifter_segments[0]:
+            chains[0] = current + chains[0]
+        else:
+            chains.append(current)
+    lifters = []
+    for chain in chains:
+        pts = ends[chain].reshape(-1, 2)
+        angle = math.atan2(*pts.mean(axis=0)[::-1])
+        u, s = mill._rotated(pts[:, 0], pts[:, 1], -angle)
+        top, half = float(u.min()), float(np.abs(s).max())
+        on_side = (np.abs(np.abs(s) - half) <= tol) & (u >= top - tol)
+        on_top = (np.abs(u - top) <= tol) & (np.abs(s) <= half + tol)
+        if not (on_side | on_top).all():
+            raise RunError(refuse + f"has a lifter at {math.degrees(angle):.1f} deg that is "
+                                    f"not a rectangular bar with sides parallel to its centre "
+                                    f"line")
+        lifters.append((angle, top, half))
+    return dict(drum_radius=drum, lifters=lifters)
+
+
+def write_lammps(folder, meta, frames, classes=None):
+    """Write the data file and input script of a new run of ``meta`` into
+    ``folder``/lammps and return (input script's path, radius classes' kn
+    error).  ``frames``: the step of each frame (frame_step), frame 0 first.
+    Each frame is a ``write_dump`` of the atoms (atoms.K.dump) and of the
+    touching pairs (pairs.K.dump); the input prints "mill frame K" after
+    writing them."""
+    out = os.path.join(folder, LAMMPS_FOLDER)
+    os.makedirs(out, exist_ok=True)
+    for old in os.listdir(out):
+        if old.endswith(".dump"):
+            os.remove(os.path.join(out, old))
+    ends, r, x = meta["segments"], meta["radius"], meta["x0"]
+    walls = lammps_boundary(ends, meta["mesh"])
+    kn, gn, kt, gt, mu = (float(p) for p in meta["param"])
+    grain_class, class_radius, kn_error = radius_classes(r, classes)
+    drum = walls["drum_radius"]
+    margin = 4.0 * float(r.max()) if len(r) else drum
+    lo, hi = ends.reshape(-1, 2).min(axis=0) - margin, ends.reshape(-1, 2).max(axis=0) + margin
+    f = "{:.17g}".format
+    data = [f"mill scene {meta['mesh']}: {len(r)} grains (millRun.py --engine lammps)", "",
+            f"{len(r)} atoms", f"{len(class_radius)} atom types", "",
+            f"{f(lo[0])} {f(hi[0])} xlo xhi", f"{f(lo[1])} {f(hi[1])} ylo yhi",
+            "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
+    # diameter and a density LAMMPS overrides (set density/disc: rho pi r^2)
+    data += [f"{k + 1} {c + 1} {f(2.0 * rk)} {f(float(meta['density']))} {f(xk)} {f(yk)} 0"
+             for k, (c, rk, (xk, yk)) in enumerate(zip(grain_class, r, x))]
+    with open(os.path.join(out, "data.mill"), "w") as fh:
+        fh.write("\n".join(data) + "\n")
+
+    law = (f"{f(gn)} tangential linear_history {f(kt)} {f(gt / gn if gn > 0 else 0.0)} "
+           f"{f(mu)} damping velocity limit_damping")
+    omega = float(meta["omega"])
+    gravity = np.asarray(meta["gravity"], dtype=float)
+    skin = 0.6 * float(r.mean()) if len(r) else 1e-3
+    lines = [
+        f"# {meta['mesh']} with {len(r)} grains, written by millRun.py --engine lammps.",
+        "# Run here or on a cluster: mpirun -np 64 lmp -in in.mill",
+        "units si", "dimension 2", "boundary f f p", "atom_style sphere",
+        "atom_modify map array", "comm_modify vel yes", "processors * * 1",
+        "read_data data.mill",
+        f"set group all density/disc {f(float(meta['density']))}  # m = rho pi r^2, per metre",
+        f"neighbor {f(skin)} bin", "neigh_modify delay 0 every 1 check yes",
+        "pair_style granular",
+        f"# k = kn / sqrt(R*) for each pair of radius classes (kn = {f(kn)}; kn within "
+        f"{100 * kn_error:.2g} %)"]
+    for a in range(len(class_radius)):
+        for b in range(a, len(class_radius)):
+            reff = class_radius[a] * class_radius[b] / (class_radius[a] + class_radius[b])
+            lines.append(f"pair_coeff {a + 1} {b + 1} hertz "
+                         f"{f(lammps_hertz_coefficient(kn, reff))} {law}")
+    lines += [f"variable theta equal {f(omega)}*time  # the boundary's angle, rad",
+              f"region drum cylinder z 0 0 {f(drum)} -0.5 0.5 side in "
+              f"rotate v_theta 0 0 0 0 0 1"]
+    for k, (angle, top, half) in enumerate(walls["lifters"]):
+        lines += [f"variable lifter{k} equal {f(angle)}+v_theta",
+                  f"region lifter{k} block {f(top)} {f(drum + (drum - top))} {f(-half)} "
+                  f"{f(half)} -0.5 0.5 rotate v_lifter{k} 0 0 0 0 0 1"]
+    wall_fixes = []
+    for c, rc in enumerate(class_radius):
+        lines.append(f"group class{c + 1} type {c + 1}")
+        faces = [("drum", cylinder_effective_radius(rc, drum))]
+        faces += [(f"lifter{k}", rc) for k in range(len(walls["lifters"]))]
+        for region, reff in faces:
+            name = f"w{region}_{c + 1}"
+            wall_fixes.append((name, region))
+            lines.append(f"fix {name} class{c + 1} wall/gran/region granular hertz "
+                         f"{f(lammps_hertz_coefficient(kn, reff))} {law} region {region} "
+                         f"contacts")
+    if gravity.any():
+        g = float(np.hypot(*gravity))
+        lines.append(f"fix gravity all gravity {f(g)} vector {f(gravity[0] / g)} "
+                     f"{f(gravity[1] / g)} 0")
+    lines += ["fix integrate all nve/sphere disc", "fix plane all enforce2d",
+              f"timestep {f(float(meta['dt']))}"]
+    # Each region's wall contacts per atom (a fix's array is zero outside its
+    # class, so a sum over the classes picks the atom's own), and the power
+    # the walls put into the grains, F . (omega x contact point).
+    regions = ["drum"] + [f"lifter{k}" for k in range(len(walls["lifters"]))]
+    columns = []
+    for region in regions:
+        names = [name for name, reg in wall_fixes if reg == region]
+        for col, what in ((1, "n"), (2, "fx"), (3, "fy"), (5, "px"), (6, "py")):
+            lines.append(f"variable {region}_{what} atom " + "+".join(
+                f"f_{name}[{col}]" for name in names))
+            columns.append(f"v_{region}_{what}")
+    power = "+".join(f"v_{g}_fx*(-{f(omega)}*v_{g}_py)+v_{g}_fy*({f(omega)}*v_{g}_px)"
+                     for g in regions)
+    lines += [f"variable wall_power atom {power}",
+              "compute wall_power all reduce sum v_wall_power",
+              "fix wall_work all ave/time 1 1 1 c_wall_power ave running",
+              "compute pair_atoms all property/local patom1 patom2 cutoff radius",
+              "compute pair_forces all pair/local dist force p1 p2 p10 p11 cutoff radius",
+              f"thermo {max(1, frames[-1])}", "thermo_modify lost error"]
+    atoms = ("id x y vx vy omegaz fx fy tqz " + " ".join(columns))
+    local = ("c_pair_atoms[1] c_pair_atoms[2] c_pair_forces[1] c_pair_forces[2] "
+             "c_pair_forces[3] c_pair_forces[4] c_pair_forces[5] c_pair_forces[6]")
+    lines.append("variable work equal f_wall_work*time  # the walls' work since t = 0, J/m")
+    for k, step in enumerate(frames):
+        lines += ["run 0 post no" if k == 0 else
+                  f"run {step - frames[k - 1]} pre no post no",
+                  f"write_dump all custom atoms.{k}.dump {atoms} modify sort id "
+                  f"format float %.17g",
+                  f"write_dump all local pairs.{k}.dump {local} modify format float %.17g",
+                  f"print \"mill frame {k} ${{work}}\""]
+    path = os.path.join(out, "in.mill")
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return path, kn_error
+
+
+def read_dump(path):
+    """The rows of a LAMMPS text dump (one snapshot) as a float array
+    (rows, columns), and the column names."""
+    with open(path) as fh:
+        text = fh.read()
+    head, _, body = text.partition("ITEM: ATOMS " if "ITEM: ATOMS" in text else "ITEM: ENTRIES ")
+    names, _, rows = body.partition("\n")
+    values = np.array(rows.split(), dtype=float)
+    names = names.split()
+    return values.reshape(-1, len(names)) if len(names) else values, names
+
+
+class LammpsState:
+    """A frame's state from LAMMPS' dumps, with the attributes and methods of
+    a ``mill.Simulation`` that ``mill.observables`` and ``frame_arrays`` read:
+    x, v, w, r, mass, inertia, contact (``mill.Contacts``), force, torque,
+    omega_wall, time, steps, ends, and the energies."""
+
+    def __init__(self, meta, step, atoms, pairs, energy0=None, wall_work=0.0):
+        kn, gn, kt, gt, mu = (float(p) for p in meta["param"])
+        omega = float(meta["omega"])
+        self.r = np.asarray(meta["radius"], dtype=float)
+        self.mass = np.asarray(meta["mass"], dtype=float)
+        self.inertia = 0.5 * self.mass * self.r ** 2
+        self.kn, self.kt, self.omega_wall = kn, kt, omega
+        self.gravity = np.asarray(meta["gravity"], dtype=float)
+        self.steps, self.time = int(step), int(step) * float(meta["dt"])
+        self.rotate_boundary = bool(meta["rotate_boundary"])
+        angle = omega * self.time if self.rotate_boundary else 0.0
+        self.ends = mill.rotate_points(np.asarray(meta["segments"], dtype=float), angle)
+        table, names = atoms
+        column = {name: table[:, k] for k, name in enumerate(names)}
+        order = np.argsort(column["id"])
+        column = {name: values[order] for name, values in column.items()}
+        n = len(self.r)
+        if len(order) != n:
+            raise RunError(f"LAMMPS' dump has {len(order)} grains, the scene {n}: grains "
+                           f"were lost (they left the drum)")
+        self.x = np.stack([column["x"], column["y"]], axis=1)
+        self.v = np.stack([column["vx"], column["vy"]], axis=1)
+        self.w = column["omegaz"].copy()
+        # LAMMPS' f holds gravity too; a frame's force is the contacts' alone.
+        self.force = np.stack([column["fx"], column["fy"]], axis=1) - self.mass[:, None] * self.gravity
+        self.torque = column["tqz"].copy()
+        parts = [self._pairs(pairs, kn, gn, kt, gt)]
+        regions = sorted({name.split("_")[1] for name in names if name.endswith("_n")})
+        for region in regions:
+            parts.append(self._walls(column, region, kt, gt, omega))
+        fields = [np.concatenate([p[k] for p in parts]) for k in range(7)]
+        fields[5] = fields[5].reshape(-1, 2)
+        fields[6] = fields[6].reshape(-1, 2)
+        self.contact = mill.Contacts(*fields)
+        self.wall_work = float(wall_work)
+        self.energy0 = self.total_energy() if energy0 is None else float(energy0)
+
+    def _pairs(self, pairs, kn, gn, kt, gt):
+        """Grain contacts from the pair dump: i < j, n from j to i, the force
+        on i: LAMMPS' elastic normal force plus the dashpot at the dumped
+        velocities, LAMMPS' tangential force, and the tangential displacement
+        that gives it, dt = -(ft + gt u_t)/kt with LAMMPS' u_t (lever arms r)."""
+        table, _ = pairs
+        table = table.reshape(-1, 8)
+        i, j = table[:, 0].astype(int) - 1, table[:, 1].astype(int) - 1
+        dist, elastic = table[:, 2], table[:, 3] * table[:, 2]
+        fs, dx = table[:, 4:6], table[:, 6:8]
+        swap = i > j
+        sign = np.where(swap, -1.0, 1.0)[:, None]
+        i, j = np.where(swap, j, i), np.where(swap, i, j)
+        normal = sign * dx / dist[:, None]
+        fs = sign * fs
+        dn = dist - self.r[i] - self.r[j]
+        t = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
+        dv = self.v[i] - self.v[j]
+        u_n = (dv * normal).sum(axis=1)
+        u_t_lammps = (dv * t).sum(axis=1) - (self.r[i] * self.w[i] + self.r[j] * self.w[j])
+        fn = np.maximum(elastic - gn * u_n, 0.0)
+        ft = (fs * t).sum(axis=1)
+        disp = -(ft + gt * u_t_lammps) / kt if kt > 0 else np.zeros(len(ft))
+        force = fn[:, None] * normal + ft[:, None] * t
+        order = np.lexsort((j, i))
+        return (np.full(len(i), mill.GRAIN)[order], i[order], j[order], dn[order],
+                disp[order], normal[order].ravel(), force[order].ravel())
+
+    def _walls(self, column, region, kt, gt, omega):
+        """Wall contacts of one LAMMPS region from its fixes' per-atom arrays:
+        the force and contact point (on the wall's surface) of each touching
+        grain; j is the segment nearest to the contact point."""
+        touching = np.flatnonzero(column[f"v_{region}_n"] > 0)
+        force = np.stack([column[f"v_{region}_fx"], column[f"v_{region}_fy"]], axis=1)[touching]
+        point = np.stack([column[f"v_{region}_px"], column[f"v_{region}_py"]], axis=1)[touching]
+        branch = self.x[touching] - point
+        length = np.hypot(branch[:, 0], branch[:, 1])
+        normal = branch / length[:, None]
+        dn = length - self.r[touching]
+        t = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
+        wall_velocity = omega * np.stack([-point[:, 1], point[:, 0]], axis=1)
+        u_t = ((self.v[touching] - wall_velocity) * t).sum(axis=1) - self.r[touching] * self.w[touching]
+        ft = (force * t).sum(axis=1)
+        disp = -(ft + gt * u_t) / kt if kt > 0 else np.zeros(len(ft))
+        return (np.full(len(touching), mill.WALL), touching, self._nearest_segment(point), dn,
+                disp, normal.ravel(), force.ravel())
+
+    def _nearest_segment(self, point):
+        """The segment of ``ends`` nearest to each point (q,), by brute force
+        over the segments in chunks."""
+        a, b = self.ends[:, 0], self.ends[:, 1]
+        d = b - a
+        length2 = np.maximum((d * d).sum(axis=1), 1e-300)
+        nearest = np.empty(len(point), dtype=int)
+        for start in range(0, len(point), 4096):
+            p = point[start:start + 4096, None, :]
+            s = np.clip(((p - a) * d).sum(axis=2) / length2, 0.0, 1.0)
+            gap = p - (a + s[..., None] * d)
+            nearest[start:start + 4096] = (gap * gap).sum(axis=2).argmin(axis=1)
+        return nearest
+
+    def kinetic_energy(self):
+        return mill.kinetic_energy(self.mass, self.v)
+
+    def rotational_energy(self):
+        return mill.rotational_energy(self.inertia, self.w)
+
+    def potential_energy(self):
+        return mill.potential_energy(self.mass, self.x, self.gravity)
+
+    def elastic_energy(self):
+        return mill.elastic_energy(self.contact.dn, self.contact.dt, self.kn, self.kt)
+
+    def total_energy(self):
+        return (self.kinetic_energy() + self.rotational_energy() + self.potential_energy()
+                + self.elastic_energy())
+
+    def dissipated_energy(self):
+        return self.energy0 + self.wall_work - self.total_energy()
+
+    def max_overlap(self):
+        c = self.contact
+        return mill.max_relative_overlap(c.dn, c.kind, c.i, c.j, self.r)
+
+    def observables(self):
+        return mill.observables(self)
+
+
+def find_lammps(ranks):
+    """The command that runs LAMMPS on ``ranks`` MPI ranks: lmp (beside this
+    Python's executable, as pip installs it, or on the PATH), through the
+    mpirun found beside it when ranks > 1.  RunError naming what to install
+    when there is none."""
+    here = os.path.dirname(sys.executable)
+    lmp = os.path.join(here, "lmp")
+    lmp = lmp if os.access(lmp, os.X_OK) else shutil.which("lmp")
+    if lmp is None:
+        raise RunError(f"--engine lammps: no LAMMPS executable (lmp) found: {LAMMPS_INSTALL}")
+    if ranks == 1:
+        return [lmp]
+    mpirun = os.path.join(os.path.dirname(lmp), "mpirun")
+    mpirun = mpirun if os.access(mpirun, os.X_OK) else shutil.which("mpirun")
+    if mpirun is None:
+        raise RunError(f"--ranks {ranks}: no mpirun found beside {lmp} or on the PATH: "
+                       f"{LAMMPS_INSTALL}")
+    return [mpirun, "-np", str(ranks), lmp]
+
+
+def lammps_environment(command):
+    """The environment for LAMMPS: the pip-installed lmp needs the MPI
+    library of its environment's lib folder on LD_LIBRARY_PATH."""
+    env = dict(os.environ)
+    lib = os.path.join(os.path.dirname(os.path.dirname(command[-1])), "lib")
+    if os.path.isdir(lib):
+        env["LD_LIBRARY_PATH"] = os.pathsep.join(
+            p for p in (lib, env.get("LD_LIBRARY_PATH")) if p)
+    return env
+
+
+def run_lammps(args, progress=None):
+    """``run`` on LAMMPS: the scene of ``args`` written as LAMMPS files in
+    args.out/lammps/, run on ``args.ranks`` MPI ranks, each frame converted
+    into the result folder as soon as LAMMPS has written it."""
+    folder = args.out
+    check_options(args)
+    for option, value in (("--resume", args.resume), ("--brief-api", args.brief_api)):
+        if value:
+            raise RunError(f"{option} runs on the built-in engine only: leave out "
+                           f"--engine lammps")
+    if args.ranks < 1:
+        raise RunError(f"--ranks must be >= 1, got {args.ranks}")
+    command = find_lammps(args.ranks)
+    meta = build_scene(args)
+    lammps_boundary(meta["segments"], meta["mesh"])  # refuse a boundary early
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as err:
+        raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
+    for old in mill.list_frames(folder):
+        os.remove(old)
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(mill.summary_path(folder))
+    dt, interval = float(meta["dt"]), float(meta["frame_interval"])
+    last_frame = max(1, int(round(run_length(args, float(meta["omega"])) / interval)))
+    steps = [frame_step(k, interval, dt) for k in range(last_frame + 1)]
+    script, kn_error = write_lammps(folder, meta, steps, args.radius_classes)
+    meta.pop("x0")
+    mill.write_meta(folder, meta)
+    n = len(meta["radius"])
+    print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
+          f"dt = {dt:.3g} s ({time_step_note(args, meta)}), {steps[-1]} steps, frames 0 to "
+          f"{last_frame} every {interval:.3g} s, LAMMPS on {args.ranks} rank"
+          f"{'s' if args.ranks > 1 else ''} (kn within {100 * kn_error:.2g} % by radius "
+          f"class) -> {folder}/ (LAMMPS files in {os.path.join(folder, LAMMPS_FOLDER)}/)")
+    work = os.path.dirname(script)
+    start = clock.perf_counter()
+    log = os.path.join(work, "log.lammps")
+    energy0, state, done = None, None, 0
+    with subprocess.Popen(command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
+                          cwd=work, env=lammps_environment(command), text=True,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT) as process:
+        try:
+            for line in process.stdout:
+                words = line.split()
+                if words[:2] == ["mill", "frame"] and len(words) == 4:
+                    k, wall_work = int(words[2]), float(words[3])
+                    state = LammpsState(
+                        meta, steps[k], read_dump(os.path.join(work, f"atoms.{k}.dump")),
+                        read_dump(os.path.join(work, f"pairs.{k}.dump")), energy0, wall_work)
+                    energy0 = state.energy0
+                    check_lammps_state(state, k, folder)
+                    mill.write_frame(folder, k, frame_arrays(state, meta, not args.no_stress,
+                                                             state.observables()))
+                    done = k
+                    now = clock.perf_counter()
+                    if progress is not None:
+                        progress(steps[k], steps[-1])
+                    elif not args.quiet:
+                        rate = steps[k] / max(now - start, 1e-9)
+                        eta = (steps[-1] - steps[k]) / rate if rate > 0 else float("inf")
+                        print(f"\r  {100.0 * steps[k] / max(steps[-1], 1):5.1f}%  t = "
+                              f"{state.time:7.4f} s  {rate:8.0f} steps/s  ETA {eta:6.0f} s  "
+                              f"contacts {len(state.contact.kind):6d}", end="",
+                              file=sys.stderr, flush=True)
+                elif line.startswith("ERROR"):
+                    raise RunError(f"LAMMPS stopped: {line.strip()} (its log: {log}). "
+                                   f"Frames 0 to {done} in {folder}/ are valid.")
+        except BaseException:
+            process.kill()
+            raise
+    if not args.quiet and progress is None:
+        print(file=sys.stderr)
+    if process.returncode != 0 or state is None or done != last_frame:
+        raise RunError(f"LAMMPS ended with status {process.returncode} after frame {done} of "
+                       f"{last_frame} (its log: {log}). Frames 0 to {done} in {folder}/ are "
+                       f"valid.")
+    wall = clock.perf_counter() - start
+    us = 1e6 * wall / max(steps[-1] * max(n, 1), 1)
+    print(f"millRun: {steps[-1]} steps on LAMMPS in {wall:.1f} s ({us:.2f} us per grain-step, "
+          f"frames included), {last_frame + 1} frames in {folder}/; at t = {state.time:.4g} s: "
+          f"kinetic {state.kinetic_energy():.4g} J/m, rotational "
+          f"{state.rotational_energy():.4g} J/m, elastic {state.elastic_energy():.3g} J/m, "
+          f"dissipated {state.dissipated_energy():.4g} J/m, {len(state.contact.kind)} contacts, "
+          f"largest overlap {state.max_overlap():.2%} of a radius.")
+    mill.write_summary(folder, summarize(folder, meta, last_frame))
+    for line in summary_lines(mill.read_summary(folder)):
+        print(line)
+    return 0
+
+
+def check_lammps_state(state, k, folder, overlap_limit=0.25):
+    """Stop a LAMMPS run whose frame ``k`` is not sound, as the built-in
+    engine's checks would (non-finite state, an overlap beyond
+    ``overlap_limit`` of the smaller radius)."""
+    if not (np.isfinite(state.x).all() and np.isfinite(state.v).all()
+            and np.isfinite(state.w).all()):
+        raise RunError(f"LAMMPS' frame {k} holds non-finite positions or velocities: the run "
+                       f"went unstable; use a smaller --dt or a softer --kn. Frames 0 to "
+                       f"{k - 1} in {folder}/ are valid.")
+    overlap = state.max_overlap()
+    if overlap > overlap_limit:
+        raise RunError(f"LAMMPS' frame {k} has an overlap of {overlap:.0%} of a radius (limit "
+                       f"{overlap_limit:.0%}): the contacts are too soft or the step too long; "
+                       f"use a smaller --dt or a stiffer --kn. Frames 0 to {k - 1} in {folder}/ "
+                       f"are valid.")
+
+
 # --------------------------------------------------------------------- main ---
 
 def main(argv=None):
@@ -510,6 +1029,8 @@ def run(args, progress=None, stop=None):
     after each frame whether to end the run as Ctrl-C would (and then
     Ctrl-C is left to the caller).  Returns the exit status: 0, or 130 when
     stopped."""
+    if args.engine == "lammps":
+        return run_lammps(args, progress)
     folder = args.out
     check_options(args)
     if args.resume:
