@@ -671,7 +671,7 @@ def write_lammps(folder, meta, frames, classes=None):
     for k, (angle, top, half) in enumerate(walls["lifters"]):
         lines += [f"variable lifter{k} equal {f(angle)}+v_theta",
                   f"region lifter{k} block {f(top)} {f(drum + (drum - top))} {f(-half)} "
-                  f"{f(half)} -0.5 0.5 rotate v_lifter{k} 0 0 0 0 0 1"]
+                  f"{f(half)} -0.5 0.5 side out rotate v_lifter{k} 0 0 0 0 0 1"]
     wall_fixes = []
     for c, rc in enumerate(class_radius):
         lines.append(f"group class{c + 1} type {c + 1}")
