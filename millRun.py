@@ -550,13 +550,19 @@ def radius_classes(r, classes=None, tolerance=KN_TOLERANCE):
     LAMMPS applies is within a factor q^(1/4) of the brief's: the default
     number of classes is the fewest for which q^(1/4) - 1 <= ``tolerance``.
 
-    Returns the class of each grain (n,) (0-based), the class radii (K,) and
-    the bound on the relative error of kn, q^(1/4) - 1."""
+    Scenes with no more distinct radii than that get a class per radius, and
+    kn exactly.  Returns the class of each grain (n,) (0-based), the class
+    radii (K,) and the bound on the relative error of kn, q^(1/4) - 1."""
     r = np.asarray(r, dtype=float)
     rmin, rmax = (float(r.min()), float(r.max())) if len(r) else (1.0, 1.0)
     spread = math.log(rmax / rmin)
     if classes is None:
         classes = max(1, math.ceil(spread / (4.0 * math.log1p(tolerance)) - 1e-9))
+        distinct, grain_class = np.unique(r, return_inverse=True)
+        if len(distinct) <= classes:  # a class per radius: kn exact
+            return grain_class.ravel(), distinct, 0.0
+    if classes < 1:
+        raise RunError(f"--radius-classes must be >= 1, got {classes}")
     step = spread / classes
     grain_class = (np.minimum((np.log(r / rmin) / step).astype(int), classes - 1)
                    if step > 0 else np.zeros(len(r), dtype=int))
@@ -614,13 +620,14 @@ def lammps_boundary(ends, mesh):
     return dict(drum_radius=drum, lifters=lifters)
 
 
-def write_lammps(folder, meta, frames, classes=None):
+def write_lammps(folder, meta, frames, classes=None, v=None, w=None):
     """Write the data file and input script of a new run of ``meta`` into
     ``folder``/lammps and return (input script's path, radius classes' kn
     error).  ``frames``: the step of each frame (frame_step), frame 0 first.
     Each frame is a ``write_dump`` of the atoms (atoms.K.dump) and of the
     touching pairs (pairs.K.dump); the input prints "mill frame K" after
-    writing them."""
+    writing them.  The grains start at meta["x0"], with velocities ``v``
+    (n, 2) and spins ``w`` (n,) (default: at rest)."""
     out = os.path.join(folder, LAMMPS_FOLDER)
     os.makedirs(out, exist_ok=True)
     for old in os.listdir(out):
@@ -655,7 +662,12 @@ def write_lammps(folder, meta, frames, classes=None):
         "units si", "dimension 2", "boundary f f p", "atom_style sphere",
         "atom_modify map array", "comm_modify vel yes", "processors * * 1",
         "read_data data.mill",
-        f"set group all density/disc {f(float(meta['density']))}  # m = rho pi r^2, per metre",
+        f"set group all density/disc {f(float(meta['density']))}  # m = rho pi r^2, per metre"]
+    v = np.zeros((len(r), 2)) if v is None else np.asarray(v, dtype=float)
+    w = np.zeros(len(r)) if w is None else np.asarray(w, dtype=float)
+    for k in np.flatnonzero(np.any(v != 0.0, axis=1) | (w != 0.0)):
+        lines.append(f"set atom {k + 1} vx {f(v[k, 0])} vy {f(v[k, 1])} omega 0 0 {f(w[k])}")
+    lines += [
         f"neighbor {f(skin)} bin", "neigh_modify delay 0 every 1 check yes",
         "pair_style granular",
         f"# k = kn / sqrt(R*) for each pair of radius classes (kn = {f(kn)}; kn within "
