@@ -524,6 +524,7 @@ def summary_lines(summary):
 
 LAMMPS_FOLDER = "lammps"  # subfolder of --out: data file, input script, dumps, log
 KN_TOLERANCE = 0.005      # largest relative error of kn that the radius classes allow
+WORK_SAMPLING = 10        # steps between samples of the walls' power (their work's mean)
 LAMMPS_INSTALL = ('pip install ".[lammps]" in this project (the PyPI package lammps '
                   'with MPI, lammps[mpi]), or put a LAMMPS executable built with the '
                   'GRANULAR package on the PATH as lmp')
@@ -716,7 +717,10 @@ def write_lammps(folder, meta, frames, classes=None, v=None, w=None):
                      for g in regions)
     lines += [f"variable wall_power atom {power}",
               "compute wall_power all reduce sum v_wall_power",
-              "fix wall_work all ave/time 1 1 1 c_wall_power ave running",
+              # sampled every WORK_SAMPLING steps: the atom-style sums cost
+              # more than the wall contacts themselves when evaluated each step
+              f"fix wall_work all ave/time {WORK_SAMPLING} 1 {WORK_SAMPLING} c_wall_power "
+              f"ave running",
               "compute pair_atoms all property/local patom1 patom2 cutoff radius",
               "compute pair_forces all pair/local dist force p1 p2 p10 p11 cutoff radius",
               f"thermo {max(1, frames[-1])}", "thermo_modify lost error"]

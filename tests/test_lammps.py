@@ -266,3 +266,24 @@ def test_lammps_refuses_what_it_cannot_run(lammps, tmp_path, capsys):
     assert "box.msh" in capsys.readouterr().err
     assert millRun.main(["--engine", "lammps", "--resume", "--out", str(tmp_path)]) == 2
     assert "--resume" in capsys.readouterr().err
+
+
+# (scene, Froude number, LAMMPS options): the drum at two speeds, the lifter
+# mill at one, with 4 radius classes (kn within 2 %) to keep its 7 wall fixes
+# per class cheap; tests/study_lammps.py runs all four for longer.
+STATISTICS = [("drum", 0.1, ()), ("drum", 0.5, ()), ("mill", 0.3, ("--radius-classes", "4"))]
+
+
+@pytest.mark.parametrize("scene, froude, lammps_extra", STATISTICS)
+def test_bulk_statistics_agree_with_lammps(lammps, scene, froude, lammps_extra):
+    """1 s after spin-up, over a 1 s window: the centre-of-mass angle, kinetic
+    energy, mean spin and number of contacts agree within 3 standard errors
+    (12 comparisons here: at 2 standard errors, agreeing engines would fail
+    one of them half the time; at 3, about 3 % of the time)."""
+    import study_lammps
+    result = study_lammps.compare(study_lammps.SCENES[scene], froude, 1.0, 1.0,
+                                  lammps_extra=lammps_extra)
+    for name, (m1, e1, m2, e2, z) in result.items():
+        assert abs(z) < 3.0, f"{name}: built-in {m1:.4g} ± {e1:.2g}, LAMMPS {m2:.4g} ± {e2:.2g}"
+    # the mill was turning the bed: a spin and a tilted bed
+    assert result["angle_com"][0] > 5.0 and result["mean_spin"][0] > 1.0

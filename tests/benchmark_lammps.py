@@ -1,0 +1,426 @@
+"""Benchmark of millRun's two engines on one large drum: built-in NumPy engine against LAMMPS.
+
+    python tests/benchmark_lammps.py                  # 100,000 grains, 2000 steps, LAMMPS on 1 and 2 ranks
+    python tests/benchmark_lammps.py --quick          # 10,000 grains, 500 steps: < 1 minute
+    python tests/benchmark_lammps.py --grains 30000 --steps 1000 --ranks 1 2 4
+    python tests/benchmark_lammps.py --scene packed --frames 10   # the frames' cost, more of them
+    python tests/benchmark_lammps.py --keep /tmp/bench   # keep each run's result and LAMMPS files
+
+Not a test: pytest does not collect it (its name has no ``test_`` prefix and it
+defines no test functions).
+
+The scenes
+----------
+Both in ``meshes/drum.msh`` (the smooth drum, a 252-gon of radius 0.1 m;
+LAMMPS sees the circle through its vertices), at millRun's defaults otherwise:
+Froude 0.3 (omega = 5.42 rad/s; the packed scene's drum is at rest), density 2500 kg/m^3, kn = 5e7 N/m^1.5, gn for
+a restitution of 0.5 at 1 m/s, kt = 2/7 of the linearised kn, gt = gn/2,
+mu = 0.5, seed 0, dt = t_c/30 (millRun's default, computed once here and
+passed to every run as ``--dt`` so that all runs have the same one).  The
+grains start at rest and the drum turns from t = 0.
+
+* lattice: millRun's own start, as ``python millRun.py --mesh
+  meshes/drum.msh --grains 100000 --radius 0.2e-3 0.25e-3`` makes it: grains
+  on a square lattice 2.2 rmax apart (0.3 mm radii do not fit 100,000 grains
+  into the drum), released from rest.  They fall together, so in the first
+  thousands of steps only the lowest row reaches the wall: the window has
+  almost no contacts (0 to a few hundred, against ~3 per grain in a bed) and
+  the built-in engine, whose neighbour list then never needs a rebuild, does
+  little more than integrate free flight.  It measures the engines' fixed
+  cost per grain, not contact work.
+* packed: the same drum and law with grains of one radius, 0.25 mm, on a
+  hexagonal lattice of spacing 2 r (1 - 1e-4) filling the drum from the
+  bottom, at least r from its segments: every grain touches its neighbours
+  from the first step (about 2.9 contacts per grain) and gravity loads the
+  bed.  The drum is at rest (``--omega 0``): turning at Froude 0.3 it stops
+  the built-in engine at step 250 of 10,000 grains with its energy check
+  ("the total energy grew by 6.25e-06 J/m (5% of the kinetic and elastic
+  energy)"; with --mu 0 or --kt 0 it does not), and LAMMPS' run of it ends
+  with a negative dissipated energy too.  millRun builds the scene as for a run of its
+  own; only its lattice (``millRun.lattice_inside``) is replaced, in the
+  child process that runs it, by this hexagonal packing, for both engines.
+
+What is measured
+----------------
+Each run is one ``millRun.run`` in a fresh subprocess (``--one``; BLAS/OpenMP
+thread variables set to 1, so LAMMPS runs 1 OpenMP thread per MPI rank):
+the built-in engine, then ``--engine lammps --ranks R`` for each of
+``--ranks`` (``mpirun -np R lmp``), all with the same scene, dt and number
+of steps (``--time`` = steps * dt), ``--frames`` frames (2: frames 0, 1, 2)
+and ``--no-stress``.
+
+* wall s: millRun's own wall time, from its header line to its result line
+  (the child timestamps millRun's output lines as they are printed; the
+  figure agrees with the "millRun: S steps ... in W s" line, to more digits).
+  It includes the frames: for the built-in engine, each frame's observables
+  and file; for LAMMPS, starting mpirun and LAMMPS, reading the data file,
+  each frame's ``write_dump`` and its conversion into a frame file.  It
+  excludes building the scene and writing the LAMMPS files, before the
+  header, and the summary, after the result line.
+* us/grain-step = wall / (steps * grains) * 1e6, and the speed-up: the
+  built-in engine's us/grain-step over the run's, per scene.
+* stepping s: for the built-in engine, wall minus the frames' Python work
+  (``Simulation.observables``, ``millRun.frame_arrays``, ``mill.write_frame``,
+  timed in the child); for LAMMPS, the sum of the "Loop time" of its ``run``
+  commands in log.lammps (its own time stepping, neighbour lists and
+  communication included).
+* frames s: the frames' Python work (for LAMMPS also reading the dumps and
+  ``millRun.LammpsState``, ``check_lammps_state``).  other s (LAMMPS only):
+  wall - stepping - frames: launching mpirun and LAMMPS, read_data, its
+  setup, writing the dumps (text, %.17g, some 30 MB per frame at 100,000
+  grains), and waiting on the pipe.
+* contacts: the contacts of the last frame (millRun's result line).
+
+The machine (cores, load average before each run: the machine may be
+shared), NumPy, LAMMPS and MPI versions are printed first, the table in
+Markdown, ready for the README, then LAMMPS' warnings if it gave any.
+"""
+
+import argparse
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+# Thread pools pinned to one thread (mill does no linear algebra; LAMMPS
+# then runs one OpenMP thread per rank), here and in the children.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                    "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS")
+os.environ.update({name: "1" for name in THREAD_VARIABLES})
+
+import numpy as np  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+MESH = os.path.join(ROOT, "meshes", "drum.msh")
+
+# -------------------------------------------------------------- the scenes ---
+SCENES = {
+    # millRun's lattice, released from rest (0.3 mm radii do not fit 100,000).
+    "lattice": dict(radius=(0.2e-3, 0.25e-3), packed=False, options=[]),
+    # one radius on a hexagonal packing, touching from the first step; the
+    # drum at rest (turning, it trips the built-in engine's energy check)
+    "packed": dict(radius=(0.25e-3, 0.25e-3), packed=True, options=["--omega", "0"]),
+}
+SQUEEZE = 1e-4           # hexagonal spacing 2 r (1 - SQUEEZE): neighbours overlap by 2e-4 r
+WALL_CLEARANCE = 1.001   # packing points at least this many r from the segments
+DEFAULT_GRAINS, DEFAULT_STEPS = 100_000, 2000
+QUICK_GRAINS, QUICK_STEPS = 10_000, 500
+
+LOOP_TIME = re.compile(r"^Loop time of (\S+) on (\d+) procs for (\d+) steps")
+RESULT_LINE = re.compile(r"^millRun: (\d+) steps (?:on LAMMPS )?in (\S+) s \((\S+) us per "
+                         r"grain-step.*?, (\d+) contacts, largest overlap (\S+)% of a radius")
+
+
+class BenchmarkError(Exception):
+    """A run that failed, reported without a traceback."""
+
+
+def packed_lattice(ends, n, rmax, mesh):
+    """The packed scene's start, in place of ``millRun.lattice_inside``: n
+    points of a hexagonal lattice of spacing 2 rmax (1 - SQUEEZE) inside the
+    boundary, at least WALL_CLEARANCE rmax from its segments, the lowest
+    first."""
+    import mill
+    import millRun
+    if n == 0:
+        return np.zeros((0, 2))
+    pts = ends.reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    a = 2.0 * rmax * (1.0 - SQUEEZE)
+    h = a * np.sqrt(3.0) / 2.0
+    rows = []
+    for k, y in enumerate(np.arange(lo[1] + rmax, hi[1], h)):
+        xs = np.arange(lo[0] + rmax + (0.5 * a if k % 2 else 0.0), hi[0], a)
+        rows.append(np.stack([xs, np.full(len(xs), y)], axis=1))
+    cand = np.concatenate(rows)
+    cand = cand[mill.points_inside(cand, ends)]
+    near, _ = mill.wall_pairs(cand, np.full(len(cand), WALL_CLEARANCE * rmax), ends)
+    cand = cand[np.setdiff1d(np.arange(len(cand)), near)]
+    if len(cand) < n:
+        raise millRun.RunError(f"{n} grains of radius {rmax} m do not fit in a hexagonal "
+                               f"packing inside {mesh} (room for {len(cand)})")
+    order = np.lexsort((cand[:, 0], cand[:, 1]))
+    return cand[order[:n]]
+
+
+def millrun_argv(scene, grains, dt, steps, frames, out, engine, ranks):
+    rmin, rmax = SCENES[scene]["radius"]
+    argv = ["--mesh", MESH, "--grains", str(grains), "--radius", repr(rmin), repr(rmax),
+            "--time", repr(steps * dt), "--frames", str(frames), "--no-stress", "--quiet",
+            "--out", out, "--dt", repr(dt)] + SCENES[scene]["options"]
+    if engine == "lammps":
+        argv += ["--engine", "lammps", "--ranks", str(ranks)]
+    return argv
+
+
+def scene_dt(scene):
+    """millRun's default time step of a scene (it depends on the radii, not
+    on the number of grains)."""
+    import millRun
+    rmin, rmax = SCENES[scene]["radius"]
+    args = millRun.parse_args(["--mesh", MESH, "--grains", "1", "--radius", repr(rmin),
+                               repr(rmax), "--no-stress"] + SCENES[scene]["options"])
+    if SCENES[scene]["packed"]:
+        millRun.lattice_inside = packed_lattice
+    return float(millRun.build_scene(args)["dt"])
+
+
+# ----------------------------------------------------------- one run (child) ---
+
+class LineClock:
+    """sys.stdout for millRun: keeps its lines, each with the perf_counter
+    of the moment it was printed."""
+
+    def __init__(self):
+        self.lines, self._part = [], ""
+
+    def write(self, text):
+        now = time.perf_counter()
+        self._part += text
+        *done, self._part = self._part.split("\n")
+        self.lines += [(now, line) for line in done]
+        return len(text)
+
+    def flush(self):
+        pass
+
+
+def timed(function, cost):
+    """``function``, adding its time to cost[0] on every call."""
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            cost[0] += time.perf_counter() - start
+    return wrapper
+
+
+def run_one(spec):
+    """Run one engine on one scene in this process (``--one``): a dict of
+    the measurements."""
+    import mill
+    import millRun
+    if SCENES[spec["scene"]]["packed"]:
+        millRun.lattice_inside = packed_lattice
+    frames = [0.0]
+    millRun.frame_arrays = timed(millRun.frame_arrays, frames)
+    mill.write_frame = timed(mill.write_frame, frames)
+    mill.Simulation.observables = timed(mill.Simulation.observables, frames)
+    millRun.read_dump = timed(millRun.read_dump, frames)
+    millRun.check_lammps_state = timed(millRun.check_lammps_state, frames)
+    base = millRun.LammpsState
+
+    class TimedState(base):
+        __init__ = timed(base.__init__, frames)
+        observables = timed(base.observables, frames)
+    millRun.LammpsState = TimedState
+
+    args = millRun.parse_args(millrun_argv(spec["scene"], spec["grains"], spec["dt"],
+                                           spec["steps"], spec["frames"], spec["out"],
+                                           spec["engine"], spec["ranks"]))
+    clock, stdout = LineClock(), sys.stdout
+    sys.stdout = clock
+    try:
+        status = millRun.run(args)
+    except millRun.RunError as err:
+        status, error = 2, str(err)
+    else:
+        error = None
+    finally:
+        sys.stdout = stdout
+    text = [line for _, line in clock.lines]
+    if error is not None or status != 0:
+        return dict(error=error or f"millRun.run returned {status}", output=text[-20:])
+    header = next(t for t, line in clock.lines if re.match(r"millRun: \d+ grains in", line))
+    end, match = next((t, RESULT_LINE.match(line)) for t, line in clock.lines
+                      if RESULT_LINE.match(line))
+    steps = int(match.group(1))
+    result = dict(steps=steps, wall=end - header, millrun_wall=float(match.group(2)),
+                  millrun_us=float(match.group(3)), contacts=int(match.group(4)),
+                  overlap=float(match.group(5)), frames=frames[0],
+                  result_line=next(line for line in text if RESULT_LINE.match(line)))
+    if spec["engine"] == "lammps":
+        log = os.path.join(spec["out"], millRun.LAMMPS_FOLDER, "log.lammps")
+        loops, warnings, version = [], [], ""
+        with open(log) as fh:
+            for line in fh:
+                if line.startswith("LAMMPS (") and not version:
+                    version = line.strip()
+                m = LOOP_TIME.match(line)
+                if m:
+                    loops.append((float(m.group(1)), int(m.group(3))))
+                if "WARNING" in line or "Lost atoms" in line:
+                    warnings.append(line.strip())
+        result.update(loop=sum(t for t, _ in loops), loop_steps=sum(s for _, s in loops),
+                      warnings=warnings, lammps=version)
+    return result
+
+
+# ----------------------------------------------------------- the benchmark ---
+
+def child(spec):
+    """``run_one`` in a fresh interpreter; its result dict."""
+    env = dict(os.environ, **{name: "1" for name in THREAD_VARIABLES})
+    proc = subprocess.run([sys.executable, os.path.abspath(__file__), "--one", json.dumps(spec)],
+                          cwd=ROOT, env=env, capture_output=True, text=True)
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode != 0 or not lines:
+        raise BenchmarkError(f"the run {spec['scene']} {spec['engine']} {spec['ranks']} failed "
+                             f"(status {proc.returncode}):\n{proc.stdout[-3000:]}"
+                             f"{proc.stderr[-3000:]}")
+    result = json.loads(lines[-1])
+    if "error" in result:
+        raise BenchmarkError(f"the run {spec['scene']} {spec['engine']} {spec['ranks']}: "
+                             f"{result['error']}\n" + "\n".join(result["output"]))
+    result["stderr"] = proc.stderr
+    return result
+
+
+def machine_lines():
+    model = None
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((line.split(":", 1)[1].strip() for line in f
+                          if line.startswith("model name")), None)
+    except OSError:
+        pass
+    mpi = ""
+    mpich = os.path.join(os.path.dirname(sys.executable), "mpichversion")
+    if os.access(mpich, os.X_OK):
+        out = subprocess.run([mpich], capture_output=True, text=True).stdout.split("\n")
+        mpi = out[0].replace("MPICH Version:", "MPICH").strip() if out else ""
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    return [f"machine: {platform.platform()}" + (f" ({model})" if model else ""),
+            f"cores: os.cpu_count() = {os.cpu_count()}, load average {load}",
+            f"numpy {np.__version__}, python {platform.python_version()}"
+            + (f", {mpi}" if mpi else "")]
+
+
+def markdown_table(headers, rows, text_columns=0):
+    cells = [headers] + [[str(c) for c in row] for row in rows]
+    widths = [max(len(row[k]) for row in cells) for k in range(len(headers))]
+    lines = ["| " + " | ".join(c.ljust(w) if k < text_columns else c.rjust(w)
+                               for k, (c, w) in enumerate(zip(row, widths))) + " |"
+             for row in cells]
+    rule = "|" + "|".join((":" + "-" * (w + 1)) if k < text_columns else ("-" * (w + 1) + ":")
+                          for k, w in enumerate(widths)) + "|"
+    return [lines[0], rule] + lines[1:]
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--grains", type=int, default=None,
+                        help=f"grains (default {DEFAULT_GRAINS:,}; --quick {QUICK_GRAINS:,})")
+    parser.add_argument("--steps", type=int, default=None,
+                        help=f"steps of every run (default {DEFAULT_STEPS}; --quick "
+                             f"{QUICK_STEPS})")
+    parser.add_argument("--ranks", type=int, nargs="+", default=[1, 2],
+                        help="MPI ranks of the LAMMPS runs, one run each (default: 1 2)")
+    parser.add_argument("--scene", nargs="+", choices=sorted(SCENES),
+                        default=["lattice", "packed"], help="scenes (default: both)")
+    parser.add_argument("--frames", type=int, default=2,
+                        help="millRun --frames of every run (default 2: frames 0, 1, 2)")
+    parser.add_argument("--no-builtin", action="store_true",
+                        help="LAMMPS runs only (no speed-up column)")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"{QUICK_GRAINS:,} grains and {QUICK_STEPS} steps: under a minute")
+    parser.add_argument("--keep", metavar="DIR",
+                        help="write the runs' folders into DIR and keep them (default: a "
+                             "temporary folder, removed)")
+    parser.add_argument("--one", metavar="JSON", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.grains is None:
+        args.grains = QUICK_GRAINS if args.quick else DEFAULT_GRAINS
+    if args.steps is None:
+        args.steps = QUICK_STEPS if args.quick else DEFAULT_STEPS
+    if args.grains < 1 or args.steps < args.frames or args.frames < 1 or min(args.ranks) < 1:
+        parser.error("need --grains >= 1, --frames >= 1, --steps >= --frames, --ranks >= 1")
+    return args
+
+
+def benchmark(args, folder):
+    began = time.perf_counter()
+    for line in machine_lines():
+        print(line)
+    runs = ([("mill", 1)] if not args.no_builtin else []) + [("lammps", r) for r in args.ranks]
+    rows, warnings, versions = [], [], set()
+    for scene in args.scene:
+        dt = scene_dt(scene)
+        rmin, rmax = SCENES[scene]["radius"]
+        print(f"\nscene {scene}: {args.grains} grains, radii {rmin * 1e3:g}-{rmax * 1e3:g} mm, "
+              f"dt = {dt:.4g} s, {args.steps} steps ({args.steps * dt * 1e3:.3g} ms), "
+              f"{args.frames} frames", flush=True)
+        reference = None
+        for engine, ranks in runs:
+            out = os.path.join(folder, f"{scene}_{engine}{ranks if engine == 'lammps' else ''}")
+            load = os.getloadavg()[0]
+            start = time.perf_counter()
+            result = child(dict(scene=scene, grains=args.grains, dt=dt, steps=args.steps,
+                                frames=args.frames, out=out, engine=engine, ranks=ranks))
+            elapsed = time.perf_counter() - start
+            if result["steps"] != args.steps:
+                raise BenchmarkError(f"{scene} {engine}: millRun ran {result['steps']} steps, "
+                                     f"not {args.steps}")
+            us = 1e6 * result["wall"] / (result["steps"] * args.grains)
+            if engine == "mill":
+                reference = us
+                stepping, other = result["wall"] - result["frames"], None
+            else:
+                versions.add(result["lammps"])
+                stepping = result["loop"]
+                other = result["wall"] - stepping - result["frames"]
+                if result["loop_steps"] != args.steps:
+                    raise BenchmarkError(f"{scene} LAMMPS {ranks}: its log has "
+                                         f"{result['loop_steps']} steps, not {args.steps}")
+                warnings += [f"{scene}, {ranks} rank(s): {w}" for w in result["warnings"]]
+            print(f"  {engine:6} ranks {ranks}: {result['result_line'][len('millRun: '):]}"
+                  f"  [process {elapsed:.1f} s]", flush=True)
+            rows.append([scene, "built-in" if engine == "mill" else "LAMMPS",
+                         "-" if engine == "mill" else ranks, result["steps"],
+                         f"{result['contacts']:,}", f"{result['wall']:.2f}", f"{us:.3f}",
+                         f"{reference / us:.2f}" if reference else "-",
+                         f"{stepping:.2f}", f"{result['frames']:.2f}",
+                         "-" if other is None else f"{other:.2f}", f"{load:.2f}"])
+            if not args.keep:
+                subprocess.run(["rm", "-rf", out], check=False)
+    print(f"\n{args.grains:,} grains, {args.steps} steps, {args.frames} frames; "
+          + ", ".join(sorted(versions)))
+    print()
+    for line in markdown_table(["scene", "engine", "ranks", "steps", "contacts", "wall s",
+                                "µs/grain-step", "speed-up", "stepping s", "frames s",
+                                "other s", "load"], rows, text_columns=2):
+        print(line)
+    if warnings:
+        print("\nLAMMPS warnings:")
+        for w in warnings:
+            print("  " + w)
+    print(f"\nbenchmark took {time.perf_counter() - began:.0f} s")
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    if args.one:
+        print(json.dumps(run_one(json.loads(args.one))))
+        return 0
+    try:
+        if args.keep:
+            os.makedirs(args.keep, exist_ok=True)
+            benchmark(args, os.path.abspath(args.keep))
+        else:
+            with tempfile.TemporaryDirectory(prefix="mill-bench-lammps-") as folder:
+                benchmark(args, folder)
+    except BenchmarkError as err:
+        print(f"benchmark_lammps: error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

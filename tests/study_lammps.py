@@ -1,0 +1,132 @@
+"""The built-in engine and LAMMPS on the same scenes: do the bulk statistics agree?
+
+    python tests/study_lammps.py                 # drum and lifter mill, two speeds each
+    python tests/study_lammps.py --quick         # the scaled-down version the tests run
+    python tests/study_lammps.py --spin-up 1 --window 4 --froude 0.1 0.5
+
+Not a test: pytest does not collect it (its name has no ``test_`` prefix);
+``tests/test_lammps.py`` runs ``compare`` on a shorter window.
+
+What is compared
+----------------
+Each scene is run with ``millRun.py`` twice from the same start (the same
+lattice, radii and seed; grains released at rest in a drum turning from
+t = 0): once with the built-in engine and once with ``--engine lammps``,
+both engines at once (one process each).  Over the frames from ``--spin-up``
+seconds on (the bed has reached its steady motion by then) the bulk measures
+are averaged, each with the standard error of ``BLOCKS`` block means
+(``mill.block_average``): the centre-of-mass angle (angle_com, deg), the
+kinetic energy (J/m), the grains' mean spin (rad/s) and the number of
+contacts.  For each, z = (LAMMPS - built-in) / sqrt(se_LAMMPS^2 +
+se_built-in^2); the two agree within two standard errors when |z| < 2.
+
+The two runs are two trajectories of a chaotic system, not one: they part
+within a few collisions (round-off alone does it), so only the statistics can
+agree.  The engines' known differences (tests/test_lammps.py's docstring):
+LAMMPS' drum is the circle through the mesh's vertices (the mesh's segments
+lie inside it by up to R (1 - cos(pi/nseg)), 8 um for meshes/drum.msh), its
+walls move as rigid bodies, its contact velocity's lever arms are the radii,
+and its Hertz coefficient follows the radii by class (kn within 0.5 %).
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, ROOT)
+
+import mill  # noqa: E402
+
+BLOCKS = 10
+MEASURES = {  # name: (unit, the frame's value)
+    "angle_com": ("deg", lambda f: float(f["angle_com"])),
+    "kinetic_energy": ("J/m", lambda f: float(f["kinetic_energy"])),
+    "mean_spin": ("rad/s", lambda f: float(np.mean(f["w"]))),
+    "contacts": ("-", lambda f: float(f["n_contacts"])),
+}
+SCENES = {"drum": os.path.join(ROOT, "meshes", "drum.msh"),
+          "mill": os.path.join(ROOT, "meshes", "mill.msh")}
+
+
+def run_both(mesh, froude, length, frames, folder, extra=(), lammps_extra=()):
+    """millRun.py on both engines at once, into folder/mill and folder/lammps."""
+    base = [sys.executable, os.path.join(ROOT, "millRun.py"), "--mesh", mesh,
+            "--froude", f"{froude:g}", "--time", f"{length:g}", "--frames", str(frames),
+            "--no-stress", "--quiet", *extra]
+    runs = {"mill": base + ["--out", os.path.join(folder, "mill")],
+            "lammps": base + ["--engine", "lammps", *lammps_extra,
+                              "--out", os.path.join(folder, "lammps")]}
+    processes = {name: subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                        text=True) for name, argv in runs.items()}
+    for name, process in processes.items():
+        output, _ = process.communicate()
+        if process.returncode != 0:
+            raise RuntimeError(f"{name} run failed:\n{output}")
+    return {name: os.path.join(folder, name) for name in runs}
+
+
+def window_statistics(folder, start):
+    """Mean and standard error of each of MEASURES over the frames of the
+    result ``folder`` from time ``start`` on."""
+    meta = mill.read_meta(folder)
+    frames = [mill.read_frame(path, meta) for path in mill.list_frames(folder)]
+    frames = [f for f in frames if float(f["time"]) >= start - 1e-12]
+    return {name: mill.block_average(np.array([value(f) for f in frames]), BLOCKS)
+            for name, (_, value) in MEASURES.items()}
+
+
+def compare(mesh, froude, spin_up, window, frames_per_second=40, folder=None, extra=(),
+            lammps_extra=()):
+    """Both engines on ``mesh`` at ``froude`` for spin_up + window seconds;
+    returns {measure: (built-in mean, se, LAMMPS mean, se, z)}."""
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = folder or scratch
+        length = spin_up + window
+        frames = max(2, int(round(frames_per_second * length)))
+        runs = run_both(mesh, froude, length, frames, folder, extra, lammps_extra)
+        builtin = window_statistics(runs["mill"], spin_up)
+        lammps = window_statistics(runs["lammps"], spin_up)
+    out = {}
+    for name in MEASURES:
+        (m1, e1), (m2, e2) = builtin[name], lammps[name]
+        out[name] = (m1, e1, m2, e2, (m2 - m1) / np.hypot(e1, e2))
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--scenes", nargs="+", choices=tuple(SCENES), default=list(SCENES))
+    p.add_argument("--froude", type=float, nargs="+", default=[0.1, 0.5])
+    p.add_argument("--spin-up", type=float, default=1.0, help="s before the window")
+    p.add_argument("--window", type=float, default=4.0, help="s averaged")
+    p.add_argument("--quick", action="store_true",
+                   help="the tests' version: a 1 s window, the lifter mill at --radius-"
+                        "classes 4 on LAMMPS")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.window = 1.0
+    print(f"{'scene':5} {'Fr':>4} {'measure':15} {'built-in':>20} {'LAMMPS':>20} {'z':>6}")
+    within = total = 0
+    for scene in args.scenes:
+        lammps_extra = ("--radius-classes", "4") if args.quick and scene == "mill" else ()
+        for froude in args.froude:
+            result = compare(SCENES[scene], froude, args.spin_up, args.window,
+                             lammps_extra=lammps_extra)
+            for name, (m1, e1, m2, e2, z) in result.items():
+                unit = MEASURES[name][0]
+                print(f"{scene:5} {froude:4.2g} {name:15} {m1:10.4g} ± {e1:<7.2g} "
+                      f"{m2:10.4g} ± {e2:<7.2g} {z:6.2f}  {unit}", flush=True)
+                within += abs(z) < 2
+                total += 1
+    print(f"{within} of {total} measures agree within two standard errors "
+          f"(expected for agreeing engines: about 95 %)")
+
+
+if __name__ == "__main__":
+    main()
