@@ -785,7 +785,7 @@ class LammpsState:
         # LAMMPS' f holds gravity too; a frame's force is the contacts' alone.
         self.force = np.stack([column["fx"], column["fy"]], axis=1) - self.mass[:, None] * self.gravity
         self.torque = column["tqz"].copy()
-        parts = [self._pairs(pairs, kn, gn, kt, gt)]
+        parts = [self._pairs(pairs, kt, gt)]
         regions = sorted({name.split("_")[1] for name in names if name.endswith("_n")})
         for region in regions:
             parts.append(self._walls(column, region, kt, gt, omega))
@@ -796,15 +796,16 @@ class LammpsState:
         self.wall_work = float(wall_work)
         self.energy0 = self.total_energy() if energy0 is None else float(energy0)
 
-    def _pairs(self, pairs, kn, gn, kt, gt):
+    def _pairs(self, pairs, kt, gt):
         """Grain contacts from the pair dump: i < j, n from j to i, the force
-        on i: LAMMPS' elastic normal force plus the dashpot at the dumped
-        velocities, LAMMPS' tangential force, and the tangential displacement
-        that gives it, dt = -(ft + gt u_t)/kt with LAMMPS' u_t (lever arms r)."""
+        on i: LAMMPS' normal and tangential forces (compute pair/local's
+        force and p1, p2, evaluated at the dumped state), and the tangential
+        displacement that gives the latter, dt = -(ft + gt u_t)/kt with
+        LAMMPS' u_t (lever arms r)."""
         table, _ = pairs
         table = table.reshape(-1, 8)
         i, j = table[:, 0].astype(int) - 1, table[:, 1].astype(int) - 1
-        dist, elastic = table[:, 2], table[:, 3] * table[:, 2]
+        dist, fn = table[:, 2], table[:, 3]
         fs, dx = table[:, 4:6], table[:, 6:8]
         swap = i > j
         sign = np.where(swap, -1.0, 1.0)[:, None]
@@ -814,9 +815,7 @@ class LammpsState:
         dn = dist - self.r[i] - self.r[j]
         t = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
         dv = self.v[i] - self.v[j]
-        u_n = (dv * normal).sum(axis=1)
         u_t_lammps = (dv * t).sum(axis=1) - (self.r[i] * self.w[i] + self.r[j] * self.w[j])
-        fn = np.maximum(elastic - gn * u_n, 0.0)
         ft = (fs * t).sum(axis=1)
         disp = -(ft + gt * u_t_lammps) / kt if kt > 0 else np.zeros(len(ft))
         force = fn[:, None] * normal + ft[:, None] * t
