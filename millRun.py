@@ -172,6 +172,13 @@ def parse_args(argv=None):
                         "(default: %(default)s)")
     g.add_argument("--ranks", type=int, default=1, metavar="N",
                    help="MPI ranks of a LAMMPS run (default: %(default)s)")
+    g.add_argument("--prepare", action="store_true",
+                   help="with --engine lammps: write the scene and the LAMMPS files into "
+                        "OUT/lammps/ and stop (run them elsewhere: mpirun -np N lmp -in "
+                        "in.mill in that folder)")
+    g.add_argument("--collect", action="store_true",
+                   help="with --engine lammps: turn the dumps of a run of --prepare's "
+                        "files (OUT/lammps/) into frames and the summary")
     g.add_argument("--radius-classes", type=int, default=None, metavar="K",
                    help="LAMMPS atom types by radius (its Hertz coefficient follows the "
                         "radii per pair of types) (default: the fewest that keep kn within "
@@ -588,9 +595,9 @@ def lammps_boundary(ends, mesh):
     on_shell = radius >= drum - tol
     if is_smooth_drum(ends):
         return dict(drum_radius=drum, lifters=[])
-    if not on_shell.any(axis=1).any() or on_shell.all():
-        raise RunError(refuse + "is neither: its segments are not those of a circle about "
-                                "the origin")
+    if not on_shell.all(axis=1).any():
+        raise RunError(refuse + "is neither: none of its segments is a chord of a circle "
+                                "about the origin")
     lifter_segments = ~on_shell.all(axis=1)
     # Chains of consecutive lifter segments (the mesh is one closed loop).
     chains, current = [], []
@@ -613,7 +620,9 @@ def lammps_boundary(ends, mesh):
         top, half = float(u.min()), float(np.abs(s).max())
         on_side = (np.abs(np.abs(s) - half) <= tol) & (u >= top - tol)
         on_top = (np.abs(u - top) <= tol) & (np.abs(s) <= half + tol)
-        if not (on_side | on_top).all():
+        ends_on_shell = radius[chain[0], 0] >= drum - tol and radius[chain[-1], 1] >= drum - tol
+        if not ((on_side | on_top).all() and on_top.any() and ends_on_shell
+                and (s > half - tol).any() and (s < tol - half).any()):
             raise RunError(refuse + f"has a lifter at {math.degrees(angle):.1f} deg that is "
                                     f"not a rectangular bar with sides parallel to its centre "
                                     f"line")
@@ -916,17 +925,66 @@ def lammps_environment(command):
 
 def run_lammps(args, progress=None):
     """``run`` on LAMMPS: the scene of ``args`` written as LAMMPS files in
-    args.out/lammps/, run on ``args.ranks`` MPI ranks, each frame converted
-    into the result folder as soon as LAMMPS has written it."""
-    folder = args.out
+    args.out/lammps/ and run on ``args.ranks`` MPI ranks, each frame converted
+    into the result folder as soon as LAMMPS has written it.  With
+    ``--prepare`` only the files are written (to be run elsewhere, e.g. on a
+    cluster); ``--collect`` converts the dumps and log of such a run."""
     check_options(args)
     for option, value in (("--resume", args.resume), ("--brief-api", args.brief_api)):
         if value:
             raise RunError(f"{option} runs on the built-in engine only: leave out "
                            f"--engine lammps")
+    if args.collect:
+        return collect_lammps(args.out, not args.no_stress)
     if args.ranks < 1:
         raise RunError(f"--ranks must be >= 1, got {args.ranks}")
-    command = find_lammps(args.ranks)
+    command = None if args.prepare else find_lammps(args.ranks)
+    meta, steps, work = prepare_lammps(args)
+    if args.prepare:
+        print(f"millRun: run it with: cd {work} && mpirun -np RANKS lmp -in in.mill; then "
+              f"python millRun.py --engine lammps --collect --out {args.out}")
+        return 0
+    start = clock.perf_counter()
+    log = os.path.join(work, "log.lammps")
+    state, done = None, -1
+    with subprocess.Popen(command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
+                          cwd=work, env=lammps_environment(command), text=True,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT) as process:
+        try:
+            for line in process.stdout:
+                frame = lammps_frame_line(line)
+                if frame is not None:
+                    state = convert_lammps_frame(args.out, meta, steps, *frame, state,
+                                                 not args.no_stress)
+                    done = frame[0]
+                    if progress is not None:
+                        progress(steps[done], steps[-1])
+                    elif not args.quiet:
+                        rate = steps[done] / max(clock.perf_counter() - start, 1e-9)
+                        eta = (steps[-1] - steps[done]) / rate if rate > 0 else float("inf")
+                        print(f"\r  {100.0 * steps[done] / max(steps[-1], 1):5.1f}%  t = "
+                              f"{state.time:7.4f} s  {rate:8.0f} steps/s  ETA {eta:6.0f} s  "
+                              f"contacts {len(state.contact.kind):6d}", end="",
+                              file=sys.stderr, flush=True)
+                elif line.startswith("ERROR"):
+                    raise RunError(f"LAMMPS stopped: {line.strip()} (its log: {log}). "
+                                   f"{valid_frames(args.out, done)}")
+        except BaseException:
+            process.kill()
+            raise
+    if not args.quiet and progress is None:
+        print(file=sys.stderr)
+    if process.returncode != 0 or done != len(steps) - 1:
+        raise RunError(f"LAMMPS ended with status {process.returncode} after frame {done} of "
+                       f"{len(steps) - 1} (its log: {log}). {valid_frames(args.out, done)}")
+    finish_lammps(args.out, meta, state, clock.perf_counter() - start)
+    return 0
+
+
+def prepare_lammps(args):
+    """A new scene of ``args``: the result folder's meta and the LAMMPS files.
+    Returns the meta, the step of each frame and the LAMMPS folder."""
+    folder = args.out
     meta = build_scene(args)
     lammps_boundary(meta["segments"], meta["mesh"])  # refuse a boundary early
     try:
@@ -943,66 +1001,87 @@ def run_lammps(args, progress=None):
     script, kn_error = write_lammps(folder, meta, steps, args.radius_classes)
     meta.pop("x0")
     mill.write_meta(folder, meta)
-    n = len(meta["radius"])
-    print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
-          f"dt = {dt:.3g} s ({time_step_note(args, meta)}), {steps[-1]} steps, frames 0 to "
-          f"{last_frame} every {interval:.3g} s, LAMMPS on {args.ranks} rank"
-          f"{'s' if args.ranks > 1 else ''} (kn within {100 * kn_error:.2g} % by radius "
-          f"class) -> {folder}/ (LAMMPS files in {os.path.join(folder, LAMMPS_FOLDER)}/)")
-    work = os.path.dirname(script)
-    start = clock.perf_counter()
-    log = os.path.join(work, "log.lammps")
-    energy0, state, done = None, None, 0
-    with subprocess.Popen(command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
-                          cwd=work, env=lammps_environment(command), text=True,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT) as process:
-        try:
-            for line in process.stdout:
-                words = line.split()
-                if words[:2] == ["mill", "frame"] and len(words) == 4:
-                    k, wall_work = int(words[2]), float(words[3])
-                    state = LammpsState(
-                        meta, steps[k], read_dump(os.path.join(work, f"atoms.{k}.dump")),
-                        read_dump(os.path.join(work, f"pairs.{k}.dump")), energy0, wall_work)
-                    energy0 = state.energy0
-                    check_lammps_state(state, k, folder)
-                    mill.write_frame(folder, k, frame_arrays(state, meta, not args.no_stress,
-                                                             state.observables()))
-                    done = k
-                    now = clock.perf_counter()
-                    if progress is not None:
-                        progress(steps[k], steps[-1])
-                    elif not args.quiet:
-                        rate = steps[k] / max(now - start, 1e-9)
-                        eta = (steps[-1] - steps[k]) / rate if rate > 0 else float("inf")
-                        print(f"\r  {100.0 * steps[k] / max(steps[-1], 1):5.1f}%  t = "
-                              f"{state.time:7.4f} s  {rate:8.0f} steps/s  ETA {eta:6.0f} s  "
-                              f"contacts {len(state.contact.kind):6d}", end="",
-                              file=sys.stderr, flush=True)
-                elif line.startswith("ERROR"):
-                    raise RunError(f"LAMMPS stopped: {line.strip()} (its log: {log}). "
-                                   f"Frames 0 to {done} in {folder}/ are valid.")
-        except BaseException:
-            process.kill()
-            raise
-    if not args.quiet and progress is None:
-        print(file=sys.stderr)
-    if process.returncode != 0 or state is None or done != last_frame:
-        raise RunError(f"LAMMPS ended with status {process.returncode} after frame {done} of "
-                       f"{last_frame} (its log: {log}). Frames 0 to {done} in {folder}/ are "
-                       f"valid.")
-    wall = clock.perf_counter() - start
-    us = 1e6 * wall / max(steps[-1] * max(n, 1), 1)
-    print(f"millRun: {steps[-1]} steps on LAMMPS in {wall:.1f} s ({us:.2f} us per grain-step, "
-          f"frames included), {last_frame + 1} frames in {folder}/; at t = {state.time:.4g} s: "
-          f"kinetic {state.kinetic_energy():.4g} J/m, rotational "
-          f"{state.rotational_energy():.4g} J/m, elastic {state.elastic_energy():.3g} J/m, "
-          f"dissipated {state.dissipated_energy():.4g} J/m, {len(state.contact.kind)} contacts, "
-          f"largest overlap {state.max_overlap():.2%} of a radius.")
+    where = "prepared" if args.prepare else (
+        f"LAMMPS on {args.ranks} rank{'s' if args.ranks > 1 else ''}")
+    print(f"millRun: {len(meta['radius'])} grains in {meta['mesh']}, omega = "
+          f"{float(meta['omega']):.4g} rad/s, dt = {dt:.3g} s ({time_step_note(args, meta)}), "
+          f"{steps[-1]} steps, frames 0 to {last_frame} every {interval:.3g} s, {where} (kn "
+          f"within {100 * kn_error:.2g} % by radius class) -> {folder}/ (LAMMPS files in "
+          f"{os.path.dirname(script)}/)")
+    return meta, steps, os.path.dirname(script)
+
+
+def lammps_frame_line(line):
+    """(frame, walls' work) from LAMMPS' line "mill frame K WORK", else None."""
+    words = line.split()
+    if words[:2] == ["mill", "frame"] and len(words) == 4:
+        return int(words[2]), float(words[3])
+    return None
+
+
+def convert_lammps_frame(folder, meta, steps, k, wall_work, previous, stress):
+    """Frame k of a LAMMPS run (its dumps in folder/lammps) written into the
+    result folder; returns its LammpsState (``previous``: frame k - 1's, or
+    None for frame 0, whose energy is the run's start)."""
+    work = os.path.join(folder, LAMMPS_FOLDER)
+    try:
+        state = LammpsState(meta, steps[k], read_dump(os.path.join(work, f"atoms.{k}.dump")),
+                            read_dump(os.path.join(work, f"pairs.{k}.dump")),
+                            None if previous is None else previous.energy0, wall_work)
+    except (OSError, ValueError) as err:
+        raise RunError(f"LAMMPS' frame {k} cannot be read: {err}. "
+                       f"{valid_frames(folder, k - 1)}") from None
+    check_lammps_state(state, k, folder)
+    mill.write_frame(folder, k, frame_arrays(state, meta, stress, state.observables()))
+    return state
+
+
+def collect_lammps(folder, stress=True):
+    """``--collect``: the frames of a LAMMPS run made from ``--prepare``'s
+    files (its dumps and log.lammps in folder/lammps), then the summary."""
+    try:
+        meta = mill.read_meta(folder)
+    except mill.ResultError as err:
+        raise RunError(f"--collect: {err}") from None
+    log = os.path.join(folder, LAMMPS_FOLDER, "log.lammps")
+    try:
+        with open(log) as fh:
+            frames = [f for f in map(lammps_frame_line, fh) if f is not None]
+    except OSError as err:
+        raise RunError(f"--collect: cannot read LAMMPS' log {log}: {err.strerror} (run "
+                       f"LAMMPS in {os.path.dirname(log)}/ first)") from None
+    if not frames:
+        raise RunError(f"--collect: LAMMPS' log {log} has no frame yet")
+    dt, interval = float(meta["dt"]), float(meta["frame_interval"])
+    steps = [frame_step(k, interval, dt) for k in range(frames[-1][0] + 1)]
+    state = None
+    for k, wall_work in frames:
+        state = convert_lammps_frame(folder, meta, steps, k, wall_work, state, stress)
+    finish_lammps(folder, meta, state, None)
+    return 0
+
+
+def valid_frames(folder, last):
+    return (f"Frames 0 to {last} in {folder}/ are valid." if last >= 0
+            else f"No frame was written to {folder}/.")
+
+
+def finish_lammps(folder, meta, state, wall):
+    """The closing lines of a LAMMPS run (``wall``: its wall time, s, or None)
+    and its summary."""
+    n, last_frame = len(state.r), mill.frame_number(mill.list_frames(folder)[-1])
+    timing = "" if wall is None else (
+        f" in {wall:.1f} s ({1e6 * wall / max(state.steps * max(n, 1), 1):.2f} us per "
+        f"grain-step, frames included)")
+    print(f"millRun: {state.steps} steps on LAMMPS{timing}, {last_frame + 1} frames in "
+          f"{folder}/; at t = {state.time:.4g} s: kinetic {state.kinetic_energy():.4g} J/m, "
+          f"rotational {state.rotational_energy():.4g} J/m, elastic "
+          f"{state.elastic_energy():.3g} J/m, dissipated {state.dissipated_energy():.4g} J/m, "
+          f"{len(state.contact.kind)} contacts, largest overlap {state.max_overlap():.2%} of "
+          f"a radius.")
     mill.write_summary(folder, summarize(folder, meta, last_frame))
     for line in summary_lines(mill.read_summary(folder)):
         print(line)
-    return 0
 
 
 def check_lammps_state(state, k, folder, overlap_limit=0.25):
@@ -1046,6 +1125,11 @@ def run(args, progress=None, stop=None):
     stopped."""
     if args.engine == "lammps":
         return run_lammps(args, progress)
+    for option, value in (("--ranks", args.ranks != 1), ("--prepare", args.prepare),
+                          ("--collect", args.collect),
+                          ("--radius-classes", args.radius_classes is not None)):
+        if value:
+            raise RunError(f"{option} is an option of --engine lammps")
     folder = args.out
     check_options(args)
     if args.resume:

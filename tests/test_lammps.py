@@ -287,3 +287,27 @@ def test_bulk_statistics_agree_with_lammps(lammps, scene, froude, lammps_extra):
         assert abs(z) < 3.0, f"{name}: built-in {m1:.4g} ± {e1:.2g}, LAMMPS {m2:.4g} ± {e2:.2g}"
     # the mill was turning the bed: a spin and a tilted bed
     assert result["angle_com"][0] > 5.0 and result["mean_spin"][0] > 1.0
+
+
+def test_prepared_files_run_on_two_ranks_and_collect_into_frames(lammps, tmp_path, capsys):
+    """The cluster's way: --prepare, then mpirun -np 2 lmp -in in.mill in the
+    LAMMPS folder, then --collect; the same frames as LAMMPS run by millRun
+    on one rank, to the chaos of a different summation order."""
+    argv = ["--engine", "lammps", "--mesh", DRUM_MESH, "--grains", "60", "--time", "0.05",
+            "--frames", "2", "--quiet"]
+    assert millRun.main(argv + ["--prepare", "--out", str(tmp_path / "cluster")]) == 0
+    assert "mpirun -np RANKS lmp -in in.mill" in capsys.readouterr().out
+    assert mill.list_frames(str(tmp_path / "cluster")) == []
+    work = tmp_path / "cluster" / millRun.LAMMPS_FOLDER
+    command = millRun.find_lammps(2)
+    subprocess.run(command + ["-in", "in.mill", "-screen", "none"], cwd=work,
+                   env=millRun.lammps_environment(command), check=True)
+    assert millRun.main(argv + ["--collect", "--out", str(tmp_path / "cluster")]) == 0
+    assert millRun.main(argv + ["--out", str(tmp_path / "here")]) == 0
+    meta = mill.read_meta(str(tmp_path / "here"))
+    here, cluster = ([mill.read_frame(p, meta) for p in mill.list_frames(str(tmp_path / d))]
+                     for d in ("here", "cluster"))
+    assert len(here) == len(cluster) == 3
+    # 60 grains falling freely at first: the two agree closely after 0.05 s
+    assert np.abs(here[-1]["x"] - cluster[-1]["x"]).max() < 1e-6
+    assert mill.read_summary(str(tmp_path / "cluster"))["frames"] == 2
