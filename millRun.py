@@ -710,6 +710,9 @@ def write_lammps(folder, meta, frames, classes=None, v=None, w=None):
         lines.append(f"fix gravity all gravity {f(g)} vector {f(gravity[0] / g)} "
                      f"{f(gravity[1] / g)} 0")
     lines += ["fix integrate all nve/sphere disc", "fix plane all enforce2d",
+              "# the bed fills the drum's lower part: on many ranks, move the subdomain",
+              "# boundaries to even out the grains per rank (nothing to do on one)",
+              "fix balance all balance 1000 1.1 shift xy 10 1.05",
               f"timestep {f(float(meta['dt']))}"]
     # Each region's wall contacts per atom (a fix's array is zero outside its
     # class, so a sum over the classes picks the atom's own), and the power
