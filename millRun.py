@@ -970,8 +970,16 @@ def run_lammps(args, progress=None):
                               f"contacts {len(state.contact.kind):6d}", end="",
                               file=sys.stderr, flush=True)
                 elif line.startswith("ERROR"):
-                    raise RunError(f"LAMMPS stopped: {line.strip()} (its log: {log}). "
+                    why = (": grains went through the wall, the time step is too large "
+                           "for these contacts; use a smaller --dt"
+                           if "Lost atoms" in line else "")
+                    raise RunError(f"LAMMPS stopped: {line.strip()}{why} (its log: {log}). "
                                    f"{valid_frames(args.out, done)}")
+        except KeyboardInterrupt:
+            process.kill()
+            print(f"\nmillRun: interrupted; LAMMPS stopped. {valid_frames(args.out, done)} "
+                  f"(--resume runs on the built-in engine only)")
+            return 130
         except BaseException:
             process.kill()
             raise
@@ -1087,21 +1095,29 @@ def finish_lammps(folder, meta, state, wall):
         print(line)
 
 
-def check_lammps_state(state, k, folder, overlap_limit=0.25):
+def check_lammps_state(state, k, folder, overlap_limit=0.25, energy_tolerance=0.05):
     """Stop a LAMMPS run whose frame ``k`` is not sound, as the built-in
-    engine's checks would (non-finite state, an overlap beyond
-    ``overlap_limit`` of the smaller radius)."""
+    engine's checks would (Simulation's overlap_limit and check_energy):
+    a non-finite state, an overlap beyond ``overlap_limit`` of the smaller
+    radius, or energy created beyond ``energy_tolerance`` of the energy in
+    motion, in the springs and from the walls."""
     if not (np.isfinite(state.x).all() and np.isfinite(state.v).all()
             and np.isfinite(state.w).all()):
         raise RunError(f"LAMMPS' frame {k} holds non-finite positions or velocities: the run "
-                       f"went unstable; use a smaller --dt or a softer --kn. Frames 0 to "
-                       f"{k - 1} in {folder}/ are valid.")
+                       f"went unstable; use a smaller --dt. {valid_frames(folder, k - 1)}")
+    scale = (state.kinetic_energy() + state.rotational_energy() + state.elastic_energy()
+             + abs(state.wall_work))
+    created = -state.dissipated_energy()
+    if created > energy_tolerance * scale and created > 1e-12 * abs(state.energy0):
+        raise RunError(f"LAMMPS' frame {k}: the total energy grew by {created:.3g} J/m "
+                       f"({created / max(scale, 1e-300):.0%} of the kinetic and elastic "
+                       f"energy), which no contact law creates: the time step is too large; "
+                       f"use a smaller --dt. {valid_frames(folder, k - 1)}")
     overlap = state.max_overlap()
     if overlap > overlap_limit:
         raise RunError(f"LAMMPS' frame {k} has an overlap of {overlap:.0%} of a radius (limit "
                        f"{overlap_limit:.0%}): the contacts are too soft or the step too long; "
-                       f"use a smaller --dt or a stiffer --kn. Frames 0 to {k - 1} in {folder}/ "
-                       f"are valid.")
+                       f"use a smaller --dt or a stiffer --kn. {valid_frames(folder, k - 1)}")
 
 
 # --------------------------------------------------------------------- main ---

@@ -371,31 +371,31 @@ def benchmark(args, folder):
             us = 1e6 * result["wall"] / (result["steps"] * args.grains)
             if engine == "mill":
                 reference = us
-                stepping, other = result["wall"] - result["frames"], None
+                stepping = result["wall"] - result["frames"]
             else:
                 versions.add(result["lammps"])
                 stepping = result["loop"]
-                other = result["wall"] - stepping - result["frames"]
                 if result["loop_steps"] != args.steps:
                     raise BenchmarkError(f"{scene} LAMMPS {ranks}: its log has "
                                          f"{result['loop_steps']} steps, not {args.steps}")
                 warnings += [f"{scene}, {ranks} rank(s): {w}" for w in result["warnings"]]
+            outside = 100.0 * (result["wall"] - stepping) / result["wall"]
             print(f"  {engine:6} ranks {ranks}: {result['result_line'][len('millRun: '):]}"
                   f"  [process {elapsed:.1f} s]", flush=True)
             rows.append([scene, "built-in" if engine == "mill" else "LAMMPS",
                          "-" if engine == "mill" else ranks, result["steps"],
                          f"{result['contacts']:,}", f"{result['wall']:.2f}", f"{us:.3f}",
                          f"{reference / us:.2f}" if reference else "-",
-                         f"{stepping:.2f}", f"{result['frames']:.2f}",
-                         "-" if other is None else f"{other:.2f}", f"{load:.2f}"])
+                         f"{stepping:.2f}", f"{outside:.1f}", f"{result['frames']:.2f}",
+                         f"{load:.2f}"])
             if not args.keep:
                 subprocess.run(["rm", "-rf", out], check=False)
     print(f"\n{args.grains:,} grains, {args.steps} steps, {args.frames} frames; "
           + ", ".join(sorted(versions)))
     print()
     for line in markdown_table(["scene", "engine", "ranks", "steps", "contacts", "wall s",
-                                "µs/grain-step", "speed-up", "stepping s", "frames s",
-                                "other s", "load"], rows, text_columns=2):
+                                "µs/grain-step", "speed-up", "stepping s", "not stepping %",
+                                "frame work s", "load"], rows, text_columns=2):
         print(line)
     if warnings:
         print("\nLAMMPS warnings:")

@@ -311,3 +311,19 @@ def test_prepared_files_run_on_two_ranks_and_collect_into_frames(lammps, tmp_pat
     # 60 grains falling freely at first: the two agree closely after 0.05 s
     assert np.abs(here[-1]["x"] - cluster[-1]["x"]).max() < 1e-6
     assert mill.read_summary(str(tmp_path / "cluster"))["frames"] == 2
+
+
+def test_unstable_lammps_run_stops_with_a_message_and_valid_frames(lammps, tmp_path, capsys):
+    """Ten times the default time step (above t_c/2, forced): LAMMPS' run is
+    stopped at the first bad frame, saying why, and the frames before it
+    read as any."""
+    out = tmp_path / "unstable"
+    argv = ["--engine", "lammps", "--mesh", DRUM_MESH, "--grains", "100", "--time", "0.4",
+            "--frames", "40", "--dt", "3e-4", "--force-dt", "--quiet", "--out", str(out)]
+    assert millRun.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "smaller --dt" in err and "are valid" in err
+    meta = mill.read_meta(str(out))
+    frames = [mill.read_frame(path, meta) for path in mill.list_frames(str(out))]
+    assert 1 <= len(frames) < 41
+    assert all(np.isfinite(f["x"]).all() for f in frames)
