@@ -960,6 +960,9 @@ def run_lammps(args, progress=None):
                     state = convert_lammps_frame(args.out, meta, steps, *frame, state,
                                                  not args.no_stress)
                     done = frame[0]
+                    # the frame holds it all now (a frame of 100,000 grains dumps ~30 MB)
+                    for name in (f"atoms.{done}.dump", f"pairs.{done}.dump"):
+                        os.remove(os.path.join(work, name))
                     if progress is not None:
                         progress(steps[done], steps[-1])
                     elif not args.quiet:

@@ -17,14 +17,15 @@ Froude 0.3 (omega = 5.42 rad/s; the packed scene's drum is at rest), density 250
 a restitution of 0.5 at 1 m/s, kt = 2/7 of the linearised kn, gt = gn/2,
 mu = 0.5, seed 0, dt = t_c/30 (millRun's default, computed once here and
 passed to every run as ``--dt`` so that all runs have the same one).  The
-grains start at rest and the drum turns from t = 0.
+grains start at rest and the drum (if turning) turns from t = 0.
 
 * lattice: millRun's own start, as ``python millRun.py --mesh
   meshes/drum.msh --grains 100000 --radius 0.2e-3 0.25e-3`` makes it: grains
   on a square lattice 2.2 rmax apart (0.3 mm radii do not fit 100,000 grains
   into the drum), released from rest.  They fall together, so in the first
   thousands of steps only the lowest row reaches the wall: the window has
-  almost no contacts (0 to a few hundred, against ~3 per grain in a bed) and
+  almost no contacts (2 at the end of the default run, against ~3 per grain
+  in a bed) and
   the built-in engine, whose neighbour list then never needs a rebuild, does
   little more than integrate free flight.  It measures the engines' fixed
   cost per grain, not contact work.
@@ -35,10 +36,11 @@ grains start at rest and the drum turns from t = 0.
   bed.  The drum is at rest (``--omega 0``): turning at Froude 0.3 it stops
   the built-in engine at step 250 of 10,000 grains with its energy check
   ("the total energy grew by 6.25e-06 J/m (5% of the kinetic and elastic
-  energy)"; with --mu 0 or --kt 0 it does not), and LAMMPS' run of it ends
-  with a negative dissipated energy too.  millRun builds the scene as for a run of its
-  own; only its lattice (``millRun.lattice_inside``) is replaced, in the
-  child process that runs it, by this hexagonal packing, for both engines.
+  energy)", grain 1079, in the second layer from the wall; with --mu 0 or
+  --kt 0 it does not; LAMMPS runs it).  millRun builds the scene as for a
+  run of its own; only its lattice (``millRun.lattice_inside``) is replaced,
+  in the child process that runs it, by this hexagonal packing, for both
+  engines.
 
 What is measured
 ----------------
@@ -59,16 +61,31 @@ and ``--no-stress``.
   header, and the summary, after the result line.
 * us/grain-step = wall / (steps * grains) * 1e6, and the speed-up: the
   built-in engine's us/grain-step over the run's, per scene.
-* stepping s: for the built-in engine, wall minus the frames' Python work
+* stepping s: for the built-in engine, wall minus its frames' work (below);
+  for LAMMPS, the sum of the "Loop time" of its ``run`` commands in
+  log.lammps (its time stepping, neighbour lists and communication).
+* not stepping %: (wall - stepping) / wall, the frames' and (for LAMMPS) the
+  start's share of the wall time: for LAMMPS, launching mpirun and LAMMPS,
+  read_data, each ``write_dump`` (text, %.17g: at 100,000 packed grains
+  some 14 MB of atoms and 41 MB of pairs per frame) and the last frame's
+  conversion.  The other frames' conversion runs in millRun while LAMMPS
+  goes on with its next ``run`` (millRun reads LAMMPS' output as it comes),
+  on a second core if there is one free, so it shows on the wall clock
+  mostly where cores are short (as LAMMPS' loop time growing).
+* frame work s: the Python time of the frames in the child
   (``Simulation.observables``, ``millRun.frame_arrays``, ``mill.write_frame``,
-  timed in the child); for LAMMPS, the sum of the "Loop time" of its ``run``
-  commands in log.lammps (its own time stepping, neighbour lists and
-  communication included).
-* frames s: the frames' Python work (for LAMMPS also reading the dumps and
-  ``millRun.LammpsState``, ``check_lammps_state``).  other s (LAMMPS only):
-  wall - stepping - frames: launching mpirun and LAMMPS, read_data, its
-  setup, writing the dumps (text, %.17g, some 30 MB per frame at 100,000
-  grains), and waiting on the pipe.
+  and for LAMMPS ``millRun.read_dump``, ``millRun.LammpsState``,
+  ``check_lammps_state``), timed by wrapping those functions.
+
+The frames' cost, measured on this 2-core machine (load 2-3 from other
+work) with 100,000 packed grains, 400 steps, LAMMPS on 1 rank: 2 frames (3
+dumps) took 19.4 s of wall time, 10 frames (11 dumps) 41.7 s, so some 2.8 s
+of wall time per frame (~2.9 s of Python conversion each), against 0.06 s
+per frame for the built-in engine (its frame files are 16 MB each, no
+stress field).  With the default 2 frames in 2000 steps the frames (with
+LAMMPS' start) are about 9 % of LAMMPS' wall time for the packed bed, 3-4 %
+for the lattice (few contacts: small pair dumps), and under 1 % of the
+built-in engine's.
 * contacts: the contacts of the last frame (millRun's result line).
 
 The machine (cores, load average before each run: the machine may be
