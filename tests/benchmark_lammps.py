@@ -1,10 +1,10 @@
-"""Benchmark of millRun's two engines on one large drum: built-in NumPy engine against LAMMPS.
+"""Benchmark of millRun's two engines on one large drum: the built-in NumPy engine and LAMMPS.
 
-    python tests/benchmark_lammps.py                  # 100,000 grains, 2000 steps, LAMMPS on 1 and 2 ranks
-    python tests/benchmark_lammps.py --quick          # 10,000 grains, 500 steps: < 1 minute
+    python tests/benchmark_lammps.py          # 100,000 grains, 2000 steps, 1 and 2 ranks: ~5 min
+    python tests/benchmark_lammps.py --quick  # 10,000 grains, 500 steps: ~15 s
     python tests/benchmark_lammps.py --grains 30000 --steps 1000 --ranks 1 2 4
     python tests/benchmark_lammps.py --scene packed --frames 10   # the frames' cost, more of them
-    python tests/benchmark_lammps.py --keep /tmp/bench   # keep each run's result and LAMMPS files
+    python tests/benchmark_lammps.py --keep /tmp/bench   # keep the result folders (and LAMMPS' log)
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and it
 defines no test functions).
@@ -13,11 +13,12 @@ The scenes
 ----------
 Both in ``meshes/drum.msh`` (the smooth drum, a 252-gon of radius 0.1 m;
 LAMMPS sees the circle through its vertices), at millRun's defaults otherwise:
-Froude 0.3 (omega = 5.42 rad/s; the packed scene's drum is at rest), density 2500 kg/m^3, kn = 5e7 N/m^1.5, gn for
-a restitution of 0.5 at 1 m/s, kt = 2/7 of the linearised kn, gt = gn/2,
-mu = 0.5, seed 0, dt = t_c/30 (millRun's default, computed once here and
-passed to every run as ``--dt`` so that all runs have the same one).  The
-grains start at rest and the drum (if turning) turns from t = 0.
+Froude 0.3 (omega = 5.42 rad/s; the packed scene's drum is at rest), density
+2500 kg/m^3, kn = 5e7 N/m^1.5, gn for a restitution of 0.5 at 1 m/s, kt = 2/7
+of the linearised kn, gt = gn/2, mu = 0.5, seed 0, dt = t_c/30 (millRun's
+default, computed once here and passed to every run as ``--dt`` so that all
+runs have the same one).  The grains start at rest and the drum (if turning)
+turns from t = 0.
 
 * lattice: millRun's own start, as ``python millRun.py --mesh
   meshes/drum.msh --grains 100000 --radius 0.2e-3 0.25e-3`` makes it: grains
@@ -25,9 +26,9 @@ grains start at rest and the drum (if turning) turns from t = 0.
   into the drum), released from rest.  They fall together, so in the first
   thousands of steps only the lowest row reaches the wall: the window has
   almost no contacts (2 at the end of the default run, against ~3 per grain
-  in a bed) and
-  the built-in engine, whose neighbour list then never needs a rebuild, does
-  little more than integrate free flight.  It measures the engines' fixed
+  in a bed) and the built-in engine, whose neighbour list then hardly needs a
+  rebuild (2 in the default run), does little more than integrate free
+  flight.  It measures the engines' fixed
   cost per grain, not contact work.
 * packed: the same drum and law with grains of one radius, 0.25 mm, on a
   hexagonal lattice of spacing 2 r (1 - 1e-4) filling the drum from the
