@@ -15,6 +15,9 @@ ends with their averages over its second half and its flow regime.
 Several values after a speed option or ``--fill`` make a sweep: every
 combination runs in its own subfolder of ``--out``, ``--jobs`` at a time in
 parallel, and ``sweep.csv`` tabulates them (section "sweep" below).
+
+``--engine lammps`` runs the same scene and law on LAMMPS, with MPI
+(``--ranks N``), into the same result folder (section "LAMMPS engine").
 """
 
 import argparse
@@ -165,6 +168,7 @@ def parse_args(argv=None):
                    help="drive the brief's plain list functions (detect_contacts, "
                         "solve_contacts) instead of the fast path (slow; for checking)")
     g.add_argument("--no-stress", action="store_true", help="do not compute the stress field")
+    g.add_argument("--quiet", action="store_true", help="no progress line")
     g = p.add_argument_group("engine")
     g.add_argument("--engine", choices=("mill", "lammps"), default="mill",
                    help="mill: the built-in NumPy engine; lammps: the same scene and law "
@@ -183,7 +187,6 @@ def parse_args(argv=None):
                    help="LAMMPS atom types by radius (its Hertz coefficient follows the "
                         "radii per pair of types) (default: the fewest that keep kn within "
                         f"{100 * KN_TOLERANCE:g} %%)")
-    g.add_argument("--quiet", action="store_true", help="no progress line")
     g = p.add_argument_group(
         "sweep (several values of --froude, --rpm, --omega or --fill)",
         "Every combination is a run of its own in a subfolder of --out named by its "
@@ -1001,12 +1004,7 @@ def prepare_lammps(args):
     folder = args.out
     meta = build_scene(args)
     lammps_boundary(meta["segments"], meta["mesh"])  # refuse a boundary early
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError as err:
-        raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
-    for old in mill.list_frames(folder):
-        os.remove(old)
+    empty_result_folder(folder)
     with contextlib.suppress(FileNotFoundError):
         os.remove(mill.summary_path(folder))
     dt, interval = float(meta["dt"]), float(meta["frame_interval"])
@@ -1158,12 +1156,7 @@ def run(args, progress=None, stop=None):
         meta, state, first_frame = load_for_resume(folder)
     else:
         meta = build_scene(args)
-        try:
-            os.makedirs(folder, exist_ok=True)
-        except OSError as err:
-            raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
-        for old in mill.list_frames(folder):
-            os.remove(old)
+        empty_result_folder(folder)
         x0 = meta.pop("x0")
         mill.write_meta(folder, meta)
         n = len(meta["radius"])
@@ -1271,6 +1264,16 @@ def run(args, progress=None, stop=None):
           f"summary {cost['summary']:.3g} s, {100 * spent / max(wall + cost['summary'], 1e-9):.2g}"
           f" % of the run; summary in {mill.summary_path(folder)}")
     return 0
+
+
+def empty_result_folder(folder):
+    """Make ``folder`` if needed and remove the frames of an earlier run."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as err:
+        raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
+    for old in mill.list_frames(folder):
+        os.remove(old)
 
 
 def load_for_resume(folder):

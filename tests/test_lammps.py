@@ -327,3 +327,19 @@ def test_unstable_lammps_run_stops_with_a_message_and_valid_frames(lammps, tmp_p
     frames = [mill.read_frame(path, meta) for path in mill.list_frames(str(out))]
     assert 1 <= len(frames) < 41
     assert all(np.isfinite(f["x"]).all() for f in frames)
+
+
+def test_without_lammps_the_message_says_what_to_install(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(millRun.sys, "executable", str(tmp_path / "python"))
+    monkeypatch.setenv("PATH", str(tmp_path))
+    assert millRun.main(["--engine", "lammps", "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert 'pip install ".[lammps]"' in err and "lmp" in err
+    assert not (tmp_path / "out").exists()  # refused before writing anything
+
+
+@pytest.mark.parametrize("option", [["--ranks", "2"], ["--prepare"], ["--collect"],
+                                    ["--radius-classes", "3"]])
+def test_builtin_engine_refuses_lammps_options(tmp_path, capsys, option):
+    assert millRun.main(option + ["--out", str(tmp_path), "--quiet"]) == 2
+    assert f"{option[0]} is an option of --engine lammps" in capsys.readouterr().err
