@@ -21,6 +21,7 @@ parallel, and ``sweep.csv`` tabulates them (section "sweep" below).
 """
 
 import argparse
+import collections
 import contextlib
 import io
 import math
@@ -713,9 +714,6 @@ def write_lammps(folder, meta, frames, classes=None, v=None, w=None):
         lines.append(f"fix gravity all gravity {f(g)} vector {f(gravity[0] / g)} "
                      f"{f(gravity[1] / g)} 0")
     lines += ["fix integrate all nve/sphere disc", "fix plane all enforce2d",
-              "# the bed fills the drum's lower part: on many ranks, move the subdomain",
-              "# boundaries to even out the grains per rank (nothing to do on one)",
-              "fix balance all balance 1000 1.1 shift xy 10 1.05",
               f"timestep {f(float(meta['dt']))}"]
     # Each region's wall contacts per atom (a fix's array is zero outside its
     # class, so a sum over the classes picks the atom's own), and the power
@@ -953,6 +951,7 @@ def run_lammps(args, progress=None):
     start = clock.perf_counter()
     log = os.path.join(work, "log.lammps")
     state, done = None, -1
+    said = collections.deque(maxlen=4)  # LAMMPS' last other lines, for a crash's message
     with subprocess.Popen(command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
                           cwd=work, env=lammps_environment(command), text=True,
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT) as process:
@@ -975,7 +974,9 @@ def run_lammps(args, progress=None):
                               f"{state.time:7.4f} s  {rate:8.0f} steps/s  ETA {eta:6.0f} s  "
                               f"contacts {len(state.contact.kind):6d}", end="",
                               file=sys.stderr, flush=True)
-                elif line.startswith("ERROR"):
+                elif line.strip():
+                    said.append(line.strip())
+                if line.startswith("ERROR"):
                     why = (": grains went through the wall, the time step is too large "
                            "for these contacts; use a smaller --dt"
                            if "Lost atoms" in line else "")
@@ -993,7 +994,8 @@ def run_lammps(args, progress=None):
         print(file=sys.stderr)
     if process.returncode != 0 or done != len(steps) - 1:
         raise RunError(f"LAMMPS ended with status {process.returncode} after frame {done} of "
-                       f"{len(steps) - 1} (its log: {log}). {valid_frames(args.out, done)}")
+                       f"{len(steps) - 1}, its last words: {' | '.join(said)} (its log: "
+                       f"{log}). {valid_frames(args.out, done)}")
     finish_lammps(args.out, meta, state, clock.perf_counter() - start)
     return 0
 

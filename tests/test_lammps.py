@@ -292,9 +292,11 @@ def test_bulk_statistics_agree_with_lammps(lammps, scene, froude, lammps_extra):
 def test_prepared_files_run_on_two_ranks_and_collect_into_frames(lammps, tmp_path, capsys):
     """The cluster's way: --prepare, then mpirun -np 2 lmp -in in.mill in the
     LAMMPS folder, then --collect; the same frames as LAMMPS run by millRun
-    on one rank, to the chaos of a different summation order."""
-    argv = ["--engine", "lammps", "--mesh", DRUM_MESH, "--grains", "60", "--time", "0.05",
-            "--frames", "2", "--quiet"]
+    on one rank, to the chaos of a different summation order.  (The lifter
+    mill, whose grains cross between the ranks: with load balancing in the
+    script, LAMMPS corrupted its memory there.)"""
+    argv = ["--engine", "lammps", "--mesh", MILL_MESH, "--grains", "60", "--time", "0.05",
+            "--frames", "2", "--radius-classes", "2", "--quiet"]
     assert millRun.main(argv + ["--prepare", "--out", str(tmp_path / "cluster")]) == 0
     assert "mpirun -np RANKS lmp -in in.mill" in capsys.readouterr().out
     assert mill.list_frames(str(tmp_path / "cluster")) == []
@@ -343,3 +345,15 @@ def test_without_lammps_the_message_says_what_to_install(tmp_path, monkeypatch, 
 def test_builtin_engine_refuses_lammps_options(tmp_path, capsys, option):
     assert millRun.main(option + ["--out", str(tmp_path), "--quiet"]) == 2
     assert f"{option[0]} is an option of --engine lammps" in capsys.readouterr().err
+
+
+def test_lifter_mill_runs_on_two_ranks(lammps, tmp_path):
+    """The default lifter mill for 0.2 s on two ranks: grains cross between
+    the ranks' subdomains with their wall contacts' history (a script with
+    load balancing crashed LAMMPS here at t = 0.13 s)."""
+    out = tmp_path / "two"
+    assert millRun.main(["--engine", "lammps", "--ranks", "2", "--time", "0.2", "--frames", "6",
+                         "--no-stress", "--quiet", "--out", str(out)]) == 0
+    meta = mill.read_meta(str(out))
+    last = mill.read_frame(mill.list_frames(str(out))[-1], meta)
+    assert last["n_contacts"] > 100 and last["dissipated_energy"] > 0
