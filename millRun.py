@@ -1006,6 +1006,8 @@ def prepare_lammps(args):
     folder = args.out
     meta = build_scene(args)
     lammps_boundary(meta["segments"], meta["mesh"])  # refuse a boundary early
+    if len(meta["radius"]) == 0:
+        raise RunError("--engine lammps needs at least one grain (--grains 0 given)")
     empty_result_folder(folder)
     with contextlib.suppress(FileNotFoundError):
         os.remove(mill.summary_path(folder))

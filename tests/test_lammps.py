@@ -266,6 +266,8 @@ def test_lammps_refuses_what_it_cannot_run(lammps, tmp_path, capsys):
     assert "box.msh" in capsys.readouterr().err
     assert millRun.main(["--engine", "lammps", "--resume", "--out", str(tmp_path)]) == 2
     assert "--resume" in capsys.readouterr().err
+    assert millRun.main(["--engine", "lammps", "--grains", "0", "--out", str(tmp_path)]) == 2
+    assert "at least one grain" in capsys.readouterr().err
 
 
 # (scene, Froude number, LAMMPS options): the drum at two speeds, the lifter
