@@ -105,25 +105,29 @@ def main(argv=None):
     p.add_argument("--froude", type=float, nargs="+", default=[0.1, 0.5])
     p.add_argument("--spin-up", type=float, default=1.0, help="s before the window")
     p.add_argument("--window", type=float, default=4.0, help="s averaged")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0],
+                   help="millRun --seed of the runs: each seed is another start (radii)")
     p.add_argument("--quick", action="store_true",
                    help="the tests' version: a 1 s window, the lifter mill at --radius-"
                         "classes 4 on LAMMPS")
     args = p.parse_args(argv)
     if args.quick:
         args.window = 1.0
-    print(f"{'scene':5} {'Fr':>4} {'measure':15} {'built-in':>20} {'LAMMPS':>20} {'z':>6}")
+    print(f"{'scene':5} {'Fr':>4} {'seed':>4} {'measure':15} {'built-in':>20} {'LAMMPS':>20} "
+          f"{'z':>6}")
     within = total = 0
     for scene in args.scenes:
         lammps_extra = ("--radius-classes", "4") if args.quick and scene == "mill" else ()
         for froude in args.froude:
-            result = compare(SCENES[scene], froude, args.spin_up, args.window,
-                             lammps_extra=lammps_extra)
-            for name, (m1, e1, m2, e2, z) in result.items():
-                unit = MEASURES[name][0]
-                print(f"{scene:5} {froude:4.2g} {name:15} {m1:10.4g} ± {e1:<7.2g} "
-                      f"{m2:10.4g} ± {e2:<7.2g} {z:6.2f}  {unit}", flush=True)
-                within += abs(z) < 2
-                total += 1
+            for seed in args.seeds:
+                result = compare(SCENES[scene], froude, args.spin_up, args.window,
+                                 extra=("--seed", str(seed)), lammps_extra=lammps_extra)
+                for name, (m1, e1, m2, e2, z) in result.items():
+                    unit = MEASURES[name][0]
+                    print(f"{scene:5} {froude:4.2g} {seed:4d} {name:15} {m1:10.4g} ± {e1:<7.2g} "
+                          f"{m2:10.4g} ± {e2:<7.2g} {z:6.2f}  {unit}", flush=True)
+                    within += abs(z) < 2
+                    total += 1
     print(f"{within} of {total} measures agree within two standard errors "
           f"(expected for agreeing engines: about 95 %)")
 

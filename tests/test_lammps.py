@@ -16,7 +16,12 @@ relative (in fact to round-off).  What remains different, each tested here:
   circle (mill.hertz_kelvin_voigt_coulomb) agrees with LAMMPS to round-off.
 * radius classes: LAMMPS' Hertz coefficient follows the radii per pair of
   atom types only (millRun.radius_classes, its bound checked here).
-* statistics: the drum and the lifter mill agree within two standard errors.
+* statistics: the drum at two speeds and the lifter mill agree within three
+  standard errors (tests/study_lammps.py runs longer windows, and four
+  scenes, for the README's table).
+* the run itself: the result folder reads and replays, --prepare and
+  --collect on two ranks, the lifter mill on two ranks, refusals, an
+  unstable run stopped with valid frames.
 
 LAMMPS is an optional dependency (pip install ".[lammps]"): without it these
 tests are skipped, unless MILL_REQUIRE_LAMMPS=1 (as in CI) makes that a
