@@ -364,3 +364,14 @@ def test_lifter_mill_runs_on_two_ranks(lammps, tmp_path):
     meta = mill.read_meta(str(out))
     last = mill.read_frame(mill.list_frames(str(out))[-1], meta)
     assert last["n_contacts"] > 100 and last["dissipated_energy"] > 0
+
+
+def test_lammps_sweep_runs_each_speed_and_tabulates(lammps, tmp_path):
+    out = tmp_path / "sweep"
+    assert millRun.main(["--engine", "lammps", "--mesh", DRUM_MESH, "--grains", "40", "--time",
+                         "0.05", "--frames", "2", "--froude", "0.3", "0.5", "--jobs", "1",
+                         "--quiet", "--out", str(out)]) == 0
+    rows = mill.read_sweep(str(out))
+    assert sorted(rows["froude"]) == [0.3, 0.5]
+    for run in rows["run"]:
+        assert (out / run / millRun.LAMMPS_FOLDER / "in.mill").exists()
