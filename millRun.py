@@ -328,6 +328,12 @@ def frame_step(k, interval, dt):
     return int(round(k * interval / dt))
 
 
+def frame_steps(meta, last_frame):
+    """The step of each frame 0 to ``last_frame`` of a run of ``meta``."""
+    interval, dt = float(meta["frame_interval"]), float(meta["dt"])
+    return [frame_step(k, interval, dt) for k in range(last_frame + 1)]
+
+
 def time_step_note(args, meta):
     """What set the run's time step, for its header: "t_c/NN" (t_c, the
     contact time of the meta), and the --accuracy preset that chose it.
@@ -422,15 +428,23 @@ def lattice_inside(ends, n, rmax, mesh):
     gx = np.arange(lo[0] + spacing, hi[0], spacing)
     gy = np.arange(lo[1] + spacing, hi[1], spacing)
     cand = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    cand = cand[mill.points_inside(cand, ends)]
-    near, _ = mill.wall_pairs(cand, np.full(len(cand), 1.1 * rmax), ends)
-    cand = cand[np.setdiff1d(np.arange(len(cand)), near)]
-    if len(cand) < n:
+    cand, room = lowest_clear_points(cand, ends, n, 1.1 * rmax)
+    if room < n:
         raise RunError(f"{n} grains of radius up to {rmax} m do not fit in a lattice inside "
-                       f"{mesh} (room for {len(cand)}): use fewer grains, smaller radii or "
+                       f"{mesh} (room for {room}): use fewer grains, smaller radii or "
                        f"a lower --fill")
-    order = np.lexsort((cand[:, 0], cand[:, 1]))
-    return cand[order[:n]]
+    return cand
+
+
+def lowest_clear_points(points, ends, n, clearance):
+    """The ``n`` lowest of ``points`` (k, 2) inside the boundary and at least
+    ``clearance`` (m) from its segments, by y then x, and how many there were
+    room for (fewer than n points come back when fewer are clear)."""
+    points = points[mill.points_inside(points, ends)]
+    near, _ = mill.wall_pairs(points, np.full(len(points), clearance), ends)
+    points = points[np.setdiff1d(np.arange(len(points)), near)]
+    order = np.lexsort((points[:, 0], points[:, 1]))
+    return points[order[:n]], len(points)
 
 
 # ------------------------------------------------------------------- frames ---
@@ -759,7 +773,7 @@ def read_dump(path):
     (rows, columns), and the column names."""
     with open(path) as fh:
         text = fh.read()
-    head, _, body = text.partition("ITEM: ATOMS " if "ITEM: ATOMS" in text else "ITEM: ENTRIES ")
+    _, _, body = text.partition("ITEM: ATOMS " if "ITEM: ATOMS" in text else "ITEM: ENTRIES ")
     names, _, rows = body.partition("\n")
     values = np.array(rows.split(), dtype=float)
     names = names.split()
@@ -768,9 +782,10 @@ def read_dump(path):
 
 class LammpsState:
     """A frame's state from LAMMPS' dumps, with the attributes and methods of
-    a ``mill.Simulation`` that ``mill.observables`` and ``frame_arrays`` read:
-    x, v, w, r, mass, inertia, contact (``mill.Contacts``), force, torque,
-    omega_wall, time, steps, ends, and the energies."""
+    a ``mill.Simulation`` that ``mill.observables``, ``frame_arrays`` and
+    Simulation's energy methods read: x, v, w, r, mass, inertia, contact
+    (``mill.Contacts``), force, torque, omega_wall, gravity, kn, kt, dt,
+    time, steps, ends, energy0, wall_work."""
 
     def __init__(self, meta, step, atoms, pairs, energy0=None, wall_work=0.0):
         kn, gn, kt, gt, mu = (float(p) for p in meta["param"])
@@ -780,7 +795,8 @@ class LammpsState:
         self.inertia = 0.5 * self.mass * self.r ** 2
         self.kn, self.kt, self.omega_wall = kn, kt, omega
         self.gravity = np.asarray(meta["gravity"], dtype=float)
-        self.steps, self.time = int(step), int(step) * float(meta["dt"])
+        self.dt = float(meta["dt"])
+        self.steps, self.time = int(step), int(step) * self.dt
         self.rotate_boundary = bool(meta["rotate_boundary"])
         angle = omega * self.time if self.rotate_boundary else 0.0
         self.ends = mill.rotate_points(np.asarray(meta["segments"], dtype=float), angle)
@@ -826,12 +842,11 @@ class LammpsState:
         normal = sign * dx / dist[:, None]
         fs = sign * fs
         dn = dist - self.r[i] - self.r[j]
-        t = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
-        dv = self.v[i] - self.v[j]
-        u_t_lammps = (dv * t).sum(axis=1) - (self.r[i] * self.w[i] + self.r[j] * self.w[j])
-        ft = (fs * t).sum(axis=1)
+        _, u_t_lammps = mill._normal_tangential(
+            self.v[i] - self.v[j], normal, self.r[i] * self.w[i] + self.r[j] * self.w[j])
+        _, ft = mill._normal_tangential(fs, normal, 0.0)
         disp = -(ft + gt * u_t_lammps) / kt if kt > 0 else np.zeros(len(ft))
-        force = fn[:, None] * normal + ft[:, None] * t
+        force = mill.contact_force_vectors(normal, fn, ft)
         order = np.lexsort((j, i))
         return (np.full(len(i), mill.GRAIN)[order], i[order], j[order], dn[order],
                 disp[order], normal[order].ravel(), force[order].ravel())
@@ -847,53 +862,44 @@ class LammpsState:
         length = np.hypot(branch[:, 0], branch[:, 1])
         normal = branch / length[:, None]
         dn = length - self.r[touching]
-        t = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
         wall_velocity = omega * np.stack([-point[:, 1], point[:, 0]], axis=1)
-        u_t = ((self.v[touching] - wall_velocity) * t).sum(axis=1) - self.r[touching] * self.w[touching]
-        ft = (force * t).sum(axis=1)
+        _, u_t = mill._normal_tangential(self.v[touching] - wall_velocity, normal,
+                                         self.r[touching] * self.w[touching])
+        _, ft = mill._normal_tangential(force, normal, 0.0)
         disp = -(ft + gt * u_t) / kt if kt > 0 else np.zeros(len(ft))
         return (np.full(len(touching), mill.WALL), touching, self._nearest_segment(point), dn,
                 disp, normal.ravel(), force.ravel())
 
     def _nearest_segment(self, point):
-        """The segment of ``ends`` nearest to each point (q,), by brute force
-        over the segments in chunks."""
-        a, b = self.ends[:, 0], self.ends[:, 1]
-        d = b - a
-        length2 = np.maximum((d * d).sum(axis=1), 1e-300)
-        nearest = np.empty(len(point), dtype=int)
-        for start in range(0, len(point), 4096):
-            p = point[start:start + 4096, None, :]
-            s = np.clip(((p - a) * d).sum(axis=2) / length2, 0.0, 1.0)
-            gap = p - (a + s[..., None] * d)
-            nearest[start:start + 4096] = (gap * gap).sum(axis=2).argmin(axis=1)
+        """The segment of ``ends`` nearest to each point (q,), among those
+        within a segment's length of it (``mill.wall_pairs``): LAMMPS' wall
+        lies within the polygon's sagitta of the mesh's segments."""
+        ends = self.ends
+        reach = float(np.hypot(*(ends[:, 1] - ends[:, 0]).T).max())
+        g, k = mill.wall_pairs(point, np.full(len(point), reach), ends)
+        gap, _ = mill._offsets_from_segments(point[g], mill.segment_frames(ends[k]))
+        order = np.lexsort((gap[:, 0] ** 2 + gap[:, 1] ** 2, g))  # per point, nearest first
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = g[order][1:] != g[order][:-1]
+        nearest = np.full(len(point), -1)
+        nearest[g[order][first]] = k[order][first]
+        if (nearest < 0).any():
+            raise RunError(f"LAMMPS' wall contact at {point[nearest < 0][0]} m is farther than "
+                           f"a segment's length from the mesh's segments")
         return nearest
 
-    def kinetic_energy(self):
-        return mill.kinetic_energy(self.mass, self.v)
-
-    def rotational_energy(self):
-        return mill.rotational_energy(self.inertia, self.w)
-
-    def potential_energy(self):
-        return mill.potential_energy(self.mass, self.x, self.gravity)
-
-    def elastic_energy(self):
-        return mill.elastic_energy(self.contact.dn, self.contact.dt, self.kn, self.kt)
-
-    def total_energy(self):
-        return (self.kinetic_energy() + self.rotational_energy() + self.potential_energy()
-                + self.elastic_energy())
-
-    def dissipated_energy(self):
-        return self.energy0 + self.wall_work - self.total_energy()
-
-    def max_overlap(self):
-        c = self.contact
-        return mill.max_relative_overlap(c.dn, c.kind, c.i, c.j, self.r)
-
-    def observables(self):
-        return mill.observables(self)
+    # The energies, the largest overlap, the observables and the energy check
+    # are the built-in engine's own methods, on the same attributes.
+    kinetic_energy = mill.Simulation.kinetic_energy
+    rotational_energy = mill.Simulation.rotational_energy
+    potential_energy = mill.Simulation.potential_energy
+    elastic_energy = mill.Simulation.elastic_energy
+    total_energy = mill.Simulation.total_energy
+    dissipated_energy = mill.Simulation.dissipated_energy
+    max_overlap = mill.Simulation.max_overlap
+    observables = mill.Simulation.observables
+    check_energy = mill.Simulation.check_energy
+    contact_time = mill.Simulation.contact_time
 
 
 def find_lammps(ranks):
@@ -969,11 +975,7 @@ def run_lammps(args, progress=None):
                         progress(steps[done], steps[-1])
                     elif not args.quiet:
                         rate = steps[done] / max(clock.perf_counter() - start, 1e-9)
-                        eta = (steps[-1] - steps[done]) / rate if rate > 0 else float("inf")
-                        print(f"\r  {100.0 * steps[done] / max(steps[-1], 1):5.1f}%  t = "
-                              f"{state.time:7.4f} s  {rate:8.0f} steps/s  ETA {eta:6.0f} s  "
-                              f"contacts {len(state.contact.kind):6d}", end="",
-                              file=sys.stderr, flush=True)
+                        print_progress(state, steps[-1], rate)
                 elif line.strip():
                     said.append(line.strip())
                 if line.startswith("ERROR"):
@@ -1013,7 +1015,7 @@ def prepare_lammps(args):
         os.remove(mill.summary_path(folder))
     dt, interval = float(meta["dt"]), float(meta["frame_interval"])
     last_frame = max(1, int(round(run_length(args, float(meta["omega"])) / interval)))
-    steps = [frame_step(k, interval, dt) for k in range(last_frame + 1)]
+    steps = frame_steps(meta, last_frame)
     script, kn_error = write_lammps(folder, meta, steps, args.radius_classes)
     meta.pop("x0")
     mill.write_meta(folder, meta)
@@ -1068,18 +1070,12 @@ def collect_lammps(folder, stress=True):
                        f"LAMMPS in {os.path.dirname(log)}/ first)") from None
     if not frames:
         raise RunError(f"--collect: LAMMPS' log {log} has no frame yet")
-    dt, interval = float(meta["dt"]), float(meta["frame_interval"])
-    steps = [frame_step(k, interval, dt) for k in range(frames[-1][0] + 1)]
+    steps = frame_steps(meta, frames[-1][0])
     state = None
     for k, wall_work in frames:
         state = convert_lammps_frame(folder, meta, steps, k, wall_work, state, stress)
     finish_lammps(folder, meta, state, None)
     return 0
-
-
-def valid_frames(folder, last):
-    return (f"Frames 0 to {last} in {folder}/ are valid." if last >= 0
-            else f"No frame was written to {folder}/.")
 
 
 def finish_lammps(folder, meta, state, wall):
@@ -1090,11 +1086,7 @@ def finish_lammps(folder, meta, state, wall):
         f" in {wall:.1f} s ({1e6 * wall / max(state.steps * max(n, 1), 1):.2f} us per "
         f"grain-step, frames included)")
     print(f"millRun: {state.steps} steps on LAMMPS{timing}, {last_frame + 1} frames in "
-          f"{folder}/; at t = {state.time:.4g} s: kinetic {state.kinetic_energy():.4g} J/m, "
-          f"rotational {state.rotational_energy():.4g} J/m, elastic "
-          f"{state.elastic_energy():.3g} J/m, dissipated {state.dissipated_energy():.4g} J/m, "
-          f"{len(state.contact.kind)} contacts, largest overlap {state.max_overlap():.2%} of "
-          f"a radius.")
+          f"{folder}/; {end_state(state)}.")
     mill.write_summary(folder, summarize(folder, meta, last_frame))
     for line in summary_lines(mill.read_summary(folder)):
         print(line)
@@ -1102,22 +1094,18 @@ def finish_lammps(folder, meta, state, wall):
 
 def check_lammps_state(state, k, folder, overlap_limit=0.25, energy_tolerance=0.05):
     """Stop a LAMMPS run whose frame ``k`` is not sound, as the built-in
-    engine's checks would (Simulation's overlap_limit and check_energy):
-    a non-finite state, an overlap beyond ``overlap_limit`` of the smaller
-    radius, or energy created beyond ``energy_tolerance`` of the energy in
-    motion, in the springs and from the walls."""
+    engine's checks would (Simulation's overlap_limit, and its check_energy
+    itself): a non-finite state, an overlap beyond ``overlap_limit`` of the
+    smaller radius, or energy created beyond ``energy_tolerance`` of the
+    energy in motion, in the springs and from the walls."""
     if not (np.isfinite(state.x).all() and np.isfinite(state.v).all()
             and np.isfinite(state.w).all()):
         raise RunError(f"LAMMPS' frame {k} holds non-finite positions or velocities: the run "
                        f"went unstable; use a smaller --dt. {valid_frames(folder, k - 1)}")
-    scale = (state.kinetic_energy() + state.rotational_energy() + state.elastic_energy()
-             + abs(state.wall_work))
-    created = -state.dissipated_energy()
-    if created > energy_tolerance * scale and created > 1e-12 * abs(state.energy0):
-        raise RunError(f"LAMMPS' frame {k}: the total energy grew by {created:.3g} J/m "
-                       f"({created / max(scale, 1e-300):.0%} of the kinetic and elastic "
-                       f"energy), which no contact law creates: the time step is too large; "
-                       f"use a smaller --dt. {valid_frames(folder, k - 1)}")
+    try:
+        state.check_energy(energy_tolerance)
+    except mill.InstabilityError as err:
+        raise RunError(f"LAMMPS' frame {k}: {err}. {valid_frames(folder, k - 1)}") from None
     overlap = state.max_overlap()
     if overlap > overlap_limit:
         raise RunError(f"LAMMPS' frame {k} has an overlap of {overlap:.0%} of a radius (limit "
@@ -1222,8 +1210,7 @@ def run(args, progress=None, stop=None):
                 sim.step(nsteps, brief_api=args.brief_api)
                 sim.check_energy()
             except mill.InstabilityError as err:
-                raise RunError(f"{err}. Frames 0 to {frame_no - 1} in {folder}/ are valid.") \
-                    from None
+                raise RunError(f"{err}. {valid_frames(folder, frame_no - 1)}") from None
             record(frame_no)
             frame_no += 1
             now = clock.perf_counter()
@@ -1231,12 +1218,7 @@ def run(args, progress=None, stop=None):
                 progress(sim.steps, total_steps)
             elif not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
                 last_print = now
-                done = sim.steps - start_steps
-                rate = done / (now - start)
-                eta = (total_steps - sim.steps) / rate if rate > 0 else float("inf")
-                print(f"\r  {100.0 * sim.steps / total_steps:5.1f}%  t = {sim.time:7.4f} s  "
-                      f"{rate:8.0f} steps/s  ETA {eta:6.0f} s  contacts {len(sim.contact[0]):6d}",
-                      end="", file=sys.stderr, flush=True)
+                print_progress(sim, total_steps, (sim.steps - start_steps) / (now - start))
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
@@ -1250,11 +1232,7 @@ def run(args, progress=None, stop=None):
               f"{length_option(args)}")
     us = 1e6 * wall / max(done * max(n, 1), 1)
     print(f"millRun: {done} steps in {wall:.1f} s ({us:.2f} us per grain-step), {frame_no} "
-          f"frames in {folder}/; at t = {sim.time:.4g} s: kinetic {sim.kinetic_energy():.4g} J/m, "
-          f"rotational {sim.rotational_energy():.4g} J/m, elastic {sim.elastic_energy():.3g} J/m, "
-          f"dissipated {sim.dissipated_energy():.4g} J/m, {len(sim.contact[0])} contacts, "
-          f"largest overlap {sim.max_overlap():.2%} of a radius, {sim.rebuilds} neighbour-list "
-          f"rebuilds.")
+          f"frames in {folder}/; {end_state(sim)}, {sim.rebuilds} neighbour-list rebuilds.")
     if stopped():
         return 130
     start = clock.perf_counter()
@@ -1268,6 +1246,29 @@ def run(args, progress=None, stop=None):
           f"summary {cost['summary']:.3g} s, {100 * spent / max(wall + cost['summary'], 1e-9):.2g}"
           f" % of the run; summary in {mill.summary_path(folder)}")
     return 0
+
+
+def print_progress(sim, total_steps, rate):
+    """The progress line of a run (``sim``: a Simulation or a LammpsState)
+    at ``rate`` steps per second, written over the previous one."""
+    eta = (total_steps - sim.steps) / rate if rate > 0 else float("inf")
+    print(f"\r  {100.0 * sim.steps / max(total_steps, 1):5.1f}%  t = {sim.time:7.4f} s  "
+          f"{rate:8.0f} steps/s  ETA {eta:6.0f} s  contacts {len(sim.contact.kind):6d}",
+          end="", file=sys.stderr, flush=True)
+
+
+def end_state(sim):
+    """The state at a run's end, as its closing line says it."""
+    return (f"at t = {sim.time:.4g} s: kinetic {sim.kinetic_energy():.4g} J/m, rotational "
+            f"{sim.rotational_energy():.4g} J/m, elastic {sim.elastic_energy():.3g} J/m, "
+            f"dissipated {sim.dissipated_energy():.4g} J/m, {len(sim.contact.kind)} contacts, "
+            f"largest overlap {sim.max_overlap():.2%} of a radius")
+
+
+def valid_frames(folder, last):
+    """What a stopped run leaves: its frames 0 to ``last``."""
+    return (f"Frames 0 to {last} in {folder}/ are valid." if last >= 0
+            else f"No frame was written to {folder}/.")
 
 
 def empty_result_folder(folder):
