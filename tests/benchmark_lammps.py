@@ -97,7 +97,6 @@ Markdown, ready for the README, then LAMMPS' warnings if it gave any.
 import argparse
 import json
 import os
-import platform
 import re
 import subprocess
 import sys
@@ -111,6 +110,8 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 os.environ.update({name: "1" for name in THREAD_VARIABLES})
 
 import numpy as np  # noqa: E402
+
+import benchmark as mill_benchmark  # noqa: E402  (tests/benchmark.py: machine lines, tables)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
@@ -142,8 +143,7 @@ def packed_lattice(ends, n, rmax, mesh):
     """The packed scene's start, in place of ``millRun.lattice_inside``: n
     points of a hexagonal lattice of spacing 2 rmax (1 - SQUEEZE) inside the
     boundary, at least WALL_CLEARANCE rmax from its segments, the lowest
-    first."""
-    import mill
+    first (``millRun.lowest_clear_points``)."""
     import millRun
     if n == 0:
         return np.zeros((0, 2))
@@ -155,15 +155,12 @@ def packed_lattice(ends, n, rmax, mesh):
     for k, y in enumerate(np.arange(lo[1] + rmax, hi[1], h)):
         xs = np.arange(lo[0] + rmax + (0.5 * a if k % 2 else 0.0), hi[0], a)
         rows.append(np.stack([xs, np.full(len(xs), y)], axis=1))
-    cand = np.concatenate(rows)
-    cand = cand[mill.points_inside(cand, ends)]
-    near, _ = mill.wall_pairs(cand, np.full(len(cand), WALL_CLEARANCE * rmax), ends)
-    cand = cand[np.setdiff1d(np.arange(len(cand)), near)]
-    if len(cand) < n:
+    points, room = millRun.lowest_clear_points(np.concatenate(rows), ends, n,
+                                               WALL_CLEARANCE * rmax)
+    if room < n:
         raise millRun.RunError(f"{n} grains of radius {rmax} m do not fit in a hexagonal "
-                               f"packing inside {mesh} (room for {len(cand)})")
-    order = np.lexsort((cand[:, 0], cand[:, 1]))
-    return cand[order[:n]]
+                               f"packing inside {mesh} (room for {room})")
+    return points
 
 
 def millrun_argv(scene, grains, dt, steps, frames, out, engine, ranks):
@@ -301,34 +298,14 @@ def child(spec):
 
 
 def machine_lines():
-    model = None
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((line.split(":", 1)[1].strip() for line in f
-                          if line.startswith("model name")), None)
-    except OSError:
-        pass
-    mpi = ""
+    """tests/benchmark.py's lines on the machine and software, and the MPI."""
+    lines = mill_benchmark.machine_lines()
     mpich = os.path.join(os.path.dirname(sys.executable), "mpichversion")
     if os.access(mpich, os.X_OK):
         out = subprocess.run([mpich], capture_output=True, text=True).stdout.split("\n")
-        mpi = out[0].replace("MPICH Version:", "MPICH").strip() if out else ""
-    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    return [f"machine: {platform.platform()}" + (f" ({model})" if model else ""),
-            f"cores: os.cpu_count() = {os.cpu_count()}, load average {load}",
-            f"numpy {np.__version__}, python {platform.python_version()}"
-            + (f", {mpi}" if mpi else "")]
-
-
-def markdown_table(headers, rows, text_columns=0):
-    cells = [headers] + [[str(c) for c in row] for row in rows]
-    widths = [max(len(row[k]) for row in cells) for k in range(len(headers))]
-    lines = ["| " + " | ".join(c.ljust(w) if k < text_columns else c.rjust(w)
-                               for k, (c, w) in enumerate(zip(row, widths))) + " |"
-             for row in cells]
-    rule = "|" + "|".join((":" + "-" * (w + 1)) if k < text_columns else ("-" * (w + 1) + ":")
-                          for k, w in enumerate(widths)) + "|"
-    return [lines[0], rule] + lines[1:]
+        if out and out[0].strip():
+            lines.append(" ".join(out[0].replace("MPICH Version:", "MPICH").split()))
+    return lines
 
 
 def parse_args(argv=None):
@@ -411,10 +388,9 @@ def benchmark(args, folder):
     print(f"\n{args.grains:,} grains, {args.steps} steps, {args.frames} frames; "
           + ", ".join(sorted(versions)))
     print()
-    for line in markdown_table(["scene", "engine", "ranks", "steps", "contacts", "wall s",
-                                "µs/grain-step", "speed-up", "stepping s", "not stepping %",
-                                "frame work s", "load"], rows, text_columns=2):
-        print(line)
+    headers = ["scene", "engine", "ranks", "steps", "contacts", "wall s", "µs/grain-step",
+               "speed-up", "stepping s", "not stepping %", "frame work s", "load"]
+    print(mill_benchmark.markdown_table(headers, rows, text_columns=2))
     if warnings:
         print("\nLAMMPS warnings:")
         for w in warnings:
