@@ -114,6 +114,7 @@ __all__ = [
     "GRAIN", "WALL", "rotate_points", "boundary_radius", "points_inside", "Boundary", "NeighbourList",
     "hertz_kelvin_voigt_coulomb", "hertz_dashpot_normal_force",
     "spring_dashpot_coulomb_tangential_force", "Contacts", "Simulation", "step_lists",
+    "StateMeasures", "StepChecks", "StepForces", "ListStepper", "adapted_skin", "check_param",
     "compute_stress_tensor", "contact_stress", "stress_grid",
     "hertz_contact_time", "hertz_max_overlap", "restitution", "dashpot_for_restitution",
     "linearised_normal_stiffness", "tangential_stiffness", "contact_parameters",
@@ -1088,7 +1089,7 @@ def contact_solve(c, dv, param, dt):
     -------
     fn : float >= 0, ft : float (along t = (-n_y, n_x)), N.
     """
-    kn, gn, kt, gt, mu = _check_param(param)
+    kn, gn, kt, gt, mu = check_param(param)
     dt = _check_time_step(dt)
     if not _is_record(c):
         raise ValueError(f"c must be a contact record [kind, [i, j], [dn, dt], normal, force]"
@@ -1240,7 +1241,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     (n,), or (n, 1) as the brief writes it, so that ``omega + dt * t / I``
     keeps its shape.
     """
-    kn, gn, kt, gt, mu = _check_param(param)
+    kn, gn, kt, gt, mu = check_param(param)
     dt = _check_time_step(dt)
     r = _check_radii(r)
     n = len(r)
@@ -1502,6 +1503,9 @@ class Boundary:
     """The walls of a ``Simulation``: segments that turn about the origin at
     ``omega`` (or stay in place with the rotation's velocity, the brief's way).
 
+    ``segments``: records ``[[p1, p2], [vx, vy]]`` or their ends as an
+    (nseg, 2, 2) array.
+
     Attributes
     ----------
     ends0 : (nseg, 2, 2) the segments at time 0, m.
@@ -1517,7 +1521,7 @@ class Boundary:
     """
 
     def __init__(self, segments, omega, rotates, time):
-        self.ends0, _ = segment_arrays(segments)
+        self.ends0 = _segment_ends(segments)
         self.omega = omega
         self.rotates = bool(rotates) and omega != 0.0
         # The ends' coordinates, each (nseg, 2) [start, end] and contiguous:
@@ -1640,439 +1644,58 @@ class NeighbourList:
         self.displacement = np.zeros(len(self.a))
         self.displacement.put(rows, displacement)
 
+    def carry_along_wall(self, old, vertex, wall, g, k, normal, displacement, first):
+        """Wall contacts (g, k, normal) that start at this step take the
+        tangential displacement of the same grain's contact that ended on a
+        neighbouring segment (``_carry_along_wall``), compared with the
+        previous step's contacts ``old``; ``displacement[first:]`` is updated.
+        ``wall``: the touching candidates' rows; ``vertex``: the boundary's."""
+        previous, self.previous_wall = self.previous_wall, wall
+        if previous is not None and previous.tobytes() == wall.tobytes():
+            return  # the same candidates touch the walls as at the last step (bytes: fast)
+        old_first = _first_wall(old)
+        old_normal = old.normal[old_first:]
+        rows, carried = _carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
+                                          old.dt[old_first:],
+                                          lambda ended: _take(old_normal, ended), vertex)
+        displacement[first + rows] = carried
+
 
 # sqrt(2) max(|v_x|, |v_y|) bounds a grain's speed, with a margin for round-off.
 _SPEED_BOUND = math.sqrt(2.0) * (1.0 + 1e-12)
 
 # The default skin's range, in mean radii, and the neighbour list's life in
-# steps below which it grows (``Simulation._adapt_skin``).
+# steps below which it grows (``adapted_skin``).
 SKIN_RADII = (0.6, 2.0)
 SKIN_STEPS = 40
 
 
-class Simulation:
-    """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
+def adapted_skin(skin, skin_range, lasted):
+    """The default skin after a neighbour list that lasted ``lasted`` steps:
+    grown by a quarter when it lasted fewer than ``SKIN_STEPS`` steps, shrunk
+    by as much when it lasted more than 4 times as many, within
+    ``skin_range`` (``SKIN_RADII`` mean radii), m.  A build costs some 5 to
+    10 steps; a larger skin, more candidates every step."""
+    low, high = skin_range
+    if lasted < SKIN_STEPS:
+        return min(high, 1.25 * skin)
+    if lasted > 4 * SKIN_STEPS:
+        return max(low, skin / 1.25)
+    return skin
 
-    The contact candidates are kept in a ``NeighbourList`` (pairs closer than
-    ``r_i + r_j + skin``, and grain-segment pairs closer than ``r + skin``),
-    rebuilt only when twice the largest grain displacement plus the largest
-    boundary displacement since the last build exceeds the skin.  The walls
-    are a ``Boundary``.  Grain pairs and wall contacts go through one set of
-    kernels (``touching_contacts``, ``_relative_velocity``, the contact law,
-    ``contact_wrenches``, ``sum_wrenches``), the segments being extra rows of
-    the tables of body velocities: a step's fixed cost is some 300 NumPy
-    operations whatever the number of grains (the README's Speed section).
 
-    Parameters
-    ----------
-    x, v : (n, 2) positions (m) and velocities (m/s).  w : (n,) spins, rad/s.
-    r : (n,) radii, m.  rho : density, kg/m^3 (scalar or (n,)).  All are
-        copied.
-    segments : list of segments ``[[p1, p2], [vx, vy]]``.
-    param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
-    gravity : (2,), m/s^2.
-    omega_wall : angular velocity of the boundary about the origin, rad/s.
-        Segment velocities are set as ``set_angular_velocity`` does; the
-        velocities stored in ``segments`` are not used.
-    rotate_boundary : move the segments with the rotation (needed for a
-        boundary without rotational symmetry, such as a mill with lifters).
-    skin : neighbour-list skin, m.  Default: adaptive, from 0.6 mean radii,
-        grown (up to 2) while the list lasts fewer than ``SKIN_STEPS`` steps
-        and shrunk back while it lasts more than 4 times as many: large steps
-        and fast grains rebuild the list less often.  The physics does not
-        depend on the skin (the trajectories are the same to the bit).
-    time : simulated time of the given state, s (the boundary is ``segments``
-        turned by omega_wall*time).
-    history, forces : for a resumed run, the tangential history (``Contacts``
-        or ``(kind, i, j, dt)``) and the forces ``(force, torque)`` of the
-        given state.
-    overlap_limit : largest overlap allowed, as a fraction of the smaller
-        radius of the contact: the start state is refused beyond it, and a run
-        that reaches it stops with ``InstabilityError``.
+class StateMeasures:
+    """The energies, largest overlap, observables and energy check of a grain
+    state: the part that both engines share.  ``Simulation`` derives from it,
+    and so does millRun's state of a LAMMPS frame, so that a frame, a run's
+    closing line and its energy check read the same quantities whichever
+    engine made them.
 
-    Attributes
-    ----------
-    x, v, w, r, mass, inertia : the grains' state and properties (v and w
-        are the first n rows of the tables of body velocities and spins,
-        ``body_velocities``; assigning to them copies into those).
-    force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
-    contact : ``Contacts`` of the current state, grain pairs first.
-    boundary : ``Boundary``; neighbours : ``NeighbourList``.
-    time (s), steps, rebuilds (neighbour-list builds), wall_work (J/m).
-
-    Each step checks, at a cost of a few array reductions, that no overlap
-    exceeds ``overlap_limit``, that no grain moves more than half its radius
-    in a step, that positions stay finite, and (for a closed boundary) that no
-    grain touches a wall from outside.
+    A subclass holds these attributes: x, v (n, 2), w, r, mass, inertia (n,);
+    contact (``Contacts``); kn, kt (the law's stiffnesses); gravity (2,);
+    omega_wall (rad/s); dt (s); time (s) and steps; energy0, the total energy
+    at the start of the run, and wall_work, the walls' work since then (J/m).
     """
-
-    def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
-                 omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
-                 history=None, forces=None, overlap_limit=0.25):
-        x, r = _check_grains(x, r)
-        n = len(r)
-        self.x, self.r = x.copy(), r.copy()
-        v = _check_array("v", v, (n, 2))
-        w = _check_array("w", np.reshape(w, -1), (n,))
-        rho = np.asarray(rho, dtype=float)
-        if rho.ndim and rho.shape != (n,):
-            raise ValueError(f"rho must be a density or one per grain, shape ({n},), got "
-                             f"shape {rho.shape}")
-        self.rho = np.broadcast_to(rho, (n,)).copy()
-        good = (self.rho > 0) & np.isfinite(self.rho)
-        if not good.all():
-            raise ValueError(f"rho must be a positive density, got {self.rho[~good][0]}")
-        self.mass = self.rho * np.pi * self.r ** 2
-        self.inertia = 0.5 * self.mass * self.r ** 2
-        self._rmin = float(self.r.min()) if n else 1.0
-        self.kn, self.gn, self.kt, self.gt, self.mu = _check_param(param)
-        self.dt = _check_time_step(dt)
-        self.gravity = _check_array("gravity", gravity, (2,))
-        self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
-        self.omega_wall = _check_setting("omega_wall", omega_wall)
-        self.time = _check_setting("time", time)
-        self.overlap_limit = _check_setting("overlap_limit", overlap_limit, positive=True)
-        self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time)
-        # The velocities and spins of every body, the grains then the segments
-        # (which do not spin), with the bodies' radii (0 for a segment): a
-        # contact's two partners are two rows of them, whatever their kind
-        # (``_relative_velocity``).  v, w and the walls' velocities are views.
-        self._velocities, self._spins = body_velocities(v, w, self.boundary.velocity)
-        self._link_views()
-        self._radius = np.concatenate([self.r, np.zeros(len(self.boundary.ends))])
-        if self.boundary.inside_side is not None and n:
-            outside = _indices(~points_inside(self.x, self.boundary.ends))
-            if len(outside):
-                g = int(outside[0])
-                raise ValueError(f"x: grain {g} at {self.x[g]} is outside the boundary "
-                                 f"({len(outside)} grains are)")
-        self._skin_range = None
-        if skin is None:
-            mean_radius = float(self.r.mean()) if n else 0.0
-            self._skin_range = (SKIN_RADII[0] * mean_radius, SKIN_RADII[1] * mean_radius)
-            skin = self._skin_range[0]
-        self.skin = _check_setting("skin", skin, low=0.0)
-        self.steps = 0
-        self.rebuilds = 0
-        self.wall_work = 0.0
-        wall_step = self.boundary.travel(self.dt)
-        if n and wall_step > 0.5 * self._rmin:
-            raise ValueError(
-                f"omega_wall = {self.omega_wall:.4g} rad/s moves the boundary by {wall_step:.3g} m"
-                f" per step of dt = {self.dt:.3g} s, more than half the smallest radius "
-                f"({self._rmin:.3g} m): grains would be swept through the wall unseen; lower "
-                f"dt or omega_wall")
-        if history is not None:
-            history = _check_history(history, n, len(self.boundary.ends))
-        self._records = None  # the contact records while the list API drives
-        self._build_neighbours(history)
-        # The forces of the starting state; they do not advance the
-        # tangential history, which the first step does.
-        self.force, self.torque = self._contact_forces(commit=False)
-        self._check_start()
-        if forces is not None:
-            self.force = _check_array("forces[0]", forces[0], (n, 2))
-            self.torque = _check_array("forces[1]", np.reshape(forces[1], -1), (n,))
-        self.energy0 = self.total_energy()
-        self._wall_power = self._power_of_walls()
-
-    # The grains' velocities and spins, as views of the tables the step
-    # works on.  A copy (copy.deepcopy, pickle) links its own.
-    _VIEWS = ("_velocity", "_spin")
-
-    def _link_views(self):
-        n = len(self.r)
-        self._velocity, self._spin = self._velocities[:n], self._spins[:n]
-        self.boundary.velocity = self._velocities[n:]
-
-    def __getstate__(self):
-        return {key: value for key, value in self.__dict__.items() if key not in self._VIEWS}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._link_views()
-
-    def _set_v(self, value):
-        self._velocity[...] = value
-
-    def _set_w(self, value):
-        self._spin[...] = np.reshape(value, -1)
-
-    v = property(lambda self: self._velocity, _set_v, doc="(n, 2) velocities, m/s.")
-    w = property(lambda self: self._spin, _set_w, doc="(n,) spins, rad/s.")
-
-    # The boundary's arrays, under the names the brief's functions use.
-    rotate_boundary = property(lambda self: self.boundary.rotates)
-    ends = property(lambda self: self.boundary.ends,
-                    doc="(nseg, 2, 2) the segments now, m.")
-    seg_velocity = property(lambda self: self.boundary.velocity,
-                            doc="(nseg, 2) the segments' velocities, m/s.")
-
-    # -- time stepping -----------------------------------------------------
-    def step(self, nsteps=1, brief_api=False):
-        """Advance ``nsteps`` steps of velocity Verlet.
-
-        With ``brief_api`` the brief's list functions (``detect_contacts``,
-        ``solve_contacts``, through ``step_lists``) move the grains instead of
-        the fast path: the same state, bookkeeping and checks, many times
-        slower; the reference the fast path is tested against.
-        """
-        if brief_api:
-            self._step_with_lists(int(nsteps))
-            return
-        if self._records is not None:
-            # Back from list steps: their records hold the tangential history.
-            self._build_neighbours(self.contact)
-            self._records = None
-        h, dt, x, v, w = 0.5 * self.dt, self.dt, self.x, self._velocity, self._spin
-        inv_mass, inv_inertia, gravity = self._kick_terms
-        work, spin_work, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
-        for _ in range(int(nsteps)):
-            _kick(v, self.force, inv_mass, gravity, h, work)                    # kick
-            _kick(w, self.torque, inv_inertia, None, h, spin_work)
-            x += np.multiply(v, dt, out=drift)                                  # drift
-            self._advance_clock_and_boundary()                                  # boundary
-            self._check_speed(drift)
-            if self.neighbours.needs_rebuild(x, self.boundary, self.time):
-                self._build_neighbours(self.contact)
-            self.force, self.torque = self._contact_forces()                    # forces
-            self._check_state()
-            _kick(v, self.force, inv_mass, gravity, h, work)                    # kick
-            _kick(w, self.torque, inv_inertia, None, h, spin_work)
-            self._add_wall_work()
-
-    def _step_with_lists(self, nsteps):
-        param = [[self.kn, self.gn], [self.kt, self.gt, self.mu]]
-        if self._records is None:
-            self._records = self.contacts()
-        segments = self.segments()
-        for _ in range(nsteps):
-            self._advance_clock_and_boundary()
-            segments_next = self.segments()
-            self._records, self.force, self.torque = step_lists(
-                self.x, self.v, self.w, self.r, self.mass, self.inertia, segments,
-                self._records, param, self.dt, self.gravity, self.force, self.torque,
-                segments_next)
-            segments = segments_next
-            self.contact = _record_arrays(self._records)
-            self._first_wall = _first_wall(self.contact)
-            self._check_speed()
-            self._check_state()
-            self._add_wall_work()
-
-    def _advance_clock_and_boundary(self):
-        self.time += self.dt
-        self.steps += 1
-        self.boundary.turn_to(self.time)
-
-    def _add_wall_work(self):
-        """Accumulate the walls' work over the step (trapezoidal rule)."""
-        power = self._power_of_walls()
-        self.wall_work += 0.5 * self.dt * (self._wall_power + power)
-        self._wall_power = power
-
-    def _power_of_walls(self):
-        """Power of the moving walls on the grains, sum F.v_wall, W/m."""
-        if self.omega_wall == 0.0:
-            return 0.0
-        if self._records is None:
-            return self._power  # (taken with the forces)
-        first, c = self._first_wall, self.contact
-        return wall_power(c.force[first:], _take(self.boundary.velocity, c.j[first:]))
-
-    # -- neighbour list and forces -----------------------------------------
-    def _build_neighbours(self, history=None):
-        if self._skin_range is not None and self.rebuilds:
-            self._adapt_skin(self.steps - self.neighbours.step_built)
-        self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
-                                        history, self.steps)
-        self.rebuilds += 1
-
-    def _adapt_skin(self, lasted):
-        """The default skin: grown by a quarter when the list lasted fewer
-        than ``SKIN_STEPS`` steps, shrunk by as much when it lasted more than
-        4 times as many, within ``SKIN_RADII`` mean radii (a build costs
-        some 5 to 10 steps; a larger skin, more candidates every step)."""
-        low, high = self._skin_range
-        if lasted < SKIN_STEPS:
-            self.skin = min(high, 1.25 * self.skin)
-        elif lasted > 4 * SKIN_STEPS:
-            self.skin = max(low, self.skin / 1.25)
-
-    def history(self):
-        """The tangential history of the current contacts, (kind, i, j, dt):
-        columns of ``contact`` (a pair that does not touch has none)."""
-        c = self.contact
-        return c.kind, c.i, c.j, c.dt
-
-    def _contact_forces(self, commit=True):
-        """The contacts of the current state (``contact``) and the net force
-        (n, 2) and torque (n,) on each grain; ``commit`` stores the advanced
-        tangential displacements (the start state's forces do not advance
-        them)."""
-        nl = self.neighbours
-        self._wall_frames = nl.wall_frames(self.boundary)
-        rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g, self._wall_frames,
-                                                 nl.radius_sum, nl.corners)
-        a, b, partner = nl.a.take(rows), nl.b.take(rows), nl.partner.take(rows)
-        displacement = nl.displacement.take(rows)
-        if commit:
-            self._carry_along_wall(rows[ng:], a[ng:], b[ng:], normal[ng:], displacement, ng)
-        u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
-            a, partner, normal, dn, self._velocities, self._spins, self._radius)
-        fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
-                                                      self.gn, self.kt, self.gt, self.mu,
-                                                      self.dt)
-        wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
-        if commit:
-            displacement = advanced
-            nl.keep_displacements(rows, displacement)
-        force = wrench[:2].T
-        self.contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
-        self._first_wall = ng
-        self._wall_rows = rows[ng:]
-        if self.omega_wall != 0.0:  # (the partners of the wall contacts are their segments)
-            self._power = wall_power(force[ng:], velocity_b[ng:])
-        return sum_wrenches(len(self.r), a, wrench, b[:ng], torque_j)
-
-    def _carry_along_wall(self, wall, g, k, normal, displacement, first):
-        """Wall contacts (g, k, normal) that start at this step take the
-        tangential displacement of the same grain's contact that ended on a
-        neighbouring segment (``_carry_along_wall``), compared with the
-        previous step's ``contact``; ``displacement[first:]`` is updated.
-        ``wall``: the touching candidates' rows in the neighbour list."""
-        nl = self.neighbours
-        previous, nl.previous_wall = nl.previous_wall, wall
-        if previous is not None and previous.tobytes() == wall.tobytes():
-            return  # the same candidates touch the walls as at the last step (bytes: fast)
-        old = self.contact
-        old_first = _first_wall(old)
-        old_normal = old.normal[old_first:]
-        rows, carried = _carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
-                                          old.dt[old_first:],
-                                          lambda ended: _take(old_normal, ended),
-                                          self.boundary.vertex)
-        displacement[first + rows] = carried
-
-    # -- checks ------------------------------------------------------------
-    def _worst_overlap(self):
-        """(relative overlap, kind, i, j) of the deepest contact, relative to
-        the smaller radius; NaN overlaps count as infinitely deep."""
-        kind, a, b, dn, _, _, _ = self.contact
-        relative = -dn / _smaller_radius(kind, a, b, self.r)
-        worst = int(np.argmax(np.where(np.isnan(relative), np.inf, relative)))
-        return float(relative[worst]), int(kind[worst]), int(a[worst]), int(b[worst])
-
-    def _check_start(self):
-        if len(self.contact.kind) == 0:
-            return
-        overlap, kind, i, j = self._worst_overlap()
-        if not overlap <= self.overlap_limit:
-            raise ValueError(
-                f"x: grain {i} overlaps {'grain' if kind == GRAIN else 'segment'} {j} by "
-                f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
-                f"{self.overlap_limit:.0%}: place the grains apart")
-
-    def _check_speed(self, drift=None):
-        """Stop a run in which a grain moves more than half its radius in a
-        step (it could cross a wall unseen).  The bound on the step's
-        displacements it computes is also the neighbour list's (``moved_by``).
-        ``drift``: the step's displacements dt*v (n, 2), when at hand."""
-        v = self._velocity
-        if len(v) == 0:
-            return
-        # |dx| <= sqrt(2) max|dx|, |dy|: a cheap bound first, the exact check
-        # only when the bound says a grain may move half a radius in a step.
-        if drift is None:
-            step = max(v.max(), -v.min()) * self.dt
-        else:  # (a contiguous array reduces faster than v, a view)
-            step = max(drift.max(), -drift.min())
-        self.neighbours.moved_by(_SPEED_BOUND * step)
-        if step <= 0.35 * self._rmin:
-            return
-        speed2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]
-        step_length = np.sqrt(speed2) * self.dt / self.r
-        fast = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
-        if not step_length[fast] <= 0.5:
-            raise InstabilityError(
-                f"step {self.steps} (t = {self.time:.6g} s): grain {fast} moves "
-                f"{step_length[fast]:.2g} of its radius per step (speed "
-                f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the run "
-                f"is unstable or the time step {self.dt:.3g} s too large for this speed: "
-                f"lower dt", self.steps, fast)
-
-    def _check_state(self):
-        """Stop a run whose contacts went unstable, naming the step, grain and cause."""
-        gap = self.contact.dn
-        if len(gap) and not gap.min() >= -self.overlap_limit * self._rmin:  # and NaN
-            overlap, kind, i, j = self._worst_overlap()
-            if not overlap <= self.overlap_limit:
-                tc = self.contact_time()
-                if self.dt <= tc / 10:  # the contacts are resolved: too soft
-                    cause = (f"the time step {self.dt:.3g} s resolves the contact time "
-                             f"(t_c ~ {tc:.3g} s), so the grains are too soft for this load: "
-                             f"raise kn = {self.kn:.3g}")
-                else:
-                    cause = (f"the time step {self.dt:.3g} s is too large for the contact "
-                             f"time t_c ~ {tc:.3g} s at kn = {self.kn:.3g}, or the grains are "
-                             f"too soft: lower dt or raise kn")
-                raise InstabilityError(
-                    f"step {self.steps} (t = {self.time:.6g} s): grain {i} overlaps "
-                    f"{'grain' if kind == GRAIN else 'segment'} {j} by {overlap:.0%} of its "
-                    f"radius (limit {self.overlap_limit:.0%}): {cause}", self.steps, i)
-        first = self._first_wall
-        if self.boundary.inside_side is not None and first < len(gap):
-            # The side of each wall contact's grain: the sign of AB x (x_g - A),
-            # which is that of AB x normal (the closest point lies on AB).
-            g, k = self.contact.i[first:], self.contact.j[first:]
-            if self._records is None:  # the step's frames, at the wall contacts' rows
-                walls = self._wall_rows - self.neighbours.grain_pairs
-                abx, aby = self._wall_frames[2].take(walls), self._wall_frames[3].take(walls)
-            else:
-                abx, aby = self.boundary.frames(k)[2:4]
-            normal = self.contact.normal[first:]
-            side = self.boundary.inside_side.take(k) * (abx * normal[:, 1] - aby * normal[:, 0])
-            if side.min() < 0:
-                q = int(np.argmin(side))
-                raise InstabilityError(
-                    f"step {self.steps} (t = {self.time:.6g} s): grain {int(g[q])} is outside "
-                    f"the boundary, behind segment {int(k[q])}: it tunnelled through the wall;"
-                    f" lower dt or raise kn", self.steps, int(g[q]))
-
-    def check_energy(self, tolerance=0.05):
-        """Raise ``InstabilityError`` when the run has created energy: when
-        the dissipated energy is below -tolerance times the energy in motion
-        and in the springs (kinetic + rotational + elastic + wall work)."""
-        scale = (self.kinetic_energy() + self.rotational_energy() + self.elastic_energy()
-                 + abs(self.wall_work))
-        created = -self.dissipated_energy()
-        if created > tolerance * scale and created > 1e-12 * abs(self.energy0):
-            speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
-            g = int(np.argmax(speed2))
-            raise InstabilityError(
-                f"step {self.steps} (t = {self.time:.6g} s): the total energy grew by "
-                f"{created:.3g} J/m ({created / max(scale, 1e-300):.0%} of the kinetic and "
-                f"elastic energy), which no contact law creates; the fastest grain is grain "
-                f"{g} at {math.sqrt(speed2[g]):.3g} m/s. The time step {self.dt:.3g} s is too "
-                f"large: lower dt (the contact time t_c ~ {self.contact_time():.3g} s)",
-                self.steps, g)
-
-    def contact_time(self):
-        """Hertz contact time of the lightest pair at the fastest grain's speed."""
-        if len(self.v) == 0:
-            return math.inf
-        speed = float(np.sqrt(self.v[:, 0] ** 2 + self.v[:, 1] ** 2).max())
-        return hertz_contact_time(self.kn, 0.5 * float(self.mass.min()), max(speed, 1e-3))
-
-    # -- views -------------------------------------------------------------
-    def contacts(self):
-        """The current contacts as the brief's list records."""
-        c = self.contact
-        return _records(c._replace(normal=c.normal.copy(), force=c.force.copy()))
-
-    def segments(self):
-        """The boundary as the brief's segment records."""
-        return self.boundary.records()
 
     def kinetic_energy(self):
         return kinetic_energy(self.mass, self.v)
@@ -2110,6 +1733,424 @@ class Simulation:
     def observables(self):
         """``observables`` of the current state: dict of ``OBSERVABLES``."""
         return observables(self)
+
+    def contact_time(self):
+        """Hertz contact time of the lightest pair at the fastest grain's speed."""
+        if len(self.v) == 0:
+            return math.inf
+        speed = float(np.sqrt(self.v[:, 0] ** 2 + self.v[:, 1] ** 2).max())
+        return hertz_contact_time(self.kn, 0.5 * float(self.mass.min()), max(speed, 1e-3))
+
+    def check_energy(self, tolerance=0.05):
+        """Raise ``InstabilityError`` when the run has created energy: when
+        the dissipated energy is below -tolerance times the energy in motion
+        and in the springs (kinetic + rotational + elastic + wall work)."""
+        scale = (self.kinetic_energy() + self.rotational_energy() + self.elastic_energy()
+                 + abs(self.wall_work))
+        created = -self.dissipated_energy()
+        if created > tolerance * scale and created > 1e-12 * abs(self.energy0):
+            speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
+            g = int(np.argmax(speed2))
+            raise InstabilityError(
+                f"step {self.steps} (t = {self.time:.6g} s): the total energy grew by "
+                f"{created:.3g} J/m ({created / max(scale, 1e-300):.0%} of the kinetic and "
+                f"elastic energy), which no contact law creates; the fastest grain is grain "
+                f"{g} at {math.sqrt(speed2[g]):.3g} m/s. The time step {self.dt:.3g} s is too "
+                f"large: lower dt (the contact time t_c ~ {self.contact_time():.3g} s)",
+                self.steps, g)
+
+
+StepForces = collections.namedtuple("StepForces",
+                                    "contact force torque first_wall wall_axes wall_power")
+StepForces.__doc__ = """What a step's contact solve hands to the rest of the step: ``contact``
+(``Contacts``, grain pairs first), the net ``force`` (n, 2) and ``torque``
+(n,) on the grains, ``first_wall`` (the row of the first wall contact),
+``wall_axes`` (the segment axes (abx, aby), each (q_w,), of the wall
+contacts' segments, or None for an open boundary, which the tunnelling
+check does not need) and ``wall_power`` (the walls' power on the grains,
+W/m)."""
+
+
+class StepChecks:
+    """The checks of a ``Simulation``'s steps, at the cost of a few array
+    reductions each: no grain moves more than half its radius in a step
+    (``speed``), positions stay finite and no overlap exceeds
+    ``overlap_limit`` of the smaller radius, and, for a closed boundary, no
+    grain touches a wall from outside (``contacts``).  Each takes what the
+    step hands it and raises ``InstabilityError`` naming the step, the grain
+    and the likely cause; ``start`` refuses a start state (ValueError).
+
+    r : (n,) radii, m.  overlap_limit : fraction of the smaller radius.
+    inside_side : the boundary's (``Boundary.inside_side``).  kn : the
+    Hertz stiffness, for the messages.
+    """
+
+    def __init__(self, r, overlap_limit, inside_side, kn):
+        self.r, self.rmin = r, float(r.min()) if len(r) else 1.0
+        self.overlap_limit, self.inside_side, self.kn = overlap_limit, inside_side, kn
+
+    def worst_overlap(self, contact):
+        """(relative overlap, kind, i, j) of the deepest contact, relative to
+        the smaller radius; NaN overlaps count as infinitely deep."""
+        kind, a, b, dn, _, _, _ = contact
+        relative = -dn / _smaller_radius(kind, a, b, self.r)
+        worst = int(np.argmax(np.where(np.isnan(relative), np.inf, relative)))
+        return float(relative[worst]), int(kind[worst]), int(a[worst]), int(b[worst])
+
+    def start(self, contact):
+        if len(contact.kind) == 0:
+            return
+        overlap, kind, i, j = self.worst_overlap(contact)
+        if not overlap <= self.overlap_limit:
+            raise ValueError(
+                f"x: grain {i} overlaps {'grain' if kind == GRAIN else 'segment'} {j} by "
+                f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
+                f"{self.overlap_limit:.0%}: place the grains apart")
+
+    def speed(self, v, dt, step, time, drift=None):
+        """Stop a run in which a grain moves more than half its radius in a
+        step (it could cross a wall unseen).  Returns the bound on the step's
+        displacements that it computes, for the neighbour list (``moved_by``).
+        ``drift``: the step's displacements dt*v (n, 2), when at hand."""
+        if len(v) == 0:
+            return 0.0
+        # |dx| <= sqrt(2) max|dx|, |dy|: a cheap bound first, the exact check
+        # only when the bound says a grain may move half a radius in a step.
+        if drift is None:
+            largest = max(v.max(), -v.min()) * dt
+        else:  # (a contiguous array reduces faster than v, a view)
+            largest = max(drift.max(), -drift.min())
+        if largest > 0.35 * self.rmin:
+            speed2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]
+            step_length = np.sqrt(speed2) * dt / self.r
+            fast = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
+            if not step_length[fast] <= 0.5:
+                raise InstabilityError(
+                    f"step {step} (t = {time:.6g} s): grain {fast} moves "
+                    f"{step_length[fast]:.2g} of its radius per step (speed "
+                    f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the "
+                    f"run is unstable or the time step {dt:.3g} s too large for this "
+                    f"speed: lower dt", step, fast)
+        return _SPEED_BOUND * largest
+
+    def contacts(self, forces, dt, step, time, contact_time):
+        """Stop a run whose contacts (``forces``, a ``StepForces``) went
+        unstable; ``contact_time()`` gives t_c for the message."""
+        contact = forces.contact
+        gap = contact.dn
+        if len(gap) and not gap.min() >= -self.overlap_limit * self.rmin:  # and NaN
+            overlap, kind, i, j = self.worst_overlap(contact)
+            if not overlap <= self.overlap_limit:
+                tc = contact_time()
+                if dt <= tc / 10:  # the contacts are resolved: too soft
+                    cause = (f"the time step {dt:.3g} s resolves the contact time "
+                             f"(t_c ~ {tc:.3g} s), so the grains are too soft for this load: "
+                             f"raise kn = {self.kn:.3g}")
+                else:
+                    cause = (f"the time step {dt:.3g} s is too large for the contact "
+                             f"time t_c ~ {tc:.3g} s at kn = {self.kn:.3g}, or the grains are "
+                             f"too soft: lower dt or raise kn")
+                raise InstabilityError(
+                    f"step {step} (t = {time:.6g} s): grain {i} overlaps "
+                    f"{'grain' if kind == GRAIN else 'segment'} {j} by {overlap:.0%} of its "
+                    f"radius (limit {self.overlap_limit:.0%}): {cause}", step, i)
+        first = forces.first_wall
+        if self.inside_side is not None and first < len(gap):
+            # The side of each wall contact's grain: the sign of AB x (x_g - A),
+            # which is that of AB x normal (the closest point lies on AB).
+            g, k = contact.i[first:], contact.j[first:]
+            abx, aby = forces.wall_axes
+            normal = contact.normal[first:]
+            side = self.inside_side.take(k) * (abx * normal[:, 1] - aby * normal[:, 0])
+            if side.min() < 0:
+                q = int(np.argmin(side))
+                raise InstabilityError(
+                    f"step {step} (t = {time:.6g} s): grain {int(g[q])} is outside the "
+                    f"boundary, behind segment {int(k[q])}: it tunnelled through the wall;"
+                    f" lower dt or raise kn", step, int(g[q]))
+
+
+class ListStepper:
+    """The list-API mode of a ``Simulation`` (``step(brief_api=True)``): the
+    brief's contact records, advanced by ``step_lists``; the Simulation keeps
+    the state, the clock, the boundary and the checks."""
+
+    def __init__(self, sim):
+        self.sim, self.records = sim, sim.contacts()
+        self.param = [[sim.kn, sim.gn], [sim.kt, sim.gt, sim.mu]]
+
+    def step(self, nsteps):
+        sim = self.sim
+        boundary = sim.boundary
+        segments = sim.segments()
+        for _ in range(nsteps):
+            sim.advance_clock()
+            segments_next = sim.segments()
+            self.records, force, torque = step_lists(
+                sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, segments, self.records,
+                self.param, sim.dt, sim.gravity, sim.force, sim.torque, segments_next)
+            segments = segments_next
+            contact = _record_arrays(self.records)
+            first = _first_wall(contact)
+            k = contact.j[first:]
+            axes = None if boundary.inside_side is None else boundary.frames(k)[2:4]
+            power = (0.0 if sim.omega_wall == 0.0 else
+                     wall_power(contact.force[first:], _take(boundary.velocity, k)))
+            sim.neighbours.moved_by(sim.checks.speed(sim.v, sim.dt, sim.steps, sim.time))
+            sim.take(StepForces(contact, force, torque, first, axes, power))
+
+
+class Simulation(StateMeasures):
+    """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
+
+    Its parts: the contact candidates are a ``NeighbourList`` (pairs closer
+    than ``r_i + r_j + skin``, grain-segment pairs closer than ``r + skin``),
+    rebuilt only when twice the largest grain displacement plus the walls'
+    travel since the build exceeds the skin; the walls a ``Boundary``; the
+    step's checks ``StepChecks``; the energies and observables
+    ``StateMeasures``; the list-API mode a ``ListStepper``.  Grain pairs and
+    wall contacts go through one set of kernels (``touching_contacts``,
+    ``_relative_velocity``, the contact law, ``contact_wrenches``,
+    ``sum_wrenches``), the segments being extra rows of the tables of body
+    velocities: a step's fixed cost is some 300 NumPy operations whatever the
+    number of grains (the README's Speed section).  ``from_scene(scene,
+    state)`` builds one from the result format's ``Scene`` and ``State``.
+
+    Parameters
+    ----------
+    x, v : (n, 2) positions (m) and velocities (m/s).  w : (n,) spins, rad/s.
+    r : (n,) radii, m.  rho : density, kg/m^3 (scalar or (n,)).  All copied.
+    segments : segment records ``[[p1, p2], [vx, vy]]`` (their velocities
+        unused) or their ends, an (nseg, 2, 2) array, m.
+    param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
+    gravity : (2,), m/s^2.  omega_wall : the boundary's angular velocity
+        about the origin, rad/s (segment velocities as set_angular_velocity).
+    rotate_boundary : move the segments with the rotation (needed for a
+        boundary without rotational symmetry, such as a mill with lifters).
+    skin : neighbour-list skin, m.  Default: adaptive (``adapted_skin``), from
+        0.6 mean radii.  The trajectories do not depend on it, to the bit.
+    time, step : simulated time (s) and step count of the given state (the
+        boundary is ``segments`` turned by omega_wall*time).
+    history, forces : for a resumed run, the tangential history (``Contacts``
+        or ``(kind, i, j, dt)``) and the forces ``(force, torque)`` of the
+        state.  dissipated_energy : what the run had dissipated before the
+        state, J/m (energy0 = the state's energy + this).
+    overlap_limit : largest overlap, as a fraction of the smaller radius: a
+        start state beyond it is refused, a run that reaches it stopped.
+
+    Attributes
+    ----------
+    x, v, w, r, mass, inertia : the grains' state and properties (v and w
+        are the first n rows of the tables of body velocities and spins,
+        ``body_velocities``; assigning to them copies into those).
+    force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
+    contact : ``Contacts`` of the current state, grain pairs first.
+    boundary, neighbours, checks : the parts above.  time (s), steps,
+    rebuilds (neighbour-list builds), energy0 and wall_work (J/m).
+    """
+
+    def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
+                 omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
+                 history=None, forces=None, overlap_limit=0.25, step=0,
+                 dissipated_energy=0.0):
+        x, r = _check_grains(x, r)
+        n = len(r)
+        self.x, self.r = x.copy(), r.copy()
+        v = _check_array("v", v, (n, 2))
+        w = _check_array("w", np.reshape(w, -1), (n,))
+        self.rho = _check_density(rho, n)
+        self.mass = self.rho * np.pi * self.r ** 2
+        self.inertia = 0.5 * self.mass * self.r ** 2
+        self.kn, self.gn, self.kt, self.gt, self.mu = check_param(param)
+        self.dt = _check_time_step(dt)
+        self.gravity = _check_array("gravity", gravity, (2,))
+        self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
+        self.omega_wall = _check_setting("omega_wall", omega_wall)
+        self.time = _check_setting("time", time)
+        self.steps = _check_count("step", step)
+        self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time)
+        limit = _check_setting("overlap_limit", overlap_limit, positive=True)
+        self.checks = StepChecks(self.r, limit, self.boundary.inside_side, self.kn)
+        # The velocities and spins of every body, the grains then the segments
+        # (which do not spin), with the bodies' radii (0 for a segment): a
+        # contact's two partners are two rows of them, whatever their kind
+        # (``_relative_velocity``).  v, w and the walls' velocities are views.
+        self._velocities, self._spins = body_velocities(v, w, self.boundary.velocity)
+        self._link_views()
+        self._radius = np.concatenate([self.r, np.zeros(len(self.boundary.ends))])
+        _check_inside(self.x, self.boundary)
+        mean_radius = float(self.r.mean()) if n else 0.0
+        self._skin_range = (None if skin is not None else
+                            tuple(radii * mean_radius for radii in SKIN_RADII))
+        self.skin = _check_setting("skin", self._skin_range[0] if skin is None else skin,
+                                   low=0.0)
+        self.rebuilds, self.wall_work = 0, 0.0
+        _check_wall_step(self.boundary, self.dt, self.checks.rmin if n else None)
+        if history is not None:
+            history = _check_history(history, n, len(self.boundary.ends))
+        self._lists = None  # the ListStepper while the list API drives
+        self._build_neighbours(history)
+        # The forces of the starting state; they do not advance the
+        # tangential history, which the first step does.
+        start = self._contact_forces(commit=False)
+        self.contact, self.force, self.torque = start.contact, start.force, start.torque
+        self.checks.start(self.contact)
+        if forces is not None:
+            self.force = _check_array("forces[0]", forces[0], (n, 2))
+            self.torque = _check_array("forces[1]", np.reshape(forces[1], -1), (n,))
+        dissipated = _check_setting("dissipated_energy", dissipated_energy)
+        self.energy0 = self.total_energy() + dissipated
+        self._wall_power = start.wall_power
+
+    @classmethod
+    def from_scene(cls, scene, state, **options):
+        """The Simulation of a ``Scene`` in a ``State`` (``options``: skin,
+        overlap_limit)."""
+        kn, gn, kt, gt, mu = scene.param
+        return cls(state.x, state.v, state.w, scene.radius, scene.density, scene.segments,
+                   [[kn, gn], [kt, gt, mu]], float(scene.dt), gravity=scene.gravity,
+                   omega_wall=float(scene.omega), rotate_boundary=bool(scene.rotate_boundary),
+                   time=state.time, step=state.step, history=state.history,
+                   forces=state.forces, dissipated_energy=state.dissipated_energy, **options)
+
+    # The grains' velocities and spins, as views of the tables the step
+    # works on.  A copy (copy.deepcopy, pickle) links its own.
+    _VIEWS = ("_velocity", "_spin")
+
+    def _link_views(self):
+        n = len(self.r)
+        self._velocity, self._spin = self._velocities[:n], self._spins[:n]
+        self.boundary.velocity = self._velocities[n:]
+
+    def __getstate__(self):
+        return {key: value for key, value in self.__dict__.items() if key not in self._VIEWS}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._link_views()
+
+    def _set_v(self, value):
+        self._velocity[...] = value
+
+    def _set_w(self, value):
+        self._spin[...] = np.reshape(value, -1)
+
+    v = property(lambda self: self._velocity, _set_v, doc="(n, 2) velocities, m/s.")
+    w = property(lambda self: self._spin, _set_w, doc="(n,) spins, rad/s.")
+    overlap_limit = property(lambda self: self.checks.overlap_limit,
+                             doc="largest overlap allowed, of the smaller radius.")
+
+    # The boundary's arrays, under the names the brief's functions use.
+    rotate_boundary = property(lambda self: self.boundary.rotates)
+    ends = property(lambda self: self.boundary.ends,
+                    doc="(nseg, 2, 2) the segments now, m.")
+    seg_velocity = property(lambda self: self.boundary.velocity,
+                            doc="(nseg, 2) the segments' velocities, m/s.")
+
+    # -- time stepping -----------------------------------------------------
+    def step(self, nsteps=1, brief_api=False):
+        """Advance ``nsteps`` steps of velocity Verlet.
+
+        With ``brief_api`` the brief's list functions (``detect_contacts``,
+        ``solve_contacts``, through ``ListStepper``) move the grains instead
+        of the fast path: the same state, bookkeeping and checks, many times
+        slower; the reference the fast path is tested against.
+        """
+        if brief_api:
+            self._lists = self._lists or ListStepper(self)
+            self._lists.step(int(nsteps))
+            return
+        if self._lists is not None:
+            # Back from list steps: their records hold the tangential history.
+            self._build_neighbours(self.contact)
+            self._lists = None
+        h, dt, x, v, w = 0.5 * self.dt, self.dt, self.x, self._velocity, self._spin
+        inv_mass, inv_inertia, gravity = self._kick_terms
+        buffer, spin_buffer, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
+        for _ in range(int(nsteps)):
+            _kick(v, self.force, inv_mass, gravity, h, buffer)                  # kick
+            _kick(w, self.torque, inv_inertia, None, h, spin_buffer)
+            x += np.multiply(v, dt, out=drift)                                  # drift
+            self.advance_clock()                                                # boundary
+            self.neighbours.moved_by(self.checks.speed(v, dt, self.steps, self.time, drift))
+            if self.neighbours.needs_rebuild(x, self.boundary, self.time):
+                self._build_neighbours(self.contact)
+            self.take(self._contact_forces())                                   # forces
+            _kick(v, self.force, inv_mass, gravity, h, buffer)                  # kick
+            _kick(w, self.torque, inv_inertia, None, h, spin_buffer)
+
+    def advance_clock(self):
+        """One step on: the time, the step count and the boundary."""
+        self.time += self.dt
+        self.steps += 1
+        self.boundary.turn_to(self.time)
+
+    def take(self, forces):
+        """Make a step's ``StepForces`` the current state's, after checking
+        them, and add the walls' work over the step (trapezoidal rule)."""
+        self.contact, self.force, self.torque = forces.contact, forces.force, forces.torque
+        self.checks.contacts(forces, self.dt, self.steps, self.time, self.contact_time)
+        self.wall_work += 0.5 * self.dt * (self._wall_power + forces.wall_power)
+        self._wall_power = forces.wall_power
+
+    # -- neighbour list and forces -----------------------------------------
+    def _build_neighbours(self, history=None):
+        if self._skin_range is not None and self.rebuilds:
+            self.skin = adapted_skin(self.skin, self._skin_range,
+                                     self.steps - self.neighbours.step_built)
+        self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
+                                        history, self.steps)
+        self.rebuilds += 1
+
+    def history(self):
+        """The tangential history of the current contacts, (kind, i, j, dt):
+        columns of ``contact`` (a pair that does not touch has none)."""
+        c = self.contact
+        return c.kind, c.i, c.j, c.dt
+
+    def _contact_forces(self, commit=True):
+        """The ``StepForces`` of the current positions; ``commit`` stores the
+        advanced tangential displacements (the start state's forces do not
+        advance them)."""
+        nl = self.neighbours
+        frames = nl.wall_frames(self.boundary)
+        rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g, frames,
+                                                 nl.radius_sum, nl.corners)
+        a, b, partner = nl.a.take(rows), nl.b.take(rows), nl.partner.take(rows)
+        displacement = nl.displacement.take(rows)
+        if commit:
+            nl.carry_along_wall(self.contact, self.boundary.vertex, rows[ng:], a[ng:], b[ng:],
+                                normal[ng:], displacement, ng)
+        u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
+            a, partner, normal, dn, self._velocities, self._spins, self._radius)
+        fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
+                                                      self.gn, self.kt, self.gt, self.mu,
+                                                      self.dt)
+        wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
+        if commit:
+            displacement = advanced
+            nl.keep_displacements(rows, displacement)
+        force = wrench[:2].T
+        contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
+        axes = None
+        if self.boundary.inside_side is not None and ng < len(rows):
+            walls = rows[ng:] - nl.grain_pairs  # the step's frames, at the wall contacts
+            axes = frames[2].take(walls), frames[3].take(walls)
+        power = 0.0  # (the partners of the wall contacts are their segments)
+        if self.omega_wall != 0.0:
+            power = wall_power(force[ng:], velocity_b[ng:])
+        return StepForces(contact, *sum_wrenches(len(self.r), a, wrench, b[:ng], torque_j),
+                          ng, axes, power)
+
+    # -- views -------------------------------------------------------------
+    def contacts(self):
+        """The current contacts as the brief's list records."""
+        c = self.contact
+        return _records(c._replace(normal=c.normal.copy(), force=c.force.copy()))
+
+    def segments(self):
+        """The boundary as the brief's segment records."""
+        return self.boundary.records()
 
 
 # ------------------------------------------------------------------ stress ---
@@ -3343,7 +3384,67 @@ def _check_array(name, value, shape):
     return a
 
 
-def _check_param(param):
+def _check_density(rho, n):
+    """A density, or one per grain, as an (n,) array of positive floats."""
+    rho = np.asarray(rho, dtype=float)
+    if rho.ndim and rho.shape != (n,):
+        raise ValueError(f"rho must be a density or one per grain, shape ({n},), got "
+                         f"shape {rho.shape}")
+    rho = np.broadcast_to(rho, (n,)).copy()
+    good = (rho > 0) & np.isfinite(rho)
+    if not good.all():
+        raise ValueError(f"rho must be a positive density, got {rho[~good][0]}")
+    return rho
+
+
+def _check_count(name, value):
+    """A count (step number): an integer >= 0, or an error naming it."""
+    try:
+        count = operator.index(value)
+    except TypeError:
+        raise ValueError(f"{name} must be an integer, got {value!r}") from None
+    if count < 0:
+        raise ValueError(f"{name} must be >= 0, got {count}")
+    return count
+
+
+def _check_inside(x, boundary):
+    """Refuse grains outside a closed boundary, naming the first."""
+    if boundary.inside_side is None or not len(x):
+        return
+    outside = _indices(~points_inside(x, boundary.ends))
+    if len(outside):
+        g = int(outside[0])
+        raise ValueError(f"x: grain {g} at {x[g]} is outside the boundary "
+                         f"({len(outside)} grains are)")
+
+
+def _check_wall_step(boundary, dt, rmin):
+    """Refuse a boundary that moves more than half the smallest radius
+    ``rmin`` (None: no grain) per step."""
+    wall_step = boundary.travel(dt)
+    if rmin is not None and wall_step > 0.5 * rmin:
+        raise ValueError(
+            f"omega_wall = {boundary.omega:.4g} rad/s moves the boundary by {wall_step:.3g} m"
+            f" per step of dt = {dt:.3g} s, more than half the smallest radius "
+            f"({rmin:.3g} m): grains would be swept through the wall unseen; lower "
+            f"dt or omega_wall")
+
+
+def _segment_ends(segments):
+    """The ends (nseg, 2, 2) of segment records or of an array of ends."""
+    if isinstance(segments, np.ndarray) and segments.dtype != object:
+        ends = np.array(segments, dtype=float)
+        if ends.ndim != 3 or ends.shape[1:] != (2, 2):
+            raise ValueError(f"segments must be records [[p1, p2], [vx, vy]] or an "
+                             f"(nseg, 2, 2) array of ends, got shape {ends.shape}")
+        if not np.isfinite(ends).all():
+            raise ValueError("segments has non-finite end points")
+        return ends
+    return segment_arrays(segments)[0]
+
+
+def check_param(param):
     """``[[kn, gn], [kt, gt, mu]]`` -> five floats, with clear errors."""
     try:
         (kn, gn), (kt, gt, mu) = param

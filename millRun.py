@@ -287,7 +287,7 @@ def build_scene(args):
                                     kt=args.kt, gt=args.gt)
     (kn, gn), (kt, gt, _) = param
     try:
-        mill._check_param(param)
+        mill.check_param(param)
     except ValueError as err:
         raise RunError(str(err)) from None
     size = float(np.ptp(ends.reshape(-1, 2), axis=0).max())
