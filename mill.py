@@ -108,6 +108,8 @@ import zipfile
 import numpy as np
 
 
+__version__ = "0.1.0"  # pyproject.toml reads it from here
+
 __all__ = [
     "set_segments", "set_angular_velocity", "segment_arrays", "InstabilityError",
     "detect_contacts", "solve_contacts", "contact_solve",
@@ -128,6 +130,9 @@ __all__ = [
     "list_frames", "write_meta", "write_frame", "read_meta", "read_frame",
     "SUMMARY_KEYS", "SWEEP_COLUMNS", "OBSERVABLE_KEYS", "READABLE_VERSIONS", "frame_keys",
     "summary_path", "write_summary", "read_summary", "write_sweep", "read_sweep",
+    "PROVENANCE_KEYS", "UNRECORDED", "Scene", "State", "read_scene", "froude_number",
+    "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
+    "sweep_row", "normal_tangential", "nearest_segments", "segment_frames",
 ]
 
 
@@ -519,6 +524,21 @@ def wall_pairs(x, r, ends, reach=0.0):
     g, k = g.take(close), k.take(close)
     sort = np.argsort(g * np.int64(len(ends)) + k)
     return g.take(sort).astype(np.intp), k.take(sort).astype(np.intp)
+
+
+def nearest_segments(points, ends):
+    """The segment of ``ends`` (nseg, 2, 2) nearest to each of ``points``
+    (q, 2), among those within the longest segment's length of it, as
+    indices (q,), -1 where none is that close."""
+    reach = float(np.hypot(*(ends[:, 1] - ends[:, 0]).T).max())
+    g, k = wall_pairs(points, np.full(len(points), reach), ends)
+    gap, _ = _offsets_from_segments(points[g], segment_frames(ends[k]))
+    order = np.lexsort((gap[:, 0] ** 2 + gap[:, 1] ** 2, g))  # per point, nearest first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = g[order][1:] != g[order][:-1]
+    nearest = np.full(len(points), -1)
+    nearest[g[order][first]] = k[order][first]
+    return nearest
 
 
 class _CellGrid:
@@ -1103,7 +1123,7 @@ def contact_solve(c, dv, param, dt):
         raise ValueError(f"dv must be finite, got {dv}")
     # The projection and force vector of solve_contacts, on one row; dv is
     # already the contact points' velocity, so no spin term.
-    u_n, u_t = _normal_tangential(dv.reshape(1, 2), normal, 0.0)
+    u_n, u_t = normal_tangential(dv.reshape(1, 2), normal, 0.0)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
         np.array([-float(c[2][0])]), np.array([float(c[2][1])]), u_n, u_t,
         kn, gn, kt, gt, mu, dt)
@@ -1336,7 +1356,7 @@ def _relative_velocity(a, partner, normal, dn, velocities, spins, radius):
     arm_a = lever_arm(radius, a, dn)
     arm_b = lever_arm(radius, partner, dn)
     spin = arm_a * spins.take(a) + arm_b * spins.take(partner)
-    return (*_normal_tangential(dv, normal, spin), arm_a, arm_b, velocity_b)
+    return (*normal_tangential(dv, normal, spin), arm_a, arm_b, velocity_b)
 
 
 def lever_arm(r, grains, dn):
@@ -1347,7 +1367,7 @@ def lever_arm(r, grains, dn):
     return r.take(grains) + 0.5 * dn
 
 
-def _normal_tangential(dv, normal, spin):
+def normal_tangential(dv, normal, spin):
     """u_n = dv.n and u_t = dv.t - spin (q,), for relative velocities dv
     (q, 2), normals (q, 2) and the spin part
     r_i w_i + r_j w_j (q,) or 0."""
@@ -2004,14 +2024,15 @@ class Simulation(StateMeasures):
 
     @classmethod
     def from_scene(cls, scene, state, **options):
-        """The Simulation of a ``Scene`` in a ``State`` (``options``: skin,
-        overlap_limit)."""
-        kn, gn, kt, gt, mu = scene.param
-        return cls(state.x, state.v, state.w, scene.radius, scene.density, scene.segments,
-                   [[kn, gn], [kt, gt, mu]], float(scene.dt), gravity=scene.gravity,
-                   omega_wall=float(scene.omega), rotate_boundary=bool(scene.rotate_boundary),
-                   time=state.time, step=state.step, history=state.history,
-                   forces=state.forces, dissipated_energy=state.dissipated_energy, **options)
+        """The Simulation of a ``Scene`` (or a meta dict) in a ``State``
+        (``options``: skin, overlap_limit)."""
+        kn, gn, kt, gt, mu = scene["param"]
+        return cls(state.x, state.v, state.w, scene["radius"], scene["density"],
+                   scene["segments"], [[kn, gn], [kt, gt, mu]], float(scene["dt"]),
+                   gravity=scene["gravity"], omega_wall=float(scene["omega"]),
+                   rotate_boundary=bool(scene["rotate_boundary"]), time=state.time,
+                   step=state.step, history=state.history, forces=state.forces,
+                   dissipated_energy=state.dissipated_energy, **options)
 
     # The grains' velocities and spins, as views of the tables the step
     # works on.  A copy (copy.deepcopy, pickle) links its own.
@@ -2795,6 +2816,18 @@ META_KEYS = {
     "frame_interval": (float, (), "simulated time between frames, s"),
 }
 
+# What made the folder, so that a folder found later says how to make it
+# again; written by millRun since mill 0.1.0's second pass, read as
+# UNRECORDED from the folders written before (their meta.npz lacks them).
+PROVENANCE_KEYS = {
+    "engine": (str, (), "the engine that ran the scene: mill (the built-in one) or lammps"),
+    "engine_version": (str, (), "that engine's version (LAMMPS' own for lammps)"),
+    "mill_version": (str, (), "mill.__version__, and the git commit of its checkout"),
+    "command": (str, (), "the command line that made the folder"),
+}
+UNRECORDED = "unrecorded"
+META_KEYS.update(PROVENANCE_KEYS)
+
 FRAME_KEYS = {
     "time": (float, (), "simulated time, s"),
     "step": (int, (), "time steps since t = 0"),
@@ -2875,6 +2908,91 @@ for _key in OBSERVABLE_KEYS:
                                           f"{OBSERVABLES[_key][0]}")
 del _key
 
+
+
+class Scene(collections.namedtuple("Scene", tuple(META_KEYS))):
+    """A run's scene: what ``meta.npz`` holds, one field per key of
+    META_KEYS (the table gives each one's type, shape and unit), with the
+    quantities derived from it computed here once.  ``read_scene`` reads one,
+    ``write_meta`` writes one.  It reads by key as the meta dict does
+    (``scene["radius"]``), so ``read_frame`` and the replay take either."""
+
+    __slots__ = ()
+
+    @classmethod
+    def from_meta(cls, meta):
+        """The Scene of a meta dict (``read_meta``'s; PROVENANCE_KEYS it
+        lacks read as UNRECORDED)."""
+        return cls(**{key: meta[key] if key in meta or key not in PROVENANCE_KEYS
+                      else UNRECORDED for key in META_KEYS})
+
+    def __getitem__(self, key):
+        return getattr(self, key) if isinstance(key, str) else tuple.__getitem__(self, key)
+
+    @property
+    def drum_radius(self):
+        """The largest distance of a segment end from the axis, R, m."""
+        return boundary_radius(self.segments)
+
+    @property
+    def gravity_norm(self):
+        """|g|, m/s^2."""
+        return float(np.hypot(*self.gravity))
+
+    @property
+    def froude(self):
+        """``froude_number`` of the scene's speed."""
+        return froude_number(float(self.omega), self.drum_radius, self.gravity_norm)
+
+
+def froude_number(omega, drum_radius, gravity):
+    """The Froude number omega^2 R / g of a mill of radius R (m) turning at
+    omega (rad/s) under gravity g (m/s^2): 1 at the nominal critical,
+    centrifuging, speed (inf without gravity).  ``critical_speed`` gives the
+    speed as a percentage of the critical one, 100 sqrt(Fr)."""
+    return omega * omega * drum_radius / gravity if gravity > 0 else math.inf
+
+
+def froude_speed(froude, drum_radius, gravity):
+    """The angular velocity (rad/s, >= 0) of the Froude number ``froude``:
+    the inverse of ``froude_number``."""
+    return math.sqrt(froude * gravity / drum_radius)
+
+
+def critical_speed(froude):
+    """The speed as a percentage of the critical speed, 100 sqrt(Fr), %."""
+    return 100.0 * math.sqrt(froude)
+
+
+class State(collections.namedtuple(
+        "State", "x v w time step history forces dissipated_energy",
+        defaults=(0.0, 0, None, None, 0.0))):
+    """A state of a run's grains, from which ``Simulation.from_scene`` goes
+    on: positions x (n, 2, m), velocities v (n, 2, m/s), spins w (n, rad/s),
+    time (s) and step (the step count since t = 0), the tangential history
+    (``Contacts`` or (kind, i, j, dt), None at the start), the forces
+    (force (n, 2), torque (n,)) of the state, or None to compute them, and
+    dissipated_energy, what the run dissipated before this state (J/m): with
+    the state's own energy it fixes the run's energy at its start, so that
+    the energy balance of a resumed run goes on where it was."""
+
+    __slots__ = ()
+
+    @classmethod
+    def at_rest(cls, x):
+        """Grains at ``x`` (n, 2), at rest, at t = 0."""
+        n = len(x)
+        return cls(x, np.zeros((n, 2)), np.zeros(n))
+
+    @classmethod
+    def from_frame(cls, frame):
+        """The state of a frame (``read_frame``'s dict): what --resume needs to
+        go on exactly as the run would have."""
+        return cls(frame["x"], frame["v"], frame["w"], frame["time"], frame["step"],
+                   (frame["contact_kind"], frame["contact_i"], frame["contact_j"],
+                    frame["contact_dt"]),
+                   (frame["force"], frame["torque"]), frame["dissipated_energy"])
+
 # The dtype kinds a value of each type may be stored as.
 _DTYPE_KINDS = {int: "iu", float: "fiu", bool: "b", str: "U"}
 
@@ -2935,8 +3053,9 @@ def write_meta(folder, meta):
     ----------
     folder : str or os.PathLike
         An existing folder.
-    meta : dict
-        Exactly the keys of META_KEYS, of their shapes.
+    meta : dict or Scene
+        Exactly the keys of META_KEYS, of their shapes (PROVENANCE_KEYS
+        left out are written as UNRECORDED).
 
     Returns
     -------
@@ -2944,7 +3063,8 @@ def write_meta(folder, meta):
         The path written.
     """
     path = os.path.join(folder, "meta.npz")
-    meta = _checked(path, meta, META_KEYS, {}, exact=True)
+    meta = meta._asdict() if isinstance(meta, Scene) else dict(meta)
+    meta = _checked(path, _with_provenance(meta), META_KEYS, {}, exact=True)
     if meta["format_version"] != FORMAT_VERSION:
         raise ResultError(f"{path}: format_version {meta['format_version']}, but only "
                           f"format_version {FORMAT_VERSION} is written")
@@ -3024,7 +3144,20 @@ def read_meta(folder):
     if version not in READABLE_VERSIONS:
         raise ResultError(f"{path} has format_version {version}, this mill.py reads "
                           f"format_version {' or '.join(map(str, READABLE_VERSIONS))}")
-    return _checked(path, data, META_KEYS, {}, version=version)
+    return _checked(path, _with_provenance(data), META_KEYS, {}, version=version)
+
+
+def read_scene(folder):
+    """The ``Scene`` of a result folder: ``read_meta``, as a Scene."""
+    return Scene.from_meta(read_meta(folder))
+
+
+def _with_provenance(meta):
+    """``meta`` (a dict, changed in place) with UNRECORDED for the
+    PROVENANCE_KEYS it lacks (a folder written before they were kept)."""
+    for key in PROVENANCE_KEYS:
+        meta.setdefault(key, UNRECORDED)
+    return meta
 
 
 def read_frame(path, meta):
@@ -3279,6 +3412,79 @@ def _parses(kind, text):
     except ValueError:
         return False
     return True
+
+
+# Filling the format: a frame of a state, a run's summary, a sweep's row.
+# Both engines' states and every derived quantity go through these.
+
+SUMMARY_BLOCKS = 10  # blocks of a summary's block averages
+
+
+def frame_arrays(state, scene, stress=True, observables=None):
+    """The arrays of a frame (FRAME_KEYS) of ``state``, a ``StateMeasures``
+    with force, torque and ends (a ``Simulation``, or millRun's LAMMPS
+    state) in ``scene`` (``Scene`` or meta dict); ``observables``: those of
+    the state, when already computed (``state.observables()``); ``stress``
+    False writes a zero stress field."""
+    kind, a, b, dn, displacement, normal, force = state.contact
+    out = dict(time=state.time, step=state.steps, x=state.x, v=state.v, w=state.w,
+               segments=state.ends, n_contacts=len(kind), force=state.force,
+               torque=state.torque, contact_kind=kind, contact_i=a, contact_j=b,
+               contact_dt=displacement, potential_energy=state.potential_energy(),
+               elastic_energy=state.elastic_energy(),
+               dissipated_energy=state.dissipated_energy(), max_overlap=state.max_overlap())
+    out.update(state.observables() if observables is None else observables)
+    grid = scene["grid"]
+    if stress and len(grid):
+        out["stress"] = contact_stress(state.contact, state.x, grid,
+                                       float(scene["stress_radius"]), state.r)
+    else:
+        out["stress"] = np.zeros((len(grid), 2, 2))
+    return out
+
+
+def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
+    """The summary (SUMMARY_KEYS) of a run that has written frames 0 to
+    ``last_frame`` into ``folder``: the time averages of the observables over
+    its second half, frames last_frame/2 to last_frame, with standard errors
+    from ``blocks`` block means (``block_average``), and ``classify_regime``
+    over them.  ResultError names a frame that cannot be read."""
+    frames = []
+    for path in list_frames(folder):
+        if last_frame / 2 <= frame_number(path) <= last_frame:
+            try:
+                frames.append(read_frame(path, scene))
+            except ResultError as err:
+                raise ResultError(f"cannot average the observables: {err}") from None
+    series = {key: np.array([f[key] for f in frames], dtype=float)
+              for key in ("time",) + OBSERVABLE_KEYS}
+    averages = [block_average(series[key], blocks) for key in OBSERVABLE_KEYS]
+    scene = scene if isinstance(scene, Scene) else Scene.from_meta(scene)
+    regime = classify_regime(series, float(scene.omega), scene.drum_radius,
+                             gravity=scene.gravity_norm)
+    return dict(format_version=FORMAT_VERSION,
+                window=np.array([series["time"][0], series["time"][-1]]),
+                frames=len(frames), blocks=min(blocks, len(frames)),
+                observables=np.array(OBSERVABLE_KEYS),
+                mean=np.array([m for m, _ in averages]),
+                standard_error=np.array([e for _, e in averages]), regime=regime)
+
+
+def sweep_row(name, folder, fill):
+    """The row of sweep.csv (SWEEP_COLUMNS) of the finished run in
+    ``folder``, the sweep's run ``name`` at --fill ``fill`` (NaN with
+    --grains)."""
+    scene, summary = read_scene(folder), read_summary(folder)
+    omega, froude = float(scene.omega), scene.froude
+    row = dict(run=name, froude=froude, critical_speed=critical_speed(froude),
+               rpm=omega * 30.0 / math.pi, omega=omega, fill=fill,
+               grains=len(scene.radius), mass=float(scene.mass.sum()),
+               gravity=scene.gravity_norm, drum_radius=scene.drum_radius,
+               window_start=summary["window"][0], window_end=summary["window"][1],
+               regime=summary["regime"])
+    for key, (mean, error) in summary["averages"].items():
+        row[f"{key}_mean"], row[f"{key}_se"] = mean, error
+    return row
 
 
 # -------------------------------------------------------------- validation ---

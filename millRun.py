@@ -28,6 +28,7 @@ import math
 import multiprocessing
 import os
 import shutil
+import shlex
 import signal
 import subprocess
 import sys
@@ -196,18 +197,38 @@ def parse_args(argv=None):
         "in its run.log, and at the end sweep.csv in --out: one row per run.")
     g.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="runs at a time, each in its own process (default: all cores)")
-    args = p.parse_args(argv)
-    # The values of the options that take several (a sweep) stay in
-    # args.values; the options themselves hold the first, as for one run.
-    args.values = {}
-    for option in SPEED_OPTIONS + ("fill",):
-        values = getattr(args, option)
-        if values is not None:
-            args.values[option] = values
-            setattr(args, option, values[0])
-    if args.mesh is None:
-        args.mesh = os.path.join(HERE, DEFAULT_MESH)
-    return args
+    parsed = vars(p.parse_args(argv))
+    # The values of the options that take several (a sweep) go into
+    # ``values``; the options themselves hold the first, as for one run.
+    values = {option: parsed[option] for option in SPEED_OPTIONS + ("fill",)
+              if parsed[option] is not None}
+    command = shlex.join(["python", "millRun.py"]
+                         + list(sys.argv[1:] if argv is None else argv))
+    return argparse.Namespace(**{
+        **parsed, **{option: given[0] for option, given in values.items()},
+        "values": values, "command": command,
+        "mesh": parsed["mesh"] or os.path.join(HERE, DEFAULT_MESH)})
+
+
+# The options of one engine only: (option, its engine, whether args gives it).
+ENGINE_OPTIONS = (
+    ("--resume", "mill", lambda args: args.resume),
+    ("--brief-api", "mill", lambda args: args.brief_api),
+    ("--ranks", "lammps", lambda args: args.ranks != 1),
+    ("--prepare", "lammps", lambda args: args.prepare),
+    ("--collect", "lammps", lambda args: args.collect),
+    ("--radius-classes", "lammps", lambda args: args.radius_classes is not None),
+)
+
+
+def check_engine_options(args):
+    """Refuse an option of the other engine than --engine's, naming it."""
+    for option, engine, given in ENGINE_OPTIONS:
+        if given(args) and args.engine != engine:
+            if engine == "mill":
+                raise RunError(f"{option} runs on the built-in engine only: leave out "
+                               f"--engine lammps")
+            raise RunError(f"{option} is an option of --engine lammps")
 
 
 # -------------------------------------------------------------------- scene ---
@@ -251,8 +272,11 @@ def check_options(args):
         raise RunError(f"--seed must be >= 0, got {args.seed}")
 
 
-def build_scene(args):
-    """Segments, grains and parameters of a new run, as a dict (the meta)."""
+def build_scene(args, engine_version=mill.UNRECORDED):
+    """The scene of a new run of ``args`` (a mill.Scene: segments, grains,
+    parameters and what made it, ``engine_version`` the version of the engine
+    that runs it) and its state at the start (mill.State: the grains at rest
+    on a lattice)."""
     try:
         segments = mill.set_segments(args.mesh)
     except (OSError, ValueError) as err:
@@ -311,14 +335,35 @@ def build_scene(args):
                        f"is a frame every {interval:.3g} s, less than the time step "
                        f"{dt:.3g} s: ask for at most {max(1, int(length / dt))} frames or a "
                        f"longer run")
-    return dict(format_version=mill.FORMAT_VERSION, segments=ends, radius=r, mass=mass,
-                density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
-                contact_time=tc, omega=omega,
-                rotate_boundary=args.rotate_boundary == "yes" or (
-                    args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
-                gravity=np.array([0.0, -args.gravity]), grid=grid,
-                stress_radius=stress_radius, mesh=os.path.basename(args.mesh),
-                frame_interval=interval, x0=x)
+    scene = mill.Scene(
+        format_version=mill.FORMAT_VERSION, segments=ends, radius=r, mass=mass,
+        density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
+        contact_time=tc, omega=omega,
+        rotate_boundary=args.rotate_boundary == "yes" or (
+            args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
+        gravity=np.array([0.0, -args.gravity]), grid=grid, stress_radius=stress_radius,
+        mesh=os.path.basename(args.mesh), frame_interval=interval, engine=args.engine,
+        engine_version=engine_version, mill_version=mill_version(), command=args.command)
+    return scene, mill.State.at_rest(x)
+
+
+def mill_version():
+    """mill.__version__, with the git commit of this checkout when millRun.py
+    runs from one (and whether its tracked files have changes since)."""
+    version = mill.__version__
+    git = ["git", "-C", HERE]
+    try:
+        top = subprocess.run(git + ["rev-parse", "--show-toplevel"], capture_output=True,
+                             text=True, timeout=10)
+        if top.returncode != 0 or os.path.realpath(top.stdout.strip()) != os.path.realpath(HERE):
+            return version
+        commit = subprocess.run(git + ["rev-parse", "--short=12", "HEAD"],
+                                capture_output=True, text=True, timeout=10).stdout.strip()
+        changed = subprocess.run(git + ["status", "--porcelain", "--untracked-files=no"],
+                                 capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return version
+    return f"{version} (git {commit}{', with uncommitted changes' if changed else ''})"
 
 
 def frame_step(k, interval, dt):
@@ -397,7 +442,7 @@ def wall_speed(args, radius):
         omega = args.rpm * 2.0 * math.pi / 60.0
     else:
         froude = DEFAULT_FROUDE if args.froude is None else args.froude
-        omega = math.sqrt(froude * abs(args.gravity) / radius)
+        omega = mill.froude_speed(froude, radius, abs(args.gravity))
     return float(omega)
 
 
@@ -447,67 +492,180 @@ def lowest_clear_points(points, ends, n, clearance):
     return points[order[:n]], len(points)
 
 
-# ------------------------------------------------------------------- frames ---
+# ---------------------------------------------------------------------- run ---
+#
+# One driver for both engines.  A run's plan (its folder, scene, the step of
+# each frame and the frame it starts from) is computed once; an engine is a
+# small class behind one interface:
+#
+#   plan()            the RunPlan: the scene built (or read back), the folder
+#                     ready, meta.npz written; None when nothing is to run
+#   describe(plan)    how it runs, for the header line
+#   start()           before the first frame (the LAMMPS engine starts LAMMPS)
+#   advance(k, step)  to frame k, at ``step``: the state to write (a
+#                     mill.StateMeasures), or FrameError saying why not
+#   finish()          after the last frame; stop(): always, at the end
+#   interrupt()       Ctrl-C, from the signal handler
+#   closing(done, wall), resume_hint: the closing line's words
+#
+# The driver writes the frames (mill.frame_arrays), prints the progress, stops
+# at Ctrl-C or ``stop()`` between frames, says which frames are valid when a
+# run fails, and writes the summary (mill.run_summary).
 
-def make_simulation(meta, x, v, w, t, history=None, forces=None):
-    """The Simulation of a scene's meta data and a state."""
-    kn, gn, kt, gt, mu = meta["param"]
-    segments = [[[e[0].copy(), e[1].copy()], [0.0, 0.0]] for e in meta["segments"]]
-    return mill.Simulation(
-        x, v, w, meta["radius"], meta["density"], segments, [[kn, gn], [kt, gt, mu]],
-        float(meta["dt"]), gravity=meta["gravity"], omega_wall=float(meta["omega"]),
-        rotate_boundary=bool(meta["rotate_boundary"]), time=t, history=history,
-        forces=forces)
-
-
-def frame_arrays(sim, meta, stress, observables):
-    """The arrays of a frame (mill.FRAME_KEYS) of ``sim``'s state, with its
-    ``observables`` (``sim.observables()``)."""
-    kind, a, b, dn, disp, normal, force = sim.contact
-    out = dict(time=sim.time, step=sim.steps, x=sim.x, v=sim.v, w=sim.w, segments=sim.ends,
-               n_contacts=len(kind), force=sim.force, torque=sim.torque,
-               contact_kind=kind, contact_i=a, contact_j=b, contact_dt=disp,
-               potential_energy=sim.potential_energy(), elastic_energy=sim.elastic_energy(),
-               dissipated_energy=sim.dissipated_energy(), max_overlap=sim.max_overlap())
-    out.update(observables)
-    grid = meta["grid"]
-    if stress and len(grid):
-        out["stress"] = mill.contact_stress(sim.contact, sim.x, grid,
-                                            float(meta["stress_radius"]), sim.r)
-    else:
-        out["stress"] = np.zeros((len(grid), 2, 2))
-    return out
-
-
-# ------------------------------------------------------------------ summary ---
-
-BLOCKS = 10  # blocks of the block averages of the summary
+def main(argv=None):
+    args = parse_args(argv)
+    try:
+        plan = sweep_plan(args)
+        if plan is None:
+            return run(args)
+        return sweep(args, plan)
+    except RunError as err:
+        print(f"millRun: error: {err}", file=sys.stderr)
+        return 2
 
 
-def summarize(folder, meta, last_frame):
-    """The summary (mill.SUMMARY_KEYS) of a run that has written frames 0 to
-    ``last_frame``: the time averages of the observables over its second
-    half, frames last_frame/2 to last_frame, with standard errors from
-    BLOCKS block means (mill.block_average), and classify_regime over them."""
-    frames = []
-    for path in mill.list_frames(folder):
-        if last_frame / 2 <= mill.frame_number(path) <= last_frame:
+class FrameError(RunError):
+    """An engine could not reach its next frame; the driver adds which frames
+    on disk are valid."""
+
+
+RunPlan = collections.namedtuple("RunPlan", "folder scene steps first_frame")
+RunPlan.__doc__ = """A run's plan: its result ``folder``, its ``scene``
+(mill.Scene), ``steps`` (the step of each frame 0 to the last, frame_steps)
+and ``first_frame``, the frame it writes first (0, or the one after the last
+on disk for --resume)."""
+
+
+def plan_run(args, scene, first_frame):
+    """The RunPlan of a run of ``args`` in ``scene`` from ``first_frame``: it
+    ends on a frame, its length rounded to a whole number of frame intervals
+    (exactly --frames of them for a new run)."""
+    length = run_length(args, float(scene.omega))
+    last_frame = max(1, int(round(length / float(scene.frame_interval))))
+    return RunPlan(args.out, scene, frame_steps(scene, last_frame), first_frame)
+
+
+def engine_of(args):
+    """The engine that runs ``args``."""
+    if args.engine == "lammps":
+        return LammpsCollector(args) if args.collect else LammpsEngine(args)
+    return MillEngine(args)
+
+
+def run(args, progress=None, stop=None):
+    """Run one scene (``args`` with one speed and one fill) into args.out.
+
+    ``progress(steps, total_steps)``, if given, is called after each frame
+    instead of printing the progress line; ``stop()``, if given, is asked
+    after each frame whether to end the run as Ctrl-C would (and then
+    Ctrl-C is left to the caller).  Returns the exit status: 0, or 130 when
+    stopped."""
+    check_engine_options(args)
+    check_options(args)
+    engine = engine_of(args)
+    plan = engine.plan()
+    if plan is None:
+        return 0
+    folder, scene, steps = plan.folder, plan.scene, plan.steps
+    print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
+          f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
+          f"({time_step_note(args, scene)}), {steps[-1]} steps, frames 0 to "
+          f"{len(steps) - 1} every {float(scene.frame_interval):.3g} s, "
+          f"{engine.describe(plan)}")
+    if args.prepare:
+        engine.prepared()
+        return 0
+
+    interrupted = {"now": False}
+
+    def interrupt(signum, frame):
+        interrupted["now"] = True
+        engine.interrupt()
+
+    def stopped():
+        return interrupted["now"] or (stop is not None and stop())
+
+    cost = {"observables": 0.0}
+    previous = signal.signal(signal.SIGINT, interrupt) if stop is None else None
+    start = last_print = clock.perf_counter()
+    written = plan.first_frame - 1
+    first_step = steps[written] if written >= 0 else 0  # (the state it starts from)
+    try:
+        engine.start()
+        for k in range(plan.first_frame, len(steps)):
+            if k > 0 and stopped():
+                break
             try:
-                frames.append(mill.read_frame(path, meta))
-            except mill.ResultError as err:
-                raise RunError(f"cannot average the observables: {err}") from None
-    keys = mill.OBSERVABLE_KEYS
-    series = {key: np.array([f[key] for f in frames], dtype=float)
-              for key in ("time",) + keys}
-    averages = [mill.block_average(series[key], BLOCKS) for key in keys]
-    regime = mill.classify_regime(series, float(meta["omega"]),
-                                  mill.boundary_radius(meta["segments"]),
-                                  gravity=float(np.hypot(*meta["gravity"])))
-    return dict(format_version=mill.FORMAT_VERSION,
-                window=np.array([series["time"][0], series["time"][-1]]),
-                frames=len(frames), blocks=min(BLOCKS, len(frames)),
-                observables=np.array(keys), mean=np.array([m for m, _ in averages]),
-                standard_error=np.array([e for _, e in averages]), regime=regime)
+                state = engine.advance(k, steps[k])
+            except (FrameError, mill.InstabilityError) as err:
+                if stopped():  # (Ctrl-C stopped the engine on its way)
+                    break
+                raise RunError(f"{err}. {valid_frames(folder, written)}") from None
+            began = clock.perf_counter()
+            observables = state.observables()
+            cost["observables"] += clock.perf_counter() - began
+            mill.write_frame(folder, k, mill.frame_arrays(state, scene, not args.no_stress,
+                                                          observables))
+            written = k
+            now = clock.perf_counter()
+            if progress is not None:
+                progress(state.steps, steps[-1])
+            elif not args.quiet and (now - last_print > 1.0 or state.steps == steps[-1]):
+                last_print = now
+                rate = (state.steps - first_step) / max(now - start, 1e-9)
+                print_progress(state, steps[-1], rate)
+        if not stopped():
+            engine.finish()
+    finally:
+        engine.stop()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if not args.quiet and progress is None:
+        print(file=sys.stderr)
+    wall = clock.perf_counter() - start
+    state = engine.state()
+    if state is None:  # (stopped before its first frame)
+        print(f"millRun: interrupted. {valid_frames(folder, written)}")
+        return 130
+    if stopped():
+        print(f"millRun: interrupted at t = {state.time:.4g} s; frames 0 to {written} are "
+              f"complete. {engine.resume_hint}")
+    done = engine.steps_done()
+    what, extra = engine.closing(done, wall)
+    print(f"millRun: {what}, {written + 1} frames in {folder}/; {end_state(state)}{extra}.")
+    if stopped():
+        return 130
+    began = clock.perf_counter()
+    try:
+        mill.write_summary(folder, mill.run_summary(folder, scene, written))
+    except mill.ResultError as err:
+        raise RunError(str(err)) from None
+    summary = mill.read_summary(folder)
+    cost["summary"] = clock.perf_counter() - began
+    spent = cost["observables"] + cost["summary"]
+    for line in summary_lines(summary):
+        print(line)
+    print(f"millRun: recording the observables took {cost['observables']:.3g} s and their "
+          f"summary {cost['summary']:.3g} s, {100 * spent / max(wall + cost['summary'], 1e-9):.2g}"
+          f" % of the run; summary in {mill.summary_path(folder)}")
+    return 0
+
+
+def print_progress(state, total_steps, rate):
+    """The progress line of a run (``state``: a Simulation or a LammpsState)
+    at ``rate`` steps per second, written over the previous one."""
+    eta = (total_steps - state.steps) / rate if rate > 0 else float("inf")
+    print(f"\r  {100.0 * state.steps / max(total_steps, 1):5.1f}%  t = {state.time:7.4f} s  "
+          f"{rate:8.0f} steps/s  ETA {eta:6.0f} s  contacts {len(state.contact.kind):6d}",
+          end="", file=sys.stderr, flush=True)
+
+
+def end_state(state):
+    """The state at a run's end, as its closing line says it."""
+    return (f"at t = {state.time:.4g} s: kinetic {state.kinetic_energy():.4g} J/m, rotational "
+            f"{state.rotational_energy():.4g} J/m, elastic {state.elastic_energy():.3g} J/m, "
+            f"dissipated {state.dissipated_energy():.4g} J/m, {len(state.contact.kind)} "
+            f"contacts, largest overlap {state.max_overlap():.2%} of a radius")
 
 
 def summary_lines(summary):
@@ -524,6 +682,116 @@ def summary_lines(summary):
             value = f"{mean:11.4g} ± {error:<9.2g} {'' if unit == '-' else unit}"
         lines.append(f"  {key:18} {value}")
     return lines
+
+
+def valid_frames(folder, last):
+    """What a stopped run leaves: its frames 0 to ``last``."""
+    return (f"Frames 0 to {last} in {folder}/ are valid." if last >= 0
+            else f"No frame was written to {folder}/.")
+
+
+def new_result_folder(folder):
+    """Make ``folder`` if needed and remove the frames and summary of an
+    earlier run."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as err:
+        raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
+    for old in mill.list_frames(folder):
+        os.remove(old)
+    remove_summary(folder)
+
+
+def remove_summary(folder):
+    """The summary says the run is finished: it is not while frames are added."""
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(mill.summary_path(folder))
+
+
+# ---------------------------------------------------------- built-in engine ---
+
+class MillEngine:
+    """The built-in engine: a mill.Simulation, stepped from frame to frame
+    (the brief's list functions with --brief-api); --resume goes on from
+    the last readable frame of --out."""
+
+    def __init__(self, args):
+        self.args = args
+        self.resume_hint = (f"Continue with: python millRun.py --resume --out {args.out} "
+                            f"{length_option(args)}")
+
+    def plan(self):
+        args = self.args
+        if args.resume:
+            scene, state, first_frame = load_for_resume(args.out)
+            remove_summary(args.out)
+        else:
+            scene, state = build_scene(args, engine_version=mill.__version__)
+            new_result_folder(args.out)
+            mill.write_meta(args.out, scene)
+            first_frame = 0
+        try:
+            self.sim = mill.Simulation.from_scene(scene, state)
+        except ValueError as err:
+            raise RunError(str(err)) from None
+        self.start_steps = self.sim.steps
+        return plan_run(args, scene, first_frame)
+
+    def describe(self, plan):
+        return (f"{'turning' if self.sim.rotate_boundary else 'fixed'} segments, "
+                f"{'brief list API' if self.args.brief_api else 'fast path'} -> {plan.folder}/")
+
+    def start(self):
+        pass
+
+    def advance(self, k, step):
+        self.sim.step(step - self.sim.steps, brief_api=self.args.brief_api)
+        if k > 0:
+            self.sim.check_energy()
+        return self.sim
+
+    def state(self):
+        return self.sim
+
+    def steps_done(self):
+        return self.sim.steps - self.start_steps
+
+    def closing(self, done, wall):
+        us = 1e6 * wall / max(done * max(len(self.sim.r), 1), 1)
+        return (f"{done} steps in {wall:.1f} s ({us:.2f} us per grain-step)",
+                f", {self.sim.rebuilds} neighbour-list rebuilds")
+
+    def finish(self):
+        pass
+
+    def stop(self):
+        pass
+
+    def interrupt(self):
+        pass
+
+
+def load_for_resume(folder):
+    """The scene and the state of the last readable frame of a result
+    folder, and the number of the frame to write next."""
+    try:
+        scene = mill.read_scene(folder)
+        paths = mill.list_frames(folder)
+    except mill.ResultError as err:
+        raise RunError(f"--resume: {err}: nothing to resume") from None
+    if scene.format_version != mill.FORMAT_VERSION:
+        raise RunError(f"--resume: {folder} is format version {scene.format_version}, "
+                       f"written before the frames held the observables; it cannot be "
+                       f"continued in version {mill.FORMAT_VERSION}: run it again without "
+                       f"--resume (millAnimate.py still replays it)")
+    for path in reversed(paths):
+        try:
+            frame = mill.read_frame(path, scene)
+        except mill.ResultError as err:  # a damaged frame: try the one before
+            print(f"millRun: warning: skipping {err}", file=sys.stderr)
+            continue
+        return scene, mill.State.from_frame(frame), mill.frame_number(path) + 1
+    raise RunError(f"--resume: no complete frame in {folder}")
 
 
 # ----------------------------------------------------------- LAMMPS engine ---
@@ -634,7 +902,7 @@ def lammps_boundary(ends, mesh):
     for chain in chains:
         pts = ends[chain].reshape(-1, 2)
         angle = math.atan2(*pts.mean(axis=0)[::-1])
-        u, s = mill._rotated(pts[:, 0], pts[:, 1], -angle)
+        u, s = mill.rotate_points(pts, -angle).T
         top, half = float(u.min()), float(np.abs(s).max())
         on_side = (np.abs(np.abs(s) - half) <= tol) & (u >= top - tol)
         on_top = (np.abs(u - top) <= tol) & (np.abs(s) <= half + tol)
@@ -648,51 +916,50 @@ def lammps_boundary(ends, mesh):
     return dict(drum_radius=drum, lifters=lifters)
 
 
-def write_lammps(folder, meta, frames, classes=None, v=None, w=None):
-    """Write the data file and input script of a new run of ``meta`` into
-    ``folder``/lammps and return (input script's path, radius classes' kn
-    error).  ``frames``: the step of each frame (frame_step), frame 0 first.
-    Each frame is a ``write_dump`` of the atoms (atoms.K.dump) and of the
-    touching pairs (pairs.K.dump); the input prints "mill frame K" after
-    writing them.  The grains start at meta["x0"], with velocities ``v``
-    (n, 2) and spins ``w`` (n,) (default: at rest)."""
+def write_lammps(folder, scene, state, frame_steps, classes=None):
+    """Write the data file and input script of a new run of ``scene``
+    (mill.Scene or meta dict) from ``state`` (mill.State: positions,
+    velocities, spins) into ``folder``/lammps and return (input script's
+    path, radius classes' kn error).  ``frame_steps``: the step of each
+    frame (frame_steps), frame 0 first.  Each frame is a ``write_dump`` of
+    the atoms (atoms.K.dump) and of the touching pairs (pairs.K.dump); the
+    input prints "mill frame K WORK" after writing them."""
     out = os.path.join(folder, LAMMPS_FOLDER)
     os.makedirs(out, exist_ok=True)
     for old in os.listdir(out):
         if old.endswith(".dump"):
             os.remove(os.path.join(out, old))
-    ends, r, x = meta["segments"], meta["radius"], meta["x0"]
-    walls = lammps_boundary(ends, meta["mesh"])
-    kn, gn, kt, gt, mu = (float(p) for p in meta["param"])
+    ends, r, x = scene["segments"], scene["radius"], state.x
+    walls = lammps_boundary(ends, scene["mesh"])
+    kn, gn, kt, gt, mu = (float(p) for p in scene["param"])
     grain_class, class_radius, kn_error = radius_classes(r, classes)
     drum = walls["drum_radius"]
     margin = 4.0 * float(r.max()) if len(r) else drum
     lo, hi = ends.reshape(-1, 2).min(axis=0) - margin, ends.reshape(-1, 2).max(axis=0) + margin
     f = "{:.17g}".format
-    data = [f"mill scene {meta['mesh']}: {len(r)} grains (millRun.py --engine lammps)", "",
+    data = [f"mill scene {scene['mesh']}: {len(r)} grains (millRun.py --engine lammps)", "",
             f"{len(r)} atoms", f"{len(class_radius)} atom types", "",
             f"{f(lo[0])} {f(hi[0])} xlo xhi", f"{f(lo[1])} {f(hi[1])} ylo yhi",
             "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
     # diameter and a density LAMMPS overrides (set density/disc: rho pi r^2)
-    data += [f"{k + 1} {c + 1} {f(2.0 * rk)} {f(float(meta['density']))} {f(xk)} {f(yk)} 0"
+    data += [f"{k + 1} {c + 1} {f(2.0 * rk)} {f(float(scene['density']))} {f(xk)} {f(yk)} 0"
              for k, (c, rk, (xk, yk)) in enumerate(zip(grain_class, r, x))]
     with open(os.path.join(out, "data.mill"), "w") as fh:
         fh.write("\n".join(data) + "\n")
 
     law = (f"{f(gn)} tangential linear_history {f(kt)} {f(gt / gn if gn > 0 else 0.0)} "
            f"{f(mu)} damping velocity limit_damping")
-    omega = float(meta["omega"])
-    gravity = np.asarray(meta["gravity"], dtype=float)
+    omega = float(scene["omega"])
+    gravity = np.asarray(scene["gravity"], dtype=float)
     skin = 0.6 * float(r.mean()) if len(r) else 1e-3
     lines = [
-        f"# {meta['mesh']} with {len(r)} grains, written by millRun.py --engine lammps.",
+        f"# {scene['mesh']} with {len(r)} grains, written by millRun.py --engine lammps.",
         "# Run here or on a cluster: mpirun -np 64 lmp -in in.mill",
         "units si", "dimension 2", "boundary f f p", "atom_style sphere",
         "atom_modify map array", "comm_modify vel yes", "processors * * 1",
         "read_data data.mill",
-        f"set group all density/disc {f(float(meta['density']))}  # m = rho pi r^2, per metre"]
-    v = np.zeros((len(r), 2)) if v is None else np.asarray(v, dtype=float)
-    w = np.zeros(len(r)) if w is None else np.asarray(w, dtype=float)
+        f"set group all density/disc {f(float(scene['density']))}  # m = rho pi r^2, per metre"]
+    v, w = np.asarray(state.v, dtype=float), np.asarray(state.w, dtype=float)
     for k in np.flatnonzero(np.any(v != 0.0, axis=1) | (w != 0.0)):
         lines.append(f"set atom {k + 1} vx {f(v[k, 0])} vy {f(v[k, 1])} omega 0 0 {f(w[k])}")
     lines += [
@@ -728,7 +995,7 @@ def write_lammps(folder, meta, frames, classes=None, v=None, w=None):
         lines.append(f"fix gravity all gravity {f(g)} vector {f(gravity[0] / g)} "
                      f"{f(gravity[1] / g)} 0")
     lines += ["fix integrate all nve/sphere disc", "fix plane all enforce2d",
-              f"timestep {f(float(meta['dt']))}"]
+              f"timestep {f(float(scene['dt']))}"]
     # Each region's wall contacts per atom (a fix's array is zero outside its
     # class, so a sum over the classes picks the atom's own), and the power
     # the walls put into the grains, F . (omega x contact point).
@@ -750,14 +1017,14 @@ def write_lammps(folder, meta, frames, classes=None, v=None, w=None):
               f"ave running",
               "compute pair_atoms all property/local patom1 patom2 cutoff radius",
               "compute pair_forces all pair/local dist force p1 p2 p10 p11 cutoff radius",
-              f"thermo {max(1, frames[-1])}", "thermo_modify lost error"]
+              f"thermo {max(1, frame_steps[-1])}", "thermo_modify lost error"]
     atoms = ("id x y vx vy omegaz fx fy tqz " + " ".join(columns))
     local = ("c_pair_atoms[1] c_pair_atoms[2] c_pair_forces[1] c_pair_forces[2] "
              "c_pair_forces[3] c_pair_forces[4] c_pair_forces[5] c_pair_forces[6]")
     lines.append("variable work equal f_wall_work*time  # the walls' work since t = 0, J/m")
-    for k, step in enumerate(frames):
+    for k, step in enumerate(frame_steps):
         lines += ["run 0 post no" if k == 0 else
-                  f"run {step - frames[k - 1]} pre no post no",
+                  f"run {step - frame_steps[k - 1]} pre no post no",
                   f"write_dump all custom atoms.{k}.dump {atoms} modify sort id "
                   f"format float %.17g",
                   f"write_dump all local pairs.{k}.dump {local} modify format float %.17g",
@@ -780,33 +1047,38 @@ def read_dump(path):
     return values.reshape(-1, len(names)) if len(names) else values, names
 
 
-class LammpsState:
-    """A frame's state from LAMMPS' dumps, with the attributes and methods of
-    a ``mill.Simulation`` that ``mill.observables``, ``frame_arrays`` and
-    Simulation's energy methods read: x, v, w, r, mass, inertia, contact
-    (``mill.Contacts``), force, torque, omega_wall, gravity, kn, kt, dt,
-    time, steps, ends, energy0, wall_work."""
+class LammpsState(mill.StateMeasures):
+    """A frame's state read from LAMMPS' dumps: what ``mill.frame_arrays``,
+    the closing line and the energy check read of a state, so that they
+    use ``mill.StateMeasures`` as for the built-in engine: x, v, w, r, mass,
+    inertia, contact (``mill.Contacts``), force, torque, omega_wall, gravity,
+    kn, kt, dt, time, steps, ends, energy0 and wall_work.
 
-    def __init__(self, meta, step, atoms, pairs, energy0=None, wall_work=0.0):
-        kn, gn, kt, gt, mu = (float(p) for p in meta["param"])
-        omega = float(meta["omega"])
-        self.r = np.asarray(meta["radius"], dtype=float)
-        self.mass = np.asarray(meta["mass"], dtype=float)
+    ``scene`` (mill.Scene or meta dict), the frame's ``step``, the ``atoms``
+    and ``pairs`` dumps (``read_dump``), the run's energy at its start
+    ``energy0`` (None: this frame is the start) and the walls' ``wall_work``
+    since then (J/m)."""
+
+    def __init__(self, scene, step, atoms, pairs, energy0=None, wall_work=0.0):
+        kn, gn, kt, gt, mu = (float(p) for p in scene["param"])
+        omega = float(scene["omega"])
+        self.r = np.asarray(scene["radius"], dtype=float)
+        self.mass = np.asarray(scene["mass"], dtype=float)
         self.inertia = 0.5 * self.mass * self.r ** 2
         self.kn, self.kt, self.omega_wall = kn, kt, omega
-        self.gravity = np.asarray(meta["gravity"], dtype=float)
-        self.dt = float(meta["dt"])
+        self.gravity = np.asarray(scene["gravity"], dtype=float)
+        self.dt = float(scene["dt"])
         self.steps, self.time = int(step), int(step) * self.dt
-        self.rotate_boundary = bool(meta["rotate_boundary"])
+        self.rotate_boundary = bool(scene["rotate_boundary"])
         angle = omega * self.time if self.rotate_boundary else 0.0
-        self.ends = mill.rotate_points(np.asarray(meta["segments"], dtype=float), angle)
+        self.ends = mill.rotate_points(np.asarray(scene["segments"], dtype=float), angle)
         table, names = atoms
         column = {name: table[:, k] for k, name in enumerate(names)}
         order = np.argsort(column["id"])
         column = {name: values[order] for name, values in column.items()}
         n = len(self.r)
         if len(order) != n:
-            raise RunError(f"LAMMPS' dump has {len(order)} grains, the scene {n}: grains "
+            raise FrameError(f"LAMMPS' dump has {len(order)} grains, the scene {n}: grains "
                            f"were lost (they left the drum)")
         self.x = np.stack([column["x"], column["y"]], axis=1)
         self.v = np.stack([column["vx"], column["vy"]], axis=1)
@@ -842,9 +1114,9 @@ class LammpsState:
         normal = sign * dx / dist[:, None]
         fs = sign * fs
         dn = dist - self.r[i] - self.r[j]
-        _, u_t_lammps = mill._normal_tangential(
+        _, u_t_lammps = mill.normal_tangential(
             self.v[i] - self.v[j], normal, self.r[i] * self.w[i] + self.r[j] * self.w[j])
-        _, ft = mill._normal_tangential(fs, normal, 0.0)
+        _, ft = mill.normal_tangential(fs, normal, 0.0)
         disp = -(ft + gt * u_t_lammps) / kt if kt > 0 else np.zeros(len(ft))
         force = mill.contact_force_vectors(normal, fn, ft)
         order = np.lexsort((j, i))
@@ -854,7 +1126,8 @@ class LammpsState:
     def _walls(self, column, region, kt, gt, omega):
         """Wall contacts of one LAMMPS region from its fixes' per-atom arrays:
         the force and contact point (on the wall's surface) of each touching
-        grain; j is the segment nearest to the contact point."""
+        grain; j is the segment nearest to the contact point (LAMMPS' wall
+        lies within the polygon's sagitta of the mesh's segments)."""
         touching = np.flatnonzero(column[f"v_{region}_n"] > 0)
         force = np.stack([column[f"v_{region}_fx"], column[f"v_{region}_fy"]], axis=1)[touching]
         point = np.stack([column[f"v_{region}_px"], column[f"v_{region}_py"]], axis=1)[touching]
@@ -863,43 +1136,38 @@ class LammpsState:
         normal = branch / length[:, None]
         dn = length - self.r[touching]
         wall_velocity = omega * np.stack([-point[:, 1], point[:, 0]], axis=1)
-        _, u_t = mill._normal_tangential(self.v[touching] - wall_velocity, normal,
+        _, u_t = mill.normal_tangential(self.v[touching] - wall_velocity, normal,
                                          self.r[touching] * self.w[touching])
-        _, ft = mill._normal_tangential(force, normal, 0.0)
+        _, ft = mill.normal_tangential(force, normal, 0.0)
         disp = -(ft + gt * u_t) / kt if kt > 0 else np.zeros(len(ft))
-        return (np.full(len(touching), mill.WALL), touching, self._nearest_segment(point), dn,
-                disp, normal.ravel(), force.ravel())
-
-    def _nearest_segment(self, point):
-        """The segment of ``ends`` nearest to each point (q,), among those
-        within a segment's length of it (``mill.wall_pairs``): LAMMPS' wall
-        lies within the polygon's sagitta of the mesh's segments."""
-        ends = self.ends
-        reach = float(np.hypot(*(ends[:, 1] - ends[:, 0]).T).max())
-        g, k = mill.wall_pairs(point, np.full(len(point), reach), ends)
-        gap, _ = mill._offsets_from_segments(point[g], mill.segment_frames(ends[k]))
-        order = np.lexsort((gap[:, 0] ** 2 + gap[:, 1] ** 2, g))  # per point, nearest first
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = g[order][1:] != g[order][:-1]
-        nearest = np.full(len(point), -1)
-        nearest[g[order][first]] = k[order][first]
+        nearest = mill.nearest_segments(point, self.ends)
         if (nearest < 0).any():
-            raise RunError(f"LAMMPS' wall contact at {point[nearest < 0][0]} m is farther than "
+            raise FrameError(f"LAMMPS' wall contact at {point[nearest < 0][0]} m is farther than "
                            f"a segment's length from the mesh's segments")
-        return nearest
+        return (np.full(len(touching), mill.WALL), touching, nearest, dn, disp, normal.ravel(),
+                force.ravel())
 
-    # The energies, the largest overlap, the observables and the energy check
-    # are the built-in engine's own methods, on the same attributes.
-    kinetic_energy = mill.Simulation.kinetic_energy
-    rotational_energy = mill.Simulation.rotational_energy
-    potential_energy = mill.Simulation.potential_energy
-    elastic_energy = mill.Simulation.elastic_energy
-    total_energy = mill.Simulation.total_energy
-    dissipated_energy = mill.Simulation.dissipated_energy
-    max_overlap = mill.Simulation.max_overlap
-    observables = mill.Simulation.observables
-    check_energy = mill.Simulation.check_energy
-    contact_time = mill.Simulation.contact_time
+
+def check_lammps_state(state, overlap_limit=0.25, energy_tolerance=0.05):
+    """Stop a LAMMPS run whose frame (``state``) is not sound, as the built-in
+    engine's checks would (Simulation's overlap_limit, and the energy check
+    of mill.StateMeasures itself): a non-finite state, an overlap beyond
+    ``overlap_limit`` of the smaller radius, or energy created beyond
+    ``energy_tolerance`` of the energy in motion, in the springs and from the
+    walls.  Raises FrameError."""
+    if not (np.isfinite(state.x).all() and np.isfinite(state.v).all()
+            and np.isfinite(state.w).all()):
+        raise FrameError("it holds non-finite positions or velocities: the run went "
+                         "unstable; use a smaller --dt")
+    try:
+        state.check_energy(energy_tolerance)
+    except mill.InstabilityError as err:
+        raise FrameError(str(err)) from None
+    overlap = state.max_overlap()
+    if overlap > overlap_limit:
+        raise FrameError(f"it has an overlap of {overlap:.0%} of a radius (limit "
+                         f"{overlap_limit:.0%}): the contacts are too soft or the step too "
+                         f"long; use a smaller --dt or a stiffer --kn")
 
 
 def find_lammps(ranks):
@@ -933,100 +1201,17 @@ def lammps_environment(command):
     return env
 
 
-def run_lammps(args, progress=None):
-    """``run`` on LAMMPS: the scene of ``args`` written as LAMMPS files in
-    args.out/lammps/ and run on ``args.ranks`` MPI ranks, each frame converted
-    into the result folder as soon as LAMMPS has written it.  With
-    ``--prepare`` only the files are written (to be run elsewhere, e.g. on a
-    cluster); ``--collect`` converts the dumps and log of such a run."""
-    check_options(args)
-    for option, value in (("--resume", args.resume), ("--brief-api", args.brief_api)):
-        if value:
-            raise RunError(f"{option} runs on the built-in engine only: leave out "
-                           f"--engine lammps")
-    if args.collect:
-        return collect_lammps(args.out, not args.no_stress)
-    if args.ranks < 1:
-        raise RunError(f"--ranks must be >= 1, got {args.ranks}")
-    command = None if args.prepare else find_lammps(args.ranks)
-    meta, steps, work = prepare_lammps(args)
-    if args.prepare:
-        print(f"millRun: run it with: cd {work} && mpirun -np RANKS lmp -in in.mill; then "
-              f"python millRun.py --engine lammps --collect --out {args.out}")
-        return 0
-    start = clock.perf_counter()
-    log = os.path.join(work, "log.lammps")
-    state, done = None, -1
-    said = collections.deque(maxlen=4)  # LAMMPS' last other lines, for a crash's message
-    with subprocess.Popen(command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
-                          cwd=work, env=lammps_environment(command), text=True,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT) as process:
-        try:
-            for line in process.stdout:
-                frame = lammps_frame_line(line)
-                if frame is not None:
-                    state = convert_lammps_frame(args.out, meta, steps, *frame, state,
-                                                 not args.no_stress)
-                    done = frame[0]
-                    # the frame holds it all now (a frame of 100,000 grains dumps ~30 MB)
-                    for name in (f"atoms.{done}.dump", f"pairs.{done}.dump"):
-                        os.remove(os.path.join(work, name))
-                    if progress is not None:
-                        progress(steps[done], steps[-1])
-                    elif not args.quiet:
-                        rate = steps[done] / max(clock.perf_counter() - start, 1e-9)
-                        print_progress(state, steps[-1], rate)
-                elif line.strip():
-                    said.append(line.strip())
-                if line.startswith("ERROR"):
-                    why = (": grains went through the wall, the time step is too large "
-                           "for these contacts; use a smaller --dt"
-                           if "Lost atoms" in line else "")
-                    raise RunError(f"LAMMPS stopped: {line.strip()}{why} (its log: {log}). "
-                                   f"{valid_frames(args.out, done)}")
-        except KeyboardInterrupt:
-            process.kill()
-            print(f"\nmillRun: interrupted; LAMMPS stopped. {valid_frames(args.out, done)} "
-                  f"(--resume runs on the built-in engine only)")
-            return 130
-        except BaseException:
-            process.kill()
-            raise
-    if not args.quiet and progress is None:
-        print(file=sys.stderr)
-    if process.returncode != 0 or done != len(steps) - 1:
-        raise RunError(f"LAMMPS ended with status {process.returncode} after frame {done} of "
-                       f"{len(steps) - 1}, its last words: {' | '.join(said)} (its log: "
-                       f"{log}). {valid_frames(args.out, done)}")
-    finish_lammps(args.out, meta, state, clock.perf_counter() - start)
-    return 0
-
-
-def prepare_lammps(args):
-    """A new scene of ``args``: the result folder's meta and the LAMMPS files.
-    Returns the meta, the step of each frame and the LAMMPS folder."""
-    folder = args.out
-    meta = build_scene(args)
-    lammps_boundary(meta["segments"], meta["mesh"])  # refuse a boundary early
-    if len(meta["radius"]) == 0:
-        raise RunError("--engine lammps needs at least one grain (--grains 0 given)")
-    empty_result_folder(folder)
-    with contextlib.suppress(FileNotFoundError):
-        os.remove(mill.summary_path(folder))
-    dt, interval = float(meta["dt"]), float(meta["frame_interval"])
-    last_frame = max(1, int(round(run_length(args, float(meta["omega"])) / interval)))
-    steps = frame_steps(meta, last_frame)
-    script, kn_error = write_lammps(folder, meta, steps, args.radius_classes)
-    meta.pop("x0")
-    mill.write_meta(folder, meta)
-    where = "prepared" if args.prepare else (
-        f"LAMMPS on {args.ranks} rank{'s' if args.ranks > 1 else ''}")
-    print(f"millRun: {len(meta['radius'])} grains in {meta['mesh']}, omega = "
-          f"{float(meta['omega']):.4g} rad/s, dt = {dt:.3g} s ({time_step_note(args, meta)}), "
-          f"{steps[-1]} steps, frames 0 to {last_frame} every {interval:.3g} s, {where} (kn "
-          f"within {100 * kn_error:.2g} % by radius class) -> {folder}/ (LAMMPS files in "
-          f"{os.path.dirname(script)}/)")
-    return meta, steps, os.path.dirname(script)
+def lammps_version(command):
+    """The version LAMMPS gives of itself ("LAMMPS 22 Jul 2025 - Update 4"),
+    from the banner of ``lmp -h``; UNRECORDED when it does not say."""
+    try:
+        done = subprocess.run(command[-1:] + ["-h"], capture_output=True, text=True,
+                              timeout=60, env=lammps_environment(command))
+    except (OSError, subprocess.SubprocessError):
+        return mill.UNRECORDED
+    banner = "Large-scale Atomic/Molecular Massively Parallel Simulator - "
+    return next((f"LAMMPS {line.strip()[len(banner):]}" for line in done.stdout.splitlines()
+                 if line.strip().startswith(banner)), mill.UNRECORDED)
 
 
 def lammps_frame_line(line):
@@ -1037,275 +1222,173 @@ def lammps_frame_line(line):
     return None
 
 
-def convert_lammps_frame(folder, meta, steps, k, wall_work, previous, stress):
-    """Frame k of a LAMMPS run (its dumps in folder/lammps) written into the
-    result folder; returns its LammpsState (``previous``: frame k - 1's, or
-    None for frame 0, whose energy is the run's start)."""
-    work = os.path.join(folder, LAMMPS_FOLDER)
+def read_lammps_frame(lammps_folder, scene, steps, k, wall_work, previous):
+    """Frame k of a LAMMPS run from its dumps in ``lammps_folder``, checked
+    (``check_lammps_state``): its LammpsState (``previous``: frame k - 1's,
+    or None for frame 0, whose energy is the run's start).  FrameError says
+    why it cannot be used."""
     try:
-        state = LammpsState(meta, steps[k], read_dump(os.path.join(work, f"atoms.{k}.dump")),
-                            read_dump(os.path.join(work, f"pairs.{k}.dump")),
+        state = LammpsState(scene, steps[k],
+                            read_dump(os.path.join(lammps_folder, f"atoms.{k}.dump")),
+                            read_dump(os.path.join(lammps_folder, f"pairs.{k}.dump")),
                             None if previous is None else previous.energy0, wall_work)
     except (OSError, ValueError) as err:
-        raise RunError(f"LAMMPS' frame {k} cannot be read: {err}. "
-                       f"{valid_frames(folder, k - 1)}") from None
-    check_lammps_state(state, k, folder)
-    mill.write_frame(folder, k, frame_arrays(state, meta, stress, state.observables()))
+        raise FrameError(f"LAMMPS' frame {k} cannot be read: {err}") from None
+    try:
+        check_lammps_state(state)
+    except FrameError as err:
+        raise FrameError(f"LAMMPS' frame {k}: {err}") from None
     return state
 
 
-def collect_lammps(folder, stress=True):
-    """``--collect``: the frames of a LAMMPS run made from ``--prepare``'s
-    files (its dumps and log.lammps in folder/lammps), then the summary."""
-    try:
-        meta = mill.read_meta(folder)
-    except mill.ResultError as err:
-        raise RunError(f"--collect: {err}") from None
-    log = os.path.join(folder, LAMMPS_FOLDER, "log.lammps")
-    try:
-        with open(log) as fh:
-            frames = [f for f in map(lammps_frame_line, fh) if f is not None]
-    except OSError as err:
-        raise RunError(f"--collect: cannot read LAMMPS' log {log}: {err.strerror} (run "
-                       f"LAMMPS in {os.path.dirname(log)}/ first)") from None
-    if not frames:
-        raise RunError(f"--collect: LAMMPS' log {log} has no frame yet")
-    steps = frame_steps(meta, frames[-1][0])
-    state = None
-    for k, wall_work in frames:
-        state = convert_lammps_frame(folder, meta, steps, k, wall_work, state, stress)
-    finish_lammps(folder, meta, state, None)
-    return 0
+class LammpsEngine:
+    """The LAMMPS engine, the door to this section: the scene of ``args``
+    written as LAMMPS files in OUT/lammps/ and run there on --ranks MPI
+    ranks, each frame read back as soon as LAMMPS has written it (and its
+    dumps then removed: a frame of 100,000 grains dumps ~30 MB).  With
+    --prepare only the files are written, to be run elsewhere."""
+
+    resume_hint = "(--resume runs on the built-in engine only)"
+
+    def __init__(self, args):
+        self.args, self.process, self.last = args, None, None
+        self.lines = collections.deque(maxlen=4)  # LAMMPS' last other lines, for a crash
+
+    def plan(self):
+        args = self.args
+        if args.ranks < 1:
+            raise RunError(f"--ranks must be >= 1, got {args.ranks}")
+        self.command = None if args.prepare else find_lammps(args.ranks)
+        version = ("run elsewhere (--prepare)" if args.prepare
+                   else lammps_version(self.command))
+        scene, state = build_scene(args, engine_version=version)
+        lammps_boundary(scene.segments, scene.mesh)  # refuse a boundary early
+        if len(scene.radius) == 0:
+            raise RunError("--engine lammps needs at least one grain (--grains 0 given)")
+        new_result_folder(args.out)
+        plan = plan_run(args, scene, 0)
+        script, self.kn_error = write_lammps(args.out, scene, state, plan.steps,
+                                             args.radius_classes)
+        mill.write_meta(args.out, scene)
+        self.folder = os.path.dirname(script)
+        self.log = os.path.join(self.folder, "log.lammps")
+        self.scene, self.steps = scene, plan.steps
+        return plan
+
+    def describe(self, plan):
+        where = "prepared" if self.args.prepare else (
+            f"LAMMPS on {self.args.ranks} rank{'s' if self.args.ranks > 1 else ''}")
+        return (f"{where} (kn within {100 * self.kn_error:.2g} % by radius class) -> "
+                f"{plan.folder}/ (LAMMPS files in {self.folder}/)")
+
+    def prepared(self):
+        print(f"millRun: run it with: cd {self.folder} && mpirun -np RANKS lmp -in in.mill; "
+              f"then python millRun.py --engine lammps --collect --out {self.args.out}")
+
+    def start(self):
+        self.process = subprocess.Popen(
+            self.command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
+            cwd=self.folder, env=lammps_environment(self.command), text=True,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+    def advance(self, k, step):
+        for line in self.process.stdout:
+            frame = lammps_frame_line(line)
+            if frame is not None:
+                self.last = read_lammps_frame(self.folder, self.scene, self.steps,
+                                              *frame, self.last)
+                for name in (f"atoms.{frame[0]}.dump", f"pairs.{frame[0]}.dump"):
+                    os.remove(os.path.join(self.folder, name))
+                return self.last
+            if line.strip():
+                self.lines.append(line.strip())
+            if line.startswith("ERROR"):
+                why = (": grains went through the wall, the time step is too large for "
+                       "these contacts; use a smaller --dt" if "Lost atoms" in line else "")
+                raise FrameError(f"LAMMPS stopped: {line.strip()}{why} (its log: {self.log})")
+        self.process.wait()
+        raise FrameError(self.ended(k - 1))
+
+    def ended(self, last):
+        return (f"LAMMPS ended with status {self.process.returncode} after frame {last} of "
+                f"{len(self.steps) - 1}, its last words: {' | '.join(self.lines)} (its log: "
+                f"{self.log})")
+
+    def finish(self):
+        if self.process.wait() != 0:
+            raise RunError(f"{self.ended(len(self.steps) - 1)}. "
+                           f"{valid_frames(self.args.out, len(self.steps) - 1)}")
+
+    def stop(self):
+        if self.process is not None:
+            if self.process.poll() is None:
+                self.process.kill()
+            self.process.wait()
+            self.process.stdout.close()
+
+    def interrupt(self):
+        if self.process is not None:
+            self.process.kill()
+
+    def state(self):
+        return self.last
+
+    def steps_done(self):
+        return self.last.steps
+
+    def closing(self, done, wall):
+        n = len(self.last.r)
+        return (f"{done} steps on LAMMPS in {wall:.1f} s ({1e6 * wall / max(done * max(n, 1), 1):.2f}"
+                f" us per grain-step, frames included)", "")
 
 
-def finish_lammps(folder, meta, state, wall):
-    """The closing lines of a LAMMPS run (``wall``: its wall time, s, or None)
-    and its summary."""
-    n, last_frame = len(state.r), mill.frame_number(mill.list_frames(folder)[-1])
-    timing = "" if wall is None else (
-        f" in {wall:.1f} s ({1e6 * wall / max(state.steps * max(n, 1), 1):.2f} us per "
-        f"grain-step, frames included)")
-    print(f"millRun: {state.steps} steps on LAMMPS{timing}, {last_frame + 1} frames in "
-          f"{folder}/; {end_state(state)}.")
-    mill.write_summary(folder, summarize(folder, meta, last_frame))
-    for line in summary_lines(mill.read_summary(folder)):
-        print(line)
+class LammpsCollector(LammpsEngine):
+    """``--collect``: the frames of a LAMMPS run made from --prepare's files
+    (its dumps and log.lammps in OUT/lammps/), read as LAMMPS wrote them."""
 
-
-def check_lammps_state(state, k, folder, overlap_limit=0.25, energy_tolerance=0.05):
-    """Stop a LAMMPS run whose frame ``k`` is not sound, as the built-in
-    engine's checks would (Simulation's overlap_limit, and its check_energy
-    itself): a non-finite state, an overlap beyond ``overlap_limit`` of the
-    smaller radius, or energy created beyond ``energy_tolerance`` of the
-    energy in motion, in the springs and from the walls."""
-    if not (np.isfinite(state.x).all() and np.isfinite(state.v).all()
-            and np.isfinite(state.w).all()):
-        raise RunError(f"LAMMPS' frame {k} holds non-finite positions or velocities: the run "
-                       f"went unstable; use a smaller --dt. {valid_frames(folder, k - 1)}")
-    try:
-        state.check_energy(energy_tolerance)
-    except mill.InstabilityError as err:
-        raise RunError(f"LAMMPS' frame {k}: {err}. {valid_frames(folder, k - 1)}") from None
-    overlap = state.max_overlap()
-    if overlap > overlap_limit:
-        raise RunError(f"LAMMPS' frame {k} has an overlap of {overlap:.0%} of a radius (limit "
-                       f"{overlap_limit:.0%}): the contacts are too soft or the step too long; "
-                       f"use a smaller --dt or a stiffer --kn. {valid_frames(folder, k - 1)}")
-
-
-# --------------------------------------------------------------------- main ---
-
-def main(argv=None):
-    args = parse_args(argv)
-    try:
-        plan = sweep_plan(args)
-        if plan is None:
-            return run(args)
-        return sweep(args, plan)
-    except RunError as err:
-        print(f"millRun: error: {err}", file=sys.stderr)
-        return 2
-
-
-def run(args, progress=None, stop=None):
-    """Run one scene (``args`` with one speed and one fill) into args.out.
-
-    ``progress(steps, total_steps)``, if given, is called after each frame
-    instead of printing the progress line; ``stop()``, if given, is asked
-    after each frame whether to end the run as Ctrl-C would (and then
-    Ctrl-C is left to the caller).  Returns the exit status: 0, or 130 when
-    stopped."""
-    if args.engine == "lammps":
-        return run_lammps(args, progress)
-    for option, value in (("--ranks", args.ranks != 1), ("--prepare", args.prepare),
-                          ("--collect", args.collect),
-                          ("--radius-classes", args.radius_classes is not None)):
-        if value:
-            raise RunError(f"{option} is an option of --engine lammps")
-    folder = args.out
-    check_options(args)
-    if args.resume:
-        meta, state, first_frame = load_for_resume(folder)
-    else:
-        meta = build_scene(args)
-        empty_result_folder(folder)
-        x0 = meta.pop("x0")
-        mill.write_meta(folder, meta)
-        n = len(meta["radius"])
-        state = dict(x=x0, v=np.zeros((n, 2)), w=np.zeros(n), t=0.0)
-        first_frame = 0
-    # The summary says the run is finished: it is not while frames are added.
-    with contextlib.suppress(FileNotFoundError):
-        os.remove(mill.summary_path(folder))
-    try:
-        sim = make_simulation(meta, state["x"], state["v"], state["w"], state["t"],
-                              state.get("history"), state.get("forces"))
-    except ValueError as err:
-        raise RunError(str(err)) from None
-    if "dissipated" in state:
-        sim.energy0 = sim.total_energy() + state["dissipated"]
-        sim.steps = state["step"]
-    dt = float(meta["dt"])
-    interval = float(meta["frame_interval"])
-    # The run ends on a frame: its length rounded to a whole number of frame
-    # intervals (exactly --frames of them for a new run).
-    last_frame = max(1, int(round(run_length(args, float(meta["omega"])) / interval)))
-    total_steps = frame_step(last_frame, interval, dt)
-    n = len(sim.r)
-    print(f"millRun: {n} grains in {meta['mesh']}, omega = {float(meta['omega']):.4g} rad/s, "
-          f"dt = {dt:.3g} s ({time_step_note(args, meta)}), "
-          f"{total_steps} steps, frames 0 to {last_frame} every {interval:.3g} s, "
-          f"{'turning' if sim.rotate_boundary else 'fixed'} segments, "
-          f"{'brief list API' if args.brief_api else 'fast path'} -> {folder}/")
-
-    cost = {"observables": 0.0}
-
-    def record(number):
-        start = clock.perf_counter()
-        observables = sim.observables()
-        cost["observables"] += clock.perf_counter() - start
-        mill.write_frame(folder, number, frame_arrays(sim, meta, not args.no_stress,
-                                                      observables))
-
-    interrupted = {"now": False}
-
-    def interrupt(signum, frame):
-        interrupted["now"] = True
-
-    def stopped():
-        return interrupted["now"] or (stop is not None and stop())
-
-    previous = signal.signal(signal.SIGINT, interrupt) if stop is None else None
-    start = clock.perf_counter()
-    start_steps = sim.steps
-    last_print = start
-    frame_no = first_frame
-    try:
-        if frame_no == 0:
-            record(0)
-            frame_no = 1
-        while frame_no <= last_frame and not stopped():
-            nsteps = frame_step(frame_no, interval, dt) - sim.steps
-            try:
-                sim.step(nsteps, brief_api=args.brief_api)
-                sim.check_energy()
-            except mill.InstabilityError as err:
-                raise RunError(f"{err}. {valid_frames(folder, frame_no - 1)}") from None
-            record(frame_no)
-            frame_no += 1
-            now = clock.perf_counter()
-            if progress is not None:
-                progress(sim.steps, total_steps)
-            elif not args.quiet and (now - last_print > 1.0 or sim.steps == total_steps):
-                last_print = now
-                print_progress(sim, total_steps, (sim.steps - start_steps) / (now - start))
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-    if not args.quiet and progress is None:
-        print(file=sys.stderr)
-    wall = clock.perf_counter() - start
-    done = sim.steps - start_steps
-    if stopped():
-        print(f"millRun: interrupted at t = {sim.time:.4g} s; frames 0 to {frame_no - 1} are "
-              f"complete. Continue with: python millRun.py --resume --out {folder} "
-              f"{length_option(args)}")
-    us = 1e6 * wall / max(done * max(n, 1), 1)
-    print(f"millRun: {done} steps in {wall:.1f} s ({us:.2f} us per grain-step), {frame_no} "
-          f"frames in {folder}/; {end_state(sim)}, {sim.rebuilds} neighbour-list rebuilds.")
-    if stopped():
-        return 130
-    start = clock.perf_counter()
-    mill.write_summary(folder, summarize(folder, meta, last_frame))
-    summary = mill.read_summary(folder)
-    cost["summary"] = clock.perf_counter() - start
-    spent = cost["observables"] + cost["summary"]
-    for line in summary_lines(summary):
-        print(line)
-    print(f"millRun: recording the observables took {cost['observables']:.3g} s and their "
-          f"summary {cost['summary']:.3g} s, {100 * spent / max(wall + cost['summary'], 1e-9):.2g}"
-          f" % of the run; summary in {mill.summary_path(folder)}")
-    return 0
-
-
-def print_progress(sim, total_steps, rate):
-    """The progress line of a run (``sim``: a Simulation or a LammpsState)
-    at ``rate`` steps per second, written over the previous one."""
-    eta = (total_steps - sim.steps) / rate if rate > 0 else float("inf")
-    print(f"\r  {100.0 * sim.steps / max(total_steps, 1):5.1f}%  t = {sim.time:7.4f} s  "
-          f"{rate:8.0f} steps/s  ETA {eta:6.0f} s  contacts {len(sim.contact.kind):6d}",
-          end="", file=sys.stderr, flush=True)
-
-
-def end_state(sim):
-    """The state at a run's end, as its closing line says it."""
-    return (f"at t = {sim.time:.4g} s: kinetic {sim.kinetic_energy():.4g} J/m, rotational "
-            f"{sim.rotational_energy():.4g} J/m, elastic {sim.elastic_energy():.3g} J/m, "
-            f"dissipated {sim.dissipated_energy():.4g} J/m, {len(sim.contact.kind)} contacts, "
-            f"largest overlap {sim.max_overlap():.2%} of a radius")
-
-
-def valid_frames(folder, last):
-    """What a stopped run leaves: its frames 0 to ``last``."""
-    return (f"Frames 0 to {last} in {folder}/ are valid." if last >= 0
-            else f"No frame was written to {folder}/.")
-
-
-def empty_result_folder(folder):
-    """Make ``folder`` if needed and remove the frames of an earlier run."""
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError as err:
-        raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
-    for old in mill.list_frames(folder):
-        os.remove(old)
-
-
-def load_for_resume(folder):
-    """The meta data and the state of the last readable frame of a result
-    folder, and the number of the frame to write next."""
-    try:
-        meta = mill.read_meta(folder)
-        paths = mill.list_frames(folder)
-    except mill.ResultError as err:
-        raise RunError(f"--resume: {err}: nothing to resume") from None
-    if meta["format_version"] != mill.FORMAT_VERSION:
-        raise RunError(f"--resume: {folder} is format version {meta['format_version']}, "
-                       f"written before the frames held the observables; it cannot be "
-                       f"continued in version {mill.FORMAT_VERSION}: run it again without "
-                       f"--resume (millAnimate.py still replays it)")
-    for path in reversed(paths):
+    def plan(self):
+        folder = self.args.out
         try:
-            f = mill.read_frame(path, meta)
-        except mill.ResultError as err:  # a damaged frame: try the one before
-            print(f"millRun: warning: skipping {err}", file=sys.stderr)
-            continue
-        state = dict(x=f["x"], v=f["v"], w=f["w"], t=f["time"], step=f["step"],
-                     history=(f["contact_kind"], f["contact_i"], f["contact_j"],
-                              f["contact_dt"]),
-                     forces=(f["force"], f["torque"]), dissipated=f["dissipated_energy"])
-        return meta, state, mill.frame_number(path) + 1
-    raise RunError(f"--resume: no complete frame in {folder}")
+            scene = mill.read_scene(folder)
+        except mill.ResultError as err:
+            raise RunError(f"--collect: {err}") from None
+        self.folder = os.path.join(folder, LAMMPS_FOLDER)
+        self.log = os.path.join(self.folder, "log.lammps")
+        try:
+            with open(self.log) as fh:
+                text = fh.read()
+        except OSError as err:
+            raise RunError(f"--collect: cannot read LAMMPS' log {self.log}: {err.strerror} "
+                           f"(run LAMMPS in {self.folder}/ first)") from None
+        self.frames = [f for f in map(lammps_frame_line, text.splitlines()) if f is not None]
+        if not self.frames:
+            raise RunError(f"--collect: LAMMPS' log {self.log} has no frame yet")
+        version = next((f"LAMMPS {line.strip()[len('LAMMPS ('):-1]}"
+                        for line in text.splitlines()
+                        if line.startswith("LAMMPS (") and line.strip().endswith(")")),
+                       mill.UNRECORDED)
+        scene = scene._replace(engine_version=version)
+        mill.write_meta(folder, scene)
+        remove_summary(folder)
+        self.scene, self.steps = scene, frame_steps(scene, self.frames[-1][0])
+        return RunPlan(folder, scene, self.steps, 0)
+
+    def describe(self, plan):
+        return f"collected from LAMMPS' files in {self.folder}/ -> {plan.folder}/"
+
+    def start(self):
+        self.pending = iter(self.frames)
+
+    def advance(self, k, step):
+        frame = next(self.pending)
+        self.last = read_lammps_frame(self.folder, self.scene, self.steps, *frame, self.last)
+        return self.last
+
+    def finish(self):
+        pass
+
+    def closing(self, done, wall):
+        return f"{done} steps on LAMMPS", ""
 
 
 # -------------------------------------------------------------------- sweep ---
@@ -1343,20 +1426,16 @@ def sweep_plan(args):
     plan, names = [], {}
     for speed in speeds:
         for fill in fills:
-            one = argparse.Namespace(**vars(args))
-            for other in SPEED_OPTIONS:
-                setattr(one, other, None)
             value = DEFAULT_FROUDE if speed is None else speed
-            setattr(one, label, value)
-            one.fill = fill
             name = f"{label}{value:g}" + ("" if args.grains is not None else f"_fill{fill:g}")
             if name in names:
                 raise RunError(f"--{label} {names[name][0]!r} and {value!r} with --fill "
                                f"{fill:g} both make the run {name}: give distinct values")
             names[name] = (value, fill)
-            one.out = os.path.join(args.out, name)
-            one.quiet = True
-            plan.append((name, one, fill if args.grains is None else math.nan))
+            run_args = argparse.Namespace(**{
+                **vars(args), **{other: None for other in SPEED_OPTIONS}, label: value,
+                "fill": fill, "out": os.path.join(args.out, name), "quiet": True})
+            plan.append((name, run_args, fill if args.grains is None else math.nan))
     return plan
 
 
@@ -1371,19 +1450,21 @@ def sweep(args, plan):
     with contextlib.suppress(FileNotFoundError):
         os.remove(os.path.join(args.out, "sweep.csv"))
     tasks, done_before, warnings = [], 0, []
-    for index, (name, one, _) in enumerate(plan):
-        check_options(one)
+    for index, (name, run_args, _) in enumerate(plan):
+        check_options(run_args)
         captured = io.StringIO()
         try:
             with contextlib.redirect_stderr(captured):
-                cost = prepare_run(one, args.resume)
+                prepared = prepare_run(run_args, args.resume)
         except RunError as err:
             raise RunError(f"{name}: {err}") from None
         warnings += [line for line in captured.getvalue().splitlines() if line not in warnings]
-        if cost is None:
+        if prepared is None:
             done_before += 1
         else:
-            tasks.append((cost, index, name, one))
+            cost, resume = prepared
+            tasks.append((cost, index, name,
+                          argparse.Namespace(**{**vars(run_args), "resume": resume})))
     for line in warnings:
         print(line, file=sys.stderr)
     jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(tasks)))
@@ -1406,7 +1487,7 @@ def sweep(args, plan):
               f"{len(plan) - missing} of {len(plan)} runs finished, no sweep.csv. The same "
               f"command with --resume runs only what is missing.")
         return 130 if stopped and not failed else 2
-    rows = [sweep_row(name, one.out, fill) for name, one, fill in plan]
+    rows = [mill.sweep_row(name, run_args.out, fill) for name, run_args, fill in plan]
     path = mill.write_sweep(args.out, rows)
     print(f"millRun: sweep of {len(plan)} runs done in {wall:.0f} s; table in {path}:")
     for line in sweep_table(rows):
@@ -1414,30 +1495,28 @@ def sweep(args, plan):
     return 0
 
 
-def prepare_run(one, resume):
-    """Set ``one.resume`` for a run of a sweep and return its cost (steps
-    times grains), or None for a finished run (with ``resume``).  A new
-    run's scene is built here once, so that a bad option stops the sweep
-    before anything runs."""
-    folder = one.out
-    meta = None
+def prepare_run(run_args, resume):
+    """The cost (steps times grains) of a run of a sweep, and whether it
+    resumes; None for a finished run (with ``resume``).  A new run's scene is
+    built here once, so that a bad option stops the sweep before anything
+    runs."""
+    folder = run_args.out
+    scene = None
     if resume and os.path.isfile(os.path.join(folder, "meta.npz")):
         with contextlib.suppress(mill.ResultError):
-            meta = mill.read_meta(folder)
-    if meta is not None and meta["format_version"] == mill.FORMAT_VERSION:
-        end = run_length(one, float(meta["omega"]))
+            scene = mill.read_scene(folder)
+    if scene is not None and scene.format_version == mill.FORMAT_VERSION:
+        end = run_length(run_args, float(scene.omega))
         try:
             summary = mill.read_summary(folder)
         except mill.ResultError:
             summary = None
-        if summary is not None and summary["window"][1] >= end - 0.5 * meta["frame_interval"]:
+        if summary is not None and summary["window"][1] >= end - 0.5 * scene.frame_interval:
             return None
         if mill.list_frames(folder):
-            one.resume = True
-            return end / float(meta["dt"]) * len(meta["radius"])
-    one.resume = False
-    meta = build_scene(one)
-    return run_length(one, meta["omega"]) / meta["dt"] * len(meta["radius"])
+            return end / float(scene.dt) * len(scene.radius), True
+    scene, _ = build_scene(run_args)
+    return run_length(run_args, scene.omega) / scene.dt * len(scene.radius), False
 
 
 def sweep_worker(tasks, events, stop):
@@ -1445,7 +1524,7 @@ def sweep_worker(tasks, events, stop):
     reporting ("start", index), ("progress", index, fraction) and ("done",
     index, status, message) on ``events``; ``stop`` (an Event) ends it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's: it sets stop
-    for index, one in iter(tasks.get, None):
+    for index, run_args in iter(tasks.get, None):
         if stop.is_set():
             break
         events.put(("start", index))
@@ -1458,12 +1537,12 @@ def sweep_worker(tasks, events, stop):
                 events.put(("progress", index, steps / max(total, 1)))
         status, message = 1, None
         try:
-            os.makedirs(one.out, exist_ok=True)
-            with open(os.path.join(one.out, "run.log"), "a" if one.resume else "w",
+            os.makedirs(run_args.out, exist_ok=True)
+            with open(os.path.join(run_args.out, "run.log"), "a" if run_args.resume else "w",
                       encoding="utf-8") as log, \
                     contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
                 try:
-                    status = run(one, progress=progress, stop=stop.is_set)
+                    status = run(run_args, progress=progress, stop=stop.is_set)
                 except RunError as err:
                     print(f"millRun: error: {err}")
                     status, message = 2, str(err)
@@ -1471,7 +1550,7 @@ def sweep_worker(tasks, events, stop):
                     traceback.print_exc()
                     status, message = 1, f"{type(err).__name__}: {err}"
         except OSError as err:
-            message = f"cannot write {one.out}/run.log: {err.strerror or err}"
+            message = f"cannot write {run_args.out}/run.log: {err.strerror or err}"
         events.put(("done", index, status, message))
 
 
@@ -1484,8 +1563,8 @@ def run_parallel(tasks, jobs, show):
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
     queue, events, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
-    for _, index, _, one in tasks:
-        queue.put((index, one))
+    for _, index, _, run_args in tasks:
+        queue.put((index, run_args))
     for _ in range(jobs):
         queue.put(None)
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)   # inherited by the workers
@@ -1537,23 +1616,6 @@ def run_parallel(tasks, jobs, show):
         if show:
             print(file=sys.stderr)
     return results, stop.is_set()
-
-
-def sweep_row(name, folder, fill):
-    """The row of sweep.csv (mill.SWEEP_COLUMNS) of a finished run."""
-    meta, summary = mill.read_meta(folder), mill.read_summary(folder)
-    radius = mill.boundary_radius(meta["segments"])
-    g = float(np.hypot(*meta["gravity"]))
-    omega = float(meta["omega"])
-    froude = omega * omega * radius / g if g > 0 else math.inf
-    row = dict(run=name, froude=froude, critical_speed=100.0 * math.sqrt(froude),
-               rpm=omega * 30.0 / math.pi, omega=omega, fill=fill,
-               grains=len(meta["radius"]), mass=float(meta["mass"].sum()), gravity=g,
-               drum_radius=radius, window_start=summary["window"][0],
-               window_end=summary["window"][1], regime=summary["regime"])
-    for key, (mean, error) in summary["averages"].items():
-        row[f"{key}_mean"], row[f"{key}_se"] = mean, error
-    return row
 
 
 def sweep_table(rows):

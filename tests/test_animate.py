@@ -364,7 +364,7 @@ def test_frames_past_99999_are_last_for_the_animation_and_for_resume(real_run, t
     _, state, next_number = millRun.load_for_resume(str(folder))
     assert next_number == 100001
     last = mill.read_frame(folder / "frame_100000.npz", meta)
-    assert state["t"] == last["time"] and state["step"] == last["step"]
+    assert state.time == last["time"] and state.step == last["step"]
     png = tmp_path / "last.png"
     assert millAnimate.main([str(folder), "--png", str(png), "--dpi", "30"]) == 0
     assert f"t = {last['time']:.3f} s" in capsys.readouterr().err

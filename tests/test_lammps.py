@@ -68,7 +68,8 @@ def drum_ends(radius, nseg):
 
 def run_lammps(lammps, folder, meta, frames, v, w, classes=None):
     """Run ``meta`` on LAMMPS through millRun's files; the atoms' dumps."""
-    script, _ = millRun.write_lammps(str(folder), meta, frames, classes, v, w)
+    script, _ = millRun.write_lammps(str(folder), meta, start_state(meta, v, w), frames,
+                                     classes)
     work = os.path.dirname(script)
     subprocess.run(lammps + ["-in", "in.mill", "-log", "none", "-screen", "none"], cwd=work,
                    env=millRun.lammps_environment(lammps), check=True)
@@ -81,8 +82,15 @@ def run_lammps(lammps, folder, meta, frames, v, w, classes=None):
     return out
 
 
+def start_state(meta, v, w):
+    """The grains at meta["x0"] with velocities v and spins w (None: at rest)."""
+    n = len(meta["x0"])
+    return mill.State(meta["x0"], np.zeros((n, 2)) if v is None else v,
+                      np.zeros(n) if w is None else w)
+
+
 def run_builtin(meta, frames, v, w):
-    sim = millRun.make_simulation(meta, meta["x0"], v, w, 0.0)
+    sim = mill.Simulation.from_scene(meta, start_state(meta, v, w))
     out = []
     for step in frames:
         sim.step(step - sim.steps)
@@ -104,7 +112,7 @@ def lammps_relative_velocity(a, partner, normal, dn, velocities, spins, radius):
     dv = mill._take(velocities, a) - velocity_b
     arm_a, arm_b = mill.lever_arm(radius, a, dn), mill.lever_arm(radius, partner, dn)
     spin = radius.take(a) * spins.take(a) + radius.take(partner) * spins.take(partner)
-    return (*mill._normal_tangential(dv, normal, spin), arm_a, arm_b, velocity_b)
+    return (*mill.normal_tangential(dv, normal, spin), arm_a, arm_b, velocity_b)
 
 
 # Two grains of unequal radii, spinning, meeting off-centre: sticking, then

@@ -60,10 +60,8 @@ def scene(name):
         argv = (COMMON + " " + options).replace("--mesh drum", "--mesh " + DRUM_MESH)
         argv = argv.replace("--mesh mill", "--mesh " + MILL_MESH).split()
         args = millRun.parse_args(argv)
-        meta = millRun.build_scene(args)
-        x = meta.pop("x0")
-        n = len(x)
-        sim = millRun.make_simulation(meta, x, np.zeros((n, 2)), np.zeros(n), 0.0)
+        scene, start = millRun.build_scene(args)
+        sim = mill.Simulation.from_scene(scene, start)
         sim.step(int(round(settle / sim.dt)))
         k = max(1, int(round(every / sim.dt)))
         rows = []
@@ -74,7 +72,7 @@ def scene(name):
             rows.append(row)
             sim.step(k)
         series = {key: np.array([row[key] for row in rows]) for key in rows[0]}
-        _RUNS[name] = meta, sim, series
+        _RUNS[name] = scene, sim, series
     return _RUNS[name]
 
 
