@@ -52,7 +52,7 @@ class Preset:
     """A time step chosen by what a run is for (``--accuracy``): dt = 1/steps
     of the shortest contact time scale (``mill.stable_time_step``); ``note``
     for the run's header, ``help`` for --help; their numbers are measured by
-    tests/study_accuracy.py (parts collision and drum; see the README's
+    tests/tools/study_accuracy.py (parts collision and drum; see the README's
     "Accuracy against speed")."""
 
     def __init__(self, steps, note, help):
@@ -149,7 +149,7 @@ def parse_args(argv=None):
                         + "  ".join(f"{name}: t_c/{preset.steps}, {preset.help}."
                                     for name, preset in ACCURACY.items())
                         + "  (t_c: the estimated contact time; errors from "
-                          "tests/study_accuracy.py, see the README's \"Accuracy against "
+                          "tests/tools/study_accuracy.py, see the README's \"Accuracy against "
                           "speed\")")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")

@@ -23,7 +23,7 @@ them: the shipped meshes keep the constants below).  The check counts a
 mill's lifter nodes for the lifter segment length it was made with, so
 ``--check`` takes ``--lifter-segment`` too.  From Python, with gmsh
 initialised, ``write_meshes(folder, ["mill"], shell_segment=...,
-lifter_segment=...)`` does the same (``tests/study_accuracy.py`` measures
+lifter_segment=...)`` does the same (``tests/tools/study_accuracy.py`` measures
 how long the mill's segments may be).
 
 All meshes hold 1D line elements only (``generate(1)``), written as MSH 4.1

@@ -9,8 +9,10 @@ param ``[[kn, gn], [kt, gt, mu]]``, 2D disks per metre of depth with
 m = rho pi r^2 and I = m r^2 / 2.
 """
 
+import importlib
 import math
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ G = 9.81  # gravity, m/s^2
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MESHES = os.path.join(ROOT, "meshes")
 MILL_MESH = os.path.join(MESHES, "mill.msh")
+TOOLS = os.path.join(ROOT, "tests", "tools")  # the benchmarks and studies: scripts, not tests
 
 
 # ------------------------------------------------------------------- disks ---
@@ -125,6 +128,14 @@ def write_mesh(path, points, lines, dim=1):
         gmsh.write(str(path))
     finally:
         gmsh.finalize()
+
+
+def import_tool(name):
+    """The script ``tests/tools/<name>.py`` imported as a module, its folder
+    on ``sys.path`` as when it runs (the tools import one another)."""
+    if TOOLS not in sys.path:
+        sys.path.insert(0, TOOLS)
+    return importlib.import_module(name)
 
 
 def load_frames(folder):

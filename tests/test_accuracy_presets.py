@@ -1,7 +1,7 @@
 """millRun's ``--accuracy bulk|collision``: the time step each preset sets,
 the header that names it, its refusal beside ``--dt``, and a scaled-down
 check that the coarse ``bulk`` step is stable (the full measurement of what
-each preset costs and buys is tests/study_accuracy.py, parts collision and
+each preset costs and buys is tests/tools/study_accuracy.py, parts collision and
 drum)."""
 
 import os

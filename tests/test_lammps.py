@@ -17,7 +17,7 @@ relative (in fact to round-off).  What remains different, each tested here:
 * radius classes: LAMMPS' Hertz coefficient follows the radii per pair of
   atom types only (millRun.radius_classes, its bound checked here).
 * statistics: the drum at two speeds and the lifter mill agree within three
-  standard errors (tests/study_lammps.py runs longer windows, and four
+  standard errors (tests/tools/study_lammps.py runs longer windows, and four
   scenes, for the README's table).
 * the run itself: the result folder reads and replays, --prepare and
   --collect on two ranks, the lifter mill on two ranks, refusals, an
@@ -36,7 +36,7 @@ import pytest
 
 import mill
 import millRun
-from conftest import MESHES, MILL_MESH, polygon_drum
+from conftest import MESHES, MILL_MESH, import_tool, polygon_drum
 
 DRUM_MESH = os.path.join(MESHES, "drum.msh")
 
@@ -277,7 +277,7 @@ def test_lammps_refuses_what_it_cannot_run(lammps, tmp_path, capsys):
 
 # (scene, Froude number, LAMMPS options): the drum at two speeds, the lifter
 # mill at one, with 4 radius classes (kn within 2 %) to keep its 7 wall fixes
-# per class cheap; tests/study_lammps.py runs all four for longer.
+# per class cheap; tests/tools/study_lammps.py runs all four for longer.
 STATISTICS = [("drum", 0.1, ()), ("drum", 0.5, ()), ("mill", 0.3, ("--radius-classes", "4"))]
 
 
@@ -287,7 +287,7 @@ def test_bulk_statistics_agree_with_lammps(lammps, scene, froude, lammps_extra):
     energy, mean spin and number of contacts agree within 3 standard errors
     (12 comparisons here: at 2 standard errors, agreeing engines would fail
     one of them half the time; at 3, about 3 % of the time)."""
-    import study_lammps
+    study_lammps = import_tool("study_lammps")
     result = study_lammps.compare(study_lammps.SCENES[scene], froude, 1.0, 1.0,
                                   lammps_extra=lammps_extra)
     for name, (m1, e1, m2, e2, z) in result.items():

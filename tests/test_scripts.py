@@ -1,18 +1,18 @@
-"""The study and benchmark scripts are not tests, but they must keep running
-as the module changes (a part of the study once called a function whose
-signature had changed, and nothing noticed): their quick modes, end to end,
-in a subprocess as a user runs them."""
+"""The study and benchmark scripts (tests/tools/) are not tests, but they
+must keep running as the module changes (a part of the study once called a
+function whose signature had changed, and nothing noticed): their quick
+modes, end to end, in a subprocess as a user runs them."""
 
 import os
 import subprocess
 import sys
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from conftest import ROOT, TOOLS
 
 
 def run_script(name, *args, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
-    done = subprocess.run([sys.executable, os.path.join(ROOT, "tests", name), *args],
+    done = subprocess.run([sys.executable, os.path.join(TOOLS, name), *args],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     return done.stdout

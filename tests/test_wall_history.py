@@ -3,7 +3,7 @@ to the next of a smooth wall, so the wall's friction does not depend on how
 finely the boundary is cut; a grain that jumps to a wall at a sharp corner
 starts afresh (mill.py's conventions, "the same wall contact").  At the end,
 the consequence in bulk: a drum's statistics do not depend on its polygon
-(the long version is ``tests/study_accuracy.py``, part 4)."""
+(the long version is ``tests/tools/study_accuracy.py``, part 4)."""
 
 import functools
 import math

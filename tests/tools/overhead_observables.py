@@ -1,6 +1,6 @@
 """What recording the observables costs a run of millRun.py.
 
-    python tests/overhead_observables.py [--time 0.5] [--pairs 3]
+    python tests/tools/overhead_observables.py [--time 0.5] [--pairs 3]
 
 Runs the default scene for --time seconds, --pairs times with the
 observables recorded and as many times without (``Simulation.observables``
@@ -20,7 +20,9 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# the project root, tests/tools/..
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, ROOT)
 
 import mill  # noqa: E402
 import millRun  # noqa: E402

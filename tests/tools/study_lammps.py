@@ -1,8 +1,8 @@
 """The built-in engine and LAMMPS on the same scenes: do the bulk statistics agree?
 
-    python tests/study_lammps.py                 # drum and lifter mill, two speeds each
-    python tests/study_lammps.py --quick         # the scaled-down version the tests run
-    python tests/study_lammps.py --spin-up 1 --window 4 --froude 0.1 0.5
+    python tests/tools/study_lammps.py                 # drum and lifter mill, two speeds each
+    python tests/tools/study_lammps.py --quick         # the scaled-down version the tests run
+    python tests/tools/study_lammps.py --spin-up 1 --window 4 --froude 0.1 0.5
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix);
 ``tests/test_lammps.py`` runs ``compare`` on a shorter window.
@@ -38,7 +38,7 @@ import tempfile
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
+ROOT = os.path.dirname(os.path.dirname(HERE))  # tests/tools/..
 sys.path.insert(0, ROOT)
 
 import mill  # noqa: E402

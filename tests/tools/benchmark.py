@@ -1,11 +1,11 @@
 """Benchmark of mill's fast path (``Simulation``) and of the brief's list loop.
 
-    python tests/benchmark.py                     # N = 250, 1,000, 4,000, 16,000 + features
-    python tests/benchmark.py --quick             # N = 500, 1,000, 200 steps: < 1 minute
-    python tests/benchmark.py --sizes 1000 4000 --repeats 1 --list-steps 50
-    python tests/benchmark.py --profile 4000      # cProfile of the fast path's timed steps
-    python tests/benchmark.py --mill /tmp/base    # the same, with another tree's mill.py
-    python tests/benchmark.py --record-floor      # CPython's floor for the list records
+    python tests/tools/benchmark.py                     # N = 250, 1,000, 4,000, 16,000 + features
+    python tests/tools/benchmark.py --quick             # N = 500, 1,000, 200 steps: < 1 minute
+    python tests/tools/benchmark.py --sizes 1000 4000 --repeats 1 --list-steps 50
+    python tests/tools/benchmark.py --profile 4000      # cProfile of the fast path's timed steps
+    python tests/tools/benchmark.py --mill /tmp/base    # the same, with another tree's mill.py
+    python tests/tools/benchmark.py --record-floor      # CPython's floor for the list records
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and it
 defines no test functions).
@@ -136,7 +136,8 @@ os.environ.update({name: "1" for name in THREAD_VARIABLES})
 
 import numpy as np  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# the project root, tests/tools/..
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, ROOT)
 import mill  # noqa: E402
 

@@ -1,12 +1,12 @@
 """Accuracy study: what a larger time step, softer grains or a coarser boundary
 cost in accuracy.
 
-    python tests/study_accuracy.py                 # full study, about 30 minutes on 2 cores
-    python tests/study_accuracy.py --parts collision drum   # parts 1-3, about 17 minutes
-    python tests/study_accuracy.py --replot study_accuracy.pkl   # the figure again, seconds
-    python tests/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part 4's drum, 5 min
-    python tests/study_accuracy.py --quick         # a check of the machinery, < 1 minute
-    python tests/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
+    python tests/tools/study_accuracy.py                 # full study, about 30 minutes on 2 cores
+    python tests/tools/study_accuracy.py --parts collision drum   # parts 1-3, about 17 minutes
+    python tests/tools/study_accuracy.py --replot study_accuracy.pkl   # the figure again, seconds
+    python tests/tools/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part 4's drum, 5 min
+    python tests/tools/study_accuracy.py --quick         # a check of the machinery, < 1 minute
+    python tests/tools/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and
 it defines no test functions).  It prints Markdown tables, a summary of
@@ -175,7 +175,7 @@ import zipfile
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
+ROOT = os.path.dirname(os.path.dirname(HERE))  # tests/tools/..
 sys.path[:0] = [ROOT, HERE]  # mill, and the benchmark's helpers, from any folder
 import mill  # noqa: E402
 # Scene-building and table helpers shared with the benchmark (public, pure

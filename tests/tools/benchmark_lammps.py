@@ -1,10 +1,10 @@
 """Benchmark of millRun's two engines on one large drum: the built-in NumPy engine and LAMMPS.
 
-    python tests/benchmark_lammps.py          # 100,000 grains, 2000 steps, 1 and 2 ranks: ~5 min
-    python tests/benchmark_lammps.py --quick  # 10,000 grains, 500 steps: ~15 s
-    python tests/benchmark_lammps.py --grains 30000 --steps 1000 --ranks 1 2 4
-    python tests/benchmark_lammps.py --scene packed --frames 10   # the frames' cost, more of them
-    python tests/benchmark_lammps.py --keep /tmp/bench   # keep the result folders (and LAMMPS' log)
+    python tests/tools/benchmark_lammps.py          # 100,000 grains, 2000 steps, 1 and 2 ranks: ~5 min
+    python tests/tools/benchmark_lammps.py --quick  # 10,000 grains, 500 steps: ~15 s
+    python tests/tools/benchmark_lammps.py --grains 30000 --steps 1000 --ranks 1 2 4
+    python tests/tools/benchmark_lammps.py --scene packed --frames 10   # the frames' cost, more of them
+    python tests/tools/benchmark_lammps.py --keep /tmp/bench   # keep the result folders (and LAMMPS' log)
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and it
 defines no test functions).
@@ -111,10 +111,12 @@ os.environ.update({name: "1" for name in THREAD_VARIABLES})
 
 import numpy as np  # noqa: E402
 
-import benchmark as mill_benchmark  # noqa: E402  (tests/benchmark.py: machine lines, tables)
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))  # tests/tools/..
+sys.path[:0] = [ROOT, HERE]  # mill, and the benchmark's helpers, from any folder
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
+import benchmark as mill_benchmark  # noqa: E402  (tests/tools/benchmark.py: machine lines, tables)
+
 MESH = os.path.join(ROOT, "meshes", "drum.msh")
 
 # -------------------------------------------------------------- the scenes ---
@@ -298,7 +300,7 @@ def child(spec):
 
 
 def machine_lines():
-    """tests/benchmark.py's lines on the machine and software, and the MPI."""
+    """tests/tools/benchmark.py's lines on the machine and software, and the MPI."""
     lines = mill_benchmark.machine_lines()
     mpich = os.path.join(os.path.dirname(sys.executable), "mpichversion")
     if os.access(mpich, os.X_OK):
