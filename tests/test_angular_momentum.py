@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import mill
+from conftest import RHO
 
-RHO = 2500.0
 PARAM = [[1e8, 5.0], [3e5, 2.0, 0.5]]  # damped, frictional, with a spring
 
 

@@ -20,8 +20,7 @@ from PIL import Image  # noqa: E402
 import mill  # noqa: E402
 import millAnimate  # noqa: E402
 import millRun  # noqa: E402
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from conftest import MESHES, MILL_MESH  # noqa: E402
 
 N_GRAINS = 20
 HALF = 0.05
@@ -298,7 +297,7 @@ def test_showing_without_a_display_is_a_clear_error(result, capsys):
 def real_run(tmp_path_factory):
     """A real millRun.py run: 20 grains in the smooth drum, frames 0 to 3."""
     out = tmp_path_factory.mktemp("real") / "run"
-    assert millRun.main(["--mesh", os.path.join(ROOT, "meshes", "drum.msh"), "--grains", "20",
+    assert millRun.main(["--mesh", os.path.join(MESHES, "drum.msh"), "--grains", "20",
                          "--time", "0.01", "--frames", "3", "--out", str(out), "--quiet"]) == 0
     return out
 
@@ -409,7 +408,7 @@ def test_a_version_1_folder_replays_and_plots_without_observables(result, tmp_pa
 def real_sweep(tmp_path_factory):
     """A real millRun.py sweep: 3 speeds, 1 fill, very short runs."""
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    assert millRun.main(["--mesh", os.path.join(ROOT, "meshes", "mill.msh"), "--radius",
+    assert millRun.main(["--mesh", MILL_MESH, "--radius",
                          "4e-3", "5e-3", "--kn", "3e7", "--fill", "0.08", "--froude", "0.1",
                          "0.4", "1.2", "--time", "0.02", "--frames", "4", "--no-stress",
                          "--jobs", "2", "--quiet", "--out", str(out)]) == 0

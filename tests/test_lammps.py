@@ -36,7 +36,7 @@ import pytest
 
 import mill
 import millRun
-from conftest import MESHES, MILL_MESH, import_tool, polygon_drum
+from conftest import G, MESHES, MILL_MESH, RHO, import_tool, polygon_drum
 
 DRUM_MESH = os.path.join(MESHES, "drum.msh")
 
@@ -52,7 +52,7 @@ def lammps():
         pytest.skip(str(err))
 
 
-def scene(x0, r, ends, param, dt, omega=0.0, gravity=(0.0, 0.0), rotate=False, rho=2500.0):
+def scene(x0, r, ends, param, dt, omega=0.0, gravity=(0.0, 0.0), rotate=False, rho=RHO):
     """A meta dict (millRun.build_scene's keys that the engines read)."""
     r = np.asarray(r, dtype=float)
     return dict(segments=np.asarray(ends, dtype=float), radius=r, mass=rho * np.pi * r ** 2,
@@ -191,12 +191,12 @@ def test_grain_dragged_by_turning_drum_wall_matches_the_law_on_lammps_cylinder(
     # released 10 um above the wall: it touches after ~700 steps, once
     # LAMMPS' wall has its velocity (zero on step 0, from its angle's change)
     height = drum - r - 1e-5
-    x0, gravity = np.array([[0.01, -np.sqrt(height ** 2 - 1e-4)]]), np.array([0.0, -9.81])
+    x0, gravity = np.array([[0.01, -np.sqrt(height ** 2 - 1e-4)]]), np.array([0.0, -G])
     frames = list(range(0, 20001, 500))
     # the drum's polygon (its vertices on the circle), turning
     meta = scene(x0, [r], drum_ends(drum, 256), param, dt, omega, gravity)
     lmp = run_lammps(lammps, tmp_path, meta, frames, None, None)
-    reference = reference_grain_in_turning_circle(x0[0], (0.0, 0.0), 0.0, r, 2500.0, drum,
+    reference = reference_grain_in_turning_circle(x0[0], (0.0, 0.0), 0.0, r, RHO, drum,
                                                   omega, param, dt, frames[-1], gravity)
     reference = [tuple(np.atleast_2d(a) for a in reference[k - 1])
                  for k in frames[1:]]
@@ -240,10 +240,10 @@ def test_cylinder_effective_radius_makes_the_static_overlap_hertzian(lammps, tmp
     drum, r, dt = 0.05, 3e-3, 2e-6
     param = [1e7, 20.0, 3e5, 10.0, 0.3]
     meta = scene([[0.0, -drum + r + 1e-5]], [r], drum_ends(drum, 64), param, dt,
-                 gravity=(0.0, -9.81))
+                 gravity=(0.0, -G))
     x, _, _ = run_lammps(lammps, tmp_path, meta, [0, 100000], None, None)[-1]
     overlap = r - (drum - np.hypot(*x[0]))
-    expected = (meta["mass"][0] * 9.81 / param[0]) ** (2.0 / 3.0)
+    expected = (meta["mass"][0] * G / param[0]) ** (2.0 / 3.0)
     assert overlap == pytest.approx(expected, rel=1e-6)
 
 

@@ -11,10 +11,10 @@ import pytest
 
 import mill
 import millRun
+from conftest import MESHES, ROOT
+from conftest import MILL_MESH as MILL
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BOX = os.path.join(ROOT, "meshes", "box.msh")
-MILL = os.path.join(ROOT, "meshes", "mill.msh")
+BOX = os.path.join(MESHES, "box.msh")
 TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7",
         "--quiet"]
 

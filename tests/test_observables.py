@@ -19,11 +19,9 @@ import pytest
 
 import mill
 import millRun
-from conftest import MESHES, segment
+from conftest import G, MESHES, MILL_MESH, RHO, segment
 
-G = 9.81
 DRUM_MESH = f"{MESHES}/drum.msh"
-MILL_MESH = f"{MESHES}/mill.msh"
 
 
 # ------------------------------------------------------------------ scenes ---
@@ -124,7 +122,7 @@ def one_grain_on_a_tilted_floor(alpha, q, delta, dt0, kn, kt, r=3e-3, omega=0.0)
     n = np.array([-math.sin(alpha), math.cos(alpha)])
     floor = [segment(q - 0.01 * u, q + 0.01 * u)]
     x = np.array([q + (r - delta) * n])
-    sim = mill.Simulation(x, np.zeros((1, 2)), np.zeros(1), np.array([r]), 2500.0, floor,
+    sim = mill.Simulation(x, np.zeros((1, 2)), np.zeros(1), np.array([r]), RHO, floor,
                           [[kn, 0.0], [kt, 0.0, 0.5]], 1e-5, omega_wall=omega,
                           rotate_boundary=False,
                           history=([mill.WALL], [0], [0], [dt0]))
@@ -162,7 +160,7 @@ def test_motor_torque_sums_the_wall_contacts_only():
     y = -0.05 + r - delta
     x = np.array([[0.02, y], [0.02 + 2 * r - 1e-4, y]])  # pair overlap 1e-4 > delta
     floor = [segment((-0.1, -0.05), (0.1, -0.05))]
-    sim = mill.Simulation(x, np.zeros((2, 2)), np.zeros(2), np.full(2, r), 2500.0, floor,
+    sim = mill.Simulation(x, np.zeros((2, 2)), np.zeros(2), np.full(2, r), RHO, floor,
                           [[kn, 0.0], [1e4, 0.0, 0.5]], 1e-5)
     fn = kn * delta ** 1.5
     pair = np.abs(sim.contact.force[sim.contact.kind == mill.GRAIN]).max()

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import mill
+from conftest import RHO
 
-KN, RHO, R = 5e7, 2500.0, 3e-3
+KN, R = 5e7, 3e-3
 M_EFF = 0.5 * RHO * math.pi * R ** 2  # two equal grains
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import mill
+from conftest import RHO
 
 PARAM = [[1e7, 0.0], [1e4, 0.0, 0.5]]
 DT = 1e-5
@@ -25,7 +26,7 @@ def test_simulation_keeps_its_own_copy_of_the_radii():
     """Changing the caller's radius array afterwards must not desynchronise
     the radii from the masses, inertias and radius sums computed from them."""
     x, r = two_grains_on_a_floor()
-    sim = mill.Simulation(x, np.zeros((2, 2)), np.zeros(2), r, 2500.0, floor(), PARAM, DT)
+    sim = mill.Simulation(x, np.zeros((2, 2)), np.zeros(2), r, RHO, floor(), PARAM, DT)
     mass = sim.mass.copy()
     r[:] = 5e-3
     assert np.all(sim.r == 1e-3)
@@ -38,7 +39,7 @@ def test_fast_path_contacts_are_the_records_read_back():
     """sim.contact (Contacts) and sim.contacts() (the brief's records) are one
     contact set: reading the records back gives the same arrays."""
     x, r = two_grains_on_a_floor()
-    sim = mill.Simulation(x, np.array([[0.1, 0.0], [0.0, 0.0]]), np.zeros(2), r, 2500.0,
+    sim = mill.Simulation(x, np.array([[0.1, 0.0], [0.0, 0.0]]), np.zeros(2), r, RHO,
                           floor(), PARAM, DT)
     sim.step(20)
     c = sim.contact
@@ -56,7 +57,7 @@ def test_force_on_the_grains_is_the_sum_of_the_contact_forces():
     contact (the lever arm reaches the middle of the overlap)."""
     x, r = two_grains_on_a_floor()
     sim = mill.Simulation(x, np.array([[0.1, 0.0], [-0.05, 0.0]]), np.array([3.0, -2.0]), r,
-                          2500.0, floor(), PARAM, DT)
+                          RHO, floor(), PARAM, DT)
     sim.step(5)
     c = sim.contact
     expected = np.zeros((2, 2))
@@ -79,7 +80,7 @@ def test_neighbour_list_is_rebuilt_once_a_grain_has_moved_half_the_skin():
     x = np.array([[0.0, 0.05], [0.03, 0.05]])
     r = np.full(2, 1e-3)
     u = 1.0
-    sim = mill.Simulation(x, np.array([[u, 0.0], [0.0, 0.0]]), np.zeros(2), r, 2500.0,
+    sim = mill.Simulation(x, np.array([[u, 0.0], [0.0, 0.0]]), np.zeros(2), r, RHO,
                           floor(), PARAM, DT, gravity=(0.0, 0.0), skin=1e-3)
     steps_to_half_skin = round(0.5e-3 / (u * DT))  # 50
     sim.step(steps_to_half_skin - 2)
@@ -97,7 +98,7 @@ def test_turning_boundary_is_rebuilt_when_the_wall_arc_exceeds_the_skin():
     segments = [[[pts[k].copy(), pts[k + 1].copy()], [0.0, 0.0]] for k in range(sides)]
     x, r = np.array([[0.0, 0.0]]), np.array([1e-3])
     omega, skin = 2.0, 1e-3
-    sim = mill.Simulation(x, np.zeros((1, 2)), np.zeros(1), r, 2500.0, segments, PARAM, DT,
+    sim = mill.Simulation(x, np.zeros((1, 2)), np.zeros(1), r, RHO, segments, PARAM, DT,
                           gravity=(0.0, 0.0), omega_wall=omega, rotate_boundary=True, skin=skin)
     steps = round(skin / (sim.boundary.radius * omega * DT))  # 1000
     sim.step(steps - 2)
@@ -113,11 +114,11 @@ def test_history_given_as_contacts_or_as_columns_resumes_the_same_run():
     its (kind, i, j, dt) columns: both resume the same trajectory."""
     x, r = two_grains_on_a_floor()
     v0 = np.array([[0.1, 0.0], [0.0, 0.0]])
-    first = mill.Simulation(x, v0, np.zeros(2), r, 2500.0, floor(), PARAM, DT)
+    first = mill.Simulation(x, v0, np.zeros(2), r, RHO, floor(), PARAM, DT)
     first.step(30)
     resumed = []
     for history in (first.contact, first.history()):
-        sim = mill.Simulation(first.x, first.v, first.w, r, 2500.0, floor(), PARAM, DT,
+        sim = mill.Simulation(first.x, first.v, first.w, r, RHO, floor(), PARAM, DT,
                               time=first.time, history=history,
                               forces=(first.force, first.torque))
         sim.step(30)
@@ -133,7 +134,7 @@ def test_step_lists_and_the_fast_path_agree_with_omega_of_either_shape(omega_sha
     update must stay (n,), so the two paths still agree."""
     x, r = two_grains_on_a_floor()
     w = np.array([1.0, -1.0])
-    sim = mill.Simulation(x, np.zeros((2, 2)), w, r, 2500.0, floor(), PARAM, DT)
+    sim = mill.Simulation(x, np.zeros((2, 2)), w, r, RHO, floor(), PARAM, DT)
     c = []
     mill.detect_contacts(c, [], x, r, floor())
     f, t = mill.solve_contacts(c, np.zeros((2, 2)), w.reshape(omega_shape), r, floor(), PARAM,
@@ -151,7 +152,7 @@ def test_a_copied_simulation_steps_exactly_as_the_original(how):
     import pickle
     x, r = two_grains_on_a_floor()
     v0 = np.array([[0.1, -0.2], [0.0, 0.0]])
-    sim = mill.Simulation(x, v0, np.zeros(2), r, 2500.0, floor(), PARAM, DT,
+    sim = mill.Simulation(x, v0, np.zeros(2), r, RHO, floor(), PARAM, DT,
                           omega_wall=3.0, rotate_boundary=True)
     sim.step(20)
     twin = copy.deepcopy(sim) if how == "deepcopy" else pickle.loads(pickle.dumps(sim))
@@ -171,7 +172,7 @@ def test_default_skin_grows_for_fast_grains_without_changing_the_trajectory():
     chooses candidates; contacts and their history do not depend on it)."""
     from conftest import box_gas, square_box
     x, v, r, length = box_gas(100, 0.3, seed=3, speed=(3.0, 5.0))
-    args = (x, v, np.zeros(len(x)), r, 2500.0, square_box(length), [[1e10, 0.0], [3e6, 0.0, 0.5]],
+    args = (x, v, np.zeros(len(x)), r, RHO, square_box(length), [[1e10, 0.0], [3e6, 0.0, 0.5]],
             2e-6)
     fixed = mill.Simulation(*args, gravity=(0.0, 0.0), skin=0.6 * r.mean())
     adaptive = mill.Simulation(*args, gravity=(0.0, 0.0))
@@ -189,7 +190,7 @@ def test_default_skin_shrinks_back_when_the_grains_slow_down():
     """A list that lasts more than 4 * SKIN_STEPS steps shrinks the skin back
     to 0.6 mean radii (fewer candidates per step)."""
     x, r = two_grains_on_a_floor()
-    sim = mill.Simulation(x, np.array([[1e-3, 0.0], [0.0, 0.0]]), np.zeros(2), r, 2500.0,
+    sim = mill.Simulation(x, np.array([[1e-3, 0.0], [0.0, 0.0]]), np.zeros(2), r, RHO,
                           floor(), PARAM, DT, gravity=(0.0, 0.0))
     sim.skin = mill.SKIN_RADII[1] * r.mean()  # as if grown
     sim._build_neighbours()  # a build right after the last: would grow it

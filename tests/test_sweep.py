@@ -12,9 +12,9 @@ import pytest
 
 import mill
 import millRun
+from conftest import ROOT
+from conftest import MILL_MESH as MILL
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-MILL = os.path.join(ROOT, "meshes", "mill.msh")
 # 24 and 48 grains, a few hundred steps a run.
 TINY = ["--mesh", MILL, "--radius", "4e-3", "5e-3", "--kn", "3e7", "--no-stress",
         "--time", "0.02", "--frames", "4"]

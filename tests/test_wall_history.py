@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import mill
-from conftest import polygon_drum
+from conftest import G, RHO, polygon_drum
 
-R, RHO, G = 1e-3, 2500.0, 9.81
+R = 1e-3
 MASS = RHO * math.pi * R ** 2
 KN = 1e8
 # damped (e = 0.5, gt = gn/2), so that the springs settle to their static values
