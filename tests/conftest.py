@@ -138,9 +138,20 @@ def import_tool(name):
     return importlib.import_module(name)
 
 
-def load_frames(folder):
-    """Every frame of a result folder, in order, as dicts of arrays."""
+def load_meta(folder):
+    """A result folder's meta.npz as the file holds it, a dict of arrays
+    (unchecked: ``mill.read_meta`` is the module's checked reader)."""
+    with np.load(os.path.join(folder, "meta.npz")) as m:
+        return {k: m[k] for k in m.files}
+
+
+def load_frames(folder, meta=None):
+    """Every frame of a result folder, in order: as the files hold them,
+    dicts of arrays; or, given ``meta`` (``mill.read_meta``'s), each read and
+    checked against it by ``mill.read_frame``."""
     import mill
+    if meta is not None:
+        return [mill.read_frame(path, meta) for path in mill.list_frames(folder)]
     frames = []
     for path in mill.list_frames(folder):
         with np.load(path) as f:

@@ -11,17 +11,12 @@ import pytest
 
 import mill
 import millRun
-from conftest import MESHES, load_frames
+from conftest import MESHES, load_frames, load_meta
 from conftest import MILL_MESH as MILL
 
 BOX = os.path.join(MESHES, "box.msh")
 TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7",
         "--quiet", "--no-stress"]
-
-
-def load_meta(folder):
-    with np.load(os.path.join(folder, "meta.npz")) as m:
-        return {k: m[k] for k in m.files}
 
 
 def header(out):

@@ -20,7 +20,7 @@ from PIL import Image  # noqa: E402
 import mill  # noqa: E402
 import millAnimate  # noqa: E402
 import millRun  # noqa: E402
-from conftest import MESHES, MILL_MESH  # noqa: E402
+from conftest import MESHES, MILL_MESH, load_frames  # noqa: E402
 
 N_GRAINS = 20
 HALF = 0.05
@@ -372,7 +372,7 @@ def test_frames_past_99999_are_last_for_the_animation_and_for_resume(real_run, t
 def test_plot_shows_torque_power_and_angle_of_the_frames(real_run):
     import matplotlib.pyplot as plt
     meta = mill.read_meta(real_run)
-    frames = [mill.read_frame(p, meta) for p in mill.list_frames(real_run)]
+    frames = load_frames(real_run, meta)
     series = millAnimate.time_series(mill.list_frames(real_run), meta)
     fig, _ = millAnimate.make_series_figure(series, meta)
     torque_ax, angle_ax = fig.axes[2], fig.axes[3]

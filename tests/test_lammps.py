@@ -36,7 +36,7 @@ import pytest
 
 import mill
 import millRun
-from conftest import G, MESHES, MILL_MESH, RHO, import_tool, polygon_drum
+from conftest import G, MESHES, MILL_MESH, RHO, import_tool, load_frames, polygon_drum
 
 DRUM_MESH = os.path.join(MESHES, "drum.msh")
 
@@ -255,7 +255,7 @@ def test_lammps_run_writes_a_result_folder_that_reads_and_replays(lammps, tmp_pa
                 "--frames", "4", "--radius-classes", "2", "--out", str(out), "--quiet"]
         assert millRun.main(argv) == 0
         meta = mill.read_meta(str(out))
-        frames = [mill.read_frame(path, meta) for path in mill.list_frames(str(out))]
+        frames = load_frames(str(out), meta)
         assert len(frames) == 5
         assert np.isfinite(frames[-1]["x"]).all() and frames[-1]["n_contacts"] > 0
         assert mill.read_summary(str(out))["regime"] in mill.REGIMES
@@ -314,8 +314,7 @@ def test_prepared_files_run_on_two_ranks_and_collect_into_frames(lammps, tmp_pat
     assert millRun.main(argv + ["--collect", "--out", str(tmp_path / "cluster")]) == 0
     assert millRun.main(argv + ["--out", str(tmp_path / "here")]) == 0
     meta = mill.read_meta(str(tmp_path / "here"))
-    here, cluster = ([mill.read_frame(p, meta) for p in mill.list_frames(str(tmp_path / d))]
-                     for d in ("here", "cluster"))
+    here, cluster = (load_frames(str(tmp_path / d), meta) for d in ("here", "cluster"))
     assert len(here) == len(cluster) == 3
     # 60 grains falling freely at first: the two agree closely after 0.05 s
     assert np.abs(here[-1]["x"] - cluster[-1]["x"]).max() < 1e-6
@@ -333,7 +332,7 @@ def test_unstable_lammps_run_stops_with_a_message_and_valid_frames(lammps, tmp_p
     err = capsys.readouterr().err
     assert "smaller --dt" in err and "are valid" in err
     meta = mill.read_meta(str(out))
-    frames = [mill.read_frame(path, meta) for path in mill.list_frames(str(out))]
+    frames = load_frames(str(out), meta)
     assert 1 <= len(frames) < 41
     assert all(np.isfinite(f["x"]).all() for f in frames)
 

@@ -11,7 +11,7 @@ import pytest
 
 import mill
 import millRun
-from conftest import MESHES, ROOT
+from conftest import MESHES, ROOT, load_frames, load_meta
 from conftest import MILL_MESH as MILL
 
 BOX = os.path.join(MESHES, "box.msh")
@@ -20,13 +20,7 @@ TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3
 
 
 def load_run(folder):
-    with np.load(os.path.join(folder, "meta.npz")) as m:
-        meta = {k: m[k] for k in m.files}
-    frames = []
-    for path in mill.list_frames(folder):
-        with np.load(path) as f:
-            frames.append({k: f[k] for k in f.files})
-    return meta, frames
+    return load_meta(folder), load_frames(folder)
 
 
 def test_frames_hold_the_state_and_the_mill_turns_by_omega_t(tmp_path):
@@ -292,8 +286,7 @@ def test_frames_carry_the_observables_of_their_own_state(tmp_path):
                                 "--out", out]) == 0
     meta = mill.read_meta(out)
     mass, omega = meta["mass"], meta["omega"]
-    for path in mill.list_frames(out):
-        f = mill.read_frame(path, meta)
+    for f in load_frames(out, meta):
         com = (mass[:, None] * f["x"]).sum(axis=0) / mass.sum()
         assert f["com_x"] == pytest.approx(com[0], rel=1e-12, abs=1e-15)
         assert f["com_y"] == pytest.approx(com[1], rel=1e-12, abs=1e-15)

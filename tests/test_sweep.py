@@ -12,7 +12,7 @@ import pytest
 
 import mill
 import millRun
-from conftest import ROOT
+from conftest import ROOT, load_frames
 from conftest import MILL_MESH as MILL
 
 # 24 and 48 grains, a few hundred steps a run.
@@ -102,10 +102,8 @@ def test_an_interrupted_sweep_keeps_whole_frames_and_resume_finishes_it(tmp_path
     assert not os.path.exists(os.path.join(out, "sweep.csv"))
     for folder in folders:
         assert mill.read_summary(folder) is None
-        frames = mill.list_frames(folder)
+        frames = load_frames(folder, mill.read_meta(folder))
         assert 2 <= len(frames) < 31
-        for path in frames:
-            mill.read_frame(path, mill.read_meta(folder))
     assert millRun.main(args + ["--resume", "--quiet"]) == 0
     table = mill.read_sweep(out)
     assert len(table["run"]) == 2
