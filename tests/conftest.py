@@ -9,8 +9,10 @@ param ``[[kn, gn], [kt, gt, mu]]``, 2D disks per metre of depth with
 m = rho pi r^2 and I = m r^2 / 2.
 """
 
+import importlib
 import math
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ G = 9.81  # gravity, m/s^2
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MESHES = os.path.join(ROOT, "meshes")
 MILL_MESH = os.path.join(MESHES, "mill.msh")
+TOOLS = os.path.join(ROOT, "tests", "tools")  # the benchmarks and studies: scripts, not tests
 
 
 # ------------------------------------------------------------------- disks ---
@@ -127,9 +130,28 @@ def write_mesh(path, points, lines, dim=1):
         gmsh.finalize()
 
 
-def load_frames(folder):
-    """Every frame of a result folder, in order, as dicts of arrays."""
+def import_tool(name):
+    """The script ``tests/tools/<name>.py`` imported as a module, its folder
+    on ``sys.path`` as when it runs (the tools import one another)."""
+    if TOOLS not in sys.path:
+        sys.path.insert(0, TOOLS)
+    return importlib.import_module(name)
+
+
+def load_meta(folder):
+    """A result folder's meta.npz as the file holds it, a dict of arrays
+    (unchecked: ``mill.read_meta`` is the module's checked reader)."""
+    with np.load(os.path.join(folder, "meta.npz")) as m:
+        return {k: m[k] for k in m.files}
+
+
+def load_frames(folder, meta=None):
+    """Every frame of a result folder, in order: as the files hold them,
+    dicts of arrays; or, given ``meta`` (``mill.read_meta``'s), each read and
+    checked against it by ``mill.read_frame``."""
     import mill
+    if meta is not None:
+        return [mill.read_frame(path, meta) for path in mill.list_frames(folder)]
     frames = []
     for path in mill.list_frames(folder):
         with np.load(path) as f:

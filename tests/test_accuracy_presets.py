@@ -1,7 +1,7 @@
 """millRun's ``--accuracy bulk|collision``: the time step each preset sets,
 the header that names it, its refusal beside ``--dt``, and a scaled-down
 check that the coarse ``bulk`` step is stable (the full measurement of what
-each preset costs and buys is tests/study_accuracy.py, parts collision and
+each preset costs and buys is tests/tools/study_accuracy.py, parts collision and
 drum)."""
 
 import os
@@ -11,18 +11,12 @@ import pytest
 
 import mill
 import millRun
-from conftest import load_frames
+from conftest import MESHES, load_frames, load_meta
+from conftest import MILL_MESH as MILL
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-MILL = os.path.join(ROOT, "meshes", "mill.msh")
-BOX = os.path.join(ROOT, "meshes", "box.msh")
+BOX = os.path.join(MESHES, "box.msh")
 TINY = ["--mesh", MILL, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7",
         "--quiet", "--no-stress"]
-
-
-def load_meta(folder):
-    with np.load(os.path.join(folder, "meta.npz")) as m:
-        return {k: m[k] for k in m.files}
 
 
 def header(out):

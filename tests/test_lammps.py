@@ -17,7 +17,7 @@ relative (in fact to round-off).  What remains different, each tested here:
 * radius classes: LAMMPS' Hertz coefficient follows the radii per pair of
   atom types only (millRun.radius_classes, its bound checked here).
 * statistics: the drum at two speeds and the lifter mill agree within three
-  standard errors (tests/study_lammps.py runs longer windows, and four
+  standard errors (tests/tools/study_lammps.py runs longer windows, and four
   scenes, for the README's table).
 * the run itself: the result folder reads and replays, --prepare and
   --collect on two ranks, the lifter mill on two ranks, refusals, an
@@ -36,7 +36,7 @@ import pytest
 
 import mill
 import millRun
-from conftest import MESHES, MILL_MESH, polygon_drum
+from conftest import G, MESHES, MILL_MESH, RHO, import_tool, load_frames, polygon_drum
 
 DRUM_MESH = os.path.join(MESHES, "drum.msh")
 
@@ -52,7 +52,7 @@ def lammps():
         pytest.skip(str(err))
 
 
-def scene(x0, r, ends, param, dt, omega=0.0, gravity=(0.0, 0.0), rotate=False, rho=2500.0):
+def scene(x0, r, ends, param, dt, omega=0.0, gravity=(0.0, 0.0), rotate=False, rho=RHO):
     """A meta dict (millRun.build_scene's keys that the engines read)."""
     r = np.asarray(r, dtype=float)
     return dict(segments=np.asarray(ends, dtype=float), radius=r, mass=rho * np.pi * r ** 2,
@@ -199,12 +199,12 @@ def test_grain_dragged_by_turning_drum_wall_matches_the_law_on_lammps_cylinder(
     # released 10 um above the wall: it touches after ~700 steps, once
     # LAMMPS' wall has its velocity (zero on step 0, from its angle's change)
     height = drum - r - 1e-5
-    x0, gravity = np.array([[0.01, -np.sqrt(height ** 2 - 1e-4)]]), np.array([0.0, -9.81])
+    x0, gravity = np.array([[0.01, -np.sqrt(height ** 2 - 1e-4)]]), np.array([0.0, -G])
     frames = list(range(0, 20001, 500))
     # the drum's polygon (its vertices on the circle), turning
     meta = scene(x0, [r], drum_ends(drum, 256), param, dt, omega, gravity)
     lmp = run_lammps(lammps, tmp_path, meta, frames, None, None)
-    reference = reference_grain_in_turning_circle(x0[0], (0.0, 0.0), 0.0, r, 2500.0, drum,
+    reference = reference_grain_in_turning_circle(x0[0], (0.0, 0.0), 0.0, r, RHO, drum,
                                                   omega, param, dt, frames[-1], gravity)
     reference = [tuple(np.atleast_2d(a) for a in reference[k - 1])
                  for k in frames[1:]]
@@ -248,10 +248,10 @@ def test_cylinder_effective_radius_makes_the_static_overlap_hertzian(lammps, tmp
     drum, r, dt = 0.05, 3e-3, 2e-6
     param = [1e7, 20.0, 3e5, 10.0, 0.3]
     meta = scene([[0.0, -drum + r + 1e-5]], [r], drum_ends(drum, 64), param, dt,
-                 gravity=(0.0, -9.81))
+                 gravity=(0.0, -G))
     x, _, _ = run_lammps(lammps, tmp_path, meta, [0, 100000], None, None)[-1]
     overlap = r - (drum - np.hypot(*x[0]))
-    expected = (meta["mass"][0] * 9.81 / param[0]) ** (2.0 / 3.0)
+    expected = (meta["mass"][0] * G / param[0]) ** (2.0 / 3.0)
     assert overlap == pytest.approx(expected, rel=1e-6)
 
 
@@ -263,7 +263,7 @@ def test_lammps_run_writes_a_result_folder_that_reads_and_replays(lammps, tmp_pa
                 "--frames", "4", "--radius-classes", "2", "--out", str(out), "--quiet"]
         assert millRun.main(argv) == 0
         meta = mill.read_meta(str(out))
-        frames = [mill.read_frame(path, meta) for path in mill.list_frames(str(out))]
+        frames = load_frames(str(out), meta)
         assert len(frames) == 5
         assert np.isfinite(frames[-1]["x"]).all() and frames[-1]["n_contacts"] > 0
         assert mill.read_summary(str(out))["regime"] in mill.REGIMES
@@ -285,7 +285,7 @@ def test_lammps_refuses_what_it_cannot_run(lammps, tmp_path, capsys):
 
 # (scene, Froude number, LAMMPS options): the drum at two speeds, the lifter
 # mill at one, with 4 radius classes (kn within 2 %) to keep its 7 wall fixes
-# per class cheap; tests/study_lammps.py runs all four for longer.
+# per class cheap; tests/tools/study_lammps.py runs all four for longer.
 STATISTICS = [("drum", 0.1, ()), ("drum", 0.5, ()), ("mill", 0.3, ("--radius-classes", "4"))]
 
 
@@ -295,7 +295,7 @@ def test_bulk_statistics_agree_with_lammps(lammps, scene, froude, lammps_extra):
     energy, mean spin and number of contacts agree within 3 standard errors
     (12 comparisons here: at 2 standard errors, agreeing engines would fail
     one of them half the time; at 3, about 3 % of the time)."""
-    import study_lammps
+    study_lammps = import_tool("study_lammps")
     result = study_lammps.compare(study_lammps.SCENES[scene], froude, 1.0, 1.0,
                                   lammps_extra=lammps_extra)
     for name, (m1, e1, m2, e2, z) in result.items():
@@ -322,8 +322,7 @@ def test_prepared_files_run_on_two_ranks_and_collect_into_frames(lammps, tmp_pat
     assert millRun.main(argv + ["--collect", "--out", str(tmp_path / "cluster")]) == 0
     assert millRun.main(argv + ["--out", str(tmp_path / "here")]) == 0
     meta = mill.read_meta(str(tmp_path / "here"))
-    here, cluster = ([mill.read_frame(p, meta) for p in mill.list_frames(str(tmp_path / d))]
-                     for d in ("here", "cluster"))
+    here, cluster = (load_frames(str(tmp_path / d), meta) for d in ("here", "cluster"))
     assert len(here) == len(cluster) == 3
     # 60 grains falling freely at first: the two agree closely after 0.05 s
     assert np.abs(here[-1]["x"] - cluster[-1]["x"]).max() < 1e-6
@@ -341,7 +340,7 @@ def test_unstable_lammps_run_stops_with_a_message_and_valid_frames(lammps, tmp_p
     err = capsys.readouterr().err
     assert "smaller --dt" in err and "are valid" in err
     meta = mill.read_meta(str(out))
-    frames = [mill.read_frame(path, meta) for path in mill.list_frames(str(out))]
+    frames = load_frames(str(out), meta)
     assert 1 <= len(frames) < 41
     assert all(np.isfinite(f["x"]).all() for f in frames)
 

@@ -3,7 +3,7 @@ to the next of a smooth wall, so the wall's friction does not depend on how
 finely the boundary is cut; a grain that jumps to a wall at a sharp corner
 starts afresh (mill.py's conventions, "the same wall contact").  At the end,
 the consequence in bulk: a drum's statistics do not depend on its polygon
-(the long version is ``tests/study_accuracy.py``, part 4)."""
+(the long version is ``tests/tools/study_accuracy.py``, part 4)."""
 
 import functools
 import math
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import mill
-from conftest import polygon_drum
+from conftest import G, RHO, polygon_drum
 
-R, RHO, G = 1e-3, 2500.0, 9.81
+R = 1e-3
 MASS = RHO * math.pi * R ** 2
 KN = 1e8
 # damped (e = 0.5, gt = gn/2), so that the springs settle to their static values
