@@ -69,7 +69,7 @@ exec) stays below the child's own.
 * default scene: ``millRun.py``'s default scene (``meshes/mill.msh``, the
   lifter mill with its default grains and time step, segments turned every
   step), built with ``millRun.build_scene(millRun.parse_args([]))`` and
-  ``millRun.make_simulation``, spun up from rest in the child for
+  ``mill.Simulation.from_scene``, spun up from rest in the child for
   ``SCENE_SPINUP`` steps (a few seconds, so not cached), then ``--steps``
   fast-path steps timed (median of ``--repeats``) and ``SCENE_LIST_STEPS``
   steps of ``sim.step(k, brief_api=True)``, the list loop of
@@ -621,10 +621,14 @@ def default_scene(spinup):
     """millRun's default scene as a Simulation spun up from rest for
     ``spinup`` steps, and its meta data."""
     millrun = millrun_module()
-    meta = millrun.build_scene(millrun.parse_args([]))
-    x0 = meta.pop("x0")
-    n = len(meta["radius"])
-    sim = millrun.make_simulation(meta, x0, np.zeros((n, 2)), np.zeros(n), 0.0)
+    built = millrun.build_scene(millrun.parse_args([]))
+    if isinstance(built, tuple):  # (mill.Scene, mill.State), since the house's second pass
+        meta, start = built
+        sim = millrun.mill.Simulation.from_scene(meta, start)
+    else:  # (an older tree's millRun, --mill: the meta dict with the start's x0)
+        x0 = built.pop("x0")
+        meta, n = built, len(built["radius"])
+        sim = millrun.make_simulation(meta, x0, np.zeros((n, 2)), np.zeros(n), 0.0)
     sim.step(spinup)
     return sim, meta
 

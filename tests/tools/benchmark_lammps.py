@@ -74,7 +74,7 @@ and ``--no-stress``.
   on a second core if there is one free, so it shows on the wall clock
   mostly where cores are short (as LAMMPS' loop time growing).
 * frame work s: the Python time of the frames in the child
-  (``Simulation.observables``, ``millRun.frame_arrays``, ``mill.write_frame``,
+  (``Simulation.observables``, ``mill.frame_arrays``, ``mill.write_frame``,
   and for LAMMPS ``millRun.read_dump``, ``millRun.LammpsState``,
   ``check_lammps_state``), timed by wrapping those functions.
 
@@ -184,7 +184,8 @@ def scene_dt(scene):
                                repr(rmax), "--no-stress"] + SCENES[scene]["options"])
     if SCENES[scene]["packed"]:
         millRun.lattice_inside = packed_lattice
-    return float(millRun.build_scene(args)["dt"])
+    scene, _ = millRun.build_scene(args)
+    return float(scene.dt)
 
 
 # ----------------------------------------------------------- one run (child) ---
@@ -226,7 +227,7 @@ def run_one(spec):
     if SCENES[spec["scene"]]["packed"]:
         millRun.lattice_inside = packed_lattice
     frames = [0.0]
-    millRun.frame_arrays = timed(millRun.frame_arrays, frames)
+    mill.frame_arrays = timed(mill.frame_arrays, frames)
     mill.write_frame = timed(mill.write_frame, frames)
     mill.Simulation.observables = timed(mill.Simulation.observables, frames)
     millRun.read_dump = timed(millRun.read_dump, frames)

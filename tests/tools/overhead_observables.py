@@ -31,11 +31,11 @@ import millRun  # noqa: E402
 def timed_run(argv, record):
     """CPU time (s) of millRun.main(argv), with or without the observables,
     and the last line it printed."""
-    observables, summarize = mill.Simulation.observables, millRun.summarize
+    observables, summarize = mill.Simulation.observables, mill.run_summary
     if not record:
         constant = dict.fromkeys(mill.OBSERVABLE_KEYS, 0.0)
         mill.Simulation.observables = lambda sim: constant
-        millRun.summarize = lambda folder, meta, last: dict(
+        mill.run_summary = lambda folder, scene, last: dict(
             format_version=mill.FORMAT_VERSION, window=[0.0, 0.0], frames=0, blocks=0,
             observables=list(mill.OBSERVABLE_KEYS), mean=[0.0] * 10,
             standard_error=[0.0] * 10, regime="at rest")
@@ -45,7 +45,7 @@ def timed_run(argv, record):
             assert millRun.main(argv) == 0
         return time.process_time() - start, out.getvalue().splitlines()[-1]
     finally:
-        mill.Simulation.observables, millRun.summarize = observables, summarize
+        mill.Simulation.observables, mill.run_summary = observables, summarize
 
 
 def main():
