@@ -74,7 +74,7 @@ Contents, in the order data flows (each section's public functions first)
 -------------------------------------------------------------------------
 speed idioms      the few NumPy habits the hot path relies on, explained once
 geometry          set_segments, set_angular_velocity, segment_arrays,
-                  rotate_points, points_inside; segment frames and distances
+                  rotate_points, points_inside; segment axes and distances
 neighbour search  grain_pairs, wall_pairs: sorted cell binning
 contacts          detect_contacts; touching pairs, polygon corners, the
                   tangential history's lookup, records <-> ``Contacts``
@@ -84,15 +84,19 @@ contact law       hertz_kelvin_voigt_coulomb = hertz_dashpot_normal_force +
                   calibration of gn, kt and dt from it
 forces            solve_contacts; relative velocity, force vectors, sums,
                   the walls' power
-integration       step_lists (the list API's loop), then Simulation with its
-                  Boundary and NeighbourList
+integration       step_lists (the list API's loop), then Simulation and its
+                  parts: Boundary, NeighbourList, StateMeasures (energies,
+                  observables, energy check: both engines'), StepChecks (handed
+                  each step's StepForces), ListStepper (the list-API mode)
 stress            compute_stress_tensor, stress_grid
 diagnostics       energies, largest overlap
 observables       motor torque and power, angles of repose, free-flight and
                   co-rotating fractions, flow regime, block averages
 result format     the result folder millRun writes and millAnimate reads (meta,
-                  frames, a run's summary, a sweep's table): keys, atomic
-                  writes, strict reads (ResultError)
+                  frames, a run's summary, a sweep's table): keys, the Scene
+                  and State types, atomic writes, strict reads (ResultError),
+                  and the code that fills it (frame_arrays, run_summary,
+                  sweep_row, the Froude number)
 validation        the checks at the API's edge
 """
 
@@ -132,18 +136,19 @@ __all__ = [
     "summary_path", "write_summary", "read_summary", "write_sweep", "read_sweep",
     "PROVENANCE_KEYS", "UNRECORDED", "Scene", "State", "read_scene", "froude_number",
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
-    "sweep_row", "normal_tangential", "nearest_segments", "segment_frames",
+    "sweep_row", "normal_tangential", "nearest_segments", "segment_axes",
 ]
 
 
 GRAIN, WALL = 0, 1
 
 
-Contacts = collections.namedtuple("Contacts", "kind i j dn dt normal force")
+Contacts = collections.namedtuple("Contacts", "kind i j dn displacement normal force")
 Contacts.__doc__ = """A set of contacts as arrays, one row per contact, with the fields of
 the brief's record: ``kind`` (q,) GRAIN or WALL, ``i`` (q,) grain, ``j`` (q,)
-grain or segment, ``dn`` (q,) signed gap (m), ``dt`` (q,) tangential
-displacement (m), ``normal`` (q, 2), ``force`` (q, 2) on grain i (N/m).
+grain or segment, ``dn`` (q,) signed gap (m), ``displacement`` (q,)
+tangential displacement (m, the record's ``dt``), ``normal`` (q, 2),
+``force`` (q, 2) on grain i (N/m).
 
 The one contact-array type: ``detect_contacts`` builds its records from it,
 records are read back into it, ``Simulation.contact`` is one, and stress,
@@ -337,15 +342,15 @@ def points_inside(points, ends):
     return inside
 
 
-def segment_frames(ends):
+def segment_axes(ends):
     """Per segment (q, 2, 2): start point, direction and 1/length^2, the
     arrays ``_offsets_from_segments`` works with, as a tuple (ax, ay, abx, aby,
     inv_length2); a zero-length segment gets inv_length2 = 0 (a point)."""
-    return _frames_of(ends[:, :, 0], ends[:, :, 1])
+    return _axes_of(ends[:, :, 0], ends[:, :, 1])
 
 
-def _frames_of(x, y):
-    """``segment_frames`` of segments given by the x and y coordinates
+def _axes_of(x, y):
+    """``segment_axes`` of segments given by the x and y coordinates
     (q, 2) of their two ends."""
     ax, ay = x[:, 0], y[:, 0]
     abx, aby = x[:, 1] - ax, y[:, 1] - ay
@@ -356,11 +361,11 @@ def _frames_of(x, y):
     return ax, ay, abx, aby, inv_length2
 
 
-def _offsets_from_segments(points, frames, out=None):
-    """The vectors (q, 2) from the closest points of segments (``segment_frames``)
+def _offsets_from_segments(points, axes, out=None):
+    """The vectors (q, 2) from the closest points of segments (``segment_axes``)
     to points (q, 2), pairwise, written into ``out`` when given, and the
     segment parameter s (q,) in [0, 1] of each closest point."""
-    ax, ay, abx, aby, inv_length2 = frames
+    ax, ay, abx, aby, inv_length2 = axes
     s = ((points[:, 0] - ax) * abx + (points[:, 1] - ay) * aby) * inv_length2
     np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)  # a clip (see speed idioms)
     d = np.empty_like(points) if out is None else out
@@ -518,7 +523,7 @@ def wall_pairs(x, r, ends, reach=0.0):
     order = grid.bin(cx * grid.shape[1] + cy)
     g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
     k = k.take(order.take(position))
-    d, _ = _offsets_from_segments(_take(x, g), segment_frames(_take(ends, k)))
+    d, _ = _offsets_from_segments(_take(x, g), segment_axes(_take(ends, k)))
     dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
     close = _indices(dist < r.take(g) + reach)
     g, k = g.take(close), k.take(close)
@@ -532,7 +537,7 @@ def nearest_segments(points, ends):
     indices (q,), -1 where none is that close."""
     reach = float(np.hypot(*(ends[:, 1] - ends[:, 0]).T).max())
     g, k = wall_pairs(points, np.full(len(points), reach), ends)
-    gap, _ = _offsets_from_segments(points[g], segment_frames(ends[k]))
+    gap, _ = _offsets_from_segments(points[g], segment_axes(ends[k]))
     order = np.lexsort((gap[:, 0] ** 2 + gap[:, 1] ** 2, g))  # per point, nearest first
     first = np.ones(len(order), dtype=bool)
     first[1:] = g[order][1:] != g[order][:-1]
@@ -625,7 +630,7 @@ def detect_contacts(c, cold, x, r, s):
     g, k = wall_pairs(x, r, ends)
     vertex = _vertex_ids(ends)
     rows, ng, gap, normal = touching_contacts(
-        x, i, j, g, segment_frames(_take(ends, k)),
+        x, i, j, g, segment_axes(_take(ends, k)),
         np.concatenate([r.take(i) + r.take(j), r.take(g)]), corner_table(g, k, vertex, ends))
     kind = _kinds(ng, len(rows) - ng)
     a = np.concatenate([i, g]).take(rows)
@@ -642,7 +647,7 @@ def detect_contacts(c, cold, x, r, s):
             return np.array([cold[q][3] for q in old_wall.take(rows).tolist()],
                             dtype=float).reshape(-1, 2)
         rows, carried = _carry_along_wall(a[ng:], b[ng:], wall_normal, old.i.take(old_wall),
-                                          old.j.take(old_wall), old.dt.take(old_wall),
+                                          old.j.take(old_wall), old.displacement.take(old_wall),
                                           old_normal_of, vertex)
         tangential[ng + rows] = carried
     contacts = Contacts(kind, a, b, gap, tangential, normal, None)
@@ -650,7 +655,7 @@ def detect_contacts(c, cold, x, r, s):
     c.extend(_records(contacts))
 
 
-def touching_contacts(x, i, j, g, frames, radius_sum, corners):
+def touching_contacts(x, i, j, g, axes, radius_sum, corners):
     """The touching ones among candidate contacts in block order: the grain
     pairs (i, j), then the grain-segment pairs (g, segment), without the
     duplicates that a polygon's corners would give.
@@ -658,8 +663,8 @@ def touching_contacts(x, i, j, g, frames, radius_sum, corners):
     Parameters
     ----------
     x : (n, 2) positions, m.  i, j : (p,) candidate grain pairs.
-    g : (pw,) grains of the grain-segment candidates; frames : the
-        ``segment_frames`` of their segments.
+    g : (pw,) grains of the grain-segment candidates; axes : the
+        ``segment_axes`` of their segments.
     radius_sum : (p + pw,) r_i + r_j of the pairs, then r_g, m.
     corners : the grain-segment candidates' ``corner_table``.
 
@@ -672,7 +677,7 @@ def touching_contacts(x, i, j, g, frames, radius_sum, corners):
     p = len(i)
     d = np.empty((p + len(g), 2))  # from j (or the closest point) to i
     np.subtract(_take(x, i), _take(x, j), out=d[:p])
-    s = _offsets_from_segments(_take(x, g), frames, out=d[p:])[1]
+    s = _offsets_from_segments(_take(x, g), axes, out=d[p:])[1]
     dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
     gap = dist - radius_sum
     touching = gap < 0
@@ -688,8 +693,8 @@ def touching_contacts(x, i, j, g, frames, radius_sum, corners):
     else:  # (a defined direction where a centre lies on the other's centre or segment)
         walls = rows[ng:] - p
         normal = np.concatenate([_unit(d[:ng], dist[:ng]),
-                                 _unit(d[ng:], dist[ng:], frames[2].take(walls),
-                                       frames[3].take(walls))])
+                                 _unit(d[ng:], dist[ng:], axes[2].take(walls),
+                                       axes[3].take(walls))])
     return rows, ng, gap.take(rows), normal
 
 
@@ -785,7 +790,7 @@ def _carried_displacement(old, kind, a, b, n, nseg):
     lookup (sort + searchsorted)."""
     if len(old.kind) == 0 or len(kind) == 0:
         return np.zeros(len(kind))
-    return _lookup(_contact_keys(old.kind, old.i, old.j, n, nseg), old.dt,
+    return _lookup(_contact_keys(old.kind, old.i, old.j, n, nseg), old.displacement,
                    _contact_keys(kind, a, b, n, nseg))
 
 
@@ -808,7 +813,7 @@ def _member(a, b):
     return sb.take(pos) == a
 
 
-def _carry_along_wall(g, k, normal, old_g, old_k, old_dt, old_normal_of, vertex):
+def _carry_along_wall(g, k, normal, old_g, old_k, old_displacement, old_normal_of, vertex):
     """The tangential displacements that the wall contacts starting at this
     step take from contacts that ended at this step: the same contact, moved
     from one segment of a smooth wall to the next (see the conventions).
@@ -818,7 +823,7 @@ def _carry_along_wall(g, k, normal, old_g, old_k, old_dt, old_normal_of, vertex)
     Parameters
     ----------
     g, k : (q,) the wall contacts now (grain, segment); normal : (q, 2).
-    old_g, old_k, old_dt : (p,) the wall contacts of the previous step and
+    old_g, old_k, old_displacement : (p,) the wall contacts of the previous step and
         their displacements, m.
     old_normal_of : a function of indices into old_g giving those contacts'
         normals at the previous step, (e, 2): only the ended ones are asked
@@ -837,11 +842,11 @@ def _carry_along_wall(g, k, normal, old_g, old_k, old_dt, old_normal_of, vertex)
     started, ended = changed
     rows, carried = _same_wall_contacts(
         g.take(started), k.take(started), _take(normal, started), old_g.take(ended),
-        old_k.take(ended), old_normal_of(ended), old_dt.take(ended), vertex)
+        old_k.take(ended), old_normal_of(ended), old_displacement.take(ended), vertex)
     return started.take(rows), carried
 
 
-def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_dt, vertex):
+def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_displacement, vertex):
     """Which started wall contacts are ended ones moved on (``_carry_along_wall``).
 
     A started contact (grain g on segment k, unit normal ``normal``) takes
@@ -854,7 +859,7 @@ def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_dt, vertex):
     Parameters
     ----------
     g, k : (q,) started wall contacts; normal : (q, 2).
-    old_g, old_k, old_dt : (p,) ended wall contacts and their displacements
+    old_g, old_k, old_displacement : (p,) ended wall contacts and their displacements
         (m); old_normal : (p, 2) their normals at the previous step.
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
 
@@ -886,7 +891,7 @@ def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_dt, vertex):
     started, ended = started.take(best), ended.take(best)
     first = np.ones(len(started), dtype=bool)
     first[1:] = started[1:] != started[:-1]
-    return started[first], old_dt.take(ended[first])
+    return started[first], old_displacement.take(ended[first])
 
 
 def _contact_keys(kind, a, b, n, nseg):
@@ -945,9 +950,9 @@ def _records(contacts):
     ``force`` None every record gets the read-only ``_ZERO_FORCE``."""
     global _LAST_NORMALS
     with _GcPaused():
-        kind, a, b, dn, dt, normal, force = contacts
+        kind, a, b, dn, displacement, normal, force = contacts
         pairs = np.stack([a, b], axis=1).tolist()
-        disp = np.stack([dn, dt], axis=1).tolist()
+        disp = np.stack([dn, displacement], axis=1).tolist()
         normal_rows = list(normal)
         force_rows = itertools.repeat(_ZERO_FORCE) if force is None else list(force)
         records = list(map(list, zip(kind.tolist(), pairs, disp, normal_rows, force_rows)))
@@ -1289,7 +1294,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     ng = len(gi)
     u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, v, spin, r, seg_velocity)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
-        -dn, contacts.dt.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
+        -dn, contacts.displacement.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
     wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
     force = wrench[:2].T
     record_force = np.empty((len(c), 2))
@@ -1568,9 +1573,9 @@ class Boundary:
             self._ends = None
             _rigid_velocity((self.x, self.y), self.omega, out=self.velocity)
 
-    def frames(self, segments):
-        """``segment_frames`` of the segments (q,) where they are now."""
-        return _frames_of(_take(self.x, segments), _take(self.y, segments))
+    def axes(self, segments):
+        """``segment_axes`` of the segments (q,) where they are now."""
+        return _axes_of(_take(self.x, segments), _take(self.y, segments))
 
     def travel(self, duration):
         """An upper bound of how far any wall point moves in ``duration``
@@ -1607,7 +1612,7 @@ class NeighbourList:
         velocities (``body_velocities``): j, or n + k for segment k.
     radius_sum : (p + pw,) r_i + r_j, then r_g, m.
     corners : the grain-segment pairs' ``corner_table``.
-    frames : ``segment_frames`` of the segments k (for fixed segments).
+    axes : ``segment_axes`` of the segments k (for fixed segments).
     displacement : (p + pw,) tangential displacements, m.
     moved : an upper bound of the largest grain displacement since the
         build, m (``moved_by``).
@@ -1626,7 +1631,7 @@ class NeighbourList:
         self.partner = np.concatenate([j, k + n])
         self.radius_sum = np.concatenate([r.take(i) + r.take(j), r.take(g)])
         self.corners = corner_table(g, k, boundary.vertex, boundary.ends)
-        self.frames = segment_frames(_take(boundary.ends, k))
+        self.axes = segment_axes(_take(boundary.ends, k))
         self.displacement = np.zeros(len(self.a))
         if history is not None:
             self.displacement = _carried_displacement(history, self.kind, self.a, self.b,
@@ -1653,9 +1658,9 @@ class NeighbourList:
         self.moved = math.sqrt(float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()))
         return 2.0 * self.moved + travel > self.skin
 
-    def wall_frames(self, boundary):
-        """``segment_frames`` of the candidates' segments where they are now."""
-        return boundary.frames(self.k) if boundary.rotates else self.frames
+    def wall_axes(self, boundary):
+        """``segment_axes`` of the candidates' segments where they are now."""
+        return boundary.axes(self.k) if boundary.rotates else self.axes
 
     def keep_displacements(self, rows, displacement):
         """Store the advanced tangential displacements of the touching
@@ -1676,7 +1681,7 @@ class NeighbourList:
         old_first = _first_wall(old)
         old_normal = old.normal[old_first:]
         rows, carried = _carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
-                                          old.dt[old_first:],
+                                          old.displacement[old_first:],
                                           lambda ended: _take(old_normal, ended), vertex)
         displacement[first + rows] = carried
 
@@ -1727,7 +1732,7 @@ class StateMeasures:
         return potential_energy(self.mass, self.x, self.gravity)
 
     def elastic_energy(self):
-        return elastic_energy(self.contact.dn, self.contact.dt, self.kn, self.kt)
+        return elastic_energy(self.contact.dn, self.contact.displacement, self.kn, self.kt)
 
     def total_energy(self):
         return (self.kinetic_energy() + self.rotational_energy() + self.potential_energy()
@@ -1913,7 +1918,7 @@ class ListStepper:
             contact = _record_arrays(self.records)
             first = _first_wall(contact)
             k = contact.j[first:]
-            axes = None if boundary.inside_side is None else boundary.frames(k)[2:4]
+            axes = None if boundary.inside_side is None else boundary.axes(k)[2:4]
             power = (0.0 if sim.omega_wall == 0.0 else
                      wall_power(contact.force[first:], _take(boundary.velocity, k)))
             sim.neighbours.moved_by(sim.checks.speed(sim.v, sim.dt, sim.steps, sim.time))
@@ -1933,8 +1938,8 @@ class Simulation(StateMeasures):
     ``_relative_velocity``, the contact law, ``contact_wrenches``,
     ``sum_wrenches``), the segments being extra rows of the tables of body
     velocities: a step's fixed cost is some 300 NumPy operations whatever the
-    number of grains (the README's Speed section).  ``from_scene(scene,
-    state)`` builds one from the result format's ``Scene`` and ``State``.
+    number of grains (the README's Speed section).  ``from_scene`` builds one
+    from the result format's ``Scene`` and ``State``.
 
     Parameters
     ----------
@@ -1950,11 +1955,10 @@ class Simulation(StateMeasures):
     skin : neighbour-list skin, m.  Default: adaptive (``adapted_skin``), from
         0.6 mean radii.  The trajectories do not depend on it, to the bit.
     time, step : simulated time (s) and step count of the given state (the
-        boundary is ``segments`` turned by omega_wall*time).
-    history, forces : for a resumed run, the tangential history (``Contacts``
-        or ``(kind, i, j, dt)``) and the forces ``(force, torque)`` of the
-        state.  dissipated_energy : what the run had dissipated before the
-        state, J/m (energy0 = the state's energy + this).
+        boundary is ``segments`` turned by omega_wall*time).  history, forces,
+        dissipated_energy : for a resumed run, the tangential history
+        (``Contacts`` or ``(kind, i, j, dt)``), the forces ``(force, torque)``
+        of the state and what the run had dissipated before it, J/m.
     overlap_limit : largest overlap, as a fraction of the smaller radius: a
         start state beyond it is refused, a run that reaches it stopped.
 
@@ -1965,8 +1969,8 @@ class Simulation(StateMeasures):
         ``body_velocities``; assigning to them copies into those).
     force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
     contact : ``Contacts`` of the current state, grain pairs first.
-    boundary, neighbours, checks : the parts above.  time (s), steps,
-    rebuilds (neighbour-list builds), energy0 and wall_work (J/m).
+    boundary, neighbours, checks : the parts above.  time (s), steps, rebuilds
+    (neighbour-list builds), energy0 and wall_work (J/m).
     """
 
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
@@ -2124,18 +2128,17 @@ class Simulation(StateMeasures):
         self.rebuilds += 1
 
     def history(self):
-        """The tangential history of the current contacts, (kind, i, j, dt):
-        columns of ``contact`` (a pair that does not touch has none)."""
+        """The current contacts' tangential history, (kind, i, j, dt) columns."""
         c = self.contact
-        return c.kind, c.i, c.j, c.dt
+        return c.kind, c.i, c.j, c.displacement
 
     def _contact_forces(self, commit=True):
         """The ``StepForces`` of the current positions; ``commit`` stores the
         advanced tangential displacements (the start state's forces do not
         advance them)."""
         nl = self.neighbours
-        frames = nl.wall_frames(self.boundary)
-        rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g, frames,
+        candidate_axes = nl.wall_axes(self.boundary)
+        rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g, candidate_axes,
                                                  nl.radius_sum, nl.corners)
         a, b, partner = nl.a.take(rows), nl.b.take(rows), nl.partner.take(rows)
         displacement = nl.displacement.take(rows)
@@ -2155,8 +2158,8 @@ class Simulation(StateMeasures):
         contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force)
         axes = None
         if self.boundary.inside_side is not None and ng < len(rows):
-            walls = rows[ng:] - nl.grain_pairs  # the step's frames, at the wall contacts
-            axes = frames[2].take(walls), frames[3].take(walls)
+            walls = rows[ng:] - nl.grain_pairs  # the candidates' axes, at the wall contacts
+            axes = candidate_axes[2].take(walls), candidate_axes[3].take(walls)
         power = 0.0  # (the partners of the wall contacts are their segments)
         if self.omega_wall != 0.0:
             power = wall_power(force[ng:], velocity_b[ng:])
@@ -2786,6 +2789,13 @@ def block_average(values, blocks=10):
 #   (``block_average``) and the regime (``classify_regime``).  A folder that
 #   holds one is a finished run; a run that starts or resumes removes it
 #   first.  Another number than FORMAT_VERSION in it is an error.
+# * ``meta.npz`` also says what made the folder (PROVENANCE_KEYS: the engine
+#   and its version, mill's version, the command line); a folder written
+#   before they were kept reads them as UNRECORDED (same format version:
+#   they are keys beyond the tables of older readers, which ignore them).
+# * ``Scene`` is meta.npz as a type (``read_scene``), ``State`` what a run
+#   goes on from (``State.from_frame``): ``Simulation.from_scene(scene,
+#   state)`` builds the Simulation of either a new run or a resumed one.
 # * A sweep (millRun.py with several speeds or fills) is a folder of result
 #   folders, one per run, and ``sweep.csv`` (SWEEP_COLUMNS, one row per run,
 #   a header line of the column names, then comma-separated values, NaN as
@@ -3552,7 +3562,7 @@ def _check_history(history, n, nseg):
     arrays naming existing grains and segments, as ``Contacts`` (without dn,
     normal and force)."""
     if isinstance(history, Contacts):
-        history = history.kind, history.i, history.j, history.dt
+        history = history.kind, history.i, history.j, history.displacement
     try:
         kind, a, b, disp = (np.asarray(h).reshape(-1) for h in history)
         kind, a, b = (z.astype(np.intp, casting="same_kind") for z in (kind, a, b))

@@ -1252,7 +1252,7 @@ class LammpsEngine:
 
     def __init__(self, args):
         self.args, self.process, self.last = args, None, None
-        self.lines = collections.deque(maxlen=4)  # LAMMPS' last other lines, for a crash
+        self.last_words = collections.deque(maxlen=4)  # LAMMPS' last other lines, for a crash
 
     def plan(self):
         args = self.args
@@ -1270,8 +1270,8 @@ class LammpsEngine:
         script, self.kn_error = write_lammps(args.out, scene, state, plan.steps,
                                              args.radius_classes)
         mill.write_meta(args.out, scene)
-        self.folder = os.path.dirname(script)
-        self.log = os.path.join(self.folder, "log.lammps")
+        self.lammps_folder = os.path.dirname(script)
+        self.log = os.path.join(self.lammps_folder, "log.lammps")
         self.scene, self.steps = scene, plan.steps
         return plan
 
@@ -1279,29 +1279,30 @@ class LammpsEngine:
         where = "prepared" if self.args.prepare else (
             f"LAMMPS on {self.args.ranks} rank{'s' if self.args.ranks > 1 else ''}")
         return (f"{where} (kn within {100 * self.kn_error:.2g} % by radius class) -> "
-                f"{plan.folder}/ (LAMMPS files in {self.folder}/)")
+                f"{plan.folder}/ (LAMMPS files in {self.lammps_folder}/)")
 
     def prepared(self):
-        print(f"millRun: run it with: cd {self.folder} && mpirun -np RANKS lmp -in in.mill; "
-              f"then python millRun.py --engine lammps --collect --out {self.args.out}")
+        print(f"millRun: run it with: cd {self.lammps_folder} && mpirun -np RANKS lmp -in "
+              f"in.mill; then python millRun.py --engine lammps --collect --out "
+              f"{self.args.out}")
 
     def start(self):
         self.process = subprocess.Popen(
             self.command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
-            cwd=self.folder, env=lammps_environment(self.command), text=True,
+            cwd=self.lammps_folder, env=lammps_environment(self.command), text=True,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
 
     def advance(self, k, step):
         for line in self.process.stdout:
             frame = lammps_frame_line(line)
             if frame is not None:
-                self.last = read_lammps_frame(self.folder, self.scene, self.steps,
+                self.last = read_lammps_frame(self.lammps_folder, self.scene, self.steps,
                                               *frame, self.last)
                 for name in (f"atoms.{frame[0]}.dump", f"pairs.{frame[0]}.dump"):
-                    os.remove(os.path.join(self.folder, name))
+                    os.remove(os.path.join(self.lammps_folder, name))
                 return self.last
             if line.strip():
-                self.lines.append(line.strip())
+                self.last_words.append(line.strip())
             if line.startswith("ERROR"):
                 why = (": grains went through the wall, the time step is too large for "
                        "these contacts; use a smaller --dt" if "Lost atoms" in line else "")
@@ -1311,7 +1312,7 @@ class LammpsEngine:
 
     def ended(self, last):
         return (f"LAMMPS ended with status {self.process.returncode} after frame {last} of "
-                f"{len(self.steps) - 1}, its last words: {' | '.join(self.lines)} (its log: "
+                f"{len(self.steps) - 1}, its last words: {' | '.join(self.last_words)} (its log: "
                 f"{self.log})")
 
     def finish(self):
@@ -1337,9 +1338,9 @@ class LammpsEngine:
         return self.last.steps
 
     def closing(self, done, wall):
-        n = len(self.last.r)
-        return (f"{done} steps on LAMMPS in {wall:.1f} s ({1e6 * wall / max(done * max(n, 1), 1):.2f}"
-                f" us per grain-step, frames included)", "")
+        us = 1e6 * wall / max(done * max(len(self.last.r), 1), 1)
+        return (f"{done} steps on LAMMPS in {wall:.1f} s ({us:.2f} us per grain-step, frames "
+                f"included)", "")
 
 
 class LammpsCollector(LammpsEngine):
@@ -1352,14 +1353,14 @@ class LammpsCollector(LammpsEngine):
             scene = mill.read_scene(folder)
         except mill.ResultError as err:
             raise RunError(f"--collect: {err}") from None
-        self.folder = os.path.join(folder, LAMMPS_FOLDER)
-        self.log = os.path.join(self.folder, "log.lammps")
+        self.lammps_folder = os.path.join(folder, LAMMPS_FOLDER)
+        self.log = os.path.join(self.lammps_folder, "log.lammps")
         try:
             with open(self.log) as fh:
                 text = fh.read()
         except OSError as err:
             raise RunError(f"--collect: cannot read LAMMPS' log {self.log}: {err.strerror} "
-                           f"(run LAMMPS in {self.folder}/ first)") from None
+                           f"(run LAMMPS in {self.lammps_folder}/ first)") from None
         self.frames = [f for f in map(lammps_frame_line, text.splitlines()) if f is not None]
         if not self.frames:
             raise RunError(f"--collect: LAMMPS' log {self.log} has no frame yet")
@@ -1374,14 +1375,15 @@ class LammpsCollector(LammpsEngine):
         return RunPlan(folder, scene, self.steps, 0)
 
     def describe(self, plan):
-        return f"collected from LAMMPS' files in {self.folder}/ -> {plan.folder}/"
+        return f"collected from LAMMPS' files in {self.lammps_folder}/ -> {plan.folder}/"
 
     def start(self):
         self.pending = iter(self.frames)
 
     def advance(self, k, step):
         frame = next(self.pending)
-        self.last = read_lammps_frame(self.folder, self.scene, self.steps, *frame, self.last)
+        self.last = read_lammps_frame(self.lammps_folder, self.scene, self.steps, *frame,
+                                      self.last)
         return self.last
 
     def finish(self):

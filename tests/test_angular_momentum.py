@@ -61,7 +61,7 @@ def test_oblique_frictional_collision_of_spinning_grains_conserves_angular_momen
         sim.step(1)
         if len(sim.contact.kind):
             touched = True
-            sheared |= bool(np.any(sim.contact.dt != 0))
+            sheared |= bool(np.any(sim.contact.displacement != 0))
         elif touched:
             break
     assert touched and sheared and not len(sim.contact.kind)

@@ -48,7 +48,7 @@ def test_fast_path_contacts_are_the_records_read_back():
     back = mill._record_arrays(sim.contacts())
     for field in mill.Contacts._fields:
         np.testing.assert_array_equal(getattr(back, field), getattr(c, field), err_msg=field)
-    assert np.any(c.dt != 0.0), "sliding contacts carry a tangential displacement"
+    assert np.any(c.displacement != 0.0), "sliding contacts carry a tangential displacement"
 
 
 def test_force_on_the_grains_is_the_sum_of_the_contact_forces():

@@ -55,12 +55,12 @@ def test_disk_rolling_down_a_polygonal_incline_rolls_as_on_one_long_segment(segm
     gravity = (-G * math.sin(theta), -G * math.cos(theta))  # the incline, tilted
     one = run_on(floor(1.0), (0.0, 0.0), 0.0, gravity, 15000)
     cut = run_on(floor(segment_length), (0.0, 0.0), 0.0, gravity, 15000)
-    assert one.contact.dt[0] == pytest.approx(MASS * G * math.sin(theta) / 3 / KT, rel=0.02)
+    assert one.contact.displacement[0] == pytest.approx(MASS * G * math.sin(theta) / 3 / KT, rel=0.02)
     assert -one.x[0, 0] > 1.5 * segment_length  # it crossed vertices
     for name in ("v", "w"):
         np.testing.assert_allclose(getattr(cut, name), getattr(one, name), rtol=1e-6,
                                    atol=1e-9, err_msg=name)
-    assert cut.contact.dt[0] == pytest.approx(one.contact.dt[0], rel=1e-6)
+    assert cut.contact.displacement[0] == pytest.approx(one.contact.displacement[0], rel=1e-6)
 
 
 @pytest.mark.parametrize("segment_length", [5e-5, 5e-6])
@@ -75,7 +75,7 @@ def test_disk_sliding_into_rolling_on_a_cut_floor_ends_as_on_one_segment(segment
     assert one.x[0, 0] > 1.5 * segment_length
     np.testing.assert_allclose(cut.v, one.v, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(cut.w, one.w, rtol=1e-6)
-    assert cut.contact.dt[0] == pytest.approx(one.contact.dt[0], rel=1e-6, abs=1e-15)
+    assert cut.contact.displacement[0] == pytest.approx(one.contact.displacement[0], rel=1e-6, abs=1e-15)
 
 
 def contact_after_moving(corner_angle_deg):
