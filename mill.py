@@ -136,7 +136,8 @@ __all__ = [
     "summary_path", "write_summary", "read_summary", "write_sweep", "read_sweep",
     "PROVENANCE_KEYS", "UNRECORDED", "Scene", "State", "read_scene", "froude_number",
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
-    "sweep_row", "normal_tangential", "nearest_segments", "segment_axes",
+    "sweep_row", "normal_tangential", "nearest_segments", "segment_axes", "contact_arrays",
+    "contact_records", "carry_along_wall",
 ]
 
 
@@ -199,7 +200,7 @@ class InstabilityError(RuntimeError):
 #   the step works on stay contiguous.
 # * The list API's records are built and read with C-level iteration
 #   (tolist, map, zip, np.fromiter), with the cyclic garbage collector paused
-#   while tens of thousands of lists are made (``_records``).
+#   while tens of thousands of lists are made (``contact_records``).
 
 def _take(a, index):
     """``a[index]`` along the first axis (see above)."""
@@ -638,7 +639,7 @@ def detect_contacts(c, cold, x, r, s):
     wall_normal = normal[ng:]
     tangential = np.zeros(len(kind))
     if cold and len(kind):  # (a stale cold list is harmless when nothing touches)
-        old = _record_arrays(cold, normals=False, forces=False, name="cold")
+        old = contact_arrays(cold, normals=False, forces=False, name="cold")
         _check_contact_indices(old.kind, old.i, old.j, n, nseg, name="cold")
         tangential = _carried_displacement(old, kind, a, b, n, nseg)
         old_wall = _indices(old.kind == WALL)
@@ -646,13 +647,13 @@ def detect_contacts(c, cold, x, r, s):
         def old_normal_of(rows):
             return np.array([cold[q][3] for q in old_wall.take(rows).tolist()],
                             dtype=float).reshape(-1, 2)
-        rows, carried = _carry_along_wall(a[ng:], b[ng:], wall_normal, old.i.take(old_wall),
+        rows, carried = carry_along_wall(a[ng:], b[ng:], wall_normal, old.i.take(old_wall),
                                           old.j.take(old_wall), old.displacement.take(old_wall),
                                           old_normal_of, vertex)
         tangential[ng + rows] = carried
     contacts = Contacts(kind, a, b, gap, tangential, normal, None)
     c.clear()
-    c.extend(_records(contacts))
+    c.extend(contact_records(contacts))
 
 
 def touching_contacts(x, i, j, g, axes, radius_sum, corners):
@@ -813,7 +814,7 @@ def _member(a, b):
     return sb.take(pos) == a
 
 
-def _carry_along_wall(g, k, normal, old_g, old_k, old_displacement, old_normal_of, vertex):
+def carry_along_wall(g, k, normal, old_g, old_k, old_displacement, old_normal_of, vertex):
     """The tangential displacements that the wall contacts starting at this
     step take from contacts that ended at this step: the same contact, moved
     from one segment of a smooth wall to the next (see the conventions).
@@ -847,7 +848,7 @@ def _carry_along_wall(g, k, normal, old_g, old_k, old_displacement, old_normal_o
 
 
 def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_displacement, vertex):
-    """Which started wall contacts are ended ones moved on (``_carry_along_wall``).
+    """Which started wall contacts are ended ones moved on (``carry_along_wall``).
 
     A started contact (grain g on segment k, unit normal ``normal``) takes
     the displacement of an ended contact of the same grain on a segment that
@@ -918,10 +919,10 @@ def _lookup(old_keys, old_values, keys):
 _ZERO_FORCE = np.zeros(2)
 _ZERO_FORCE.flags.writeable = False
 _FIELDS = [operator.itemgetter(f) for f in range(5)]
-# The normal arrays of the last records built (``_records``): (rows, the
+# The normal arrays of the last records built (``contact_records``): (rows, the
 # list of their row views).  A list whose records still hold exactly these
 # views, in order, has these normals (views share their memory, so an edit in
-# place shows in ``rows``), and ``_record_arrays`` reads them as ``rows``
+# place shows in ``rows``), and ``contact_arrays`` reads them as ``rows``
 # instead of gathering one array per record.  Strong references: the views
 # cannot be freed and their ids reused while they are compared by identity.
 _LAST_NORMALS = (None, ())
@@ -942,7 +943,7 @@ class _GcPaused:
             gc.enable()
 
 
-def _records(contacts):
+def contact_records(contacts):
     """Build the brief's contact records from ``Contacts``: the one
     per-contact Python work that the list API cannot avoid, done with C-level
     iteration (tolist, map, zip), the garbage collector paused.  The rows of
@@ -960,7 +961,7 @@ def _records(contacts):
     return records
 
 
-def _record_arrays(c, normals=True, forces=True, name="c", shared_normals=False):
+def contact_arrays(c, normals=True, forces=True, name="c", shared_normals=False):
     """``Contacts`` read from contact records (in their order); normal and
     force are None unless asked for.  A malformed record is named in the
     error as ``name[q]``.  With ``shared_normals``, ``normal`` may be the
@@ -1281,7 +1282,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     _check_finite_rows("v", v)
     _check_finite_rows("omega", spin)
     _, seg_velocity = segment_arrays(s)
-    contacts = _record_arrays(c, forces=False, shared_normals=True)
+    contacts = contact_arrays(c, forces=False, shared_normals=True)
     _check_contact_indices(contacts.kind, contacts.i, contacts.j, n, len(seg_velocity))
     _check_record_geometry(contacts.dn, contacts.normal, "c")
     # Work in block order, the grain pairs first: the order the fast path
@@ -1669,10 +1670,10 @@ class NeighbourList:
         self.displacement = np.zeros(len(self.a))
         self.displacement.put(rows, displacement)
 
-    def carry_along_wall(self, old, vertex, wall, g, k, normal, displacement, first):
+    def carry_wall_history(self, old, vertex, wall, g, k, normal, displacement, first):
         """Wall contacts (g, k, normal) that start at this step take the
         tangential displacement of the same grain's contact that ended on a
-        neighbouring segment (``_carry_along_wall``), compared with the
+        neighbouring segment (``carry_along_wall``), compared with the
         previous step's contacts ``old``; ``displacement[first:]`` is updated.
         ``wall``: the touching candidates' rows; ``vertex``: the boundary's."""
         previous, self.previous_wall = self.previous_wall, wall
@@ -1680,7 +1681,7 @@ class NeighbourList:
             return  # the same candidates touch the walls as at the last step (bytes: fast)
         old_first = _first_wall(old)
         old_normal = old.normal[old_first:]
-        rows, carried = _carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
+        rows, carried = carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
                                           old.displacement[old_first:],
                                           lambda ended: _take(old_normal, ended), vertex)
         displacement[first + rows] = carried
@@ -1915,7 +1916,7 @@ class ListStepper:
                 sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, segments, self.records,
                 self.param, sim.dt, sim.gravity, sim.force, sim.torque, segments_next)
             segments = segments_next
-            contact = _record_arrays(self.records)
+            contact = contact_arrays(self.records)
             first = _first_wall(contact)
             k = contact.j[first:]
             axes = None if boundary.inside_side is None else boundary.axes(k)[2:4]
@@ -2143,7 +2144,7 @@ class Simulation(StateMeasures):
         a, b, partner = nl.a.take(rows), nl.b.take(rows), nl.partner.take(rows)
         displacement = nl.displacement.take(rows)
         if commit:
-            nl.carry_along_wall(self.contact, self.boundary.vertex, rows[ng:], a[ng:], b[ng:],
+            nl.carry_wall_history(self.contact, self.boundary.vertex, rows[ng:], a[ng:], b[ng:],
                                 normal[ng:], displacement, ng)
         u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
             a, partner, normal, dn, self._velocities, self._spins, self._radius)
@@ -2170,7 +2171,7 @@ class Simulation(StateMeasures):
     def contacts(self):
         """The current contacts as the brief's list records."""
         c = self.contact
-        return _records(c._replace(normal=c.normal.copy(), force=c.force.copy()))
+        return contact_records(c._replace(normal=c.normal.copy(), force=c.force.copy()))
 
     def segments(self):
         """The boundary as the brief's segment records."""
@@ -2205,7 +2206,7 @@ def compute_stress_tensor(c, x, p, R, r=None):
     R = float(R)
     if not (R > 0 and math.isfinite(R)):
         raise ValueError(f"R must be a positive radius, got {R!r}")
-    contacts = _record_arrays(c)
+    contacts = contact_arrays(c)
     _check_contact_indices(contacts.kind, contacts.i, contacts.j, len(x), None)
     if r is not None:
         x, r = _check_grains(x, r)

@@ -45,7 +45,7 @@ def test_fast_path_contacts_are_the_records_read_back():
     c = sim.contact
     assert isinstance(c, mill.Contacts)
     assert list(c.kind) == [mill.GRAIN, mill.WALL, mill.WALL]
-    back = mill._record_arrays(sim.contacts())
+    back = mill.contact_arrays(sim.contacts())
     for field in mill.Contacts._fields:
         np.testing.assert_array_equal(getattr(back, field), getattr(c, field), err_msg=field)
     assert np.any(c.displacement != 0.0), "sliding contacts carry a tangential displacement"

@@ -292,7 +292,7 @@ def test_the_old_keyed_by_segment_history_fails_that_comparison(monkeypatch):
     the measuring time (0.25 s: batches of 25 ms, still longer than these
     two statistics' correlation times at Froude 1, 6-12 ms)."""
     finest = drum_statistics(1.0, DRUM_POLYGONS[-1])
-    monkeypatch.setattr(mill, "_carry_along_wall",
+    monkeypatch.setattr(mill, "carry_along_wall",
                         lambda *args, **kwargs: (np.zeros(0, dtype=np.intp), np.zeros(0)))
     old = measure_drum(1.0, DRUM_POLYGONS[-1], measured=DRUM_MEASURED / 2)
     zs = standard_errors_apart(old, finest)

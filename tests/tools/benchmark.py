@@ -765,13 +765,17 @@ def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None
             rec[2][1] = d
             rec[4] = f
 
+    # (mill's names since the house's second pass; an older tree's, --mill)
+    contact_records = getattr(mill, "contact_records", None) or mill._records
+    contact_arrays = getattr(mill, "contact_arrays", None) or mill._record_arrays
+
     def made():
-        return mill._records(contacts)
+        return contact_records(contacts)
 
     def mill_read_normals(c):
-        if "shared_normals" in mill._record_arrays.__code__.co_varnames:  # (newer mills)
-            return mill._record_arrays(c, forces=False, shared_normals=True)
-        return mill._record_arrays(c, forces=False)
+        if "shared_normals" in contact_arrays.__code__.co_varnames:  # (newer mills)
+            return contact_arrays(c, forces=False, shared_normals=True)
+        return contact_arrays(c, forces=False)
 
     jobs, per = {}, {}
     if bed is not None:
@@ -794,7 +798,7 @@ def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None
         write=(write, records), write_views=(write_views, records),
         free=(lambda c: c.clear(), records),
         mill_build=(made, None),
-        mill_read=(lambda c: mill._record_arrays(c, normals=False, forces=False), made),
+        mill_read=(lambda c: contact_arrays(c, normals=False, forces=False), made),
         mill_read_normals=(mill_read_normals, made)), repeats, q, per)
     floor = t
     ours = dict(build=t["mill_build"], read=t["mill_read"],

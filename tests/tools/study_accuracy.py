@@ -114,8 +114,8 @@ How finely must a wall be cut?  Before issue 9 a wall contact's tangential
 displacement was keyed by (grain, segment), so a grain sliding or rolling
 along a polygon lost its spring at every vertex and a finer mesh gave a
 weaker wall; now the spring is carried to the neighbouring segment
-(``mill._carry_along_wall``).  Every boundary is run twice: with the "new"
-history, and with the "old" one, ``mill._carry_along_wall`` replaced by
+(``mill.carry_along_wall``).  Every boundary is run twice: with the "new"
+history, and with the "old" one, ``mill.carry_along_wall`` replaced by
 ``old_history``, which carries nothing.
 
 * ``mesh-drum``: part 2's grains (400 by default, 0.8-1.2 mm, 35 % of a
@@ -960,7 +960,7 @@ MESH_QUICK = MeshPlan(polygons=(250, 3000), froude=(1.0,), grains=150, warmup=0.
 
 
 def old_history(*args, **kwargs):
-    """``mill._carry_along_wall`` before issue 9: no wall contact takes the
+    """``mill.carry_along_wall`` before issue 9: no wall contact takes the
     spring of the one that ended on the neighbouring segment, so a wall
     contact's tangential displacement is keyed by (grain, segment) and lost
     at every vertex.  Swapped in for the runs labelled "old" only."""
@@ -970,13 +970,13 @@ def old_history(*args, **kwargs):
 @contextlib.contextmanager
 def wall_history(carry):
     """With ``carry`` False, the old, keyed-by-segment history (``old_history``)."""
-    saved = mill._carry_along_wall
+    saved = mill.carry_along_wall
     if not carry:
-        mill._carry_along_wall = old_history
+        mill.carry_along_wall = old_history
     try:
         yield
     finally:
-        mill._carry_along_wall = saved
+        mill.carry_along_wall = saved
 
 
 def regular_polygon(radius, nseg):
@@ -1383,7 +1383,7 @@ def fine_enough(runs, describe, diameter):
 
 def print_mesh(study, plan):
     print("\n## 4. Mesh resolution: the new wall history (a wall contact's spring carried from "
-          "segment to segment) against the old (keyed by segment: mill._carry_along_wall "
+          "segment to segment) against the old (keyed by segment: mill.carry_along_wall "
           "replaced by old_history)")
     for fr, part in study.get("drum", {}).items():
         scene, runs = part["scene"], part["runs"]
