@@ -494,23 +494,12 @@ def lowest_clear_points(points, ends, n, clearance):
 
 # ---------------------------------------------------------------------- run ---
 #
-# One driver for both engines.  A run's plan (its folder, scene, the step of
-# each frame and the frame it starts from) is computed once; an engine is a
-# small class behind one interface:
-#
-#   plan()            the RunPlan: the scene built (or read back), the folder
-#                     ready, meta.npz written; None when nothing is to run
-#   describe(plan)    how it runs, for the header line
-#   start()           before the first frame (the LAMMPS engine starts LAMMPS)
-#   advance(k, step)  to frame k, at ``step``: the state to write (a
-#                     mill.StateMeasures), or FrameError saying why not
-#   finish()          after the last frame; stop(): always, at the end
-#   interrupt()       Ctrl-C, from the signal handler
-#   closing(done, wall), resume_hint: the closing line's words
-#
-# The driver writes the frames (mill.frame_arrays), prints the progress, stops
-# at Ctrl-C or ``stop()`` between frames, says which frames are valid when a
-# run fails, and writes the summary (mill.run_summary).
+# One driver for both engines: ``run`` computes a run's plan once (RunPlan:
+# its folder, scene, the step of each frame, the frame it starts from), and
+# each engine is a small class behind one interface (Engine).  The driver
+# writes the frames (mill.frame_arrays), prints the progress, stops at
+# Ctrl-C or ``stop()`` between frames, says which frames are valid when a run
+# fails, and writes the summary (mill.run_summary).
 
 def main(argv=None):
     args = parse_args(argv)
@@ -543,6 +532,40 @@ def plan_run(args, scene, first_frame):
     length = run_length(args, float(scene.omega))
     last_frame = max(1, int(round(length / float(scene.frame_interval))))
     return RunPlan(args.out, scene, frame_steps(scene, last_frame), first_frame)
+
+
+class Engine:
+    """The interface of an engine, which ``run`` drives; what an engine does
+    not need is left as these do-nothing defaults.
+
+    plan()            the RunPlan: the scene built (or read back), the folder
+                      ready, meta.npz written
+    describe(plan)    how it runs, for the header line
+    prepared()        --prepare: what to do with the files written
+    start()           before the first frame
+    advance(k, step)  to frame k, at ``step``: the state to write (a
+                      mill.StateMeasures), or FrameError saying why not
+    finish()          after the last frame
+    stop()            always, at the end, whatever happened
+    interrupt()       at Ctrl-C, from the signal handler
+    state()           the state reached; steps_done(): its steps since the start
+    closing(done, wall)  the closing line's words: (what ran, what else to say)
+    resume_hint       what an interrupted run prints to go on
+    """
+
+    resume_hint = ""
+
+    def start(self):
+        pass
+
+    def finish(self):
+        pass
+
+    def stop(self):
+        pass
+
+    def interrupt(self):
+        pass
 
 
 def engine_of(args):
@@ -710,7 +733,7 @@ def remove_summary(folder):
 
 # ---------------------------------------------------------- built-in engine ---
 
-class MillEngine:
+class MillEngine(Engine):
     """The built-in engine: a mill.Simulation, stepped from frame to frame
     (the brief's list functions with --brief-api); --resume goes on from
     the last readable frame of --out."""
@@ -741,9 +764,6 @@ class MillEngine:
         return (f"{'turning' if self.sim.rotate_boundary else 'fixed'} segments, "
                 f"{'brief list API' if self.args.brief_api else 'fast path'} -> {plan.folder}/")
 
-    def start(self):
-        pass
-
     def advance(self, k, step):
         self.sim.step(step - self.sim.steps, brief_api=self.args.brief_api)
         if k > 0:
@@ -760,15 +780,6 @@ class MillEngine:
         us = 1e6 * wall / max(done * max(len(self.sim.r), 1), 1)
         return (f"{done} steps in {wall:.1f} s ({us:.2f} us per grain-step)",
                 f", {self.sim.rebuilds} neighbour-list rebuilds")
-
-    def finish(self):
-        pass
-
-    def stop(self):
-        pass
-
-    def interrupt(self):
-        pass
 
 
 def load_for_resume(folder):
@@ -814,6 +825,11 @@ def load_for_resume(folder):
 # wall's R* is the grain's radius against a flat face and 2 r Rd / (2 Rd - r)
 # against LAMMPS' cylinder (cylinder_effective_radius), so every radius class
 # has a wall fix of its own per kind of face.
+#
+# The section's door is at its end: LammpsEngine (a run, or --prepare's
+# files) and LammpsCollector (--collect), the engines ``run`` drives; above
+# them, the law's mapping, the files (write_lammps) and a frame read back
+# (LammpsState, read_lammps_frame, check_lammps_state).
 
 LAMMPS_FOLDER = "lammps"  # subfolder of --out: data file, input script, dumps, log
 KN_TOLERANCE = 0.005      # largest relative error of kn that the radius classes allow
@@ -1241,7 +1257,7 @@ def read_lammps_frame(lammps_folder, scene, steps, k, wall_work, previous):
     return state
 
 
-class LammpsEngine:
+class LammpsEngine(Engine):
     """The LAMMPS engine, the door to this section: the scene of ``args``
     written as LAMMPS files in OUT/lammps/ and run there on --ranks MPI
     ranks, each frame read back as soon as LAMMPS has written it (and its
@@ -1386,8 +1402,7 @@ class LammpsCollector(LammpsEngine):
                                       self.last)
         return self.last
 
-    def finish(self):
-        pass
+    finish = Engine.finish  # (nothing runs: LAMMPS ran elsewhere)
 
     def closing(self, done, wall):
         return f"{done} steps on LAMMPS", ""

@@ -315,6 +315,8 @@ def test_prepared_files_run_on_two_ranks_and_collect_into_frames(lammps, tmp_pat
     assert millRun.main(argv + ["--prepare", "--out", str(tmp_path / "cluster")]) == 0
     assert "mpirun -np RANKS lmp -in in.mill" in capsys.readouterr().out
     assert mill.list_frames(str(tmp_path / "cluster")) == []
+    prepared = mill.read_meta(str(tmp_path / "cluster"))
+    assert prepared["engine"] == "lammps" and "--prepare" in prepared["engine_version"]
     work = tmp_path / "cluster" / millRun.LAMMPS_FOLDER
     command = millRun.find_lammps(2)
     subprocess.run(command + ["-in", "in.mill", "-screen", "none"], cwd=work,
@@ -327,6 +329,14 @@ def test_prepared_files_run_on_two_ranks_and_collect_into_frames(lammps, tmp_pat
     # 60 grains falling freely at first: the two agree closely after 0.05 s
     assert np.abs(here[-1]["x"] - cluster[-1]["x"]).max() < 1e-6
     assert mill.read_summary(str(tmp_path / "cluster"))["frames"] == 2
+    # What made each folder: the LAMMPS that ran, as it names itself (the
+    # collected folder from the banner of its log.lammps, the other from lmp -h).
+    version = millRun.lammps_version(command)
+    assert version.startswith("LAMMPS ") and any(c.isdigit() for c in version)
+    for folder in ("here", "cluster"):
+        made = mill.read_meta(str(tmp_path / folder))
+        assert made["engine"] == "lammps" and made["engine_version"] == version, folder
+        assert made["mill_version"].startswith(mill.__version__)
 
 
 def test_unstable_lammps_run_stops_with_a_message_and_valid_frames(lammps, tmp_path, capsys):
