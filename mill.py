@@ -648,8 +648,8 @@ def detect_contacts(c, cold, x, r, s):
             return np.array([cold[q][3] for q in old_wall.take(rows).tolist()],
                             dtype=float).reshape(-1, 2)
         rows, carried = carry_along_wall(a[ng:], b[ng:], wall_normal, old.i.take(old_wall),
-                                          old.j.take(old_wall), old.displacement.take(old_wall),
-                                          old_normal_of, vertex)
+                                         old.j.take(old_wall), old.displacement.take(old_wall),
+                                         old_normal_of, vertex)
         tangential[ng + rows] = carried
     contacts = Contacts(kind, a, b, gap, tangential, normal, None)
     c.clear()
@@ -824,8 +824,8 @@ def carry_along_wall(g, k, normal, old_g, old_k, old_displacement, old_normal_of
     Parameters
     ----------
     g, k : (q,) the wall contacts now (grain, segment); normal : (q, 2).
-    old_g, old_k, old_displacement : (p,) the wall contacts of the previous step and
-        their displacements, m.
+    old_g, old_k, old_displacement : (p,) the wall contacts of the previous
+        step and their displacements, m.
     old_normal_of : a function of indices into old_g giving those contacts'
         normals at the previous step, (e, 2): only the ended ones are asked
         for (the list API reads them from the records).
@@ -860,8 +860,8 @@ def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_displacement
     Parameters
     ----------
     g, k : (q,) started wall contacts; normal : (q, 2).
-    old_g, old_k, old_displacement : (p,) ended wall contacts and their displacements
-        (m); old_normal : (p, 2) their normals at the previous step.
+    old_g, old_k, old_displacement : (p,) ended wall contacts and their
+        displacements (m); old_normal : (p, 2) their normals at the previous step.
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
 
     Returns
@@ -1682,8 +1682,8 @@ class NeighbourList:
         old_first = _first_wall(old)
         old_normal = old.normal[old_first:]
         rows, carried = carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
-                                          old.displacement[old_first:],
-                                          lambda ended: _take(old_normal, ended), vertex)
+                                         old.displacement[old_first:],
+                                         lambda ended: _take(old_normal, ended), vertex)
         displacement[first + rows] = carried
 
 
