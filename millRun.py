@@ -587,8 +587,6 @@ def run(args, progress=None, stop=None):
     check_options(args)
     engine = engine_of(args)
     plan = engine.plan()
-    if plan is None:
-        return 0
     folder, scene, steps = plan.folder, plan.scene, plan.steps
     print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
           f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
