@@ -1301,10 +1301,13 @@ class LammpsEngine(Engine):
               f"{self.args.out}")
 
     def start(self):
+        # In a session of its own, so that stopping it stops every process
+        # it made (pip's lmp is a Python launcher of the real lmp; mpirun
+        # starts the ranks), and Ctrl-C reaches it through ``interrupt``.
         self.process = subprocess.Popen(
             self.command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
             cwd=self.lammps_folder, env=lammps_environment(self.command), text=True,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
 
     def advance(self, k, step):
         for line in self.process.stdout:
@@ -1336,14 +1339,15 @@ class LammpsEngine(Engine):
 
     def stop(self):
         if self.process is not None:
-            if self.process.poll() is None:
-                self.process.kill()
+            self.interrupt()
             self.process.wait()
             self.process.stdout.close()
 
     def interrupt(self):
+        """Kill LAMMPS and what it started (its session's process group)."""
         if self.process is not None:
-            self.process.kill()
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.process.pid, signal.SIGKILL)
 
     def state(self):
         return self.last

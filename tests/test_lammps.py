@@ -392,3 +392,31 @@ def test_lammps_sweep_runs_each_speed_and_tabulates(lammps, tmp_path):
     assert sorted(rows["froude"]) == [0.3, 0.5]
     for run in rows["run"]:
         assert (out / run / millRun.LAMMPS_FOLDER / "in.mill").exists()
+
+
+def test_ctrl_c_stops_lammps_and_keeps_whole_frames(lammps, tmp_path):
+    """Ctrl-C during a LAMMPS run (sent to millRun alone, as a sweep's stop
+    would): millRun stops LAMMPS, whose log stops growing, says which frames
+    are complete and exits 130 without a summary."""
+    import signal
+    import sys
+    import time
+    out = str(tmp_path / "stopped")
+    cmd = [sys.executable, os.path.join(os.path.dirname(MESHES), "millRun.py"), "--engine",
+           "lammps", "--mesh", MILL_MESH, "--grains", "60", "--time", "20", "--frames", "2000",
+           "--radius-classes", "2", "--quiet", "--out", out]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while (not os.path.isdir(out) or len(mill.list_frames(out)) < 2) and time.time() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stdout + stderr
+    assert "interrupted" in stdout and "are complete" in stdout and "Traceback" not in stderr
+    meta = mill.read_meta(out)
+    assert len(load_frames(out, meta)) >= 2 and mill.read_summary(out) is None
+    log = os.path.join(out, millRun.LAMMPS_FOLDER, "log.lammps")
+    size = os.path.getsize(log)
+    time.sleep(1.5)  # LAMMPS writes its log as it goes: a live one would add to it
+    assert os.path.getsize(log) == size
