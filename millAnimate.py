@@ -596,6 +596,16 @@ def _writer(path, fps):
     raise mill.ResultError(f"--save {path}: unknown file type '{ext}'; use .gif or .mp4")
 
 
+def made_by(meta):
+    """What made a result folder, as its meta.npz says (mill.PROVENANCE_KEYS):
+    the command line, the engine and mill's version."""
+    if meta["command"] == mill.UNRECORDED:
+        return "what made it is unrecorded (written before mill kept it)"
+    engine = ("the built-in engine" if meta["engine"] == "mill"
+              else f"{meta['engine']}: {meta['engine_version']}")
+    return f"made by {meta['command']} ({engine}; mill {meta['mill_version']})"
+
+
 def run(args):
     """Carry out the parsed command line; raise ResultError on bad input."""
     headless = bool(args.save or args.png)
@@ -610,6 +620,7 @@ def run(args):
     writer = _writer(args.save, args.fps) if args.save else None
 
     meta = mill.read_meta(args.folder)
+    print(f"{PROG}: {args.folder}: {made_by(meta)}", file=sys.stderr)
     wait = args.wait if args.wait is not None else (0.0 if headless else 5.0)
     follower = FrameFollower(args.folder, meta, every=args.every, wait=wait,
                              loop=args.loop and not headless)

@@ -302,6 +302,18 @@ def real_run(tmp_path_factory):
     return out
 
 
+def test_replay_says_what_made_the_folder(real_run, result, tmp_path, capsys):
+    """A folder found later says how to make it again: the replay prints the
+    command line that made it (and an older folder, that it is unrecorded)."""
+    assert millAnimate.main([str(real_run), "--png", str(tmp_path / "a.png"), "--dpi", "30"]) == 0
+    err = capsys.readouterr().err
+    meta = mill.read_meta(real_run)
+    assert f"made by {meta['command']} (the built-in engine; mill {mill.__version__}" in err
+    assert "--mesh" in meta["command"] and "--grains 20" in meta["command"]
+    assert millAnimate.main([str(result), "--png", str(tmp_path / "b.png"), "--dpi", "30"]) == 0
+    assert "unrecorded" in capsys.readouterr().err
+
+
 def test_real_run_reads_back_as_written(real_run):
     meta = mill.read_meta(real_run)
     assert len(meta["radius"]) == 20 and len(meta["grid"]) > 0
