@@ -741,6 +741,101 @@ def corner_table(g, k, vertex, ends):
     return p, q, end_p, end_q, 1.0 - end_p, 1.0 - end_q, smooth
 
 
+def carry_along_wall(g, k, normal, old_g, old_k, old_displacement, old_normal_of, vertex):
+    """The tangential displacements that the wall contacts starting at this
+    step take from contacts that ended at this step: the same contact, moved
+    from one segment of a smooth wall to the next (see the conventions).
+    ``detect_contacts`` (from ``cold``) and ``Simulation`` (from the last
+    step's ``contact``) both call it.
+
+    Parameters
+    ----------
+    g, k : (q,) the wall contacts now (grain, segment); normal : (q, 2).
+    old_g, old_k, old_displacement : (p,) the wall contacts of the previous
+        step and their displacements, m.
+    old_normal_of : a function of indices into old_g giving those contacts'
+        normals at the previous step, (e, 2): only the ended ones are asked
+        for (the list API reads them from the records).
+    vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
+
+    Returns
+    -------
+    rows : indices into g, k of the contacts that take a displacement;
+    displacement : (len(rows),) the displacements they take, m.
+    """
+    nseg = len(vertex)
+    changed = _wall_transitions(g * nseg + k, old_g * nseg + old_k)
+    if changed is None:
+        return np.zeros(0, dtype=np.intp), np.zeros(0)
+    started, ended = changed
+    rows, carried = _same_wall_contacts(
+        g.take(started), k.take(started), _take(normal, started), old_g.take(ended),
+        old_k.take(ended), old_normal_of(ended), old_displacement.take(ended), vertex)
+    return started.take(rows), carried
+
+
+def contact_records(contacts):
+    """Build the brief's contact records from ``Contacts``: the one
+    per-contact Python work that the list API cannot avoid, done with C-level
+    iteration (tolist, map, zip), the garbage collector paused.  The rows of
+    ``normal`` and ``force`` become the records' arrays (views); with
+    ``force`` None every record gets the read-only ``_ZERO_FORCE``."""
+    global _LAST_NORMALS
+    with _GcPaused():
+        kind, a, b, dn, displacement, normal, force = contacts
+        pairs = np.stack([a, b], axis=1).tolist()
+        disp = np.stack([dn, displacement], axis=1).tolist()
+        normal_rows = list(normal)
+        force_rows = itertools.repeat(_ZERO_FORCE) if force is None else list(force)
+        records = list(map(list, zip(kind.tolist(), pairs, disp, normal_rows, force_rows)))
+    _LAST_NORMALS = (normal, normal_rows)
+    return records
+
+
+def contact_arrays(c, normals=True, forces=True, name="c", shared_normals=False):
+    """``Contacts`` read from contact records (in their order); normal and
+    force are None unless asked for.  A malformed record is named in the
+    error as ``name[q]``.  With ``shared_normals``, ``normal`` may be the
+    array whose row views the records hold (``_LAST_NORMALS``), not a copy:
+    for reading only."""
+    q = len(c)
+    if q == 0:
+        z, zi, z2 = np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros((0, 2))
+        return Contacts(zi, zi, zi, z, z, z2 if normals else None, z2 if forces else None)
+    chain = itertools.chain.from_iterable
+    try:
+        with _GcPaused():
+            # One pass over the records for their five columns (zip checks
+            # that every record has at least five fields).
+            columns = list(zip(*c))
+        if len(columns) < 5:
+            raise ValueError
+        kinds, pairs, disps, normal_rows, force_rows = columns[:5]
+        kind = np.fromiter(kinds, dtype=np.intp, count=q)
+        pair = np.fromiter(chain(pairs), dtype=np.intp)
+        disp = np.fromiter(chain(disps), dtype=float)
+        normal = np.zeros(2 * q)
+        if normals:
+            rows, views = _LAST_NORMALS
+            if shared_normals and len(views) == q and all(map(operator.is_, normal_rows,
+                                                                views)):
+                normal = rows.reshape(-1)
+            else:
+                normal = np.concatenate(normal_rows, dtype=float)
+        force = np.concatenate(force_rows, dtype=float) if forces else np.zeros(2 * q)
+        if not (len(pair) == len(disp) == len(normal) == len(force) == 2 * q):
+            raise ValueError
+    except (ValueError, TypeError, IndexError, KeyError):
+        bad = next((k for k, rec in enumerate(c) if not _is_record(rec)), None)
+        where = f"{name}[{bad}] = {c[bad]!r} is not" if bad is not None else f"{name} holds"
+        raise ValueError(f"{where} a contact record [kind, [i, j], [dn, dt], normal, force] "
+                         f"(ints i, j; floats dn, dt; arrays of 2 floats)") from None
+    pair, disp = pair.reshape(q, 2), disp.reshape(q, 2)
+    return Contacts(kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1],
+                    normal.reshape(q, 2) if normals else None,
+                    force.reshape(q, 2) if forces else None)
+
+
 # Two contacts of one grain with neighbouring segments whose normals differ by
 # less than this angle are the same contact seen twice (a polygon standing for
 # a smooth wall): only the deeper one is kept.
@@ -812,39 +907,6 @@ def _member(a, b):
     sb = np.sort(b)
     pos = np.minimum(sb.searchsorted(a), len(sb) - 1)
     return sb.take(pos) == a
-
-
-def carry_along_wall(g, k, normal, old_g, old_k, old_displacement, old_normal_of, vertex):
-    """The tangential displacements that the wall contacts starting at this
-    step take from contacts that ended at this step: the same contact, moved
-    from one segment of a smooth wall to the next (see the conventions).
-    ``detect_contacts`` (from ``cold``) and ``Simulation`` (from the last
-    step's ``contact``) both call it.
-
-    Parameters
-    ----------
-    g, k : (q,) the wall contacts now (grain, segment); normal : (q, 2).
-    old_g, old_k, old_displacement : (p,) the wall contacts of the previous
-        step and their displacements, m.
-    old_normal_of : a function of indices into old_g giving those contacts'
-        normals at the previous step, (e, 2): only the ended ones are asked
-        for (the list API reads them from the records).
-    vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
-
-    Returns
-    -------
-    rows : indices into g, k of the contacts that take a displacement;
-    displacement : (len(rows),) the displacements they take, m.
-    """
-    nseg = len(vertex)
-    changed = _wall_transitions(g * nseg + k, old_g * nseg + old_k)
-    if changed is None:
-        return np.zeros(0, dtype=np.intp), np.zeros(0)
-    started, ended = changed
-    rows, carried = _same_wall_contacts(
-        g.take(started), k.take(started), _take(normal, started), old_g.take(ended),
-        old_k.take(ended), old_normal_of(ended), old_displacement.take(ended), vertex)
-    return started.take(rows), carried
 
 
 def _same_wall_contacts(g, k, normal, old_g, old_k, old_normal, old_displacement, vertex):
@@ -941,68 +1003,6 @@ class _GcPaused:
     def __exit__(self, *exc):
         if self.collecting:
             gc.enable()
-
-
-def contact_records(contacts):
-    """Build the brief's contact records from ``Contacts``: the one
-    per-contact Python work that the list API cannot avoid, done with C-level
-    iteration (tolist, map, zip), the garbage collector paused.  The rows of
-    ``normal`` and ``force`` become the records' arrays (views); with
-    ``force`` None every record gets the read-only ``_ZERO_FORCE``."""
-    global _LAST_NORMALS
-    with _GcPaused():
-        kind, a, b, dn, displacement, normal, force = contacts
-        pairs = np.stack([a, b], axis=1).tolist()
-        disp = np.stack([dn, displacement], axis=1).tolist()
-        normal_rows = list(normal)
-        force_rows = itertools.repeat(_ZERO_FORCE) if force is None else list(force)
-        records = list(map(list, zip(kind.tolist(), pairs, disp, normal_rows, force_rows)))
-    _LAST_NORMALS = (normal, normal_rows)
-    return records
-
-
-def contact_arrays(c, normals=True, forces=True, name="c", shared_normals=False):
-    """``Contacts`` read from contact records (in their order); normal and
-    force are None unless asked for.  A malformed record is named in the
-    error as ``name[q]``.  With ``shared_normals``, ``normal`` may be the
-    array whose row views the records hold (``_LAST_NORMALS``), not a copy:
-    for reading only."""
-    q = len(c)
-    if q == 0:
-        z, zi, z2 = np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros((0, 2))
-        return Contacts(zi, zi, zi, z, z, z2 if normals else None, z2 if forces else None)
-    chain = itertools.chain.from_iterable
-    try:
-        with _GcPaused():
-            # One pass over the records for their five columns (zip checks
-            # that every record has at least five fields).
-            columns = list(zip(*c))
-        if len(columns) < 5:
-            raise ValueError
-        kinds, pairs, disps, normal_rows, force_rows = columns[:5]
-        kind = np.fromiter(kinds, dtype=np.intp, count=q)
-        pair = np.fromiter(chain(pairs), dtype=np.intp)
-        disp = np.fromiter(chain(disps), dtype=float)
-        normal = np.zeros(2 * q)
-        if normals:
-            rows, views = _LAST_NORMALS
-            if shared_normals and len(views) == q and all(map(operator.is_, normal_rows,
-                                                                views)):
-                normal = rows.reshape(-1)
-            else:
-                normal = np.concatenate(normal_rows, dtype=float)
-        force = np.concatenate(force_rows, dtype=float) if forces else np.zeros(2 * q)
-        if not (len(pair) == len(disp) == len(normal) == len(force) == 2 * q):
-            raise ValueError
-    except (ValueError, TypeError, IndexError, KeyError):
-        bad = next((k for k, rec in enumerate(c) if not _is_record(rec)), None)
-        where = f"{name}[{bad}] = {c[bad]!r} is not" if bad is not None else f"{name} holds"
-        raise ValueError(f"{where} a contact record [kind, [i, j], [dn, dt], normal, force] "
-                         f"(ints i, j; floats dn, dt; arrays of 2 floats)") from None
-    pair, disp = pair.reshape(q, 2), disp.reshape(q, 2)
-    return Contacts(kind, pair[:, 0], pair[:, 1], disp[:, 0], disp[:, 1],
-                    normal.reshape(q, 2) if normals else None,
-                    force.reshape(q, 2) if forces else None)
 
 
 # ------------------------------------------------------------- contact law ---
@@ -2918,7 +2918,6 @@ for _key in OBSERVABLE_KEYS:
     SWEEP_COLUMNS[f"{_key}_se"] = (float, f"standard error of {_key}_mean, "
                                           f"{OBSERVABLES[_key][0]}")
 del _key
-
 
 
 class Scene(collections.namedtuple("Scene", tuple(META_KEYS))):
