@@ -1903,18 +1903,18 @@ class ListStepper:
 
     def __init__(self, sim):
         self.sim, self.records = sim, sim.contacts()
-        self.param = [[sim.kn, sim.gn], [sim.kt, sim.gt, sim.mu]]
 
     def step(self, nsteps):
         sim = self.sim
         boundary = sim.boundary
+        param = [[sim.kn, sim.gn], [sim.kt, sim.gt, sim.mu]]  # (as the fast path reads them)
         segments = sim.segments()
         for _ in range(nsteps):
             sim.advance_clock()
             segments_next = sim.segments()
             self.records, force, torque = step_lists(
                 sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, segments, self.records,
-                self.param, sim.dt, sim.gravity, sim.force, sim.torque, segments_next)
+                param, sim.dt, sim.gravity, sim.force, sim.torque, segments_next)
             segments = segments_next
             contact = contact_arrays(self.records)
             first = _first_wall(contact)
