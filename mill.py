@@ -1981,8 +1981,7 @@ class Simulation(StateMeasures):
         x, r = _check_grains(x, r)
         n = len(r)
         self.x, self.r = x.copy(), r.copy()
-        v = _check_array("v", v, (n, 2))
-        w = _check_array("w", np.reshape(w, -1), (n,))
+        v, w = _check_array("v", v, (n, 2)), _check_array("w", np.reshape(w, -1), (n,))
         self.rho = _check_density(rho, n)
         self.mass = self.rho * np.pi * self.r ** 2
         self.inertia = 0.5 * self.mass * self.r ** 2
@@ -2093,13 +2092,14 @@ class Simulation(StateMeasures):
         h, dt, x, v, w = 0.5 * self.dt, self.dt, self.x, self._velocity, self._spin
         inv_mass, inv_inertia, gravity = self._kick_terms
         buffer, spin_buffer, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
+        speed_check, boundary = self.checks.speed, self.boundary
         for _ in range(int(nsteps)):
             _kick(v, self.force, inv_mass, gravity, h, buffer)                  # kick
             _kick(w, self.torque, inv_inertia, None, h, spin_buffer)
             x += np.multiply(v, dt, out=drift)                                  # drift
             self.advance_clock()                                                # boundary
-            self.neighbours.moved_by(self.checks.speed(v, dt, self.steps, self.time, drift))
-            if self.neighbours.needs_rebuild(x, self.boundary, self.time):
+            self.neighbours.moved_by(speed_check(v, dt, self.steps, self.time, drift))
+            if self.neighbours.needs_rebuild(x, boundary, self.time):
                 self._build_neighbours(self.contact)
             self.take(self._contact_forces())                                   # forces
             _kick(v, self.force, inv_mass, gravity, h, buffer)                  # kick
