@@ -2933,8 +2933,8 @@ class Scene(collections.namedtuple("Scene", tuple(META_KEYS))):
     def from_meta(cls, meta):
         """The Scene of a meta dict (``read_meta``'s; PROVENANCE_KEYS it
         lacks read as UNRECORDED)."""
-        return cls(**{key: meta[key] if key in meta or key not in PROVENANCE_KEYS
-                      else UNRECORDED for key in META_KEYS})
+        meta = _with_provenance(dict(meta))
+        return cls(**{key: meta[key] for key in META_KEYS})
 
     def __getitem__(self, key):
         return getattr(self, key) if isinstance(key, str) else tuple.__getitem__(self, key)

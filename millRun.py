@@ -23,6 +23,7 @@ parallel, and ``sweep.csv`` tabulates them (section "sweep" below).
 import argparse
 import collections
 import contextlib
+import functools
 import io
 import math
 import multiprocessing
@@ -347,9 +348,11 @@ def build_scene(args, engine_version=mill.UNRECORDED):
     return scene, mill.State.at_rest(x)
 
 
+@functools.lru_cache(maxsize=None)
 def mill_version():
     """mill.__version__, with the git commit of this checkout when millRun.py
-    runs from one (and whether its tracked files have changes since)."""
+    runs from one (and whether its tracked files have changes since); asked
+    of git once per process (a sweep builds every run's scene)."""
     version = mill.__version__
     git = ["git", "-C", HERE]
     try:
@@ -548,7 +551,7 @@ class Engine:
     finish()          after the last frame
     stop()            always, at the end, whatever happened
     interrupt()       at Ctrl-C, from the signal handler
-    state()           the state reached; steps_done(): its steps since the start
+    state()           the state reached (None before the first frame)
     closing(done, wall)  the closing line's words: (what ran, what else to say)
     resume_hint       what an interrupted run prints to go on
     """
@@ -651,7 +654,7 @@ def run(args, progress=None, stop=None):
     if stopped():
         print(f"millRun: interrupted at t = {state.time:.4g} s; frames 0 to {written} are "
               f"complete. {engine.resume_hint}")
-    done = engine.steps_done()
+    done = state.steps - first_step
     what, extra = engine.closing(done, wall)
     print(f"millRun: {what}, {written + 1} frames in {folder}/; {end_state(state)}{extra}.")
     if stopped():
@@ -755,7 +758,6 @@ class MillEngine(Engine):
             self.sim = mill.Simulation.from_scene(scene, state)
         except ValueError as err:
             raise RunError(str(err)) from None
-        self.start_steps = self.sim.steps
         return plan_run(args, scene, first_frame)
 
     def describe(self, plan):
@@ -770,9 +772,6 @@ class MillEngine(Engine):
 
     def state(self):
         return self.sim
-
-    def steps_done(self):
-        return self.sim.steps - self.start_steps
 
     def closing(self, done, wall):
         us = 1e6 * wall / max(done * max(len(self.sim.r), 1), 1)
@@ -1351,9 +1350,6 @@ class LammpsEngine(Engine):
 
     def state(self):
         return self.last
-
-    def steps_done(self):
-        return self.last.steps
 
     def closing(self, done, wall):
         us = 1e6 * wall / max(done * max(len(self.last.r), 1), 1)

@@ -3,6 +3,7 @@ built from them in one call, what a result folder records of what made it,
 and the run driver's table of engine-only options."""
 
 import math
+import re
 import subprocess
 
 import numpy as np
@@ -123,7 +124,7 @@ def test_simulation_refuses_a_bad_start_naming_it(bad, words):
     options = dict(segments=polygon_drum(0.05, 16))
     options.update(bad)
     segments = options.pop("segments")
-    with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ValueError, match=re.escape(words)):
         mill.Simulation(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1), [1e-3], RHO,
                         segments, [[1e7, 0.0], [0.0, 0.0, 0.0]], 1e-6, **options)
 
