@@ -137,7 +137,7 @@ __all__ = [
     "PROVENANCE_KEYS", "UNRECORDED", "Scene", "State", "read_scene", "froude_number",
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
     "sweep_row", "normal_tangential", "nearest_segments", "segment_axes", "contact_arrays",
-    "contact_records", "carry_along_wall",
+    "contact_records", "carry_along_wall", "Ensemble", "EnsembleMember",
 ]
 
 
@@ -451,12 +451,15 @@ def _rigid_velocity(ends, omega, out=None):
 
 # -------------------------------------------------------- neighbour search ---
 
-def grain_pairs(x, r, reach=0.0):
+def grain_pairs(x, r, reach=0.0, scene=None):
     """Pairs of grains closer than ``r_i + r_j + reach``, by sorted cell binning.
 
     Parameters
     ----------
     x : (n, 2) positions, r : (n,) radii, reach : extra distance (skin), m.
+    scene : (n,) the scene of each grain (an ``Ensemble``'s index, >= 0), or
+        None: only grains of one scene pair, wherever they lie (each scene
+        bins into its own layer of cells).
 
     Returns
     -------
@@ -466,8 +469,8 @@ def grain_pairs(x, r, reach=0.0):
     if n < 2:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
     cell = 2.0 * float(r.max()) + reach
-    grid = _CellGrid(*_bounds(x), cell)
-    keys = grid.keys(x)
+    grid = _CellGrid(*_bounds(x), cell, layers=_layers(scene))
+    keys = grid.keys(x, scene)
     order = grid.bin(keys)
     ny = grid.shape[1]
     # Half stencil: the own cell and 4 of its neighbours, so that each pair of
@@ -492,12 +495,13 @@ def grain_pairs(x, r, reach=0.0):
     return lo.take(sort).astype(np.intp), hi.take(sort).astype(np.intp)
 
 
-def wall_pairs(x, r, ends, reach=0.0):
+def wall_pairs(x, r, ends, reach=0.0, scene=None, segment_scene=None):
     """Pairs (grain, segment) closer than ``r_grain + reach``, by cell binning.
 
     Each segment is binned into every cell its bounding box, grown by
     ``max(r) + reach``, covers; a grain then only meets the segments of its
-    own cell.
+    own cell.  ``scene`` (n,) and ``segment_scene`` (nseg,): the scene of
+    each grain and segment (``grain_pairs``), or None for one scene.
 
     Returns
     -------
@@ -513,7 +517,7 @@ def wall_pairs(x, r, ends, reach=0.0):
     extent = np.abs(ends[:, 1] - ends[:, 0]).max(axis=1)
     middle = len(extent) // 2  # (a median of the segments' extents, without np.median's wrapper)
     cell = max(2.0 * grow, float(np.partition(extent, middle)[middle]))
-    grid = _CellGrid(lo, hi, cell)
+    grid = _CellGrid(lo, hi, cell, layers=max(_layers(scene), _layers(segment_scene)))
     c_lo, c_hi = grid.coords(seg_lo), grid.coords(seg_hi)
     # Every segment covers a rectangle of cells: list (cell, segment) entries.
     nx = c_hi[:, 0] - c_lo[:, 0] + 1
@@ -521,8 +525,11 @@ def wall_pairs(x, r, ends, reach=0.0):
     k, position = _expand_ranges(np.zeros(len(ends), dtype=np.int64), nx * nyc)
     cx = c_lo[k, 0] + position // nyc[k]
     cy = c_lo[k, 1] + position % nyc[k]
-    order = grid.bin(cx * grid.shape[1] + cy)
-    g, position = _expand_ranges(*grid.ranges(grid.keys(x)))
+    cells = cx * grid.shape[1] + cy
+    if segment_scene is not None:
+        cells += segment_scene.take(k) * grid.cells
+    order = grid.bin(cells)
+    g, position = _expand_ranges(*grid.ranges(grid.keys(x, scene)))
     k = k.take(order.take(position))
     d, _ = _offsets_from_segments(_take(x, g), segment_axes(_take(ends, k)))
     dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
@@ -548,18 +555,22 @@ def nearest_segments(points, ends):
 
 
 class _CellGrid:
-    """A regular grid of square cells over a box, with a one-cell margin.
+    """A regular grid of square cells over a box, with a one-cell margin, in
+    ``layers`` layers (one per scene of an ``Ensemble``).
 
-    Points are binned by the key ``cx*ny + cy``; the margin means that the
-    eight neighbours of any cell of a point inside the box are valid cells.
+    Points are binned by the key ``layer*cells + cx*ny + cy``; the margin
+    means that the eight neighbours of any cell of a point inside the box
+    are valid cells of the same layer, so points of different layers never
+    meet, whatever their coordinates.
     """
 
-    def __init__(self, lo, hi, cell):
+    def __init__(self, lo, hi, cell, layers=1):
         self.cell = float(cell)
         self.lo = np.asarray(lo, dtype=float) - self.cell
         span = np.asarray(hi, dtype=float) + self.cell - self.lo
         self.shape = (np.maximum(np.ceil(span / self.cell), 1).astype(np.int64) + 1)
-        self.size = int(self.shape[0] * self.shape[1])
+        self.cells = int(self.shape[0] * self.shape[1])
+        self.size = self.cells * layers
 
     def coords(self, points):
         c = np.empty(points.shape, dtype=np.int64)
@@ -570,9 +581,13 @@ class _CellGrid:
                        out=c[:, axis])
         return c
 
-    def keys(self, points):
+    def keys(self, points, layer=None):
+        """The cell keys of points (q, 2), in their ``layer`` (q,) (None: 0)."""
         c = self.coords(points)
-        return c[:, 0] * self.shape[1] + c[:, 1]
+        keys = c[:, 0] * self.shape[1] + c[:, 1]
+        if layer is not None:
+            keys += layer * self.cells
+        return keys
 
     def bin(self, keys):
         """Sort the members by cell key; afterwards ``ranges(k)`` gives, for
@@ -593,6 +608,11 @@ class _CellGrid:
             return self._start[keys], self._start[keys + 1]
         return (np.searchsorted(self._sorted, keys, "left"),
                 np.searchsorted(self._sorted, keys, "right"))
+
+
+def _layers(scene):
+    """The number of cell layers a scene index (None: one scene) needs."""
+    return 1 if scene is None or len(scene) == 0 else int(scene.max()) + 1
 
 
 def _expand_ranges(start, stop):
@@ -1441,11 +1461,16 @@ def sum_wrenches(n, a, wrench, j, torque_j):
     return force, np.bincount(a, wrench[2], n) + np.bincount(j, torque_j, n)
 
 
-def wall_power(force, velocity):
+def wall_power(force, velocity, scenes=None):
     """Power of moving segments on the grains they push, sum F.v_segment,
     W/m, for the wall contacts' forces (q, 2) and their segments' velocities
-    (q, 2)."""
-    return float((force * velocity).sum())
+    (q, 2); with ``scenes`` = (scene of each contact (q,), K), the sum of
+    each of K scenes (K,)."""
+    if scenes is None:
+        return float((force * velocity).sum())
+    scene, count = scenes
+    return np.bincount(scene, force[:, 0] * velocity[:, 0] + force[:, 1] * velocity[:, 1],
+                       count)
 
 
 def _first_wall(contacts):
@@ -1499,10 +1524,12 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
 
 def _kick_terms(mass, inertia, gravity):
     """Per-grain factors of a velocity kick, 1/m, 1/I and g, as arrays of the
-    velocities' shapes (element-wise, not broadcast: see speed idioms)."""
+    velocities' shapes (element-wise, not broadcast: see speed idioms);
+    ``gravity`` (2,), or (n, 2) one row per grain."""
     n = len(mass)
+    gravity = np.asarray(gravity, dtype=float)
     return (np.repeat(1.0 / mass, 2).reshape(n, 2), 1.0 / inertia,
-            np.tile(np.asarray(gravity, dtype=float), (n, 1)))
+            gravity.copy() if gravity.ndim == 2 else np.tile(gravity, (n, 1)))
 
 
 def _kick(velocity, load, inverse_inertia, gravity, h, work=None):
@@ -1530,7 +1557,11 @@ class Boundary:
     ``omega`` (or stay in place with the rotation's velocity, the brief's way).
 
     ``segments``: records ``[[p1, p2], [vx, vy]]`` or their ends as an
-    (nseg, 2, 2) array.
+    (nseg, 2, 2) array.  ``scene``: None for one scene; for an ``Ensemble``
+    the scene of each segment (nseg,), and then ``omega`` and ``rotates``
+    hold one value per scene (K,): each scene's walls turn about the origin
+    (its own axis) at its own speed, and vertices, sides and corners are
+    found per scene (the scenes' walls lie on top of each other).
 
     Attributes
     ----------
@@ -1542,23 +1573,62 @@ class Boundary:
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
     inside_side : (nseg,) +1 where a segment's left side is inside, -1 where
         it is outside, or None for an open boundary (``_inside_sides``).
-    omega : rad/s.  rotates : bool.  radius : the largest distance of a
-        segment end from the origin, m.
+    omega : rad/s (per scene for an ensemble).  rotates : whether any
+    segment turns.  moves : whether any segment moves (omega != 0).
+    radius : the largest distance of a segment end from the origin, m.
     """
 
-    def __init__(self, segments, omega, rotates, time):
+    def __init__(self, segments, omega, rotates, time, scene=None):
         self.ends0 = _segment_ends(segments)
-        self.omega = omega
-        self.rotates = bool(rotates) and omega != 0.0
+        self.omega, self.scene = omega, scene
+        nseg = len(self.ends0)
+        if scene is None:
+            self.rotates = bool(rotates) and omega != 0.0
+            self._turn_rate = omega if self.rotates else 0.0
+            segment_omega = omega
+            self.moves = omega != 0.0
+        else:
+            # Per scene: the angular velocity of its turning segments (0 for
+            # those that stay in place), as rows of the segments.
+            omega = np.asarray(omega, dtype=float)
+            self._turn_rate = np.where(np.asarray(rotates, dtype=bool), omega, 0.0)
+            self.rotates = bool(self._turn_rate.any())
+            segment_omega = omega.take(scene)
+            self.moves = bool(omega.any())
         # The ends' coordinates, each (nseg, 2) [start, end] and contiguous:
         # a turn is then six calls on whole arrays (``rotate_points``' formula).
         self._x0, self._y0 = self.ends0[:, :, 0].copy(), self.ends0[:, :, 1].copy()
         self.x, self.y, self._ends = self._x0, self._y0, self.ends0.copy()
-        self.velocity = _rigid_velocity(self.ends0, omega)
+        self._segment_omega = segment_omega
+        self.velocity = _rigid_velocity(self.ends0, segment_omega)
         self.turn_to(time)
-        self.vertex = _vertex_ids(self.ends)
-        self.inside_side = _inside_sides(self.ends, self.vertex)
+        self.vertex, self.inside_side = self._corners_and_sides(scene)
         self.radius = boundary_radius(self.ends)
+        reach = np.hypot(self.ends0[..., 0], self.ends0[..., 1]).max(axis=1) if nseg else 0.0
+        rate = self._turn_rate if scene is None else self._turn_rate.take(scene)
+        # The fastest wall point's speed, m/s (``travel``).
+        self._sweep_speed = float(np.max(reach * np.abs(rate), initial=0.0))
+
+    def _corners_and_sides(self, scene):
+        """``_vertex_ids`` and ``_inside_sides``, scene by scene (an
+        ensemble's scenes share their vertices' coordinates, not their
+        vertices)."""
+        if scene is None:
+            vertex = _vertex_ids(self.ends)
+            return vertex, _inside_sides(self.ends, vertex)
+        vertex = np.zeros((len(scene), 2), dtype=np.intp)
+        side = np.zeros(len(scene))
+        closed = True
+        for s in np.unique(scene):
+            rows = _indices(scene == s)
+            ends = self.ends[rows]
+            ids = _vertex_ids(ends)
+            vertex[rows] = ids + (vertex.max() + 1 if s else 0)
+            sides = _inside_sides(ends, ids)
+            closed = closed and sides is not None
+            if sides is not None:
+                side[rows] = sides
+        return vertex, side if closed else None
 
     @property
     def ends(self):
@@ -1569,10 +1639,19 @@ class Boundary:
 
     def turn_to(self, time):
         """Put turning segments where they are at ``time`` (s)."""
-        if self.rotates:
-            self.x, self.y = _rotated(self._x0, self._y0, self.omega * time)
-            self._ends = None
-            _rigid_velocity((self.x, self.y), self.omega, out=self.velocity)
+        if not self.rotates:
+            return
+        if self.scene is None:
+            self.x, self.y = _rotated(self._x0, self._y0, self._turn_rate * time)
+        else:
+            # Each scene's angle, one cosine and sine per scene, as rows of
+            # its segments (the same numbers as a scene alone computes).
+            angle = self._turn_rate * time
+            c, s = np.cos(angle).take(self.scene), np.sin(angle).take(self.scene)
+            c, s = c[:, None], s[:, None]
+            self.x, self.y = c * self._x0 - s * self._y0, s * self._x0 + c * self._y0
+        self._ends = None
+        _rigid_velocity((self.x, self.y), self._segment_omega, out=self.velocity)
 
     def axes(self, segments):
         """``segment_axes`` of the segments (q,) where they are now."""
@@ -1581,7 +1660,7 @@ class Boundary:
     def travel(self, duration):
         """An upper bound of how far any wall point moves in ``duration``
         (s): the arc of the farthest point, m (0 for fixed segments)."""
-        return self.radius * abs(self.omega * duration) if self.rotates else 0.0
+        return self._sweep_speed * abs(duration)
 
     def records(self):
         """The segments now as the brief's records ``[[p1, p2], [vx, vy]]``."""
@@ -1601,7 +1680,8 @@ class NeighbourList:
     skin (``needs_rebuild``).  A candidate's tangential displacement is
     carried over from ``history`` (``Contacts``, or (kind, i, j, dt)) at build
     time, kept while it touches and zeroed as soon as it stops, so the
-    physics does not depend on the skin.
+    physics does not depend on the skin.  ``scene``: the scene of each grain
+    of an ``Ensemble`` (grains and segments pair only within a scene), or None.
 
     Attributes
     ----------
@@ -1620,11 +1700,11 @@ class NeighbourList:
     previous_wall : the rows of the wall contacts at the last step.
     """
 
-    def __init__(self, x, r, boundary, skin, time, history=None, step=0):
+    def __init__(self, x, r, boundary, skin, time, history=None, step=0, scene=None):
         self.skin = skin
         n = len(r)
-        i, j = grain_pairs(x, r, skin)
-        g, k = wall_pairs(x, r, boundary.ends, skin)
+        i, j = grain_pairs(x, r, skin, scene)
+        g, k = wall_pairs(x, r, boundary.ends, skin, scene, boundary.scene)
         self.grain_pairs = p = len(i)
         self.kind = _kinds(p, len(g))
         self.a, self.b = np.concatenate([i, g]), np.concatenate([j, k])
@@ -1962,6 +2042,11 @@ class Simulation(StateMeasures):
         of the state and what the run had dissipated before it, J/m.
     overlap_limit : largest overlap, as a fraction of the smaller radius: a
         start state beyond it is refused, a run that reaches it stopped.
+    scene, segment_scene : for an ``Ensemble``, the scene (0 to K-1) of each
+        grain (n,) and segment (nseg,); then omega_wall and rotate_boundary
+        hold one value per scene (K,), gravity one row per scene (K, 2), and
+        wall_work and the walls' power one value per scene.  Only grains and
+        segments of one scene touch.  None: one scene.
 
     Attributes
     ----------
@@ -1977,9 +2062,11 @@ class Simulation(StateMeasures):
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25, step=0,
-                 dissipated_energy=0.0):
+                 dissipated_energy=0.0, scene=None, segment_scene=None):
         x, r = _check_grains(x, r)
         n = len(r)
+        self.scene, segment_scene, scenes = _check_scenes(scene, segment_scene, n,
+                                                          len(_segment_ends(segments)))
         self.x, self.r = x.copy(), r.copy()
         v, w = _check_array("v", v, (n, 2)), _check_array("w", np.reshape(w, -1), (n,))
         self.rho = _check_density(rho, n)
@@ -1987,12 +2074,19 @@ class Simulation(StateMeasures):
         self.inertia = 0.5 * self.mass * self.r ** 2
         self.kn, self.gn, self.kt, self.gt, self.mu = check_param(param)
         self.dt = _check_time_step(dt)
-        self.gravity = _check_array("gravity", gravity, (2,))
+        if scenes is None:
+            self.gravity = _check_array("gravity", gravity, (2,))
+            self.omega_wall = _check_setting("omega_wall", omega_wall)
+        else:  # per scene, and gravity as rows of the grains
+            self.gravity = _check_array("gravity", gravity, (scenes, 2)).take(self.scene, 0)
+            self.omega_wall = np.array([_check_setting(f"omega_wall[{s}]", value) for s, value
+                                        in enumerate(np.broadcast_to(omega_wall, scenes))])
+            rotate_boundary = np.broadcast_to(rotate_boundary, scenes)
         self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
-        self.omega_wall = _check_setting("omega_wall", omega_wall)
         self.time = _check_setting("time", time)
         self.steps = _check_count("step", step)
-        self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time)
+        self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time,
+                                 segment_scene)
         limit = _check_setting("overlap_limit", overlap_limit, positive=True)
         self.checks = StepChecks(self.r, limit, self.boundary.inside_side, self.kn)
         # The velocities and spins of every body, the grains then the segments
@@ -2002,13 +2096,14 @@ class Simulation(StateMeasures):
         self._velocities, self._spins = body_velocities(v, w, self.boundary.velocity)
         self._link_views()
         self._radius = np.concatenate([self.r, np.zeros(len(self.boundary.ends))])
-        _check_inside(self.x, self.boundary)
+        _check_inside(self.x, self.boundary, self.scene)
         mean_radius = float(self.r.mean()) if n else 0.0
         self._skin_range = (None if skin is not None else
                             tuple(radii * mean_radius for radii in SKIN_RADII))
         self.skin = _check_setting("skin", self._skin_range[0] if skin is None else skin,
                                    low=0.0)
-        self.rebuilds, self.wall_work = 0, 0.0
+        self.rebuilds, self.wall_work = 0, (0.0 if scenes is None else np.zeros(scenes))
+        self._scenes = scenes
         _check_wall_step(self.boundary, self.dt, self.checks.rmin if n else None)
         if history is not None:
             history = _check_history(history, n, len(self.boundary.ends))
@@ -2082,6 +2177,8 @@ class Simulation(StateMeasures):
         slower; the reference the fast path is tested against.
         """
         if brief_api:
+            if self.scene is not None:
+                raise ValueError("brief_api: the list API steps one scene, not an ensemble")
             self._lists = self._lists or ListStepper(self)
             self._lists.step(int(nsteps))
             return
@@ -2125,7 +2222,7 @@ class Simulation(StateMeasures):
             self.skin = adapted_skin(self.skin, self._skin_range,
                                      self.steps - self.neighbours.step_built)
         self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
-                                        history, self.steps)
+                                        history, self.steps, self.scene)
         self.rebuilds += 1
 
     def history(self):
@@ -2161,9 +2258,10 @@ class Simulation(StateMeasures):
         if self.boundary.inside_side is not None and ng < len(rows):
             walls = rows[ng:] - nl.grain_pairs  # the candidates' axes, at the wall contacts
             axes = candidate_axes[2].take(walls), candidate_axes[3].take(walls)
-        power = 0.0  # (the partners of the wall contacts are their segments)
-        if self.omega_wall != 0.0:
-            power = wall_power(force[ng:], velocity_b[ng:])
+        power = 0.0 if self._scenes is None else np.zeros(self._scenes)
+        if self.boundary.moves:  # (the partners of the wall contacts are their segments)
+            scenes = None if self._scenes is None else (self.scene.take(a[ng:]), self._scenes)
+            power = wall_power(force[ng:], velocity_b[ng:], scenes)
         return StepForces(contact, *sum_wrenches(len(self.r), a, wrench, b[:ng], torque_j),
                           ng, axes, power)
 
@@ -2176,6 +2274,244 @@ class Simulation(StateMeasures):
     def segments(self):
         """The boundary as the brief's segment records."""
         return self.boundary.records()
+
+
+class Ensemble:
+    """K independent scenes stepped together, in the arrays of one
+    ``Simulation``, so that a step's fixed cost (some 300 NumPy calls) is
+    paid once for all K: the lever for the small scenes of a sweep or of
+    repeated starts (the README's "Ensembles").
+
+    Design: a scene index.  Every scene keeps its own coordinates (each mill
+    turns about the origin, the scenes lie on top of one another) and the
+    neighbour search bins each scene into its own layer of cells
+    (``grain_pairs``' ``scene``), so no grain ever meets a grain or segment
+    of another scene.  Every operation of a step is element-wise per grain or
+    per contact, the contacts keep a lone run's order (sorted by grain) and
+    each grain's forces are summed in that order: a scene moves to the bit as
+    it does alone at the same time step.  Translated copies side by side
+    would have needed no new search, but they round the coordinates
+    differently and drift apart from the scene alone like round-off.  Only
+    the walls' work is summed per scene in another order (bincount), equal
+    to a lone run's within round-off.
+
+    One time step for all: the smallest of the scenes' own ``dt``.  The
+    scenes must share the contact law (``param``) and start at one step and
+    time; the rest (mesh, grains, speed, gravity, turning or not) is each
+    scene's own.  A scene that goes unstable in ``step`` leaves alone (the
+    others go on from where they were, exactly); ``remove`` takes out
+    scenes that have finished.  Each scene's measures (energies, observables,
+    energy check, frames) are those of its ``member``, a ``StateMeasures``
+    that reads as a lone Simulation does, numbered as a lone run numbers.
+
+    Parameters
+    ----------
+    scenes : list of ``Scene`` (or meta dicts).  states : list of ``State``,
+        one per scene, all at one time and step.
+    keys : a label per scene (default 0 to K-1), kept as scenes leave.
+    dt : the time step, s (default: the smallest of the scenes').
+    options : skin, overlap_limit, as for ``Simulation``.
+
+    Attributes
+    ----------
+    keys : the labels of the scenes still in.  sim : the Simulation.
+    dt (s), time (s), steps.  rebuilds : neighbour-list builds so far.
+    """
+
+    def __init__(self, scenes, states, keys=None, dt=None, **options):
+        scenes = [s if isinstance(s, Scene) else Scene.from_meta(s) for s in scenes]
+        keys = list(range(len(scenes))) if keys is None else list(keys)
+        if not len(scenes) == len(states) == len(keys) or not scenes:
+            raise ValueError(f"an ensemble needs one state and one key per scene, got "
+                             f"{len(scenes)} scenes, {len(states)} states, {len(keys)} keys")
+        param = np.asarray(scenes[0].param, dtype=float)
+        for key, scene, state in zip(keys, scenes, states):
+            if not np.array_equal(np.asarray(scene.param, dtype=float), param):
+                raise ValueError(f"scene {key!r}: its contact law param {list(scene.param)} "
+                                 f"differs from scene {keys[0]!r}'s {list(param)}: scenes of "
+                                 f"one ensemble share the law (run it in another)")
+            if (state.step, state.time) != (states[0].step, states[0].time):
+                raise ValueError(f"scene {key!r} is at step {state.step} (t = {state.time} "
+                                 f"s), scene {keys[0]!r} at step {states[0].step}: the "
+                                 f"scenes of an ensemble start at one step")
+        self.dt = min(float(s.dt) for s in scenes) if dt is None else _check_time_step(dt)
+        self._options, self._rebuilds_before = options, 0
+        self._build(keys, scenes, states, [None] * len(keys))
+
+    @classmethod
+    def _continued(cls, keys, scenes, states, carried, dt, options):
+        """The ensemble of scenes that go on from ``states`` (``_build``)."""
+        ensemble = cls.__new__(cls)
+        ensemble.dt, ensemble._options, ensemble._rebuilds_before = dt, options, 0
+        ensemble._build(keys, scenes, states, carried)
+        return ensemble
+
+    def _build(self, keys, scenes, states, carried):
+        """Make the Simulation of ``scenes`` in ``states``; ``carried``: per
+        scene None (a start: energy from the state) or (energy0, wall_work,
+        wall_power) of the run it continues."""
+        self.keys, self._scenes = list(keys), dict(zip(keys, scenes))
+        grains = np.array([len(s.radius) for s in scenes])
+        segments = np.array([len(s.segments) for s in scenes])
+        self._grain_start = np.concatenate([[0], np.cumsum(grains)])
+        self._segment_start = np.concatenate([[0], np.cumsum(segments)])
+        history, forces = [], [state.forces for state in states]
+        for s, state in enumerate(states):
+            if state.history is not None:
+                h = _check_history(state.history, grains[s], segments[s])
+                kind, a, b, disp = h.kind, h.i, h.j, h.displacement
+                offset = np.where(kind == GRAIN, self._grain_start[s], self._segment_start[s])
+                history.append((kind, a + self._grain_start[s], b + offset, disp))
+        history = None if not history else tuple(np.concatenate(h) for h in zip(*history))
+        kn, gn, kt, gt, mu = scenes[0].param
+        sim = Simulation(
+            np.concatenate([np.reshape(s.x, (-1, 2)) for s in states]),
+            np.concatenate([np.reshape(s.v, (-1, 2)) for s in states]),
+            np.concatenate([np.reshape(s.w, -1) for s in states]),
+            np.concatenate([s.radius for s in scenes]),
+            np.repeat([float(s.density) for s in scenes], grains),
+            np.concatenate([s.segments for s in scenes]), [[kn, gn], [kt, gt, mu]], self.dt,
+            gravity=np.array([s.gravity for s in scenes], dtype=float),
+            omega_wall=[float(s.omega) for s in scenes],
+            rotate_boundary=[bool(s.rotate_boundary) for s in scenes],
+            time=states[0].time, step=states[0].step, history=history,
+            scene=np.repeat(np.arange(len(scenes)), grains),
+            segment_scene=np.repeat(np.arange(len(scenes)), segments), **self._options)
+        for s, given in enumerate(forces):
+            if given is not None:  # (a resumed scene: the forces of its frame)
+                g0, g1 = self._grain_start[s:s + 2]
+                sim.force[g0:g1] = _check_array("forces[0]", given[0], (grains[s], 2))
+                sim.torque[g0:g1] = _check_array("forces[1]", np.reshape(given[1], -1),
+                                                 (grains[s],))
+        if getattr(self, "sim", None) is not None:
+            self._rebuilds_before += self.sim.rebuilds
+        self.sim = sim
+        self._energy0 = {}
+        for s, (key, state, carry) in enumerate(zip(keys, states, carried)):
+            if carry is None:
+                self._energy0[key] = (self.member(key).total_energy()
+                                      + _check_setting("dissipated_energy",
+                                                       state.dissipated_energy))
+            else:
+                self._energy0[key], sim.wall_work[s], sim._wall_power[s] = carry
+
+    def __len__(self):
+        return len(self.keys)
+
+    time = property(lambda self: self.sim.time, doc="simulated time, s.")
+    steps = property(lambda self: self.sim.steps, doc="step count.")
+    rebuilds = property(lambda self: self._rebuilds_before + self.sim.rebuilds,
+                        doc="neighbour-list builds so far, over every Simulation it made.")
+
+    def member(self, key):
+        """Scene ``key`` as it is now: an ``EnsembleMember``."""
+        return EnsembleMember(self, key)
+
+    def step(self, nsteps):
+        """Advance every scene ``nsteps`` steps.  A scene that goes unstable
+        leaves, and the others go on exactly as they would have without it.
+
+        Returns
+        -------
+        dict
+            {key: InstabilityError} of the scenes that left, each error the
+            one the scene alone raises (its step, its own grain numbers).
+        """
+        failed, target = {}, self.steps + int(nsteps)
+        while self.keys and self.steps < target:
+            before = self._state_now()
+            try:
+                self.sim.step(target - self.steps)
+            except InstabilityError as err:
+                if err.grain is None:
+                    raise
+                position = self._position_of_grain(err.grain)
+                key = self.keys[position]
+                failed[key] = err if len(self.keys) == 1 else self._alone(key, before, target, err)
+                self._rebuild(before, leaving={key})
+        return failed
+
+    def remove(self, keys):
+        """Take the scenes ``keys`` out (finished), the others going on exactly."""
+        self._rebuild(self._state_now(), leaving=set(keys))
+
+    def _position_of_grain(self, grain):
+        return int(np.searchsorted(self._grain_start, grain, side="right")) - 1
+
+    def _state_now(self):
+        """Everything the scenes go on from: the state of every scene now."""
+        sim = self.sim
+        return [(key, self._scenes[key], self._part(s), (self._energy0[key],
+                 float(sim.wall_work[s]), float(sim._wall_power[s])))
+                for s, key in enumerate(self.keys)]
+
+    def _part(self, s):
+        """Scene s's State now, copied, numbered as the scene alone."""
+        sim = self.sim
+        g0, g1 = self._grain_start[s:s + 2]
+        c = self._scene_contacts(s)
+        return State(sim.x[g0:g1].copy(), sim.v[g0:g1].copy(), sim.w[g0:g1].copy(), sim.time,
+                     sim.steps, (c.kind, c.i, c.j, c.displacement),
+                     (sim.force[g0:g1].copy(), sim.torque[g0:g1].copy()))
+
+    def _scene_contacts(self, s):
+        """The current contacts of scene s (``Contacts``, renumbered as the
+        scene alone numbers its grains and segments): its rows of each block,
+        which keep their order."""
+        c, (g0, g1), k0 = self.sim.contact, self._grain_start[s:s + 2], self._segment_start[s]
+        first = _first_wall(c)
+        grain_rows = slice(*c.i[:first].searchsorted([g0, g1]))
+        wall_rows = slice(*(first + c.i[first:].searchsorted([g0, g1])))
+        rows = np.r_[grain_rows, wall_rows]
+        kind, i, j = c.kind.take(rows), c.i.take(rows) - g0, c.j.take(rows)
+        j -= np.where(kind == GRAIN, g0, k0)
+        return Contacts(kind, i, j, c.dn.take(rows), c.displacement.take(rows),
+                        _take(c.normal, rows), _take(c.force, rows))
+
+    def _rebuild(self, parts, leaving):
+        kept = [part for part in parts if part[0] not in leaving]
+        if kept:
+            keys, scenes, states, carried = zip(*kept)
+            self._build(keys, scenes, states, carried)
+        else:  # (the last Simulation stays, for the time and the counts)
+            self.keys, self._scenes = [], {}
+
+    def _alone(self, key, parts, target, err):
+        """The error scene ``key`` raises stepped alone from ``parts`` to step
+        ``target`` (a lone run's message), or ``err`` if it does not fail."""
+        _, scene, state, carry = next(part for part in parts if part[0] == key)
+        alone = Ensemble._continued([key], [scene], [state], [carry], self.dt, self._options)
+        failed = alone.step(target - alone.steps)
+        return failed.get(key, err)
+
+
+class EnsembleMember(StateMeasures):
+    """One scene of an ``Ensemble`` as it is now: its grains, segments and
+    contacts copied out and numbered as the scene alone numbers them, with
+    the attributes a ``StateMeasures`` and ``frame_arrays`` read (those of a
+    lone ``Simulation``): its energies, observables, energy check and frame
+    are the scene's own.
+
+    Attributes: x, v, w, r, mass, inertia, force, torque, contact, ends,
+    gravity (2,), omega_wall, kn, kt, dt, time, steps, energy0, wall_work,
+    rotate_boundary, rebuilds (the ensemble's); scene (its Scene).
+    """
+
+    def __init__(self, ensemble, key):
+        sim, s = ensemble.sim, ensemble.keys.index(key)
+        g0, g1 = ensemble._grain_start[s:s + 2]
+        k0, k1 = ensemble._segment_start[s:s + 2]
+        self.scene = scene = ensemble._scenes[key]
+        for name in ("x", "v", "w", "r", "mass", "inertia", "force", "torque"):
+            setattr(self, name, getattr(sim, name)[g0:g1].copy())
+        self.contact = ensemble._scene_contacts(s)
+        self.ends = sim.ends[k0:k1].copy()
+        self.gravity = np.array(scene.gravity, dtype=float)
+        self.omega_wall, self.rotate_boundary = float(scene.omega), bool(scene.rotate_boundary)
+        self.kn, self.kt, self.dt, self.time, self.steps = sim.kn, sim.kt, sim.dt, sim.time, sim.steps
+        self.energy0 = ensemble._energy0.get(key, math.nan)  # (nan: while it is made)
+        self.wall_work = float(sim.wall_work[s])
+        self.rebuilds = ensemble.rebuilds
 
 
 # ------------------------------------------------------------------ stress ---
@@ -2289,8 +2625,12 @@ def rotational_energy(inertia, w):
 
 
 def potential_energy(mass, x, gravity):
-    """Gravitational energy -sum m g.x, J/m (zero at the origin)."""
-    return -float(np.dot(mass, x @ np.asarray(gravity, dtype=float))) if len(mass) else 0.0
+    """Gravitational energy -sum m g.x, J/m (zero at the origin); ``gravity``
+    (2,), or one row per grain (n, 2) (an ensemble's scenes)."""
+    gravity = np.asarray(gravity, dtype=float)
+    if gravity.ndim == 2:
+        return -float(np.dot(mass, x[:, 0] * gravity[:, 0] + x[:, 1] * gravity[:, 1]))
+    return -float(np.dot(mass, x @ gravity)) if len(mass) else 0.0
 
 
 def elastic_energy(dn, tangential_displacement, kn, kt):
@@ -3613,6 +3953,25 @@ def _check_density(rho, n):
     return rho
 
 
+def _check_scenes(scene, segment_scene, n, nseg):
+    """An ensemble's scene index of its n grains and nseg segments, as int
+    arrays, with the number of scenes K; (None, None, None) for one scene."""
+    if scene is None and segment_scene is None:
+        return None, None, None
+    checked = []
+    for name, value, size in (("scene", scene, n), ("segment_scene", segment_scene, nseg)):
+        if value is None:
+            raise ValueError(f"{name} must be given with {'segment_scene' if size == n else 'scene'}")
+        a = np.asarray(value)
+        if a.shape != (size,) or (size and (a.dtype.kind not in "iu" or a.min() < 0)):
+            raise ValueError(f"{name} must be ({size},) integers >= 0 (the scene of each "
+                             f"{'grain' if size == n else 'segment'}), got {a.dtype} shape "
+                             f"{a.shape}")
+        checked.append(a.astype(np.intp))
+    scenes = max(_layers(checked[0]), _layers(checked[1]))
+    return checked[0], checked[1], scenes
+
+
 def _check_count(name, value):
     """A count (step number): an integer >= 0, or an error naming it."""
     try:
@@ -3624,11 +3983,19 @@ def _check_count(name, value):
     return count
 
 
-def _check_inside(x, boundary):
-    """Refuse grains outside a closed boundary, naming the first."""
+def _check_inside(x, boundary, scene=None):
+    """Refuse grains outside a closed boundary, naming the first; ``scene``:
+    the scene of each grain, inside its own scene's walls (``Boundary``)."""
     if boundary.inside_side is None or not len(x):
         return
-    outside = _indices(~points_inside(x, boundary.ends))
+    if scene is None:
+        inside = points_inside(x, boundary.ends)
+    else:
+        inside = np.zeros(len(x), dtype=bool)
+        for s in np.unique(scene):
+            grains = _indices(scene == s)
+            inside[grains] = points_inside(x[grains], boundary.ends[boundary.scene == s])
+    outside = _indices(~inside)
     if len(outside):
         g = int(outside[0])
         raise ValueError(f"x: grain {g} at {x[g]} is outside the boundary "
@@ -3641,7 +4008,8 @@ def _check_wall_step(boundary, dt, rmin):
     wall_step = boundary.travel(dt)
     if rmin is not None and wall_step > 0.5 * rmin:
         raise ValueError(
-            f"omega_wall = {boundary.omega:.4g} rad/s moves the boundary by {wall_step:.3g} m"
+            f"omega_wall = {np.max(np.abs(boundary.omega)):.4g} rad/s moves the boundary by "
+            f"{wall_step:.3g} m"
             f" per step of dt = {dt:.3g} s, more than half the smallest radius "
             f"({rmin:.3g} m): grains would be swept through the wall unseen; lower "
             f"dt or omega_wall")
