@@ -137,7 +137,8 @@ __all__ = [
     "PROVENANCE_KEYS", "UNRECORDED", "Scene", "State", "read_scene", "froude_number",
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
     "sweep_row", "normal_tangential", "nearest_segments", "segment_axes", "contact_arrays",
-    "contact_records", "carry_along_wall", "Ensemble", "EnsembleMember",
+    "contact_records", "carry_along_wall", "Ensemble", "EnsembleMember", "across_starts",
+    "SWEEP_REPEAT_COLUMNS",
 ]
 
 
@@ -3251,12 +3252,23 @@ SWEEP_COLUMNS = {
     "drum_radius": (float, "largest boundary radius R, m"),
     "window_start": (float, "start of the measurement window, s"),
     "window_end": (float, "end of the measurement window (of the run), s"),
-    "regime": (str, "classify_regime over the window"),
+    "regime": (str, "classify_regime over the window (of a row of means across "
+                    "starts: the starts' most common, with its count when they differ)"),
+    "scene": (str, "the scene: the run's name less its _start<k> (--repeats), or the run"),
+    "start": (int, "the start k of --repeats (seed --seed + k), 0 without; -1 on the "
+                   "scene's row of means across its starts"),
+    "seed": (int, "the seed of the run's radii and lattice jitter; -1 on a row of means"),
+    "starts": (int, "the number of starts of the scene (--repeats, 1 without)"),
 }
+# Added with --repeats (mill 0.1.0's ensembles): an older sweep.csv reads
+# them as one start per scene, the seed unknown (-1).
+SWEEP_REPEAT_COLUMNS = ("scene", "start", "seed", "starts")
 for _key in OBSERVABLE_KEYS:
     SWEEP_COLUMNS[f"{_key}_mean"] = (float, f"time average of {_key}, {OBSERVABLES[_key][0]}")
     SWEEP_COLUMNS[f"{_key}_se"] = (float, f"standard error of {_key}_mean, "
-                                          f"{OBSERVABLES[_key][0]}")
+                                          f"{OBSERVABLES[_key][0]}: from the run's block "
+                                          f"means, or, on a row of means across starts, "
+                                          f"their standard deviation / sqrt(starts)")
 del _key
 
 
@@ -3734,7 +3746,8 @@ def read_sweep(folder):
     if not lines:
         raise ResultError(f"{path} is empty (no header line)")
     header = lines[0].split(",")
-    missing = [key for key in SWEEP_COLUMNS if key not in header]
+    missing = [key for key in SWEEP_COLUMNS if key not in header
+               and key not in SWEEP_REPEAT_COLUMNS]
     if missing:
         raise ResultError(f"{path} lacks the column{'s' * (len(missing) > 1)} "
                           f"{', '.join(missing)}")
@@ -3745,6 +3758,8 @@ def read_sweep(folder):
                               f"{len(header)} columns")
     out = {}
     for key, (kind, _) in SWEEP_COLUMNS.items():
+        if key not in header:  # (SWEEP_REPEAT_COLUMNS, in an older file)
+            continue
         at = header.index(key)
         try:
             values = [kind(row[at]) for row in rows]
@@ -3753,6 +3768,10 @@ def read_sweep(folder):
             raise ResultError(f"{path}, line {bad}: {key} {rows[bad - 2][at]!r} is not "
                               f"{'an' if kind is int else 'a'} {kind.__name__}") from None
         out[key] = np.array(values, dtype=kind)
+    older = dict(scene=out["run"], start=np.zeros(len(rows), dtype=int),
+                 seed=np.full(len(rows), -1), starts=np.ones(len(rows), dtype=int))
+    for key in SWEEP_REPEAT_COLUMNS:
+        out.setdefault(key, older[key])
     return out
 
 
@@ -3820,10 +3839,11 @@ def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
                 standard_error=np.array([e for _, e in averages]), regime=regime)
 
 
-def sweep_row(name, folder, fill):
+def sweep_row(name, folder, fill, scene_name=None, start=0, seed=-1, starts=1):
     """The row of sweep.csv (SWEEP_COLUMNS) of the finished run in
     ``folder``, the sweep's run ``name`` at --fill ``fill`` (NaN with
-    --grains)."""
+    --grains), start ``start`` of the ``starts`` of scene ``scene_name``
+    (default: ``name``) with seed ``seed``."""
     scene, summary = read_scene(folder), read_summary(folder)
     omega, froude = float(scene.omega), scene.froude
     row = dict(run=name, froude=froude, critical_speed=critical_speed(froude),
@@ -3831,9 +3851,39 @@ def sweep_row(name, folder, fill):
                grains=len(scene.radius), mass=float(scene.mass.sum()),
                gravity=scene.gravity_norm, drum_radius=scene.drum_radius,
                window_start=summary["window"][0], window_end=summary["window"][1],
-               regime=summary["regime"])
+               regime=summary["regime"], scene=name if scene_name is None else scene_name,
+               start=start, seed=seed, starts=starts)
     for key, (mean, error) in summary["averages"].items():
         row[f"{key}_mean"], row[f"{key}_se"] = mean, error
+    return row
+
+
+def across_starts(rows):
+    """The row of means across the starts of one scene (sweep.csv's rows of
+    its starts, ``sweep_row``): each observable's mean over the starts'
+    time averages, and its standard error across the starts,
+
+        se = std(means, ddof=1) / sqrt(k),
+
+    over the k starts where it is defined (NaN with fewer than two).  Unlike
+    a block average's error, it does not assume the blocks of one run to be
+    independent: slow flows and avalanches correlate them (README,
+    "Ensembles").  The other columns are the first start's, with start and
+    seed -1 and the regime the most common (with its count when they
+    differ), the window and the charge's mass their means."""
+    row = dict(rows[0], start=-1, seed=-1, run=rows[0]["scene"], starts=len(rows))
+    for key in OBSERVABLE_KEYS:
+        means = np.array([r[f"{key}_mean"] for r in rows], dtype=float)
+        means = means[np.isfinite(means)]
+        row[f"{key}_mean"] = float(means.mean()) if len(means) else math.nan
+        row[f"{key}_se"] = (float(means.std(ddof=1) / math.sqrt(len(means)))
+                            if len(means) > 1 else math.nan)
+    regimes = [r["regime"] for r in rows]
+    common = max(sorted(set(regimes)), key=regimes.count)
+    row["regime"] = (common if regimes.count(common) == len(regimes)
+                     else f"{common} ({regimes.count(common)}/{len(regimes)})")
+    for key in ("window_start", "window_end", "mass"):
+        row[key] = float(np.mean([r[key] for r in rows]))
     return row
 
 

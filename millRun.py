@@ -81,6 +81,14 @@ ACCURACY = {
 # The run's step without --dt or --accuracy, in steps per contact time (as
 # mill.stable_time_step's default).
 DEFAULT_STEPS = 30
+# A start of --repeats moves each lattice point by up to this fraction of
+# RMAX in x and in y: the lattice (2.2 RMAX apart, 1.1 RMAX from the walls)
+# keeps its grains apart and inside for any jitter below 0.07.
+REPEAT_JITTER = 0.05
+# The most runs of a sweep one process steps together (--ensemble): the
+# fixed cost per grain-step falls as 1/E and levels off by then (README,
+# "Ensembles").
+ENSEMBLE_SIZE = 16
 
 
 def parse_args(argv=None):
@@ -197,7 +205,18 @@ def parse_args(argv=None):
         "the last half of its turns); one progress line for the sweep, each run's output "
         "in its run.log, and at the end sweep.csv in --out: one row per run.")
     g.add_argument("--jobs", type=int, default=None, metavar="J",
-                   help="runs at a time, each in its own process (default: all cores)")
+                   help="processes at a time, each stepping an ensemble of runs (or one "
+                        "run) (default: all cores)")
+    g.add_argument("--repeats", type=int, default=None, metavar="K",
+                   help="K independent starts of every scene (seeds --seed to --seed + K - 1 "
+                        f"for the radii and a lattice jitter of {REPEAT_JITTER:.0%} of RMAX), "
+                        "each a run named <scene>_start<k>; the sweep's summary gives each "
+                        "observable's mean over the starts ± its standard error across "
+                        "starts, and sweep.csv a row per start and a row of means per scene")
+    g.add_argument("--ensemble", type=int, default=ENSEMBLE_SIZE, metavar="E",
+                   help="at most E runs stepped together in one process, as one array "
+                        "program (mill.Ensemble: the same trajectories, a step's fixed cost "
+                        "paid once for all); 1: every run on its own (default: %(default)s)")
     parsed = vars(p.parse_args(argv))
     # The values of the options that take several (a sweep) go into
     # ``values``; the options themselves hold the first, as for one run.
@@ -207,7 +226,7 @@ def parse_args(argv=None):
                          + list(sys.argv[1:] if argv is None else argv))
     return argparse.Namespace(**{
         **parsed, **{option: given[0] for option, given in values.items()},
-        "values": values, "command": command,
+        "values": values, "command": command, "jitter": 0.0,
         "mesh": parsed["mesh"] or os.path.join(HERE, DEFAULT_MESH)})
 
 
@@ -299,6 +318,8 @@ def build_scene(args, engine_version=mill.UNRECORDED):
         raise RunError(f"--grains must be >= 0, got {n}")
     x = lattice_inside(ends, n, rmax, args.mesh)
     r = rng.uniform(rmin, rmax, n)
+    if args.jitter:  # (a start of --repeats; drawn after the radii, which stay the seed's)
+        x = x + rng.uniform(-args.jitter * rmax, args.jitter * rmax, x.shape)
     mass = args.density * np.pi * r ** 2
     radius_boundary = mill.boundary_radius(ends)
     omega = wall_speed(args, radius_boundary)
@@ -589,13 +610,8 @@ def run(args, progress=None, stop=None):
     check_engine_options(args)
     check_options(args)
     engine = engine_of(args)
-    plan = engine.plan()
-    folder, scene, steps = plan.folder, plan.scene, plan.steps
-    print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
-          f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
-          f"({time_step_note(args, scene)}), {steps[-1]} steps, frames 0 to "
-          f"{len(steps) - 1} every {float(scene.frame_interval):.3g} s, "
-          f"{engine.describe(plan)}")
+    recording = Recording(args, engine, engine.plan(), progress=progress)
+    recording.header()
     if args.prepare:
         engine.prepared()
         return 0
@@ -609,70 +625,120 @@ def run(args, progress=None, stop=None):
     def stopped():
         return interrupted["now"] or (stop is not None and stop())
 
-    cost = {"observables": 0.0}
     previous = signal.signal(signal.SIGINT, interrupt) if stop is None else None
-    start = last_print = clock.perf_counter()
-    written = plan.first_frame - 1
-    first_step = steps[written] if written >= 0 else 0  # (the state it starts from)
     try:
         engine.start()
-        for k in range(plan.first_frame, len(steps)):
+        for k in recording.frames():
             if k > 0 and stopped():
                 break
             try:
-                state = engine.advance(k, steps[k])
+                state = engine.advance(k, recording.plan.steps[k])
             except (FrameError, mill.InstabilityError) as err:
                 if stopped():  # (Ctrl-C stopped the engine on its way)
                     break
-                raise RunError(f"{err}. {valid_frames(folder, written)}") from None
-            began = clock.perf_counter()
-            observables = state.observables()
-            cost["observables"] += clock.perf_counter() - began
-            mill.write_frame(folder, k, mill.frame_arrays(state, scene, not args.no_stress,
-                                                          observables))
-            written = k
-            now = clock.perf_counter()
-            if progress is not None:
-                progress(state.steps, steps[-1])
-            elif not args.quiet and (now - last_print > 1.0 or state.steps == steps[-1]):
-                last_print = now
-                rate = (state.steps - first_step) / max(now - start, 1e-9)
-                print_progress(state, steps[-1], rate)
+                recording.fail(err)
+            recording.write(k, state)
         if not stopped():
             engine.finish()
     finally:
         engine.stop()
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
-    if not args.quiet and progress is None:
-        print(file=sys.stderr)
-    wall = clock.perf_counter() - start
-    state = engine.state()
-    if state is None:  # (stopped before its first frame)
-        print(f"millRun: interrupted. {valid_frames(folder, written)}")
-        return 130
-    if stopped():
-        print(f"millRun: interrupted at t = {state.time:.4g} s; frames 0 to {written} are "
-              f"complete. {engine.resume_hint}")
-    done = state.steps - first_step
-    what, extra = engine.closing(done, wall)
-    print(f"millRun: {what}, {written + 1} frames in {folder}/; {end_state(state)}{extra}.")
-    if stopped():
-        return 130
-    began = clock.perf_counter()
-    try:
-        mill.write_summary(folder, mill.run_summary(folder, scene, written))
-    except mill.ResultError as err:
-        raise RunError(str(err)) from None
-    summary = mill.read_summary(folder)
-    cost["summary"] = clock.perf_counter() - began
-    spent = cost["observables"] + cost["summary"]
-    for line in summary_lines(summary):
-        print(line)
-    print(f"millRun: recording the observables took {cost['observables']:.3g} s and their "
-          f"summary {cost['summary']:.3g} s, {100 * spent / max(wall + cost['summary'], 1e-9):.2g}"
-          f" % of the run; summary in {mill.summary_path(folder)}")
-    return 0
+    return recording.close(stopped())
+
+
+class Recording:
+    """What a run writes and prints, whichever driver steps it (``run``, or
+    ``run_ensemble`` for the runs of an ensemble): the header line, the
+    frames (mill.frame_arrays), the progress, the closing line and the
+    summary (mill.run_summary); lines go to ``out`` (default stdout), the
+    progress line to stderr unless ``progress(steps, total_steps)`` is given.
+
+    engine : the run's Engine (its describe, state, closing, resume_hint).
+    plan : its RunPlan.  written : the last frame written (-1: none).
+    """
+
+    def __init__(self, args, engine, plan, out=None, progress=None):
+        self.args, self.engine, self.plan = args, engine, plan
+        self.out, self.progress = out, progress
+        self.written = plan.first_frame - 1
+        self.first_step = plan.steps[self.written] if self.written >= 0 else 0
+        self.cost = {"observables": 0.0}
+        self.start = self.last_print = clock.perf_counter()
+
+    def print(self, *lines):
+        for line in lines:
+            print(line, file=self.out or sys.stdout)
+
+    def header(self):
+        scene, steps, args = self.plan.scene, self.plan.steps, self.args
+        jitter = getattr(args, "jitter", 0.0)
+        start = (f", start seed {args.seed} (radii and a lattice jitter of {jitter:.0%} of "
+                 f"RMAX)" if jitter else "")
+        self.print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
+                   f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
+                   f"({time_step_note(args, scene)}), {steps[-1]} steps, frames 0 to "
+                   f"{len(steps) - 1} every {float(scene.frame_interval):.3g} s{start}, "
+                   f"{self.engine.describe(self.plan)}")
+
+    def frames(self):
+        """The numbers of the frames still to write."""
+        return range(self.plan.first_frame, len(self.plan.steps))
+
+    def fail(self, err):
+        """A run that cannot reach its next frame: RunError, with the valid frames."""
+        raise RunError(f"{err}. {valid_frames(self.plan.folder, self.written)}") from None
+
+    def write(self, k, state):
+        """Write frame k of ``state`` (a mill.StateMeasures) and show the progress."""
+        began = clock.perf_counter()
+        observables = state.observables()
+        self.cost["observables"] += clock.perf_counter() - began
+        mill.write_frame(self.plan.folder, k, mill.frame_arrays(
+            state, self.plan.scene, not self.args.no_stress, observables))
+        self.written = k
+        now, total = clock.perf_counter(), self.plan.steps[-1]
+        if self.progress is not None:
+            self.progress(state.steps, total)
+        elif not self.args.quiet and (now - self.last_print > 1.0 or state.steps == total):
+            self.last_print = now
+            rate = (state.steps - self.first_step) / max(now - self.start, 1e-9)
+            print_progress(state, total, rate)
+
+    def close(self, stopped):
+        """The closing line and, for a run that reached its end, the summary.
+        Returns the exit status: 0, or 130 when ``stopped``."""
+        args, engine, folder, written = self.args, self.engine, self.plan.folder, self.written
+        if not args.quiet and self.progress is None:
+            print(file=sys.stderr)
+        wall = clock.perf_counter() - self.start
+        state = engine.state()
+        if state is None:  # (stopped before its first frame)
+            self.print(f"millRun: interrupted. {valid_frames(folder, written)}")
+            return 130
+        if stopped:
+            self.print(f"millRun: interrupted at t = {state.time:.4g} s; frames 0 to {written} "
+                       f"are complete. {engine.resume_hint}")
+        what, extra = engine.closing(state.steps - self.first_step, wall)
+        self.print(f"millRun: {what}, {written + 1} frames in {folder}/; {end_state(state)}"
+                   f"{extra}.")
+        if stopped:
+            return 130
+        began = clock.perf_counter()
+        try:
+            mill.write_summary(folder, mill.run_summary(folder, self.plan.scene, written))
+        except mill.ResultError as err:
+            raise RunError(str(err)) from None
+        summary = mill.read_summary(folder)
+        cost = self.cost
+        cost["summary"] = clock.perf_counter() - began
+        spent = cost["observables"] + cost["summary"]
+        self.print(*summary_lines(summary))
+        self.print(f"millRun: recording the observables took {cost['observables']:.3g} s and "
+                   f"their summary {cost['summary']:.3g} s, "
+                   f"{100 * spent / max(wall + cost['summary'], 1e-9):.2g} % of the run; "
+                   f"summary in {mill.summary_path(folder)}")
+        return 0
 
 
 def print_progress(state, total_steps, rate):
@@ -800,6 +866,187 @@ def load_for_resume(folder):
             continue
         return scene, mill.State.from_frame(frame), mill.frame_number(path) + 1
     raise RunError(f"--resume: no complete frame in {folder}")
+
+
+# ---------------------------------------------------------------- ensemble ---
+#
+# The runs of a sweep (or the starts of --repeats) that one process steps
+# together, as a mill.Ensemble: each run is planned and recorded as a run of
+# its own (the same Recording: its meta.npz, frames, summary and run.log),
+# but one array program steps them all.  The ensemble goes to the next frame
+# of any of its runs, writes the frames due there, and goes on; a run that
+# reaches its end leaves (its summary written), one that goes unstable
+# leaves alone with its error in its run.log, the others go on unchanged.
+# One time step: the smallest of the runs' own, which each header shows.
+# Resumed runs go on in ensembles of the runs at the same step and dt.
+
+class MemberEngine(Engine):
+    """A run stepped in an ensemble (``run_ensemble``): planned as MillEngine
+    plans a run, but at the ensemble's time step, and without a Simulation
+    of its own; ``state()`` is its latest mill.EnsembleMember."""
+
+    def __init__(self, args):
+        self.args, self.member, self.size, self.rate = args, None, 1, math.nan
+        self.resume_hint = MillEngine(args).resume_hint
+        if args.resume:
+            self.scene, self.start_state, self.first_frame = load_for_resume(args.out)
+        else:
+            self.scene, self.start_state = build_scene(args, engine_version=mill.__version__)
+            self.first_frame = 0
+        self.own_dt = float(self.scene.dt)
+
+    def plan(self, dt=None):
+        """The RunPlan at the ensemble's time step ``dt`` (a new run's; a
+        resumed run keeps its own), the folder made ready."""
+        args = self.args
+        if args.resume:
+            remove_summary(args.out)
+        else:
+            self.scene = self.scene._replace(dt=dt)
+            new_result_folder(args.out)
+            mill.write_meta(args.out, self.scene)
+        return plan_run(args, self.scene, self.first_frame)
+
+    def describe(self, plan):
+        own = ("" if float(self.scene.dt) == self.own_dt
+               else f", the smallest time step of its runs (this run's own: {self.own_dt:.3g} s)")
+        return (f"{'turning' if self.scene.rotate_boundary else 'fixed'} segments, fast path "
+                f"in an ensemble of {self.size} runs (mill.Ensemble){own} -> {plan.folder}/")
+
+    def state(self):
+        return self.member
+
+    def closing(self, done, wall):
+        return (f"{done} steps in {wall:.1f} s in an ensemble ({self.rate:.2f} us per "
+                f"grain-step over its grains)",
+                f", {self.member.rebuilds} neighbour-list rebuilds of the ensemble")
+
+
+def run_ensemble(runs, report, stop):
+    """Run the runs [(index, args)] of a sweep as ensembles (``MemberEngine``,
+    section comment above), each writing its run.log, reporting ("start",
+    index), ("progress", index, fraction) and ("done", index, status, message)
+    with ``report``; ``stop()`` says when to end as Ctrl-C does."""
+    members, groups = {}, {}
+    with contextlib.ExitStack() as logs:
+        for index, run_args in runs:
+            report(("start", index))
+            try:
+                log = logs.enter_context(run_log(run_args))
+            except OSError as err:
+                report(("done", index, 1, f"cannot write {run_args.out}/run.log: "
+                                          f"{err.strerror or err}"))
+                continue
+            try:
+                with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+                    engine = MemberEngine(run_args)
+            except RunError as err:
+                print(f"millRun: error: {err}", file=log)
+                report(("done", index, 2, str(err)))
+                continue
+            members[index] = (engine, log)
+            # Runs at one step and time step go together (a resumed run keeps its dt).
+            group = (engine.start_state.step, engine.own_dt if run_args.resume else None)
+            groups.setdefault(group, []).append(index)
+        for indices in groups.values():
+            try:
+                run_group({index: members[index] for index in indices}, report, stop)
+            except Exception as err:   # a bug: report it in every log, do not hang the sweep
+                for index in indices:
+                    engine, log = members[index]
+                    traceback.print_exc(file=log)
+                    report(("done", index, 1, f"{type(err).__name__}: {err}"))
+
+
+def run_group(members, report, stop):
+    """Step the runs ``members`` {index: (MemberEngine, log)}, all at one
+    step, as one mill.Ensemble until each has ended (``run_ensemble``)."""
+    dt = min(engine.own_dt for engine, _ in members.values())
+    recordings, done = {}, set()
+
+    def end(index, status, message=None):
+        done.add(index)
+        report(("done", index, status, message))
+
+    def failed(index, err):
+        try:
+            recordings[index].fail(err)
+        except RunError as message:
+            print(f"millRun: error: {message}", file=members[index][1])
+            end(index, 2, str(message))
+
+    for index, (engine, log) in members.items():
+        engine.size = len(members)
+        try:
+            with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+                plan = engine.plan(dt)
+        except RunError as err:
+            print(f"millRun: error: {err}", file=log)
+            end(index, 2, str(err))
+            continue
+        recordings[index] = Recording(engine.args, engine, plan, out=log,
+                                      progress=progress_reporter(report, index))
+        recordings[index].header()
+    indices = [index for index in members if index not in done]
+    try:
+        ensemble = mill.Ensemble([members[i][0].scene for i in indices],
+                                 [members[i][0].start_state for i in indices], keys=indices,
+                                 dt=dt)
+    except ValueError as err:
+        for index in indices:
+            failed(index, err)
+        return
+    next_frame = {index: recordings[index].plan.first_frame for index in indices}
+    began, grain_steps, first, rate = clock.perf_counter(), 0, True, math.nan
+    while ensemble.keys:
+        if not first and stop():
+            break
+        first = False
+        target = min(recordings[i].plan.steps[next_frame[i]] for i in ensemble.keys)
+        grains, steps_before = len(ensemble.sim.r), ensemble.steps
+        lost = ensemble.step(target - ensemble.steps)
+        grain_steps += grains * (ensemble.steps - steps_before)
+        rate = 1e6 * (clock.perf_counter() - began) / max(grain_steps, 1)
+        for index, err in lost.items():
+            failed(index, err)
+        leaving = []
+        for index in ensemble.keys:
+            k, recording = next_frame[index], recordings[index]
+            if recording.plan.steps[k] != target:
+                continue
+            member = ensemble.member(index)
+            if k > 0:
+                try:
+                    member.check_energy()
+                except mill.InstabilityError as err:
+                    failed(index, err)
+                    leaving.append(index)
+                    continue
+            members[index][0].member = member
+            recording.write(k, member)
+            next_frame[index] = k + 1
+            if k + 1 == len(recording.plan.steps):
+                leaving.append(index)
+        if leaving:
+            ensemble.remove(leaving)
+        for index in leaving:
+            if index not in done:
+                members[index][0].rate = rate
+                close_member(recordings[index], False, end, index)
+    for index in ensemble.keys:   # stopped
+        members[index][0].rate = rate
+        close_member(recordings[index], True, end, index)
+
+
+def close_member(recording, stopped, end, index):
+    """End a run of an ensemble: its closing line and summary, then ``end``."""
+    try:
+        status = recording.close(stopped)
+    except RunError as err:
+        print(f"millRun: error: {err}", file=recording.out)
+        end(index, 2, str(err))
+        return
+    end(index, status)
 
 
 # ----------------------------------------------------------- LAMMPS engine ---
@@ -1422,35 +1669,47 @@ class LammpsCollector(LammpsEngine):
 
 SPEED_OPTIONS = ("froude", "rpm", "omega")
 
+SweepRun = collections.namedtuple("SweepRun", "name args fill scene start")
+SweepRun.__doc__ = """A run of a sweep: its ``name`` (its subfolder), its
+``args``, its ``fill`` (NaN with --grains), the ``scene`` it is a start of
+(its name without _start<k>) and ``start``, k (0 without --repeats)."""
+
 
 def sweep_plan(args):
-    """None for a single run; for a sweep, the runs as a list of (name,
-    args of the run, its --fill or NaN with --grains)."""
+    """None for a single run; for a sweep, its runs as a list of SweepRun."""
     option = next((o for o in SPEED_OPTIONS if o in args.values), None)
     speeds = args.values[option] if option else [None]
     fills = args.values["fill"]
-    if len(speeds) == 1 and len(fills) == 1:
+    if len(speeds) == 1 and len(fills) == 1 and args.repeats is None:
         return None
     if args.grains is not None and len(fills) > 1:
         raise RunError(f"--grains {args.grains} fixes the number of grains, so --fill "
                        f"{' '.join(f'{f:g}' for f in fills)} cannot change it: give "
                        f"one --fill, or leave --grains out")
-    if args.jobs is not None and args.jobs < 1:
-        raise RunError(f"--jobs must be >= 1, got {args.jobs}")
+    for name, value in (("--jobs", args.jobs), ("--repeats", args.repeats),
+                        ("--ensemble", args.ensemble)):
+        if value is not None and value < 1:
+            raise RunError(f"{name} must be >= 1, got {value}")
     label = option or "froude"
     plan, names = [], {}
+    starts = range(1 if args.repeats is None else args.repeats)
     for speed in speeds:
         for fill in fills:
             value = DEFAULT_FROUDE if speed is None else speed
-            name = f"{label}{value:g}" + ("" if args.grains is not None else f"_fill{fill:g}")
-            if name in names:
-                raise RunError(f"--{label} {names[name][0]!r} and {value!r} with --fill "
-                               f"{fill:g} both make the run {name}: give distinct values")
-            names[name] = (value, fill)
-            run_args = argparse.Namespace(**{
-                **vars(args), **{other: None for other in SPEED_OPTIONS}, label: value,
-                "fill": fill, "out": os.path.join(args.out, name), "quiet": True})
-            plan.append((name, run_args, fill if args.grains is None else math.nan))
+            scene = f"{label}{value:g}" + ("" if args.grains is not None else f"_fill{fill:g}")
+            if scene in names:
+                raise RunError(f"--{label} {names[scene][0]!r} and {value!r} with --fill "
+                               f"{fill:g} both make the run {scene}: give distinct values")
+            names[scene] = (value, fill)
+            for start in starts:
+                name = scene if args.repeats is None else f"{scene}_start{start}"
+                run_args = argparse.Namespace(**{
+                    **vars(args), **{other: None for other in SPEED_OPTIONS}, label: value,
+                    "fill": fill, "out": os.path.join(args.out, name), "quiet": True,
+                    "seed": args.seed + start,
+                    "jitter": 0.0 if args.repeats is None else REPEAT_JITTER})
+                plan.append(SweepRun(name, run_args, fill if args.grains is None else math.nan,
+                                     scene, start))
     return plan
 
 
@@ -1465,28 +1724,33 @@ def sweep(args, plan):
     with contextlib.suppress(FileNotFoundError):
         os.remove(os.path.join(args.out, "sweep.csv"))
     tasks, done_before, warnings = [], 0, []
-    for index, (name, run_args, _) in enumerate(plan):
-        check_options(run_args)
+    for index, planned in enumerate(plan):
+        check_options(planned.args)
         captured = io.StringIO()
         try:
             with contextlib.redirect_stderr(captured):
-                prepared = prepare_run(run_args, args.resume)
+                prepared = prepare_run(planned.args, args.resume)
         except RunError as err:
-            raise RunError(f"{name}: {err}") from None
+            raise RunError(f"{planned.name}: {err}") from None
         warnings += [line for line in captured.getvalue().splitlines() if line not in warnings]
         if prepared is None:
             done_before += 1
         else:
             cost, resume = prepared
-            tasks.append((cost, index, name,
-                          argparse.Namespace(**{**vars(run_args), "resume": resume})))
+            tasks.append((cost, index, planned.name,
+                          argparse.Namespace(**{**vars(planned.args), "resume": resume})))
     for line in warnings:
         print(line, file=sys.stderr)
-    jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(tasks)))
+    together = args.ensemble if args.engine == "mill" and not args.brief_api else 1
+    groups = ensemble_groups(tasks, args.jobs or os.cpu_count() or 1, together)
+    jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(groups)))
+    how = (f"{len(groups)} ensemble{'s' * (len(groups) > 1)} of up to "
+           f"{max(map(len, groups))} runs (mill.Ensemble), {jobs} at a time"
+           if together > 1 and groups else f"{jobs} at a time")
     print(f"millRun: sweep of {len(plan)} runs in {args.out}/"
           + (f" ({done_before} finished before, {len(tasks)} to run)" if args.resume else "")
-          + f", {jobs} at a time; each run writes its output to run.log in its folder")
-    results, stopped = run_parallel(sorted(tasks, reverse=True), jobs, not args.quiet)
+          + f", {how}; each run writes its output to run.log in its folder")
+    results, stopped = run_parallel(groups, jobs, not args.quiet)
     # A run without a result was not started (after Ctrl-C), or its process died.
     lost = (130, "not started") if stopped else (1, "its process ended without a result")
     outcome = {index: results.get(index, lost) for _, index, _, _ in tasks}
@@ -1502,12 +1766,65 @@ def sweep(args, plan):
               f"{len(plan) - missing} of {len(plan)} runs finished, no sweep.csv. The same "
               f"command with --resume runs only what is missing.")
         return 130 if stopped and not failed else 2
-    rows = [mill.sweep_row(name, run_args.out, fill) for name, run_args, fill in plan]
+    rows = sweep_rows(plan, args.repeats)
     path = mill.write_sweep(args.out, rows)
     print(f"millRun: sweep of {len(plan)} runs done in {wall:.0f} s; table in {path}:")
     for line in sweep_table(rows):
         print(line)
+    if args.repeats is not None:
+        for line in repeats_lines(rows):
+            print(line)
     return 0
+
+
+def sweep_rows(plan, repeats):
+    """The rows of sweep.csv: one per run, and with --repeats, after the
+    starts of each scene, the row of their means (mill.across_starts)."""
+    rows = []
+    for scene in dict.fromkeys(planned.scene for planned in plan):
+        starts = [mill.sweep_row(p.name, p.args.out, p.fill, p.scene, p.start, p.args.seed,
+                                 1 if repeats is None else repeats)
+                  for p in plan if p.scene == scene]
+        rows += starts + ([mill.across_starts(starts)] if repeats is not None else [])
+    return rows
+
+
+def repeats_lines(rows):
+    """What a --repeats sweep prints: per scene, each observable's mean over
+    the starts ± its standard error across starts, beside the block-average
+    errors of the starts (which assume independent blocks)."""
+    lines = []
+    for mean in (row for row in rows if row["start"] == -1):
+        starts = [row for row in rows if row["scene"] == mean["scene"] and row["start"] >= 0]
+        lines.append(f"millRun: {mean['scene']}: mean over {mean['starts']} starts ± its "
+                     f"standard error across starts; beside, the block-average errors of the "
+                     f"starts (smallest to largest):")
+        for key in mill.OBSERVABLE_KEYS:
+            unit = mill.OBSERVABLES[key][0]
+            value, error = mean[f"{key}_mean"], mean[f"{key}_se"]
+            blocks = [row[f"{key}_se"] for row in starts if math.isfinite(row[f"{key}_se"])]
+            block = f"{min(blocks):.2g} to {max(blocks):.2g}" if blocks else "-"
+            text = ("undefined in every start" if math.isnan(value) else
+                    f"{value:11.4g} ± {error:<9.2g} {'' if unit == '-' else unit:6}")
+            lines.append(f"  {key:18} {text}  (block errors {block})")
+    return lines
+
+
+def ensemble_groups(tasks, jobs, size):
+    """The tasks [(cost, index, name, args)] of a sweep in groups of at most
+    ``size``, each run by one process as an ensemble: at least ``jobs``
+    groups when there are that many tasks (so every process has one), each
+    task put in the group of least cost so far, the costliest first (LPT);
+    the groups come costliest first."""
+    if not tasks:
+        return []
+    count = min(len(tasks), max(jobs, -(-len(tasks) // size)))
+    groups, costs = [[] for _ in range(count)], [0.0] * count
+    for task in sorted(tasks, key=lambda t: (-t[0], t[1])):
+        g = min((g for g in range(count) if len(groups[g]) < size), key=costs.__getitem__)
+        groups[g].append(task)
+        costs[g] += task[0]
+    return [groups[g] for g in sorted(range(count), key=lambda g: -costs[g])]
 
 
 def prepare_run(run_args, resume):
@@ -1534,28 +1851,27 @@ def prepare_run(run_args, resume):
     return run_length(run_args, scene.omega) / scene.dt * len(scene.radius), False
 
 
-def sweep_worker(tasks, events, stop):
-    """A sweep's process: run the (index, args) of ``tasks`` until a None,
-    reporting ("start", index), ("progress", index, fraction) and ("done",
-    index, status, message) on ``events``; ``stop`` (an Event) ends it."""
+def sweep_worker(groups, events, stop):
+    """A sweep's process: run the groups [(cost, index, name, args)] of
+    ``groups`` until a None, a group of one as a run of its own (``run``),
+    a larger one as an ensemble (``run_ensemble``), reporting ("start",
+    index), ("progress", index, fraction) and ("done", index, status,
+    message) on ``events``; ``stop`` (an Event) ends it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's: it sets stop
-    for index, run_args in iter(tasks.get, None):
+    for group in iter(groups.get, None):
         if stop.is_set():
             break
+        if len(group) > 1:
+            run_ensemble([(index, run_args) for _, index, _, run_args in group], events.put,
+                         stop.is_set)
+            continue
+        _, index, _, run_args = group[0]
         events.put(("start", index))
-        last = [0.0]
-
-        def progress(steps, total):
-            now = clock.perf_counter()
-            if now - last[0] > 0.5:
-                last[0] = now
-                events.put(("progress", index, steps / max(total, 1)))
+        progress = progress_reporter(events.put, index)
         status, message = 1, None
         try:
-            os.makedirs(run_args.out, exist_ok=True)
-            with open(os.path.join(run_args.out, "run.log"), "a" if run_args.resume else "w",
-                      encoding="utf-8") as log, \
-                    contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+            with run_log(run_args) as log, contextlib.redirect_stdout(log), \
+                    contextlib.redirect_stderr(log):
                 try:
                     status = run(run_args, progress=progress, stop=stop.is_set)
                 except RunError as err:
@@ -1569,17 +1885,39 @@ def sweep_worker(tasks, events, stop):
         events.put(("done", index, status, message))
 
 
-def run_parallel(tasks, jobs, show):
-    """Run ``tasks`` [(cost, index, name, args)] in ``jobs`` processes, with
-    one progress line on stderr if ``show``.  Returns ({index: (status,
-    message)}, whether Ctrl-C stopped the sweep)."""
+def run_log(run_args):
+    """The run.log of a sweep's run, opened for its output (appended to on
+    --resume)."""
+    os.makedirs(run_args.out, exist_ok=True)
+    return open(os.path.join(run_args.out, "run.log"), "a" if run_args.resume else "w",
+                encoding="utf-8")
+
+
+def progress_reporter(report, index):
+    """A run's ``progress(steps, total)``: report ("progress", index,
+    fraction) at most every half second."""
+    last = [0.0]
+
+    def progress(steps, total):
+        now = clock.perf_counter()
+        if now - last[0] > 0.5 or steps == total:
+            last[0] = now
+            report(("progress", index, steps / max(total, 1)))
+    return progress
+
+
+def run_parallel(groups, jobs, show):
+    """Run the groups of tasks [(cost, index, name, args)] (ensemble_groups)
+    in ``jobs`` processes, with one progress line on stderr if ``show``.
+    Returns ({index: (status, message)}, whether Ctrl-C stopped the sweep)."""
+    tasks = [task for group in groups for task in group]
     if not tasks:
         return {}, False
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
     queue, events, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
-    for _, index, _, run_args in tasks:
-        queue.put((index, run_args))
+    for group in groups:
+        queue.put(group)
     for _ in range(jobs):
         queue.put(None)
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)   # inherited by the workers
