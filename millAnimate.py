@@ -11,7 +11,10 @@ The folder is read with mill.py's section "result format" (``read_meta``,
 ``list_frames``, ``read_frame``, ``read_sweep``), where the format is
 documented.  Playback follows a run that is still writing; a sweep folder
 (one with sweep.csv) is drawn as one figure of power, angle and torque
-against speed.  ``python millAnimate.py --help`` tells every option.
+against speed: one point per run with its block-average standard error, or,
+with ``millRun.py --repeats``, one per scene, the mean of its starts with the
+standard error across them, each start faint behind it.  ``python
+millAnimate.py --help`` tells every option.
 """
 
 import argparse
@@ -361,29 +364,100 @@ def make_series_figure(series, meta):
 
 REGIME_MARKERS = {"at rest": "x", "slipping": "v", "slumping": "s", "rolling": "o",
                   "cascading": "D", "cataracting": "^", "centrifuging": "*"}
+# How faint the starts behind a scene's mean are: visible as a spread, but
+# never mistaken for the points the error bars belong to.
+START_ALPHA, START_SIZE = 0.35, 3.5
+
+
+def regime_of(text):
+    """The regime named by sweep.csv's ``regime`` cell: a row of means
+    across starts that disagree reads "cascading (5/8)", its most common
+    regime and that one's count, which is not a key of REGIME_MARKERS."""
+    return str(text).split(" (")[0]
 
 
 def hogg_fuerstenau_torque(table):
-    """Hogg & Fuerstenau's (1972) torque of each run of a sweep table, N m/m:
+    """Hogg & Fuerstenau's (1972) torque of each row of a sweep table, N m/m:
     M g r_com sin(angle_com), M the charge's mass per metre, r_com the
     distance of its centre of mass from the axis and angle_com its angle of
-    repose, from the run's own time averages."""
+    repose, from the row's own time averages (on a row of means across
+    starts, from the means over its starts)."""
     r_com = np.hypot(table["com_x_mean"], table["com_y_mean"])
     return (table["mass"] * table["gravity"] * r_com
             * np.sin(np.radians(table["angle_com_mean"])))
+
+
+def sweep_points(table):
+    """Which rows of a sweep table the figure draws as its points, and
+    which faintly behind them.
+
+    Parameters
+    ----------
+    table : dict of numpy.ndarray
+        ``mill.read_sweep``'s table.
+
+    Returns
+    -------
+    points : numpy.ndarray of int
+        The rows drawn with error bars and joined by lines: each scene's
+        row of means across starts (start -1), and every row of a scene
+        without one (a sweep without --repeats: each run).
+    starts : numpy.ndarray of int
+        The starts of the scenes that have a row of means, drawn faintly
+        behind it (empty without --repeats).
+    """
+    means = table["start"] == -1
+    averaged = np.isin(table["scene"], table["scene"][means])
+    return np.flatnonzero(means | ~averaged), np.flatnonzero(averaged & ~means)
+
+
+def _starts_text(counts):
+    """"8" of scenes of 8 starts each, "6–8" of scenes of 6 to 8."""
+    low, high = int(np.min(counts)), int(np.max(counts))
+    return f"{low}" if low == high else f"{low}–{high}"
+
+
+def sweep_count(table):
+    """What a sweep table holds, for a title: "3 runs" without --repeats,
+    "7 scenes × 8 starts" with (scenes of unequal starts: "× 6–8")."""
+    points, starts = sweep_points(table)
+    if not len(starts):
+        return f"{len(points)} run{'s' * (len(points) != 1)}"
+    scenes = len(np.unique(table["scene"]))
+    return (f"{scenes} scene{'s' * (scenes != 1)} × "
+            f"{_starts_text(table['starts'][table['start'] == -1])} starts")
+
+
+def error_bar_meaning(table, points):
+    """The legend's words for the error bars of the rows ``points``: a run's
+    own block-average standard error without --repeats ("measured ± s.e."),
+    the standard error across the starts on a row of means."""
+    means = table["start"][points] == -1
+    if not means.any():
+        return "measured ± s.e."
+    text = (f"mean of {_starts_text(table['starts'][points][means])} starts "
+            f"± s.e. across starts")
+    if not means.all():      # a scene of one start beside them: its own block error
+        text += "; a lone run ± its block s.e."
+    return text
 
 
 def make_sweep_figure(table, title):
     """One figure of a sweep table (``mill.read_sweep``): power draw against
     the fraction of the critical speed, angle of repose against Froude
     number, and the motor torque beside Hogg & Fuerstenau's; one point per
-    run, its marker its regime, one colour per fill."""
+    run, its marker its regime, one colour per fill, the error bar the
+    run's block-average standard error.  With --repeats, one point per
+    scene, its row of means across starts with their standard error
+    across starts, the lines joining those only, and each start a small
+    faint marker behind it (``sweep_points``), so that the spread shows."""
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
     fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
     fig.suptitle(title, fontsize=10)
     t = table
+    points, starts = sweep_points(t)
     speed, froude = t["critical_speed"], t["froude"]
     # Each panel: axes, x, measured mean and error, the open markers beside (dashed: a model).
     panels = [(ax1, speed, t["power_mean"], t["power_se"], None, ""),
@@ -391,16 +465,21 @@ def make_sweep_figure(table, title):
               (ax3, speed, t["motor_torque_mean"], t["motor_torque_se"],
                hogg_fuerstenau_torque(t), "--")]
     fill = np.nan_to_num(t["fill"], nan=-1.0)           # -1: runs set by --grains
-    for colour, value in enumerate(np.unique(fill)):
-        runs = np.flatnonzero(fill == value)
-        runs, c = runs[np.argsort(speed[runs])], f"C{colour}"
+    for colour, value in enumerate(np.unique(fill[points])):
+        runs = points[fill[points] == value]
+        runs, c = runs[np.argsort(speed[runs], kind="stable")], f"C{colour}"
+        behind = starts[fill[starts] == value]
         label = f"fill {value:g}" if value >= 0 else "fill from --grains"
         for ax, x, y, error, beside, style in panels:
             ax.plot(x[runs], y[runs], "-", color=c, lw=1, label=label)
             if style:
                 ax.plot(x[runs], beside[runs], style, color=c, lw=1)
+            for i in behind:
+                ax.plot(x[i], y[i], REGIME_MARKERS.get(regime_of(t["regime"][i]), "P"),
+                        color=c, ms=START_SIZE, alpha=START_ALPHA, mew=0, zorder=1,
+                        gid="start")
             for i in runs:
-                m = REGIME_MARKERS.get(t["regime"][i], "P")
+                m = REGIME_MARKERS.get(regime_of(t["regime"][i]), "P")
                 ax.errorbar(x[i], y[i], error[i], fmt=m, color=c)
                 if beside is not None:
                     ax.plot(x[i], beside[i], m, color=c, mfc="none")
@@ -411,16 +490,25 @@ def make_sweep_figure(table, title):
         ax2.set_xscale("log")
     ax2.set(xlabel="Froude number ω²R/g", ylabel="dynamic angle of repose (°)")
     ax3.set(xlabel="speed, % of critical (100 √Fr)", ylabel="motor torque (N m/m)")
-    regimes = [r for r in REGIME_MARKERS if r in set(t["regime"])]
-    ax1.legend(handles=ax1.get_legend_handles_labels()[0] + [
+    meaning = error_bar_meaning(t, points)
+    # Without --repeats the legends stay as they were; with, they say what
+    # the error bars are and which markers are single starts.
+    start_handles = [Line2D([], [], color="k", marker="o", ls="none", ms=START_SIZE,
+                            alpha=START_ALPHA, mew=0, label="one start")] if len(starts) else []
+    mean_handles = [Line2D([], [], color="k", marker="o", label=meaning)] if len(starts) else []
+    drawn_regimes = {regime_of(cell) for cell in t["regime"]}
+    regimes = [r for r in REGIME_MARKERS if r in drawn_regimes]
+    ax1.legend(handles=ax1.get_legend_handles_labels()[0] + mean_handles + start_handles + [
         Line2D([], [], color="k", marker=REGIME_MARKERS[r], ls="none", label=r)
         for r in regimes], fontsize=7, loc="best")
     ax2.legend(handles=[Line2D([], [], color="k", marker="o", label="from the centre of mass"),
                         Line2D([], [], color="k", marker="o", mfc="none", ls="none",
-                               label="of the free surface")], fontsize=7)
-    ax3.legend(handles=[Line2D([], [], color="k", marker="o", label="measured ± s.e."),
+                               label="of the free surface")] + start_handles, fontsize=7)
+    ax3.legend(handles=[Line2D([], [], color="k", marker="o",
+                               label=meaning),
                         Line2D([], [], color="k", marker="o", mfc="none", ls="--",
-                               label="Hogg & Fuerstenau: M g r_com sin θ_com")], fontsize=7)
+                               label="Hogg & Fuerstenau: M g r_com sin θ_com")]
+               + start_handles, fontsize=7)
     for ax in (ax1, ax2, ax3):
         ax.grid(alpha=0.3)
     return fig
@@ -436,11 +524,12 @@ def show_sweep(args):
         raise mill.ResultError(f"{args.folder}/sweep.csv holds no runs")
     if not args.png:
         _check_display()
-    fig = make_sweep_figure(table, f"{args.folder}: {len(table['run'])} runs, "
+    count = sweep_count(table)
+    fig = make_sweep_figure(table, f"{args.folder}: {count}, "
                                    f"{table['grains'].max()} grains at most")
     if args.png:
         _save_figure(fig, args.png, args.dpi)
-        print(f"{PROG}: wrote {args.png} ({len(table['run'])} runs)", file=sys.stderr)
+        print(f"{PROG}: wrote {args.png} ({count})", file=sys.stderr)
         return 0
     import matplotlib.pyplot as plt
     plt.show()

@@ -209,7 +209,7 @@ def parse_args(argv=None):
                         "run) (default: all cores)")
     g.add_argument("--repeats", type=int, default=None, metavar="K",
                    help="K independent starts of every scene (seeds --seed to --seed + K - 1 "
-                        f"for the radii and a lattice jitter of {REPEAT_JITTER:.0%} of RMAX), "
+                        f"for the radii and a lattice jitter of {100 * REPEAT_JITTER:g} %% of RMAX), "
                         "each a run named <scene>_start<k>; the sweep's summary gives each "
                         "observable's mean over the starts ± its standard error across "
                         "starts, and sweep.csv a row per start and a row of means per scene")
@@ -1980,7 +1980,8 @@ def sweep_table(rows):
              "torque (N m/m) | angle_com (°) | angle_surface (°) | free flight | "
              "co-rotating |", "|" + "---|" * 12]
     for row in rows:
-        lines.append(f"| {row['run']} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
+        run = row["run"] if row["start"] >= 0 else f"{row['run']}: mean of {row['starts']} starts"
+        lines.append(f"| {run} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
                      f"{row['rpm']:.1f} | {row['grains']} | {row['regime']} | "
                      f"{pm(row, 'power', 2)} | {pm(row, 'motor_torque', 3)} | "
                      f"{pm(row, 'angle_com', 1)} | {pm(row, 'angle_surface', 1)} | "

@@ -455,3 +455,150 @@ def test_sweep_figure_has_one_point_per_run_and_the_model_beside(real_sweep, tmp
     plt.close(fig)
     expect_error([str(real_sweep), "--save", str(tmp_path / "a.gif")], capsys,
                  "is a sweep", "--png")
+
+
+# ------------------------------------------------- a hand-made sweep.csv ---
+
+REPEAT_FROUDES, REPEAT_FILLS, REPEAT_STARTS = (0.1, 0.4, 1.2), (0.1, 0.2), 4
+
+
+def start_row(scene, start, froude, fill, rng, regime="cascading"):
+    """A row of sweep.csv (every column of SWEEP_COLUMNS) of start ``start``
+    of ``scene``: each observable's time average spread across starts far
+    more than its block-average error, so that the two cannot be mistaken."""
+    row = dict(run=f"{scene}_start{start}", froude=froude,
+               critical_speed=mill.critical_speed(froude), rpm=30.0, omega=3.0, fill=fill,
+               grains=40, mass=0.5 + 0.01 * start, gravity=9.81, drum_radius=0.1,
+               window_start=0.01, window_end=0.02, regime=regime, scene=scene, start=start,
+               seed=7 + start, starts=REPEAT_STARTS)
+    for k, key in enumerate(mill.OBSERVABLE_KEYS):
+        row[f"{key}_mean"] = (k + 1) * (1.0 + froude + fill) + rng.normal(0.0, 0.3)
+        row[f"{key}_se"] = 1e-3 * (k + 1)
+    row["com_x_mean"], row["com_y_mean"] = rng.uniform(0.01, 0.02), -rng.uniform(0.03, 0.04)
+    row["angle_com_mean"] = 30.0 + 10 * froude + rng.normal(0.0, 2.0)
+    return row
+
+
+@pytest.fixture
+def repeats_sweep(tmp_path):
+    """A sweep.csv of --repeats 4: 3 speeds × 2 fills, each scene's 4 starts
+    followed by its row of means across them (mill.across_starts); one scene's
+    starts disagree on the regime."""
+    rng = np.random.default_rng(3)
+    rows = []
+    for froude in REPEAT_FROUDES:
+        for fill in REPEAT_FILLS:
+            scene = f"froude{froude:g}_fill{fill:g}"
+            starts = [start_row(scene, k, froude, fill, rng,
+                                "rolling" if (froude, fill, k) == (0.4, 0.2, 3) else "cascading")
+                      for k in range(REPEAT_STARTS)]
+            rows += starts + [mill.across_starts(starts)]
+    folder = tmp_path / "repeats"
+    folder.mkdir()
+    mill.write_sweep(folder, rows)
+    return folder
+
+
+def drawn_points(ax):
+    """The (x, y, error) of each error-bar container of ``ax``: its marker's
+    place and its bar's half length."""
+    out = []
+    for container in ax.containers:
+        (x, y), = container.lines[0].get_xydata()
+        (_, low), (_, high) = container.lines[2][0].get_segments()[0]
+        out.append((x, y, (high - low) / 2))
+    return np.array(out)
+
+
+def sorted_points(xy):
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    return xy[np.lexsort(xy.T[::-1])]
+
+
+def test_repeats_sweep_draws_each_scene_s_mean_with_its_error_across_starts_and_each_start_behind(
+        repeats_sweep, tmp_path, capsys):
+    import matplotlib.pyplot as plt
+    png = tmp_path / "repeats.png"
+    assert millAnimate.main([str(repeats_sweep), "--png", str(png), "--dpi", "40"]) == 0
+    assert "(6 scenes × 4 starts)" in capsys.readouterr().err
+    assert_not_blank(png)
+    table = mill.read_sweep(repeats_sweep)
+    means, starts = np.flatnonzero(table["start"] == -1), np.flatnonzero(table["start"] >= 0)
+    assert len(means) == 6 and len(starts) == 24
+    fig = millAnimate.make_sweep_figure(table, "")
+    power, angle, torque = fig.axes
+    for ax, x, key in ((power, "critical_speed", "power"), (angle, "froude", "angle_com"),
+                       (torque, "critical_speed", "motor_torque")):
+        drawn = drawn_points(ax)
+        # One error bar per scene, at its row of means ...
+        expected = np.column_stack([table[x][means], table[f"{key}_mean"][means],
+                                    table[f"{key}_se"][means]])
+        np.testing.assert_allclose(drawn[np.lexsort(drawn.T[:2][::-1])],
+                                   expected[np.lexsort(expected.T[:2][::-1])], rtol=1e-9)
+        # ... its half length the spread of the starts' means, std / sqrt(4),
+        # not any run's (much smaller) block-average error.
+        for x_mean, y_mean, error in drawn:
+            scene = means[np.isclose(table[x][means], x_mean)
+                          & np.isclose(table[f"{key}_mean"][means], y_mean)]
+            of_scene = starts[table["scene"][starts] == table["scene"][scene[0]]]
+            spread = table[f"{key}_mean"][of_scene]
+            assert error == pytest.approx(spread.std(ddof=1) / 2, rel=1e-6)
+            assert error > 10 * table[f"{key}_se"][of_scene].max()
+        # Each start, a faint point without an error bar behind its scene's.
+        behind = [line for line in ax.lines if line.get_gid() == "start"]
+        assert all(line.get_alpha() < 1 for line in behind)
+        np.testing.assert_allclose(
+            sorted_points([line.get_xydata() for line in behind]),
+            sorted_points(np.column_stack([table[x][starts], table[f"{key}_mean"][starts]])),
+            rtol=1e-9)
+        # The lines of each fill join the means only, in order of speed.
+        for fill in REPEAT_FILLS:
+            line, = [line for line in ax.lines if line.get_label() == f"fill {fill:g}"]
+            of_fill = means[np.isclose(table["fill"][means], fill)]
+            of_fill = of_fill[np.argsort(table["critical_speed"][of_fill])]
+            np.testing.assert_allclose(line.get_xydata(), np.column_stack(
+                [table[x][of_fill], table[f"{key}_mean"][of_fill]]), rtol=1e-9)
+    # Hogg & Fuerstenau's torque of each scene, from its means.
+    model = [line.get_xydata() for line in torque.lines if line.get_markerfacecolor() == "none"]
+    r_com = np.hypot(table["com_x_mean"][means], table["com_y_mean"][means])
+    np.testing.assert_allclose(sorted_points(model), sorted_points(np.column_stack([
+        table["critical_speed"][means], table["mass"][means] * 9.81 * r_com
+        * np.sin(np.radians(table["angle_com_mean"][means]))])), rtol=1e-9)
+    # The scene whose starts disagree keeps its regime's marker ("cascading (3/4)" is no key).
+    assert "cascading (3/4)" in set(table["regime"])
+    assert {c.lines[0].get_marker() for c in power.containers} == {"D"}
+    labels = [text.get_text() for ax in fig.axes for text in ax.get_legend().get_texts()]
+    assert "mean of 4 starts ± s.e. across starts" in labels and "one start" in labels
+    assert "measured ± s.e." not in labels
+    plt.close(fig)
+
+
+def test_a_sweep_csv_older_than_repeats_still_draws_one_point_per_run(repeats_sweep, tmp_path,
+                                                                       capsys):
+    """A sweep.csv written before --repeats lacks scene, start, seed and
+    starts: each row is a run of its own, drawn with its block-average error."""
+    import matplotlib.pyplot as plt
+    lines = (repeats_sweep / "sweep.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    keep = [k for k, key in enumerate(header) if key not in mill.SWEEP_REPEAT_COLUMNS]
+    starts_only = [line.split(",") for line in lines[1:]
+                   if line.split(",")[header.index("start")] == "0"]        # 6 runs
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "sweep.csv").write_text("\n".join(",".join(cells[k] for k in keep)
+                                             for cells in [header] + starts_only) + "\n")
+    assert not set(mill.SWEEP_REPEAT_COLUMNS) & set((old / "sweep.csv").read_text()
+                                                    .splitlines()[0].split(","))
+    png = tmp_path / "old.png"
+    assert millAnimate.main([str(old), "--png", str(png), "--dpi", "40"]) == 0
+    assert "(6 runs)" in capsys.readouterr().err
+    assert_not_blank(png)
+    table = mill.read_sweep(old)
+    fig = millAnimate.make_sweep_figure(table, "")
+    power = fig.axes[0]
+    drawn = drawn_points(power)
+    np.testing.assert_allclose(drawn[np.argsort(drawn[:, 2])][:, 2], np.sort(table["power_se"]))
+    assert len(drawn) == 6
+    assert not [line for ax in fig.axes for line in ax.lines if line.get_gid() == "start"]
+    assert "measured ± s.e." in [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    plt.close(fig)

@@ -238,8 +238,22 @@ def test_summary_round_trip_and_absence(folder):
 
 def a_row(name, froude):
     row = {key: 0.0 for key, (kind, _) in mill.SWEEP_COLUMNS.items() if kind is float}
-    row.update(run=name, froude=froude, grains=7, regime="at rest", angle_surface_mean=np.nan)
+    row.update(run=name, froude=froude, grains=7, regime="at rest", angle_surface_mean=np.nan,
+               scene=name, start=0, seed=3, starts=1)
     return row
+
+
+def test_a_sweep_table_older_than_repeats_reads_as_one_start_per_scene(tmp_path):
+    rows = [a_row("froude0.1_fill0.2", 0.1), a_row("froude1_fill0.2", 1.0)]
+    path = mill.write_sweep(tmp_path, rows)
+    header, *lines = open(path).read().splitlines()
+    drop = [header.split(",").index(key) for key in mill.SWEEP_REPEAT_COLUMNS]
+    keep = lambda line: ",".join(v for k, v in enumerate(line.split(",")) if k not in drop)
+    open(path, "w").write("\n".join(keep(line) for line in [header] + lines) + "\n")
+    table = mill.read_sweep(tmp_path)
+    assert list(table["scene"]) == list(table["run"]) == ["froude0.1_fill0.2", "froude1_fill0.2"]
+    assert list(table["start"]) == [0, 0] and list(table["starts"]) == [1, 1]
+    assert list(table["seed"]) == [-1, -1]
 
 
 def test_sweep_table_round_trip_and_its_errors(tmp_path):
