@@ -1,0 +1,305 @@
+"""mill.Ensemble: K scenes stepped in one array program, each as it moves
+alone (to the bit: a scene index in the cell binning keeps every coordinate
+as it is), never touching another, leaving alone when it goes unstable or
+ends; and millRun's sweeps and --repeats run on it."""
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import mill
+import millRun
+from conftest import MESHES, ROOT, load_frames
+from conftest import MILL_MESH as MILL
+
+DRUM = os.path.join(MESHES, "drum.msh")
+# Small scenes of 24 to 60 grains (radius 4-5 mm, a softer kn: a few hundred
+# steps per 0.02 s).
+SMALL = ["--radius", "4e-3", "5e-3", "--kn", "3e7", "--no-stress"]
+
+
+def scene_and_state(*options):
+    return millRun.build_scene(millRun.parse_args(SMALL + list(options)))
+
+
+def flowing(scene, state, dt, steps=1500):
+    """The state of ``scene`` after ``steps`` steps at ``dt`` from ``state``:
+    grains in contact, sliding and turning (not the free-falling lattice, on
+    which any two runs agree)."""
+    sim = mill.Simulation.from_scene(scene._replace(dt=dt), state)
+    sim.step(steps)
+    return mill.State(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.time, sim.steps,
+                      sim.history(), (sim.force.copy(), sim.torque.copy()))
+
+
+def assert_same_state(member, alone):
+    """A scene in an ensemble and the same scene alone: every array and
+    measure equal to the bit, but the walls' work (summed per scene in
+    another order: within the round-off of as many additions)."""
+    for name in ("x", "v", "w", "force", "torque", "ends"):
+        np.testing.assert_array_equal(getattr(member, name), getattr(alone, name), err_msg=name)
+    for got, want, name in zip(member.contact, alone.contact, mill.Contacts._fields):
+        np.testing.assert_array_equal(got, want, err_msg=name)
+    for measure in ("kinetic_energy", "rotational_energy", "potential_energy",
+                    "elastic_energy", "motor_torque", "max_overlap"):
+        assert getattr(member, measure)() == getattr(alone, measure)(), measure
+    got, want = member.observables(), alone.observables()
+    assert got.keys() == want.keys()
+    for key in got:
+        assert got[key] == want[key] or (math.isnan(got[key]) and math.isnan(want[key])), key
+    # steps x contacts x eps bounds the round-off of the wall work's sums.
+    assert member.wall_work == pytest.approx(alone.wall_work, rel=1e-9, abs=1e-15)
+    assert member.dissipated_energy() == pytest.approx(alone.dissipated_energy(), rel=1e-9)
+    assert (member.time, member.steps) == (alone.time, alone.steps)
+
+
+@pytest.fixture(scope="module")
+def three_scenes():
+    """The lifter mill at Froude 0.5 and fill 0.1 (turning segments), the
+    same mill at Froude 1.5 and fill 0.05, and the smooth drum (fixed
+    segments) at Froude 0.2, flowing, at one time step."""
+    made = [scene_and_state("--froude", "0.5", "--fill", "0.1"),
+            scene_and_state("--froude", "1.5", "--fill", "0.05"),
+            scene_and_state("--mesh", DRUM, "--froude", "0.2", "--fill", "0.15")]
+    dt = min(float(scene.dt) for scene, _ in made)
+    scenes = [scene._replace(dt=dt) for scene, _ in made]
+    return scenes, [flowing(scene, state, dt) for scene, state in zip(scenes, (s for _, s in made))]
+
+
+def test_a_scene_in_an_ensemble_moves_to_the_bit_as_it_does_alone(three_scenes):
+    scenes, states = three_scenes
+    assert scenes[0].rotate_boundary and not scenes[2].rotate_boundary
+    alone = [mill.Simulation.from_scene(scene, state) for scene, state in zip(scenes, states)]
+    ensemble = mill.Ensemble(scenes, states)
+    for _ in range(4):  # 2,000 steps, compared every 500
+        ensemble.step(500)
+        for key, sim in enumerate(alone):
+            sim.step(500)
+            assert_same_state(ensemble.member(key), sim)
+    # They flowed: contacts sliding against the walls, grains moving.
+    assert all(len(sim.contact.kind) > len(sim.r) / 2 and sim.kinetic_energy() > 1e-4
+               for sim in alone)
+
+
+def test_scenes_on_top_of_each_other_never_touch():
+    """A centrifuging scene and a slumping one in the same mill, in the same
+    place (the layout puts every scene on the origin): grains of the one lie
+    within reach of the other's, yet no contact ever pairs two scenes, and
+    each moves as it does alone."""
+    fast, slow = (scene_and_state("--froude", froude, "--fill", "0.1")
+                  for froude in ("4", "0.1"))
+    dt = min(float(fast[0].dt), float(slow[0].dt))
+    scenes = [fast[0]._replace(dt=dt), slow[0]._replace(dt=dt)]
+    states = [flowing(scene, state, dt, 3000) for scene, state in zip(scenes, (fast[1], slow[1]))]
+    ensemble = mill.Ensemble(scenes, states)
+    alone = [mill.Simulation.from_scene(scene, state) for scene, state in zip(scenes, states)]
+    sim, near_other = ensemble.sim, 0
+    for _ in range(40):
+        ensemble.step(50)
+        c = sim.contact
+        grain = c.kind == mill.GRAIN
+        assert (sim.scene[c.i] == np.where(grain, sim.scene[c.j % len(sim.r)],
+                                           sim.boundary.scene[c.j % len(sim.ends)])).all()
+        i, j = mill.grain_pairs(sim.x, sim.r)  # every pair in reach, whatever its scene
+        near_other += int((sim.scene[i] != sim.scene[j]).sum())
+    assert near_other > 100  # (the scenes did overlap in space)
+    for key, lone in enumerate(alone):
+        lone.step(2000)
+        assert_same_state(ensemble.member(key), lone)
+    # The walls 6.3 times faster: some 40 times the kinetic energy.
+    energy = [ensemble.member(k).kinetic_energy() for k in (0, 1)]
+    assert energy[0] > 10 * energy[1], energy
+
+
+def light(scene):
+    """``scene`` with grains 10,000 times lighter: at the scene's time step
+    their contacts are far too stiff (a large step for this scene only)."""
+    return scene._replace(density=scene.density * 1e-4, mass=scene.mass * 1e-4)
+
+
+def test_an_unstable_scene_leaves_alone_with_the_error_it_raises_alone(three_scenes):
+    scenes, states = three_scenes
+    unstable = [scenes[0], light(scenes[1]), scenes[2]]
+    ensemble = mill.Ensemble(unstable, states, keys=["a", "light", "c"])
+    lost = ensemble.step(2000)
+    assert list(lost) == ["light"] and ensemble.keys == ["a", "c"]
+    with pytest.raises(mill.InstabilityError) as alone:
+        mill.Simulation.from_scene(unstable[1], states[1]).step(2000)
+    assert str(lost["light"]) == str(alone.value) and lost["light"].grain == alone.value.grain
+    without = mill.Ensemble([scenes[0], scenes[2]], [states[0], states[2]], keys=["a", "c"])
+    without.step(2000)
+    for key in ("a", "c"):
+        assert_same_state(ensemble.member(key), without.member(key))
+
+
+def test_a_scene_that_leaves_early_leaves_the_others_unchanged(three_scenes):
+    scenes, states = three_scenes
+    kept, leaving = mill.Ensemble(scenes, states), mill.Ensemble(scenes, states)
+    kept.step(700)
+    leaving.step(700)
+    leaving.remove([1])
+    assert leaving.keys == [0, 2] and len(leaving.sim.r) == len(scenes[0].radius) + len(
+        scenes[2].radius)
+    kept.step(1300)
+    leaving.step(1300)
+    for key in (0, 2):
+        assert_same_state(leaving.member(key), kept.member(key))
+
+
+def test_an_ensemble_steps_at_the_smallest_time_step_and_refuses_what_cannot_share(
+        three_scenes):
+    scenes, states = three_scenes
+    slower = scenes[0]._replace(dt=2 * scenes[0].dt)
+    ensemble = mill.Ensemble([slower, scenes[1]], states[:2])
+    assert ensemble.dt == scenes[1].dt and ensemble.member(0).dt == scenes[1].dt
+    other_law = scenes[1]._replace(param=scenes[1].param * np.array([2, 1, 1, 1, 1]))
+    with pytest.raises(ValueError, match="scene 1: its contact law param .* differs"):
+        mill.Ensemble([scenes[0], other_law], states[:2])
+    later = states[1]._replace(step=states[1].step + 1)
+    with pytest.raises(ValueError, match="scene 1 is at step .* start at one step"):
+        mill.Ensemble(scenes[:2], [states[0], later])
+
+
+# -- millRun: sweeps and --repeats as ensembles --------------------------------
+
+TINY = ["--mesh", MILL] + SMALL + ["--time", "0.02", "--frames", "4"]
+SPEEDS = ["--froude", "0.2", "0.8", "--fill", "0.05"]
+RUNS = ["froude0.2_fill0.05", "froude0.8_fill0.05"]
+
+
+def assert_same_frames(got, want, dissipated=1e-9):
+    """The frames of two result folders: equal to the bit, but the dissipated
+    energy, to ``dissipated`` relative (it holds the walls' work: summed in
+    another order, 1e-9; and a resumed run restarts its trapezoidal rule
+    from the start's forces, the frame holding no per-contact forces, which
+    the existing resume test of a run alone allows 1e-6 for)."""
+    meta_got, meta_want = mill.read_meta(got), mill.read_meta(want)
+    for key in ("radius", "segments", "dt", "omega", "param", "frame_interval"):
+        np.testing.assert_array_equal(meta_got[key], meta_want[key], err_msg=key)
+    frames_got, frames_want = load_frames(got, meta_got), load_frames(want, meta_want)
+    assert len(frames_got) == len(frames_want)
+    for a, b in zip(frames_got, frames_want):
+        for key in a:
+            if key == "dissipated_energy":  # (the wall work: round-off)
+                assert a[key] == pytest.approx(b[key], rel=dissipated, abs=1e-15)
+            else:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.fixture(scope="module")
+def ensemble_sweep(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("ensemble") / "sweep")
+    assert millRun.main(TINY + SPEEDS + ["--jobs", "1", "--quiet", "--out", out]) == 0
+    return out
+
+
+def test_a_sweep_steps_its_runs_together_each_as_the_run_alone(ensemble_sweep, tmp_path):
+    dts = [float(mill.read_meta(os.path.join(ensemble_sweep, run))["dt"]) for run in RUNS]
+    assert dts[0] == dts[1]  # the smallest of the two runs' own
+    for run, froude in zip(RUNS, ("0.2", "0.8")):
+        log = open(os.path.join(ensemble_sweep, run, "run.log")).read()
+        assert "in an ensemble of 2 runs" in log and "millRun: regime" in log
+        alone = str(tmp_path / run)
+        assert millRun.main(TINY + ["--froude", froude, "--fill", "0.05", "--dt",
+                                    repr(dts[0]), "--quiet", "--out", alone]) == 0
+        assert_same_frames(os.path.join(ensemble_sweep, run), alone)
+        summary, summary_alone = (mill.read_summary(f) for f in
+                                  (os.path.join(ensemble_sweep, run), alone))
+        assert summary["regime"] == summary_alone["regime"]
+        np.testing.assert_allclose(summary["mean"], summary_alone["mean"], rtol=1e-9)
+    own = "the smallest time step of its runs (this run's own"
+    assert own in open(os.path.join(ensemble_sweep, RUNS[0], "run.log")).read()
+
+
+def test_a_run_unstable_in_an_ensemble_stops_alone_and_the_others_go_on(
+        ensemble_sweep, tmp_path, monkeypatch, capsys):
+    built = millRun.build_scene
+
+    def light_at_froude_0_8(args, **kwargs):
+        scene, state = built(args, **kwargs)
+        return (light(scene) if args.froude == 0.8 else scene), state
+    monkeypatch.setattr(millRun, "build_scene", light_at_froude_0_8)
+    out = str(tmp_path / "unstable")
+    assert millRun.main(TINY + SPEEDS + ["--jobs", "1", "--quiet", "--dt",
+                                         repr(float(mill.read_meta(os.path.join(
+                                             ensemble_sweep, RUNS[0]))["dt"])),
+                                         "--out", out]) == 2
+    assert f"millRun: error: {RUNS[1]}: step " in capsys.readouterr().err
+    log = open(os.path.join(out, RUNS[1], "run.log")).read()
+    assert "millRun: error: step" in log and "valid" in log
+    assert mill.read_summary(os.path.join(out, RUNS[1])) is None
+    assert_same_frames(os.path.join(out, RUNS[0]), os.path.join(ensemble_sweep, RUNS[0]))
+    assert mill.read_summary(os.path.join(out, RUNS[0])) is not None
+
+
+def test_the_error_across_starts_is_the_spread_of_the_starts_means(tmp_path, capsys):
+    out = str(tmp_path / "repeats")
+    assert millRun.main(TINY + ["--repeats", "3", "--fill", "0.05", "--quiet",
+                                "--out", out]) == 0
+    printed = capsys.readouterr().out
+    table = mill.read_sweep(out)
+    scene = "froude0.3_fill0.05"
+    assert list(table["run"]) == [f"{scene}_start{k}" for k in range(3)] + [scene]
+    assert list(table["start"]) == [0, 1, 2, -1] and list(table["seed"]) == [0, 1, 2, -1]
+    starts = [mill.read_summary(os.path.join(out, f"{scene}_start{k}")) for k in range(3)]
+    # Independent starts: other radii, other jittered lattices.
+    first = [load_frames(os.path.join(out, f"{scene}_start{k}"))[0]["x"] for k in range(3)]
+    assert not np.array_equal(first[0], first[1]) and not np.array_equal(first[1], first[2])
+    for key in mill.OBSERVABLE_KEYS:
+        means = np.array([s["averages"][key][0] for s in starts])
+        if not np.isfinite(means).all():
+            continue
+        by_hand = math.sqrt(sum((m - means.mean()) ** 2 for m in means) / 2) / math.sqrt(3)
+        assert table[f"{key}_mean"][3] == pytest.approx(means.mean(), rel=1e-9, abs=1e-12)
+        assert table[f"{key}_se"][3] == pytest.approx(by_hand, rel=1e-9, abs=1e-12)
+        for k in range(3):  # a start's row keeps its own block-average error
+            assert table[f"{key}_se"][k] == pytest.approx(starts[k]["averages"][key][1],
+                                                          rel=1e-9)
+    assert f"{scene}: mean over 3 starts ± its standard error across starts" in printed
+    assert "block errors" in printed
+
+
+def test_an_interrupted_ensemble_sweep_resumes_to_an_uninterrupted_sweep(tmp_path):
+    args = TINY[:-4] + ["--time", "0.3", "--frames", "30", "--froude", "0.2", "0.8",
+                        "--fill", "0.05", "--jobs", "1"]
+    whole = str(tmp_path / "whole")
+    assert millRun.main(args + ["--quiet", "--out", whole]) == 0
+    out = str(tmp_path / "stopped")
+    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "millRun.py")] + args
+                            + ["--out", out], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    folders = [os.path.join(out, run) for run in RUNS]
+    deadline = time.time() + 60
+    while time.time() < deadline and not all(
+            os.path.isdir(f) and len(mill.list_frames(f)) >= 3 for f in folders):
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr
+    for folder in folders:
+        assert mill.read_summary(folder) is None and 3 <= len(mill.list_frames(folder)) < 31
+        assert "interrupted at t" in open(os.path.join(folder, "run.log")).read()
+    assert millRun.main(args + ["--resume", "--quiet", "--out", out]) == 0
+    for run in RUNS:
+        assert_same_frames(os.path.join(out, run), os.path.join(whole, run), dissipated=1e-4)
+    np.testing.assert_allclose(mill.read_sweep(out)["power_mean"],
+                               mill.read_sweep(whole)["power_mean"], rtol=1e-9)
+
+
+def test_groups_balance_the_runs_over_the_processes():
+    tasks = [(cost, index, f"run{index}", None) for index, cost in enumerate([5, 1, 4, 2, 3])]
+    # Costliest first, each into the cheaper group: 5 | 4, 3 | 2 | 1.
+    groups = millRun.ensemble_groups(tasks, jobs=2, size=16)
+    assert [sorted(t[1] for t in g) for g in groups] == [[0, 1, 3], [2, 4]]
+    assert [sum(t[0] for t in g) for g in groups] == [8, 7]
+    assert [len(g) for g in millRun.ensemble_groups(tasks, jobs=1, size=2)] == [2, 2, 1]
+    assert [len(g) for g in millRun.ensemble_groups(tasks, jobs=1, size=1)] == [1] * 5
