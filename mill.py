@@ -87,7 +87,8 @@ forces            solve_contacts; relative velocity, force vectors, sums,
 integration       step_lists (the list API's loop), then Simulation and its
                   parts: Boundary, NeighbourList, StateMeasures (energies,
                   observables, energy check: both engines'), StepChecks (handed
-                  each step's StepForces), ListStepper (the list-API mode)
+                  each step's StepForces), ListStepper (the list-API mode);
+                  Ensemble: K scenes in one Simulation, each an EnsembleMember
 stress            compute_stress_tensor, stress_grid
 diagnostics       energies, largest overlap
 observables       motor torque and power, angles of repose, free-flight and
@@ -1593,6 +1594,7 @@ class Boundary:
             # those that stay in place), as rows of the segments.
             omega = np.asarray(omega, dtype=float)
             self._turn_rate = np.where(np.asarray(rotates, dtype=bool), omega, 0.0)
+            self._scene_of_ends = np.repeat(scene, 2).reshape(-1, 2)  # the shape of x and y
             self.rotates = bool(self._turn_rate.any())
             segment_omega = omega.take(scene)
             self.moves = bool(omega.any())
@@ -1647,9 +1649,9 @@ class Boundary:
         else:
             # Each scene's angle, one cosine and sine per scene, as rows of
             # its segments (the same numbers as a scene alone computes).
+            # (taken as (nseg, 2) tables: no broadcast over a short inner axis)
             angle = self._turn_rate * time
-            c, s = np.cos(angle).take(self.scene), np.sin(angle).take(self.scene)
-            c, s = c[:, None], s[:, None]
+            c, s = np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
             self.x, self.y = c * self._x0 - s * self._y0, s * self._x0 + c * self._y0
         self._ends = None
         _rigid_velocity((self.x, self.y), self._segment_omega, out=self.velocity)
@@ -2420,46 +2422,53 @@ class Ensemble:
         """
         failed, target = {}, self.steps + int(nsteps)
         while self.keys and self.steps < target:
-            before = self._state_now()
+            before = self._snapshot()
             try:
                 self.sim.step(target - self.steps)
             except InstabilityError as err:
                 if err.grain is None:
                     raise
-                position = self._position_of_grain(err.grain)
-                key = self.keys[position]
-                failed[key] = err if len(self.keys) == 1 else self._alone(key, before, target, err)
-                self._rebuild(before, leaving={key})
+                key = self.keys[self._position_of_grain(err.grain)]
+                parts = self._parts(before)
+                failed[key] = err if len(self.keys) == 1 else self._alone(key, parts, target, err)
+                self._rebuild(parts, leaving={key})
         return failed
 
     def remove(self, keys):
         """Take the scenes ``keys`` out (finished), the others going on exactly."""
-        self._rebuild(self._state_now(), leaving=set(keys))
+        self._rebuild(self._parts(self._snapshot()), leaving=set(keys))
 
     def _position_of_grain(self, grain):
         return int(np.searchsorted(self._grain_start, grain, side="right")) - 1
 
-    def _state_now(self):
-        """Everything the scenes go on from: the state of every scene now."""
+    def _snapshot(self):
+        """What every scene goes on from, copied (a few arrays: it is taken
+        before every ``step``, and split into scenes only when needed)."""
         sim = self.sim
-        return [(key, self._scenes[key], self._part(s), (self._energy0[key],
-                 float(sim.wall_work[s]), float(sim._wall_power[s])))
-                for s, key in enumerate(self.keys)]
+        return _EnsembleSnapshot(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.force.copy(),
+                                 sim.torque.copy(), sim.contact, sim.wall_work.copy(),
+                                 sim._wall_power.copy(), sim.time, sim.steps)
 
-    def _part(self, s):
-        """Scene s's State now, copied, numbered as the scene alone."""
-        sim = self.sim
-        g0, g1 = self._grain_start[s:s + 2]
-        c = self._scene_contacts(s)
-        return State(sim.x[g0:g1].copy(), sim.v[g0:g1].copy(), sim.w[g0:g1].copy(), sim.time,
-                     sim.steps, (c.kind, c.i, c.j, c.displacement),
-                     (sim.force[g0:g1].copy(), sim.torque[g0:g1].copy()))
+    def _parts(self, snapshot):
+        """The (key, Scene, State, (energy0, wall_work, wall_power)) of each
+        scene of a snapshot, each numbered as the scene alone."""
+        parts = []
+        for s, key in enumerate(self.keys):
+            g0, g1 = self._grain_start[s:s + 2]
+            c = self._scene_contacts(s, snapshot.contact)
+            state = State(snapshot.x[g0:g1], snapshot.v[g0:g1], snapshot.w[g0:g1],
+                          snapshot.time, snapshot.steps, (c.kind, c.i, c.j, c.displacement),
+                          (snapshot.force[g0:g1], snapshot.torque[g0:g1]))
+            parts.append((key, self._scenes[key], state, (
+                self._energy0[key], float(snapshot.wall_work[s]),
+                float(snapshot.wall_power[s]))))
+        return parts
 
-    def _scene_contacts(self, s):
-        """The current contacts of scene s (``Contacts``, renumbered as the
-        scene alone numbers its grains and segments): its rows of each block,
-        which keep their order."""
-        c, (g0, g1), k0 = self.sim.contact, self._grain_start[s:s + 2], self._segment_start[s]
+    def _scene_contacts(self, s, contact):
+        """The contacts (``Contacts``) of scene s among ``contact``,
+        renumbered as the scene alone numbers its grains and segments: its
+        rows of each block, which keep their order."""
+        c, (g0, g1), k0 = contact, self._grain_start[s:s + 2], self._segment_start[s]
         first = _first_wall(c)
         grain_rows = slice(*c.i[:first].searchsorted([g0, g1]))
         wall_rows = slice(*(first + c.i[first:].searchsorted([g0, g1])))
@@ -2486,6 +2495,10 @@ class Ensemble:
         return failed.get(key, err)
 
 
+_EnsembleSnapshot = collections.namedtuple(
+    "_EnsembleSnapshot", "x v w force torque contact wall_work wall_power time steps")
+
+
 class EnsembleMember(StateMeasures):
     """One scene of an ``Ensemble`` as it is now: its grains, segments and
     contacts copied out and numbered as the scene alone numbers them, with
@@ -2505,7 +2518,7 @@ class EnsembleMember(StateMeasures):
         self.scene = scene = ensemble._scenes[key]
         for name in ("x", "v", "w", "r", "mass", "inertia", "force", "torque"):
             setattr(self, name, getattr(sim, name)[g0:g1].copy())
-        self.contact = ensemble._scene_contacts(s)
+        self.contact = ensemble._scene_contacts(s, sim.contact)
         self.ends = sim.ends[k0:k1].copy()
         self.gravity = np.array(scene.gravity, dtype=float)
         self.omega_wall, self.rotate_boundary = float(scene.omega), bool(scene.rotate_boundary)

@@ -13,8 +13,10 @@ frame.  Every frame holds the observables (``mill.observables``); the run
 ends with their averages over its second half and its flow regime.
 
 Several values after a speed option or ``--fill`` make a sweep: every
-combination runs in its own subfolder of ``--out``, ``--jobs`` at a time in
-parallel, and ``sweep.csv`` tabulates them (section "sweep" below).
+combination runs in its own subfolder of ``--out``, stepped together as
+ensembles (mill.Ensemble, section "ensemble") in ``--jobs`` processes, and
+``sweep.csv`` tabulates them (section "sweep" below); ``--repeats K`` runs K
+independent starts of each, with their means and errors across starts.
 
 ``--engine lammps`` runs the same scene and law on LAMMPS, with MPI
 (``--ranks N``), into the same result folder (section "LAMMPS engine").
@@ -1658,12 +1660,17 @@ class LammpsCollector(LammpsEngine):
 # Several values after the speed option (--froude, --rpm or --omega) or after
 # --fill run every combination, each an ordinary run (the same frames and
 # summary) in its own subfolder of --out, named by its values, such as
-# froude0.3_fill0.25.  --jobs processes take the runs from a queue, the
-# longest first (simulated time / time step * grains); the parent prints one
+# froude0.3_fill0.25 (with --repeats K, K starts of each: ..._start0 to
+# _start<K-1>).  The runs are shared out into groups of at most --ensemble,
+# their costs (simulated time / time step * grains) balanced, and --jobs
+# processes take the groups from a queue, the costliest first, each stepping
+# its group as an ensemble (section "ensemble"; a group of one, or any run
+# of --engine lammps or --brief-api, runs on its own); the parent prints one
 # progress line for them all, and each run's own output goes to run.log in
 # its folder.  Ctrl-C stops every run at its next frame (all frames on disk
 # stay complete).  When every run has finished, sweep.csv (mill.write_sweep)
-# tabulates their summaries.  With --resume, a run whose summary.npz covers
+# tabulates their summaries, with --repeats a row of means across starts
+# after the starts of each scene (mill.across_starts).  With --resume, a run whose summary.npz covers
 # its length is finished and left alone, one with frames goes on from its
 # last frame, and the others start anew.
 

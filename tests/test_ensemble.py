@@ -301,5 +301,7 @@ def test_groups_balance_the_runs_over_the_processes():
     groups = millRun.ensemble_groups(tasks, jobs=2, size=16)
     assert [sorted(t[1] for t in g) for g in groups] == [[0, 1, 3], [2, 4]]
     assert [sum(t[0] for t in g) for g in groups] == [8, 7]
-    assert [len(g) for g in millRun.ensemble_groups(tasks, jobs=1, size=2)] == [2, 2, 1]
+    # At most 2 a group: 3 groups, 5 | 4, 1 | 3, 2, each of cost 5.
+    groups = millRun.ensemble_groups(tasks, jobs=1, size=2)
+    assert [sorted(t[0] for t in g) for g in groups] == [[5], [1, 4], [2, 3]]
     assert [len(g) for g in millRun.ensemble_groups(tasks, jobs=1, size=1)] == [1] * 5
