@@ -459,9 +459,9 @@ def grain_pairs(x, r, reach=0.0, scene=None):
     Parameters
     ----------
     x : (n, 2) positions, r : (n,) radii, reach : extra distance (skin), m.
-    scene : (n,) the scene of each grain (an ``Ensemble``'s index, >= 0), or
-        None: only grains of one scene pair, wherever they lie (each scene
-        bins into its own layer of cells).
+    scene : (n,) the scene of each grain (an ``Ensemble``'s index, >= 0):
+        only grains of one scene pair, wherever they lie (each scene bins
+        into its own layer of cells); None: one scene.
 
     Returns
     -------

@@ -320,7 +320,8 @@ def build_scene(args, engine_version=mill.UNRECORDED):
         raise RunError(f"--grains must be >= 0, got {n}")
     x = lattice_inside(ends, n, rmax, args.mesh)
     r = rng.uniform(rmin, rmax, n)
-    if args.jitter:  # (a start of --repeats; drawn after the radii, which stay the seed's)
+    if getattr(args, "jitter", 0.0):
+        # A start of --repeats (drawn after the radii, which stay the seed's).
         x = x + rng.uniform(-args.jitter * rmax, args.jitter * rmax, x.shape)
     mass = args.density * np.pi * r ** 2
     radius_boundary = mill.boundary_radius(ends)

@@ -73,6 +73,28 @@ def three_scenes():
     return scenes, [flowing(scene, state, dt) for scene, state in zip(scenes, (s for _, s in made))]
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_pairs_of_scenes_on_top_of_each_other_are_the_brute_force_pairs_within_each(seed):
+    rng = np.random.default_rng(seed)
+    n, scenes = 300, 3
+    x, r = rng.uniform(-0.05, 0.05, (n, 2)), rng.uniform(2e-3, 4e-3, n)
+    scene = np.sort(rng.integers(0, scenes, n))
+    drum = mill.segment_arrays(mill.set_segments(DRUM))[0]
+    ends = np.concatenate([drum * (0.5 + 0.2 * s) for s in range(scenes)])  # three drums
+    segment_scene = np.repeat(np.arange(scenes), len(ends) // scenes)
+    reach = 1e-3
+    i, j = mill.grain_pairs(x, r, reach, scene)
+    d = np.hypot(*(x[:, None] - x[None]).transpose(2, 0, 1))
+    close = (d < r[:, None] + r[None] + reach) & (scene[:, None] == scene[None])
+    want_i, want_j = np.nonzero(np.triu(close, 1))
+    assert list(zip(i, j)) == list(zip(want_i, want_j))  # (sorted by (i, j) both)
+    g, k = mill.wall_pairs(x, r, ends, reach, scene, segment_scene)
+    all_g, all_k = mill.wall_pairs(x, r, ends, reach)
+    same = scene[all_g] == segment_scene[all_k]
+    assert list(zip(g, k)) == list(zip(all_g[same], all_k[same]))
+    assert same.sum() < len(same)  # (other scenes' walls were within reach)
+
+
 def test_a_scene_in_an_ensemble_moves_to_the_bit_as_it_does_alone(three_scenes):
     scenes, states = three_scenes
     assert scenes[0].rotate_boundary and not scenes[2].rotate_boundary
