@@ -47,6 +47,23 @@ Units and conventions (the single place where they are written)
       when capped: dt = -(ft + gt*u_t)/kt   (kt = 0: no spring, dt = 0;
                                              mu = 0: ft = 0 and dt = 0)
 
+  That reset is the brief's (``slip_reset="brief"``, the default), as in
+  LAMMPS' ``linear_history`` and MercuryDPM's sliding friction: the spring
+  then pulls with -kt dt = ft + gt u_t = (gt |u_t| - mu fn) along the slip,
+  so once gt |u_t| > mu fn (a light contact sliding fast) it points with the
+  slip and holds kt dt^2/2 that no work gave it, which it returns when the
+  slip stops: the law creates energy.  ``slip_reset="spring"`` caps the
+  spring itself, as LIGGGHTS' ``tangential_model_history`` and Yade's
+  viscoelastic law do (the spring scaled back to mu fn along the force)::
+
+      when capped: dt = -sign(ft) min(mu fn / kt, |dt|)
+
+  so that the spring alone holds at most the capped force, along it, and no
+  reset lengthens it (its energy never rises at a reset); the force is the
+  same capped ft.  ``Simulation`` counts the energy the resets add to the
+  springs (``reset_energy``), so that its energy check tells the law's
+  creation from a too-large step's.
+
   The torque of a contact is -(r_i + dn/2) ft on grain i and
   -(r_j + dn/2) ft on grain j.
 * Segments of a polygon that share a vertex: a grain touching that vertex
@@ -135,7 +152,8 @@ __all__ = [
     "list_frames", "write_meta", "write_frame", "read_meta", "read_frame",
     "SUMMARY_KEYS", "SWEEP_COLUMNS", "OBSERVABLE_KEYS", "READABLE_VERSIONS", "frame_keys",
     "summary_path", "write_summary", "read_summary", "write_sweep", "read_sweep",
-    "PROVENANCE_KEYS", "UNRECORDED", "Scene", "State", "read_scene", "froude_number",
+    "PROVENANCE_KEYS", "UNRECORDED", "LAW_CHOICE_KEYS", "SLIP_RESETS", "Scene", "State",
+    "read_scene", "froude_number",
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
     "sweep_row", "normal_tangential", "nearest_segments", "segment_axes", "contact_arrays",
     "contact_records", "carry_along_wall", "Ensemble", "EnsembleMember", "across_starts",
@@ -1030,7 +1048,8 @@ class _GcPaused:
 # ------------------------------------------------------------- contact law ---
 
 def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
-                               kn, gn, kt, gt, mu, time_step):
+                               kn, gn, kt, gt, mu, time_step, slip_reset="brief",
+                               reset_energy=False):
     """The contact law: ``hertz_dashpot_normal_force`` composed with
     ``spring_dashpot_coulomb_tangential_force``.  Works on scalars and on
     arrays alike.
@@ -1042,16 +1061,19 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
     u_n, u_t : normal and tangential relative velocity of the contact points,
         m/s (u_n < 0 when approaching).
     kn : N/m^1.5, gn : N s/m, kt : N/m, gt : N s/m, mu : -, time_step : s.
+    slip_reset : "brief" or "spring", the spring's reset when the Coulomb
+        cap acts (``SLIP_RESETS``; the conventions at the top of the module).
+    reset_energy : also return the energy each reset added to its spring.
 
     Returns
     -------
     fn : normal force (>= 0), N; ft : tangential force, N;
-    displacement : the updated dt, m.
+    displacement : the updated dt, m; and with ``reset_energy`` the energy
+    added to each contact's spring by its reset, >= 0, J (0 where none).
     """
     fn = hertz_dashpot_normal_force(overlap, u_n, kn, gn)
-    ft, displacement = spring_dashpot_coulomb_tangential_force(
-        tangential_displacement, u_t, fn, kt, gt, mu, time_step)
-    return fn, ft, displacement
+    return (fn,) + spring_dashpot_coulomb_tangential_force(
+        tangential_displacement, u_t, fn, kt, gt, mu, time_step, slip_reset, reset_energy)
 
 
 def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
@@ -1079,15 +1101,25 @@ def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
     return np.where(touching, np.maximum(fn, 0.0), 0.0)
 
 
+# The resets of the tangential spring when the Coulomb cap acts (the
+# conventions at the top of the module).
+SLIP_RESETS = ("brief", "spring")
+
+
 def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt, gt, mu,
-                                            time_step):
+                                            time_step, slip_reset="brief",
+                                            reset_energy=False):
     """Tangential Kelvin-Voigt spring and dashpot with a Coulomb cap, the
     spring's displacement kept for the life of the contact (Cundall & Strack,
     1979):
 
         dt <- dt + u_t time_step,   ft = -kt dt - gt u_t,   |ft| <= mu fn,
-        when capped: dt = -(ft + gt u_t) / kt.
+        when capped, slip_reset "brief":  dt = -(ft + gt u_t) / kt,
+                     slip_reset "spring": dt = -sign(ft) min(mu fn / kt, |dt|).
 
+    The brief's reset lets the spring hold the capped force less the
+    dashpot's, which may stretch it beyond what any work gave it; "spring"
+    never lengthens it (the conventions at the top of the module).
     Without a spring (kt = 0) dt stays 0; without friction (mu = 0, or
     kt = gt = 0) ft = 0 and dt = 0.
 
@@ -1095,16 +1127,20 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     ----------
     tangential_displacement : dt before this step, m.  u_t : m/s.
     fn : the normal force, N.  kt : N/m, gt : N s/m, mu : -, time_step : s.
+    slip_reset : "brief" or "spring" (``SLIP_RESETS``).
+    reset_energy : also return the energy each reset added to its spring.
 
     Returns
     -------
-    ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt, m.
+    ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt,
+    m; with ``reset_energy``, the energy kt (dt_new^2 - dt^2) / 2 that each
+    reset added to its spring where positive, J (0 elsewhere).
     """
     fn = np.asarray(fn, dtype=float)
     if mu == 0 or (kt == 0 and gt == 0):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
-        return zero, zero
+        return (zero, zero, zero) if reset_energy else (zero, zero)
     damping = gt * u_t if gt else 0.0
     if kt > 0:
         displacement = tangential_displacement + u_t * time_step
@@ -1114,15 +1150,30 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
         ft = -damping
     cap = mu * fn
     capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
-    if kt > 0:
+    if kt == 0:
+        return (capped_ft, displacement, np.zeros_like(fn)) if reset_energy else (
+            capped_ft, displacement)
+    if type(displacement) is not np.ndarray or displacement.ndim == 0:
+        displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
+    capped = capped_ft != ft
+    stretched = displacement.copy() if reset_energy else None
+    if slip_reset == "brief":
         # Where capped, the spring keeps the stretch the capped force allows.
-        if type(displacement) is not np.ndarray or displacement.ndim == 0:
-            displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
-        np.divide(capped_ft + damping, -kt, out=displacement, where=capped_ft != ft)
-    return capped_ft, displacement
+        np.divide(capped_ft + damping, -kt, out=displacement, where=capped)
+    elif slip_reset == "spring":
+        # Along the force, as long as the capped force alone asks, never longer.
+        held = np.minimum(cap / kt, np.abs(displacement))
+        np.copysign(held, -capped_ft, out=displacement, where=capped)
+    else:
+        raise ValueError(f"slip_reset must be one of {', '.join(SLIP_RESETS)}, got "
+                         f"{slip_reset!r}")
+    if not reset_energy:
+        return capped_ft, displacement
+    added = 0.5 * kt * (displacement * displacement - stretched * stretched)
+    return capped_ft, displacement, np.maximum(added, 0.0)
 
 
-def contact_solve(c, dv, param, dt):
+def contact_solve(c, dv, param, dt, slip_reset="brief"):
     """Solve one contact: return its normal and tangential force components.
 
     Parameters
@@ -1132,6 +1183,8 @@ def contact_solve(c, dv, param, dt):
     dv : (2,) velocity of grain i's contact point minus that of j, m/s.
     param : ``[[kn, gn], [kt, gt, mu]]``.
     dt : time step, s.
+    slip_reset : the spring's reset when capped, "brief" (the brief's) or
+        "spring" (``SLIP_RESETS``).
 
     Returns
     -------
@@ -1154,7 +1207,7 @@ def contact_solve(c, dv, param, dt):
     u_n, u_t = normal_tangential(dv.reshape(1, 2), normal, 0.0)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
         np.array([-float(c[2][0])]), np.array([float(c[2][1])]), u_n, u_t,
-        kn, gn, kt, gt, mu, dt)
+        kn, gn, kt, gt, mu, dt, _check_choice("slip_reset", slip_reset, SLIP_RESETS))
     c[2][1] = float(displacement[0])
     c[4] = contact_force_vectors(normal, fn, ft)[0]
     return float(fn[0]), float(ft[0])
@@ -1272,7 +1325,7 @@ def stable_time_step(kn, kt, effective_mass, impact_speed, fraction=1.0 / 30.0):
 
 # ------------------------------------------------------------------ forces ---
 
-def solve_contacts(c, v, omega, r, s, param, dt):
+def solve_contacts(c, v, omega, r, s, param, dt, slip_reset="brief"):
     """Solve every contact and sum the forces and torques on the grains.
 
     Parameters
@@ -1282,6 +1335,8 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     v : (n, 2) velocities, m/s.  omega : (n,) or (n, 1) spins, rad/s.
     r : (n,) radii, m.  s : list of segments.
     param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
+    slip_reset : the spring's reset when capped, "brief" (the brief's) or
+        "spring" (``SLIP_RESETS``).
 
     Returns
     -------
@@ -1291,6 +1346,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     """
     kn, gn, kt, gt, mu = check_param(param)
     dt = _check_time_step(dt)
+    _check_choice("slip_reset", slip_reset, SLIP_RESETS)
     r = _check_radii(r)
     n = len(r)
     v = np.asarray(v, dtype=float)
@@ -1317,7 +1373,7 @@ def solve_contacts(c, v, omega, r, s, param, dt):
     ng = len(gi)
     u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, v, spin, r, seg_velocity)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
-        -dn, contacts.displacement.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt)
+        -dn, contacts.displacement.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt, slip_reset)
     wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
     force = wrench[:2].T
     record_force = np.empty((len(c), 2))
@@ -1485,7 +1541,7 @@ def _first_wall(contacts):
 # ------------------------------------------------------------- integration ---
 
 def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
-               force=None, torque=None, s_next=None):
+               force=None, torque=None, s_next=None, slip_reset="brief"):
     """One velocity-Verlet step driven by the brief's list functions only.
 
     The reference loop for ``Simulation``: drift, ``detect_contacts``, then
@@ -1499,7 +1555,7 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
         (default ``s``: a fixed boundary).
     c : the contact list of the previous step.
     force, torque : forces (n, 2) and torques (n,) of the previous step; None
-        computes them (first step).
+        computes them (first step).  slip_reset : as ``solve_contacts``'.
 
     Returns
     -------
@@ -1513,13 +1569,13 @@ def step_lists(x, v, w, r, mass, inertia, s, c, param, dt, gravity=(0.0, -9.81),
         first = []
         detect_contacts(first, c, x, r, s)
         c = [[k, list(ij), list(d), nrm, frc] for k, ij, d, nrm, frc in first]
-        force, torque = solve_contacts(first, v, w, r, s, param, dt)
+        force, torque = solve_contacts(first, v, w, r, s, param, dt, slip_reset)
     _kick_lists(v, w, force, torque, terms, h)
     x += dt * v
     s = s if s_next is None else s_next
     new = []
     detect_contacts(new, c, x, r, s)
-    force, torque = solve_contacts(new, v, w, r, s, param, dt)
+    force, torque = solve_contacts(new, v, w, r, s, param, dt, slip_reset)
     _kick_lists(v, w, force, torque, terms, h)
     return new, force, torque
 
@@ -1853,20 +1909,41 @@ class StateMeasures:
     def check_energy(self, tolerance=0.05):
         """Raise ``InstabilityError`` when the run has created energy: when
         the dissipated energy is below -tolerance times the energy in motion
-        and in the springs (kinetic + rotational + elastic + wall work)."""
+        and in the springs (kinetic + rotational + elastic + wall work).
+
+        The message names the cause.  The brief's slip reset creates energy
+        of its own (``reset_energy``, counted by a Simulation; a state that
+        does not count it, 0): when what remains of the creation without it
+        is within the tolerance, the law made it, and the message says so
+        and names the energy-safe reset; otherwise the step did, and the
+        message says to lower dt."""
         scale = (self.kinetic_energy() + self.rotational_energy() + self.elastic_energy()
                  + abs(self.wall_work))
         created = -self.dissipated_energy()
-        if created > tolerance * scale and created > 1e-12 * abs(self.energy0):
-            speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
-            g = int(np.argmax(speed2))
-            raise InstabilityError(
-                f"step {self.steps} (t = {self.time:.6g} s): the total energy grew by "
+        if not (created > tolerance * scale and created > 1e-12 * abs(self.energy0)):
+            return
+        by_resets = float(getattr(self, "reset_energy", 0.0))
+        grew = (f"step {self.steps} (t = {self.time:.6g} s): the total energy grew by "
                 f"{created:.3g} J/m ({created / max(scale, 1e-300):.0%} of the kinetic and "
-                f"elastic energy), which no contact law creates; the fastest grain is grain "
-                f"{g} at {math.sqrt(speed2[g]):.3g} m/s. The time step {self.dt:.3g} s is too "
-                f"large: lower dt (the contact time t_c ~ {self.contact_time():.3g} s)",
-                self.steps, g)
+                f"elastic energy)")
+        if created - by_resets <= tolerance * scale:
+            raise InstabilityError(
+                f"{grew}, no more than the {by_resets:.3g} J/m that the brief's slip reset "
+                f"put into the springs: when the Coulomb cap acts it leaves a spring holding "
+                f"the capped force less the dashpot's, stretched beyond what any work gave it "
+                f"(a lightly loaded contact sliding fast), so the contact law created it, not "
+                f"the time step {self.dt:.3g} s. Run with --slip-reset spring "
+                f"(mill.Simulation(..., slip_reset='spring')), whose reset never lengthens a "
+                f"spring", self.steps)
+        speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
+        g = int(np.argmax(speed2))
+        resets = (f" (the brief's slip reset put {by_resets:.3g} J/m into the springs)"
+                  if by_resets > 0 else "")
+        raise InstabilityError(
+            f"{grew}{resets}, which no contact law creates; the fastest grain is grain "
+            f"{g} at {math.sqrt(speed2[g]):.3g} m/s. The time step {self.dt:.3g} s is too "
+            f"large: lower dt (the contact time t_c ~ {self.contact_time():.3g} s)",
+            self.steps, g)
 
 
 StepForces = collections.namedtuple("StepForces",
@@ -1982,7 +2059,8 @@ class StepChecks:
 class ListStepper:
     """The list-API mode of a ``Simulation`` (``step(brief_api=True)``): the
     brief's contact records, advanced by ``step_lists``; the Simulation keeps
-    the state, the clock, the boundary and the checks."""
+    the state, the clock, the boundary and the checks (a reference, which
+    leaves ``reset_energy`` uncounted)."""
 
     def __init__(self, sim):
         self.sim, self.records = sim, sim.contacts()
@@ -1997,7 +2075,8 @@ class ListStepper:
             segments_next = sim.segments()
             self.records, force, torque = step_lists(
                 sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, segments, self.records,
-                param, sim.dt, sim.gravity, sim.force, sim.torque, segments_next)
+                param, sim.dt, sim.gravity, sim.force, sim.torque, segments_next,
+                sim.slip_reset)
             segments = segments_next
             contact = contact_arrays(self.records)
             first = _first_wall(contact)
@@ -2045,6 +2124,9 @@ class Simulation(StateMeasures):
         of the state and what the run had dissipated before it, J/m.
     overlap_limit : largest overlap, as a fraction of the smaller radius: a
         start state beyond it is refused, a run that reaches it stopped.
+    slip_reset : the spring's reset when the Coulomb cap acts, "brief" (the
+        brief's, the default) or "spring" (``SLIP_RESETS``: the conventions
+        at the top of the module).
     scene, segment_scene : for an ``Ensemble``, the scene (0 to K-1) of each
         grain (n,) and segment (nseg,); then omega_wall and rotate_boundary
         hold one value per scene (K,), gravity one row per scene (K, 2), and
@@ -2059,13 +2141,16 @@ class Simulation(StateMeasures):
     force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
     contact : ``Contacts`` of the current state, grain pairs first.
     boundary, neighbours, checks : the parts above.  time (s), steps, rebuilds
-    (neighbour-list builds), energy0 and wall_work (J/m).
+    (neighbour-list builds), energy0 and wall_work (J/m); reset_energy, the
+    energy the brief's resets added to the springs since the start (J/m,
+    the law's own creation; 0 with "spring"), which ``check_energy`` tells
+    apart from a too-large step's.
     """
 
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25, step=0,
-                 dissipated_energy=0.0, scene=None, segment_scene=None):
+                 dissipated_energy=0.0, slip_reset="brief", scene=None, segment_scene=None):
         x, r = _check_grains(x, r)
         n = len(r)
         self.scene, segment_scene, scenes = _check_scenes(scene, segment_scene, n,
@@ -2076,6 +2161,7 @@ class Simulation(StateMeasures):
         self.mass = self.rho * np.pi * self.r ** 2
         self.inertia = 0.5 * self.mass * self.r ** 2
         self.kn, self.gn, self.kt, self.gt, self.mu = check_param(param)
+        self.slip_reset = _check_choice("slip_reset", slip_reset, SLIP_RESETS)
         self.dt = _check_time_step(dt)
         if scenes is None:
             self.gravity = _check_array("gravity", gravity, (2,))
@@ -2106,6 +2192,7 @@ class Simulation(StateMeasures):
         self.skin = _check_setting("skin", self._skin_range[0] if skin is None else skin,
                                    low=0.0)
         self.rebuilds, self.wall_work = 0, (0.0 if scenes is None else np.zeros(scenes))
+        self.reset_energy = 0.0 if scenes is None else np.zeros(scenes)
         self._scenes = scenes
         _check_wall_step(self.boundary, self.dt, self.checks.rmin if n else None)
         if history is not None:
@@ -2134,7 +2221,8 @@ class Simulation(StateMeasures):
                    gravity=scene["gravity"], omega_wall=float(scene["omega"]),
                    rotate_boundary=bool(scene["rotate_boundary"]), time=state.time,
                    step=state.step, history=state.history, forces=state.forces,
-                   dissipated_energy=state.dissipated_energy, **options)
+                   dissipated_energy=state.dissipated_energy,
+                   slip_reset=_law_choice(scene, "slip_reset"), **options)
 
     # The grains' velocities and spins, as views of the tables the step
     # works on.  A copy (copy.deepcopy, pickle) links its own.
@@ -2248,9 +2336,15 @@ class Simulation(StateMeasures):
                                 normal[ng:], displacement, ng)
         u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
             a, partner, normal, dn, self._velocities, self._spins, self._radius)
-        fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, self.kn,
-                                                      self.gn, self.kt, self.gt, self.mu,
-                                                      self.dt)
+        # The energy the brief's resets add to the springs, counted at each
+        # committed step ("spring" never adds any).
+        counted = commit and self.slip_reset == "brief"
+        fn, ft, advanced, *added = hertz_kelvin_voigt_coulomb(
+            -dn, displacement, u_n, u_t, self.kn, self.gn, self.kt, self.gt, self.mu,
+            self.dt, self.slip_reset, reset_energy=counted)
+        if counted:
+            self.reset_energy += (float(added[0].sum()) if self._scenes is None else
+                                  np.bincount(self.scene.take(a), added[0], self._scenes))
         wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
         if commit:
             displacement = advanced
@@ -2329,6 +2423,10 @@ class Ensemble:
                              f"{len(scenes)} scenes, {len(states)} states, {len(keys)} keys")
         param = np.asarray(scenes[0].param, dtype=float)
         for key, scene, state in zip(keys, scenes, states):
+            if scene.slip_reset != scenes[0].slip_reset:
+                raise ValueError(f"scene {key!r}: its slip reset {scene.slip_reset!r} differs "
+                                 f"from scene {keys[0]!r}'s {scenes[0].slip_reset!r}: scenes "
+                                 f"of one ensemble share the law (run it in another)")
             if not np.array_equal(np.asarray(scene.param, dtype=float), param):
                 raise ValueError(f"scene {key!r}: its contact law param {list(scene.param)} "
                                  f"differs from scene {keys[0]!r}'s {list(param)}: scenes of "
@@ -2352,7 +2450,7 @@ class Ensemble:
     def _build(self, keys, scenes, states, carried):
         """Make the Simulation of ``scenes`` in ``states``; ``carried``: per
         scene None (a start: energy from the state) or (energy0, wall_work,
-        wall_power) of the run it continues."""
+        wall_power, reset_energy) of the run it continues."""
         self.keys, self._scenes = list(keys), dict(zip(keys, scenes))
         grains = np.array([len(s.radius) for s in scenes])
         segments = np.array([len(s.segments) for s in scenes])
@@ -2378,7 +2476,7 @@ class Ensemble:
             omega_wall=[float(s.omega) for s in scenes],
             rotate_boundary=[bool(s.rotate_boundary) for s in scenes],
             time=states[0].time, step=states[0].step, history=history,
-            scene=np.repeat(np.arange(len(scenes)), grains),
+            slip_reset=scenes[0].slip_reset, scene=np.repeat(np.arange(len(scenes)), grains),
             segment_scene=np.repeat(np.arange(len(scenes)), segments), **self._options)
         for s, given in enumerate(forces):
             if given is not None:  # (a resumed scene: the forces of its frame)
@@ -2396,7 +2494,8 @@ class Ensemble:
                                       + _check_setting("dissipated_energy",
                                                        state.dissipated_energy))
             else:
-                self._energy0[key], sim.wall_work[s], sim._wall_power[s] = carry
+                (self._energy0[key], sim.wall_work[s], sim._wall_power[s],
+                 sim.reset_energy[s]) = carry
 
     def __len__(self):
         return len(self.keys)
@@ -2447,10 +2546,12 @@ class Ensemble:
         sim = self.sim
         return _EnsembleSnapshot(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.force.copy(),
                                  sim.torque.copy(), sim.contact, sim.wall_work.copy(),
-                                 sim._wall_power.copy(), sim.time, sim.steps)
+                                 sim._wall_power.copy(), sim.reset_energy.copy(), sim.time,
+                                 sim.steps)
 
     def _parts(self, snapshot):
-        """The (key, Scene, State, (energy0, wall_work, wall_power)) of each
+        """The (key, Scene, State, (energy0, wall_work, wall_power,
+        reset_energy)) of each
         scene of a snapshot, each numbered as the scene alone."""
         parts = []
         for s, key in enumerate(self.keys):
@@ -2461,7 +2562,7 @@ class Ensemble:
                           (snapshot.force[g0:g1], snapshot.torque[g0:g1]))
             parts.append((key, self._scenes[key], state, (
                 self._energy0[key], float(snapshot.wall_work[s]),
-                float(snapshot.wall_power[s]))))
+                float(snapshot.wall_power[s]), float(snapshot.reset_energy[s]))))
         return parts
 
     def _scene_contacts(self, s, contact):
@@ -2496,7 +2597,8 @@ class Ensemble:
 
 
 _EnsembleSnapshot = collections.namedtuple(
-    "_EnsembleSnapshot", "x v w force torque contact wall_work wall_power time steps")
+    "_EnsembleSnapshot",
+    "x v w force torque contact wall_work wall_power reset_energy time steps")
 
 
 class EnsembleMember(StateMeasures):
@@ -2508,7 +2610,8 @@ class EnsembleMember(StateMeasures):
 
     Attributes: x, v, w, r, mass, inertia, force, torque, contact, ends,
     gravity (2,), omega_wall, kn, kt, dt, time, steps, energy0, wall_work,
-    rotate_boundary, rebuilds (the ensemble's); scene (its Scene).
+    reset_energy, slip_reset, rotate_boundary, rebuilds (the ensemble's);
+    scene (its Scene).
     """
 
     def __init__(self, ensemble, key):
@@ -2525,6 +2628,7 @@ class EnsembleMember(StateMeasures):
         self.kn, self.kt, self.dt, self.time, self.steps = sim.kn, sim.kt, sim.dt, sim.time, sim.steps
         self.energy0 = ensemble._energy0.get(key, math.nan)  # (nan: while it is made)
         self.wall_work = float(sim.wall_work[s])
+        self.reset_energy, self.slip_reset = float(sim.reset_energy[s]), sim.slip_reset
         self.rebuilds = ensemble.rebuilds
 
 
@@ -3144,6 +3248,9 @@ def block_average(values, blocks=10):
 #   (``block_average``) and the regime (``classify_regime``).  A folder that
 #   holds one is a finished run; a run that starts or resumes removes it
 #   first.  Another number than FORMAT_VERSION in it is an error.
+# * ``meta.npz`` holds the choices of the law made since (LAW_CHOICE_KEYS:
+#   the slip reset), which a folder written before them reads as the value
+#   it ran with (LAW_CHOICE_DEFAULTS).
 # * ``meta.npz`` also says what made the folder (PROVENANCE_KEYS: the engine
 #   and its version, mill's version, the command line); a folder written
 #   before they were kept reads them as UNRECORDED (same format version:
@@ -3192,6 +3299,14 @@ PROVENANCE_KEYS = {
 }
 UNRECORDED = "unrecorded"
 META_KEYS.update(PROVENANCE_KEYS)
+# Choices of the contact law added since version 2 began, each with the
+# value that every folder written before them ran with.
+LAW_CHOICE_KEYS = {
+    "slip_reset": (str, (), "the spring's reset when the Coulomb cap acts, one of "
+                            "SLIP_RESETS (the conventions at the top of the module)"),
+}
+LAW_CHOICE_DEFAULTS = {"slip_reset": "brief"}
+META_KEYS.update(LAW_CHOICE_KEYS)
 
 FRAME_KEYS = {
     "time": (float, (), "simulated time, s"),
@@ -3527,11 +3642,22 @@ def read_scene(folder):
     return Scene.from_meta(read_meta(folder))
 
 
+def _law_choice(scene, key):
+    """A LAW_CHOICE_KEYS choice of a Scene or a meta dict (its default when
+    a dict lacks it)."""
+    if isinstance(scene, Scene) or key in scene:
+        return scene[key]
+    return LAW_CHOICE_DEFAULTS[key]
+
+
 def _with_provenance(meta):
     """``meta`` (a dict, changed in place) with UNRECORDED for the
-    PROVENANCE_KEYS it lacks (a folder written before they were kept)."""
+    PROVENANCE_KEYS it lacks (a folder written before they were kept) and
+    LAW_CHOICE_DEFAULTS for the LAW_CHOICE_KEYS (before those choices)."""
     for key in PROVENANCE_KEYS:
         meta.setdefault(key, UNRECORDED)
+    for key, value in LAW_CHOICE_DEFAULTS.items():
+        meta.setdefault(key, value)
     return meta
 
 
@@ -4033,6 +4159,14 @@ def _check_scenes(scene, segment_scene, n, nseg):
         checked.append(a.astype(np.intp))
     scenes = max(_layers(checked[0]), _layers(checked[1]))
     return checked[0], checked[1], scenes
+
+
+def _check_choice(name, value, choices):
+    """``value`` if it is one of ``choices``, or an error naming them."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got "
+                         f"{value!r}")
+    return value
 
 
 def _check_count(name, value):

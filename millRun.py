@@ -146,6 +146,13 @@ def parse_args(argv=None):
                    help="tangential viscosity (N s/m per m) (default: gn/2)")
     g.add_argument("--mu", type=float, default=0.5,
                    help="Coulomb friction coefficient (-) (default: %(default)s)")
+    g.add_argument("--slip-reset", choices=mill.SLIP_RESETS, default="brief",
+                   help="the tangential spring's reset when the Coulomb cap acts: brief, "
+                        "the brief's dt = -(ft + gt u_t)/kt, which can store energy no work "
+                        "gave the spring (a light contact sliding fast); spring, the "
+                        "spring held at the capped force along it and never lengthened "
+                        "(energy-safe; LIGGGHTS' and Yade's way). See the README's \"Slip "
+                        "reset\" (default: %(default)s)")
     g = p.add_argument_group("time")
     length = g.add_mutually_exclusive_group()
     length.add_argument("--time", type=float, default=None,
@@ -235,6 +242,9 @@ def parse_args(argv=None):
 # The options of one engine only: (option, its engine, whether args gives it).
 ENGINE_OPTIONS = (
     ("--resume", "mill", lambda args: args.resume),
+    ("--slip-reset spring (LAMMPS' pair granular tangential models reset the spring as the "
+     "brief does, linear_history's xi = -(mu Fn t + gamma_t v_t)/k_t, and offer no reset "
+     "that caps the spring alone)", "mill", lambda args: args.slip_reset != "brief"),
     ("--brief-api", "mill", lambda args: args.brief_api),
     ("--ranks", "lammps", lambda args: args.ranks != 1),
     ("--prepare", "lammps", lambda args: args.prepare),
@@ -367,6 +377,7 @@ def build_scene(args, engine_version=mill.UNRECORDED):
         rotate_boundary=args.rotate_boundary == "yes" or (
             args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
         gravity=np.array([0.0, -args.gravity]), grid=grid, stress_radius=stress_radius,
+        slip_reset=args.slip_reset,
         mesh=os.path.basename(args.mesh), frame_interval=interval, engine=args.engine,
         engine_version=engine_version, mill_version=mill_version(), command=args.command)
     return scene, mill.State.at_rest(x)
@@ -680,8 +691,9 @@ class Recording:
                  f"RMAX)" if jitter else "")
         self.print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
                    f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
-                   f"({time_step_note(args, scene)}), {steps[-1]} steps, frames 0 to "
-                   f"{len(steps) - 1} every {float(scene.frame_interval):.3g} s{start}, "
+                   f"({time_step_note(args, scene)}), slip reset {scene.slip_reset}, "
+                   f"{steps[-1]} steps, frames 0 to {len(steps) - 1} every "
+                   f"{float(scene.frame_interval):.3g} s{start}, "
                    f"{self.engine.describe(self.plan)}")
 
     def frames(self):
@@ -754,11 +766,16 @@ def print_progress(state, total_steps, rate):
 
 
 def end_state(state):
-    """The state at a run's end, as its closing line says it."""
+    """The state at a run's end, as its closing line says it (with the
+    energy the brief's slip resets created, when any)."""
+    resets = float(getattr(state, "reset_energy", 0.0))
+    created = (f", of which the brief's slip resets created {resets:.3g} J/m (stored in "
+               f"springs no work stretched: --slip-reset spring does not)" if resets > 0 else "")
     return (f"at t = {state.time:.4g} s: kinetic {state.kinetic_energy():.4g} J/m, rotational "
             f"{state.rotational_energy():.4g} J/m, elastic {state.elastic_energy():.3g} J/m, "
-            f"dissipated {state.dissipated_energy():.4g} J/m, {len(state.contact.kind)} "
-            f"contacts, largest overlap {state.max_overlap():.2%} of a radius")
+            f"dissipated {state.dissipated_energy():.4g} J/m{created}, "
+            f"{len(state.contact.kind)} contacts, largest overlap {state.max_overlap():.2%} of a "
+            f"radius")
 
 
 def summary_lines(summary):
@@ -818,6 +835,9 @@ class MillEngine(Engine):
         if args.resume:
             scene, state, first_frame = load_for_resume(args.out)
             remove_summary(args.out)
+            if args.slip_reset != scene.slip_reset:
+                print(f"warning: --resume keeps the run's slip reset, {scene.slip_reset}; "
+                      f"--slip-reset {args.slip_reset} is not used", file=sys.stderr)
         else:
             scene, state = build_scene(args, engine_version=mill.__version__)
             new_result_folder(args.out)

@@ -1,0 +1,219 @@
+"""The tangential spring's reset when the Coulomb cap acts: the brief's
+(``slip_reset="brief"``, the default), which can store energy that no work
+gave the spring, and the energy-safe "spring" reset; the energy the brief's
+resets create, counted so that the energy check names its cause."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+import mill
+import millRun
+from conftest import MESHES, RHO, disk_mass
+
+KN, KT, GT, MU, DT = 5e7, 2e4, 2.0, 0.5, 1e-6
+FN = 0.2   # N/m: a light load, mu fn = 0.1 N/m
+SLIDE = 0.5  # m/s: gt u_t = 1 N/m, ten times the cap
+
+
+def law(displacement, u_t, slip_reset, fn=FN):
+    """One step of the tangential law on one contact: (ft, new dt, energy
+    the reset added)."""
+    ft, new, added = mill.spring_dashpot_coulomb_tangential_force(
+        np.array([displacement]), np.array([u_t]), np.array([fn]), KT, GT, MU, DT,
+        slip_reset, reset_energy=True)
+    return float(ft[0]), float(new[0]), float(added[0])
+
+
+def test_the_brief_reset_stores_energy_no_work_gave_the_spring_and_spring_does_not():
+    """A wall slides past a lightly pressed disk at 0.5 m/s for 100 steps,
+    then stops.  While sliding, the work done on the spring is at most kt
+    times its stretch per step: a spring reset from d = 0 may hold at most
+    kt (u_t dt)^2 / 2.  The brief's reset leaves it at (mu fn - gt u_t)/kt,
+    against the slip, holding (gt u_t - mu fn)^2 / (2 kt): energy from no
+    work, which pushes the grain along its old slip when the wall stops.
+    "spring" is stretched by the slip itself, step by step, up to the capped
+    force, never beyond what the slip stretched it, and recoils against the
+    old slip."""
+    cap = MU * FN
+    for slip_reset in ("brief", "spring"):
+        d, stored, added_total = 0.0, [], 0.0
+        for _ in range(100):
+            stretched = d + SLIDE * DT
+            ft, d, added = law(d, SLIDE, slip_reset)
+            if slip_reset == "spring":  # never longer than the slip stretched it
+                assert abs(d) <= abs(stretched) * (1 + 1e-12)
+            assert ft == pytest.approx(-cap, rel=1e-12)  # the force: the same Coulomb cap
+            # What the reset added, exactly: kt (d_new^2 - d_stretched^2)/2 where positive.
+            assert added == pytest.approx(max(0.0, 0.5 * KT * (d * d - stretched * stretched)),
+                                          rel=1e-12, abs=1e-30)
+            added_total += added
+            stored.append(0.5 * KT * d * d)
+        if slip_reset == "brief":
+            assert d == pytest.approx((cap - GT * SLIDE) / KT, rel=1e-12)
+            assert d < 0 < SLIDE  # the spring stretched against its own slip
+            assert stored[-1] == pytest.approx((GT * SLIDE - cap) ** 2 / (2 * KT), rel=1e-12)
+            assert stored[-1] > 100 * 0.5 * KT * (SLIDE * DT) ** 2
+            assert added_total > 0
+        else:  # stretched by the slip, step by step, up to the capped force
+            assert d == pytest.approx(cap / KT, rel=1e-12) and added_total == 0.0
+        # The wall stops: the spring gives back what it holds, as far as the cap lets it.
+        ft, _, _ = law(d, 0.0, slip_reset)
+        if slip_reset == "brief":
+            assert ft == pytest.approx(cap)  # a push along the old slip, from no work
+        else:
+            assert ft == pytest.approx(-cap)  # the elastic recoil of a stretch the slip made
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_sticking_contacts_are_the_same_under_both_resets(seed):
+    rng = np.random.default_rng(seed)
+    n = 200
+    displacement = rng.uniform(-1e-6, 1e-6, n)
+    u_t = rng.uniform(-1e-3, 1e-3, n)
+    fn = rng.uniform(0.5, 2.0, n)
+    brief = mill.spring_dashpot_coulomb_tangential_force(displacement, u_t, fn, KT, GT, MU, DT,
+                                                         "brief")
+    spring = mill.spring_dashpot_coulomb_tangential_force(displacement, u_t, fn, KT, GT, MU,
+                                                          DT, "spring")
+    stuck = np.abs(KT * (displacement + u_t * DT) + GT * u_t) <= MU * fn
+    assert stuck.sum() > n / 2
+    for a, b in zip(brief, spring):
+        np.testing.assert_array_equal(a[stuck], b[stuck])
+    np.testing.assert_array_equal(brief[0], spring[0])  # the force is the same everywhere
+    # Where capped, "spring" never lengthens: |dt_new| <= |dt + u_t dt|.
+    stretched = np.abs(displacement + u_t * DT)
+    assert (np.abs(spring[1]) <= stretched * (1 + 1e-12)).all()
+    assert (np.abs(spring[1]) <= MU * fn / KT * (1 + 1e-12)).all()
+
+
+def test_contact_solve_and_the_law_agree_under_either_reset():
+    for slip_reset in mill.SLIP_RESETS:
+        c = [mill.WALL, [0, 3], [-1e-6, 0.0], np.array([0.0, 1.0]), np.zeros(2)]
+        # dv along t = (-1, 0): u_t = SLIDE.
+        fn, ft = mill.contact_solve(c, np.array([-SLIDE, 0.0]), [[KN, 0.0], [KT, GT, MU]], DT,
+                                    slip_reset)
+        want_fn = KN * 1e-9
+        want_ft, want_d, _ = law(0.0, SLIDE, slip_reset, fn=want_fn)
+        assert (fn, ft, c[2][1]) == pytest.approx((want_fn, want_ft, want_d), rel=1e-12)
+    with pytest.raises(ValueError, match="slip_reset must be one of 'brief', 'spring'"):
+        mill.contact_solve(c, np.zeros(2), [[KN, 0.0], [KT, GT, MU]], DT, "spring ")
+
+
+# -- the packed bed: a run the brief's reset stops -------------------------------
+
+R_GRAIN = 0.25e-3
+
+
+def packed_bed(n):
+    """n equal disks (r = 0.25 mm) of a hexagonal lattice of spacing
+    2r(1 - 1e-4), every grain touching its neighbours, at the bottom of the
+    smooth drum (meshes/drum.msh), and the drum's segments."""
+    ends = mill.segment_arrays(mill.set_segments(os.path.join(MESHES, "drum.msh")))[0]
+    radius = mill.boundary_radius(ends)
+    pitch = 2 * R_GRAIN * (1 - 1e-4)
+    rows = []
+    for k in range(int(radius / pitch)):
+        y = -radius + 1.5 * R_GRAIN + k * pitch * math.sqrt(3) / 2
+        xs = np.arange(-radius, radius, pitch) + (pitch / 2 if k % 2 else 0.0)
+        rows.append(np.stack([xs, np.full(len(xs), y)], axis=1))
+    points = np.concatenate(rows)
+    inside = np.hypot(*points.T) < radius * math.cos(math.pi / len(ends)) - 1.2 * R_GRAIN
+    points = points[inside]
+    return points[np.lexsort((points[:, 0], points[:, 1]))][:n], ends, radius
+
+
+def bed_run(slip_reset, n=200, steps=3000, every=10, dt=3.21e-6):
+    """The bed with the drum turning at Froude 0.3 from the first step, the
+    default law and dt (3.21e-6 s: t_c/30), check_energy every ``every`` steps:
+    (Simulation, the error or None, the lowest dissipated energy seen)."""
+    x, ends, radius = packed_bed(n)
+    param = mill.contact_parameters(5e7, disk_mass(R_GRAIN) / 2)
+    sim = mill.Simulation(x, np.zeros_like(x), np.zeros(n), np.full(n, R_GRAIN), RHO, ends,
+                          param, dt, omega_wall=mill.froude_speed(0.3, radius, 9.81),
+                          rotate_boundary=False, slip_reset=slip_reset)
+    lowest = 0.0
+    for _ in range(steps // every):
+        sim.step(every)
+        lowest = min(lowest, sim.dissipated_energy())
+        try:
+            sim.check_energy()
+        except mill.InstabilityError as err:
+            return sim, err, lowest
+    return sim, None, lowest
+
+
+def test_a_packed_bed_the_brief_reset_stops_runs_on_with_the_spring_reset():
+    sim, err, lowest = bed_run("brief")
+    assert sim.reset_energy > 0
+    if err is not None:  # (it does, at step 1060 here: the message names the law, not dt)
+        message = str(err)
+        assert "--slip-reset spring" in message and "brief's slip reset" in message, message
+        assert "lower dt" not in message and "created it, not the time step" in message
+        assert lowest < 0
+    safe, safe_err, safe_lowest = bed_run("spring")
+    assert safe_err is None and safe.steps == 3000
+    assert safe_lowest >= 0.0 and safe.reset_energy == 0.0
+    assert safe.dissipated_energy() > 0
+
+
+def test_a_too_large_step_still_stops_with_the_time_step_message_under_the_brief_reset():
+    """The same bed at dt = t_c/4 (7.5 times the step above): velocity
+    Verlet gains energy at the impacts, more than the resets put into the
+    springs (they are counted), and the check blames the step."""
+    tc = mill.hertz_contact_time(5e7, disk_mass(R_GRAIN) / 2, 1.0)
+    sim, err, lowest = bed_run("brief", dt=0.25 * tc)
+    assert err is not None and lowest < 0
+    message = str(err)
+    assert "lower dt" in message and "--slip-reset" not in message, message
+    assert -sim.dissipated_energy() > sim.reset_energy
+
+
+def test_the_list_api_and_the_fast_path_agree_with_the_spring_reset():
+    """The lifter mill's tiny scene: its wall contacts slide and cap."""
+    args = millRun.parse_args(["--mesh", os.path.join(MESHES, "mill.msh"), "--grains", "40",
+                               "--radius", "4e-3", "5e-3", "--kn", "3e7",
+                               "--slip-reset", "spring"])
+    scene, state = millRun.build_scene(args)
+    assert scene.slip_reset == "spring"
+    fast, lists = (mill.Simulation.from_scene(scene, state) for _ in range(2))
+    assert fast.slip_reset == lists.slip_reset == "spring"
+    capped = 0
+    for _ in range(8):
+        fast.step(75)
+        lists.step(75, brief_api=True)
+        c = fast.contact
+        fn = c.force[:, 0] * c.normal[:, 0] + c.force[:, 1] * c.normal[:, 1]
+        ft = c.force[:, 1] * c.normal[:, 0] - c.force[:, 0] * c.normal[:, 1]
+        capped += int(((np.abs(ft) >= fast.mu * fn * (1 - 1e-12)) & (fn > 0)).sum())
+        np.testing.assert_allclose(lists.x, fast.x, rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(lists.v, fast.v, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(lists.contact.displacement, fast.contact.displacement,
+                                   rtol=1e-8, atol=1e-14)
+    assert capped > 0  # (the reset acted)
+
+
+def test_millrun_records_the_reset_and_lammps_refuses_the_spring_reset(tmp_path, capsys):
+    out = str(tmp_path / "spring")
+    tiny = ["--mesh", os.path.join(MESHES, "mill.msh"), "--grains", "20", "--radius", "4e-3",
+            "5e-3", "--kn", "3e7", "--time", "0.01", "--frames", "2", "--quiet", "--no-stress"]
+    assert millRun.main(tiny + ["--slip-reset", "spring", "--out", out]) == 0
+    assert "slip reset spring" in capsys.readouterr().out
+    assert mill.read_scene(out).slip_reset == "spring"
+    meta = dict(np.load(os.path.join(out, "meta.npz")))
+    meta.pop("slip_reset")  # a folder written before the choice: the brief's
+    np.savez(os.path.join(out, "meta.npz"), **meta)
+    assert mill.read_scene(out).slip_reset == "brief"
+    assert millRun.main(tiny + ["--engine", "lammps", "--slip-reset", "spring",
+                                "--out", str(tmp_path / "lammps")]) == 2
+    error = capsys.readouterr().err
+    assert "--slip-reset spring" in error and "linear_history" in error and "built-in" in error
+
+
+def test_an_ensemble_shares_its_slip_reset():
+    args = millRun.parse_args(["--grains", "20"])
+    scene, state = millRun.build_scene(args)
+    with pytest.raises(ValueError, match="slip reset 'spring' differs"):
+        mill.Ensemble([scene, scene._replace(slip_reset="spring")], [state, state])
