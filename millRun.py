@@ -242,9 +242,7 @@ def parse_args(argv=None):
 # The options of one engine only: (option, its engine, whether args gives it).
 ENGINE_OPTIONS = (
     ("--resume", "mill", lambda args: args.resume),
-    ("--slip-reset spring (LAMMPS' pair granular tangential models reset the spring as the "
-     "brief does, linear_history's xi = -(mu Fn t + gamma_t v_t)/k_t, and offer no reset "
-     "that caps the spring alone)", "mill", lambda args: args.slip_reset != "brief"),
+    ("--slip-reset", "mill", lambda args: args.slip_reset != "brief"),
     ("--brief-api", "mill", lambda args: args.brief_api),
     ("--ranks", "lammps", lambda args: args.ranks != 1),
     ("--prepare", "lammps", lambda args: args.prepare),
@@ -253,13 +251,22 @@ ENGINE_OPTIONS = (
 )
 
 
+# Why the built-in engine only, where it is not plain.
+ENGINE_OPTION_REASONS = {
+    "--slip-reset": (" spring", " (LAMMPS' pair granular tangential models reset the spring "
+                                "as the brief does, linear_history's xi = -(mu Fn t + "
+                                "gamma_t v_t)/k_t, and none caps the spring alone)"),
+}
+
+
 def check_engine_options(args):
     """Refuse an option of the other engine than --engine's, naming it."""
     for option, engine, given in ENGINE_OPTIONS:
         if given(args) and args.engine != engine:
             if engine == "mill":
-                raise RunError(f"{option} runs on the built-in engine only: leave out "
-                               f"--engine lammps")
+                value, why = ENGINE_OPTION_REASONS.get(option, ("", ""))
+                raise RunError(f"{option}{value} runs on the built-in engine only{why}: leave "
+                               f"out --engine lammps")
             raise RunError(f"{option} is an option of --engine lammps")
 
 

@@ -176,23 +176,25 @@ def test_the_list_api_and_the_fast_path_agree_with_the_spring_reset():
     args = millRun.parse_args(["--mesh", os.path.join(MESHES, "mill.msh"), "--grains", "40",
                                "--radius", "4e-3", "5e-3", "--kn", "3e7",
                                "--slip-reset", "spring"])
-    scene, state = millRun.build_scene(args)
+    scene, start = millRun.build_scene(args)
     assert scene.slip_reset == "spring"
+    settle = mill.Simulation.from_scene(scene, start)
+    settle.step(4000)  # the charge on the wall, carried and sliding
+    state = mill.State(settle.x, settle.v, settle.w, settle.time, settle.steps,
+                       settle.history(), (settle.force, settle.torque))
     fast, lists = (mill.Simulation.from_scene(scene, state) for _ in range(2))
+    brief = mill.Simulation.from_scene(scene._replace(slip_reset="brief"), state)
     assert fast.slip_reset == lists.slip_reset == "spring"
-    capped = 0
     for _ in range(8):
         fast.step(75)
+        brief.step(75)
         lists.step(75, brief_api=True)
-        c = fast.contact
-        fn = c.force[:, 0] * c.normal[:, 0] + c.force[:, 1] * c.normal[:, 1]
-        ft = c.force[:, 1] * c.normal[:, 0] - c.force[:, 0] * c.normal[:, 1]
-        capped += int(((np.abs(ft) >= fast.mu * fn * (1 - 1e-12)) & (fn > 0)).sum())
         np.testing.assert_allclose(lists.x, fast.x, rtol=1e-10, atol=1e-13)
         np.testing.assert_allclose(lists.v, fast.v, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(lists.contact.displacement, fast.contact.displacement,
                                    rtol=1e-8, atol=1e-14)
-    assert capped > 0  # (the reset acted)
+    # The resets acted (the brief's run went elsewhere), and both paths took "spring".
+    assert np.abs(brief.x - fast.x).max() > 1e-3 * scene.radius.min()
 
 
 def test_millrun_records_the_reset_and_lammps_refuses_the_spring_reset(tmp_path, capsys):
