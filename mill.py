@@ -60,9 +60,9 @@ Units and conventions (the single place where they are written)
 
   so that the spring alone holds at most the capped force, along it, and no
   reset lengthens it (its energy never rises at a reset); the force is the
-  same capped ft.  ``Simulation`` counts the energy the resets add to the
-  springs (``reset_energy``), so that its energy check tells the law's
-  creation from a too-large step's.
+  same capped ft.  ``Simulation`` counts the net energy the brief's resets
+  put into the springs (``reset_energy``), so that its energy check tells
+  the law's creation from a too-large step's.
 
   The torque of a contact is -(r_i + dn/2) ft on grain i and
   -(r_j + dn/2) ft on grain j.
@@ -1063,13 +1063,14 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
     kn : N/m^1.5, gn : N s/m, kt : N/m, gt : N s/m, mu : -, time_step : s.
     slip_reset : "brief" or "spring", the spring's reset when the Coulomb
         cap acts (``SLIP_RESETS``; the conventions at the top of the module).
-    reset_energy : also return the energy each reset added to its spring.
+    reset_energy : also return the energy the resets put into the springs
+        (``spring_dashpot_coulomb_tangential_force``).
 
     Returns
     -------
     fn : normal force (>= 0), N; ft : tangential force, N;
-    displacement : the updated dt, m; and with ``reset_energy`` the energy
-    added to each contact's spring by its reset, >= 0, J (0 where none).
+    displacement : the updated dt, m; and with ``reset_energy`` the resets'
+    energy, J.
     """
     fn = hertz_dashpot_normal_force(overlap, u_n, kn, gn)
     return (fn,) + spring_dashpot_coulomb_tangential_force(
@@ -1128,19 +1129,24 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     tangential_displacement : dt before this step, m.  u_t : m/s.
     fn : the normal force, N.  kt : N/m, gt : N s/m, mu : -, time_step : s.
     slip_reset : "brief" or "spring" (``SLIP_RESETS``).
-    reset_energy : also return the energy each reset added to its spring.
+    reset_energy : False; True, or (group of each contact (q,), number of
+        groups): also return the energy the resets put into the springs,
+        sum kt (dt_new^2 - dt^2) / 2 over the capped contacts, J, in all or
+        per group (a float, or an array of one per group).  Positive where
+        they created energy (the brief's reset of a light contact sliding
+        fast), negative where they took it (sliding friction).
 
     Returns
     -------
     ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt,
-    m; with ``reset_energy``, the energy kt (dt_new^2 - dt^2) / 2 that each
-    reset added to its spring where positive, J (0 elsewhere).
+    m; and with ``reset_energy`` the resets' energy.
     """
     fn = np.asarray(fn, dtype=float)
     if mu == 0 or (kt == 0 and gt == 0):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
-        return (zero, zero, zero) if reset_energy else (zero, zero)
+        return (zero, zero) if reset_energy is False else (zero, zero, 0.0 * _spring_sums(
+            zero, reset_energy))
     damping = gt * u_t if gt else 0.0
     if kt > 0:
         displacement = tangential_displacement + u_t * time_step
@@ -1151,12 +1157,15 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     cap = mu * fn
     capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
     if kt == 0:
-        return (capped_ft, displacement, np.zeros_like(fn)) if reset_energy else (
-            capped_ft, displacement)
+        return (capped_ft, displacement) if reset_energy is False else (
+            capped_ft, displacement, 0.0 * _spring_sums(displacement, reset_energy))
     if type(displacement) is not np.ndarray or displacement.ndim == 0:
         displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
     capped = capped_ft != ft
-    stretched = displacement.copy() if reset_energy else None
+    if reset_energy is True:  # the springs' energy before the resets (uncapped: unchanged)
+        stretched = displacement.dot(displacement)
+    elif reset_energy is not False:
+        stretched = _spring_sums(displacement, reset_energy)
     if slip_reset == "brief":
         # Where capped, the spring keeps the stretch the capped force allows.
         np.divide(capped_ft + damping, -kt, out=displacement, where=capped)
@@ -1167,10 +1176,20 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     else:
         raise ValueError(f"slip_reset must be one of {', '.join(SLIP_RESETS)}, got "
                          f"{slip_reset!r}")
-    if not reset_energy:
+    if reset_energy is False:
         return capped_ft, displacement
-    added = 0.5 * kt * (displacement * displacement - stretched * stretched)
-    return capped_ft, displacement, np.maximum(added, 0.0)
+    after = (displacement.dot(displacement) if reset_energy is True
+             else _spring_sums(displacement, reset_energy))
+    return capped_ft, displacement, 0.5 * kt * (after - stretched)
+
+
+def _spring_sums(displacement, groups):
+    """sum dt^2 over the contacts, or per group (``groups`` = (group of each
+    contact, number of groups)): the springs' energy over kt/2."""
+    if groups is True:
+        return displacement.dot(displacement)
+    group, count = groups
+    return np.bincount(group, displacement * displacement, count)
 
 
 def contact_solve(c, dv, param, dt, slip_reset="brief"):
@@ -1911,12 +1930,15 @@ class StateMeasures:
         the dissipated energy is below -tolerance times the energy in motion
         and in the springs (kinetic + rotational + elastic + wall work).
 
-        The message names the cause.  The brief's slip reset creates energy
-        of its own (``reset_energy``, counted by a Simulation; a state that
-        does not count it, 0): when what remains of the creation without it
-        is within the tolerance, the law made it, and the message says so
-        and names the energy-safe reset; otherwise the step did, and the
-        message says to lower dt."""
+        The message names the cause.  The brief's slip reset moves energy
+        into and out of the springs (``reset_energy``, the net amount,
+        counted by a Simulation; a state that does not count it, 0).  The
+        dissipated energy is the dashpots' and the resets' losses less what
+        the resets and the step created, so with the resets' net amount
+        added back only the dashpots (>= 0) and the step remain: when that
+        sum is within the tolerance, the law made the energy, and the
+        message says so and names the energy-safe reset; otherwise the step
+        did, and the message says to lower dt."""
         scale = (self.kinetic_energy() + self.rotational_energy() + self.elastic_energy()
                  + abs(self.wall_work))
         created = -self.dissipated_energy()
@@ -2142,9 +2164,10 @@ class Simulation(StateMeasures):
     contact : ``Contacts`` of the current state, grain pairs first.
     boundary, neighbours, checks : the parts above.  time (s), steps, rebuilds
     (neighbour-list builds), energy0 and wall_work (J/m); reset_energy, the
-    energy the brief's resets added to the springs since the start (J/m,
-    the law's own creation; 0 with "spring"), which ``check_energy`` tells
-    apart from a too-large step's.
+    net energy the brief's resets put into the springs since the start
+    (J/m: positive, the law's own creation; negative, what they took as
+    sliding friction; not counted, 0, with "spring", which never lengthens a
+    spring), which ``check_energy`` tells apart from a too-large step's.
     """
 
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
@@ -2336,15 +2359,17 @@ class Simulation(StateMeasures):
                                 normal[ng:], displacement, ng)
         u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
             a, partner, normal, dn, self._velocities, self._spins, self._radius)
-        # The energy the brief's resets add to the springs, counted at each
-        # committed step ("spring" never adds any).
-        counted = commit and self.slip_reset == "brief"
-        fn, ft, advanced, *added = hertz_kelvin_voigt_coulomb(
+        # The energy the brief's resets put into the springs, net, counted at
+        # each committed step ("spring" never lengthens a spring: any energy
+        # its resets move is taken, so it needs no count).
+        counted = False
+        if commit and self.slip_reset == "brief":
+            counted = True if self._scenes is None else (self.scene.take(a), self._scenes)
+        fn, ft, advanced, *put = hertz_kelvin_voigt_coulomb(
             -dn, displacement, u_n, u_t, self.kn, self.gn, self.kt, self.gt, self.mu,
             self.dt, self.slip_reset, reset_energy=counted)
-        if counted:
-            self.reset_energy += (float(added[0].sum()) if self._scenes is None else
-                                  np.bincount(self.scene.take(a), added[0], self._scenes))
+        if put:
+            self.reset_energy += put[0]
         wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
         if commit:
             displacement = advanced

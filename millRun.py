@@ -776,7 +776,7 @@ def end_state(state):
     """The state at a run's end, as its closing line says it (with the
     energy the brief's slip resets created, when any)."""
     resets = float(getattr(state, "reset_energy", 0.0))
-    created = (f", of which the brief's slip resets created {resets:.3g} J/m (stored in "
+    created = (f", the brief's slip resets having created {resets:.3g} J/m (stored in "
                f"springs no work stretched: --slip-reset spring does not)" if resets > 0 else "")
     return (f"at t = {state.time:.4g} s: kinetic {state.kinetic_energy():.4g} J/m, rotational "
             f"{state.rotational_energy():.4g} J/m, elastic {state.elastic_energy():.3g} J/m, "

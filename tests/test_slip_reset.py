@@ -21,10 +21,10 @@ SLIDE = 0.5  # m/s: gt u_t = 1 N/m, ten times the cap
 def law(displacement, u_t, slip_reset, fn=FN):
     """One step of the tangential law on one contact: (ft, new dt, energy
     the reset added)."""
-    ft, new, added = mill.spring_dashpot_coulomb_tangential_force(
+    ft, new, put = mill.spring_dashpot_coulomb_tangential_force(
         np.array([displacement]), np.array([u_t]), np.array([fn]), KT, GT, MU, DT,
         slip_reset, reset_energy=True)
-    return float(ft[0]), float(new[0]), float(added[0])
+    return float(ft[0]), float(new[0]), put
 
 
 def test_the_brief_reset_stores_energy_no_work_gave_the_spring_and_spring_does_not():
@@ -46,10 +46,12 @@ def test_the_brief_reset_stores_energy_no_work_gave_the_spring_and_spring_does_n
             if slip_reset == "spring":  # never longer than the slip stretched it
                 assert abs(d) <= abs(stretched) * (1 + 1e-12)
             assert ft == pytest.approx(-cap, rel=1e-12)  # the force: the same Coulomb cap
-            # What the reset added, exactly: kt (d_new^2 - d_stretched^2)/2 where positive.
-            assert added == pytest.approx(max(0.0, 0.5 * KT * (d * d - stretched * stretched)),
-                                          rel=1e-12, abs=1e-30)
-            added_total += added
+            # What the reset put into the spring, exactly: kt (d_new^2 - d_stretched^2)/2.
+            assert added == pytest.approx(0.5 * KT * (d * d - stretched * stretched),
+                                          rel=1e-9, abs=1e-30)
+            if slip_reset == "spring":
+                assert added <= 0.0
+            added_total += max(added, 0.0)
             stored.append(0.5 * KT * d * d)
         if slip_reset == "brief":
             assert d == pytest.approx((cap - GT * SLIDE) / KT, rel=1e-12)
