@@ -60,8 +60,9 @@ Units and conventions (the single place where they are written)
 
   so that the spring alone holds at most the capped force, along it, and no
   reset lengthens it (its energy never rises at a reset); the force is the
-  same capped ft.  ``Simulation`` counts the net energy the brief's resets
-  put into the springs (``reset_energy``), so that its energy check tells
+  same capped ft.  ``Simulation`` counts the tangential law's energy balance,
+  the work of its force on the slip plus the change of its springs' energy
+  (``law_energy``: <= 0 for a passive law), so that its energy check tells
   the law's creation from a too-large step's.
 
   The torque of a contact is -(r_i + dn/2) ft on grain i and
@@ -1049,7 +1050,7 @@ class _GcPaused:
 
 def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
                                kn, gn, kt, gt, mu, time_step, slip_reset="brief",
-                               reset_energy=False):
+                               energy_balance=False):
     """The contact law: ``hertz_dashpot_normal_force`` composed with
     ``spring_dashpot_coulomb_tangential_force``.  Works on scalars and on
     arrays alike.
@@ -1063,18 +1064,18 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
     kn : N/m^1.5, gn : N s/m, kt : N/m, gt : N s/m, mu : -, time_step : s.
     slip_reset : "brief" or "spring", the spring's reset when the Coulomb
         cap acts (``SLIP_RESETS``; the conventions at the top of the module).
-    reset_energy : also return the energy the resets put into the springs
+    energy_balance : also return the tangential law's energy balance
         (``spring_dashpot_coulomb_tangential_force``).
 
     Returns
     -------
     fn : normal force (>= 0), N; ft : tangential force, N;
-    displacement : the updated dt, m; and with ``reset_energy`` the resets'
-    energy, J.
+    displacement : the updated dt, m; and with ``energy_balance`` the
+    tangential law's energy balance over the step, J.
     """
     fn = hertz_dashpot_normal_force(overlap, u_n, kn, gn)
     return (fn,) + spring_dashpot_coulomb_tangential_force(
-        tangential_displacement, u_t, fn, kt, gt, mu, time_step, slip_reset, reset_energy)
+        tangential_displacement, u_t, fn, kt, gt, mu, time_step, slip_reset, energy_balance)
 
 
 def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
@@ -1109,7 +1110,7 @@ SLIP_RESETS = ("brief", "spring")
 
 def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt, gt, mu,
                                             time_step, slip_reset="brief",
-                                            reset_energy=False):
+                                            energy_balance=False):
     """Tangential Kelvin-Voigt spring and dashpot with a Coulomb cap, the
     spring's displacement kept for the life of the contact (Cundall & Strack,
     1979):
@@ -1129,24 +1130,25 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     tangential_displacement : dt before this step, m.  u_t : m/s.
     fn : the normal force, N.  kt : N/m, gt : N s/m, mu : -, time_step : s.
     slip_reset : "brief" or "spring" (``SLIP_RESETS``).
-    reset_energy : False; True, or (group of each contact (q,), number of
-        groups): also return the energy the resets put into the springs,
-        sum kt (dt_new^2 - dt^2) / 2 over the capped contacts, J, in all or
-        per group (a float, or an array of one per group).  Positive where
-        they created energy (the brief's reset of a light contact sliding
-        fast), negative where they took it (sliding friction).
+    energy_balance : False; True, or (group of each contact (q,), number of
+        groups): also return the law's energy balance over the step,
+        sum ft u_t time_step + kt (dt_new^2 - dt^2) / 2, J, in all or per
+        group (a float, or one per group): <= 0 for a passive law, > 0 the
+        energy it created (the brief's reset of a light contact sliding
+        fast; the "spring" reset never creates any).
 
     Returns
     -------
     ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt,
-    m; and with ``reset_energy`` the resets' energy.
+    m; and with ``energy_balance`` the law's balance.
     """
     fn = np.asarray(fn, dtype=float)
     if mu == 0 or (kt == 0 and gt == 0):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
-        return (zero, zero) if reset_energy is False else (zero, zero, 0.0 * _spring_sums(
-            zero, reset_energy))
+        return (zero, zero) if energy_balance is False else (
+            zero, zero, _tangential_balance(zero, zero, time_step, 0.0, zero, zero,
+                                            energy_balance))
     damping = gt * u_t if gt else 0.0
     if kt > 0:
         displacement = tangential_displacement + u_t * time_step
@@ -1157,15 +1159,12 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     cap = mu * fn
     capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
     if kt == 0:
-        return (capped_ft, displacement) if reset_energy is False else (
-            capped_ft, displacement, 0.0 * _spring_sums(displacement, reset_energy))
+        return (capped_ft, displacement) if energy_balance is False else (
+            capped_ft, displacement, _tangential_balance(
+                capped_ft, u_t, time_step, 0.0, displacement, displacement, energy_balance))
     if type(displacement) is not np.ndarray or displacement.ndim == 0:
         displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
     capped = capped_ft != ft
-    if reset_energy is True:  # the springs' energy before the resets (uncapped: unchanged)
-        stretched = displacement.dot(displacement)
-    elif reset_energy is not False:
-        stretched = _spring_sums(displacement, reset_energy)
     if slip_reset == "brief":
         # Where capped, the spring keeps the stretch the capped force allows.
         np.divide(capped_ft + damping, -kt, out=displacement, where=capped)
@@ -1176,20 +1175,26 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     else:
         raise ValueError(f"slip_reset must be one of {', '.join(SLIP_RESETS)}, got "
                          f"{slip_reset!r}")
-    if reset_energy is False:
+    if energy_balance is False:
         return capped_ft, displacement
-    after = (displacement.dot(displacement) if reset_energy is True
-             else _spring_sums(displacement, reset_energy))
-    return capped_ft, displacement, 0.5 * kt * (after - stretched)
+    return capped_ft, displacement, _tangential_balance(
+        capped_ft, u_t, time_step, kt, tangential_displacement, displacement, energy_balance)
 
 
-def _spring_sums(displacement, groups):
-    """sum dt^2 over the contacts, or per group (``groups`` = (group of each
-    contact, number of groups)): the springs' energy over kt/2."""
+def _tangential_balance(ft, u_t, time_step, kt, old, new, groups):
+    """The tangential law's energy balance over a step, J: the work of its
+    force on the slip plus the change of its springs' energy,
+
+        sum ft u_t time_step + kt (dt_new^2 - dt_old^2) / 2,
+
+    in all (``groups`` True) or per group (``groups`` = (group of each
+    contact, number of groups)).  A passive law makes it <= 0 (what the
+    dashpot and the sliding take); > 0 is energy the law created."""
+    ft, u_t, old, new = (np.asarray(a, dtype=float) for a in (ft, u_t, old, new))
     if groups is True:
-        return displacement.dot(displacement)
+        return float(time_step * ft.dot(u_t) + 0.5 * kt * (new.dot(new) - old.dot(old)))
     group, count = groups
-    return np.bincount(group, displacement * displacement, count)
+    return np.bincount(group, time_step * ft * u_t + 0.5 * kt * (new * new - old * old), count)
 
 
 def contact_solve(c, dv, param, dt, slip_reset="brief"):
@@ -1930,39 +1935,39 @@ class StateMeasures:
         the dissipated energy is below -tolerance times the energy in motion
         and in the springs (kinetic + rotational + elastic + wall work).
 
-        The message names the cause.  The brief's slip reset moves energy
-        into and out of the springs (``reset_energy``, the net amount,
-        counted by a Simulation; a state that does not count it, 0).  The
-        dissipated energy is the dashpots' and the resets' losses less what
-        the resets and the step created, so with the resets' net amount
-        added back only the dashpots (>= 0) and the step remain: when that
-        sum is within the tolerance, the law made the energy, and the
-        message says so and names the energy-safe reset; otherwise the step
-        did, and the message says to lower dt."""
+        The message names the cause.  The dissipated energy is what the
+        normal dashpots took (>= 0) less the tangential law's energy balance
+        (``law_energy``, counted by a Simulation: its force's work on the
+        slip plus its springs' change, <= 0 for a passive law; a state that
+        does not count it, 0) less what the steps created.  So the energy a
+        step created, beyond the normal dashpots' share, is -(dissipated +
+        law_energy): when that is within the tolerance, the law made the
+        energy (the brief's slip reset), and the message says so and names
+        the energy-safe reset; otherwise the message says to lower dt."""
         scale = (self.kinetic_energy() + self.rotational_energy() + self.elastic_energy()
                  + abs(self.wall_work))
         created = -self.dissipated_energy()
         if not (created > tolerance * scale and created > 1e-12 * abs(self.energy0)):
             return
-        by_resets = float(getattr(self, "reset_energy", 0.0))
+        by_law = float(getattr(self, "law_energy", 0.0))
         grew = (f"step {self.steps} (t = {self.time:.6g} s): the total energy grew by "
                 f"{created:.3g} J/m ({created / max(scale, 1e-300):.0%} of the kinetic and "
                 f"elastic energy)")
-        if created - by_resets <= tolerance * scale:
+        if created - by_law <= tolerance * scale:
+            cure = (" Run with --slip-reset spring (mill.Simulation(..., slip_reset='spring')),"
+                    " whose reset never lengthens a spring" if getattr(
+                        self, "slip_reset", "brief") == "brief" else "")
             raise InstabilityError(
-                f"{grew}, no more than the {by_resets:.3g} J/m that the brief's slip reset "
-                f"put into the springs: when the Coulomb cap acts it leaves a spring holding "
-                f"the capped force less the dashpot's, stretched beyond what any work gave it "
-                f"(a lightly loaded contact sliding fast), so the contact law created it, not "
-                f"the time step {self.dt:.3g} s. Run with --slip-reset spring "
-                f"(mill.Simulation(..., slip_reset='spring')), whose reset never lengthens a "
-                f"spring", self.steps)
+                f"{grew}, and the tangential contact law's own balance is {by_law:+.3g} J/m: "
+                f"the law created it, not the time step {self.dt:.3g} s. The brief's slip "
+                f"reset does: when the Coulomb cap acts it leaves a spring holding the capped "
+                f"force less the dashpot's, stretched beyond what any work gave it (a lightly "
+                f"loaded contact sliding fast).{cure}", self.steps)
         speed2 = self.v[:, 0] ** 2 + self.v[:, 1] ** 2
         g = int(np.argmax(speed2))
-        resets = (f" (the brief's slip reset put {by_resets:.3g} J/m into the springs)"
-                  if by_resets > 0 else "")
+        law = f" (the tangential law's own balance: {by_law:+.3g} J/m)" if by_law > 0 else ""
         raise InstabilityError(
-            f"{grew}{resets}, which no contact law creates; the fastest grain is grain "
+            f"{grew}{law}, which no contact law creates; the fastest grain is grain "
             f"{g} at {math.sqrt(speed2[g]):.3g} m/s. The time step {self.dt:.3g} s is too "
             f"large: lower dt (the contact time t_c ~ {self.contact_time():.3g} s)",
             self.steps, g)
@@ -2082,7 +2087,7 @@ class ListStepper:
     """The list-API mode of a ``Simulation`` (``step(brief_api=True)``): the
     brief's contact records, advanced by ``step_lists``; the Simulation keeps
     the state, the clock, the boundary and the checks (a reference, which
-    leaves ``reset_energy`` uncounted)."""
+    leaves ``law_energy`` uncounted)."""
 
     def __init__(self, sim):
         self.sim, self.records = sim, sim.contacts()
@@ -2163,11 +2168,11 @@ class Simulation(StateMeasures):
     force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
     contact : ``Contacts`` of the current state, grain pairs first.
     boundary, neighbours, checks : the parts above.  time (s), steps, rebuilds
-    (neighbour-list builds), energy0 and wall_work (J/m); reset_energy, the
-    net energy the brief's resets put into the springs since the start
-    (J/m: positive, the law's own creation; negative, what they took as
-    sliding friction; not counted, 0, with "spring", which never lengthens a
-    spring), which ``check_energy`` tells apart from a too-large step's.
+    (neighbour-list builds), energy0 and wall_work (J/m); law_energy, the
+    tangential law's energy balance since the start (J/m: the work of its
+    force on the slip plus its springs' change; <= 0 for a passive law, > 0
+    what it created: the brief's slip reset), which ``check_energy`` tells
+    apart from a too-large step's creation.
     """
 
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
@@ -2215,7 +2220,7 @@ class Simulation(StateMeasures):
         self.skin = _check_setting("skin", self._skin_range[0] if skin is None else skin,
                                    low=0.0)
         self.rebuilds, self.wall_work = 0, (0.0 if scenes is None else np.zeros(scenes))
-        self.reset_energy = 0.0 if scenes is None else np.zeros(scenes)
+        self.law_energy = 0.0 if scenes is None else np.zeros(scenes)
         self._scenes = scenes
         _check_wall_step(self.boundary, self.dt, self.checks.rmin if n else None)
         if history is not None:
@@ -2359,17 +2364,17 @@ class Simulation(StateMeasures):
                                 normal[ng:], displacement, ng)
         u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
             a, partner, normal, dn, self._velocities, self._spins, self._radius)
-        # The energy the brief's resets put into the springs, net, counted at
-        # each committed step ("spring" never lengthens a spring: any energy
-        # its resets move is taken, so it needs no count).
+        # The tangential law's energy balance, counted at each committed step:
+        # the energy check tells from it whether the law or the step created
+        # energy (``check_energy``).
         counted = False
-        if commit and self.slip_reset == "brief":
+        if commit:
             counted = True if self._scenes is None else (self.scene.take(a), self._scenes)
-        fn, ft, advanced, *put = hertz_kelvin_voigt_coulomb(
+        fn, ft, advanced, *balance = hertz_kelvin_voigt_coulomb(
             -dn, displacement, u_n, u_t, self.kn, self.gn, self.kt, self.gt, self.mu,
-            self.dt, self.slip_reset, reset_energy=counted)
-        if put:
-            self.reset_energy += put[0]
+            self.dt, self.slip_reset, energy_balance=counted)
+        if balance:
+            self.law_energy += balance[0]
         wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
         if commit:
             displacement = advanced
@@ -2475,7 +2480,7 @@ class Ensemble:
     def _build(self, keys, scenes, states, carried):
         """Make the Simulation of ``scenes`` in ``states``; ``carried``: per
         scene None (a start: energy from the state) or (energy0, wall_work,
-        wall_power, reset_energy) of the run it continues."""
+        wall_power, law_energy) of the run it continues."""
         self.keys, self._scenes = list(keys), dict(zip(keys, scenes))
         grains = np.array([len(s.radius) for s in scenes])
         segments = np.array([len(s.segments) for s in scenes])
@@ -2520,7 +2525,7 @@ class Ensemble:
                                                        state.dissipated_energy))
             else:
                 (self._energy0[key], sim.wall_work[s], sim._wall_power[s],
-                 sim.reset_energy[s]) = carry
+                 sim.law_energy[s]) = carry
 
     def __len__(self):
         return len(self.keys)
@@ -2571,12 +2576,12 @@ class Ensemble:
         sim = self.sim
         return _EnsembleSnapshot(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.force.copy(),
                                  sim.torque.copy(), sim.contact, sim.wall_work.copy(),
-                                 sim._wall_power.copy(), sim.reset_energy.copy(), sim.time,
+                                 sim._wall_power.copy(), sim.law_energy.copy(), sim.time,
                                  sim.steps)
 
     def _parts(self, snapshot):
         """The (key, Scene, State, (energy0, wall_work, wall_power,
-        reset_energy)) of each
+        law_energy)) of each
         scene of a snapshot, each numbered as the scene alone."""
         parts = []
         for s, key in enumerate(self.keys):
@@ -2587,7 +2592,7 @@ class Ensemble:
                           (snapshot.force[g0:g1], snapshot.torque[g0:g1]))
             parts.append((key, self._scenes[key], state, (
                 self._energy0[key], float(snapshot.wall_work[s]),
-                float(snapshot.wall_power[s]), float(snapshot.reset_energy[s]))))
+                float(snapshot.wall_power[s]), float(snapshot.law_energy[s]))))
         return parts
 
     def _scene_contacts(self, s, contact):
@@ -2623,7 +2628,7 @@ class Ensemble:
 
 _EnsembleSnapshot = collections.namedtuple(
     "_EnsembleSnapshot",
-    "x v w force torque contact wall_work wall_power reset_energy time steps")
+    "x v w force torque contact wall_work wall_power law_energy time steps")
 
 
 class EnsembleMember(StateMeasures):
@@ -2635,7 +2640,7 @@ class EnsembleMember(StateMeasures):
 
     Attributes: x, v, w, r, mass, inertia, force, torque, contact, ends,
     gravity (2,), omega_wall, kn, kt, dt, time, steps, energy0, wall_work,
-    reset_energy, slip_reset, rotate_boundary, rebuilds (the ensemble's);
+    law_energy, slip_reset, rotate_boundary, rebuilds (the ensemble's);
     scene (its Scene).
     """
 
@@ -2653,7 +2658,7 @@ class EnsembleMember(StateMeasures):
         self.kn, self.kt, self.dt, self.time, self.steps = sim.kn, sim.kt, sim.dt, sim.time, sim.steps
         self.energy0 = ensemble._energy0.get(key, math.nan)  # (nan: while it is made)
         self.wall_work = float(sim.wall_work[s])
-        self.reset_energy, self.slip_reset = float(sim.reset_energy[s]), sim.slip_reset
+        self.law_energy, self.slip_reset = float(sim.law_energy[s]), sim.slip_reset
         self.rebuilds = ensemble.rebuilds
 
 

@@ -774,10 +774,10 @@ def print_progress(state, total_steps, rate):
 
 def end_state(state):
     """The state at a run's end, as its closing line says it (with the
-    energy the brief's slip resets created, when any)."""
-    resets = float(getattr(state, "reset_energy", 0.0))
-    created = (f", the brief's slip resets having created {resets:.3g} J/m (stored in "
-               f"springs no work stretched: --slip-reset spring does not)" if resets > 0 else "")
+    energy the tangential law created, when any: mill.Simulation.law_energy)."""
+    law = float(getattr(state, "law_energy", 0.0))
+    created = (f", the tangential law having created {law:.3g} J/m (the brief's slip reset: "
+               f"springs stretched by no work; --slip-reset spring does not)" if law > 0 else "")
     return (f"at t = {state.time:.4g} s: kinetic {state.kinetic_energy():.4g} J/m, rotational "
             f"{state.rotational_energy():.4g} J/m, elastic {state.elastic_energy():.3g} J/m, "
             f"dissipated {state.dissipated_energy():.4g} J/m{created}, "

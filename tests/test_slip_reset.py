@@ -11,7 +11,7 @@ import pytest
 
 import mill
 import millRun
-from conftest import MESHES, RHO, disk_mass
+from conftest import MESHES, RHO, box_gas, disk_mass, square_box
 
 KN, KT, GT, MU, DT = 5e7, 2e4, 2.0, 0.5, 1e-6
 FN = 0.2   # N/m: a light load, mu fn = 0.1 N/m
@@ -19,48 +19,48 @@ SLIDE = 0.5  # m/s: gt u_t = 1 N/m, ten times the cap
 
 
 def law(displacement, u_t, slip_reset, fn=FN):
-    """One step of the tangential law on one contact: (ft, new dt, energy
-    the reset added)."""
-    ft, new, put = mill.spring_dashpot_coulomb_tangential_force(
+    """One step of the tangential law on one contact: (ft, new dt, the law's
+    energy balance over the step)."""
+    ft, new, balance = mill.spring_dashpot_coulomb_tangential_force(
         np.array([displacement]), np.array([u_t]), np.array([fn]), KT, GT, MU, DT,
-        slip_reset, reset_energy=True)
-    return float(ft[0]), float(new[0]), put
+        slip_reset, energy_balance=True)
+    return float(ft[0]), float(new[0]), balance
 
 
 def test_the_brief_reset_stores_energy_no_work_gave_the_spring_and_spring_does_not():
     """A wall slides past a lightly pressed disk at 0.5 m/s for 100 steps,
-    then stops.  While sliding, the work done on the spring is at most kt
-    times its stretch per step: a spring reset from d = 0 may hold at most
-    kt (u_t dt)^2 / 2.  The brief's reset leaves it at (mu fn - gt u_t)/kt,
-    against the slip, holding (gt u_t - mu fn)^2 / (2 kt): energy from no
-    work, which pushes the grain along its old slip when the wall stops.
-    "spring" is stretched by the slip itself, step by step, up to the capped
-    force, never beyond what the slip stretched it, and recoils against the
-    old slip."""
+    then stops.  The work the contact's force does on the slip is the
+    friction's, -mu fn u_t per second; a passive law can store in its
+    spring no more than the slip's work on it.  The brief's reset leaves the
+    spring at (mu fn - gt u_t)/kt, against the slip, holding
+    (gt u_t - mu fn)^2 / (2 kt), more than all the friction's work: energy
+    from no work, which pushes the grain along its old slip when the wall
+    stops.  "spring" is stretched by the slip itself, step by step, up to
+    the capped force, never beyond, and recoils against the old slip."""
     cap = MU * FN
     for slip_reset in ("brief", "spring"):
-        d, stored, added_total = 0.0, [], 0.0
+        d, balance = 0.0, []
         for _ in range(100):
-            stretched = d + SLIDE * DT
-            ft, d, added = law(d, SLIDE, slip_reset)
-            if slip_reset == "spring":  # never longer than the slip stretched it
-                assert abs(d) <= abs(stretched) * (1 + 1e-12)
+            stretched, before = d + SLIDE * DT, d
+            ft, d, step_balance = law(d, SLIDE, slip_reset)
             assert ft == pytest.approx(-cap, rel=1e-12)  # the force: the same Coulomb cap
-            # What the reset put into the spring, exactly: kt (d_new^2 - d_stretched^2)/2.
-            assert added == pytest.approx(0.5 * KT * (d * d - stretched * stretched),
-                                          rel=1e-9, abs=1e-30)
-            if slip_reset == "spring":
-                assert added <= 0.0
-            added_total += max(added, 0.0)
-            stored.append(0.5 * KT * d * d)
+            # The balance, by hand: the force's work on the slip + the spring's change.
+            assert step_balance == pytest.approx(
+                ft * SLIDE * DT + 0.5 * KT * (d * d - before * before), rel=1e-9, abs=1e-30)
+            balance.append(step_balance)
+            if slip_reset == "spring":  # never longer than the slip stretched it: passive
+                assert abs(d) <= abs(stretched) * (1 + 1e-12) and step_balance <= 1e-30
+        friction_work = cap * SLIDE * DT * 100
         if slip_reset == "brief":
             assert d == pytest.approx((cap - GT * SLIDE) / KT, rel=1e-12)
             assert d < 0 < SLIDE  # the spring stretched against its own slip
-            assert stored[-1] == pytest.approx((GT * SLIDE - cap) ** 2 / (2 * KT), rel=1e-12)
-            assert stored[-1] > 100 * 0.5 * KT * (SLIDE * DT) ** 2
-            assert added_total > 0
+            stored = (GT * SLIDE - cap) ** 2 / (2 * KT)
+            assert 0.5 * KT * d * d == pytest.approx(stored, rel=1e-12)
+            assert stored > friction_work  # more than all the work done on the contact
+            assert sum(balance) == pytest.approx(stored - friction_work, rel=1e-9)
         else:  # stretched by the slip, step by step, up to the capped force
-            assert d == pytest.approx(cap / KT, rel=1e-12) and added_total == 0.0
+            assert d == pytest.approx(cap / KT, rel=1e-12)
+            assert sum(balance) < 0
         # The wall stops: the spring gives back what it holds, as far as the cap lets it.
         ft, _, _ = law(d, 0.0, slip_reset)
         if slip_reset == "brief":
@@ -149,28 +149,41 @@ def bed_run(slip_reset, n=200, steps=3000, every=10, dt=3.21e-6):
 
 def test_a_packed_bed_the_brief_reset_stops_runs_on_with_the_spring_reset():
     sim, err, lowest = bed_run("brief")
-    assert sim.reset_energy > 0
+    assert sim.law_energy > 0  # the tangential law created energy
     if err is not None:  # (it does, at step 1060 here: the message names the law, not dt)
         message = str(err)
         assert "--slip-reset spring" in message and "brief's slip reset" in message, message
-        assert "lower dt" not in message and "created it, not the time step" in message
+        assert "lower dt" not in message and "the law created it, not the time step" in message
         assert lowest < 0
     safe, safe_err, safe_lowest = bed_run("spring")
     assert safe_err is None and safe.steps == 3000
-    assert safe_lowest >= 0.0 and safe.reset_energy == 0.0
+    assert safe_lowest >= 0.0 and safe.law_energy < 0  # a passive law: it only took energy
     assert safe.dissipated_energy() > 0
 
 
-def test_a_too_large_step_still_stops_with_the_time_step_message_under_the_brief_reset():
-    """The same bed at dt = t_c/4 (7.5 times the step above): velocity
-    Verlet gains energy at the impacts, more than the resets put into the
-    springs (they are counted), and the check blames the step."""
-    tc = mill.hertz_contact_time(5e7, disk_mass(R_GRAIN) / 2, 1.0)
-    sim, err, lowest = bed_run("brief", dt=0.25 * tc)
-    assert err is not None and lowest < 0
-    message = str(err)
+def test_a_too_large_step_still_stops_with_the_time_step_message():
+    """Frictional grains (a capped tangential dashpot) at dt = 0.3 t_c:
+    velocity Verlet gains energy at every impact, which the step checks let
+    through.  The tangential law's balance is counted (it took energy) and
+    the check blames the step.  (The packed bed above at t_c/4 stops at the
+    time it stops at t_c/30, with the same energy: there the law is the
+    cause, as the issue measured, and the check says so.)"""
+    x, v, r, length = box_gas(40, 0.45, seed=1)
+    kn = 1e9
+    dt = 0.3 * mill.hertz_contact_time(kn, 0.5 * float(disk_mass(r.min())), 2.0)
+    sim = mill.Simulation(x, v, np.zeros(len(r)), r, RHO, square_box(length),
+                          [[kn, 0.0], [0.0, 0.01, 0.5]], dt, gravity=(0.0, 0.0))
+    with pytest.raises(mill.InstabilityError) as info:
+        for _ in range(300):
+            sim.step(10)
+            sim.check_energy()
+    message = str(info.value)
     assert "lower dt" in message and "--slip-reset" not in message, message
-    assert -sim.dissipated_energy() > sim.reset_energy
+    assert sim.law_energy < 0 < -sim.dissipated_energy()
+    tc = mill.hertz_contact_time(5e7, disk_mass(R_GRAIN) / 2, 1.0)
+    bed, err, _ = bed_run("brief", dt=0.25 * tc)
+    assert err is not None and "the law created it" in str(err)
+    assert bed.time == pytest.approx(0.0034, rel=0.02)  # where t_c/30 stops too
 
 
 def test_the_list_api_and_the_fast_path_agree_with_the_spring_reset():
