@@ -1,11 +1,13 @@
 """Accuracy study: what a larger time step, softer grains or a coarser boundary
 cost in accuracy.
 
-    python tests/tools/study_accuracy.py                 # full study, about 30 minutes on 2 cores
+    python tests/tools/study_accuracy.py                 # full study, about 45 minutes on 2 cores
     python tests/tools/study_accuracy.py --parts collision drum   # parts 1-3, about 17 minutes
     python tests/tools/study_accuracy.py --replot study_accuracy.pkl   # the figure again, seconds
     python tests/tools/study_accuracy.py --parts mesh-drum --froude 0.1 1   # part 4's drum, 5 min
-    python tests/tools/study_accuracy.py --quick         # a check of the machinery, < 1 minute
+    python tests/tools/study_accuracy.py --parts reset   # part 5, the slip reset, about 12 minutes
+    python tests/tools/study_accuracy.py --parts reset --starts 8   # more starts, about twice that
+    python tests/tools/study_accuracy.py --quick         # a check of the machinery, < 2 minutes
     python tests/tools/study_accuracy.py --grains 600 --out fig.png --cache /tmp/beds
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and
@@ -153,6 +155,69 @@ new history lies within 2 standard errors of the finest's ("fine enough")
 and within 3 (with this many comparisons 2 misses by chance somewhere with
 the probability it prints), and how far the old history's lie.  The
 scaled-down check is ``tests/test_wall_history.py``'s drum test.
+
+5. Slip reset
+-------------
+When the Coulomb cap acts, the brief resets the tangential spring to
+dt = -(ft + gt u_t)/kt (``slip_reset="brief"``, mill's default); the
+energy-safe reset holds it at dt = -sign(ft) min(mu fn/kt, |dt|)
+(``"spring"``; the conventions at the top of mill.py).  Part ``reset``
+runs both on millRun's default scenes, as ``millRun.build_scene`` makes
+them (grains of 2.5-3.5 mm at 25 % fill, kn = 5e7, its contact law, dt =
+t_c/30, rotate_boundary auto):
+
+* the smooth drum, ``meshes/drum.msh`` (a fixed 252-gon of R = 0.1 m,
+  275 grains), at Froude 0.1 and at Froude 1;
+* the lifter mill, ``meshes/mill.msh`` (six lifters, turning segments,
+  269 grains), at Froude 0.3, millRun's default speed.
+
+(Not part 2's 400-grain polygon: these are the scenes a user runs.)  Each
+case has ``--starts`` K independent starts (default 4), made as
+``millRun.py --repeats K`` makes them: start k draws its radii with seed k
+and jitters the lattice by ``millRun.REPEAT_JITTER`` of RMAX; the same K
+starts serve both resets.  Each start is released at rest on its lattice
+at t = 0 with the drum turning, runs 1 s (left out: the fall and the
+spin-up), then is sampled every 5 ms for 2 s.  The 3 K scenes of one reset
+are stepped together as one ``mill.Ensemble`` (its scenes must share the
+law), at the smallest of their own time steps (the Froude-1 drum's; the
+others' are 3-5 % longer).
+
+Measured, as time means over the window: the dynamic angle of repose
+``angle_com`` (``mill.observables``': the centre of mass's angle from the
+downward vertical, degrees), the power draw (W/m), the kinetic energy
+(translational + rotational, of the whole charge, J/m), and part 4's wall
+slip, the wall contacts' mean |u_t| (the tangential velocity of the
+grain's contact point relative to the wall's, ``mill.relative_velocity``)
+over the wall speed omega R.  A case's value is the mean over its starts,
+± the standard error across them, std(ddof=1)/sqrt(K) (the house rule:
+block averages of one run understate the error of a slow flow), and a
+difference spring - brief has the standard error sqrt(se_s^2 + se_b^2);
+it is "within" when no more than 2 of them.  With K = 4 each standard
+error rests on 3 degrees of freedom, so a single difference beyond 2 of
+them is weak evidence; read the table as a whole.
+
+The energy the brief's resets created: the energy the tangential law
+made (``law_balance``), per contact and step the positive part of its
+balance ft u_t dt + kt (dt_new^2 - dt_old^2)/2 (the work of its force on
+the slip plus the change of its spring's energy; > 0 only where a reset
+stretched a spring beyond what the capped force took from the slip),
+summed over the whole run, and over the energy dissipated (the energy
+balance's, energy0 + wall work - energy); beside it ``sim.law_energy``,
+the Simulation's signed sum of the same balance, which the energy check
+reads: it nets the creation against the sliding's and the tangential
+dashpots' losses, so it is negative here and shows the creation only
+where it outweighs them.  (A first version of mill counted each reset's
+refill of its spring, from its length after the step's slip: a light
+contact sliding fast, gt |u_t| > mu fn, adds (gt |u_t| - mu fn) |u_t| a
+second to that count for as long as it slides, though its force stays at
+the cap and its balance is the friction's -mu fn |u_t|; the law makes only
+the first stretch, (gt |u_t| - mu fn)^2/(2 kt).  In these scenes that
+count was 64-145 % of the energy dissipated, the positive parts 3-5 %.)
+The summary gives the window's fractions (the steady flow).
+millRun's energy check (``check_energy``, which stops a run of millRun at
+its first failure) is run at every sample; its first failure is recorded
+and the run goes on.  About 5 minutes per reset at K = 4 (the cost is
+linear in K); ``--quick``: 2 starts of 0.05 + 0.1 s, about 20 seconds.
 """
 
 import argparse
@@ -1431,6 +1496,457 @@ def mesh_summary(study):
     return lines
 
 
+# ========================================================= 5. slip reset ===
+
+@dataclasses.dataclass(frozen=True)
+class ResetPlan:
+    """The sizes of the slip-reset part (the full one or ``--quick``)."""
+
+    starts: int                   # independent starts of every case and reset
+    transient: float              # s from the release on the lattice, left out
+    duration: float               # s measured after it
+    sample_interval: float        # s between samples
+
+
+RESET_FULL = ResetPlan(starts=4, transient=1.0, duration=2.0, sample_interval=5e-3)
+RESET_QUICK = ResetPlan(starts=2, transient=0.05, duration=0.1, sample_interval=5e-3)
+RESET_AGREEMENT = 2.0             # standard errors of spring - brief: "no difference seen"
+
+ResetCase = collections.namedtuple("ResetCase", "name mesh froude")
+ResetCase.__doc__ = """A scene of the slip-reset part: its ``name`` for the
+tables, its ``mesh`` (a file in meshes/) and Froude number."""
+
+RESET_CASES = (ResetCase("smooth drum", "drum.msh", 0.1),
+               ResetCase("smooth drum", "drum.msh", 1.0),
+               ResetCase("lifter mill", "mill.msh", 0.3))
+
+RESET_QUANTITIES = (
+    Quantity("angle_com", "angle_com", "°", 1.0, False),
+    Quantity("power", "power draw", "W/m", 1.0, False),
+    Quantity("energy", "KE", "mJ/m", 1e3, False),
+    Quantity("slip", "wall slip/wall speed", "%", 100.0, False),
+)
+
+
+def reset_scene(case, slip_reset, start):
+    """Start ``start`` of ``case`` with ``slip_reset``, as ``millRun.py
+    --mesh meshes/<mesh> --froude FR --slip-reset RESET --repeats K`` makes
+    its start k: millRun's defaults otherwise (grains, law, dt = t_c/30),
+    the radii drawn with seed k and the lattice jittered by
+    ``millRun.REPEAT_JITTER`` of RMAX, the grains at rest.
+
+    Returns
+    -------
+    scene : mill.Scene.  state : mill.State at t = 0.
+    """
+    import millRun
+    args = millRun.parse_args(["--mesh", os.path.join(ROOT, "meshes", case.mesh),
+                               "--froude", f"{case.froude!r}", "--slip-reset", slip_reset,
+                               "--seed", str(start), "--no-stress"])
+    # millRun's sweep sets the jitter of a start of --repeats the same way.
+    args = argparse.Namespace(**dict(vars(args), jitter=millRun.REPEAT_JITTER))
+    try:
+        return millRun.build_scene(args)
+    except millRun.RunError as err:
+        raise StudyError(f"{case.mesh} at Froude {case.froude:g}: {err}") from None
+
+
+def wall_slip_by_scene(sim, scenes):
+    """Each scene's mean |u_t| over its wall contacts, m/s, (scenes,) (NaN
+    for a scene without one): u_t the tangential velocity of the grain's
+    contact point relative to the wall's (``mill.relative_velocity``, with
+    the segment velocities the law itself used), as part 4's wall slip.
+    ``sim``: an ``Ensemble``'s Simulation, whose ``scene`` numbers each
+    grain's scene."""
+    c = sim.contact
+    wall = c.kind == mill.WALL
+    g, k = c.i[wall], c.j[wall]
+    _, u_t, _, _ = mill.relative_velocity(g, k, 0, c.normal[wall], c.dn[wall], sim.v, sim.w,
+                                          sim.r, sim.boundary.velocity)
+    owner = sim.scene.take(g)
+    count = np.bincount(owner, minlength=scenes)
+    total = np.bincount(owner, np.abs(u_t), minlength=scenes)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def reset_measures(member, slip, wall_speed):
+    """The RESET_QUANTITIES of one scene now: ``mill.observables``'
+    angle_com (degrees) and power draw (W/m), the kinetic energy
+    (translational + rotational, J/m) and the wall slip ``slip`` (m/s)
+    over ``wall_speed`` (omega R, m/s)."""
+    centre = mill.centre_of_mass(member.mass, member.x)
+    return dict(angle_com=math.degrees(mill.repose_angle_from_centre(centre)),
+                power=member.power_draw(),
+                energy=member.kinetic_energy() + member.rotational_energy(),
+                slip=slip / wall_speed)
+
+
+@dataclasses.dataclass
+class ResetStart:
+    """One start of one case: the time means of the RESET_QUANTITIES over
+    the window; the energy the law made (``law_balance``), its signed
+    balance ``sim.law_energy`` and the energy dissipated (the energy
+    balance's), over the whole run and over the window; and the first
+    failure of millRun's energy check."""
+
+    mean: dict = None
+    law_made: float = None             # J/m, made by the law (law_balance), at the end
+    law_energy: float = None           # J/m, sim.law_energy (signed balance) at the end
+    dissipated: float = None           # J/m, at the end (since the release)
+    window_law_made: float = None      # J/m, made by the law in the window
+    window_law_energy: float = None    # J/m, of sim.law_energy in the window
+    window_dissipated: float = None    # J/m, in the window
+    check_failed: float = None         # s: when member.check_energy() first raised
+    check_by_law: bool = None          # its message blames the brief's reset
+    unstable: str = None               # the Ensemble's InstabilityError
+
+
+@dataclasses.dataclass
+class ResetRun:
+    """A case with one slip reset, over its starts: means and standard
+    errors across the starts that finished."""
+
+    case: ResetCase
+    slip_reset: str
+    scene: object                      # mill.Scene of start 0
+    starts: list = dataclasses.field(default_factory=list)   # of ResetStart
+    seconds_per_second: float = None   # of the whole ensemble the case ran in
+    dt: float = None                   # s, the ensemble's step
+
+    @property
+    def finished(self):
+        return [s for s in self.starts if s.unstable is None]
+
+    def value(self, key):
+        """``across_starts`` of ``key`` (a RESET_QUANTITIES key, or a
+        ResetStart attribute) over the finished starts."""
+        return across_starts([s.mean[key] if key in s.mean else getattr(s, key)
+                              for s in self.finished])
+
+    def ratio(self, numerator, denominator):
+        """``across_starts`` of numerator/denominator (two ResetStart
+        attributes), in percent, over the finished starts."""
+        return across_starts([100.0 * getattr(s, numerator) / getattr(s, denominator)
+                              for s in self.finished])
+
+
+def across_starts(values):
+    """The mean of one value per independent start and its standard error
+    across them, std(ddof=1)/sqrt(k), over the finite ones (NaN with fewer
+    than two)."""
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if len(values) == 0:
+        return math.nan, math.nan
+    noise = values.std(ddof=1) / math.sqrt(len(values)) if len(values) > 1 else math.nan
+    return float(values.mean()), float(noise)
+
+
+@contextlib.contextmanager
+def law_balance():
+    """Within it, every call of ``mill.hertz_kelvin_voigt_coulomb`` (the
+    Simulation's one per step) also leaves, in the dict it yields under
+    "made", the energy the tangential law made at each contact in that
+    step: the positive part of its energy balance
+
+        W = ft u_t dt + kt (dt_new^2 - dt_old^2) / 2,
+
+    the work of its force on the slip over the step plus the change of the
+    spring's energy (dt_old the spring before the step, dt_new after it,
+    the reset included): the balance the Simulation sums, signed, into
+    ``law_energy``.  Without the cap W = -kt u_t^2 dt^2/2 - gt u_t^2 dt
+    <= 0 exactly (the spring's update loses, never makes); capped, W > 0
+    only where the reset put more into the spring than the capped force
+    took from the slip.  The signed sum nets that creation against the
+    sliding's and the dashpots' losses, which are far larger; the positive
+    parts keep it alone.  The law itself is called unchanged, with whatever
+    else the Simulation passes it (as part 4 swaps ``mill.carry_along_wall``).
+    """
+    law = mill.hertz_kelvin_voigt_coulomb
+    last = {}
+
+    def balanced(overlap, tangential_displacement, u_n, u_t, kn, gn, kt, gt, mu, time_step,
+                 *choices, **options):
+        result = law(overlap, tangential_displacement, u_n, u_t, kn, gn, kt, gt, mu,
+                     time_step, *choices, **options)
+        ft, advanced = result[1], result[2]
+        balance = (ft * u_t * time_step
+                   + 0.5 * kt * (advanced * advanced
+                                 - tangential_displacement * tangential_displacement))
+        last["made"] = np.maximum(balance, 0.0)
+        return result
+
+    mill.hertz_kelvin_voigt_coulomb = balanced
+    try:
+        yield last
+    finally:
+        mill.hertz_kelvin_voigt_coulomb = law
+
+
+def run_resets(plan, slip_reset):
+    """Every case's plan.starts starts with ``slip_reset``, stepped together
+    as one ``mill.Ensemble`` (its scenes share the law; the time step is
+    the smallest of the scenes' own), one step at a time so that the
+    energy the law made (``law_balance``) is added to each scene's count
+    after every step.  Each start is released from its lattice at t = 0,
+    runs plan.transient, then is sampled every plan.sample_interval for
+    plan.duration.  millRun checks a run's energy at every frame and stops
+    it when it fails; here the check's first failure is recorded and the
+    run goes on, so that what the brief's reset does is measured rather
+    than cut short.
+
+    Returns
+    -------
+    list of ResetRun, one per RESET_CASES.
+    """
+    runs, scenes, states, keys = [], [], [], []
+    for c, case in enumerate(RESET_CASES):
+        built = [reset_scene(case, slip_reset, k) for k in range(plan.starts)]
+        runs.append(ResetRun(case, slip_reset, built[0][0],
+                             [ResetStart() for _ in range(plan.starts)]))
+        for k, (scene, state) in enumerate(built):
+            scenes.append(scene)
+            states.append(state)
+            keys.append((c, k))
+    ensemble = mill.Ensemble(scenes, states, keys=keys)
+    wall_speed = {key: abs(float(scene.omega)) * scene.drum_radius
+                  for key, scene in zip(keys, scenes)}
+    every = max(1, int(round(plan.sample_interval / ensemble.dt)))
+    leave_out = int(round(plan.transient / ensemble.dt))
+    samples = {key: [] for key in keys}
+    made = np.zeros(len(keys))                 # J/m, by the law, per key (in ``keys``' order)
+    stepping = 0.0
+
+    def start_of(key):
+        return runs[key[0]].starts[key[1]]
+
+    def running():
+        """The rows of ``made`` of the scenes still in, in the ensemble's order."""
+        return np.array([keys.index(key) for key in ensemble.keys], dtype=np.intp)
+
+    rows = running()
+
+    def advance(steps, last):
+        nonlocal stepping, rows
+        begin = time.perf_counter()
+        for _ in range(steps):
+            if not ensemble.keys:
+                break
+            lost = ensemble.step(1)
+            for key, err in lost.items():
+                start_of(key).unstable = str(err)
+            if lost:
+                rows = running()
+            sim = ensemble.sim
+            if len(last["made"]) != len(sim.contact.i):
+                raise StudyError("the law's energy balance does not match the step's contacts: "
+                                 "mill.Simulation calls the law otherwise than law_balance "
+                                 "assumes (once per step, on the contacts it keeps)")
+            made[rows] += np.bincount(sim.scene.take(sim.contact.i), last["made"],
+                                      minlength=len(rows))
+        stepping += time.perf_counter() - begin
+
+    def members():
+        """The scenes still running, each checked as millRun checks a frame."""
+        for key in list(ensemble.keys):
+            member = ensemble.member(key)
+            start = start_of(key)
+            if start.check_failed is None:
+                try:
+                    member.check_energy()
+                except mill.InstabilityError as err:
+                    start.check_failed = member.time
+                    start.check_by_law = "the law created it" in str(err)
+            yield key, member
+
+    def counts(member, key):
+        return made[keys.index(key)], member.law_energy, member.dissipated_energy()
+
+    with law_balance() as last:
+        for _ in range(leave_out // every):
+            advance(every, last)
+            for _ in members():
+                pass
+        advance(leave_out % every, last)
+        at_window = {key: counts(member, key) for key, member in members()}
+        for _ in range(max(BATCHES, int(round(plan.duration / (every * ensemble.dt))))):
+            advance(every, last)
+            if not ensemble.keys:  # every start unstable
+                break
+            position = {key: s for s, key in enumerate(ensemble.keys)}
+            slip = wall_slip_by_scene(ensemble.sim, len(ensemble.keys))
+            for key, member in members():
+                samples[key].append(reset_measures(member, slip[position[key]],
+                                                   wall_speed[key]))
+    for key, member in members():
+        start = start_of(key)
+        start.mean = {q.key: float(np.nanmean([s[q.key] for s in samples[key]]))
+                      for q in RESET_QUANTITIES}
+        start.law_made, start.law_energy, start.dissipated = counts(member, key)
+        start.window_law_made, start.window_law_energy, start.window_dissipated = (
+            end - begin for end, begin in zip(counts(member, key), at_window[key]))
+    for run in runs:
+        run.seconds_per_second, run.dt = stepping / ensemble.time, ensemble.dt
+    return runs
+
+
+def reset_study(plan):
+    """Both slip resets on every case.  Returns {reset: [ResetRun per case]}."""
+    study = {}
+    for slip_reset in mill.SLIP_RESETS:
+        began = time.perf_counter()
+        study[slip_reset] = runs = run_resets(plan, slip_reset)
+        lost = sum(len(run.starts) - len(run.finished) for run in runs)
+        print(f"  slip reset {slip_reset}: {len(RESET_CASES)} cases x {plan.starts} starts in "
+              f"one ensemble, {runs[0].seconds_per_second:.0f} wall s per simulated s "
+              f"({time.perf_counter() - began:.0f} s wall)"
+              + (f"; {lost} starts unstable" if lost else ""), flush=True)
+    return study
+
+
+def reset_difference(spring, brief, key):
+    """spring - brief of ``key`` and its standard error, sqrt(se_s^2 +
+    se_b^2) (the starts of the two are independent runs)."""
+    (a, se_a), (b, se_b) = spring.value(key), brief.value(key)
+    return a - b, math.hypot(se_a, se_b)
+
+
+def case_label(case):
+    return f"{case.name}, Fr {case.froude:g}"
+
+
+def plus_minus(value, noise, sign=""):
+    """``value ± noise``, the noise to two significant digits and the value
+    to as many decimals (no exponents: the columns stay readable)."""
+    decimals = (max(0, 1 - math.floor(math.log10(noise)))
+                if math.isfinite(noise) and noise > 0 else None)
+    if decimals is None or decimals > 6:  # no noise, or round-off's: significant digits
+        return f"{value:{sign}.3g} ± {noise:.2g}"
+    return f"{value:{sign}.{decimals}f} ± {noise:.{decimals}f}"
+
+
+def check_note(run):
+    """How many starts millRun's energy check would have stopped, when, and
+    whether it blamed the brief's reset."""
+    failed = [s for s in run.finished if s.check_failed is not None]
+    if not failed:
+        return f"passes ({len(run.finished)}/{len(run.finished)})"
+    by_law = sum(bool(s.check_by_law) for s in failed)
+    return (f"fails {len(failed)}/{len(run.finished)} (from t = "
+            f"{min(s.check_failed for s in failed):.2f} s; {by_law} by the reset)")
+
+
+def reset_tables(study):
+    """The values (mean ± standard error across starts) of every case and
+    reset, and the differences spring - brief (± the standard error of the
+    difference, how many of them it is), as two Markdown tables."""
+    value_rows, difference_rows = [], []
+    for c, case in enumerate(RESET_CASES):
+        for slip_reset in mill.SLIP_RESETS:
+            run = study[slip_reset][c]
+            cells = [case_label(case), slip_reset, f"{len(run.finished)}/{len(run.starts)}"]
+            if not run.finished:
+                value_rows.append(cells + ["unstable"] + [""] * (len(RESET_QUANTITIES) + 3))
+                continue
+            value_rows.append(cells + [
+                plus_minus(*(v * q.scale for v in run.value(q.key))) for q in RESET_QUANTITIES]
+                + [plus_minus(*run.value("law_made")),
+                   plus_minus(*run.ratio("law_made", "dissipated")),
+                   plus_minus(*run.value("law_energy")),
+                   check_note(run)])
+        spring, brief = study["spring"][c], study["brief"][c]
+        if not (spring.finished and brief.finished):
+            difference_rows.append([case_label(case)] + ["-"] * (len(RESET_QUANTITIES) + 1))
+            continue
+        cells, beyond = [case_label(case)], []
+        for q in RESET_QUANTITIES:
+            delta, noise = reset_difference(spring, brief, q.key)
+            z = delta / noise if noise > 0 else math.nan
+            cells.append(f"{plus_minus(delta * q.scale, noise * q.scale, '+')} ({z:+.1f})")
+            if not abs(z) <= RESET_AGREEMENT:
+                beyond.append(f"{q.label} ({z:+.1f} se)")
+        cells.append("all" if not beyond else "not: " + ", ".join(beyond))
+        difference_rows.append(cells)
+    values = markdown_table(
+        ["case", "reset", "starts"] + [f"{q.label} ({q.unit})" for q in RESET_QUANTITIES]
+        + ["made by the law (J/m)", "of dissipated (%)", "sim.law_energy (J/m)",
+           "millRun's energy check"],
+        value_rows, text_columns=2)
+    differences = markdown_table(
+        ["case"] + [f"Δ {q.label} ({q.unit}; se apart)" for q in RESET_QUANTITIES]
+        + [f"within {RESET_AGREEMENT:g} se"], difference_rows, text_columns=1)
+    return values, differences
+
+
+def print_resets(study, plan):
+    first = study["brief"][0]
+    scene = first.scene
+    kn, gn, kt, gt, mu = (float(p) for p in scene.param)
+    rmin, rmax = float(scene.radius.min()), float(scene.radius.max())
+    grains = ", ".join(str(len(run.scene.radius)) for run in study["brief"])
+    own_dt = ", ".join(f"{float(run.scene.dt) * 1e6:.3g}" for run in study["brief"])
+    print(f"\n## 5. Slip reset: the spring's reset when the Coulomb cap acts, \"brief\" "
+          f"(dt = -(ft + gt u_t)/kt) against \"spring\" (dt = -sign(ft) min(mu fn/kt, |dt|))")
+    print(f"\nmillRun's default scenes (meshes/drum.msh: a smooth 252-gon, fixed segments; "
+          f"meshes/mill.msh: six lifters, turning segments; R = {scene.drum_radius * 1e3:g} "
+          f"mm), {grains} grains (start 0; radii {rmin * 1e3:.2g}-{rmax * 1e3:.2g} mm), "
+          f"kn = {kn:g}, gn = {gn:.3g}, kt = {kt:.3g}, gt = {gt:.3g}, mu = {mu:g}; one "
+          f"ensemble per reset at dt = {first.dt * 1e6:.3g} µs, the smallest of its scenes' "
+          f"own t_c/30 ({own_dt} µs).  {plan.starts} independent starts per case (millRun's "
+          f"--repeats: seed k, lattice jitter), each released at rest, {plan.transient:g} s "
+          f"left out, {plan.duration:g} s averaged (every {plan.sample_interval * 1e3:g} ms).  "
+          f"± is the standard error across the starts (std/sqrt(k)), of a difference "
+          f"sqrt(se1^2 + se2^2); in brackets, how many of them the difference is.  KE: "
+          f"translational + rotational, whole charge; wall slip: the wall contacts' mean "
+          f"|u_t| over omega R.  Energies over the whole run, from the release: the energy "
+          f"the tangential law made (the positive parts of its per-contact, per-step "
+          f"balance ft u_t dt + kt (dt_new^2 - dt_old^2)/2), also over the energy "
+          f"dissipated (the energy balance's), and sim.law_energy, the signed sum of that "
+          f"balance (<= 0 for a passive law).  millRun's energy check: check_energy at "
+          f"every sample (millRun stops a run at its first failure).")
+    values, differences = reset_tables(study)
+    print(f"\n{values}\n\nspring - brief:\n{differences}")
+    for slip_reset in mill.SLIP_RESETS:
+        for run in study[slip_reset]:
+            for k, start in enumerate(run.starts):
+                if start.unstable:
+                    print(f"  {case_label(run.case)}, {slip_reset}, start {k}: unstable: "
+                          f"{start.unstable}")
+
+
+def reset_summary(study):
+    """One line per case: whether spring and brief differ, and what the
+    brief's resets made, in the window (the steady flow)."""
+    lines = []
+    for c, case in enumerate(RESET_CASES):
+        spring, brief = study["spring"][c], study["brief"][c]
+        if not (spring.finished and brief.finished):
+            lines.append(f"* {case_label(case)}: unstable runs, no comparison")
+            continue
+        apart = []
+        for q in RESET_QUANTITIES:
+            delta, noise = reset_difference(spring, brief, q.key)
+            if not abs(delta) <= RESET_AGREEMENT * noise:
+                apart.append(f"{q.label} {plus_minus(delta * q.scale, noise * q.scale, '+')} "
+                             f"{q.unit}")
+        made = plus_minus(*brief.ratio("window_law_made", "window_dissipated"))
+        spring_made = plus_minus(*spring.ratio("window_law_made", "window_dissipated"))
+        balance = {reset: plus_minus(*study[reset][c].ratio("window_law_energy",
+                                                            "window_dissipated"))
+                   for reset in mill.SLIP_RESETS}
+        lines.append(
+            f"* {case_label(case)}: in the window the brief's law made {made} % of the energy "
+            f"dissipated (spring's {spring_made} %; sim.law_energy, the signed balance, "
+            f"{balance['brief']} % with brief, {balance['spring']} % with spring); "
+            f"spring - brief "
+            + (f"within {RESET_AGREEMENT:g} standard errors in every quantity" if not apart
+               else f"beyond {RESET_AGREEMENT:g} standard errors: " + "; ".join(apart))
+            + f"; millRun's energy check with brief {check_note(brief)}, with spring "
+            f"{check_note(spring)}")
+    return lines
+
+
 # ================================================================ summary ===
 
 def coarsest(settings, passes):
@@ -1780,14 +2296,15 @@ def save_figure(path, collisions, drum):
 
 # ================================================================== main ===
 
-PARTS = ("collision", "drum", "mesh-drum", "mesh-mill")
+PARTS = ("collision", "drum", "mesh-drum", "mesh-mill", "reset")
 
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(
         description="Measure how mill's accuracy depends on the time step and on the grain "
-                    "stiffness (a two-grain collision and a small rolling drum bed), and on "
-                    "how finely the boundary is cut (a smooth drum and the lifter mill).",
+                    "stiffness (a two-grain collision and a small rolling drum bed), on "
+                    "how finely the boundary is cut (a smooth drum and the lifter mill), "
+                    "and on the tangential spring's slip reset (brief or spring).",
         epilog="  ".join(f"{name}: k = {' '.join(map(str, plan.steps_per_contact))} steps per "
                          f"contact time, kn = {' '.join(f'{kn:g}' for kn in plan.kn_values)}, "
                          f"{plan.grains} grains, runs of {plan.transient:g} s + {plan.duration:g}"
@@ -1796,10 +2313,12 @@ def parse_args(argv=None):
                          f"grains, {mesh.transient:g} s + {mesh.duration:g} s; the mill cut "
                          f"into {', '.join(f'{x * 1e3:g}' for x in mesh.mill_segments)} mm, "
                          f"{mesh.mill_grains} grains, {mesh.mill_transient:g} s + "
-                         f"{mesh.mill_duration:g} s."
-                         for name, plan, mesh in (("Full study", FULL, MESH_FULL),
-                                                  ("--quick", QUICK, MESH_QUICK))))
-    p.add_argument("--quick", action="store_true", help="a check of the machinery (< 1 minute)")
+                         f"{mesh.mill_duration:g} s; reset: {reset.starts} starts of "
+                         f"{reset.transient:g} s + {reset.duration:g} s."
+                         for name, plan, mesh, reset in (
+                             ("Full study", FULL, MESH_FULL, RESET_FULL),
+                             ("--quick", QUICK, MESH_QUICK, RESET_QUICK))))
+    p.add_argument("--quick", action="store_true", help="a check of the machinery (< 2 minutes)")
     p.add_argument("--grains", type=int, help=f"grains in the drum (default {FULL.grains}; "
                    f"--quick {QUICK.grains})")
     p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), metavar="PART",
@@ -1808,6 +2327,10 @@ def parse_args(argv=None):
     p.add_argument("--froude", type=float, nargs="+", metavar="FR",
                    help="the smooth drum's Froude numbers in part mesh-drum (default "
                         f"{' '.join(f'{f:g}' for f in MESH_FULL.froude)})")
+    p.add_argument("--starts", type=int, metavar="K",
+                   help="independent starts of every case of part reset (default "
+                        f"{RESET_FULL.starts}; --quick {RESET_QUICK.starts}; at least 2, for a "
+                        "standard error across starts)")
     p.add_argument("--out", default="study_accuracy.png", help="the figure (PNG)")
     p.add_argument("--cache", default=DEFAULT_CACHE, help="folder of the settled beds")
     p.add_argument("--results", metavar="FILE",
@@ -1819,6 +2342,9 @@ def parse_args(argv=None):
     args = p.parse_args(argv)
     if args.grains is not None and args.grains < 20:
         p.error(f"--grains must be at least 20, got {args.grains}")
+    if args.starts is not None and args.starts < 2:
+        p.error(f"--starts must be at least 2 (a standard error across starts needs two), "
+                f"got {args.starts}")
     if args.froude is not None and not all(0 < f < math.inf for f in args.froude):
         p.error(f"--froude must be positive, got {' '.join(map(str, args.froude))}")
     args.cache = os.path.abspath(os.path.expanduser(args.cache))
@@ -1860,6 +2386,9 @@ def main(argv=None):
         return replot(args)
     plan = QUICK if args.quick else FULL
     mesh_plan = MESH_QUICK if args.quick else MESH_FULL
+    reset_plan = RESET_QUICK if args.quick else RESET_FULL
+    if args.starts is not None:
+        reset_plan = dataclasses.replace(reset_plan, starts=args.starts)
     if args.grains is not None:
         plan = dataclasses.replace(plan, grains=args.grains)
     parts = set(args.parts)
@@ -1884,6 +2413,12 @@ def main(argv=None):
             print_mesh(mesh, mesh_plan)
             print("\nWhich boundary is fine enough:")
             print("\n".join(mesh_summary(mesh)))
+        if "reset" in parts:
+            print("slip reset, brief and spring:", flush=True)
+            resets = reset_study(reset_plan)
+            print_resets(resets, reset_plan)
+            print("\nWhat the slip reset changes:")
+            print("\n".join(reset_summary(resets)), flush=True)
         if collisions is not None and drum is not None:
             keep_results(args.results, collisions, drum)
             save_figure(args.out, collisions, drum)
