@@ -2655,7 +2655,8 @@ class EnsembleMember(StateMeasures):
         self.ends = sim.ends[k0:k1].copy()
         self.gravity = np.array(scene.gravity, dtype=float)
         self.omega_wall, self.rotate_boundary = float(scene.omega), bool(scene.rotate_boundary)
-        self.kn, self.kt, self.dt, self.time, self.steps = sim.kn, sim.kt, sim.dt, sim.time, sim.steps
+        self.kn, self.kt, self.dt = sim.kn, sim.kt, sim.dt
+        self.time, self.steps = sim.time, sim.steps
         self.energy0 = ensemble._energy0.get(key, math.nan)  # (nan: while it is made)
         self.wall_work = float(sim.wall_work[s])
         self.law_energy, self.slip_reset = float(sim.law_energy[s]), sim.slip_reset
@@ -4180,7 +4181,8 @@ def _check_scenes(scene, segment_scene, n, nseg):
     checked = []
     for name, value, size in (("scene", scene, n), ("segment_scene", segment_scene, nseg)):
         if value is None:
-            raise ValueError(f"{name} must be given with {'segment_scene' if size == n else 'scene'}")
+            other = "segment_scene" if size == n else "scene"
+            raise ValueError(f"{name} must be given with {other}")
         a = np.asarray(value)
         if a.shape != (size,) or (size and (a.dtype.kind not in "iu" or a.min() < 0)):
             raise ValueError(f"{name} must be ({size},) integers >= 0 (the scene of each "

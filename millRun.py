@@ -218,7 +218,8 @@ def parse_args(argv=None):
                         "run) (default: all cores)")
     g.add_argument("--repeats", type=int, default=None, metavar="K",
                    help="K independent starts of every scene (seeds --seed to --seed + K - 1 "
-                        f"for the radii and a lattice jitter of {100 * REPEAT_JITTER:g} %% of RMAX), "
+                        f"for the radii and a lattice jitter of {100 * REPEAT_JITTER:g} %% of "
+                        "RMAX), "
                         "each a run named <scene>_start<k>; the sweep's summary gives each "
                         "observable's mean over the starts ± its standard error across "
                         "starts, and sweep.csv a row per start and a row of means per scene")
@@ -1698,9 +1699,9 @@ class LammpsCollector(LammpsEngine):
 # its folder.  Ctrl-C stops every run at its next frame (all frames on disk
 # stay complete).  When every run has finished, sweep.csv (mill.write_sweep)
 # tabulates their summaries, with --repeats a row of means across starts
-# after the starts of each scene (mill.across_starts).  With --resume, a run whose summary.npz covers
-# its length is finished and left alone, one with frames goes on from its
-# last frame, and the others start anew.
+# after the starts of each scene (mill.across_starts).  With --resume, a run
+# whose summary.npz covers its length is finished and left alone, one with
+# frames goes on from its last frame, and the others start anew.
 
 SPEED_OPTIONS = ("froude", "rpm", "omega")
 
