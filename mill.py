@@ -2364,12 +2364,14 @@ class Simulation(StateMeasures):
                                 normal[ng:], displacement, ng)
         u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
             a, partner, normal, dn, self._velocities, self._spins, self._radius)
+        # An ensemble's per-scene sums need each contact's scene (its grain's).
+        scene = None if self._scenes is None else self.scene.take(a)
         # The tangential law's energy balance, counted at each committed step:
         # the energy check tells from it whether the law or the step created
         # energy (``check_energy``).
         counted = False
         if commit:
-            counted = True if self._scenes is None else (self.scene.take(a), self._scenes)
+            counted = True if scene is None else (scene, self._scenes)
         fn, ft, advanced, *balance = hertz_kelvin_voigt_coulomb(
             -dn, displacement, u_n, u_t, self.kn, self.gn, self.kt, self.gt, self.mu,
             self.dt, self.slip_reset, energy_balance=counted)
@@ -2387,8 +2389,8 @@ class Simulation(StateMeasures):
             axes = candidate_axes[2].take(walls), candidate_axes[3].take(walls)
         power = 0.0 if self._scenes is None else np.zeros(self._scenes)
         if self.boundary.moves:  # (the partners of the wall contacts are their segments)
-            scenes = None if self._scenes is None else (self.scene.take(a[ng:]), self._scenes)
-            power = wall_power(force[ng:], velocity_b[ng:], scenes)
+            power = wall_power(force[ng:], velocity_b[ng:],
+                               None if scene is None else (scene[ng:], self._scenes))
         return StepForces(contact, *sum_wrenches(len(self.r), a, wrench, b[:ng], torque_j),
                           ng, axes, power)
 
