@@ -12,7 +12,10 @@ m = rho pi r^2 and I = m r^2 / 2.
 import importlib
 import math
 import os
+import signal
+import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -157,3 +160,20 @@ def load_frames(folder, meta=None):
         with np.load(path) as f:
             frames.append({k: f[k] for k in f.files})
     return frames
+
+
+def interrupt_millrun(args, folders, frames):
+    """Run ``python millRun.py args`` and send it Ctrl-C (SIGINT) once every
+    one of ``folders`` holds at least ``frames`` frames (60 s at most), as a
+    user would.  Returns (exit status, stdout, stderr)."""
+    import mill
+    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "millRun.py")] + list(args),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not all(
+            os.path.isdir(f) and len(mill.list_frames(f)) >= frames for f in folders):
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    return proc.returncode, stdout, stderr

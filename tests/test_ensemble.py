@@ -5,18 +5,13 @@ ends; and millRun's sweeps and --repeats run on it."""
 
 import math
 import os
-import shutil
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
 
 import mill
 import millRun
-from conftest import MESHES, ROOT, load_frames
+from conftest import MESHES, interrupt_millrun, load_frames
 from conftest import MILL_MESH as MILL
 
 DRUM = os.path.join(MESHES, "drum.msh")
@@ -294,18 +289,9 @@ def test_an_interrupted_ensemble_sweep_resumes_to_an_uninterrupted_sweep(tmp_pat
     whole = str(tmp_path / "whole")
     assert millRun.main(args + ["--quiet", "--out", whole]) == 0
     out = str(tmp_path / "stopped")
-    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "millRun.py")] + args
-                            + ["--out", out], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
     folders = [os.path.join(out, run) for run in RUNS]
-    deadline = time.time() + 60
-    while time.time() < deadline and not all(
-            os.path.isdir(f) and len(mill.list_frames(f)) >= 3 for f in folders):
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, (stdout, stderr)
+    status, stdout, stderr = interrupt_millrun(args + ["--out", out], folders, 3)
+    assert status == 130, (stdout, stderr)
     assert "Traceback" not in stderr
     for folder in folders:
         assert mill.read_summary(folder) is None and 3 <= len(mill.list_frames(folder)) < 31

@@ -2,17 +2,13 @@
 in parallel, tabulated in sweep.csv, and --resume after an interruption."""
 
 import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
 
 import mill
 import millRun
-from conftest import ROOT, load_frames
+from conftest import interrupt_millrun, load_frames
 from conftest import MILL_MESH as MILL
 
 # 24 and 48 grains, a few hundred steps a run.
@@ -84,17 +80,9 @@ def test_an_interrupted_sweep_keeps_whole_frames_and_resume_finishes_it(tmp_path
     out = str(tmp_path / "stopped")
     args = TINY[:-4] + ["--time", "0.3", "--frames", "30", "--froude", "0.2", "0.5",
                         "--fill", "0.05", "--jobs", "2", "--out", out]
-    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "millRun.py")] + args,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     folders = [os.path.join(out, name) for name in ("froude0.2_fill0.05", "froude0.5_fill0.05")]
-    deadline = time.time() + 60
-    while time.time() < deadline and not all(
-            os.path.isdir(f) and len(mill.list_frames(f)) >= 2 for f in folders):
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, (stdout, stderr)
+    status, stdout, stderr = interrupt_millrun(args, folders, 2)
+    assert status == 130, (stdout, stderr)
     assert "Traceback" not in stderr and "interrupted" in stdout and "--resume" in stdout
     # One progress line, rewritten in place (text mode reads its "\r" as new lines).
     assert all(line.startswith("  sweep: ") for line in stderr.splitlines() if line), stderr
