@@ -1778,8 +1778,9 @@ def sweep(args, plan):
     for line in warnings:
         print(line, file=sys.stderr)
     together = args.ensemble if args.engine == "mill" and not args.brief_api else 1
-    groups = ensemble_groups(tasks, args.jobs or os.cpu_count() or 1, together)
-    jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(groups)))
+    processes = args.jobs or os.cpu_count() or 1
+    groups = ensemble_groups(tasks, processes, together)
+    jobs = max(1, min(processes, len(groups)))
     how = (f"{len(groups)} ensemble{'s' * (len(groups) > 1)} of up to "
            f"{max(map(len, groups))} runs (mill.Ensemble), {jobs} at a time"
            if together > 1 and groups else f"{jobs} at a time")
