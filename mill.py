@@ -110,7 +110,8 @@ integration       step_lists (the list API's loop), then Simulation and its
 stress            compute_stress_tensor, stress_grid
 diagnostics       energies, largest overlap
 observables       motor torque and power, angles of repose, free-flight and
-                  co-rotating fractions, flow regime, block averages
+                  co-rotating fractions, flow regime, the mixing and segregation
+                  of two species, block averages
 result format     the result folder millRun writes and millAnimate reads (meta,
                   frames, a run's summary, a sweep's table): keys, the Scene
                   and State types, atomic writes, strict reads (ResultError),
@@ -2154,6 +2155,9 @@ class Simulation(StateMeasures):
     slip_reset : the spring's reset when the Coulomb cap acts, "brief" (the
         brief's, the default) or "spring" (``SLIP_RESETS``: the conventions
         at the top of the module).
+    species : (n,) each grain's kind, 0 or 1 (default all 0), read only by
+        the mixing observables (``observables``): a grain's radius and
+        density are what the dynamics know of it.
     scene, segment_scene : for an ``Ensemble``, the scene (0 to K-1) of each
         grain (n,) and segment (nseg,); then omega_wall and rotate_boundary
         hold one value per scene (K,), gravity one row per scene (K, 2), and
@@ -2178,9 +2182,11 @@ class Simulation(StateMeasures):
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25, step=0,
-                 dissipated_energy=0.0, slip_reset="brief", scene=None, segment_scene=None):
+                 dissipated_energy=0.0, slip_reset="brief", scene=None, segment_scene=None,
+                 species=None):
         x, r = _check_grains(x, r)
         n = len(r)
+        self.species = _check_species(species, n)
         self.scene, segment_scene, scenes = _check_scenes(scene, segment_scene, n,
                                                           len(_segment_ends(segments)))
         self.x, self.r = x.copy(), r.copy()
@@ -2244,13 +2250,14 @@ class Simulation(StateMeasures):
         """The Simulation of a ``Scene`` (or a meta dict) in a ``State``
         (``options``: skin, overlap_limit)."""
         kn, gn, kt, gt, mu = scene["param"]
-        return cls(state.x, state.v, state.w, scene["radius"], scene["density"],
+        scene = scene if isinstance(scene, Scene) else Scene.from_meta(scene)
+        return cls(state.x, state.v, state.w, scene.radius, scene.grain_density,
                    scene["segments"], [[kn, gn], [kt, gt, mu]], float(scene["dt"]),
                    gravity=scene["gravity"], omega_wall=float(scene["omega"]),
                    rotate_boundary=bool(scene["rotate_boundary"]), time=state.time,
                    step=state.step, history=state.history, forces=state.forces,
                    dissipated_energy=state.dissipated_energy,
-                   slip_reset=_law_choice(scene, "slip_reset"), **options)
+                   slip_reset=scene.slip_reset, species=scene.species, **options)
 
     # The grains' velocities and spins, as views of the tables the step
     # works on.  A copy (copy.deepcopy, pickle) links its own.
@@ -2502,14 +2509,15 @@ class Ensemble:
             np.concatenate([np.reshape(s.v, (-1, 2)) for s in states]),
             np.concatenate([np.reshape(s.w, -1) for s in states]),
             np.concatenate([s.radius for s in scenes]),
-            np.repeat([float(s.density) for s in scenes], grains),
+            np.concatenate([s.grain_density for s in scenes]),
             np.concatenate([s.segments for s in scenes]), [[kn, gn], [kt, gt, mu]], self.dt,
             gravity=np.array([s.gravity for s in scenes], dtype=float),
             omega_wall=[float(s.omega) for s in scenes],
             rotate_boundary=[bool(s.rotate_boundary) for s in scenes],
             time=states[0].time, step=states[0].step, history=history,
             slip_reset=scenes[0].slip_reset, scene=np.repeat(np.arange(len(scenes)), grains),
-            segment_scene=np.repeat(np.arange(len(scenes)), segments), **self._options)
+            segment_scene=np.repeat(np.arange(len(scenes)), segments),
+            species=np.concatenate([s.species for s in scenes]), **self._options)
         for s, given in enumerate(forces):
             if given is not None:  # (a resumed scene: the forces of its frame)
                 g0, g1 = self._grain_start[s:s + 2]
@@ -2640,7 +2648,7 @@ class EnsembleMember(StateMeasures):
     lone ``Simulation``): its energies, observables, energy check and frame
     are the scene's own.
 
-    Attributes: x, v, w, r, mass, inertia, force, torque, contact, ends,
+    Attributes: x, v, w, r, mass, inertia, species, force, torque, contact, ends,
     gravity (2,), omega_wall, kn, kt, dt, time, steps, energy0, wall_work,
     law_energy, slip_reset, rotate_boundary, rebuilds (the ensemble's);
     scene (its Scene).
@@ -2651,7 +2659,7 @@ class EnsembleMember(StateMeasures):
         g0, g1 = ensemble._grain_start[s:s + 2]
         k0, k1 = ensemble._segment_start[s:s + 2]
         self.scene = scene = ensemble._scenes[key]
-        for name in ("x", "v", "w", "r", "mass", "inertia", "force", "torque"):
+        for name in ("x", "v", "w", "r", "mass", "inertia", "force", "torque", "species"):
             setattr(self, name, getattr(sim, name)[g0:g1].copy())
         self.contact = ensemble._scene_contacts(s, sim.contact)
         self.ends = sim.ends[k0:k1].copy()
@@ -2810,7 +2818,8 @@ def _smaller_radius(kind, a, b, r):
 # What a mill user asks of a run: the torque and the power the motor gives,
 # the charge's dynamic angle of repose (from its centre of mass and from its
 # free surface), how many grains fly or ride with the wall, and from these
-# the flow regime (Mellmann 2001, Powder Technology 118, 251-270).
+# the flow regime (Mellmann 2001, Powder Technology 118, 251-270); and, with
+# two kinds of grain, how mixed they are and where each kind goes.
 #
 # Frame of reference, as millRun sets it up: the mill turns about the
 # origin, counter-clockwise for omega > 0, and gravity points along -y.  The
@@ -2836,7 +2845,22 @@ OBSERVABLES = {
                          "to within 10 % of its speed"),
     "kinetic_energy": ("J/m", "translational kinetic energy of the grains"),
     "rotational_energy": ("J/m", "rotational kinetic energy of the grains"),
+    # Mixing and segregation of species 0 and 1 (format version 3; NaN in a
+    # run of one species, where com0 is the charge's centre of mass).
+    "mixing_index": ("-", "Lacey mixing index of species 0 over cells of the bed, 0 "
+                          "segregated, 1 random (lacey_mixing_index); NaN with one species"),
+    "mixing_left_out": ("-", "fraction of the grains in cells left out of mixing_index "
+                             "(under MIXING_MIN_GRAINS grains)"),
+    "segregation_index": ("-", "radial segregation index (d_1 - d_0)/R_g, > 0 when species 0 "
+                               "is nearer the bed's core (radial_segregation_index)"),
+    "com0_x": ("m", "centre of mass of species 0, x"),
+    "com0_y": ("m", "centre of mass of species 0, y"),
+    "com1_x": ("m", "centre of mass of species 1, x (NaN with one species)"),
+    "com1_y": ("m", "centre of mass of species 1, y (NaN with one species)"),
 }
+# The observables of mixing and segregation, new in format version 3.
+SPECIES_OBSERVABLES = ("mixing_index", "mixing_left_out", "segregation_index", "com0_x",
+                       "com0_y", "com1_x", "com1_y")
 
 REGIMES = ("at rest", "slipping", "slumping", "rolling", "cascading", "cataracting",
            "centrifuging")
@@ -3073,17 +3097,141 @@ def co_rotating_fraction(x, v, omega, tolerance=0.1):
     return float(np.count_nonzero(dx * dx + dy * dy <= rigid2)) / n
 
 
+# Mixing and segregation of two kinds of grain.  ``species`` (n,) labels
+# each grain 0 or 1 (millRun's --species: the order of the specs); the
+# labels do not enter the dynamics, where a grain's radius and density say
+# what it is.
+
+MIXING_CELL = 4.0        # side of a cell of the mixing index, in mean grain diameters
+#                          (some 16 grains in a packed bed: the index's random
+#                          value sr^2 = P(1 - P)/16 leaves it room to resolve)
+MIXING_MIN_GRAINS = 5    # a cell with fewer grains is left out: its fraction moves in
+#                          steps of 1/5 or more, the bed's thin edge or flying grains
+
+
+def lacey_mixing_index(x, r, species, cell=None, min_grains=MIXING_MIN_GRAINS):
+    """Lacey's mixing index of species 0 among the grains (Lacey 1954,
+    J. Appl. Chem. 4, 257-268), and the fraction of the grains left out.
+
+    The grains are binned into square cells of side ``cell`` (default
+    MIXING_CELL mean diameters) on a grid from the lower left corner of the
+    grains' bounding box; a cell with fewer than ``min_grains`` grains is left
+    out (the bed's thin free edge, flying grains: their fractions are too
+    coarse to say anything).  Over the Nc cells kept, holding N grains of
+    which a fraction P are of species 0, cell i holding n_i grains of which a
+    fraction phi_i,
+
+        s^2  = sum_i n_i (phi_i - P)^2 / N        (the grain-weighted variance)
+        s0^2 = P (1 - P)                          (fully segregated: phi_i 0 or 1)
+        sr^2 = P (1 - P) (Nc - 1) / (N - 1)       (random labels)
+        M    = (s0^2 - s^2) / (s0^2 - sr^2),
+
+    so M = 0 for a fully segregated bed and M = 1 for a random one.  sr^2 is
+    the exact mean of s^2 over the random labellings of the N grains with P
+    held (phi_i hypergeometric), so M's mean over them is 1 exactly; Lacey's
+    P (1 - P) / n (n = N / Nc) is its limit for many cells.  M is unchanged
+    when species 0 and 1 swap labels.
+
+    Finite-cell bias: s0^2 - s^2 = sum_i n_i phi_i (1 - phi_i) / N, so a bed
+    whose two species are apart, but meet inside cells along their
+    interface, has M = that sum / (s0^2 - sr^2) > 0: at most a quarter of the
+    share of grains in the interface's cells, over s0^2 - sr^2 (0 when the
+    interface follows cell edges).
+
+    Parameters
+    ----------
+    x : (n, 2) positions, m.  r : (n,) radii, m.  species : (n,) 0 or 1.
+    cell : cell side, m.  min_grains : fewest grains a cell counts with.
+
+    Returns
+    -------
+    (M, left_out) : floats; M NaN where undefined (one species among the
+    grains kept, or fewer than two cells), left_out the fraction of the
+    grains in cells left out (NaN for no grain).
+    """
+    n = len(x)
+    if n == 0:
+        return math.nan, math.nan
+    if cell is None:
+        cell = MIXING_CELL * 2.0 * float(np.mean(r))
+    lo = x.min(axis=0)
+    index = np.floor((x - lo) / cell).astype(np.intp)
+    columns = int(index[:, 1].max()) + 1
+    key = index[:, 0] * columns + index[:, 1]
+    grains = np.bincount(key)
+    first = np.bincount(key, weights=(species == 0))
+    kept = grains >= min_grains
+    grains, first = grains[kept], first[kept]
+    total, cells = int(grains.sum()), len(grains)
+    left_out = 1.0 - total / n
+    if cells < 2:
+        return math.nan, left_out
+    p = float(first.sum()) / total
+    s0 = p * (1.0 - p)
+    if not s0 > 0:
+        return math.nan, left_out
+    phi = first / grains
+    s2 = float(np.dot(grains, (phi - p) ** 2)) / total
+    sr = s0 * (cells - 1) / (total - 1)
+    return (s0 - s2) / (s0 - sr), left_out
+
+
+def radial_segregation_index(x, r, species):
+    """The radial segregation index of species 0 in the bed,
+
+        S = (d_1 - d_0) / R_g,
+
+    d_k the mean distance of the grains of species k from the bed's
+    centroid c (the grains' area-weighted mean position, which the
+    densities do not move), R_g the bed's radius of gyration about it,
+    sqrt(sum a_i |x_i - c|^2 / sum a_i), a_i = pi r_i^2.  S > 0 when species
+    0 lies nearer the core of the bed than species 1: the radial segregation
+    of a rolling drum, where small or dense grains form the core (Nityanand,
+    Manley & Henein 1986, Metall. Trans. B 17, 247-257; Khakhar, McCarthy &
+    Ottino 1997, Phys. Fluids 9, 3600-3614, measure it by the species'
+    radial positions likewise).  Its mean over random labellings of one bed
+    is 0: each species' mean distance is then the bed's.  Swapping the
+    labels changes its sign.
+
+    ``x`` (n, 2) m, ``r`` (n,) m, ``species`` (n,) 0 or 1.  Returns a float,
+    NaN where a species is missing.
+    """
+    zero = species == 0
+    if not (zero.any() and not zero.all()):
+        return math.nan
+    area = r * r
+    centre = np.array([np.dot(area, x[:, 0]), np.dot(area, x[:, 1])]) / area.sum()
+    distance = np.hypot(x[:, 0] - centre[0], x[:, 1] - centre[1])
+    gyration = math.sqrt(float(np.dot(area, distance * distance)) / float(area.sum()))
+    if not gyration > 0:
+        return math.nan
+    return float(distance[~zero].mean() - distance[zero].mean()) / gyration
+
+
+def species_centres(mass, x, species):
+    """Each species' centre of mass, ``centre_of_mass`` of its grains:
+    (2, 2) m, row k for species k (NaN where it has no grain)."""
+    return np.array([centre_of_mass(mass[species == k], x[species == k]) for k in (0, 1)])
+
+
 def observables(sim):
     """The ``OBSERVABLES`` of a ``Simulation``'s current state, as a dict of
     floats (units in ``OBSERVABLES``): motor torque and power (``motor_torque``,
     ``power_draw``), centre of mass and the angle of repose from it
     (``repose_angle_from_centre``, degrees), the free surface's angle
     (``free_surface_angle`` with the contacts, degrees, NaN where undefined),
-    free-flight and co-rotating fractions, kinetic and rotational energies."""
+    free-flight and co-rotating fractions, kinetic and rotational energies,
+    and the mixing and segregation of the grains' ``species``
+    (``lacey_mixing_index``, ``radial_segregation_index``,
+    ``species_centres``; a state without ``species`` is one species)."""
     contacts, x, r, omega = sim.contact, sim.x, sim.r, sim.omega_wall
     torque = motor_torque(contacts, x, r)
     centre = centre_of_mass(sim.mass, x)
     surface, ok = free_surface_angle(x, r, contacts)
+    species = getattr(sim, "species", None)
+    species = np.zeros(len(x), dtype=np.intp) if species is None else species
+    mixing, left_out = lacey_mixing_index(x, r, species)
+    centres = species_centres(sim.mass, x, species)
     return {
         "motor_torque": torque,
         "power": omega * torque,
@@ -3095,6 +3243,11 @@ def observables(sim):
         "co_rotating": co_rotating_fraction(x, sim.v, omega),
         "kinetic_energy": sim.kinetic_energy(),
         "rotational_energy": sim.rotational_energy(),
+        "mixing_index": mixing,
+        "mixing_left_out": left_out,
+        "segregation_index": radial_segregation_index(x, r, species),
+        "com0_x": float(centres[0, 0]), "com0_y": float(centres[0, 1]),
+        "com1_x": float(centres[1, 0]), "com1_y": float(centres[1, 1]),
     }
 
 
@@ -3246,7 +3399,7 @@ def block_average(values, blocks=10):
 
 # ----------------------------------------------------------- result format ---
 
-# The result folder of a run, format version 2: millRun.py writes it,
+# The result folder of a run, format version 3: millRun.py writes it,
 # millAnimate.py and millRun.py --resume read it, through the functions
 # below.  This section is the one place the format is written down.
 #
@@ -3272,9 +3425,15 @@ def block_average(values, blocks=10):
 #   of section observables' ``observables``, whose OBSERVABLES table gives
 #   each one's formula) and ``summary.npz``.  A version-1 folder is still
 #   read, for replaying it: ``read_frame`` then gives FRAME_KEYS less the
-#   observables that version 1 did not have (``frame_keys(1)``).  Only
-#   version 2 is written, so a version-1 run cannot be resumed (millRun.py
-#   --resume says so): run it again.
+#   observables that version 1 did not have (``frame_keys(1)``).
+# * Version 3 added the kinds of grain: ``species`` and ``species_spec`` in
+#   meta.npz (SPECIES_KEYS), the mixing and segregation observables in every
+#   frame (SPECIES_OBSERVABLES) and the mixing index against time in the
+#   summary.  A version-2 folder reads as one species (``_with_provenance``),
+#   its frames without those observables (``frame_keys(2)``), its summary
+#   without the mixing curve.  Only version 3 is written, so a run of an
+#   older version cannot be resumed (millRun.py --resume says so): run it
+#   again.
 # * ``summary.npz`` (SUMMARY_KEYS) is written last, when a run has reached
 #   its end: the time averages of the observables over the run's
 #   measurement window (its second half) with their standard errors
@@ -3296,8 +3455,8 @@ def block_average(values, blocks=10):
 #   a header line of the column names, then comma-separated values, NaN as
 #   "nan"), written when every run has finished.
 
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
 
 META_KEYS = {
     # key: (type, shape, meaning and unit)
@@ -3305,7 +3464,8 @@ META_KEYS = {
     "segments": (float, ("nseg", 2, 2), "wall segment ends at t = 0, m"),
     "radius": (float, ("n",), "grain radii, m"),
     "mass": (float, ("n",), "grain masses, kg/m"),
-    "density": (float, (), "grain density, kg/m^3"),
+    "density": (float, (), "grain density, kg/m^3 (with two species, species 0's: "
+                           "species_spec gives each one's)"),
     "param": (float, (5,), "kn (N/m^1.5 per m), gn (N s/m per m), kt (N/m per m), "
                            "gt (N s/m per m), mu (-)"),
     "dt": (float, (), "time step, s"),
@@ -3340,6 +3500,17 @@ LAW_CHOICE_KEYS = {
 }
 LAW_CHOICE_DEFAULTS = {"slip_reset": "brief"}
 META_KEYS.update(LAW_CHOICE_KEYS)
+# The kinds of grain (format version 3): a folder written before reads as
+# one species (``_with_provenance``).
+SPECIES_KEYS = {
+    "species": (int, ("n",), "each grain's species, 0 or 1 (millRun's --species, in "
+                             "the order given)"),
+    "species_spec": (float, ("ns", 4), "each species' RMIN (m), RMAX (m), density "
+                                       "(kg/m^3) and fraction of the grains by number"),
+    "layout": (str, (), "where the species started: mixed (at random), layered (species "
+                        "0 at the bottom) or side (species 0 on the left)"),
+}
+META_KEYS.update(SPECIES_KEYS)
 
 FRAME_KEYS = {
     "time": (float, (), "simulated time, s"),
@@ -3370,17 +3541,18 @@ FRAME_KEYS = {
 # described once, in OBSERVABLES (kinetic_energy and rotational_energy, above,
 # are two of them, there since version 1).
 OBSERVABLE_KEYS = tuple(OBSERVABLES)
-_NEW_IN_VERSION_2 = tuple(key for key in OBSERVABLE_KEYS if key not in FRAME_KEYS)
+_NEW_IN_VERSION_2 = tuple(key for key in OBSERVABLE_KEYS
+                          if key not in FRAME_KEYS and key not in SPECIES_OBSERVABLES)
 FRAME_KEYS.update((key, (float, (), f"{OBSERVABLES[key][1]}, {OBSERVABLES[key][0]}"))
-                  for key in _NEW_IN_VERSION_2)
+                  for key in OBSERVABLE_KEYS if key not in FRAME_KEYS)
 
 
 def frame_keys(version=FORMAT_VERSION):
     """The FRAME_KEYS table of a frame of format ``version`` (one of
-    READABLE_VERSIONS): version 1 lacks the observables but the energies."""
-    if version == 1:
-        return {k: v for k, v in FRAME_KEYS.items() if k not in _NEW_IN_VERSION_2}
-    return FRAME_KEYS
+    READABLE_VERSIONS): version 1 lacks the observables but the energies,
+    version 2 the mixing and segregation (SPECIES_OBSERVABLES)."""
+    left_out = {1: _NEW_IN_VERSION_2 + SPECIES_OBSERVABLES, 2: SPECIES_OBSERVABLES}
+    return {k: v for k, v in FRAME_KEYS.items() if k not in left_out.get(version, ())}
 
 
 SUMMARY_KEYS = {
@@ -3395,7 +3567,14 @@ SUMMARY_KEYS = {
     "standard_error": (float, ("k",), "standard error of each mean, from the spread of "
                                       "block means (block_average); NaN with under two"),
     "regime": (str, (), "classify_regime over the window"),
+    "mixing": (float, ("f", 3), "the mixing index against time: per frame of the run, the "
+                                "time (s), the mill's turns |omega| t / 2 pi and mixing_index"),
+    "mixing_turns": (float, (), "turns until the mixing index first reaches MIXED_INDEX, "
+                                "linear between frames; NaN: not reached (or one species)"),
 }
+# Added in version 3: a version-2 summary reads them as no frame and NaN.
+_SUMMARY_NEW_IN_VERSION_3 = ("mixing", "mixing_turns")
+MIXED_INDEX = 0.9  # the mixing index of a mixed charge (Lacey's M), for mixing_turns
 
 SWEEP_COLUMNS = {
     # column: (type, meaning and unit); then <key>_mean and <key>_se for each
@@ -3451,6 +3630,11 @@ class Scene(collections.namedtuple("Scene", tuple(META_KEYS))):
 
     def __getitem__(self, key):
         return getattr(self, key) if isinstance(key, str) else tuple.__getitem__(self, key)
+
+    @property
+    def grain_density(self):
+        """Each grain's density, (n,) kg/m^3: its species' (species_spec)."""
+        return np.asarray(self.species_spec, dtype=float)[np.asarray(self.species), 2]
 
     @property
     def drum_radius(self):
@@ -3675,22 +3859,24 @@ def read_scene(folder):
     return Scene.from_meta(read_meta(folder))
 
 
-def _law_choice(scene, key):
-    """A LAW_CHOICE_KEYS choice of a Scene or a meta dict (its default when
-    a dict lacks it)."""
-    if isinstance(scene, Scene) or key in scene:
-        return scene[key]
-    return LAW_CHOICE_DEFAULTS[key]
-
-
 def _with_provenance(meta):
     """``meta`` (a dict, changed in place) with UNRECORDED for the
-    PROVENANCE_KEYS it lacks (a folder written before they were kept) and
-    LAW_CHOICE_DEFAULTS for the LAW_CHOICE_KEYS (before those choices)."""
+    PROVENANCE_KEYS it lacks (a folder written before they were kept),
+    LAW_CHOICE_DEFAULTS for the LAW_CHOICE_KEYS (before those choices) and
+    one species for SPECIES_KEYS (before version 3): every grain species 0,
+    its spec the radii's range and the density."""
     for key in PROVENANCE_KEYS:
         meta.setdefault(key, UNRECORDED)
     for key, value in LAW_CHOICE_DEFAULTS.items():
         meta.setdefault(key, value)
+    if "species" not in meta and "radius" in meta:
+        radius = np.asarray(meta["radius"], dtype=float)
+        meta["species"] = np.zeros(len(radius), dtype=np.intp)
+    meta.setdefault("layout", "mixed")
+    if "species_spec" not in meta and "radius" in meta and "density" in meta:
+        radius = np.asarray(meta["radius"], dtype=float)
+        low, high = (radius.min(), radius.max()) if len(radius) else (0.0, 0.0)
+        meta["species_spec"] = np.array([[low, high, float(meta["density"]), 1.0]])
     return meta
 
 
@@ -3844,10 +4030,12 @@ def read_summary(folder):
     data = _load_npz(path)
     version = _checked(path, data, {"format_version": SUMMARY_KEYS["format_version"]},
                        {})["format_version"]
-    if version != FORMAT_VERSION:
+    if version not in (2, FORMAT_VERSION):
         raise ResultError(f"{path} has format_version {version}, this mill.py reads "
-                          f"format_version {FORMAT_VERSION}")
-    out = _checked(path, data, SUMMARY_KEYS, {})
+                          f"format_version 2 or {FORMAT_VERSION}")
+    if version == 2:
+        data = dict(data, mixing=np.zeros((0, 3)), mixing_turns=math.nan)
+    out = _checked(path, data, SUMMARY_KEYS, {}, version=version)
     out["averages"] = {str(k): (float(m), float(e)) for k, m, e in zip(
         out["observables"], out["mean"], out["standard_error"])}
     return out
@@ -4001,6 +4189,7 @@ def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
               for key in ("time",) + OBSERVABLE_KEYS}
     averages = [block_average(series[key], blocks) for key in OBSERVABLE_KEYS]
     scene = scene if isinstance(scene, Scene) else Scene.from_meta(scene)
+    mixing = mixing_curve(folder, scene, last_frame)
     regime = classify_regime(series, float(scene.omega), scene.drum_radius,
                              gravity=scene.gravity_norm)
     return dict(format_version=FORMAT_VERSION,
@@ -4008,7 +4197,46 @@ def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
                 frames=len(frames), blocks=min(blocks, len(frames)),
                 observables=np.array(OBSERVABLE_KEYS),
                 mean=np.array([m for m, _ in averages]),
-                standard_error=np.array([e for _, e in averages]), regime=regime)
+                standard_error=np.array([e for _, e in averages]), regime=regime,
+                mixing=mixing, mixing_turns=turns_to_mix(mixing[:, 1], mixing[:, 2]))
+
+
+def mixing_curve(folder, scene, last_frame):
+    """The mixing index against time of the frames 0 to ``last_frame`` in
+    ``folder``: (f, 3), each frame's time (s), the mill's turns
+    |omega| t / 2 pi and its mixing_index (NaN for a frame of a version
+    without it).  Reads only those keys of each frame (ResultError names a
+    frame that cannot be read)."""
+    omega, rows = abs(float(scene["omega"])), []
+    for path in list_frames(folder):
+        if frame_number(path) <= last_frame:
+            try:
+                with np.load(path, allow_pickle=False) as data:
+                    time = float(data["time"])
+                    index = (float(data["mixing_index"]) if "mixing_index" in data.files
+                             else math.nan)
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+                raise ResultError(f"cannot read the mixing index of {path}: "
+                                  f"{str(err) or type(err).__name__}") from None
+            rows.append((time, omega * time / (2.0 * math.pi), index))
+    return np.array(rows, dtype=float).reshape(-1, 3)
+
+
+def turns_to_mix(turns, index, mixed=MIXED_INDEX):
+    """The turns at which ``index`` (against ``turns``, increasing) first
+    reaches ``mixed``, linear between the samples around it (the first
+    sample's turns if it is there already): a float, NaN when never
+    reached.  ``turns``, ``index``: (f,) arrays."""
+    reached = np.flatnonzero(np.asarray(index) >= mixed)
+    if len(reached) == 0:
+        return math.nan
+    k = int(reached[0])
+    if k == 0:
+        return float(turns[0])
+    t0, t1, m0, m1 = turns[k - 1], turns[k], index[k - 1], index[k]
+    if not math.isfinite(m0):
+        return float(t1)
+    return float(t0 + (t1 - t0) * (mixed - m0) / (m1 - m0))
 
 
 def sweep_row(name, folder, fill, scene_name=None, start=0, seed=-1, starts=1):
@@ -4173,6 +4401,21 @@ def _check_density(rho, n):
     if not good.all():
         raise ValueError(f"rho must be a positive density, got {rho[~good][0]}")
     return rho
+
+
+def _check_species(species, n):
+    """Each grain's species, an (n,) array of 0 and 1 (None: all 0)."""
+    if species is None:
+        return np.zeros(n, dtype=np.intp)
+    a = np.asarray(species)
+    if a.shape != (n,) or a.dtype.kind not in "iub":
+        raise ValueError(f"species must be one integer per grain, shape ({n},), got "
+                         f"shape {a.shape} of {a.dtype}")
+    bad = (a != 0) & (a != 1)
+    if bad.any():
+        raise ValueError(f"species must be 0 or 1, got {a[bad][0]} for grain "
+                         f"{int(np.argmax(bad))}")
+    return a.astype(np.intp)
 
 
 def _check_scenes(scene, segment_scene, n, nseg):

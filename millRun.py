@@ -91,6 +91,10 @@ REPEAT_JITTER = 0.05
 # fixed cost per grain-step falls as 1/E and levels off by then (README,
 # "Ensembles").
 ENSEMBLE_SIZE = 16
+# The grains without --species (one kind).
+DEFAULT_RADIUS, DEFAULT_DENSITY = (2.5e-3, 3.5e-3), 2500.0
+# Where the two species of --species start (--layout; build_scene).
+LAYOUTS = ("mixed", "layered", "side")
 
 
 def parse_args(argv=None):
@@ -108,11 +112,23 @@ def parse_args(argv=None):
     g.add_argument("--fill", type=float, nargs="+", default=[0.25], metavar="FILL",
                    help="fraction of the boundary's area covered by grains, used when "
                         "--grains is not given; several values: a sweep (default: 0.25)")
-    g.add_argument("--radius", type=float, nargs=2, default=(2.5e-3, 3.5e-3),
+    g.add_argument("--radius", type=float, nargs=2, default=None,
                    metavar=("RMIN", "RMAX"),
-                   help="grain radii, uniform in [RMIN, RMAX] (m) (default: 2.5e-3 3.5e-3)")
-    g.add_argument("--density", type=float, default=2500.0,
-                   help="grain density (kg/m^3) (default: %(default)s)")
+                   help="grain radii, uniform in [RMIN, RMAX] (m) (default: "
+                        f"{DEFAULT_RADIUS[0]:g} {DEFAULT_RADIUS[1]:g})")
+    g.add_argument("--density", type=float, default=None,
+                   help=f"grain density (kg/m^3) (default: {DEFAULT_DENSITY:g})")
+    g.add_argument("--species", nargs="+", default=None, metavar="SPEC",
+                   help="two kinds of grain instead of --radius and --density, each SPEC "
+                        "RMIN:RMAX:DENSITY:FRACTION (m, m, kg/m^3, fraction of the grains "
+                        "by number; the two fractions sum to 1), species 0 first: e.g. "
+                        "2.5e-3:3.5e-3:2500:0.5 1.25e-3:1.75e-3:2500:0.5. Every frame then "
+                        "holds their mixing and segregation (README, \"Mixing and "
+                        "segregation\")")
+    g.add_argument("--layout", choices=LAYOUTS, default="mixed",
+                   help="where the species start, with --species: mixed (at random), "
+                        "layered (species 0 at the bottom) or side (species 0 on the left) "
+                        "(default: %(default)s)")
     g.add_argument("--seed", type=int, default=0,
                    help="random seed of the radii (default: %(default)s)")
     g.add_argument("--gravity", type=float, default=9.81,
@@ -234,10 +250,56 @@ def parse_args(argv=None):
               if parsed[option] is not None}
     command = shlex.join(["python", "millRun.py"]
                          + list(sys.argv[1:] if argv is None else argv))
+    species = None if parsed["species"] is None else [parse_species(text, k) for k, text
+                                                      in enumerate(parsed["species"])]
     return argparse.Namespace(**{
         **parsed, **{option: given[0] for option, given in values.items()},
-        "values": values, "command": command, "jitter": 0.0,
+        "values": values, "command": command, "jitter": 0.0, "species": species,
         "mesh": parsed["mesh"] or os.path.join(HERE, DEFAULT_MESH)})
+
+
+def parse_species(text, k):
+    """Species ``k``'s SPEC of --species, RMIN:RMAX:DENSITY:FRACTION, as a
+    tuple of 4 floats (checked with the others by ``check_species``)."""
+    fields = text.split(":")
+    try:
+        if len(fields) != 4:
+            raise ValueError
+        return tuple(float(field) for field in fields)
+    except ValueError:
+        raise RunError(f"--species: species {k}'s spec {text!r} is not "
+                       f"RMIN:RMAX:DENSITY:FRACTION (four numbers, e.g. "
+                       f"2.5e-3:3.5e-3:2500:0.5)") from None
+
+
+def check_species(args):
+    """Refuse a --species that makes no sense, naming the species and the
+    field; and --radius or --density beside it (it gives them)."""
+    if args.species is None:
+        if args.layout != "mixed":
+            raise RunError(f"--layout {args.layout} places the species of --species: give "
+                           f"two with it")
+        return
+    given = [option for option in ("radius", "density") if getattr(args, option) is not None]
+    if given:
+        raise RunError(f"--species gives each species' radii and density: leave out "
+                       f"--{given[0]}")
+    if len(args.species) != 2:
+        raise RunError(f"--species takes two species (the mixing and segregation indices "
+                       f"compare two), got {len(args.species)}; one kind of grain is "
+                       f"--radius and --density")
+    for k, (rmin, rmax, density, fraction) in enumerate(args.species):
+        where = f"--species: species {k}'s"
+        if not (0 < rmin <= rmax and math.isfinite(rmax)):
+            raise RunError(f"{where} radii need 0 < RMIN <= RMAX, got {rmin:g} {rmax:g}")
+        if not (density > 0 and math.isfinite(density)):
+            raise RunError(f"{where} DENSITY must be a positive number, got {density:g}")
+        if not 0 < fraction < 1:
+            raise RunError(f"{where} FRACTION must be in (0, 1), got {fraction:g}")
+    total = sum(spec[3] for spec in args.species)
+    if abs(total - 1.0) > 1e-9:
+        raise RunError(f"--species: the fractions must sum to 1, got "
+                       f"{' + '.join(f'{spec[3]:g}' for spec in args.species)} = {total:g}")
 
 
 # The options of one engine only: (option, its engine, whether args gives it).
@@ -284,7 +346,9 @@ def check_options(args):
             bound = "" if low == -math.inf else f" >= {low:g}"
             raise RunError(f"{option} must be a finite number{bound}, got {value}")
 
-    positive("--density", args.density)
+    check_species(args)
+    if args.density is not None:
+        positive("--density", args.density)
     if args.time is not None:
         positive("--time", args.time)
     if args.turns is not None:
@@ -322,7 +386,8 @@ def build_scene(args, engine_version=mill.UNRECORDED):
     except (OSError, ValueError) as err:
         raise RunError(str(err)) from None
     ends, _ = mill.segment_arrays(segments)
-    rmin, rmax = args.radius
+    specs = species_specs(args)
+    rmin, rmax = min(s[0] for s in specs), max(s[1] for s in specs)
     if not (0 < rmin <= rmax) or not math.isfinite(rmax):
         raise RunError(f"--radius: need 0 < RMIN <= RMAX, got {rmin} {rmax}")
     area = polygon_area(ends)
@@ -330,26 +395,36 @@ def build_scene(args, engine_version=mill.UNRECORDED):
     if args.grains is None:
         if not 0 < args.fill < 0.9:
             raise RunError(f"--fill must be in (0, 0.9), got {args.fill}")
-        mean_area = math.pi * (rmin ** 2 + rmin * rmax + rmax ** 2) / 3.0
+        mean_area = sum(fraction * math.pi * (low ** 2 + low * high + high ** 2) / 3.0
+                        for low, high, _, fraction in specs)
         n = int(round(args.fill * area / mean_area))
     else:
         n = args.grains
     if n < 0:
         raise RunError(f"--grains must be >= 0, got {n}")
     x = lattice_inside(ends, n, rmax, args.mesh)
-    r = rng.uniform(rmin, rmax, n)
+    if len(specs) == 1:
+        species, r = np.zeros(n, dtype=np.intp), rng.uniform(rmin, rmax, n)
+    else:
+        species = place_species(x, [s[3] for s in specs], args.layout, rng)
+        r = np.empty(n)
+        for k, (low, high, _, _) in enumerate(specs):
+            r[species == k] = rng.uniform(low, high, int(np.count_nonzero(species == k)))
     if getattr(args, "jitter", 0.0):
         # A start of --repeats (drawn after the radii, which stay the seed's).
         x = x + rng.uniform(-args.jitter * rmax, args.jitter * rmax, x.shape)
-    mass = args.density * np.pi * r ** 2
+    density = np.array([s[2] for s in specs])
+    mass = density[species] * np.pi * r ** 2
     radius_boundary = mill.boundary_radius(ends)
     omega = wall_speed(args, radius_boundary)
 
     # Contact parameters: defaults from the physics of a 1 m/s impact of two
-    # mean grains; the time step from the largest expected impact.
-    m_mean = args.density * np.pi * (0.5 * (rmin + rmax)) ** 2
+    # mean grains (each species' mean grain, weighted by number); the time
+    # step from the largest expected impact on the lightest grains.
+    m_mean = sum(fraction * rho * np.pi * (0.5 * (low + high)) ** 2
+                 for low, high, rho, fraction in specs)
     m_eff_mean = 0.5 * m_mean
-    m_eff_min = 0.5 * args.density * np.pi * rmin ** 2
+    m_eff_min = 0.5 * min(rho * np.pi * low ** 2 for low, _, rho, _ in specs)
     param = mill.contact_parameters(args.kn, m_eff_mean, 1.0, e=0.5, mu=args.mu, gn=args.gn,
                                     kt=args.kt, gt=args.gt)
     (kn, gn), (kt, gt, _) = param
@@ -368,9 +443,10 @@ def build_scene(args, engine_version=mill.UNRECORDED):
     check_time_step(dt, tc, args.force_dt)
 
     grid = np.zeros((0, 2))
-    stress_radius = 2.0 * (rmin + rmax)
+    mean_diameter = sum(fraction * (low + high) for low, high, _, fraction in specs)
+    stress_radius = 2.0 * mean_diameter
     if not args.no_stress:
-        grid, stress_radius = mill.stress_grid(ends, rmin + rmax)
+        grid, stress_radius = mill.stress_grid(ends, mean_diameter)
     length = run_length(args, omega)
     interval = length / args.frames
     if interval < dt:
@@ -380,7 +456,8 @@ def build_scene(args, engine_version=mill.UNRECORDED):
                        f"longer run")
     scene = mill.Scene(
         format_version=mill.FORMAT_VERSION, segments=ends, radius=r, mass=mass,
-        density=args.density, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
+        density=float(density[0]), species=species, species_spec=np.array(specs, dtype=float),
+        layout=args.layout, param=np.array([kn, gn, kt, gt, args.mu]), dt=dt,
         contact_time=tc, omega=omega,
         rotate_boundary=args.rotate_boundary == "yes" or (
             args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
@@ -389,6 +466,31 @@ def build_scene(args, engine_version=mill.UNRECORDED):
         mesh=os.path.basename(args.mesh), frame_interval=interval, engine=args.engine,
         engine_version=engine_version, mill_version=mill_version(), command=args.command)
     return scene, mill.State.at_rest(x)
+
+
+def species_specs(args):
+    """The kinds of grain of ``args``: [(RMIN, RMAX, DENSITY, FRACTION)],
+    --species' two, or one of --radius and --density (or their defaults)."""
+    if args.species is not None:
+        return [tuple(spec) for spec in args.species]
+    rmin, rmax = DEFAULT_RADIUS if args.radius is None else args.radius
+    return [(rmin, rmax, DEFAULT_DENSITY if args.density is None else args.density, 1.0)]
+
+
+def place_species(x, fractions, layout, rng):
+    """The species of the grains at the lattice points ``x`` (n, 2):
+    round(fractions[0] n) of species 0, the rest species 1, placed by ``layout`` (one of LAYOUTS): "layered", species
+    0 at the lowest points (by y, then x); "side", at the leftmost (by x,
+    then y); "mixed", at random (a permutation drawn from ``rng``)."""
+    n = len(x)
+    first = int(math.floor(fractions[0] * n + 0.5))
+    labels = np.ones(n, dtype=np.intp)
+    if layout == "mixed":
+        labels[rng.permutation(n)[:first]] = 0
+    else:
+        along = (x[:, 1], x[:, 0]) if layout == "layered" else (x[:, 0], x[:, 1])
+        labels[np.lexsort(along[::-1])[:first]] = 0
+    return labels
 
 
 @functools.lru_cache(maxsize=None)
