@@ -3102,9 +3102,11 @@ def co_rotating_fraction(x, v, omega, tolerance=0.1):
 # labels do not enter the dynamics, where a grain's radius and density say
 # what it is.
 
-MIXING_CELL = 4.0        # side of a cell of the mixing index, in mean grain diameters
-#                          (some 16 grains in a packed bed: the index's random
-#                          value sr^2 = P(1 - P)/16 leaves it room to resolve)
+MIXING_CELL = 3.0        # side of a cell of the mixing index, in mean grain diameters:
+#                          some 9 grains in a packed bed, so that a layer of the
+#                          default mill's charge is two cells thick (4: its layered
+#                          start read M = 0.28 from the cells on the interface, 3:
+#                          0.08) while random labels scatter M by only 0.03
 MIXING_MIN_GRAINS = 5    # a cell with fewer grains is left out: its fraction moves in
 #                          steps of 1/5 or more, the bed's thin edge or flying grains
 

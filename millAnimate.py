@@ -6,6 +6,7 @@
     python millAnimate.py result --save mill.gif --every 2 --plot
     python millAnimate.py result --png mill.png --frame -1
     python millAnimate.py sweep --png sweep.png      # a millRun.py sweep folder
+    python millAnimate.py result --color species --plot   # a run of two species
 
 The folder is read with mill.py's section "result format" (``read_meta``,
 ``list_frames``, ``read_frame``, ``read_sweep``), where the format is
@@ -13,8 +14,20 @@ documented.  Playback follows a run that is still writing; a sweep folder
 (one with sweep.csv) is drawn as one figure of power, angle and torque
 against speed: one point per run with its block-average standard error, or,
 with ``millRun.py --repeats``, one per scene, the mean of its starts with the
-standard error across them, each start faint behind it.  ``python
-millAnimate.py --help`` tells every option.
+standard error across them, each start faint behind it.
+
+A run of two kinds of grain (``millRun.py --species``, format version 3)
+can be drawn with ``--color species``, each grain in its species' colour
+(SPECIES_COLOURS, colour-blind safe) and a legend naming each species by
+its spec; a folder of one species (an older format, or a run without
+--species) draws every grain in species 0's colour, with a warning naming
+the folder.  With ``--plot`` such a run gains a panel of its mixing index
+(Lacey's M, 0 segregated, 1 random; dashed: mill.MIXED_INDEX, mixed) and
+radial segregation index against the mill's turns |omega| t / 2 pi; a run
+of one species has no such panel.  A sweep of two-species runs (finite
+segregation_index_mean in sweep.csv) gains panels of the segregation and
+mixing indices against speed, with the same error bars as the others.
+``python millAnimate.py --help`` tells every option.
 """
 
 import argparse
@@ -54,13 +67,40 @@ def stress_field(stress, kind):
 
 
 SERIES_KEYS = ("time", "kinetic_energy", "rotational_energy", "n_contacts", "motor_torque",
-               "angle_com", "angle_surface")
+               "angle_com", "angle_surface", "mixing_index", "segregation_index")
 
 
 def series_row(frame):
     """The SERIES_KEYS of a frame as floats (NaN for the observables that a
-    format-version-1 frame lacks)."""
+    frame of an older format lacks: version 1 the torque and angles,
+    version 2 the mixing and segregation indices)."""
     return [float(frame.get(key, math.nan)) for key in SERIES_KEYS]
+
+
+def species_count(meta):
+    """How many kinds of grain the run of ``meta`` has: the rows of its
+    species_spec (1 for a folder older than format version 3, which
+    ``mill.read_meta`` reads as one species)."""
+    return len(meta["species_spec"])
+
+
+def species_label(meta, k):
+    """Species ``k`` of ``meta`` by its spec, for a legend:
+    "species 0: r 2.5–3.5 mm, 2500 kg/m³, 50 %"."""
+    rmin, rmax, density, fraction = np.asarray(meta["species_spec"], dtype=float)[k]
+    radii = (f"{1e3 * rmin:.3g}" if np.isclose(rmin, rmax)
+             else f"{1e3 * rmin:.3g}–{1e3 * rmax:.3g}")
+    return f"species {k}: r {radii} mm, {density:.4g} kg/m³, {100 * fraction:.3g} %"
+
+
+def turns(time, omega):
+    """The mill's turns |omega| t / 2 pi at the times ``time`` (s); with
+    omega 0 (a mill at rest) the times themselves, and the axis label of
+    either."""
+    t = np.asarray(time, dtype=float)
+    if omega == 0.0:
+        return t, "time (s)"
+    return abs(omega) * t / (2.0 * math.pi), "turns |ω| t / 2π"
 
 
 def time_series(paths, meta):
@@ -165,6 +205,17 @@ def _scale(values):
     return float(np.percentile(a, 99)) if a.size else 0.0
 
 
+# The colours of species 0 and 1 (--color species): Tableau's blue and
+# orange, told apart also with the common colour blindnesses.
+SPECIES_COLOURS = ("tab:blue", "tab:orange")
+
+
+def species_colours(meta):
+    """Each grain's face colour, (n, 4) RGBA: its species' SPECIES_COLOURS."""
+    from matplotlib.colors import to_rgba_array
+    return to_rgba_array(SPECIES_COLOURS)[np.asarray(meta["species"], dtype=int)]
+
+
 def _grain_values(frame, color):
     return np.hypot(frame["v"][:, 0], frame["v"][:, 1]) if color == "speed" else frame["w"]
 
@@ -198,8 +249,10 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
     ----------
     meta, frame : dict
         From ``mill.read_meta`` and :class:`FrameFollower`.
-    color : {"speed", "spin"}
-        Grains coloured by speed |v| (m/s) or spin w (rad/s).
+    color : {"speed", "spin", "species"}
+        Grains coloured by speed |v| (m/s), spin w (rad/s), or by species
+        (SPECIES_COLOURS, a legend naming each species by its spec, no
+        colour bar; ``vmax`` is then unused).
     stress : {None, "pressure", "shear"}
         Stress field (Pa) drawn on the stress grid, under the grains.
     vmax, smax : float, optional
@@ -232,23 +285,34 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
     fig.suptitle(title + (f" ({omega * 30.0 / math.pi:.3g} rpm)" if omega else ""), fontsize=10)
     view = {"color": color, "stress_kind": None}
 
-    grow = vmax is None
-    if grow and color == "speed" and omega != 0.0:
-        vmax, grow = abs(omega) * mill.boundary_radius(meta["segments"]), False
-    if vmax is None:
-        vmax = _nice_ceil(_scale(_grain_values(frame, color)))
-    if color == "speed":
-        norm, cmap, label, extend = Normalize(0.0, vmax), "viridis", "speed |v| (m/s)", "max"
-    else:
-        norm, cmap, label, extend = (Normalize(-vmax, vmax), "coolwarm",
-                                     "spin ω (rad/s, counter-clockwise > 0)", "both")
     d = 2.0 * meta["radius"]
-    grains = EllipseCollection(d, d, np.zeros(n), units="xy", offsets=frame["x"],
-                               offset_transform=ax.transData, cmap=cmap, norm=norm,
-                               edgecolors=(0, 0, 0, 0.35), linewidths=0.3, zorder=2)
-    grains.set_array(_grain_values(frame, color))
-    ax.add_collection(grains)
-    fig.colorbar(grains, ax=ax, label=label, extend=extend, shrink=0.85)
+    if color == "species":
+        # A grain's species never changes: its colour is set once, here.
+        grains = EllipseCollection(d, d, np.zeros(n), units="xy", offsets=frame["x"],
+                                   offset_transform=ax.transData,
+                                   facecolors=species_colours(meta),
+                                   edgecolors=(0, 0, 0, 0.35), linewidths=0.3, zorder=2)
+        ax.add_collection(grains)
+        _species_legend(fig, meta)
+        grow = False
+    else:
+        grow = vmax is None
+        if grow and color == "speed" and omega != 0.0:
+            vmax, grow = abs(omega) * mill.boundary_radius(meta["segments"]), False
+        if vmax is None:
+            vmax = _nice_ceil(_scale(_grain_values(frame, color)))
+        if color == "speed":
+            norm, cmap, label, extend = (Normalize(0.0, vmax), "viridis", "speed |v| (m/s)",
+                                         "max")
+        else:
+            norm, cmap, label, extend = (Normalize(-vmax, vmax), "coolwarm",
+                                         "spin ω (rad/s, counter-clockwise > 0)", "both")
+        grains = EllipseCollection(d, d, np.zeros(n), units="xy", offsets=frame["x"],
+                                   offset_transform=ax.transData, cmap=cmap, norm=norm,
+                                   edgecolors=(0, 0, 0, 0.35), linewidths=0.3, zorder=2)
+        grains.set_array(_grain_values(frame, color))
+        ax.add_collection(grains)
+        fig.colorbar(grains, ax=ax, label=label, extend=extend, shrink=0.85)
     walls = LineCollection(frame["segments"], colors="k", linewidths=1.2, zorder=3)
     ax.add_collection(walls)
     view.update(grains=grains, grow_grains=grow, walls=walls)
@@ -280,18 +344,35 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
     return fig, view
 
 
+def _species_legend(fig, meta):
+    """A legend below the grains naming each species (``species_label``)
+    beside a disc of its colour, and how the species started (``layout``)."""
+    from matplotlib.lines import Line2D
+    handles = [Line2D([], [], ls="none", marker="o", ms=8, mfc=SPECIES_COLOURS[k],
+                      mec=(0, 0, 0, 0.35), label=species_label(meta, k))
+               for k in range(species_count(meta))]
+    counts = np.bincount(np.asarray(meta["species"], dtype=int), minlength=len(handles))
+    for handle, count in zip(handles, counts):
+        handle.set_label(f"{handle.get_label()} ({count} grains)")
+    title = (f"started {meta['layout']}" if len(handles) > 1
+             else "one species (no millRun.py --species)")
+    fig.legend(handles=handles, loc="outside lower center", ncols=1, fontsize=8,
+               title=title, title_fontsize=8, frameon=False)
+
+
 def draw_frame(view, frame):
     """Update the artists of :func:`make_figure` to show ``frame``; only
     offsets, colours, walls, stress values and the text change, so this
     stays quick for thousands of grains.  Returns the artists changed."""
     grains = view["grains"]
     grains.set_offsets(frame["x"])
-    values = _grain_values(frame, view["color"])
-    grains.set_array(values)
-    if view["grow_grains"] and _scale(values) > grains.norm.vmax:
-        grains.norm.vmax = _nice_ceil(_scale(values))
-        if view["color"] == "spin":
-            grains.norm.vmin = -grains.norm.vmax
+    if view["color"] != "species":          # (a grain keeps its species' colour)
+        values = _grain_values(frame, view["color"])
+        grains.set_array(values)
+        if view["grow_grains"] and _scale(values) > grains.norm.vmax:
+            grains.norm.vmax = _nice_ceil(_scale(values))
+            if view["color"] == "spin":
+                grains.norm.vmin = -grains.norm.vmax
     view["walls"].set_segments(frame["segments"])
     changed = [grains, view["walls"], view["text"]]
     if view["stress_kind"]:

@@ -803,7 +803,7 @@ class Recording:
                    f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
                    f"({time_step_note(args, scene)}), slip reset {scene.slip_reset}, "
                    f"{steps[-1]} steps, frames 0 to {len(steps) - 1} every "
-                   f"{float(scene.frame_interval):.3g} s{start}, "
+                   f"{float(scene.frame_interval):.3g} s{start}{species_note(scene)}, "
                    f"{self.engine.describe(self.plan)}")
 
     def frames(self):
@@ -866,6 +866,16 @@ class Recording:
         return 0
 
 
+def species_note(scene):
+    """The header's words on the species of a scene of two (none for one)."""
+    if len(scene.species_spec) < 2:
+        return ""
+    kinds = [f"species {k}: {np.count_nonzero(scene.species == k)} grains of r "
+             f"{low * 1e3:.3g}-{high * 1e3:.3g} mm, {density:.4g} kg/m^3"
+             for k, (low, high, density, _) in enumerate(scene.species_spec)]
+    return f", {'; '.join(kinds)}; {scene.layout} at the start"
+
+
 def print_progress(state, total_steps, rate):
     """The progress line of a run (``state``: a Simulation or a LammpsState)
     at ``rate`` steps per second, written over the previous one."""
@@ -894,13 +904,38 @@ def summary_lines(summary):
     lines = [f"millRun: regime {summary['regime']}; averages over the second half, "
              f"t = {start:.4g} to {end:.4g} s ({summary['frames']} frames), ± the standard "
              f"error of {summary['blocks']} block means:"]
-    for key, (mean, error) in summary["averages"].items():
+    averages = summary["averages"]
+    two_species = math.isfinite(averages.get("com1_x", (math.nan,))[0])
+    for key, (mean, error) in averages.items():
+        if key in mill.SPECIES_OBSERVABLES and not two_species:
+            continue  # (one species: no mixing, and com0 is com)
         unit = mill.OBSERVABLES[key][0]
         if math.isnan(mean):
             value = "undefined in every frame"
         else:
             value = f"{mean:11.4g} ± {error:<9.2g} {'' if unit == '-' else unit}"
         lines.append(f"  {key:18} {value}")
+    if two_species:
+        lines += mixing_lines(summary)
+    return lines
+
+
+def mixing_lines(summary, samples=8):
+    """The summary's lines of a run of two species: the mixing index
+    against turns (at about ``samples`` frames), the turns to a mixed
+    charge and the segregation index at the end."""
+    curve = summary["mixing"]
+    shown = curve[np.unique(np.linspace(0, len(curve) - 1, samples).round().astype(int))]
+    lines = ["millRun: mixing index M (Lacey; 0 segregated, 1 random) against turns: "
+             + ", ".join(f"{m:.2f} at {t:.3g}" for _, t, m in shown)]
+    turns = summary["mixing_turns"]
+    lines.append(f"millRun: M reached {mill.MIXED_INDEX:g} after {turns:.3g} turns"
+                 if math.isfinite(turns) else
+                 f"millRun: M = {mill.MIXED_INDEX:g} not reached in {curve[-1, 1]:.3g} turns")
+    mean, error = summary["averages"]["segregation_index"]
+    lines.append(f"millRun: segregation index S = {mean:.3g} ± {error:.2g} over the second "
+                 f"half (block means; > 0: species 0 nearer the core of the bed; --repeats "
+                 f"gives the error across independent starts)")
     return lines
 
 
@@ -1257,6 +1292,43 @@ def radius_classes(r, classes=None, tolerance=KN_TOLERANCE):
     return grain_class, radii, math.expm1(0.25 * step)
 
 
+# LAMMPS allows 32 groups, "all" one of them: the input script makes one
+# per atom type (its wall fixes act per type).
+LAMMPS_MAX_TYPES = 31
+
+
+def lammps_types(scene, classes=None):
+    """LAMMPS atom types of a scene's grains: one per species and radius
+    class, the radius classes (``radius_classes``, ``classes`` of them or the
+    default) drawn over each species' own radii, species 0's types first, so
+    that a type's grains share a radius class (LAMMPS' Hertz coefficient is
+    set per pair of types) and a density (``set type ... density/disc``).
+    One species: the radius classes of all the grains.  RunError, naming
+    --radius-classes, when they are more than LAMMPS allows.
+
+    Returns each grain's type (n,) (0-based), each type's radius (m) and
+    density (kg/m^3), and the bound on the relative error of kn."""
+    species, r = np.asarray(scene.species), np.asarray(scene.radius, dtype=float)
+    grain_type, radii, densities, kn_error = np.zeros(len(r), dtype=int), [], [], 0.0
+    for k, (_, _, density, _) in enumerate(scene.species_spec):
+        mine = species == k
+        if not mine.any():
+            continue
+        grain_class, class_radius, error = radius_classes(r[mine], classes)
+        grain_type[mine] = len(radii) + grain_class
+        radii += list(class_radius)
+        densities += [float(density)] * len(class_radius)
+        kn_error = max(kn_error, error)
+    if len(radii) > LAMMPS_MAX_TYPES:
+        per = LAMMPS_MAX_TYPES // len(scene.species_spec)
+        raise RunError(f"--engine lammps: {len(radii)} atom types (the radius classes that "
+                       f"keep kn within {100 * KN_TOLERANCE:g} % for each of "
+                       f"{len(scene.species_spec)} species), but LAMMPS allows "
+                       f"{LAMMPS_MAX_TYPES} (32 groups, one of them all): give "
+                       f"--radius-classes {per} or fewer")
+    return grain_type, np.array(radii), np.array(densities), kn_error
+
+
 def lammps_boundary(ends, mesh):
     """The boundary as LAMMPS regions: a dict with ``drum_radius`` (m) and
     ``lifters``, a list of (angle, top, half_width) for rectangular lifter bars
@@ -1322,21 +1394,22 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
     for old in os.listdir(out):
         if old.endswith(".dump"):
             os.remove(os.path.join(out, old))
-    ends, r, x = scene["segments"], scene["radius"], state.x
-    walls = lammps_boundary(ends, scene["mesh"])
-    kn, gn, kt, gt, mu = (float(p) for p in scene["param"])
-    grain_class, class_radius, kn_error = radius_classes(r, classes)
+    scene = scene if isinstance(scene, mill.Scene) else mill.Scene.from_meta(scene)
+    ends, r, x = scene.segments, scene.radius, state.x
+    walls = lammps_boundary(ends, scene.mesh)
+    kn, gn, kt, gt, mu = (float(p) for p in scene.param)
+    grain_type, type_radius, type_density, kn_error = lammps_types(scene, classes)
     drum = walls["drum_radius"]
     margin = 4.0 * float(r.max()) if len(r) else drum
     lo, hi = ends.reshape(-1, 2).min(axis=0) - margin, ends.reshape(-1, 2).max(axis=0) + margin
     f = "{:.17g}".format
     data = [f"mill scene {scene['mesh']}: {len(r)} grains (millRun.py --engine lammps)", "",
-            f"{len(r)} atoms", f"{len(class_radius)} atom types", "",
+            f"{len(r)} atoms", f"{len(type_radius)} atom types", "",
             f"{f(lo[0])} {f(hi[0])} xlo xhi", f"{f(lo[1])} {f(hi[1])} ylo yhi",
             "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
     # diameter and a density LAMMPS overrides (set density/disc: rho pi r^2)
-    data += [f"{k + 1} {c + 1} {f(2.0 * rk)} {f(float(scene['density']))} {f(xk)} {f(yk)} 0"
-             for k, (c, rk, (xk, yk)) in enumerate(zip(grain_class, r, x))]
+    data += [f"{k + 1} {c + 1} {f(2.0 * rk)} {f(type_density[c])} {f(xk)} {f(yk)} 0"
+             for k, (c, rk, (xk, yk)) in enumerate(zip(grain_type, r, x))]
     with open(os.path.join(out, "data.mill"), "w") as fh:
         fh.write("\n".join(data) + "\n")
 
@@ -1350,8 +1423,13 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
         "# Run here or on a cluster: mpirun -np 64 lmp -in in.mill",
         "units si", "dimension 2", "boundary f f p", "atom_style sphere",
         "atom_modify map array", "comm_modify vel yes", "processors * * 1",
-        "read_data data.mill",
-        f"set group all density/disc {f(float(scene['density']))}  # m = rho pi r^2, per metre"]
+        "read_data data.mill"]
+    if len(scene.species_spec) == 1:
+        lines.append(f"set group all density/disc {f(float(scene.density))}  # m = rho pi r^2, "
+                     f"per metre")
+    else:
+        lines += [f"set type {t + 1} density/disc {f(rho)}  # m = rho pi r^2, per metre"
+                  for t, rho in enumerate(type_density)]
     v, w = np.asarray(state.v, dtype=float), np.asarray(state.w, dtype=float)
     for k in np.flatnonzero(np.any(v != 0.0, axis=1) | (w != 0.0)):
         lines.append(f"set atom {k + 1} vx {f(v[k, 0])} vy {f(v[k, 1])} omega 0 0 {f(w[k])}")
@@ -1360,9 +1438,9 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
         "pair_style granular",
         f"# k = kn / sqrt(R*) for each pair of radius classes (kn = {f(kn)}; kn within "
         f"{100 * kn_error:.2g} %)"]
-    for a in range(len(class_radius)):
-        for b in range(a, len(class_radius)):
-            reff = class_radius[a] * class_radius[b] / (class_radius[a] + class_radius[b])
+    for a in range(len(type_radius)):
+        for b in range(a, len(type_radius)):
+            reff = type_radius[a] * type_radius[b] / (type_radius[a] + type_radius[b])
             lines.append(f"pair_coeff {a + 1} {b + 1} hertz "
                          f"{f(lammps_hertz_coefficient(kn, reff))} {law}")
     lines += [f"variable theta equal {f(omega)}*time  # the boundary's angle, rad",
@@ -1373,7 +1451,7 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
                   f"region lifter{k} block {f(top)} {f(drum + (drum - top))} {f(-half)} "
                   f"{f(half)} -0.5 0.5 side out rotate v_lifter{k} 0 0 0 0 0 1"]
     wall_fixes = []
-    for c, rc in enumerate(class_radius):
+    for c, rc in enumerate(type_radius):
         lines.append(f"group class{c + 1} type {c + 1}")
         faces = [("drum", cylinder_effective_radius(rc, drum))]
         faces += [(f"lifter{k}", rc) for k in range(len(walls["lifters"]))]
@@ -1457,6 +1535,8 @@ class LammpsState(mill.StateMeasures):
         omega = float(scene["omega"])
         self.r = np.asarray(scene["radius"], dtype=float)
         self.mass = np.asarray(scene["mass"], dtype=float)
+        self.species = np.asarray(scene.species if isinstance(scene, mill.Scene) else
+                                  scene.get("species", np.zeros(len(self.r), dtype=int)))
         self.inertia = 0.5 * self.mass * self.r ** 2
         self.kn, self.kt, self.omega_wall = kn, kt, omega
         self.gravity = np.asarray(scene["gravity"], dtype=float)
