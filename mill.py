@@ -159,7 +159,9 @@ __all__ = [
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
     "sweep_row", "normal_tangential", "nearest_segments", "segment_axes", "contact_arrays",
     "contact_records", "carry_along_wall", "Ensemble", "EnsembleMember", "across_starts",
-    "SWEEP_REPEAT_COLUMNS",
+    "SWEEP_REPEAT_COLUMNS", "SWEEP_SPECIES_COLUMNS", "SPECIES_KEYS", "SPECIES_OBSERVABLES",
+    "MIXING_CELL", "MIXING_MIN_GRAINS", "MIXED_INDEX", "lacey_mixing_index",
+    "radial_segregation_index", "species_centres", "mixing_curve", "turns_to_mix",
 ]
 
 
@@ -3601,6 +3603,11 @@ SWEEP_COLUMNS = {
                    "scene's row of means across its starts"),
     "seed": (int, "the seed of the run's radii and lattice jitter; -1 on a row of means"),
     "starts": (int, "the number of starts of the scene (--repeats, 1 without)"),
+    "mixing_turns": (float, "turns to a mixing index of MIXED_INDEX (summary's mixing_turns), "
+                            "NaN: not reached; on a row of means, the mean over the starts "
+                            "(NaN unless every start reached it)"),
+    "mixing_turns_se": (float, "its standard error across starts, std / sqrt(starts), on a "
+                               "row of means; NaN otherwise"),
 }
 # Added with --repeats (mill 0.1.0's ensembles): an older sweep.csv reads
 # them as one start per scene, the seed unknown (-1).
@@ -3612,6 +3619,10 @@ for _key in OBSERVABLE_KEYS:
                                           f"means, or, on a row of means across starts, "
                                           f"their standard deviation / sqrt(starts)")
 del _key
+# Added with the species (format version 3): an older sweep.csv reads them
+# as NaN.
+SWEEP_SPECIES_COLUMNS = ("mixing_turns", "mixing_turns_se") + tuple(
+    f"{key}_{part}" for key in SPECIES_OBSERVABLES for part in ("mean", "se"))
 
 
 class Scene(collections.namedtuple("Scene", tuple(META_KEYS))):
@@ -4109,7 +4120,7 @@ def read_sweep(folder):
         raise ResultError(f"{path} is empty (no header line)")
     header = lines[0].split(",")
     missing = [key for key in SWEEP_COLUMNS if key not in header
-               and key not in SWEEP_REPEAT_COLUMNS]
+               and key not in SWEEP_REPEAT_COLUMNS + SWEEP_SPECIES_COLUMNS]
     if missing:
         raise ResultError(f"{path} lacks the column{'s' * (len(missing) > 1)} "
                           f"{', '.join(missing)}")
@@ -4120,7 +4131,7 @@ def read_sweep(folder):
                               f"{len(header)} columns")
     out = {}
     for key, (kind, _) in SWEEP_COLUMNS.items():
-        if key not in header:  # (SWEEP_REPEAT_COLUMNS, in an older file)
+        if key not in header:  # (an older file's: filled below)
             continue
         at = header.index(key)
         try:
@@ -4134,6 +4145,8 @@ def read_sweep(folder):
                  seed=np.full(len(rows), -1), starts=np.ones(len(rows), dtype=int))
     for key in SWEEP_REPEAT_COLUMNS:
         out.setdefault(key, older[key])
+    for key in SWEEP_SPECIES_COLUMNS:
+        out.setdefault(key, np.full(len(rows), math.nan))
     return out
 
 
@@ -4254,7 +4267,10 @@ def sweep_row(name, folder, fill, scene_name=None, start=0, seed=-1, starts=1):
                gravity=scene.gravity_norm, drum_radius=scene.drum_radius,
                window_start=summary["window"][0], window_end=summary["window"][1],
                regime=summary["regime"], scene=name if scene_name is None else scene_name,
-               start=start, seed=seed, starts=starts)
+               start=start, seed=seed, starts=starts,
+               mixing_turns=float(summary["mixing_turns"]), mixing_turns_se=math.nan)
+    for key in SPECIES_OBSERVABLES:  # (a version-2 run's summary lacks them)
+        row[f"{key}_mean"] = row[f"{key}_se"] = math.nan
     for key, (mean, error) in summary["averages"].items():
         row[f"{key}_mean"], row[f"{key}_se"] = mean, error
     return row
@@ -4272,7 +4288,9 @@ def across_starts(rows):
     independent: slow flows and avalanches correlate them (README,
     "Ensembles").  The other columns are the first start's, with start and
     seed -1 and the regime the most common (with its count when they
-    differ), the window and the charge's mass their means."""
+    differ), the window and the charge's mass their means, and the turns to
+    a mixed charge their mean and its error across starts (NaN unless every
+    start mixed: the mean of those that did would be biased low)."""
     row = dict(rows[0], start=-1, seed=-1, run=rows[0]["scene"], starts=len(rows))
     for key in OBSERVABLE_KEYS:
         means = np.array([r[f"{key}_mean"] for r in rows], dtype=float)
@@ -4280,6 +4298,10 @@ def across_starts(rows):
         row[f"{key}_mean"] = float(means.mean()) if len(means) else math.nan
         row[f"{key}_se"] = (float(means.std(ddof=1) / math.sqrt(len(means)))
                             if len(means) > 1 else math.nan)
+    turns = np.array([r["mixing_turns"] for r in rows], dtype=float)
+    row["mixing_turns"] = float(turns.mean())  # (NaN unless every start mixed)
+    row["mixing_turns_se"] = (float(turns.std(ddof=1) / math.sqrt(len(turns)))
+                              if len(turns) > 1 else math.nan)
     regimes = [r["regime"] for r in rows]
     common = max(sorted(set(regimes)), key=regimes.count)
     row["regime"] = (common if regimes.count(common) == len(regimes)

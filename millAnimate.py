@@ -354,8 +354,7 @@ def _species_legend(fig, meta):
     counts = np.bincount(np.asarray(meta["species"], dtype=int), minlength=len(handles))
     for handle, count in zip(handles, counts):
         handle.set_label(f"{handle.get_label()} ({count} grains)")
-    title = (f"started {meta['layout']}" if len(handles) > 1
-             else "one species (no millRun.py --species)")
+    title = f"started {meta['layout']}" if len(handles) > 1 else "one species"
     fig.legend(handles=handles, loc="outside lower center", ncols=1, fontsize=8,
                title=title, title_fontsize=8, frameon=False)
 
@@ -392,11 +391,22 @@ def make_series_figure(series, meta):
     with the power draw omega * torque (W/m) on its right axis, and the
     angles of repose (deg) against time (s) of ``series`` (from
     :func:`time_series`) of the run of ``meta``; returns the figure and
-    ``update(series)``, which redraws the curves with new data."""
+    ``update(series)``, which redraws the curves with new data.
+
+    A run of two species (``species_count``) has a fifth panel, below, of
+    its mixing index and segregation index against the mill's turns
+    (``turns``; time with omega 0), the dashed line at mill.MIXED_INDEX
+    where the charge counts as mixed; a run of one species has none."""
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2, ax3, ax4) = plt.subplots(4, 1, sharex=True, figsize=(7.0, 8.0),
-                                             layout="constrained")
+    mixing = species_count(meta) > 1
+    fig = plt.figure(figsize=(7.0, 10.0 if mixing else 8.0), layout="constrained")
+    axes = fig.subplots(5 if mixing else 4, 1,
+                        height_ratios=[1, 1, 1, 1, 1.3] if mixing else None)
+    ax1, ax2, ax3, ax4 = axes[:4]
+    for ax in (ax1, ax2, ax3):        # the time axes: one x, labelled at the bottom one
+        ax.sharex(ax4)
+        ax.tick_params(labelbottom=False)
     total, = ax1.plot([], [], "-", label="kinetic, total")
     trans, = ax1.plot([], [], "--", label="translational")
     rot, = ax1.plot([], [], ":", label="rotational")
@@ -422,6 +432,21 @@ def make_series_figure(series, meta):
                     va="center", transform=ax.transAxes, color="0.4")
     for ax in (ax2, ax3, ax4):
         ax.grid(alpha=0.3)
+    if mixing:
+        ax5 = axes[4]
+        x_of, xlabel = (lambda t: turns(t, meta["omega"])[0]), turns(0.0, meta["omega"])[1]
+        index, = ax5.plot([], [], "-", color="C0", label="mixing index M (Lacey)", gid="mixing")
+        segregation, = ax5.plot([], [], "-", color="C1",
+                                label="segregation index (> 0: species 0 nearer the core)",
+                                gid="segregation")
+        ax5.axhline(mill.MIXED_INDEX, color="C0", ls="--", lw=1,
+                    label=f"mixed, M = {mill.MIXED_INDEX:g}", gid="mixed")
+        ax5.axhline(0.0, color="0.5", lw=0.8, zorder=0)
+        ax5.set(xlabel=xlabel, ylabel="mixing, segregation (–)")
+        ax5.set_title(f"{species_label(meta, 0)};  {species_label(meta, 1)}; "
+                      f"started {meta['layout']}", fontsize=7)
+        ax5.legend(loc="best", fontsize=8)
+        ax5.grid(alpha=0.3)
 
     def update(s):
         t, ke, re_ = s["time"], s["kinetic_energy"], s["rotational_energy"]
@@ -432,7 +457,10 @@ def make_series_figure(series, meta):
         torque.set_data(t, s["motor_torque"])
         com.set_data(t, s["angle_com"])
         surface.set_data(t, s["angle_surface"])
-        for ax in (ax1, ax2, ax3, ax4):
+        if mixing:
+            index.set_data(x_of(t), s["mixing_index"])
+            segregation.set_data(x_of(t), s["segregation_index"])
+        for ax in axes:
             ax.relim()
             ax.autoscale_view()
         fig.canvas.draw_idle()
@@ -523,6 +551,14 @@ def error_bar_meaning(table, points):
     return text
 
 
+def sweep_has_species(table):
+    """Whether the runs of a sweep table have two species: a finite
+    segregation_index_mean on some row (NaN on every row of a sweep of one
+    species, and absent from a table older than format version 3)."""
+    values = table.get("segregation_index_mean")
+    return values is not None and bool(np.isfinite(np.asarray(values, dtype=float)).any())
+
+
 def make_sweep_figure(table, title):
     """One figure of a sweep table (``mill.read_sweep``): power draw against
     the fraction of the critical speed, angle of repose against Froude
@@ -531,11 +567,24 @@ def make_sweep_figure(table, title):
     run's block-average standard error.  With --repeats, one point per
     scene, its row of means across starts with their standard error
     across starts, the lines joining those only, and each start a small
-    faint marker behind it (``sweep_points``), so that the spread shows."""
+    faint marker behind it (``sweep_points``), so that the spread shows.
+
+    A sweep of two-species runs (``sweep_has_species``) has a second row:
+    the segregation index and the mixing index (the dashed line at
+    mill.MIXED_INDEX, mixed) against the fraction of the critical speed,
+    their points and error bars drawn as the power's; ``fig.axes`` is then
+    power, angle, torque, segregation, mixing."""
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
+    species = sweep_has_species(table)
+    if species:
+        fig = plt.figure(figsize=(13.0, 8.6), layout="constrained")
+        grid = fig.add_gridspec(2, 6)
+        ax1, ax2, ax3 = (fig.add_subplot(grid[0, 2 * k:2 * k + 2]) for k in range(3))
+        ax4, ax5 = fig.add_subplot(grid[1, :3]), fig.add_subplot(grid[1, 3:])
+    else:
+        fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
     fig.suptitle(title, fontsize=10)
     t = table
     points, starts = sweep_points(t)
@@ -545,6 +594,10 @@ def make_sweep_figure(table, title):
               (ax2, froude, t["angle_com_mean"], t["angle_com_se"], t["angle_surface_mean"], ""),
               (ax3, speed, t["motor_torque_mean"], t["motor_torque_se"],
                hogg_fuerstenau_torque(t), "--")]
+    if species:
+        panels += [(ax4, speed, t["segregation_index_mean"], t["segregation_index_se"],
+                    None, ""),
+                   (ax5, speed, t["mixing_index_mean"], t["mixing_index_se"], None, "")]
     fill = np.nan_to_num(t["fill"], nan=-1.0)           # -1: runs set by --grains
     for colour, value in enumerate(np.unique(fill[points])):
         runs = points[fill[points] == value]
@@ -590,7 +643,22 @@ def make_sweep_figure(table, title):
                         Line2D([], [], color="k", marker="o", mfc="none", ls="--",
                                label="Hogg & Fuerstenau: M g r_com sin θ_com")]
                + start_handles, fontsize=7)
-    for ax in (ax1, ax2, ax3):
+    if species:
+        ax4.axhline(0.0, color="0.5", lw=0.8, zorder=0)
+        ax4.set(xlabel="speed, % of critical (100 √Fr)",
+                ylabel="radial segregation index (–)",
+                title="> 0: species 0 nearer the core of the bed")
+        ax5.axhline(mill.MIXED_INDEX, color="0.4", ls="--", lw=1, gid="mixed")
+        ax5.set(xlabel="speed, % of critical (100 √Fr)", ylabel="mixing index M (Lacey, –)",
+                title="0 segregated, 1 random")
+        for ax in (ax4, ax5):
+            ax.title.set_fontsize(8)
+        bars = [Line2D([], [], color="k", marker="o", label=meaning)]
+        ax4.legend(handles=bars + start_handles, fontsize=7, loc="best")
+        ax5.legend(handles=bars + start_handles + [
+            Line2D([], [], color="0.4", ls="--", label=f"mixed, M = {mill.MIXED_INDEX:g}")],
+            fontsize=7, loc="best")
+    for ax in fig.axes:
         ax.grid(alpha=0.3)
     return fig
 
@@ -633,8 +701,8 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog="millAnimate.py",
         description="Replay a millRun.py result folder as an animation: grains as circles "
-                    "at their true radius coloured by speed or spin, the walls turning "
-                    "with the mill, optionally the stress field under them.",
+                    "at their true radius coloured by speed, spin or species, the walls "
+                    "turning with the mill, optionally the stress field under them.",
         epilog="Playback follows a run that is still writing: after the newest frame it "
                "re-scans the folder every 0.5 s, and when no new frame has come for "
                "--wait seconds it stops on the last frame (the window stays open), or "
@@ -645,13 +713,18 @@ def build_parser():
                         help="result folder written by millRun.py, or a sweep folder "
                              "(one with sweep.csv), drawn as one figure (default: "
                              "%(default)s)")
-    parser.add_argument("--color", choices=("speed", "spin"), default="speed",
-                        help="colour grains by speed |v| or spin w (default: %(default)s)")
+    parser.add_argument("--color", choices=("speed", "spin", "species"), default="speed",
+                        help="colour grains by speed |v|, spin w, or species (a run of "
+                             "millRun.py --species: species 0 blue, 1 orange, a legend "
+                             "naming each by its radii, density and fraction; a folder of "
+                             "one species, older or run without --species, draws every "
+                             "grain blue with a warning) (default: %(default)s)")
     parser.add_argument("--stress", choices=("pressure", "shear"),
                         help="draw this stress field on the stress grid, under the grains")
     parser.add_argument("--vmax", type=_number(float, 0, True, "more than 0"),
                         help="top of the grain colour scale (default: wall speed for "
-                             "speed, else grows with the data)")
+                             "speed, else grows with the data; unused with --color "
+                             "species)")
     parser.add_argument("--smax", type=_number(float, 0, True, "more than 0"),
                         help="top of the stress colour scale, Pa (default: grows with "
                              "the data)")
@@ -680,8 +753,11 @@ def build_parser():
                              "of stopping")
     parser.add_argument("--plot", action="store_true",
                         help="also show kinetic energy, contact count, motor torque and "
-                             "power, and the angles of repose against time; with --save or "
-                             "--png, write it as <stem>_plot.png next to FILE")
+                             "power, and the angles of repose against time, and for a run "
+                             "of two species its mixing index (dashed: mixed, M = "
+                             f"{mill.MIXED_INDEX:g}) and segregation index against the "
+                             "mill's turns; with --save or --png, write it as "
+                             "<stem>_plot.png next to FILE")
     parser.add_argument("--dpi", type=_number(float, 0, True, "more than 0"), default=100.0,
                         help="resolution of --save and --png output (default: %(default)s)")
     return parser
@@ -703,6 +779,16 @@ def make_updater(view, series=None, series_update=None):
         return draw_frame(view, frame)
 
     return update
+
+
+def _check_species(folder, meta):
+    """Warn that ``--color species`` shows nothing of a folder of one species."""
+    if species_count(meta) > 1:
+        return
+    why = ("a run of millRun.py without --species" if meta["format_version"] >= 3 else
+           f"result format version {meta['format_version']}, from before --species")
+    warn(f"{folder} has one species ({why}): --color species draws every grain in "
+         f"species 0's colour")
 
 
 def _check_display():
@@ -791,6 +877,8 @@ def run(args):
 
     meta = mill.read_meta(args.folder)
     print(f"{PROG}: {args.folder}: {made_by(meta)}", file=sys.stderr)
+    if args.color == "species":
+        _check_species(args.folder, meta)
     wait = args.wait if args.wait is not None else (0.0 if headless else 5.0)
     follower = FrameFollower(args.folder, meta, every=args.every, wait=wait,
                              loop=args.loop and not headless)

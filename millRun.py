@@ -2018,7 +2018,10 @@ def repeats_lines(rows):
         lines.append(f"millRun: {mean['scene']}: mean over {mean['starts']} starts ± its "
                      f"standard error across starts; beside, the block-average errors of the "
                      f"starts (smallest to largest):")
+        two_species = math.isfinite(mean["com1_x_mean"])
         for key in mill.OBSERVABLE_KEYS:
+            if key in mill.SPECIES_OBSERVABLES and not two_species:
+                continue
             unit = mill.OBSERVABLES[key][0]
             value, error = mean[f"{key}_mean"], mean[f"{key}_se"]
             blocks = [row[f"{key}_se"] for row in starts if math.isfinite(row[f"{key}_se"])]
@@ -2026,6 +2029,12 @@ def repeats_lines(rows):
             text = ("undefined in every start" if math.isnan(value) else
                     f"{value:11.4g} ± {error:<9.2g} {'' if unit == '-' else unit:6}")
             lines.append(f"  {key:18} {text}  (block errors {block})")
+        if two_species:
+            mixed = sum(math.isfinite(row["mixing_turns"]) for row in starts)
+            lines.append(f"  {'mixing_turns':18} " + (
+                f"{mean['mixing_turns']:11.4g} ± {mean['mixing_turns_se']:<9.2g} turns to M = "
+                f"{mill.MIXED_INDEX:g}" if mixed == len(starts) else
+                f"M = {mill.MIXED_INDEX:g} reached in {mixed} of {len(starts)} starts"))
     return lines
 
 
@@ -2195,16 +2204,25 @@ def sweep_table(rows):
     def pm(row, key, digits):
         mean, error = row[f"{key}_mean"], row[f"{key}_se"]
         return "–" if math.isnan(mean) else f"{mean:.{digits}f} ± {error:.{digits}f}"
+    species = any(math.isfinite(row["com1_x_mean"]) for row in rows)
+    extra = (" mixing index | segregation index | turns to M = 0.9 |" if species else "")
     lines = ["| run | Fr | % of critical | rpm | grains | regime | power (W/m) | "
              "torque (N m/m) | angle_com (°) | angle_surface (°) | free flight | "
-             "co-rotating |", "|" + "---|" * 12]
+             "co-rotating |" + extra, "|" + "---|" * (12 + 3 * species)]
     for row in rows:
         run = row["run"] if row["start"] >= 0 else f"{row['run']}: mean of {row['starts']} starts"
-        lines.append(f"| {run} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
-                     f"{row['rpm']:.1f} | {row['grains']} | {row['regime']} | "
-                     f"{pm(row, 'power', 2)} | {pm(row, 'motor_torque', 3)} | "
-                     f"{pm(row, 'angle_com', 1)} | {pm(row, 'angle_surface', 1)} | "
-                     f"{row['free_flight_mean']:.3f} | {row['co_rotating_mean']:.2f} |")
+        line = (f"| {run} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
+                f"{row['rpm']:.1f} | {row['grains']} | {row['regime']} | "
+                f"{pm(row, 'power', 2)} | {pm(row, 'motor_torque', 3)} | "
+                f"{pm(row, 'angle_com', 1)} | {pm(row, 'angle_surface', 1)} | "
+                f"{row['free_flight_mean']:.3f} | {row['co_rotating_mean']:.2f} |")
+        if species:
+            turns, error = row["mixing_turns"], row["mixing_turns_se"]
+            mixed = ("not reached" if math.isnan(turns) else f"{turns:.2f}" if math.isnan(error)
+                     else f"{turns:.2f} ± {error:.2f}")
+            line += (f" {pm(row, 'mixing_index', 2)} | {pm(row, 'segregation_index', 3)} | "
+                     f"{mixed} |")
+        lines.append(line)
     return lines
 
 
