@@ -162,6 +162,7 @@ __all__ = [
     "SWEEP_REPEAT_COLUMNS", "SWEEP_SPECIES_COLUMNS", "SPECIES_KEYS", "SPECIES_OBSERVABLES",
     "MIXING_CELL", "MIXING_MIN_GRAINS", "MIXED_INDEX", "lacey_mixing_index",
     "radial_segregation_index", "species_centres", "mixing_curve", "turns_to_mix",
+    "species_of",
 ]
 
 
@@ -3882,15 +3883,23 @@ def _with_provenance(meta):
         meta.setdefault(key, UNRECORDED)
     for key, value in LAW_CHOICE_DEFAULTS.items():
         meta.setdefault(key, value)
-    if "species" not in meta and "radius" in meta:
-        radius = np.asarray(meta["radius"], dtype=float)
-        meta["species"] = np.zeros(len(radius), dtype=np.intp)
     meta.setdefault("layout", "mixed")
-    if "species_spec" not in meta and "radius" in meta and "density" in meta:
-        radius = np.asarray(meta["radius"], dtype=float)
-        low, high = (radius.min(), radius.max()) if len(radius) else (0.0, 0.0)
-        meta["species_spec"] = np.array([[low, high, float(meta["density"]), 1.0]])
+    if "radius" in meta and "density" in meta:
+        meta["species"], meta["species_spec"] = species_of(meta)
     return meta
+
+
+def species_of(scene):
+    """Each grain's species (n,) and the species' specs (ns, 4) of a Scene
+    or a meta dict (SPECIES_KEYS); for a meta dict without them (a folder
+    written before version 3), one species: every grain 0, its spec the
+    radii's range, the density and a fraction of 1."""
+    if isinstance(scene, Scene) or ("species" in scene and "species_spec" in scene):
+        return np.asarray(scene["species"]), np.asarray(scene["species_spec"], dtype=float)
+    radius = np.asarray(scene["radius"], dtype=float)
+    low, high = (radius.min(), radius.max()) if len(radius) else (0.0, 0.0)
+    return (np.zeros(len(radius), dtype=np.intp),
+            np.array([[low, high, float(scene["density"]), 1.0]]))
 
 
 def read_frame(path, meta):

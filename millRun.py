@@ -1308,9 +1308,10 @@ def lammps_types(scene, classes=None):
 
     Returns each grain's type (n,) (0-based), each type's radius (m) and
     density (kg/m^3), and the bound on the relative error of kn."""
-    species, r = np.asarray(scene.species), np.asarray(scene.radius, dtype=float)
+    species, specs = mill.species_of(scene)
+    r = np.asarray(scene["radius"], dtype=float)
     grain_type, radii, densities, kn_error = np.zeros(len(r), dtype=int), [], [], 0.0
-    for k, (_, _, density, _) in enumerate(scene.species_spec):
+    for k, (_, _, density, _) in enumerate(specs):
         mine = species == k
         if not mine.any():
             continue
@@ -1320,10 +1321,10 @@ def lammps_types(scene, classes=None):
         densities += [float(density)] * len(class_radius)
         kn_error = max(kn_error, error)
     if len(radii) > LAMMPS_MAX_TYPES:
-        per = LAMMPS_MAX_TYPES // len(scene.species_spec)
+        per = LAMMPS_MAX_TYPES // len(specs)
         raise RunError(f"--engine lammps: {len(radii)} atom types (the radius classes that "
                        f"keep kn within {100 * KN_TOLERANCE:g} % for each of "
-                       f"{len(scene.species_spec)} species), but LAMMPS allows "
+                       f"{len(specs)} species), but LAMMPS allows "
                        f"{LAMMPS_MAX_TYPES} (32 groups, one of them all): give "
                        f"--radius-classes {per} or fewer")
     return grain_type, np.array(radii), np.array(densities), kn_error
@@ -1394,10 +1395,9 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
     for old in os.listdir(out):
         if old.endswith(".dump"):
             os.remove(os.path.join(out, old))
-    scene = scene if isinstance(scene, mill.Scene) else mill.Scene.from_meta(scene)
-    ends, r, x = scene.segments, scene.radius, state.x
-    walls = lammps_boundary(ends, scene.mesh)
-    kn, gn, kt, gt, mu = (float(p) for p in scene.param)
+    ends, r, x = scene["segments"], scene["radius"], state.x
+    walls = lammps_boundary(ends, scene["mesh"])
+    kn, gn, kt, gt, mu = (float(p) for p in scene["param"])
     grain_type, type_radius, type_density, kn_error = lammps_types(scene, classes)
     drum = walls["drum_radius"]
     margin = 4.0 * float(r.max()) if len(r) else drum
@@ -1424,8 +1424,8 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
         "units si", "dimension 2", "boundary f f p", "atom_style sphere",
         "atom_modify map array", "comm_modify vel yes", "processors * * 1",
         "read_data data.mill"]
-    if len(scene.species_spec) == 1:
-        lines.append(f"set group all density/disc {f(float(scene.density))}  # m = rho pi r^2, "
+    if len(set(type_density)) == 1:
+        lines.append(f"set group all density/disc {f(type_density[0])}  # m = rho pi r^2, "
                      f"per metre")
     else:
         lines += [f"set type {t + 1} density/disc {f(rho)}  # m = rho pi r^2, per metre"
@@ -1535,8 +1535,7 @@ class LammpsState(mill.StateMeasures):
         omega = float(scene["omega"])
         self.r = np.asarray(scene["radius"], dtype=float)
         self.mass = np.asarray(scene["mass"], dtype=float)
-        self.species = np.asarray(scene.species if isinstance(scene, mill.Scene) else
-                                  scene.get("species", np.zeros(len(self.r), dtype=int)))
+        self.species, _ = mill.species_of(scene)
         self.inertia = 0.5 * self.mass * self.r ** 2
         self.kn, self.kt, self.omega_wall = kn, kt, omega
         self.gravity = np.asarray(scene["gravity"], dtype=float)

@@ -31,22 +31,49 @@ def square_segments(half=HALF):
     return np.stack([c, np.roll(c, -1, axis=0)], axis=1)       # (4, 2, 2)
 
 
-def write_meta(folder, omega=0.5, grid=True):
+# The two species of a hand-made two-species folder: RMIN, RMAX (m),
+# density (kg/m^3), fraction; grain i is of species i % 2.
+TWO_SPECIES = np.array([[3e-3, 5e-3, 1000.0, 0.5], [1.5e-3, 2.5e-3, 2000.0, 0.5]])
+
+
+def write_meta(folder, omega=0.5, grid=True, two_species=False):
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(1)
-    radius = rng.uniform(3e-3, 5e-3, N_GRAINS)
+    if two_species:
+        species = np.arange(N_GRAINS) % 2
+        low, high, density = TWO_SPECIES[species, 0], TWO_SPECIES[species, 1], \
+            TWO_SPECIES[species, 2]
+        spec, layout = TWO_SPECIES, "layered"
+    else:
+        species = np.zeros(N_GRAINS, dtype=int)
+        low, high, density = 3e-3, 5e-3, np.full(N_GRAINS, 1000.0)
+        spec, layout = np.array([[3e-3, 5e-3, 1000.0, 1.0]]), "mixed"
+    radius = rng.uniform(low, high, N_GRAINS)
     g = np.array([[x, y] for y in (-0.025, 0.025) for x in (-0.025, 0.025)]) if grid \
         else np.zeros((0, 2))
     mill.write_meta(folder, dict(
         format_version=mill.FORMAT_VERSION, segments=square_segments(), radius=radius,
-        mass=1000 * np.pi * radius ** 2, density=1000.0,
+        mass=density * np.pi * radius ** 2, density=1000.0,
         param=np.array([1e5, 1.0, 1e5, 1.0, 0.5]), dt=1e-5, contact_time=3e-4, omega=omega,
         rotate_boundary=True, gravity=np.array([0.0, -9.81]), grid=g, stress_radius=0.02,
-        mesh="box.msh", frame_interval=0.01))
+        mesh="box.msh", frame_interval=0.01, species=species, species_spec=spec,
+        layout=layout))
     return radius
 
 
-def write_frame(folder, k, omega=0.5):
+def species_observables(k, two_species):
+    """The SPECIES_OBSERVABLES of hand-made frame ``k``: with one species
+    the mixing and segregation indices and species 1's centre are NaN."""
+    nan = math.nan
+    if not two_species:
+        return dict(mixing_index=nan, mixing_left_out=0.0, segregation_index=nan,
+                    com0_x=0.01, com0_y=-0.02, com1_x=nan, com1_y=nan)
+    return dict(mixing_index=0.05 + 0.45 * k, mixing_left_out=0.1,
+                segregation_index=0.4 - 0.15 * k, com0_x=0.01, com0_y=-0.025,
+                com1_x=0.012, com1_y=-0.015)
+
+
+def write_frame(folder, k, omega=0.5, two_species=False):
     rng = np.random.default_rng(10 + k)
     t = 0.01 * k
     x = np.stack(np.meshgrid(np.linspace(-0.04, 0.04, 5), np.linspace(-0.04, 0.0, 4)),
@@ -68,7 +95,7 @@ def write_frame(folder, k, omega=0.5):
         potential_energy=1.0, elastic_energy=0.1, dissipated_energy=0.2 * k,
         max_overlap=0.01, motor_torque=0.1 + 0.01 * k, power=omega * (0.1 + 0.01 * k),
         com_x=0.01, com_y=-0.02, angle_com=26.6, angle_surface=math.nan if k == 0 else 30.0,
-        free_flight=0.05, co_rotating=0.5))
+        free_flight=0.05, co_rotating=0.5, **species_observables(k, two_species)))
 
 
 @pytest.fixture
@@ -168,9 +195,10 @@ def test_wrong_format_version(tmp_path, capsys):
     write_meta(folder)
     write_frame(folder, 0)
     with np.load(folder / "meta.npz") as m:
-        np.savez(folder / "meta.npz", **dict({k: m[k] for k in m.files}, format_version=3))
+        np.savez(folder / "meta.npz", **dict({k: m[k] for k in m.files},
+                                             format_version=mill.FORMAT_VERSION + 1))
     expect_error([str(folder), "--png", str(tmp_path / "a.png")], capsys,
-                 "format_version 3")
+                 f"format_version {mill.FORMAT_VERSION + 1}")
 
 
 def test_corrupt_frame_skipped(result, tmp_path, capsys):
@@ -416,6 +444,217 @@ def test_a_version_1_folder_replays_and_plots_without_observables(result, tmp_pa
     assert_not_blank(tmp_path / "old_plot.png")
 
 
+# ------------------------------------------------------------ two species ---
+
+@pytest.fixture
+def species_result(tmp_path):
+    """A hand-made folder of two species (grain i of species i % 2,
+    TWO_SPECIES), 3 frames whose mixing index rises and segregation falls."""
+    folder = tmp_path / "species"
+    write_meta(folder, two_species=True)
+    for k in range(3):
+        write_frame(folder, k, two_species=True)
+    return folder
+
+
+def as_version_2(folder):
+    """Rewrite a result folder as format version 2 wrote it: meta.npz without
+    the species keys, frames without the SPECIES_OBSERVABLES."""
+    for path in mill.list_frames(folder):
+        with np.load(path) as f:
+            data = {k: f[k] for k in f.files if k in mill.frame_keys(2)}
+        assert not set(mill.SPECIES_OBSERVABLES) & set(data)
+        np.savez(path, **data)
+    with np.load(folder / "meta.npz") as m:
+        data = {k: m[k] for k in m.files if k not in mill.SPECIES_KEYS}
+    np.savez(folder / "meta.npz", **dict(data, format_version=2))
+    return folder
+
+
+def species_rgba(meta):
+    from matplotlib.colors import to_rgba_array
+    return to_rgba_array(millAnimate.SPECIES_COLOURS)[meta["species"]]
+
+
+def legend_texts(fig):
+    return [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+
+
+def test_color_species_draws_each_grain_in_its_species_colour(species_result, tmp_path,
+                                                              capsys):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+    meta = mill.read_meta(species_result)
+    frames = list(millAnimate.FrameFollower(species_result, meta, wait=0.0))
+    assert set(meta["species"]) == {0, 1} and len(meta["species_spec"]) == 2
+    blue, orange = map(to_rgba, millAnimate.SPECIES_COLOURS)
+    assert blue != orange
+    fig, view = millAnimate.make_figure(meta, frames[0], color="species")
+    grains = view["grains"]
+    expected = np.where((meta["species"] == 1)[:, None], orange, blue)
+    np.testing.assert_array_equal(grains.get_facecolors(), expected)
+    np.testing.assert_array_equal(grains.get_facecolors(), species_rgba(meta))
+    assert grains.get_array() is None                  # no colour map ...
+    assert len(fig.axes) == 1                          # ... and no colour bar
+    # Later frames move the grains; each keeps its species' colour.
+    millAnimate.draw_frame(view, frames[2])
+    np.testing.assert_array_equal(grains.get_offsets(), frames[2]["x"])
+    np.testing.assert_array_equal(grains.get_facecolors(), expected)
+    # The legend names each species by its spec, in its colour.
+    texts = legend_texts(fig)
+    assert texts == ["species 0: r 3–5 mm, 1000 kg/m³, 50 % (10 grains)",
+                     "species 1: r 1.5–2.5 mm, 2000 kg/m³, 50 % (10 grains)"]
+    legend, = fig.legends
+    assert [to_rgba(h.get_markerfacecolor()) for h in legend.legend_handles] == [blue, orange]
+    assert legend.get_title().get_text() == "started layered"
+    plt.close(fig)
+    png = tmp_path / "species.png"
+    assert millAnimate.main([str(species_result), "--png", str(png), "--color", "species",
+                             "--dpi", "40"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    img = matplotlib.image.imread(png)[..., :3]
+    for colour in (blue, orange):                      # both colours are drawn
+        assert np.any(np.all(np.abs(img - colour[:3]) < 0.02, axis=-1))
+
+
+def test_color_species_of_a_one_species_folder_warns_and_draws_one_colour(result, tmp_path,
+                                                                          capsys):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+    png = tmp_path / "one.png"
+    assert millAnimate.main([str(result), "--png", str(png), "--color", "species",
+                             "--dpi", "40"]) == 0
+    err = capsys.readouterr().err
+    assert f"warning: {result} has one species" in err
+    assert "without --species" in err and "species 0's colour" in err
+    assert_not_blank(png)
+    meta = mill.read_meta(result)
+    follower = millAnimate.FrameFollower(result, meta)
+    fig, view = millAnimate.make_figure(meta, follower.load(follower.paths[0]),
+                                        color="species")
+    np.testing.assert_array_equal(view["grains"].get_facecolors(),
+                                  np.tile(to_rgba(millAnimate.SPECIES_COLOURS[0]),
+                                          (N_GRAINS, 1)))
+    assert legend_texts(fig) == ["species 0: r 3–5 mm, 1000 kg/m³, 100 % (20 grains)"]
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("omega", [0.5, -2.0, 0.0])
+def test_plot_species_panel_holds_mixing_and_segregation_against_turns(tmp_path, omega):
+    import matplotlib.pyplot as plt
+    folder = tmp_path / "species"
+    write_meta(folder, omega=omega, two_species=True)
+    for k in range(3):
+        write_frame(folder, k, omega=omega, two_species=True)
+    meta = mill.read_meta(folder)
+    frames = load_frames(folder, meta)
+    series = millAnimate.time_series(mill.list_frames(folder), meta)
+    fig, update = millAnimate.make_series_figure(series, meta)
+    assert len(fig.axes) == 5
+    panel = fig.axes[4]
+    lines = {line.get_gid(): line for line in panel.lines}
+    t = np.array([f["time"] for f in frames])
+    x = abs(omega) * t / (2 * np.pi) if omega else t
+    assert panel.get_xlabel() == ("turns |ω| t / 2π" if omega else "time (s)")
+    np.testing.assert_allclose(lines["mixing"].get_xdata(), x, rtol=1e-12)
+    np.testing.assert_allclose(lines["segregation"].get_xdata(), x, rtol=1e-12)
+    np.testing.assert_array_equal(lines["mixing"].get_ydata(),
+                                  [f["mixing_index"] for f in frames])
+    np.testing.assert_array_equal(lines["segregation"].get_ydata(),
+                                  [f["segregation_index"] for f in frames])
+    assert np.ptp(lines["mixing"].get_ydata()) > 0.5          # the hand-made values vary
+    mixed = lines["mixed"]
+    assert mixed.get_linestyle() == "--"
+    np.testing.assert_array_equal(mixed.get_ydata(), [mill.MIXED_INDEX] * 2)
+    # The time panels keep time on their x axis, the species panel its own.
+    assert fig.axes[3].get_xlabel() == "time (s)"
+    assert panel not in fig.axes[3].get_shared_x_axes().get_siblings(fig.axes[3])
+    # On screen, a new frame extends the curves.
+    write_frame(folder, 3, omega=omega, two_species=True)
+    follower = millAnimate.FrameFollower(folder, meta)
+    fig2, view = millAnimate.make_figure(meta, follower.load(follower.paths[0]))
+    frame = follower.load(follower.paths[3])
+    millAnimate.make_updater(view, series, update)(frame)
+    assert lines["mixing"].get_ydata()[-1] == frame["mixing_index"] == 0.05 + 0.45 * 3
+    assert lines["segregation"].get_xdata()[-1] == pytest.approx(
+        abs(omega) * 0.03 / (2 * np.pi) if omega else 0.03)
+    plt.close(fig)
+    plt.close(fig2)
+
+
+def test_plot_has_no_species_panel_for_one_species(result):
+    import matplotlib.pyplot as plt
+    meta = mill.read_meta(result)
+    series = millAnimate.time_series(mill.list_frames(result), meta)
+    assert np.isnan(series["mixing_index"]).all()
+    fig, update = millAnimate.make_series_figure(series, meta)
+    assert len(fig.axes) == 4
+    assert not [line for ax in fig.axes for line in ax.lines
+                if line.get_gid() in ("mixing", "segregation", "mixed")]
+    assert fig.axes[3].get_xlabel() == "time (s)"
+    update(series)
+    plt.close(fig)
+
+
+def test_a_version_2_folder_replays_with_color_species_as_one_species(species_result,
+                                                                     tmp_path, capsys):
+    folder = as_version_2(species_result)
+    meta = mill.read_meta(folder)
+    assert meta["format_version"] == 2 and len(meta["species_spec"]) == 1
+    png = tmp_path / "v2.png"
+    assert millAnimate.main([str(folder), "--png", str(png), "--color", "species", "--plot",
+                             "--dpi", "40"]) == 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert f"warning: {folder} has one species (result format version 2" in err
+    assert_not_blank(png)
+    assert_not_blank(tmp_path / "v2_plot.png")
+    series = millAnimate.time_series(mill.list_frames(folder), meta)
+    assert len(series["time"]) == 3 and np.isnan(series["segregation_index"]).all()
+    fig, _ = millAnimate.make_series_figure(series, meta)
+    assert len(fig.axes) == 4
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def real_species_run(tmp_path_factory):
+    """A real millRun.py run of two species: 24 grains, frames 0 to 2."""
+    out = tmp_path_factory.mktemp("species") / "run"
+    assert millRun.main(["--mesh", os.path.join(MESHES, "drum.msh"), "--grains", "24",
+                         "--time", "0.006", "--frames", "2", "--no-stress", "--out", str(out),
+                         "--quiet", "--species", "4e-3:5e-3:2500:0.5",
+                         "2e-3:2.5e-3:2500:0.5", "--layout", "layered"]) == 0
+    return out
+
+
+def test_real_species_run_colours_and_mixing_panel(real_species_run, tmp_path, capsys):
+    import matplotlib.pyplot as plt
+    meta = mill.read_meta(real_species_run)
+    assert sorted(set(meta["species"])) == [0, 1]
+    frames = load_frames(real_species_run, meta)
+    png = tmp_path / "real.png"
+    assert millAnimate.main([str(real_species_run), "--png", str(png), "--color", "species",
+                             "--plot", "--dpi", "40"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert_not_blank(png)
+    assert_not_blank(tmp_path / "real_plot.png")
+    follower = millAnimate.FrameFollower(real_species_run, meta)
+    fig, view = millAnimate.make_figure(meta, follower.load(follower.paths[-1]),
+                                        color="species")
+    np.testing.assert_array_equal(view["grains"].get_facecolors(), species_rgba(meta))
+    assert legend_texts(fig)[1].startswith("species 1: r 2–2.5 mm, 2500 kg/m³, 50 %")
+    sfig, _ = millAnimate.make_series_figure(
+        millAnimate.time_series(mill.list_frames(real_species_run), meta), meta)
+    lines = {line.get_gid(): line for line in sfig.axes[4].lines}
+    np.testing.assert_array_equal(lines["segregation"].get_ydata(),
+                                  [f["segregation_index"] for f in frames])
+    np.testing.assert_allclose(lines["mixing"].get_xdata(), [
+        abs(meta["omega"]) * f["time"] / (2 * np.pi) for f in frames])
+    plt.close(fig)
+    plt.close(sfig)
+
+
 @pytest.fixture(scope="module")
 def real_sweep(tmp_path_factory):
     """A real millRun.py sweep: 3 speeds, 1 fill, very short runs."""
@@ -462,41 +701,57 @@ def test_sweep_figure_has_one_point_per_run_and_the_model_beside(real_sweep, tmp
 REPEAT_FROUDES, REPEAT_FILLS, REPEAT_STARTS = (0.1, 0.4, 1.2), (0.1, 0.2), 4
 
 
-def start_row(scene, start, froude, fill, rng, regime="cascading"):
+def start_row(scene, start, froude, fill, rng, regime="cascading", two_species=False):
     """A row of sweep.csv (every column of SWEEP_COLUMNS) of start ``start``
     of ``scene``: each observable's time average spread across starts far
-    more than its block-average error, so that the two cannot be mistaken."""
+    more than its block-average error, so that the two cannot be mistaken.
+    Without ``two_species`` the mixing and segregation indices are NaN, as
+    millRun writes them for runs of one species."""
     row = dict(run=f"{scene}_start{start}", froude=froude,
                critical_speed=mill.critical_speed(froude), rpm=30.0, omega=3.0, fill=fill,
                grains=40, mass=0.5 + 0.01 * start, gravity=9.81, drum_radius=0.1,
                window_start=0.01, window_end=0.02, regime=regime, scene=scene, start=start,
-               seed=7 + start, starts=REPEAT_STARTS)
+               seed=7 + start, starts=REPEAT_STARTS, mixing_turns=math.nan,
+               mixing_turns_se=math.nan)
     for k, key in enumerate(mill.OBSERVABLE_KEYS):
         row[f"{key}_mean"] = (k + 1) * (1.0 + froude + fill) + rng.normal(0.0, 0.3)
         row[f"{key}_se"] = 1e-3 * (k + 1)
     row["com_x_mean"], row["com_y_mean"] = rng.uniform(0.01, 0.02), -rng.uniform(0.03, 0.04)
     row["angle_com_mean"] = 30.0 + 10 * froude + rng.normal(0.0, 2.0)
+    if two_species:
+        row["mixing_index_mean"] = 0.9 - 0.3 * froude + rng.normal(0.0, 0.05)
+        row["segregation_index_mean"] = 0.1 + 0.2 * froude + rng.normal(0.0, 0.05)
+        row["mixing_index_se"] = row["segregation_index_se"] = 1e-4
+    else:
+        for key in ("mixing_index", "segregation_index", "com1_x", "com1_y"):
+            row[f"{key}_mean"] = row[f"{key}_se"] = math.nan
     return row
 
 
-@pytest.fixture
-def repeats_sweep(tmp_path):
+def write_repeats_sweep(folder, two_species=False, repeats=True):
     """A sweep.csv of --repeats 4: 3 speeds × 2 fills, each scene's 4 starts
     followed by its row of means across them (mill.across_starts); one scene's
-    starts disagree on the regime."""
+    starts disagree on the regime.  Without ``repeats``: start 0 of each
+    scene only, 6 runs of one start, each with its block-average errors."""
     rng = np.random.default_rng(3)
     rows = []
     for froude in REPEAT_FROUDES:
         for fill in REPEAT_FILLS:
             scene = f"froude{froude:g}_fill{fill:g}"
             starts = [start_row(scene, k, froude, fill, rng,
-                                "rolling" if (froude, fill, k) == (0.4, 0.2, 3) else "cascading")
+                                "rolling" if (froude, fill, k) == (0.4, 0.2, 3) else "cascading",
+                                two_species)
                       for k in range(REPEAT_STARTS)]
-            rows += starts + [mill.across_starts(starts)]
-    folder = tmp_path / "repeats"
+            rows += starts + [mill.across_starts(starts)] if repeats else starts[:1]
     folder.mkdir()
     mill.write_sweep(folder, rows)
     return folder
+
+
+@pytest.fixture
+def repeats_sweep(tmp_path):
+    """write_repeats_sweep's sweep of one species."""
+    return write_repeats_sweep(tmp_path / "repeats")
 
 
 def drawn_points(ax):
@@ -601,4 +856,57 @@ def test_a_sweep_csv_older_than_repeats_still_draws_one_point_per_run(repeats_sw
     assert len(drawn) == 6
     assert not [line for ax in fig.axes for line in ax.lines if line.get_gid() == "start"]
     assert "measured ± s.e." in [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("repeats", [True, False])
+def test_species_sweep_draws_segregation_and_mixing_with_their_error_bars(tmp_path, capsys,
+                                                                          repeats):
+    """A sweep of two-species runs gains panels of the segregation and
+    mixing indices against speed: across-start errors on rows of means,
+    block errors on single runs, each start faint behind its scene's."""
+    import matplotlib.pyplot as plt
+    folder = write_repeats_sweep(tmp_path / "species", two_species=True, repeats=repeats)
+    png = tmp_path / "species.png"
+    assert millAnimate.main([str(folder), "--png", str(png), "--dpi", "30"]) == 0
+    assert ("(6 scenes × 4 starts)" if repeats else "(6 runs)") in capsys.readouterr().err
+    assert_not_blank(png)
+    table = mill.read_sweep(folder)
+    assert millAnimate.sweep_has_species(table)
+    fig = millAnimate.make_sweep_figure(table, "")
+    assert len(fig.axes) == 5
+    points, starts = millAnimate.sweep_points(table)
+    assert len(points) == 6 and len(starts) == (24 if repeats else 0)
+    for ax, key in ((fig.axes[3], "segregation_index"), (fig.axes[4], "mixing_index")):
+        drawn = drawn_points(ax)
+        expected = np.column_stack([table["critical_speed"][points],
+                                    table[f"{key}_mean"][points], table[f"{key}_se"][points]])
+        np.testing.assert_allclose(sorted_points(drawn[:, :2]), sorted_points(expected[:, :2]),
+                                   rtol=1e-9)
+        np.testing.assert_allclose(np.sort(drawn[:, 2]), np.sort(expected[:, 2]), rtol=1e-6)
+        if repeats:      # the spread across starts, far above any block error
+            assert drawn[:, 2].min() > 10 * table[f"{key}_se"][starts].max()
+        else:
+            np.testing.assert_allclose(drawn[:, 2], 1e-4, rtol=1e-6)
+        behind = [line for line in ax.lines if line.get_gid() == "start"]
+        np.testing.assert_allclose(
+            sorted_points([line.get_xydata() for line in behind]),
+            sorted_points(np.column_stack([table["critical_speed"][starts],
+                                           table[f"{key}_mean"][starts]])), rtol=1e-9)
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert millAnimate.error_bar_meaning(table, points) in labels
+    mixed, = [line for line in fig.axes[4].lines if line.get_gid() == "mixed"]
+    np.testing.assert_array_equal(mixed.get_ydata(), [mill.MIXED_INDEX] * 2)
+    assert "segregation" in fig.axes[3].get_ylabel() and "mixing" in fig.axes[4].get_ylabel()
+    plt.close(fig)
+
+
+def test_a_sweep_of_one_species_has_no_species_panels(repeats_sweep):
+    import matplotlib.pyplot as plt
+    table = mill.read_sweep(repeats_sweep)
+    assert np.isnan(table["segregation_index_mean"]).all()
+    assert not millAnimate.sweep_has_species(table)
+    fig = millAnimate.make_sweep_figure(table, "")
+    assert len(fig.axes) == 3
+    assert tuple(fig.get_size_inches()) == (13.0, 4.3)
     plt.close(fig)

@@ -32,7 +32,8 @@ def a_frame(k=0):
                 elastic_energy=0.01, dissipated_energy=0.2, max_overlap=0.003,
                 stress=np.zeros((M, 2, 2)), motor_torque=0.3, power=0.6, com_x=0.01,
                 com_y=-0.05, angle_com=11.3, angle_surface=np.nan, free_flight=0.0,
-                co_rotating=0.4)
+                co_rotating=0.4, mixing_index=0.5, mixing_left_out=0.1, segregation_index=0.02,
+                com0_x=0.01, com0_y=-0.06, com1_x=0.02, com1_y=-0.04)
 
 
 @pytest.fixture
@@ -133,7 +134,7 @@ def test_read_meta_refuses_a_folder_it_cannot_use(tmp_path):
     (lambda p: p.write_bytes(p.read_bytes()[:100]), ["not an .npz file"]),
     (lambda p: savez(p, **dict(a_meta(), mesh=np.array([None], dtype=object))),
      ["mesh", "pickled"]),
-    (lambda p: savez(p, **dict(a_meta(), format_version=3)), ["format_version 3"]),
+    (lambda p: savez(p, **dict(a_meta(), format_version=4)), ["format_version 4"]),
     (lambda p: savez(p, **{k: v for k, v in a_meta().items() if k != "format_version"}),
      ["lacks format_version"]),
     (lambda p: savez(p, **{k: v for k, v in a_meta().items() if k != "grid"}),
@@ -203,7 +204,7 @@ def test_a_version_1_folder_reads_without_the_observables(folder):
     frame = mill.read_frame(folder / "frame_00000.npz", meta)
     assert set(frame) == set(mill.FRAME_KEYS) - {"motor_torque", "power", "com_x", "com_y",
                                                  "angle_com", "angle_surface", "free_flight",
-                                                 "co_rotating"}
+                                                 "co_rotating"} - set(mill.SPECIES_OBSERVABLES)
     assert frame["kinetic_energy"] == 1.0       # version 1 had the energies
     # Version 2 frames in a version-2 folder must hold them all.
     path = folder / "frame_00001.npz"
@@ -211,15 +212,16 @@ def test_a_version_1_folder_reads_without_the_observables(folder):
     expect([str(path), "lacks power (format version 2)"], mill.read_frame, path,
            dict(meta, format_version=2))
     # Only the current version is written.
-    expect(["format_version 1", "only format_version 2"], mill.write_meta, folder,
-           dict(a_meta(), format_version=1))
+    expect(["format_version 1", f"only format_version {mill.FORMAT_VERSION}"], mill.write_meta,
+           folder, dict(a_meta(), format_version=1))
 
 
 def a_summary(k=3):
     keys = mill.OBSERVABLE_KEYS
     return dict(format_version=mill.FORMAT_VERSION, window=np.array([1.0, 2.0]), frames=31,
                 blocks=10, observables=np.array(keys), mean=np.arange(len(keys)) + 0.5,
-                standard_error=np.full(len(keys), 0.1), regime="cascading")
+                standard_error=np.full(len(keys), 0.1), regime="cascading",
+                mixing=np.array([[0.0, 0.0, 0.1], [1.0, 0.3, 0.95]]), mixing_turns=0.25)
 
 
 def test_summary_round_trip_and_absence(folder):
@@ -275,3 +277,68 @@ def test_sweep_table_round_trip_and_its_errors(tmp_path):
     expect([path, "lacks the column froude"], mill.read_sweep, tmp_path)
     os.remove(path)
     expect([path, "cannot read"], mill.read_sweep, tmp_path)
+
+
+# ------------------------------------------------------------- version 3 ---
+
+def as_version_2(folder):
+    """Rewrite a folder as version 2 wrote it: no species in meta.npz, no
+    mixing observables in the frames, a summary without the mixing curve."""
+    with np.load(folder / "meta.npz") as m:
+        savez(folder / "meta.npz", **dict({k: m[k] for k in m.files
+                                           if k not in mill.SPECIES_KEYS}, format_version=2))
+    for path in mill.list_frames(folder):
+        with np.load(path) as f:
+            savez(path, **{k: f[k] for k in f.files if k in mill.frame_keys(2)})
+    path = folder / "summary.npz"
+    if path.exists():
+        with np.load(path) as s:
+            savez(path, **dict({k: s[k] for k in s.files if k not in ("mixing", "mixing_turns")},
+                               format_version=2))
+
+
+def test_a_version_2_folder_reads_as_one_species(folder):
+    mill.write_frame(folder, 0, a_frame(0))
+    mill.write_summary(folder, a_summary())
+    as_version_2(folder)
+    meta = mill.read_meta(folder)
+    assert meta["format_version"] == 2 and meta["layout"] == "mixed"
+    np.testing.assert_array_equal(meta["species"], np.zeros(N, dtype=int))
+    np.testing.assert_array_equal(meta["species_spec"], [[3e-3, 3e-3, 2500.0, 1.0]])
+    scene = mill.Scene.from_meta(meta)
+    np.testing.assert_array_equal(scene.grain_density, np.full(N, 2500.0))
+    frame = mill.read_frame(folder / "frame_00000.npz", meta)
+    assert set(frame) == set(mill.FRAME_KEYS) - set(mill.SPECIES_OBSERVABLES)
+    summary = mill.read_summary(folder)
+    assert summary["mixing"].shape == (0, 3) and np.isnan(summary["mixing_turns"])
+    assert summary["averages"]["power"] == (1.5, 0.1)
+    # A version-3 frame must hold the mixing observables.
+    path = folder / "frame_00001.npz"
+    savez(path, **{k: v for k, v in a_frame(1).items() if k != "mixing_index"})
+    expect([str(path), "lacks mixing_index (format version 3)"], mill.read_frame, path,
+           dict(meta, format_version=3))
+
+
+def test_species_in_meta_round_trip_and_are_checked(folder):
+    species = np.array([0, 1, 1])
+    spec = np.array([[2e-3, 3e-3, 2500.0, 1 / 3], [1e-3, 1.5e-3, 7500.0, 2 / 3]])
+    mill.write_meta(folder, dict(a_meta(), species=species, species_spec=spec, layout="side"))
+    scene = mill.read_scene(folder)
+    np.testing.assert_array_equal(scene.species, species)
+    np.testing.assert_array_equal(scene.grain_density, [2500.0, 7500.0, 7500.0])
+    assert scene.layout == "side"
+    expect(["species has shape (2,), expected (n,) with n = 3"], mill.write_meta, folder,
+           dict(a_meta(), species=np.array([0, 1]), species_spec=spec))
+
+
+def test_a_sweep_table_older_than_species_reads_them_as_nan(tmp_path):
+    rows = [a_row("froude0.1_fill0.2", 0.1)]
+    path = mill.write_sweep(tmp_path, rows)
+    header, *lines = open(path).read().splitlines()
+    drop = [header.split(",").index(key) for key in mill.SWEEP_SPECIES_COLUMNS]
+    keep = lambda line: ",".join(v for k, v in enumerate(line.split(",")) if k not in drop)
+    open(path, "w").write("\n".join(keep(line) for line in [header] + lines) + "\n")
+    table = mill.read_sweep(tmp_path)
+    for key in mill.SWEEP_SPECIES_COLUMNS:
+        assert np.isnan(table[key]).all(), key
+    assert table["power_mean"][0] == 0.0
