@@ -434,7 +434,7 @@ def make_series_figure(series, meta):
         ax.grid(alpha=0.3)
     if mixing:
         ax5 = axes[4]
-        x_of, xlabel = (lambda t: turns(t, meta["omega"])[0]), turns(0.0, meta["omega"])[1]
+        xlabel = turns(0.0, meta["omega"])[1]
         index, = ax5.plot([], [], "-", color="C0", label="mixing index M (Lacey)", gid="mixing")
         segregation, = ax5.plot([], [], "-", color="C1",
                                 label="segregation index (> 0: species 0 nearer the core)",
@@ -458,8 +458,9 @@ def make_series_figure(series, meta):
         com.set_data(t, s["angle_com"])
         surface.set_data(t, s["angle_surface"])
         if mixing:
-            index.set_data(x_of(t), s["mixing_index"])
-            segregation.set_data(x_of(t), s["segregation_index"])
+            x = turns(t, meta["omega"])[0]
+            index.set_data(x, s["mixing_index"])
+            segregation.set_data(x, s["segregation_index"])
         for ax in axes:
             ax.relim()
             ax.autoscale_view()

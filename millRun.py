@@ -650,8 +650,8 @@ def lowest_clear_points(points, ends, n, clearance):
 # fails, and writes the summary (mill.run_summary).
 
 def main(argv=None):
-    args = parse_args(argv)
     try:
+        args = parse_args(argv)
         plan = sweep_plan(args)
         if plan is None:
             return run(args)

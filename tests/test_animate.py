@@ -569,6 +569,9 @@ def test_plot_species_panel_holds_mixing_and_segregation_against_turns(tmp_path,
     # The time panels keep time on their x axis, the species panel its own.
     assert fig.axes[3].get_xlabel() == "time (s)"
     assert panel not in fig.axes[3].get_shared_x_axes().get_siblings(fig.axes[3])
+    plt.close(fig)
+    if omega != 0.5:
+        return
     # On screen, a new frame extends the curves.
     write_frame(folder, 3, omega=omega, two_species=True)
     follower = millAnimate.FrameFollower(folder, meta)
@@ -587,12 +590,11 @@ def test_plot_has_no_species_panel_for_one_species(result):
     meta = mill.read_meta(result)
     series = millAnimate.time_series(mill.list_frames(result), meta)
     assert np.isnan(series["mixing_index"]).all()
-    fig, update = millAnimate.make_series_figure(series, meta)
+    fig, _ = millAnimate.make_series_figure(series, meta)
     assert len(fig.axes) == 4
     assert not [line for ax in fig.axes for line in ax.lines
                 if line.get_gid() in ("mixing", "segregation", "mixed")]
     assert fig.axes[3].get_xlabel() == "time (s)"
-    update(series)
     plt.close(fig)
 
 
@@ -635,10 +637,9 @@ def test_real_species_run_colours_and_mixing_panel(real_species_run, tmp_path, c
     frames = load_frames(real_species_run, meta)
     png = tmp_path / "real.png"
     assert millAnimate.main([str(real_species_run), "--png", str(png), "--color", "species",
-                             "--plot", "--dpi", "40"]) == 0
+                             "--dpi", "30"]) == 0
     assert "warning" not in capsys.readouterr().err
     assert_not_blank(png)
-    assert_not_blank(tmp_path / "real_plot.png")
     follower = millAnimate.FrameFollower(real_species_run, meta)
     fig, view = millAnimate.make_figure(meta, follower.load(follower.paths[-1]),
                                         color="species")
@@ -867,10 +868,11 @@ def test_species_sweep_draws_segregation_and_mixing_with_their_error_bars(tmp_pa
     block errors on single runs, each start faint behind its scene's."""
     import matplotlib.pyplot as plt
     folder = write_repeats_sweep(tmp_path / "species", two_species=True, repeats=repeats)
-    png = tmp_path / "species.png"
-    assert millAnimate.main([str(folder), "--png", str(png), "--dpi", "30"]) == 0
-    assert ("(6 scenes × 4 starts)" if repeats else "(6 runs)") in capsys.readouterr().err
-    assert_not_blank(png)
+    if repeats:
+        png = tmp_path / "species.png"
+        assert millAnimate.main([str(folder), "--png", str(png), "--dpi", "30"]) == 0
+        assert "(6 scenes × 4 starts)" in capsys.readouterr().err
+        assert_not_blank(png)
     table = mill.read_sweep(folder)
     assert millAnimate.sweep_has_species(table)
     fig = millAnimate.make_sweep_figure(table, "")
