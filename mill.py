@@ -2253,14 +2253,14 @@ class Simulation(StateMeasures):
         """The Simulation of a ``Scene`` (or a meta dict) in a ``State``
         (``options``: skin, overlap_limit)."""
         kn, gn, kt, gt, mu = scene["param"]
-        scene = scene if isinstance(scene, Scene) else Scene.from_meta(scene)
-        return cls(state.x, state.v, state.w, scene.radius, scene.grain_density,
+        return cls(state.x, state.v, state.w, scene["radius"], grain_densities(scene),
                    scene["segments"], [[kn, gn], [kt, gt, mu]], float(scene["dt"]),
                    gravity=scene["gravity"], omega_wall=float(scene["omega"]),
                    rotate_boundary=bool(scene["rotate_boundary"]), time=state.time,
                    step=state.step, history=state.history, forces=state.forces,
                    dissipated_energy=state.dissipated_energy,
-                   slip_reset=scene.slip_reset, species=scene.species, **options)
+                   slip_reset=_law_choice(scene, "slip_reset"), species=species_of(scene)[0],
+                   **options)
 
     # The grains' velocities and spins, as views of the tables the step
     # works on.  A copy (copy.deepcopy, pickle) links its own.
@@ -3647,8 +3647,8 @@ class Scene(collections.namedtuple("Scene", tuple(META_KEYS))):
 
     @property
     def grain_density(self):
-        """Each grain's density, (n,) kg/m^3: its species' (species_spec)."""
-        return np.asarray(self.species_spec, dtype=float)[np.asarray(self.species), 2]
+        """Each grain's density, (n,) kg/m^3 (``grain_densities``)."""
+        return grain_densities(self)
 
     @property
     def drum_radius(self):
@@ -3887,6 +3887,23 @@ def _with_provenance(meta):
     if "radius" in meta and "density" in meta:
         meta["species"], meta["species_spec"] = species_of(meta)
     return meta
+
+
+def _law_choice(scene, key):
+    """A LAW_CHOICE_KEYS choice of a Scene or a meta dict (its default when
+    a dict lacks it)."""
+    if isinstance(scene, Scene) or key in scene:
+        return scene[key]
+    return LAW_CHOICE_DEFAULTS[key]
+
+
+def grain_densities(scene):
+    """Each grain's density, (n,) kg/m^3, of a Scene or a meta dict: with
+    one species meta's density, with two its species' (species_spec)."""
+    species, spec = species_of(scene)
+    if len(spec) == 1:
+        return np.full(len(species), float(scene["density"]))
+    return spec[species, 2]
 
 
 def species_of(scene):

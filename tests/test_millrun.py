@@ -184,7 +184,7 @@ def corrupt_object_array(path):
 def corrupt_version(path):
     with np.load(path) as m:
         data = {k: m[k] for k in m.files}
-    data["format_version"] = 3
+    data["format_version"] = mill.FORMAT_VERSION + 1
     with open(path, "wb") as fh:
         np.savez(fh, **data)
 
@@ -200,7 +200,7 @@ def corrupt_missing_key(path):
     (corrupt_garbage, ["not an .npz file"]),
     (corrupt_truncated, ["not an .npz file"]),
     (corrupt_object_array, ["mesh", "pickled"]),
-    (corrupt_version, ["format_version 3"]),
+    (corrupt_version, [f"format_version {mill.FORMAT_VERSION + 1}"]),
     (corrupt_missing_key, ["lacks frame_interval"]),
 ])
 def test_resume_with_a_bad_meta_file_ends_in_one_clear_line(tmp_path, capsys, corrupt, words):
@@ -317,6 +317,9 @@ def test_summary_prints_second_half_means_with_block_standard_errors(tmp_path, c
     lines = {line.split()[0]: line for line in printed.splitlines() if line.startswith("  ")}
     for key in mill.OBSERVABLE_KEYS:
         values = np.array([f[key] for f in window])
+        if key in mill.SPECIES_OBSERVABLES:     # one species: no mixing printed
+            assert key not in lines
+            continue
         if np.isnan(values).any():      # the free surface, undefined in some frames
             continue
         # 10 blocks of 2 frames, the first frame left out.
