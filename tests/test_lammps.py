@@ -420,3 +420,47 @@ def test_ctrl_c_stops_lammps_and_keeps_whole_frames(lammps, tmp_path):
     size = os.path.getsize(log)
     time.sleep(1.5)  # LAMMPS writes its log as it goes: a live one would add to it
     assert os.path.getsize(log) == size
+
+
+def test_two_species_collide_on_lammps_as_on_the_built_in_engine(lammps, tmp_path):
+    # Species 0 three times as dense as species 1, and of other radii: each
+    # atom type one species and one radius class, with its species' density
+    # (set type ... density/disc), so the frictionless collision of a dense
+    # and a light grain is the built-in engine's to round-off.
+    meta = dict(two_grains(0.0), species=np.array([0, 1]), density=3 * RHO,
+                species_spec=np.array([[2e-3, 4e-3, 3 * RHO, 0.5], [1e-3, 4e-3, RHO, 0.5]]))
+    meta["mass"] = mill.grain_densities(meta) * np.pi * meta["radius"] ** 2
+    grain_type, radii, densities, _ = millRun.lammps_types(meta)
+    np.testing.assert_array_equal(densities[grain_type], [3 * RHO, RHO])
+    np.testing.assert_array_equal(radii[grain_type], meta["radius"])
+    builtin = run_builtin(meta, FRAMES, TWO_V, TWO_W)
+    lmp = run_lammps(lammps, tmp_path, meta, FRAMES, TWO_V, TWO_W)
+    assert max(largest_relative_difference(lmp, builtin)) < 1e-9
+    # they collided, and the momentum the dense grain lost, its species'
+    # mass times its change of velocity, is the light one's gain
+    change = lmp[-1][1] - TWO_V
+    assert np.abs(change).max() > 0.01
+    momentum = meta["mass"][:, None] * change
+    np.testing.assert_allclose(momentum[0], -momentum[1], rtol=1e-6)
+
+
+def test_lammps_types_are_per_species_and_radius_class_or_refused():
+    rng = np.random.default_rng(0)
+    r = np.concatenate([rng.uniform(1.25e-3, 1.75e-3, 50), rng.uniform(2.5e-3, 3.5e-3, 50)])
+    species = np.repeat([0, 1], 50)
+    meta = dict(radius=r, density=2500.0, species=species,
+                species_spec=np.array([[1.25e-3, 1.75e-3, 2500.0, 0.5],
+                                       [2.5e-3, 3.5e-3, 7500.0, 0.5]]))
+    grain_type, radii, densities, error = millRun.lammps_types(meta, classes=4)
+    # 4 geometric classes over each species' own radii: a grain within half a
+    # class (step/2 in log r) of its class's radius, kn within q^(1/4) - 1
+    steps = [np.log(r[species == k].max() / r[species == k].min()) / 4 for k in (0, 1)]
+    assert len(radii) == 8 and error == pytest.approx(np.expm1(0.25 * max(steps)))
+    for t in range(8):       # each type one species, its density, its radius class
+        mine = grain_type == t
+        k = t // 4
+        assert mine.any() and set(species[mine]) == {k}
+        assert densities[t] == (2500.0, 7500.0)[k]
+        assert np.all(np.abs(np.log(r[mine] / radii[t])) <= 0.5 * steps[k] * (1 + 1e-9))
+    with pytest.raises(millRun.RunError, match=r"3\d atom types .* --radius-classes 15 or fewer"):
+        millRun.lammps_types(meta)      # 17 classes each keep kn within 0.5 %
