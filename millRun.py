@@ -479,9 +479,10 @@ def species_specs(args):
 
 def place_species(x, fractions, layout, rng):
     """The species of the grains at the lattice points ``x`` (n, 2):
-    round(fractions[0] n) of species 0, the rest species 1, placed by ``layout`` (one of LAYOUTS): "layered", species
-    0 at the lowest points (by y, then x); "side", at the leftmost (by x,
-    then y); "mixed", at random (a permutation drawn from ``rng``)."""
+    round(fractions[0] n) of species 0 (a half rounded up), the rest species
+    1, placed by ``layout`` (one of LAYOUTS): "layered", species 0 at the
+    lowest points (by y, then x); "side", at the leftmost (by x, then y);
+    "mixed", at random (a permutation drawn from ``rng``)."""
     n = len(x)
     first = int(math.floor(fractions[0] * n + 0.5))
     labels = np.ones(n, dtype=np.intp)

@@ -297,3 +297,21 @@ def test_a_scene_of_two_species_moves_in_an_ensemble_as_alone():
     np.testing.assert_array_equal(member.species, alone.species)
     assert member.observables() == pytest.approx(alone.observables(), nan_ok=True, rel=0,
                                                  abs=0)
+
+
+def test_a_resumed_run_of_two_species_goes_on_as_one_uninterrupted(tmp_path):
+    # The densities and labels come back from meta.npz: the frames after the
+    # resume are those of the run that never stopped, bit for bit.
+    base = ["--mesh", DRUM_MESH, "--grains", "50", "--quiet", "--no-stress", "--frames", "4",
+            "--species", "2e-3:2e-3:7500:0.5", "2.5e-3:3e-3:2500:0.5", "--layout", "side"]
+    whole, part = str(tmp_path / "whole"), str(tmp_path / "part")
+    assert millRun.main(base + ["--time", "0.02", "--out", whole]) == 0
+    assert millRun.main(base + ["--time", "0.01", "--frames", "2", "--out", part]) == 0
+    assert millRun.main(base + ["--time", "0.02", "--out", part, "--resume"]) == 0
+    meta = mill.read_meta(whole)
+    for a, b in zip(mill.list_frames(whole), mill.list_frames(part)):
+        fa, fb = mill.read_frame(a, meta), mill.read_frame(b, meta)
+        np.testing.assert_array_equal(fa["x"], fb["x"])
+        np.testing.assert_equal([fa[k] for k in mill.SPECIES_OBSERVABLES],
+                                [fb[k] for k in mill.SPECIES_OBSERVABLES])
+    assert len(mill.list_frames(part)) == 5
