@@ -157,7 +157,8 @@ __all__ = [
     "PROVENANCE_KEYS", "UNRECORDED", "LAW_CHOICE_KEYS", "SLIP_RESETS", "Scene", "State",
     "read_scene", "froude_number",
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
-    "sweep_row", "normal_tangential", "nearest_segments", "segment_axes", "contact_arrays",
+    "sweep_row", "normal_tangential", "nearest_segments", "wall_distances", "segment_axes",
+    "contact_arrays",
     "contact_records", "carry_along_wall", "Ensemble", "EnsembleMember", "across_starts",
     "SWEEP_REPEAT_COLUMNS", "SWEEP_SPECIES_COLUMNS", "SPECIES_KEYS", "SPECIES_OBSERVABLES",
     "MIXING_CELL", "MIXING_MIN_GRAINS", "MIXED_INDEX", "lacey_mixing_index",
@@ -562,6 +563,17 @@ def wall_pairs(x, r, ends, reach=0.0, scene=None, segment_scene=None):
     g, k = g.take(close), k.take(close)
     sort = np.argsort(g * np.int64(len(ends)) + k)
     return g.take(sort).astype(np.intp), k.take(sort).astype(np.intp)
+
+
+def wall_distances(points, ends, reach):
+    """The distance (q,) of each of ``points`` (q, 2) to the nearest of the
+    segments ``ends`` (nseg, 2, 2), m, for those within ``reach`` (m) of
+    one; inf for the others."""
+    g, k = wall_pairs(points, np.full(len(points), float(reach)), ends)
+    gap, _ = _offsets_from_segments(points[g], segment_axes(ends[k]))
+    distance = np.full(len(points), np.inf)
+    np.minimum.at(distance, g, np.hypot(gap[:, 0], gap[:, 1]))
+    return distance
 
 
 def nearest_segments(points, ends):
@@ -3119,8 +3131,10 @@ def lacey_mixing_index(x, r, species, cell=None, min_grains=MIXING_MIN_GRAINS):
     J. Appl. Chem. 4, 257-268), and the fraction of the grains left out.
 
     The grains are binned into square cells of side ``cell`` (default
-    MIXING_CELL mean diameters) on a grid from the lower left corner of the
-    grains' bounding box; a cell with fewer than ``min_grains`` grains is left
+    MIXING_CELL mean diameters of the species of larger grains, so that the
+    cells among the large grains hold enough of them; those among the small
+    grains hold more) on a grid from the lower left corner of the grains'
+    bounding box; a cell with fewer than ``min_grains`` grains is left
     out (the bed's thin free edge, flying grains: their fractions are too
     coarse to say anything).  Over the Nc cells kept, holding N grains of
     which a fraction P are of species 0, cell i holding n_i grains of which a
@@ -3158,7 +3172,8 @@ def lacey_mixing_index(x, r, species, cell=None, min_grains=MIXING_MIN_GRAINS):
     if n == 0:
         return math.nan, math.nan
     if cell is None:
-        cell = MIXING_CELL * 2.0 * float(np.mean(r))
+        cell = MIXING_CELL * 2.0 * max(float(r[species == k].mean()) for k in (0, 1)
+                                       if np.any(species == k))
     lo = x.min(axis=0)
     index = np.floor((x - lo) / cell).astype(np.intp)
     columns = int(index[:, 1].max()) + 1

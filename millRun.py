@@ -402,17 +402,20 @@ def build_scene(args, engine_version=mill.UNRECORDED):
         n = args.grains
     if n < 0:
         raise RunError(f"--grains must be >= 0, got {n}")
-    x = lattice_inside(ends, n, rmax, args.mesh)
+    jitter = getattr(args, "jitter", 0.0)
     if len(specs) == 1:
+        x = lattice_inside(ends, n, rmax, args.mesh)
         species, r = np.zeros(n, dtype=np.intp), rng.uniform(rmin, rmax, n)
+        if jitter:
+            # A start of --repeats (drawn after the radii, which stay the seed's).
+            x = x + rng.uniform(-jitter * rmax, jitter * rmax, x.shape)
     else:
-        species = place_species(x, [s[3] for s in specs], args.layout, rng)
+        species = species_order(n, specs[0][3], args.layout, rng)
         r = np.empty(n)
         for k, (low, high, _, _) in enumerate(specs):
             r[species == k] = rng.uniform(low, high, int(np.count_nonzero(species == k)))
-    if getattr(args, "jitter", 0.0):
-        # A start of --repeats (drawn after the radii, which stay the seed's).
-        x = x + rng.uniform(-args.jitter * rmax, args.jitter * rmax, x.shape)
+        x = packed_inside(ends, r, args.mesh, species if args.layout == "side" else None,
+                          rng if jitter else None)
     density = np.array([s[2] for s in specs])
     mass = density[species] * np.pi * r ** 2
     radius_boundary = mill.boundary_radius(ends)
@@ -477,21 +480,68 @@ def species_specs(args):
     return [(rmin, rmax, DEFAULT_DENSITY if args.density is None else args.density, 1.0)]
 
 
-def place_species(x, fractions, layout, rng):
-    """The species of the grains at the lattice points ``x`` (n, 2):
-    round(fractions[0] n) of species 0 (a half rounded up), the rest species
-    1, placed by ``layout`` (one of LAYOUTS): "layered", species 0 at the
-    lowest points (by y, then x); "side", at the leftmost (by x, then y);
-    "mixed", at random (a permutation drawn from ``rng``)."""
-    n = len(x)
-    first = int(math.floor(fractions[0] * n + 0.5))
+def species_order(n, fraction, layout, rng):
+    """The species of n grains in the order ``packed_inside`` places them:
+    round(fraction n) of species 0 (a half rounded up), the rest species 1;
+    species 0 first for "layered" and "side" (``layout``, one of LAYOUTS),
+    in a random order for "mixed" (a permutation drawn from ``rng``)."""
     labels = np.ones(n, dtype=np.intp)
-    if layout == "mixed":
-        labels[rng.permutation(n)[:first]] = 0
-    else:
-        along = (x[:, 1], x[:, 0]) if layout == "layered" else (x[:, 0], x[:, 1])
-        labels[np.lexsort(along[::-1])[:first]] = 0
-    return labels
+    labels[:int(math.floor(fraction * n + 0.5))] = 0
+    return labels[rng.permutation(n)] if layout == "mixed" else labels
+
+
+# The gap packed_inside leaves: centres at least PACKING_GAP (r_i + r_j)
+# apart and PACKING_GAP r from the walls (as the lattice's 2.2 RMAX and
+# 1.1 RMAX), on candidate points PACKING_STEP smallest radii apart.
+PACKING_GAP, PACKING_STEP = 1.1, 0.5
+
+
+def packed_inside(ends, r, mesh, side=None, rng=None):
+    """Positions (n, 2) for grains of radii ``r`` (n,) inside the boundary,
+    each placed in turn, in the order given, at the lowest (then leftmost)
+    point of a fine square lattice of candidates where it touches neither
+    the walls nor a grain placed before it (PACKING_GAP).  So a species
+    placed first lies at the bottom (--layout layered), grains placed in a
+    random order make a random bed (mixed), and with ``side`` (the grains'
+    species, (n,)) species 0 takes the candidates left of the boundary's
+    middle and species 1 those right of it.  Unlike the lattice of
+    ``lattice_inside``, which spaces every grain by the largest radius, small
+    grains pack as small grains: a bidisperse charge of radius ratio 2 fills
+    the drum as deep as one of its large grains alone.  ``rng``: the
+    candidates are moved by up to half their spacing at random (a start of
+    --repeats).  RunError when a grain finds no room."""
+    n = len(r)
+    if n == 0:
+        return np.zeros((0, 2))
+    step = PACKING_STEP * float(r.min())
+    pts = ends.reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    gx, gy = np.arange(lo[0] + step, hi[0], step), np.arange(lo[1] + step, hi[1], step)
+    cand = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    if rng is not None:
+        cand = cand + rng.uniform(-0.5 * step, 0.5 * step, cand.shape)
+    cand = cand[mill.points_inside(cand, ends)]
+    cand = cand[np.lexsort((cand[:, 0], cand[:, 1]))]
+    # room: the largest radius that fits at each candidate, first the walls'
+    reach = PACKING_GAP * float(r.max())
+    room = np.minimum(mill.wall_distances(cand, ends, reach), reach) / PACKING_GAP
+    middle = 0.5 * (lo[0] + hi[0])
+    x, y = np.empty((n, 2)), cand[:, 1]
+    for grain, radius in enumerate(r):
+        fits = room >= radius
+        if side is not None:
+            fits &= (cand[:, 0] < middle) if side[grain] == 0 else (cand[:, 0] >= middle)
+        at = int(np.argmax(fits))
+        if not fits[at]:
+            raise RunError(f"{n} grains of radii {r.min():.3g} to {r.max():.3g} m do not fit "
+                           f"inside {mesh} (room for {grain}): use fewer grains or a lower "
+                           f"--fill")
+        x[grain] = cand[at]
+        # the candidates within reach of it (sorted by y: one band)
+        near = slice(*np.searchsorted(y, [cand[at, 1] - 2 * reach, cand[at, 1] + 2 * reach]))
+        d = np.hypot(cand[near, 0] - cand[at, 0], cand[near, 1] - cand[at, 1])
+        np.minimum(room[near], d / PACKING_GAP - radius, out=room[near])
+    return x
 
 
 @functools.lru_cache(maxsize=None)

@@ -94,7 +94,9 @@ def test_lacey_index_does_not_depend_on_which_species_is_zero(seed):
     (m, left), (swapped, left_swapped) = (mill.lacey_mixing_index(x, r, s)
                                           for s in (species, 1 - species))
     assert m == pytest.approx(swapped, rel=1e-12, abs=1e-12) and left == left_swapped
-    assert m == pytest.approx(lacey_by_hand(x, species, 6 * r.mean(), 5)[0], rel=1e-12)
+    # cells of 3 mean diameters of the species of larger grains
+    cell = 6 * max(r[species == 0].mean(), r[species == 1].mean())
+    assert m == pytest.approx(lacey_by_hand(x, species, cell, 5)[0], rel=1e-12)
 
 
 def test_lacey_index_leaves_out_thin_cells_and_says_how_many():
@@ -315,3 +317,41 @@ def test_a_resumed_run_of_two_species_goes_on_as_one_uninterrupted(tmp_path):
         np.testing.assert_equal([fa[k] for k in mill.SPECIES_OBSERVABLES],
                                 [fb[k] for k in mill.SPECIES_OBSERVABLES])
     assert len(mill.list_frames(part)) == 5
+
+
+@pytest.mark.parametrize("layout", millRun.LAYOUTS)
+def test_two_species_pack_apart_and_inside_where_the_lattice_has_no_room(layout):
+    # Equal areas of radius ratio 2 at millRun's default fill in the lifter
+    # mill: 672 grains, which a lattice spaced by the large grains cannot
+    # hold (room for 468); packed one by one, every grain clears the
+    # walls and the others by the gap the lattice keeps (10 %).
+    species = ["1.25e-3:1.75e-3:2500:0.8", "2.5e-3:3.5e-3:2500:0.2"]
+    args = millRun.parse_args(["--species", *species, "--layout", layout])
+    scene, state = millRun.build_scene(args)
+    x, r = state.x, scene.radius
+    assert len(r) == 672
+    with pytest.raises(millRun.RunError, match="do not fit in a lattice"):
+        millRun.lattice_inside(scene.segments, len(r), 3.5e-3, "mill.msh")
+    assert mill.points_inside(x, scene.segments).all()
+    assert np.all(mill.wall_distances(x, scene.segments, 0.01) >= 1.1 * r * (1 - 1e-12))
+    d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
+    apart = d >= 1.1 * (r[:, None] + r[None, :]) * (1 - 1e-12)
+    assert apart[~np.eye(len(r), dtype=bool)].all()
+    if layout == "layered":
+        assert np.median(x[scene.species == 0, 1]) < np.median(x[scene.species == 1, 1])
+
+
+def test_starts_of_two_species_differ_and_stay_apart():
+    # --repeats: each start's candidates moved at random, its grains too.
+    made = []
+    for seed in (0, 1):
+        args = millRun.parse_args(["--mesh", DRUM_MESH, "--grains", "150", "--seed", str(seed),
+                                   "--species", *SMALL_LARGE, "--layout", "layered"])
+        args.jitter = millRun.REPEAT_JITTER
+        made.append(millRun.build_scene(args))
+    (a, start_a), (b, start_b) = made
+    assert np.abs(start_a.x - start_b.x).max() > 1e-4
+    for scene, state in made:
+        x, r = state.x, scene.radius
+        d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
+        assert (d + np.eye(len(r)) * 1e9 >= 1.1 * (r[:, None] + r[None, :]) * (1 - 1e-12)).all()
