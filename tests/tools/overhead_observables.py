@@ -1,8 +1,10 @@
 """What recording the observables costs a run of millRun.py.
 
-    python tests/tools/overhead_observables.py [--time 0.5] [--pairs 3]
+    python tests/tools/overhead_observables.py [--time 0.5] [--pairs 3] [--species]
 
-Runs the default scene for --time seconds, --pairs times with the
+Runs the default scene (with --species: as two species alike but for the
+label, layered, so that the mixing and segregation measures are recorded
+too) for --time seconds, --pairs times with the
 observables recorded and as many times without (``Simulation.observables``
 returning constants and no summary computed), alternating in one process so
 that both see the same machine, and prints each run's CPU time (this
@@ -37,8 +39,9 @@ def timed_run(argv, record):
         mill.Simulation.observables = lambda sim: constant
         mill.run_summary = lambda folder, scene, last: dict(
             format_version=mill.FORMAT_VERSION, window=[0.0, 0.0], frames=0, blocks=0,
-            observables=list(mill.OBSERVABLE_KEYS), mean=[0.0] * 10,
-            standard_error=[0.0] * 10, regime="at rest")
+            observables=list(mill.OBSERVABLE_KEYS), mean=[0.0] * len(mill.OBSERVABLE_KEYS),
+            standard_error=[0.0] * len(mill.OBSERVABLE_KEYS), regime="at rest",
+            mixing=[[0.0, 0.0, 0.0]], mixing_turns=float("nan"))
     try:
         start = time.process_time()
         with contextlib.redirect_stdout(io.StringIO()) as out:
@@ -52,9 +55,13 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--time", type=float, default=0.5, help="simulated time a run (s)")
     p.add_argument("--pairs", type=int, default=3, help="runs with and without")
+    p.add_argument("--species", action="store_true",
+                   help="two species alike but for the label, layered")
     args = p.parse_args()
+    species = (["--species", "2.5e-3:3.5e-3:2500:0.5", "2.5e-3:3.5e-3:2500:0.5", "--layout",
+                "layered"] if args.species else [])
     with tempfile.TemporaryDirectory() as folder:
-        argv = ["--time", str(args.time), "--quiet", "--out", folder]
+        argv = ["--time", str(args.time), "--quiet", "--out", folder] + species
         ratios = []
         for k in range(args.pairs):
             with_, line = timed_run(argv, True)
