@@ -524,7 +524,8 @@ def packed_inside(ends, r, mesh, side=None, rng=None):
     cand = cand[np.lexsort((cand[:, 0], cand[:, 1]))]
     # room: the largest radius that fits at each candidate, first the walls'
     reach = PACKING_GAP * float(r.max())
-    room = np.minimum(mill.wall_distances(cand, ends, reach), reach) / PACKING_GAP
+    # (the cap r.max() itself, not reach / PACKING_GAP, which may round below it)
+    room = np.minimum(mill.wall_distances(cand, ends, reach) / PACKING_GAP, float(r.max()))
     middle = 0.5 * (lo[0] + hi[0])
     x, y = np.empty((n, 2)), cand[:, 1]
     for grain, radius in enumerate(r):
