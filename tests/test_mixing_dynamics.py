@@ -95,8 +95,9 @@ def test_identical_species_mix_and_do_not_segregate():
     nearer its centroid than its wide upper half), fades by more than 3
     standard errors, never turning into the opposite segregation.
 
-    M starts at 0.43-0.71, not 0: the bed is two cells of MIXING_CELL = 4
-    diameters deep, so the cells along the interface hold both species (the
+    M starts at 0.43-0.71 (seeds 0-17), not 0: the bed is two cells of
+    MIXING_CELL = 3 diameters deep, so the cells along the interface hold
+    both species (the
     finite-cell bias of lacey_mixing_index); asserted below 0.8.  S does not
     reach 0 in the test's 3 turns: the core of the slipping bed exchanges
     slowly, S = +0.06 +- 0.02 from turn 2 to turn 5.5 and 0 within its

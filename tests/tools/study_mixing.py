@@ -107,11 +107,11 @@ def packed_starts(options, grains, count, first_seed=0, fill=0.5):
     in the smooth drum, mixed: millRun's scene (contact law, time step,
     speed) of no grain, given grains of radii drawn by the specs (seed
     first_seed, first_seed + 1, ...; species 0 the first round(fraction n))
-    placed by ``random_packing``.  millRun's own start (packed_inside) does
-    not place this charge as of this writing: the grain of the largest
-    radius finds no room (it fits only where the room is reach /
-    PACKING_GAP = r.max() * 1.1 / 1.1, which can round one ulp below
-    r.max()), "room for 95" of 150 grains, 186 of 200."""
+    placed by ``random_packing``, a random bed rather than millRun's
+    lowest-first one (packed_inside), on which the margins of
+    tests/test_mixing_dynamics.py's size test were measured (packed_inside
+    could not place this charge then: a rounding that left the largest
+    grain no room, since fixed)."""
     made = []
     for seed in range(first_seed, first_seed + count):
         args = millRun.parse_args(COMMON + ["--seed", str(seed), "--grains", "0"]
