@@ -2181,6 +2181,7 @@ class Simulation(StateMeasures):
 
     Attributes
     ----------
+    species : (n,) the grains' kinds (0 or 1), for the mixing observables.
     x, v, w, r, mass, inertia : the grains' state and properties (v and w
         are the first n rows of the tables of body velocities and spins,
         ``body_velocities``; assigning to them copies into those).
@@ -3118,10 +3119,11 @@ def co_rotating_fraction(x, v, omega, tolerance=0.1):
 # what it is.
 
 MIXING_CELL = 3.0        # side of a cell of the mixing index, in mean grain diameters:
-#                          some 9 grains in a packed bed, so that a layer of the
-#                          default mill's charge is two cells thick (4: its layered
-#                          start read M = 0.28 from the cells on the interface, 3:
-#                          0.08) while random labels scatter M by only 0.03
+#                          some 9 grains in a packed bed, fine enough that a layer
+#                          of half the default mill's charge is two cells thick (at
+#                          4 diameters the cells on a layered start's interface
+#                          read M = 0.28, at 3 0.08), coarse enough that random
+#                          labels of its bed scatter M by only 0.03
 MIXING_MIN_GRAINS = 5    # a cell with fewer grains is left out: its fraction moves in
 #                          steps of 1/5 or more, the bed's thin edge or flying grains
 
@@ -3592,8 +3594,8 @@ SUMMARY_KEYS = {
     "mixing_turns": (float, (), "turns until the mixing index first reaches MIXED_INDEX, "
                                 "linear between frames; NaN: not reached (or one species)"),
 }
-# Added in version 3: a version-2 summary reads them as no frame and NaN.
-_SUMMARY_NEW_IN_VERSION_3 = ("mixing", "mixing_turns")
+# mixing and mixing_turns were added in version 3: a version-2 summary
+# reads them as no frame and NaN (read_summary).
 MIXED_INDEX = 0.9  # the mixing index of a mixed charge (Lacey's M), for mixing_turns
 
 SWEEP_COLUMNS = {

@@ -355,3 +355,15 @@ def test_starts_of_two_species_differ_and_stay_apart():
         x, r = state.x, scene.radius
         d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
         assert (d + np.eye(len(r)) * 1e9 >= 1.1 * (r[:, None] + r[None, :]) * (1 - 1e-12)).all()
+
+
+def test_species_must_be_zero_or_one_per_grain():
+    x, r = square_bed(2, 2, d=0.01)
+    drum = mill.segment_arrays(mill.set_segments(DRUM_MESH))[0]
+    param = [[5e7, 1.0], [1e5, 0.5, 0.5]]
+    with pytest.raises(ValueError, match="species must be 0 or 1, got 2 for grain 3"):
+        mill.Simulation(x - 0.005, np.zeros((4, 2)), np.zeros(4), r, 2500.0, drum, param, 1e-6,
+                        species=[0, 1, 0, 2])
+    with pytest.raises(ValueError, match=r"shape \(4,\), got shape \(3,\)"):
+        mill.Simulation(x - 0.005, np.zeros((4, 2)), np.zeros(4), r, 2500.0, drum, param, 1e-6,
+                        species=[0, 1, 0])
