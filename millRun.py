@@ -849,8 +849,9 @@ class Recording:
     def header(self):
         scene, steps, args = self.plan.scene, self.plan.steps, self.args
         jitter = getattr(args, "jitter", 0.0)
-        start = (f", start seed {args.seed} (radii and a lattice jitter of {jitter:.0%} of "
-                 f"RMAX)" if jitter else "")
+        moved = (f"a lattice jitter of {jitter:.0%} of RMAX" if len(scene.species_spec) == 1
+                 else "the packing's candidates moved at random")
+        start = f", start seed {args.seed} (radii and {moved})" if jitter else ""
         self.print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
                    f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
                    f"({time_step_note(args, scene)}), slip reset {scene.slip_reset}, "
