@@ -924,7 +924,8 @@ def species_note(scene):
     if len(scene.species_spec) < 2:
         return ""
     kinds = [f"species {k}: {np.count_nonzero(scene.species == k)} grains of r "
-             f"{low * 1e3:.3g}-{high * 1e3:.3g} mm, {density:.4g} kg/m^3"
+             f"{low * 1e3:.3g}{'' if low == high else f'-{high * 1e3:.3g}'} mm, "
+             f"{density:.4g} kg/m^3"
              for k, (low, high, density, _) in enumerate(scene.species_spec)]
     return f", {'; '.join(kinds)}; {scene.layout} at the start"
 
