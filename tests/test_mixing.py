@@ -319,6 +319,13 @@ def test_a_resumed_run_of_two_species_goes_on_as_one_uninterrupted(tmp_path):
     assert len(mill.list_frames(part)) == 5
 
 
+def assert_apart_by_the_gap(x, r):
+    """Every pair of grains at least the packing's gap, 1.1 (r_i + r_j), apart."""
+    d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
+    apart = d >= millRun.PACKING_GAP * (r[:, None] + r[None, :]) * (1 - 1e-12)
+    assert apart[~np.eye(len(r), dtype=bool)].all()
+
+
 @pytest.mark.parametrize("layout", millRun.LAYOUTS)
 def test_two_species_pack_apart_and_inside_where_the_lattice_has_no_room(layout):
     # Equal areas of radius ratio 2 at millRun's default fill in the lifter
@@ -334,9 +341,7 @@ def test_two_species_pack_apart_and_inside_where_the_lattice_has_no_room(layout)
         millRun.lattice_inside(scene.segments, len(r), 3.5e-3, "mill.msh")
     assert mill.points_inside(x, scene.segments).all()
     assert np.all(mill.wall_distances(x, scene.segments, 0.01) >= 1.1 * r * (1 - 1e-12))
-    d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
-    apart = d >= 1.1 * (r[:, None] + r[None, :]) * (1 - 1e-12)
-    assert apart[~np.eye(len(r), dtype=bool)].all()
+    assert_apart_by_the_gap(x, r)
     if layout == "layered":
         assert np.median(x[scene.species == 0, 1]) < np.median(x[scene.species == 1, 1])
 
@@ -352,9 +357,7 @@ def test_starts_of_two_species_differ_and_stay_apart():
     (a, start_a), (b, start_b) = made
     assert np.abs(start_a.x - start_b.x).max() > 1e-4
     for scene, state in made:
-        x, r = state.x, scene.radius
-        d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
-        assert (d + np.eye(len(r)) * 1e9 >= 1.1 * (r[:, None] + r[None, :]) * (1 - 1e-12)).all()
+        assert_apart_by_the_gap(state.x, scene.radius)
 
 
 def test_species_must_be_zero_or_one_per_grain():

@@ -245,13 +245,18 @@ def a_row(name, froude):
     return row
 
 
-def test_a_sweep_table_older_than_repeats_reads_as_one_start_per_scene(tmp_path):
-    rows = [a_row("froude0.1_fill0.2", 0.1), a_row("froude1_fill0.2", 1.0)]
-    path = mill.write_sweep(tmp_path, rows)
+def without_columns(path, columns):
+    """Rewrite the sweep.csv at ``path`` without ``columns``, as a sweep
+    written before they were added."""
     header, *lines = open(path).read().splitlines()
-    drop = [header.split(",").index(key) for key in mill.SWEEP_REPEAT_COLUMNS]
+    drop = [header.split(",").index(key) for key in columns]
     keep = lambda line: ",".join(v for k, v in enumerate(line.split(",")) if k not in drop)
     open(path, "w").write("\n".join(keep(line) for line in [header] + lines) + "\n")
+
+
+def test_a_sweep_table_older_than_repeats_reads_as_one_start_per_scene(tmp_path):
+    rows = [a_row("froude0.1_fill0.2", 0.1), a_row("froude1_fill0.2", 1.0)]
+    without_columns(mill.write_sweep(tmp_path, rows), mill.SWEEP_REPEAT_COLUMNS)
     table = mill.read_sweep(tmp_path)
     assert list(table["scene"]) == list(table["run"]) == ["froude0.1_fill0.2", "froude1_fill0.2"]
     assert list(table["start"]) == [0, 0] and list(table["starts"]) == [1, 1]
@@ -333,11 +338,7 @@ def test_species_in_meta_round_trip_and_are_checked(folder):
 
 def test_a_sweep_table_older_than_species_reads_them_as_nan(tmp_path):
     rows = [a_row("froude0.1_fill0.2", 0.1)]
-    path = mill.write_sweep(tmp_path, rows)
-    header, *lines = open(path).read().splitlines()
-    drop = [header.split(",").index(key) for key in mill.SWEEP_SPECIES_COLUMNS]
-    keep = lambda line: ",".join(v for k, v in enumerate(line.split(",")) if k not in drop)
-    open(path, "w").write("\n".join(keep(line) for line in [header] + lines) + "\n")
+    without_columns(mill.write_sweep(tmp_path, rows), mill.SWEEP_SPECIES_COLUMNS)
     table = mill.read_sweep(tmp_path)
     for key in mill.SWEEP_SPECIES_COLUMNS:
         assert np.isnan(table[key]).all(), key
