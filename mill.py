@@ -62,7 +62,8 @@ Units and conventions (the single place where they are written)
   reset lengthens it (its energy never rises at a reset); the force is the
   same capped ft.  ``Simulation`` counts the tangential law's energy balance,
   the work of its force on the slip plus the change of its springs' energy
-  (``law_energy``: <= 0 for a passive law), so that its energy check tells
+  (``law_energy``, ``tangential_energy_balance``: <= 0 for a passive law),
+  summed per scene, so that its energy check tells
   the law's creation from a too-large step's.
 
   The torque of a contact is -(r_i + dn/2) ft on grain i and
@@ -96,8 +97,10 @@ geometry          set_segments, set_angular_velocity, segment_arrays,
 neighbour search  grain_pairs, wall_pairs: sorted cell binning
 contacts          detect_contacts; touching pairs, polygon corners, the
                   tangential history's lookup, records <-> ``Contacts``
-contact law       hertz_kelvin_voigt_coulomb = hertz_dashpot_normal_force +
-                  spring_dashpot_coulomb_tangential_force; contact_solve;
+contact law       ContactLaw (the law's parameters as one value);
+                  hertz_kelvin_voigt_coulomb = hertz_dashpot_normal_force +
+                  spring_dashpot_coulomb_tangential_force, and the tangential
+                  law's energy balance; contact_solve;
                   Hertz theory (contact time, overlap, restitution) and the
                   calibration of gn, kt and dt from it
 forces            solve_contacts; relative velocity, force vectors, sums,
@@ -105,8 +108,10 @@ forces            solve_contacts; relative velocity, force vectors, sums,
 integration       step_lists (the list API's loop), then Simulation and its
                   parts: Boundary, NeighbourList, StateMeasures (energies,
                   observables, energy check: both engines'), StepChecks (handed
-                  each step's StepForces), ListStepper (the list-API mode);
-                  Ensemble: K scenes in one Simulation, each an EnsembleMember
+                  each step's StepForces), ListStepper (the list-API mode),
+                  SceneIndex (K scenes in one set of arrays, one being K = 1),
+                  SceneView (one scene's state and measures); Ensemble:
+                  scenes by key, which leave when done or unstable
 stress            compute_stress_tensor, stress_grid
 diagnostics       energies, largest overlap
 observables       motor torque and power, angles of repose, free-flight and
@@ -159,7 +164,8 @@ __all__ = [
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
     "sweep_row", "normal_tangential", "nearest_segments", "wall_distances", "segment_axes",
     "contact_arrays",
-    "contact_records", "carry_along_wall", "Ensemble", "EnsembleMember", "across_starts",
+    "contact_records", "carry_along_wall", "Ensemble", "SceneView", "SceneIndex",
+    "EnergyLedger", "ContactLaw", "tangential_energy_balance", "across_starts",
     "SWEEP_REPEAT_COLUMNS", "SWEEP_SPECIES_COLUMNS", "SPECIES_KEYS", "SPECIES_OBSERVABLES",
     "MIXING_CELL", "MIXING_MIN_GRAINS", "MIXED_INDEX", "lacey_mixing_index",
     "radial_segregation_index", "species_centres", "mixing_curve", "turns_to_mix",
@@ -477,14 +483,14 @@ def _rigid_velocity(ends, omega, out=None):
 
 # -------------------------------------------------------- neighbour search ---
 
-def grain_pairs(x, r, reach=0.0, scene=None):
+def grain_pairs(x, r, reach=0.0, scene_of_grain=None):
     """Pairs of grains closer than ``r_i + r_j + reach``, by sorted cell binning.
 
     Parameters
     ----------
     x : (n, 2) positions, r : (n,) radii, reach : extra distance (skin), m.
-    scene : (n,) the scene of each grain (an ``Ensemble``'s index, >= 0):
-        only grains of one scene pair, wherever they lie (each scene bins
+    scene_of_grain : (n,) the scene of each grain (``SceneIndex.of_grain``,
+        >= 0): only grains of one scene pair, wherever they lie (each scene bins
         into its own layer of cells); None: one scene.
 
     Returns
@@ -495,8 +501,8 @@ def grain_pairs(x, r, reach=0.0, scene=None):
     if n < 2:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
     cell = 2.0 * float(r.max()) + reach
-    grid = _CellGrid(*_bounds(x), cell, layers=_layers(scene))
-    keys = grid.keys(x, scene)
+    grid = _CellGrid(*_bounds(x), cell, layers=_layers(scene_of_grain))
+    keys = grid.keys(x, scene_of_grain)
     order = grid.bin(keys)
     ny = grid.shape[1]
     # Half stencil: the own cell and 4 of its neighbours, so that each pair of
@@ -521,13 +527,13 @@ def grain_pairs(x, r, reach=0.0, scene=None):
     return lo.take(sort).astype(np.intp), hi.take(sort).astype(np.intp)
 
 
-def wall_pairs(x, r, ends, reach=0.0, scene=None, segment_scene=None):
+def wall_pairs(x, r, ends, reach=0.0, scene_of_grain=None, scene_of_segment=None):
     """Pairs (grain, segment) closer than ``r_grain + reach``, by cell binning.
 
     Each segment is binned into every cell its bounding box, grown by
     ``max(r) + reach``, covers; a grain then only meets the segments of its
-    own cell.  ``scene`` (n,) and ``segment_scene`` (nseg,): the scene of
-    each grain and segment (``grain_pairs``), or None for one scene.
+    own cell.  ``scene_of_grain`` (n,) and ``scene_of_segment`` (nseg,): the
+    scene of each grain and segment (``grain_pairs``), or None for one scene.
 
     Returns
     -------
@@ -543,7 +549,8 @@ def wall_pairs(x, r, ends, reach=0.0, scene=None, segment_scene=None):
     extent = np.abs(ends[:, 1] - ends[:, 0]).max(axis=1)
     middle = len(extent) // 2  # (a median of the segments' extents, without np.median's wrapper)
     cell = max(2.0 * grow, float(np.partition(extent, middle)[middle]))
-    grid = _CellGrid(lo, hi, cell, layers=max(_layers(scene), _layers(segment_scene)))
+    grid = _CellGrid(lo, hi, cell,
+                     layers=max(_layers(scene_of_grain), _layers(scene_of_segment)))
     c_lo, c_hi = grid.coords(seg_lo), grid.coords(seg_hi)
     # Every segment covers a rectangle of cells: list (cell, segment) entries.
     nx = c_hi[:, 0] - c_lo[:, 0] + 1
@@ -552,10 +559,10 @@ def wall_pairs(x, r, ends, reach=0.0, scene=None, segment_scene=None):
     cx = c_lo[k, 0] + position // nyc[k]
     cy = c_lo[k, 1] + position % nyc[k]
     cells = cx * grid.shape[1] + cy
-    if segment_scene is not None:
-        cells += segment_scene.take(k) * grid.cells
+    if scene_of_segment is not None:
+        cells += scene_of_segment.take(k) * grid.cells
     order = grid.bin(cells)
-    g, position = _expand_ranges(*grid.ranges(grid.keys(x, scene)))
+    g, position = _expand_ranges(*grid.ranges(grid.keys(x, scene_of_grain)))
     k = k.take(order.take(position))
     d, _ = _offsets_from_segments(_take(x, g), segment_axes(_take(ends, k)))
     dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
@@ -647,9 +654,10 @@ class _CellGrid:
                 np.searchsorted(self._sorted, keys, "right"))
 
 
-def _layers(scene):
-    """The number of cell layers a scene index (None: one scene) needs."""
-    return 1 if scene is None or len(scene) == 0 else int(scene.max()) + 1
+def _layers(scene_of):
+    """The number of cell layers that the scene of each point (None: one
+    scene) needs."""
+    return 1 if scene_of is None or len(scene_of) == 0 else int(scene_of.max()) + 1
 
 
 def _expand_ranges(start, stop):
@@ -1064,9 +1072,48 @@ class _GcPaused:
 
 # ------------------------------------------------------------- contact law ---
 
-def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
-                               kn, gn, kt, gt, mu, time_step, slip_reset="brief",
-                               energy_balance=False):
+# The resets of the tangential spring when the Coulomb cap acts (the
+# conventions at the top of the module).
+SLIP_RESETS = ("brief", "spring")
+
+
+class ContactLaw(collections.namedtuple("ContactLaw", "kn gn kt gt mu slip_reset",
+                                        defaults=("brief",))):
+    """The contact law as one value: the Hertz stiffness ``kn`` (N/m^1.5)
+    and normal dashpot ``gn`` (N s/m), the tangential spring ``kt`` (N/m) and
+    dashpot ``gt`` (N s/m), the friction coefficient ``mu`` and the spring's
+    reset when the Coulomb cap acts, ``slip_reset`` ("brief", the default, or
+    "spring": ``SLIP_RESETS``).
+
+    ``hertz_kelvin_voigt_coulomb`` reads it.  The brief's ``param`` list
+    ``[[kn, gn], [kt, gt, mu]]`` becomes one once, at the list API's edge
+    (``from_param``), and ``param`` gives the list back.  A new choice of
+    law is a new field, whose default is the brief's behaviour."""
+
+    __slots__ = ()
+
+    @classmethod
+    def from_param(cls, param, slip_reset="brief"):
+        """The law of the brief's ``param`` ``[[kn, gn], [kt, gt, mu]]``
+        (checked: ``check_param``) with ``slip_reset``."""
+        if isinstance(param, ContactLaw):
+            return param
+        return cls(*check_param(param), _check_choice("slip_reset", slip_reset, SLIP_RESETS))
+
+    @classmethod
+    def of_scene(cls, scene):
+        """The law of a ``Scene`` (or meta dict): its ``param`` (kn, gn, kt,
+        gt, mu) and slip reset."""
+        kn, gn, kt, gt, mu = scene["param"]
+        return cls.from_param([[kn, gn], [kt, gt, mu]], _law_choice(scene, "slip_reset"))
+
+    @property
+    def param(self):
+        """The brief's ``[[kn, gn], [kt, gt, mu]]``."""
+        return [[self.kn, self.gn], [self.kt, self.gt, self.mu]]
+
+
+def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t, law, time_step):
     """The contact law: ``hertz_dashpot_normal_force`` composed with
     ``spring_dashpot_coulomb_tangential_force``.  Works on scalars and on
     arrays alike.
@@ -1077,21 +1124,17 @@ def hertz_kelvin_voigt_coulomb(overlap, tangential_displacement, u_n, u_t,
     tangential_displacement : dt before this step, m.
     u_n, u_t : normal and tangential relative velocity of the contact points,
         m/s (u_n < 0 when approaching).
-    kn : N/m^1.5, gn : N s/m, kt : N/m, gt : N s/m, mu : -, time_step : s.
-    slip_reset : "brief" or "spring", the spring's reset when the Coulomb
-        cap acts (``SLIP_RESETS``; the conventions at the top of the module).
-    energy_balance : also return the tangential law's energy balance
-        (``spring_dashpot_coulomb_tangential_force``).
+    law : ``ContactLaw`` (kn, gn, kt, gt, mu, slip_reset).  time_step : s.
 
     Returns
     -------
     fn : normal force (>= 0), N; ft : tangential force, N;
-    displacement : the updated dt, m; and with ``energy_balance`` the
-    tangential law's energy balance over the step, J.
+    displacement : the updated dt, m.  (The tangential law's energy
+    balance over the step is ``tangential_energy_balance``'s.)
     """
-    fn = hertz_dashpot_normal_force(overlap, u_n, kn, gn)
+    fn = hertz_dashpot_normal_force(overlap, u_n, law.kn, law.gn)
     return (fn,) + spring_dashpot_coulomb_tangential_force(
-        tangential_displacement, u_t, fn, kt, gt, mu, time_step, slip_reset, energy_balance)
+        tangential_displacement, u_t, fn, law.kt, law.gt, law.mu, time_step, law.slip_reset)
 
 
 def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
@@ -1119,14 +1162,8 @@ def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
     return np.where(touching, np.maximum(fn, 0.0), 0.0)
 
 
-# The resets of the tangential spring when the Coulomb cap acts (the
-# conventions at the top of the module).
-SLIP_RESETS = ("brief", "spring")
-
-
 def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt, gt, mu,
-                                            time_step, slip_reset="brief",
-                                            energy_balance=False):
+                                            time_step, slip_reset="brief"):
     """Tangential Kelvin-Voigt spring and dashpot with a Coulomb cap, the
     spring's displacement kept for the life of the contact (Cundall & Strack,
     1979):
@@ -1146,25 +1183,16 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     tangential_displacement : dt before this step, m.  u_t : m/s.
     fn : the normal force, N.  kt : N/m, gt : N s/m, mu : -, time_step : s.
     slip_reset : "brief" or "spring" (``SLIP_RESETS``).
-    energy_balance : False; True, or (group of each contact (q,), number of
-        groups): also return the law's energy balance over the step,
-        sum ft u_t time_step + kt (dt_new^2 - dt^2) / 2, J, in all or per
-        group (a float, or one per group): <= 0 for a passive law, > 0 the
-        energy it created (the brief's reset of a light contact sliding
-        fast; the "spring" reset never creates any).
 
     Returns
     -------
-    ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt,
-    m; and with ``energy_balance`` the law's balance.
+    ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt, m.
     """
     fn = np.asarray(fn, dtype=float)
     if mu == 0 or (kt == 0 and gt == 0):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
-        return (zero, zero) if energy_balance is False else (
-            zero, zero, _tangential_balance(zero, zero, time_step, 0.0, zero, zero,
-                                            energy_balance))
+        return zero, zero
     damping = gt * u_t if gt else 0.0
     if kt > 0:
         displacement = tangential_displacement + u_t * time_step
@@ -1175,9 +1203,7 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     cap = mu * fn
     capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
     if kt == 0:
-        return (capped_ft, displacement) if energy_balance is False else (
-            capped_ft, displacement, _tangential_balance(
-                capped_ft, u_t, time_step, 0.0, displacement, displacement, energy_balance))
+        return capped_ft, displacement
     if type(displacement) is not np.ndarray or displacement.ndim == 0:
         displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
     capped = capped_ft != ft
@@ -1191,26 +1217,21 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     else:
         raise ValueError(f"slip_reset must be one of {', '.join(SLIP_RESETS)}, got "
                          f"{slip_reset!r}")
-    if energy_balance is False:
-        return capped_ft, displacement
-    return capped_ft, displacement, _tangential_balance(
-        capped_ft, u_t, time_step, kt, tangential_displacement, displacement, energy_balance)
+    return capped_ft, displacement
 
 
-def _tangential_balance(ft, u_t, time_step, kt, old, new, groups):
-    """The tangential law's energy balance over a step, J: the work of its
-    force on the slip plus the change of its springs' energy,
+def tangential_energy_balance(ft, u_t, time_step, kt, old, new):
+    """The tangential law's energy balance over a step, per contact, J: the
+    work of its force on the slip plus the change of its spring's energy,
 
-        sum ft u_t time_step + kt (dt_new^2 - dt_old^2) / 2,
+        ft u_t time_step + kt (dt_new^2 - dt_old^2) / 2,
 
-    in all (``groups`` True) or per group (``groups`` = (group of each
-    contact, number of groups)).  A passive law makes it <= 0 (what the
-    dashpot and the sliding take); > 0 is energy the law created."""
-    ft, u_t, old, new = (np.asarray(a, dtype=float) for a in (ft, u_t, old, new))
-    if groups is True:
-        return float(time_step * ft.dot(u_t) + 0.5 * kt * (new.dot(new) - old.dot(old)))
-    group, count = groups
-    return np.bincount(group, time_step * ft * u_t + 0.5 * kt * (new * new - old * old), count)
+    for the force ft (N) and slip u_t (m/s) of the step and the spring's
+    displacements old and new (m).  A passive law makes its sum <= 0 (what
+    the dashpot and the sliding take); > 0 is energy the law created (the
+    brief's reset of a light contact sliding fast; the "spring" reset never
+    creates any).  ``Simulation`` sums it per scene (``law_energy``)."""
+    return time_step * ft * u_t + 0.5 * kt * (new * new - old * old)
 
 
 def contact_solve(c, dv, param, dt, slip_reset="brief"):
@@ -1230,7 +1251,7 @@ def contact_solve(c, dv, param, dt, slip_reset="brief"):
     -------
     fn : float >= 0, ft : float (along t = (-n_y, n_x)), N.
     """
-    kn, gn, kt, gt, mu = check_param(param)
+    law = ContactLaw.from_param(param, slip_reset)
     dt = _check_time_step(dt)
     if not _is_record(c):
         raise ValueError(f"c must be a contact record [kind, [i, j], [dn, dt], normal, force]"
@@ -1246,8 +1267,7 @@ def contact_solve(c, dv, param, dt, slip_reset="brief"):
     # already the contact points' velocity, so no spin term.
     u_n, u_t = normal_tangential(dv.reshape(1, 2), normal, 0.0)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
-        np.array([-float(c[2][0])]), np.array([float(c[2][1])]), u_n, u_t,
-        kn, gn, kt, gt, mu, dt, _check_choice("slip_reset", slip_reset, SLIP_RESETS))
+        np.array([-float(c[2][0])]), np.array([float(c[2][1])]), u_n, u_t, law, dt)
     c[2][1] = float(displacement[0])
     c[4] = contact_force_vectors(normal, fn, ft)[0]
     return float(fn[0]), float(ft[0])
@@ -1384,9 +1404,8 @@ def solve_contacts(c, v, omega, r, s, param, dt, slip_reset="brief"):
     (n,), or (n, 1) as the brief writes it, so that ``omega + dt * t / I``
     keeps its shape.
     """
-    kn, gn, kt, gt, mu = check_param(param)
+    law = ContactLaw.from_param(param, slip_reset)
     dt = _check_time_step(dt)
-    _check_choice("slip_reset", slip_reset, SLIP_RESETS)
     r = _check_radii(r)
     n = len(r)
     v = np.asarray(v, dtype=float)
@@ -1413,7 +1432,7 @@ def solve_contacts(c, v, omega, r, s, param, dt, slip_reset="brief"):
     ng = len(gi)
     u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, v, spin, r, seg_velocity)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
-        -dn, contacts.displacement.take(order), u_n, u_t, kn, gn, kt, gt, mu, dt, slip_reset)
+        -dn, contacts.displacement.take(order), u_n, u_t, law, dt)
     wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
     force = wrench[:2].T
     record_force = np.empty((len(c), 2))
@@ -1559,16 +1578,12 @@ def sum_wrenches(n, a, wrench, j, torque_j):
     return force, np.bincount(a, wrench[2], n) + np.bincount(j, torque_j, n)
 
 
-def wall_power(force, velocity, scenes=None):
+def wall_power(force, velocity, scenes, grains):
     """Power of moving segments on the grains they push, sum F.v_segment,
-    W/m, for the wall contacts' forces (q, 2) and their segments' velocities
-    (q, 2); with ``scenes`` = (scene of each contact (q,), K), the sum of
-    each of K scenes (K,)."""
-    if scenes is None:
-        return float((force * velocity).sum())
-    scene, count = scenes
-    return np.bincount(scene, force[:, 0] * velocity[:, 0] + force[:, 1] * velocity[:, 1],
-                       count)
+    W/m, per scene (K,): the wall contacts' forces (q, 2), their segments'
+    velocities (q, 2) and grains (q,), summed by the ``SceneIndex``
+    ``scenes`` (``sum_by_scene``)."""
+    return scenes.sum_by_scene(force * velocity, grains)
 
 
 def _first_wall(contacts):
@@ -1630,18 +1645,18 @@ def _kick_terms(mass, inertia, gravity):
             gravity.copy() if gravity.ndim == 2 else np.tile(gravity, (n, 1)))
 
 
-def _kick(velocity, load, inverse_inertia, gravity, h, work=None):
+def _kick(velocity, load, inverse_inertia, gravity, h, scratch=None):
     """Half a velocity-Verlet kick, in place: velocity += h (load/inertia + g),
     that is v += h (f/m + g) and, without gravity (None), w += h t/I; in the
-    buffer ``work`` when given (the fast path's, which allocates nothing)."""
-    if work is None:
-        work = load * inverse_inertia
+    buffer ``scratch`` when given (the fast path's, which allocates nothing)."""
+    if scratch is None:
+        scratch = load * inverse_inertia
     else:
-        np.multiply(load, inverse_inertia, out=work)
+        np.multiply(load, inverse_inertia, out=scratch)
     if gravity is not None:
-        work += gravity
-    work *= h
-    velocity += work
+        scratch += gravity
+    scratch *= h
+    velocity += scratch
 
 
 def _kick_lists(v, w, force, torque, terms, h):
@@ -1652,74 +1667,69 @@ def _kick_lists(v, w, force, torque, terms, h):
 
 class Boundary:
     """The walls of a ``Simulation``: segments that turn about the origin at
-    ``omega`` (or stay in place with the rotation's velocity, the brief's way).
+    ``omega`` (or stay in place with the rotation's velocity, the brief's way),
+    scene by scene: each scene's walls turn about the origin (its own axis) at
+    its own speed, and vertices, sides and corners are found per scene (an
+    ensemble's scenes lie on top of each other).
 
     ``segments``: records ``[[p1, p2], [vx, vy]]`` or their ends as an
-    (nseg, 2, 2) array.  ``scene``: None for one scene; for an ``Ensemble``
-    the scene of each segment (nseg,), and then ``omega`` and ``rotates``
-    hold one value per scene (K,): each scene's walls turn about the origin
-    (its own axis) at its own speed, and vertices, sides and corners are
-    found per scene (the scenes' walls lie on top of each other).
+    (nseg, 2, 2) array.  ``omega`` (K,) rad/s and ``rotates`` (K,) bool: each
+    scene's.  ``scenes``: the ``SceneIndex``.
 
     Attributes
     ----------
     ends0 : (nseg, 2, 2) the segments at time 0, m.
-    ends : (nseg, 2, 2) the segments now (``ends0`` turned by omega*time when
-        ``rotates``), m.  x, y : (nseg, 2) their ends' coordinates [start, end].
+    ends : (nseg, 2, 2) the segments now (``ends0`` turned by omega*time where
+        they turn), m.  x, y : (nseg, 2) their ends' coordinates [start, end].
     velocity : (nseg, 2) omega x midpoint of each segment, m/s (updated in
         place: ``Simulation`` keeps it as rows of its tables of velocities).
     vertex : (nseg, 2) vertex ids of the segment ends (``_vertex_ids``).
     inside_side : (nseg,) +1 where a segment's left side is inside, -1 where
         it is outside, or None for an open boundary (``_inside_sides``).
-    omega : rad/s (per scene for an ensemble).  rotates : whether any
-    segment turns.  moves : whether any segment moves (omega != 0).
-    radius : the largest distance of a segment end from the origin, m.
+    omega : (K,) rad/s.  turning : (K,) whether each scene's segments turn.
+    rotates : whether any segment turns.  moves : whether any segment moves
+    (omega != 0).  radius : the largest distance of a segment end from the
+    origin, m.
     """
 
-    def __init__(self, segments, omega, rotates, time, scene=None):
+    def __init__(self, segments, omega, rotates, time, scenes):
         self.ends0 = _segment_ends(segments)
-        self.omega, self.scene = omega, scene
-        nseg = len(self.ends0)
-        if scene is None:
-            self.rotates = bool(rotates) and omega != 0.0
-            self._turn_rate = omega if self.rotates else 0.0
-            segment_omega = omega
-            self.moves = omega != 0.0
-        else:
-            # Per scene: the angular velocity of its turning segments (0 for
-            # those that stay in place), as rows of the segments.
-            omega = np.asarray(omega, dtype=float)
-            self._turn_rate = np.where(np.asarray(rotates, dtype=bool), omega, 0.0)
-            self._scene_of_ends = np.repeat(scene, 2).reshape(-1, 2)  # the shape of x and y
-            self.rotates = bool(self._turn_rate.any())
-            segment_omega = omega.take(scene)
-            self.moves = bool(omega.any())
+        self.scenes = scenes
+        self.omega = np.asarray(omega, dtype=float)
+        # Each scene's turn rate: its angular velocity where its segments
+        # turn, 0 where they stay in place.
+        self._turn_rate = np.where(np.asarray(rotates, dtype=bool), self.omega, 0.0)
+        self.turning = self._turn_rate != 0.0
+        self.rotates = bool(self.turning.any())
+        self.moves = bool(self.omega.any())
+        self._scene_of_ends = np.repeat(scenes.of_segment, 2).reshape(-1, 2)  # (x's shape)
         # The ends' coordinates, each (nseg, 2) [start, end] and contiguous:
         # a turn is then six calls on whole arrays (``rotate_points``' formula).
         self._x0, self._y0 = self.ends0[:, :, 0].copy(), self.ends0[:, :, 1].copy()
         self.x, self.y, self._ends = self._x0, self._y0, self.ends0.copy()
-        self._segment_omega = segment_omega
-        self.velocity = _rigid_velocity(self.ends0, segment_omega)
+        self._segment_omega = self.omega.take(scenes.of_segment)
+        self.velocity = _rigid_velocity(self.ends0, self._segment_omega)
         self.turn_to(time)
-        self.vertex, self.inside_side = self._corners_and_sides(scene)
+        self.vertex, self.inside_side = self._corners_and_sides()
         self.radius = boundary_radius(self.ends)
-        reach = np.hypot(self.ends0[..., 0], self.ends0[..., 1]).max(axis=1) if nseg else 0.0
-        rate = self._turn_rate if scene is None else self._turn_rate.take(scene)
+        reach = (np.hypot(self.ends0[..., 0], self.ends0[..., 1]).max(axis=1)
+                 if len(self.ends0) else 0.0)
         # The fastest wall point's speed, m/s (``travel``).
-        self._sweep_speed = float(np.max(reach * np.abs(rate), initial=0.0))
+        self._sweep_speed = float(np.max(
+            reach * np.abs(self._turn_rate.take(scenes.of_segment)), initial=0.0))
 
-    def _corners_and_sides(self, scene):
+    def _corners_and_sides(self):
         """``_vertex_ids`` and ``_inside_sides``, scene by scene (an
         ensemble's scenes share their vertices' coordinates, not their
-        vertices)."""
-        if scene is None:
-            vertex = _vertex_ids(self.ends)
-            return vertex, _inside_sides(self.ends, vertex)
-        vertex = np.zeros((len(scene), 2), dtype=np.intp)
-        side = np.zeros(len(scene))
-        closed = True
-        for s in np.unique(scene):
-            rows = _indices(scene == s)
+        vertices); no side (None) unless every scene's walls are closed."""
+        scenes = self.scenes
+        vertex = np.zeros((len(self.ends), 2), dtype=np.intp)
+        side = np.zeros(len(self.ends))
+        closed = len(self.ends) > 0
+        for s in range(scenes.count):
+            rows = scenes.segments(s)
+            if rows.start == rows.stop:
+                continue
             ends = self.ends[rows]
             ids = _vertex_ids(ends)
             vertex[rows] = ids + (vertex.max() + 1 if s else 0)
@@ -1740,15 +1750,12 @@ class Boundary:
         """Put turning segments where they are at ``time`` (s)."""
         if not self.rotates:
             return
-        if self.scene is None:
-            self.x, self.y = _rotated(self._x0, self._y0, self._turn_rate * time)
-        else:
-            # Each scene's angle, one cosine and sine per scene, as rows of
-            # its segments (the same numbers as a scene alone computes).
-            # (taken as (nseg, 2) tables: no broadcast over a short inner axis)
-            angle = self._turn_rate * time
-            c, s = np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
-            self.x, self.y = c * self._x0 - s * self._y0, s * self._x0 + c * self._y0
+        # Each scene's angle, one cosine and sine per scene, as rows of its
+        # segments (the same numbers as a scene alone computes), taken as
+        # (nseg, 2) tables: no broadcast over a short inner axis.
+        angle = self._turn_rate * time
+        c, s = np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
+        self.x, self.y = c * self._x0 - s * self._y0, s * self._x0 + c * self._y0
         self._ends = None
         _rigid_velocity((self.x, self.y), self._segment_omega, out=self.velocity)
 
@@ -1779,8 +1786,8 @@ class NeighbourList:
     skin (``needs_rebuild``).  A candidate's tangential displacement is
     carried over from ``history`` (``Contacts``, or (kind, i, j, dt)) at build
     time, kept while it touches and zeroed as soon as it stops, so the
-    physics does not depend on the skin.  ``scene``: the scene of each grain
-    of an ``Ensemble`` (grains and segments pair only within a scene), or None.
+    physics does not depend on the skin.  ``scenes``: the ``SceneIndex``
+    (grains and segments pair only within a scene).
 
     Attributes
     ----------
@@ -1799,11 +1806,11 @@ class NeighbourList:
     previous_wall : the rows of the wall contacts at the last step.
     """
 
-    def __init__(self, x, r, boundary, skin, time, history=None, step=0, scene=None):
+    def __init__(self, x, r, boundary, skin, time, scenes, history=None, step=0):
         self.skin = skin
         n = len(r)
-        i, j = grain_pairs(x, r, skin, scene)
-        g, k = wall_pairs(x, r, boundary.ends, skin, scene, boundary.scene)
+        i, j = grain_pairs(x, r, skin, scenes.of_grain)
+        g, k = wall_pairs(x, r, boundary.ends, skin, scenes.of_grain, scenes.of_segment)
         self.grain_pairs = p = len(i)
         self.kind = _kinds(p, len(g))
         self.a, self.b = np.concatenate([i, g]), np.concatenate([j, k])
@@ -1821,9 +1828,9 @@ class NeighbourList:
         self.moved = 0.0
         self.previous_wall = None
 
-    def moved_by(self, step):
-        """Note that no grain moved more than ``step`` (m) at this step."""
-        self.moved += step
+    def moved_by(self, distance):
+        """Note that no grain moved more than ``distance`` (m) at this step."""
+        self.moved += distance
 
     def needs_rebuild(self, x, boundary, time):
         """True when a pair closer than contact may be missing: twice the
@@ -1889,18 +1896,33 @@ def adapted_skin(skin, skin_range, lasted):
     return skin
 
 
+def _fastest_contact_time(kn, mass, v):
+    """Hertz contact time (s) of the lightest pair of grains (masses (n,))
+    at the fastest grain's speed (velocities (n, 2)); inf without grains."""
+    if len(v) == 0:
+        return math.inf
+    speed = float(np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2).max())
+    return hertz_contact_time(kn, 0.5 * float(mass.min()), max(speed, 1e-3))
+
+
 class StateMeasures:
-    """The energies, largest overlap, observables and energy check of a grain
-    state: the part that both engines share.  ``Simulation`` derives from it,
-    and so does millRun's state of a LAMMPS frame, so that a frame, a run's
-    closing line and its energy check read the same quantities whichever
-    engine made them.
+    """The energies, largest overlap, observables and energy check of one
+    scene's grain state: the part that both engines share.  ``SceneView`` (a
+    scene of a ``Simulation``) derives from it, and so does millRun's state
+    of a LAMMPS frame, so that a frame, a run's closing line and its energy
+    check read the same quantities whichever engine made them.
 
     A subclass holds these attributes: x, v (n, 2), w, r, mass, inertia (n,);
     contact (``Contacts``); kn, kt (the law's stiffnesses); gravity (2,);
     omega_wall (rad/s); dt (s); time (s) and steps; energy0, the total energy
-    at the start of the run, and wall_work, the walls' work since then (J/m).
+    at the start of the run, and wall_work, the walls' work since then (J/m),
+    all floats; optionally law_energy (J/m) and slip_reset.
     """
+
+    # The measures, which a one-scene Simulation answers through its view.
+    MEASURES = ("kinetic_energy", "rotational_energy", "potential_energy", "elastic_energy",
+                "total_energy", "dissipated_energy", "max_overlap", "motor_torque",
+                "power_draw", "observables", "contact_time", "check_energy")
 
     def kinetic_energy(self):
         return kinetic_energy(self.mass, self.v)
@@ -1941,10 +1963,7 @@ class StateMeasures:
 
     def contact_time(self):
         """Hertz contact time of the lightest pair at the fastest grain's speed."""
-        if len(self.v) == 0:
-            return math.inf
-        speed = float(np.sqrt(self.v[:, 0] ** 2 + self.v[:, 1] ** 2).max())
-        return hertz_contact_time(self.kn, 0.5 * float(self.mass.min()), max(speed, 1e-3))
+        return _fastest_contact_time(self.kn, self.mass, self.v)
 
     def check_energy(self, tolerance=0.05):
         """Raise ``InstabilityError`` when the run has created energy: when
@@ -2007,7 +2026,7 @@ class StepChecks:
     ``overlap_limit`` of the smaller radius, and, for a closed boundary, no
     grain touches a wall from outside (``contacts``).  Each takes what the
     step hands it and raises ``InstabilityError`` naming the step, the grain
-    and the likely cause; ``start`` refuses a start state (ValueError).
+    and the likely cause; ``initial`` refuses a start state (ValueError).
 
     r : (n,) radii, m.  overlap_limit : fraction of the smaller radius.
     inside_side : the boundary's (``Boundary.inside_side``).  kn : the
@@ -2026,7 +2045,7 @@ class StepChecks:
         worst = int(np.argmax(np.where(np.isnan(relative), np.inf, relative)))
         return float(relative[worst]), int(kind[worst]), int(a[worst]), int(b[worst])
 
-    def start(self, contact):
+    def initial(self, contact):
         if len(contact.kind) == 0:
             return
         overlap, kind, i, j = self.worst_overlap(contact)
@@ -2100,52 +2119,172 @@ class StepChecks:
 
 
 class ListStepper:
-    """The list-API mode of a ``Simulation`` (``step(brief_api=True)``): the
-    brief's contact records, advanced by ``step_lists``; the Simulation keeps
-    the state, the clock, the boundary and the checks (a reference, which
-    leaves ``law_energy`` uncounted)."""
+    """The list-API mode of a ``Simulation`` of one scene
+    (``step(brief_api=True)``): the brief's contact records, advanced by
+    ``step_lists``; the Simulation keeps the state, the clock, the boundary
+    and the checks (a reference, which leaves ``law_energy`` uncounted)."""
 
     def __init__(self, sim):
+        sim.scenes.single("the brief's list API (brief_api)")
         self.sim, self.records = sim, sim.contacts()
 
     def step(self, nsteps):
         sim = self.sim
         boundary = sim.boundary
-        param = [[sim.kn, sim.gn], [sim.kt, sim.gt, sim.mu]]  # (as the fast path reads them)
         segments = sim.segments()
         for _ in range(nsteps):
             sim.advance_clock()
             segments_next = sim.segments()
             self.records, force, torque = step_lists(
                 sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, segments, self.records,
-                param, sim.dt, sim.gravity, sim.force, sim.torque, segments_next,
-                sim.slip_reset)
+                sim.law.param, sim.dt, sim.gravity[0], sim.force, sim.torque, segments_next,
+                sim.law.slip_reset)
             segments = segments_next
             contact = contact_arrays(self.records)
             first = _first_wall(contact)
             k = contact.j[first:]
             axes = None if boundary.inside_side is None else boundary.axes(k)[2:4]
-            power = (0.0 if sim.omega_wall == 0.0 else
-                     wall_power(contact.force[first:], _take(boundary.velocity, k)))
+            power = (np.zeros(1) if not boundary.moves else wall_power(
+                contact.force[first:], _take(boundary.velocity, k), sim.scenes,
+                contact.i[first:]))
             sim.neighbours.moved_by(sim.checks.speed(sim.v, sim.dt, sim.steps, sim.time))
-            sim.take(StepForces(contact, force, torque, first, axes, power))
+            sim.accept(StepForces(contact, force, torque, first, axes, power))
 
 
-class Simulation(StateMeasures):
-    """Grains, boundary and contacts as arrays, advanced by velocity Verlet.
+class SceneIndex:
+    """Where each of K scenes lies in the arrays of one ``Simulation``: the
+    one place that knows that several scenes share them (an ``Ensemble``'s),
+    one scene being K = 1.
+
+    Each scene's grains are a block of consecutive rows, the scenes in
+    order, and so are its segments; a scene's contacts are then its rows of
+    each block of the contacts (grain pairs, then wall contacts, both sorted
+    by grain), in the order the scene alone has them.  Sums over a scene's
+    contacts (``sum_by_scene``) are made as the scene alone makes them.
+
+    Parameters
+    ----------
+    grains, segments : (K,) the number of grains and of segments of each scene.
+
+    Attributes
+    ----------
+    count : K.  grain_start, segment_start : (K + 1,) the first row of each
+    scene's grains and segments, then the totals.  of_grain (n,),
+    of_segment (nseg,) : the scene of each grain and segment.
+    """
+
+    def __init__(self, grains, segments):
+        grains, segments = (np.asarray(a).reshape(-1) for a in (grains, segments))
+        if (len(grains) != len(segments) or not len(grains)
+                or any(a.dtype.kind not in "iu" or a.min() < 0 for a in (grains, segments))):
+            raise ValueError(f"a SceneIndex needs one count of grains and one of segments "
+                             f"per scene (integers >= 0, at least one scene), got "
+                             f"{grains.tolist()} and {segments.tolist()}")
+        self.count = len(grains)
+        self.grain_start = np.concatenate([[0], np.cumsum(grains)]).astype(np.intp)
+        self.segment_start = np.concatenate([[0], np.cumsum(segments)]).astype(np.intp)
+        scene = np.arange(self.count)
+        self.of_grain, self.of_segment = np.repeat(scene, grains), np.repeat(scene, segments)
+
+    @classmethod
+    def one(cls, n, nseg):
+        """One scene of n grains and nseg segments."""
+        return cls([n], [nseg])
+
+    def grains(self, s):
+        """The rows (a slice) of scene s's grains."""
+        return slice(int(self.grain_start[s]), int(self.grain_start[s + 1]))
+
+    def segments(self, s):
+        """The rows (a slice) of scene s's segments."""
+        return slice(int(self.segment_start[s]), int(self.segment_start[s + 1]))
+
+    def scene_of_grain(self, grain):
+        """The scene of the grain row ``grain``."""
+        return int(np.searchsorted(self.grain_start, grain, side="right")) - 1
+
+    def single(self, what):
+        """Scene 0 when there is one scene; for several, an error saying that
+        ``what`` is asked of one scene (``Simulation.view``)."""
+        if self.count != 1:
+            raise ValueError(f"{what}: this Simulation steps {self.count} scenes; ask one "
+                             f"scene's, through sim.view(s) (or an Ensemble's view(key))")
+        return 0
+
+    def spread(self, per_scene):
+        """Each scene's values (K, ...) as rows of its grains (n, ...)."""
+        return np.asarray(per_scene).take(self.of_grain, axis=0)
+
+    def sum_by_scene(self, values, grains):
+        """The sum (K,) over each scene's contacts of ``values`` (q,) or (q, 2)
+        (both columns summed), for contacts of the grains ``grains`` (q,).
+        One scene sums as ``values.sum()`` (pairwise); several in contact
+        order (np.bincount), which equals a lone run's sum within round-off."""
+        if self.count == 1:
+            return np.array([values.sum()])
+        if values.ndim == 2:
+            values = values[:, 0] + values[:, 1]
+        return np.bincount(self.of_grain.take(grains), values, self.count)
+
+    # -- renumbering: a scene's own numbers <-> the shared arrays' ----------
+    def joined_history(self, histories):
+        """One tangential history (kind, i, j, dt) of the shared arrays from
+        each scene's (``Contacts``, or None for a scene without), numbered
+        as each scene alone; None when no scene has one."""
+        parts = [(h.kind, *self._renumbered(s, h.kind, h.i, h.j), h.displacement)
+                 for s, h in enumerate(histories) if h is not None]
+        return tuple(np.concatenate(column) for column in zip(*parts)) if parts else None
+
+    def scene_contacts(self, s, contact):
+        """The contacts (``Contacts``) of scene s among ``contact`` (in block
+        order), renumbered as the scene alone numbers its grains and
+        segments: its rows of each block, which keep their order."""
+        c, grains = contact, self.grains(s)
+        first = _first_wall(c)
+        grain_rows = slice(*c.i[:first].searchsorted([grains.start, grains.stop]))
+        wall_rows = slice(*(first + c.i[first:].searchsorted([grains.start, grains.stop])))
+        rows = np.r_[grain_rows, wall_rows]
+        kind = c.kind.take(rows)
+        i, j = self._renumbered(s, kind, c.i.take(rows), c.j.take(rows), back=True)
+        return Contacts(kind, i, j, c.dn.take(rows), c.displacement.take(rows),
+                        _take(c.normal, rows), _take(c.force, rows))
+
+    def _renumbered(self, s, kind, i, j, back=False):
+        """Contact indices (kind, i, j) of scene s moved from its own numbers
+        to the shared arrays' (or ``back``)."""
+        g0, k0 = self.grain_start[s], self.segment_start[s]
+        sign = -1 if back else 1
+        return i + sign * g0, j + sign * np.where(kind == GRAIN, g0, k0)
+
+
+EnergyLedger = collections.namedtuple("EnergyLedger", "energy0 wall_work wall_power law_energy")
+EnergyLedger.__doc__ = """A scene's energy bookkeeping (J/m, W/m), what a run that goes on
+carries over: its total energy at the start of the run (with what it had
+dissipated before), the walls' work since, the walls' power at the last step
+(the trapezoidal rule's next term) and the tangential law's energy balance."""
+
+
+class Simulation:
+    """Grains, boundary and contacts of K scenes (one by default) as arrays,
+    advanced by velocity Verlet: the stepper.
 
     Its parts: the contact candidates are a ``NeighbourList`` (pairs closer
     than ``r_i + r_j + skin``, grain-segment pairs closer than ``r + skin``),
     rebuilt only when twice the largest grain displacement plus the walls'
     travel since the build exceeds the skin; the walls a ``Boundary``; the
-    step's checks ``StepChecks``; the energies and observables
-    ``StateMeasures``; the list-API mode a ``ListStepper``.  Grain pairs and
-    wall contacts go through one set of kernels (``touching_contacts``,
-    ``_relative_velocity``, the contact law, ``contact_wrenches``,
-    ``sum_wrenches``), the segments being extra rows of the tables of body
-    velocities: a step's fixed cost is some 300 NumPy operations whatever the
-    number of grains (the README's Speed section).  ``from_scene`` builds one
-    from the result format's ``Scene`` and ``State``.
+    step's checks ``StepChecks``; the list-API mode a ``ListStepper``; the
+    scenes' bookkeeping a ``SceneIndex``.  Grain pairs and wall contacts go
+    through one set of kernels (``touching_contacts``, ``_relative_velocity``,
+    the contact law, ``contact_wrenches``, ``sum_wrenches``), the segments
+    being extra rows of the tables of body velocities: a step's fixed cost is
+    some 300 NumPy operations whatever the number of grains (the README's
+    Speed section).  ``from_scene`` builds one from the result format's
+    ``Scene`` and ``State``.
+
+    What is measured of a state (energies, observables, the energy check) is
+    asked of one scene's ``view(s)``, a ``StateMeasures``; a Simulation of one
+    scene answers those measures itself (``sim.kinetic_energy()`` is
+    ``sim.view().kinetic_energy()``), and one of several refuses them.
 
     Parameters
     ----------
@@ -2153,31 +2292,32 @@ class Simulation(StateMeasures):
     r : (n,) radii, m.  rho : density, kg/m^3 (scalar or (n,)).  All copied.
     segments : segment records ``[[p1, p2], [vx, vy]]`` (their velocities
         unused) or their ends, an (nseg, 2, 2) array, m.
-    param : ``[[kn, gn], [kt, gt, mu]]``.  dt : time step, s.
-    gravity : (2,), m/s^2.  omega_wall : the boundary's angular velocity
-        about the origin, rad/s (segment velocities as set_angular_velocity).
+    param : the contact law, a ``ContactLaw``, or the brief's
+        ``[[kn, gn], [kt, gt, mu]]`` with ``slip_reset``.  dt : time step, s.
+    gravity : (2,), or (K, 2) one row per scene, m/s^2.  omega_wall : the
+        boundary's angular velocity about the origin, rad/s (segment
+        velocities as set_angular_velocity), or (K,) one per scene.
     rotate_boundary : move the segments with the rotation (needed for a
-        boundary without rotational symmetry, such as a mill with lifters).
+        boundary without rotational symmetry, such as a mill with lifters);
+        a bool, or (K,) one per scene.
     skin : neighbour-list skin, m.  Default: adaptive (``adapted_skin``), from
         0.6 mean radii.  The trajectories do not depend on it, to the bit.
     time, step : simulated time (s) and step count of the given state (the
         boundary is ``segments`` turned by omega_wall*time).  history, forces,
         dissipated_energy : for a resumed run, the tangential history
         (``Contacts`` or ``(kind, i, j, dt)``), the forces ``(force, torque)``
-        of the state and what the run had dissipated before it, J/m.
+        of the state and what the run had dissipated before it, J/m (a
+        float, or (K,) one per scene).
     overlap_limit : largest overlap, as a fraction of the smaller radius: a
         start state beyond it is refused, a run that reaches it stopped.
-    slip_reset : the spring's reset when the Coulomb cap acts, "brief" (the
-        brief's, the default) or "spring" (``SLIP_RESETS``: the conventions
-        at the top of the module).
+    slip_reset : with a ``param`` list, the spring's reset when the Coulomb
+        cap acts, "brief" (the brief's, the default) or "spring"
+        (``SLIP_RESETS``: the conventions at the top of the module).
+    scenes : the ``SceneIndex`` of K scenes whose grains and segments these
+        are (only grains and segments of one scene touch), or None: one scene.
     species : (n,) each grain's kind, 0 or 1 (default all 0), read only by
         the mixing observables (``observables``): a grain's radius and
         density are what the dynamics know of it.
-    scene, segment_scene : for an ``Ensemble``, the scene (0 to K-1) of each
-        grain (n,) and segment (nseg,); then omega_wall and rotate_boundary
-        hold one value per scene (K,), gravity one row per scene (K, 2), and
-        wall_work and the walls' power one value per scene.  Only grains and
-        segments of one scene touch.  None: one scene.
 
     Attributes
     ----------
@@ -2187,47 +2327,42 @@ class Simulation(StateMeasures):
         ``body_velocities``; assigning to them copies into those).
     force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
     contact : ``Contacts`` of the current state, grain pairs first.
+    law : the ``ContactLaw``.  scenes : the ``SceneIndex``.
+    gravity (K, 2) m/s^2, omega_wall (K,) rad/s : each scene's.
     boundary, neighbours, checks : the parts above.  time (s), steps, rebuilds
-    (neighbour-list builds), energy0 and wall_work (J/m); law_energy, the
-    tangential law's energy balance since the start (J/m: the work of its
-    force on the slip plus its springs' change; <= 0 for a passive law, > 0
-    what it created: the brief's slip reset), which ``check_energy`` tells
-    apart from a too-large step's creation.
+    (neighbour-list builds).  Per scene (K,), J/m: energy0 (the total energy
+    at the start, with what was dissipated before), wall_work (the walls'
+    work since) and law_energy, the tangential law's energy balance since the
+    start (the work of its force on the slip plus its springs' change; <= 0
+    for a passive law, > 0 what it created: the brief's slip reset), which
+    ``check_energy`` tells apart from a too-large step's creation.
     """
 
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25, step=0,
-                 dissipated_energy=0.0, slip_reset="brief", scene=None, segment_scene=None,
-                 species=None):
+                 dissipated_energy=0.0, slip_reset="brief", scenes=None, species=None):
         x, r = _check_grains(x, r)
         n = len(r)
+        ends = _segment_ends(segments)
+        self.scenes = scenes = _check_scene_index(scenes, n, len(ends))
         self.species = _check_species(species, n)
-        self.scene, segment_scene, scenes = _check_scenes(scene, segment_scene, n,
-                                                          len(_segment_ends(segments)))
         self.x, self.r = x.copy(), r.copy()
         v, w = _check_array("v", v, (n, 2)), _check_array("w", np.reshape(w, -1), (n,))
         self.rho = _check_density(rho, n)
         self.mass = self.rho * np.pi * self.r ** 2
         self.inertia = 0.5 * self.mass * self.r ** 2
-        self.kn, self.gn, self.kt, self.gt, self.mu = check_param(param)
-        self.slip_reset = _check_choice("slip_reset", slip_reset, SLIP_RESETS)
+        self.law = ContactLaw.from_param(param, slip_reset)
         self.dt = _check_time_step(dt)
-        if scenes is None:
-            self.gravity = _check_array("gravity", gravity, (2,))
-            self.omega_wall = _check_setting("omega_wall", omega_wall)
-        else:  # per scene, and gravity as rows of the grains
-            self.gravity = _check_array("gravity", gravity, (scenes, 2)).take(self.scene, 0)
-            self.omega_wall = np.array([_check_setting(f"omega_wall[{s}]", value) for s, value
-                                        in enumerate(np.broadcast_to(omega_wall, scenes))])
-            rotate_boundary = np.broadcast_to(rotate_boundary, scenes)
-        self._kick_terms = _kick_terms(self.mass, self.inertia, self.gravity)
+        self.gravity = _per_scene("gravity", gravity, (2,), scenes.count)
+        self.omega_wall = _per_scene("omega_wall", omega_wall, (), scenes.count)
+        rotate_boundary = np.broadcast_to(rotate_boundary, (scenes.count,))
+        self._kick_terms = _kick_terms(self.mass, self.inertia, scenes.spread(self.gravity))
         self.time = _check_setting("time", time)
         self.steps = _check_count("step", step)
-        self.boundary = Boundary(segments, self.omega_wall, rotate_boundary, self.time,
-                                 segment_scene)
+        self.boundary = Boundary(ends, self.omega_wall, rotate_boundary, self.time, scenes)
         limit = _check_setting("overlap_limit", overlap_limit, positive=True)
-        self.checks = StepChecks(self.r, limit, self.boundary.inside_side, self.kn)
+        self.checks = StepChecks(self.r, limit, self.boundary.inside_side, self.law.kn)
         # The velocities and spins of every body, the grains then the segments
         # (which do not spin), with the bodies' radii (0 for a segment): a
         # contact's two partners are two rows of them, whatever their kind
@@ -2235,15 +2370,14 @@ class Simulation(StateMeasures):
         self._velocities, self._spins = body_velocities(v, w, self.boundary.velocity)
         self._link_views()
         self._radius = np.concatenate([self.r, np.zeros(len(self.boundary.ends))])
-        _check_inside(self.x, self.boundary, self.scene)
+        _check_inside(self.x, self.boundary, scenes)
         mean_radius = float(self.r.mean()) if n else 0.0
         self._skin_range = (None if skin is not None else
                             tuple(radii * mean_radius for radii in SKIN_RADII))
         self.skin = _check_setting("skin", self._skin_range[0] if skin is None else skin,
                                    low=0.0)
-        self.rebuilds, self.wall_work = 0, (0.0 if scenes is None else np.zeros(scenes))
-        self.law_energy = 0.0 if scenes is None else np.zeros(scenes)
-        self._scenes = scenes
+        self.rebuilds = 0
+        self.wall_work, self.law_energy = np.zeros(scenes.count), np.zeros(scenes.count)
         _check_wall_step(self.boundary, self.dt, self.checks.rmin if n else None)
         if history is not None:
             history = _check_history(history, n, len(self.boundary.ends))
@@ -2251,28 +2385,27 @@ class Simulation(StateMeasures):
         self._build_neighbours(history)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
-        start = self._contact_forces(commit=False)
-        self.contact, self.force, self.torque = start.contact, start.force, start.torque
-        self.checks.start(self.contact)
+        initial = self._contact_forces(commit=False)
+        self.contact, self.force, self.torque = initial.contact, initial.force, initial.torque
+        self.checks.initial(self.contact)
         if forces is not None:
             self.force = _check_array("forces[0]", forces[0], (n, 2))
             self.torque = _check_array("forces[1]", np.reshape(forces[1], -1), (n,))
-        dissipated = _check_setting("dissipated_energy", dissipated_energy)
-        self.energy0 = self.total_energy() + dissipated
-        self._wall_power = start.wall_power
+        dissipated = _per_scene("dissipated_energy", dissipated_energy, (), scenes.count)
+        self.energy0 = np.array([self.view(s).total_energy() for s in range(scenes.count)])
+        self.energy0 += dissipated
+        self._wall_power = initial.wall_power
 
     @classmethod
     def from_scene(cls, scene, state, **options):
         """The Simulation of a ``Scene`` (or a meta dict) in a ``State``
         (``options``: skin, overlap_limit)."""
-        kn, gn, kt, gt, mu = scene["param"]
         return cls(state.x, state.v, state.w, scene["radius"], grain_densities(scene),
-                   scene["segments"], [[kn, gn], [kt, gt, mu]], float(scene["dt"]),
+                   scene["segments"], ContactLaw.of_scene(scene), float(scene["dt"]),
                    gravity=scene["gravity"], omega_wall=float(scene["omega"]),
                    rotate_boundary=bool(scene["rotate_boundary"]), time=state.time,
                    step=state.step, history=state.history, forces=state.forces,
-                   dissipated_energy=state.dissipated_energy,
-                   slip_reset=_law_choice(scene, "slip_reset"), species=species_of(scene)[0],
+                   dissipated_energy=state.dissipated_energy, species=species_of(scene)[0],
                    **options)
 
     # The grains' velocities and spins, as views of the tables the step
@@ -2303,7 +2436,8 @@ class Simulation(StateMeasures):
                              doc="largest overlap allowed, of the smaller radius.")
 
     # The boundary's arrays, under the names the brief's functions use.
-    rotate_boundary = property(lambda self: self.boundary.rotates)
+    rotate_boundary = property(lambda self: self.boundary.rotates,
+                               doc="whether any segment turns.")
     ends = property(lambda self: self.boundary.ends,
                     doc="(nseg, 2, 2) the segments now, m.")
     seg_velocity = property(lambda self: self.boundary.velocity,
@@ -2314,13 +2448,12 @@ class Simulation(StateMeasures):
         """Advance ``nsteps`` steps of velocity Verlet.
 
         With ``brief_api`` the brief's list functions (``detect_contacts``,
-        ``solve_contacts``, through ``ListStepper``) move the grains instead
-        of the fast path: the same state, bookkeeping and checks, many times
-        slower; the reference the fast path is tested against.
+        ``solve_contacts``, through ``ListStepper``) move the grains of its
+        one scene instead of the fast path: the same state, bookkeeping and
+        checks, many times slower; the reference the fast path is tested
+        against.
         """
         if brief_api:
-            if self.scene is not None:
-                raise ValueError("brief_api: the list API steps one scene, not an ensemble")
             self._lists = self._lists or ListStepper(self)
             self._lists.step(int(nsteps))
             return
@@ -2330,19 +2463,19 @@ class Simulation(StateMeasures):
             self._lists = None
         h, dt, x, v, w = 0.5 * self.dt, self.dt, self.x, self._velocity, self._spin
         inv_mass, inv_inertia, gravity = self._kick_terms
-        buffer, spin_buffer, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
+        scratch, spin_scratch, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
         speed_check, boundary = self.checks.speed, self.boundary
         for _ in range(int(nsteps)):
-            _kick(v, self.force, inv_mass, gravity, h, buffer)                  # kick
-            _kick(w, self.torque, inv_inertia, None, h, spin_buffer)
+            _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
+            _kick(w, self.torque, inv_inertia, None, h, spin_scratch)
             x += np.multiply(v, dt, out=drift)                                  # drift
             self.advance_clock()                                                # boundary
             self.neighbours.moved_by(speed_check(v, dt, self.steps, self.time, drift))
             if self.neighbours.needs_rebuild(x, boundary, self.time):
                 self._build_neighbours(self.contact)
-            self.take(self._contact_forces())                                   # forces
-            _kick(v, self.force, inv_mass, gravity, h, buffer)                  # kick
-            _kick(w, self.torque, inv_inertia, None, h, spin_buffer)
+            self.accept(self._contact_forces())                                 # forces
+            _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
+            _kick(w, self.torque, inv_inertia, None, h, spin_scratch)
 
     def advance_clock(self):
         """One step on: the time, the step count and the boundary."""
@@ -2350,13 +2483,17 @@ class Simulation(StateMeasures):
         self.steps += 1
         self.boundary.turn_to(self.time)
 
-    def take(self, forces):
+    def accept(self, forces):
         """Make a step's ``StepForces`` the current state's, after checking
         them, and add the walls' work over the step (trapezoidal rule)."""
         self.contact, self.force, self.torque = forces.contact, forces.force, forces.torque
-        self.checks.contacts(forces, self.dt, self.steps, self.time, self.contact_time)
+        self.checks.contacts(forces, self.dt, self.steps, self.time, self._contact_time)
         self.wall_work += 0.5 * self.dt * (self._wall_power + forces.wall_power)
         self._wall_power = forces.wall_power
+
+    def _contact_time(self):
+        """``contact_time`` over every grain (for the checks' messages)."""
+        return _fastest_contact_time(self.law.kn, self.mass, self.v)
 
     # -- neighbour list and forces -----------------------------------------
     def _build_neighbours(self, history=None):
@@ -2364,7 +2501,7 @@ class Simulation(StateMeasures):
             self.skin = adapted_skin(self.skin, self._skin_range,
                                      self.steps - self.neighbours.step_built)
         self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
-                                        history, self.steps, self.scene)
+                                        self.scenes, history, self.steps)
         self.rebuilds += 1
 
     def history(self):
@@ -2374,9 +2511,9 @@ class Simulation(StateMeasures):
 
     def _contact_forces(self, commit=True):
         """The ``StepForces`` of the current positions; ``commit`` stores the
-        advanced tangential displacements (the start state's forces do not
-        advance them)."""
-        nl = self.neighbours
+        advanced tangential displacements and counts the tangential law's
+        energy balance (the start state's forces do neither)."""
+        nl, law = self.neighbours, self.law
         candidate_axes = nl.wall_axes(self.boundary)
         rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g, candidate_axes,
                                                  nl.radius_sum, nl.corners)
@@ -2384,24 +2521,17 @@ class Simulation(StateMeasures):
         displacement = nl.displacement.take(rows)
         if commit:
             nl.carry_wall_history(self.contact, self.boundary.vertex, rows[ng:], a[ng:], b[ng:],
-                                normal[ng:], displacement, ng)
+                                  normal[ng:], displacement, ng)
         u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
             a, partner, normal, dn, self._velocities, self._spins, self._radius)
-        # An ensemble's per-scene sums need each contact's scene (its grain's).
-        scene = None if self._scenes is None else self.scene.take(a)
-        # The tangential law's energy balance, counted at each committed step:
-        # the energy check tells from it whether the law or the step created
-        # energy (``check_energy``).
-        counted = False
-        if commit:
-            counted = True if scene is None else (scene, self._scenes)
-        fn, ft, advanced, *balance = hertz_kelvin_voigt_coulomb(
-            -dn, displacement, u_n, u_t, self.kn, self.gn, self.kt, self.gt, self.mu,
-            self.dt, self.slip_reset, energy_balance=counted)
-        if balance:
-            self.law_energy += balance[0]
+        fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, law,
+                                                      self.dt)
         wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
         if commit:
+            # The energy check tells from this balance whether the law or the
+            # step created energy (``check_energy``).
+            self.law_energy += self.scenes.sum_by_scene(tangential_energy_balance(
+                ft, u_t, self.dt, law.kt, displacement, advanced), a)
             displacement = advanced
             nl.keep_displacements(rows, displacement)
         force = wrench[:2].T
@@ -2410,14 +2540,32 @@ class Simulation(StateMeasures):
         if self.boundary.inside_side is not None and ng < len(rows):
             walls = rows[ng:] - nl.grain_pairs  # the candidates' axes, at the wall contacts
             axes = candidate_axes[2].take(walls), candidate_axes[3].take(walls)
-        power = 0.0 if self._scenes is None else np.zeros(self._scenes)
+        power = np.zeros(self.scenes.count)
         if self.boundary.moves:  # (the partners of the wall contacts are their segments)
-            power = wall_power(force[ng:], velocity_b[ng:],
-                               None if scene is None else (scene[ng:], self._scenes))
+            power = wall_power(force[ng:], velocity_b[ng:], self.scenes, a[ng:])
         return StepForces(contact, *sum_wrenches(len(self.r), a, wrench, b[:ng], torque_j),
                           ng, axes, power)
 
     # -- views -------------------------------------------------------------
+    def view(self, s=None, rebuilds=None):
+        """Scene ``s`` (0 to K-1; None: the one scene) as it is now: a
+        ``SceneView``, its state copied and numbered as the scene alone
+        numbers it, with its measures."""
+        if s is None:
+            s = self.scenes.single("sim.view()")
+        return SceneView(self, s, rebuilds)
+
+    def ledger(self, s):
+        """Scene s's ``EnergyLedger``: what a run that goes on carries over."""
+        return EnergyLedger(float(self.energy0[s]), float(self.wall_work[s]),
+                            float(self._wall_power[s]), float(self.law_energy[s]))
+
+    def carry_ledger(self, s, ledger):
+        """Go on with scene s's energy bookkeeping from ``ledger`` (an
+        ``EnergyLedger`` of the run it continues)."""
+        (self.energy0[s], self.wall_work[s], self._wall_power[s],
+         self.law_energy[s]) = ledger
+
     def contacts(self):
         """The current contacts as the brief's list records."""
         c = self.contact
@@ -2428,33 +2576,82 @@ class Simulation(StateMeasures):
         return self.boundary.records()
 
 
+def _one_scene_measure(name):
+    """``StateMeasures.<name>`` of a Simulation's one scene (its ``view()``)."""
+    def measure(self, *args, **kwargs):
+        return getattr(self.view(), name)(*args, **kwargs)
+    measure.__name__ = measure.__qualname__ = name
+    measure.__doc__ = (f"``StateMeasures.{name}`` of the one scene (``view().{name}``); a "
+                       f"Simulation of several scenes asks each scene's ``view(s)``.")
+    return measure
+
+
+for _name in StateMeasures.MEASURES:
+    setattr(Simulation, _name, _one_scene_measure(_name))
+del _name
+
+
+class SceneView(StateMeasures):
+    """Scene s of a ``Simulation`` as it is now: its grains, segments and
+    contacts copied out and numbered as the scene alone numbers them, with
+    the attributes a ``StateMeasures`` and ``frame_arrays`` read: its
+    energies, observables, energy check and frame are the scene's own.
+
+    Attributes: x, v, w, r, mass, inertia, species, force, torque, contact, ends,
+    gravity (2,), omega_wall, rotate_boundary (whether its segments turn),
+    law, kn, kt, slip_reset, dt, time, steps, energy0, wall_work, law_energy
+    (floats), rebuilds (the Simulation's, or ``rebuilds`` when given).
+    """
+
+    def __init__(self, sim, s, rebuilds=None):
+        scenes = sim.scenes
+        grains, segments = scenes.grains(s), scenes.segments(s)
+        for name in ("x", "v", "w", "r", "mass", "inertia", "force", "torque", "species"):
+            setattr(self, name, getattr(sim, name)[grains].copy())
+        self.contact = scenes.scene_contacts(s, sim.contact)
+        self.ends = sim.ends[segments].copy()
+        self.gravity = sim.gravity[s].copy()
+        self.omega_wall = float(sim.omega_wall[s])
+        self.rotate_boundary = bool(sim.boundary.turning[s])
+        self.law = sim.law
+        self.kn, self.kt, self.slip_reset = sim.law.kn, sim.law.kt, sim.law.slip_reset
+        self.dt, self.time, self.steps = sim.dt, sim.time, sim.steps
+        # (energy0: nan while the Simulation is being made, which asks the
+        # views for their energies)
+        self.energy0 = float(getattr(sim, "energy0", np.full(scenes.count, math.nan))[s])
+        self.wall_work, self.law_energy = float(sim.wall_work[s]), float(sim.law_energy[s])
+        self.rebuilds = sim.rebuilds if rebuilds is None else rebuilds
+
+
 class Ensemble:
     """K independent scenes stepped together, in the arrays of one
-    ``Simulation``, so that a step's fixed cost (some 300 NumPy calls) is
-    paid once for all K: the lever for the small scenes of a sweep or of
-    repeated starts (the README's "Ensembles").
+    ``Simulation`` (its ``SceneIndex``), so that a step's fixed cost (some 300
+    NumPy calls) is paid once for all K: the lever for the small scenes of a
+    sweep or of repeated starts (.readme/ensembles.md), and, with K = 1, a
+    lone run.
 
     Design: a scene index.  Every scene keeps its own coordinates (each mill
     turns about the origin, the scenes lie on top of one another) and the
     neighbour search bins each scene into its own layer of cells
-    (``grain_pairs``' ``scene``), so no grain ever meets a grain or segment
-    of another scene.  Every operation of a step is element-wise per grain or
-    per contact, the contacts keep a lone run's order (sorted by grain) and
-    each grain's forces are summed in that order: a scene moves to the bit as
-    it does alone at the same time step.  Translated copies side by side
-    would have needed no new search, but they round the coordinates
+    (``grain_pairs``' ``scene_of_grain``), so no grain ever meets a grain or
+    segment of another scene.  Every operation of a step is element-wise per
+    grain or per contact, the contacts keep a lone run's order (sorted by
+    grain) and each grain's forces are summed in that order: a scene moves to
+    the bit as it does alone at the same time step.  Translated copies side
+    by side would have needed no new search, but they round the coordinates
     differently and drift apart from the scene alone like round-off.  Only
-    the walls' work is summed per scene in another order (bincount), equal
-    to a lone run's within round-off.
+    the sums over a scene's contacts (the walls' power and the tangential
+    law's balance) are made in another order (``SceneIndex.sum_by_scene``),
+    equal to a lone run's within round-off.
 
     One time step for all: the smallest of the scenes' own ``dt``.  The
-    scenes must share the contact law (``param``) and start at one step and
-    time; the rest (mesh, grains, speed, gravity, turning or not) is each
-    scene's own.  A scene that goes unstable in ``step`` leaves alone (the
-    others go on from where they were, exactly); ``remove`` takes out
-    scenes that have finished.  Each scene's measures (energies, observables,
-    energy check, frames) are those of its ``member``, a ``StateMeasures``
-    that reads as a lone Simulation does, numbered as a lone run numbers.
+    scenes must share the contact law (``param`` and slip reset) and start at
+    one step and time; the rest (mesh, grains, speed, gravity, turning or
+    not) is each scene's own.  A scene that goes unstable in ``step`` leaves
+    alone (the others go on from where they were, exactly); ``remove`` takes
+    out scenes that have finished.  Each scene's measures (energies,
+    observables, energy check, frames) are those of its ``view``, numbered as
+    a lone run numbers.
 
     Parameters
     ----------
@@ -2491,67 +2688,55 @@ class Ensemble:
                                  f"s), scene {keys[0]!r} at step {states[0].step}: the "
                                  f"scenes of an ensemble start at one step")
         self.dt = min(float(s.dt) for s in scenes) if dt is None else _check_time_step(dt)
-        self._options, self._rebuilds_before = options, 0
+        self._options, self._rebuilds_before, self.sim = options, 0, None
         self._build(keys, scenes, states, [None] * len(keys))
 
     @classmethod
-    def _continued(cls, keys, scenes, states, carried, dt, options):
+    def _continued(cls, keys, scenes, states, ledgers, dt, options):
         """The ensemble of scenes that go on from ``states`` (``_build``)."""
         ensemble = cls.__new__(cls)
         ensemble.dt, ensemble._options, ensemble._rebuilds_before = dt, options, 0
-        ensemble._build(keys, scenes, states, carried)
+        ensemble.sim = None
+        ensemble._build(keys, scenes, states, ledgers)
         return ensemble
 
-    def _build(self, keys, scenes, states, carried):
-        """Make the Simulation of ``scenes`` in ``states``; ``carried``: per
-        scene None (a start: energy from the state) or (energy0, wall_work,
-        wall_power, law_energy) of the run it continues."""
-        self.keys, self._scenes = list(keys), dict(zip(keys, scenes))
-        grains = np.array([len(s.radius) for s in scenes])
-        segments = np.array([len(s.segments) for s in scenes])
-        self._grain_start = np.concatenate([[0], np.cumsum(grains)])
-        self._segment_start = np.concatenate([[0], np.cumsum(segments)])
-        history, forces = [], [state.forces for state in states]
-        for s, state in enumerate(states):
-            if state.history is not None:
-                h = _check_history(state.history, grains[s], segments[s])
-                kind, a, b, disp = h.kind, h.i, h.j, h.displacement
-                offset = np.where(kind == GRAIN, self._grain_start[s], self._segment_start[s])
-                history.append((kind, a + self._grain_start[s], b + offset, disp))
-        history = None if not history else tuple(np.concatenate(h) for h in zip(*history))
-        kn, gn, kt, gt, mu = scenes[0].param
+    def _build(self, keys, scenes, states, ledgers):
+        """Make the Simulation of ``scenes`` in ``states``; ``ledgers``: per
+        scene None (a start: its energy from the state) or the
+        ``EnergyLedger`` of the run it continues."""
+        self.keys, self._scene_of_key = list(keys), dict(zip(keys, scenes))
+        index = SceneIndex([len(s.radius) for s in scenes], [len(s.segments) for s in scenes])
+        history = index.joined_history([
+            None if state.history is None else _check_history(
+                state.history, len(scene.radius), len(scene.segments))
+            for scene, state in zip(scenes, states)])
         sim = Simulation(
             np.concatenate([np.reshape(s.x, (-1, 2)) for s in states]),
             np.concatenate([np.reshape(s.v, (-1, 2)) for s in states]),
             np.concatenate([np.reshape(s.w, -1) for s in states]),
             np.concatenate([s.radius for s in scenes]),
             np.concatenate([s.grain_density for s in scenes]),
-            np.concatenate([s.segments for s in scenes]), [[kn, gn], [kt, gt, mu]], self.dt,
-            gravity=np.array([s.gravity for s in scenes], dtype=float),
+            np.concatenate([s.segments for s in scenes]), ContactLaw.of_scene(scenes[0]),
+            self.dt, gravity=np.array([s.gravity for s in scenes], dtype=float),
             omega_wall=[float(s.omega) for s in scenes],
             rotate_boundary=[bool(s.rotate_boundary) for s in scenes],
             time=states[0].time, step=states[0].step, history=history,
-            slip_reset=scenes[0].slip_reset, scene=np.repeat(np.arange(len(scenes)), grains),
-            segment_scene=np.repeat(np.arange(len(scenes)), segments),
-            species=np.concatenate([s.species for s in scenes]), **self._options)
-        for s, given in enumerate(forces):
-            if given is not None:  # (a resumed scene: the forces of its frame)
-                g0, g1 = self._grain_start[s:s + 2]
-                sim.force[g0:g1] = _check_array("forces[0]", given[0], (grains[s], 2))
-                sim.torque[g0:g1] = _check_array("forces[1]", np.reshape(given[1], -1),
-                                                 (grains[s],))
-        if getattr(self, "sim", None) is not None:
+            dissipated_energy=[0.0 if ledger is not None else state.dissipated_energy
+                               for state, ledger in zip(states, ledgers)],
+            scenes=index, species=np.concatenate([s.species for s in scenes]),
+            **self._options)
+        for s, state in enumerate(states):
+            if state.forces is not None:  # (a resumed scene: the forces of its frame)
+                grains = index.grains(s)
+                n = grains.stop - grains.start
+                sim.force[grains] = _check_array("forces[0]", state.forces[0], (n, 2))
+                sim.torque[grains] = _check_array("forces[1]",
+                                                  np.reshape(state.forces[1], -1), (n,))
+            if ledgers[s] is not None:
+                sim.carry_ledger(s, ledgers[s])
+        if self.sim is not None:
             self._rebuilds_before += self.sim.rebuilds
         self.sim = sim
-        self._energy0 = {}
-        for s, (key, state, carry) in enumerate(zip(keys, states, carried)):
-            if carry is None:
-                self._energy0[key] = (self.member(key).total_energy()
-                                      + _check_setting("dissipated_energy",
-                                                       state.dissipated_energy))
-            else:
-                (self._energy0[key], sim.wall_work[s], sim._wall_power[s],
-                 sim.law_energy[s]) = carry
 
     def __len__(self):
         return len(self.keys)
@@ -2561,12 +2746,13 @@ class Ensemble:
     rebuilds = property(lambda self: self._rebuilds_before + self.sim.rebuilds,
                         doc="neighbour-list builds so far, over every Simulation it made.")
 
-    def member(self, key):
-        """Scene ``key`` as it is now: an ``EnsembleMember``."""
-        return EnsembleMember(self, key)
+    def view(self, key):
+        """Scene ``key`` as it is now: a ``SceneView``."""
+        return self.sim.view(self.keys.index(key), self.rebuilds)
 
-    def step(self, nsteps):
-        """Advance every scene ``nsteps`` steps.  A scene that goes unstable
+    def step(self, nsteps, brief_api=False):
+        """Advance every scene ``nsteps`` steps (``brief_api``: through the
+        brief's list functions, one scene only).  A scene that goes unstable
         leaves, and the others go on exactly as they would have without it.
 
         Returns
@@ -2579,11 +2765,11 @@ class Ensemble:
         while self.keys and self.steps < target:
             before = self._snapshot()
             try:
-                self.sim.step(target - self.steps)
+                self.sim.step(target - self.steps, brief_api)
             except InstabilityError as err:
                 if err.grain is None:
                     raise
-                key = self.keys[self._position_of_grain(err.grain)]
+                key = self.keys[self.sim.scenes.scene_of_grain(err.grain)]
                 parts = self._parts(before)
                 failed[key] = err if len(self.keys) == 1 else self._alone(key, parts, target, err)
                 self._rebuild(parts, leaving={key})
@@ -2593,100 +2779,47 @@ class Ensemble:
         """Take the scenes ``keys`` out (finished), the others going on exactly."""
         self._rebuild(self._parts(self._snapshot()), leaving=set(keys))
 
-    def _position_of_grain(self, grain):
-        return int(np.searchsorted(self._grain_start, grain, side="right")) - 1
-
     def _snapshot(self):
         """What every scene goes on from, copied (a few arrays: it is taken
         before every ``step``, and split into scenes only when needed)."""
         sim = self.sim
         return _EnsembleSnapshot(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.force.copy(),
-                                 sim.torque.copy(), sim.contact, sim.wall_work.copy(),
-                                 sim._wall_power.copy(), sim.law_energy.copy(), sim.time,
+                                 sim.torque.copy(), sim.contact,
+                                 [sim.ledger(s) for s in range(len(self.keys))], sim.time,
                                  sim.steps)
 
     def _parts(self, snapshot):
-        """The (key, Scene, State, (energy0, wall_work, wall_power,
-        law_energy)) of each
-        scene of a snapshot, each numbered as the scene alone."""
-        parts = []
+        """The (key, Scene, State, EnergyLedger) of each scene of a snapshot,
+        each numbered as the scene alone."""
+        parts, index = [], self.sim.scenes
         for s, key in enumerate(self.keys):
-            g0, g1 = self._grain_start[s:s + 2]
-            c = self._scene_contacts(s, snapshot.contact)
-            state = State(snapshot.x[g0:g1], snapshot.v[g0:g1], snapshot.w[g0:g1],
+            grains = index.grains(s)
+            c = index.scene_contacts(s, snapshot.contact)
+            state = State(snapshot.x[grains], snapshot.v[grains], snapshot.w[grains],
                           snapshot.time, snapshot.steps, (c.kind, c.i, c.j, c.displacement),
-                          (snapshot.force[g0:g1], snapshot.torque[g0:g1]))
-            parts.append((key, self._scenes[key], state, (
-                self._energy0[key], float(snapshot.wall_work[s]),
-                float(snapshot.wall_power[s]), float(snapshot.law_energy[s]))))
+                          (snapshot.force[grains], snapshot.torque[grains]))
+            parts.append((key, self._scene_of_key[key], state, snapshot.ledgers[s]))
         return parts
-
-    def _scene_contacts(self, s, contact):
-        """The contacts (``Contacts``) of scene s among ``contact``,
-        renumbered as the scene alone numbers its grains and segments: its
-        rows of each block, which keep their order."""
-        c, (g0, g1), k0 = contact, self._grain_start[s:s + 2], self._segment_start[s]
-        first = _first_wall(c)
-        grain_rows = slice(*c.i[:first].searchsorted([g0, g1]))
-        wall_rows = slice(*(first + c.i[first:].searchsorted([g0, g1])))
-        rows = np.r_[grain_rows, wall_rows]
-        kind, i, j = c.kind.take(rows), c.i.take(rows) - g0, c.j.take(rows)
-        j -= np.where(kind == GRAIN, g0, k0)
-        return Contacts(kind, i, j, c.dn.take(rows), c.displacement.take(rows),
-                        _take(c.normal, rows), _take(c.force, rows))
 
     def _rebuild(self, parts, leaving):
         kept = [part for part in parts if part[0] not in leaving]
         if kept:
-            keys, scenes, states, carried = zip(*kept)
-            self._build(keys, scenes, states, carried)
+            keys, scenes, states, ledgers = zip(*kept)
+            self._build(keys, scenes, states, ledgers)
         else:  # (the last Simulation stays, for the time and the counts)
-            self.keys, self._scenes = [], {}
+            self.keys, self._scene_of_key = [], {}
 
     def _alone(self, key, parts, target, err):
         """The error scene ``key`` raises stepped alone from ``parts`` to step
         ``target`` (a lone run's message), or ``err`` if it does not fail."""
-        _, scene, state, carry = next(part for part in parts if part[0] == key)
-        alone = Ensemble._continued([key], [scene], [state], [carry], self.dt, self._options)
+        _, scene, state, ledger = next(part for part in parts if part[0] == key)
+        alone = Ensemble._continued([key], [scene], [state], [ledger], self.dt, self._options)
         failed = alone.step(target - alone.steps)
         return failed.get(key, err)
 
 
 _EnsembleSnapshot = collections.namedtuple(
-    "_EnsembleSnapshot",
-    "x v w force torque contact wall_work wall_power law_energy time steps")
-
-
-class EnsembleMember(StateMeasures):
-    """One scene of an ``Ensemble`` as it is now: its grains, segments and
-    contacts copied out and numbered as the scene alone numbers them, with
-    the attributes a ``StateMeasures`` and ``frame_arrays`` read (those of a
-    lone ``Simulation``): its energies, observables, energy check and frame
-    are the scene's own.
-
-    Attributes: x, v, w, r, mass, inertia, species, force, torque, contact, ends,
-    gravity (2,), omega_wall, kn, kt, dt, time, steps, energy0, wall_work,
-    law_energy, slip_reset, rotate_boundary, rebuilds (the ensemble's);
-    scene (its Scene).
-    """
-
-    def __init__(self, ensemble, key):
-        sim, s = ensemble.sim, ensemble.keys.index(key)
-        g0, g1 = ensemble._grain_start[s:s + 2]
-        k0, k1 = ensemble._segment_start[s:s + 2]
-        self.scene = scene = ensemble._scenes[key]
-        for name in ("x", "v", "w", "r", "mass", "inertia", "force", "torque", "species"):
-            setattr(self, name, getattr(sim, name)[g0:g1].copy())
-        self.contact = ensemble._scene_contacts(s, sim.contact)
-        self.ends = sim.ends[k0:k1].copy()
-        self.gravity = np.array(scene.gravity, dtype=float)
-        self.omega_wall, self.rotate_boundary = float(scene.omega), bool(scene.rotate_boundary)
-        self.kn, self.kt, self.dt = sim.kn, sim.kt, sim.dt
-        self.time, self.steps = sim.time, sim.steps
-        self.energy0 = ensemble._energy0.get(key, math.nan)  # (nan: while it is made)
-        self.wall_work = float(sim.wall_work[s])
-        self.law_energy, self.slip_reset = float(sim.law_energy[s]), sim.slip_reset
-        self.rebuilds = ensemble.rebuilds
+    "_EnsembleSnapshot", "x v w force torque contact ledgers time steps")
 
 
 # ------------------------------------------------------------------ stress ---
@@ -4485,24 +4618,37 @@ def _check_species(species, n):
     return a.astype(np.intp)
 
 
-def _check_scenes(scene, segment_scene, n, nseg):
-    """An ensemble's scene index of its n grains and nseg segments, as int
-    arrays, with the number of scenes K; (None, None, None) for one scene."""
-    if scene is None and segment_scene is None:
-        return None, None, None
-    checked = []
-    for name, value, size in (("scene", scene, n), ("segment_scene", segment_scene, nseg)):
-        if value is None:
-            other = "segment_scene" if size == n else "scene"
-            raise ValueError(f"{name} must be given with {other}")
-        a = np.asarray(value)
-        if a.shape != (size,) or (size and (a.dtype.kind not in "iu" or a.min() < 0)):
-            raise ValueError(f"{name} must be ({size},) integers >= 0 (the scene of each "
-                             f"{'grain' if size == n else 'segment'}), got {a.dtype} shape "
-                             f"{a.shape}")
-        checked.append(a.astype(np.intp))
-    scenes = max(_layers(checked[0]), _layers(checked[1]))
-    return checked[0], checked[1], scenes
+def _check_scene_index(scenes, n, nseg):
+    """The ``SceneIndex`` of a Simulation's n grains and nseg segments
+    (None: one scene), or an error naming the mismatch."""
+    if scenes is None:
+        return SceneIndex.one(n, nseg)
+    if not isinstance(scenes, SceneIndex):
+        raise ValueError(f"scenes must be a SceneIndex (or None for one scene), got "
+                         f"{type(scenes).__name__}")
+    if (scenes.grain_start[-1], scenes.segment_start[-1]) != (n, nseg):
+        raise ValueError(f"scenes: its {scenes.count} scenes hold {scenes.grain_start[-1]} "
+                         f"grains and {scenes.segment_start[-1]} segments, the Simulation "
+                         f"{n} grains and {nseg} segments")
+    return scenes
+
+
+def _per_scene(name, value, shape, count):
+    """A setting of shape ``shape`` for each of ``count`` scenes, as
+    (count, *shape) floats: one value for all, or one per scene (checked
+    finite, naming the scene)."""
+    a = np.asarray(value, dtype=float) if np.ndim(value) else value
+    if np.shape(a) == shape:
+        a = [a] * count
+    if np.shape(a)[:1] != (count,) or np.shape(a)[1:] != shape:
+        raise ValueError(f"{name} must " + (f"have shape {shape}" if shape else "be a number")
+                         + (f" or {(count,) + shape}, one per scene" if count > 1 else "")
+                         + f", got shape {np.shape(value)}")
+    if shape:
+        return np.stack([_check_array(name if count == 1 else f"{name}[{s}]", row, shape)
+                         for s, row in enumerate(a)])
+    return np.array([_check_setting(name if count == 1 else f"{name}[{s}]", row)
+                     for s, row in enumerate(a)])
 
 
 def _check_choice(name, value, choices):
@@ -4524,18 +4670,16 @@ def _check_count(name, value):
     return count
 
 
-def _check_inside(x, boundary, scene=None):
-    """Refuse grains outside a closed boundary, naming the first; ``scene``:
-    the scene of each grain, inside its own scene's walls (``Boundary``)."""
+def _check_inside(x, boundary, scenes):
+    """Refuse grains outside a closed boundary, naming the first: each
+    scene's grains inside its own walls (``SceneIndex`` ``scenes``)."""
     if boundary.inside_side is None or not len(x):
         return
-    if scene is None:
-        inside = points_inside(x, boundary.ends)
-    else:
-        inside = np.zeros(len(x), dtype=bool)
-        for s in np.unique(scene):
-            grains = _indices(scene == s)
-            inside[grains] = points_inside(x[grains], boundary.ends[boundary.scene == s])
+    inside = np.zeros(len(x), dtype=bool)
+    for s in range(scenes.count):
+        grains = scenes.grains(s)
+        if grains.start < grains.stop:
+            inside[grains] = points_inside(x[grains], boundary.ends[scenes.segments(s)])
     outside = _indices(~inside)
     if len(outside):
         g = int(outside[0])

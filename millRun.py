@@ -1054,12 +1054,13 @@ class MillEngine(Engine):
 
     def advance(self, k, step):
         self.sim.step(step - self.sim.steps, brief_api=self.args.brief_api)
+        view = self.sim.view()
         if k > 0:
-            self.sim.check_energy()
-        return self.sim
+            view.check_energy()
+        return view
 
     def state(self):
-        return self.sim
+        return self.sim.view()
 
     def closing(self, done, wall):
         us = 1e6 * wall / max(done * max(len(self.sim.r), 1), 1)
@@ -1236,7 +1237,7 @@ def run_group(members, report, stop):
             k, recording = next_frame[index], recordings[index]
             if recording.plan.steps[k] != target:
                 continue
-            member = ensemble.member(index)
+            member = ensemble.view(index)
             if k > 0:
                 try:
                     member.check_energy()

@@ -76,16 +76,16 @@ def test_pairs_of_scenes_on_top_of_each_other_are_the_brute_force_pairs_within_e
     scene = np.sort(rng.integers(0, scenes, n))
     drum = mill.segment_arrays(mill.set_segments(DRUM))[0]
     ends = np.concatenate([drum * (0.5 + 0.2 * s) for s in range(scenes)])  # three drums
-    segment_scene = np.repeat(np.arange(scenes), len(ends) // scenes)
+    scene_of_segment = np.repeat(np.arange(scenes), len(ends) // scenes)
     reach = 1e-3
     i, j = mill.grain_pairs(x, r, reach, scene)
     d = np.hypot(*(x[:, None] - x[None]).transpose(2, 0, 1))
     close = (d < r[:, None] + r[None] + reach) & (scene[:, None] == scene[None])
     want_i, want_j = np.nonzero(np.triu(close, 1))
     assert list(zip(i, j)) == list(zip(want_i, want_j))  # (sorted by (i, j) both)
-    g, k = mill.wall_pairs(x, r, ends, reach, scene, segment_scene)
+    g, k = mill.wall_pairs(x, r, ends, reach, scene, scene_of_segment)
     all_g, all_k = mill.wall_pairs(x, r, ends, reach)
-    same = scene[all_g] == segment_scene[all_k]
+    same = scene[all_g] == scene_of_segment[all_k]
     assert list(zip(g, k)) == list(zip(all_g[same], all_k[same]))
     assert same.sum() < len(same)  # (other scenes' walls were within reach)
 
@@ -99,7 +99,7 @@ def test_a_scene_in_an_ensemble_moves_to_the_bit_as_it_does_alone(three_scenes):
         ensemble.step(500)
         for key, sim in enumerate(alone):
             sim.step(500)
-            assert_same_state(ensemble.member(key), sim)
+            assert_same_state(ensemble.view(key), sim)
     # They flowed: contacts sliding against the walls, grains moving.
     assert all(len(sim.contact.kind) > len(sim.r) / 2 and sim.kinetic_energy() > 1e-4
                for sim in alone)
@@ -122,16 +122,17 @@ def test_scenes_on_top_of_each_other_never_touch():
         ensemble.step(50)
         c = sim.contact
         grain = c.kind == mill.GRAIN
-        assert (sim.scene[c.i] == np.where(grain, sim.scene[c.j % len(sim.r)],
-                                           sim.boundary.scene[c.j % len(sim.ends)])).all()
+        of_grain, of_segment = sim.scenes.of_grain, sim.scenes.of_segment
+        assert (of_grain[c.i] == np.where(grain, of_grain[c.j % len(sim.r)],
+                                          of_segment[c.j % len(sim.ends)])).all()
         i, j = mill.grain_pairs(sim.x, sim.r)  # every pair in reach, whatever its scene
-        near_other += int((sim.scene[i] != sim.scene[j]).sum())
+        near_other += int((of_grain[i] != of_grain[j]).sum())
     assert near_other > 100  # (the scenes did overlap in space)
     for key, lone in enumerate(alone):
         lone.step(2000)
-        assert_same_state(ensemble.member(key), lone)
+        assert_same_state(ensemble.view(key), lone)
     # The walls 6.3 times faster: some 40 times the kinetic energy.
-    energy = [ensemble.member(k).kinetic_energy() for k in (0, 1)]
+    energy = [ensemble.view(k).kinetic_energy() for k in (0, 1)]
     assert energy[0] > 10 * energy[1], energy
 
 
@@ -153,7 +154,7 @@ def test_an_unstable_scene_leaves_alone_with_the_error_it_raises_alone(three_sce
     without = mill.Ensemble([scenes[0], scenes[2]], [states[0], states[2]], keys=["a", "c"])
     without.step(2000)
     for key in ("a", "c"):
-        assert_same_state(ensemble.member(key), without.member(key))
+        assert_same_state(ensemble.view(key), without.view(key))
 
 
 def test_a_scene_that_leaves_early_leaves_the_others_unchanged(three_scenes):
@@ -167,7 +168,7 @@ def test_a_scene_that_leaves_early_leaves_the_others_unchanged(three_scenes):
     kept.step(1300)
     leaving.step(1300)
     for key in (0, 2):
-        assert_same_state(leaving.member(key), kept.member(key))
+        assert_same_state(leaving.view(key), kept.view(key))
 
 
 def test_an_ensemble_steps_at_the_smallest_time_step_and_refuses_what_cannot_share(
@@ -175,7 +176,7 @@ def test_an_ensemble_steps_at_the_smallest_time_step_and_refuses_what_cannot_sha
     scenes, states = three_scenes
     slower = scenes[0]._replace(dt=2 * scenes[0].dt)
     ensemble = mill.Ensemble([slower, scenes[1]], states[:2])
-    assert ensemble.dt == scenes[1].dt and ensemble.member(0).dt == scenes[1].dt
+    assert ensemble.dt == scenes[1].dt and ensemble.view(0).dt == scenes[1].dt
     other_law = scenes[1]._replace(param=scenes[1].param * np.array([2, 1, 1, 1, 1]))
     with pytest.raises(ValueError, match="scene 1: its contact law param .* differs"):
         mill.Ensemble([scenes[0], other_law], states[:2])

@@ -163,7 +163,7 @@ def reference_grain_in_turning_circle(x, v, w, r, rho, drum, omega, param, dt, s
     velocity Verlet with the brief's law (mill.hertz_kelvin_voigt_coulomb):
     the wall moves as a rigid body (its velocity omega x the surface point),
     lever arms r.  Returns (x, v, w) after each step."""
-    kn, gn, kt, gt, mu = param
+    law = mill.ContactLaw(*param)  # (kn, gn, kt, gt, mu)
     m = rho * np.pi * r * r
     inertia = 0.5 * m * r * r
     x, v, disp = np.array(x, dtype=float), np.array(v, dtype=float), 0.0
@@ -181,8 +181,7 @@ def reference_grain_in_turning_circle(x, v, w, r, rho, drum, omega, param, dt, s
             surface = x * drum / distance
             dv = v - omega * np.array([-surface[1], surface[0]])
             u_n, u_t = dv @ n, dv @ t - r * w
-            fn, ft, disp = mill.hertz_kelvin_voigt_coulomb(overlap, disp, u_n, u_t,
-                                                           kn, gn, kt, gt, mu, dt)
+            fn, ft, disp = mill.hertz_kelvin_voigt_coulomb(overlap, disp, u_n, u_t, law, dt)
             force, torque = fn * n + ft * t, -r * ft
         else:
             disp = 0.0

@@ -294,7 +294,7 @@ def test_a_scene_of_two_species_moves_in_an_ensemble_as_alone():
     ensemble.step(400)
     alone = mill.Simulation.from_scene(scenes[1], made[1][1])
     alone.step(400)
-    member = ensemble.member(1)
+    member = ensemble.view(1)
     np.testing.assert_array_equal(member.x, alone.x)
     np.testing.assert_array_equal(member.species, alone.species)
     assert member.observables() == pytest.approx(alone.observables(), nan_ok=True, rel=0,

@@ -546,7 +546,7 @@ def test_angular_momentum_changes_by_the_motor_and_gravity_torques_step_by_step(
     steps of the lifter mill, to round-off (1e-9 of |dt tau|)."""
     meta, sim, series = scene("slow_mill")
     mass, inertia = sim.mass, sim.inertia
-    gravity = np.asarray(sim.gravity)
+    gravity = sim.view().gravity
 
     def momentum():
         x, v = sim.x, sim.v

@@ -133,7 +133,8 @@ def test_step_checks_stop_a_step_that_hands_them_a_grain_behind_a_wall():
     """The checks read only the value a step hands them: a wall contact whose
     grain lies on the outer side of its segment is a tunnelled grain."""
     segments = polygon_drum(0.05, 16)
-    boundary = mill.Boundary(segments, 0.0, False, 0.0)
+    boundary = mill.Boundary(segments, [0.0], [False], 0.0,
+                             mill.SceneIndex.one(1, len(segments)))
     checks = mill.StepChecks(np.array([1e-3]), 0.25, boundary.inside_side, 1e7)
     k = 0
     ax, ay, abx, aby, _ = mill.segment_axes(boundary.ends[[k]])

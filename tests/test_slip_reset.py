@@ -21,9 +21,10 @@ SLIDE = 0.5  # m/s: gt u_t = 1 N/m, ten times the cap
 def law(displacement, u_t, slip_reset, fn=FN):
     """One step of the tangential law on one contact: (ft, new dt, the law's
     energy balance over the step)."""
-    ft, new, balance = mill.spring_dashpot_coulomb_tangential_force(
-        np.array([displacement]), np.array([u_t]), np.array([fn]), KT, GT, MU, DT,
-        slip_reset, energy_balance=True)
+    old, u_t = np.array([displacement]), np.array([u_t])
+    ft, new = mill.spring_dashpot_coulomb_tangential_force(
+        old, u_t, np.array([fn]), KT, GT, MU, DT, slip_reset)
+    balance = float(mill.tangential_energy_balance(ft, u_t, DT, KT, old, new).sum())
     return float(ft[0]), float(new[0]), balance
 
 
