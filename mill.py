@@ -2659,15 +2659,17 @@ class Ensemble:
         one per scene, all at one time and step.
     keys : a label per scene (default 0 to K-1), kept as scenes leave.
     dt : the time step, s (default: the smallest of the scenes').
+    brief_api : step through the brief's list functions (``Simulation.step``'s
+        ``brief_api``; an ensemble of one scene).
     options : skin, overlap_limit, as for ``Simulation``.
 
     Attributes
     ----------
     keys : the labels of the scenes still in.  sim : the Simulation.
-    dt (s), time (s), steps.  rebuilds : neighbour-list builds so far.
+    dt (s), time (s), steps, brief_api.  rebuilds : neighbour-list builds so far.
     """
 
-    def __init__(self, scenes, states, keys=None, dt=None, **options):
+    def __init__(self, scenes, states, keys=None, dt=None, brief_api=False, **options):
         scenes = [s if isinstance(s, Scene) else Scene.from_meta(s) for s in scenes]
         keys = list(range(len(scenes))) if keys is None else list(keys)
         if not len(scenes) == len(states) == len(keys) or not scenes:
@@ -2687,16 +2689,20 @@ class Ensemble:
                 raise ValueError(f"scene {key!r} is at step {state.step} (t = {state.time} "
                                  f"s), scene {keys[0]!r} at step {states[0].step}: the "
                                  f"scenes of an ensemble start at one step")
+        if brief_api and len(scenes) > 1:
+            raise ValueError(f"the brief's list API steps one scene, got {len(scenes)}: "
+                             f"an ensemble of several steps on the fast path")
         self.dt = min(float(s.dt) for s in scenes) if dt is None else _check_time_step(dt)
-        self._options, self._rebuilds_before, self.sim = options, 0, None
+        self.brief_api, self._options, self._rebuilds_before, self.sim = (
+            bool(brief_api), options, 0, None)
         self._build(keys, scenes, states, [None] * len(keys))
 
     @classmethod
-    def _continued(cls, keys, scenes, states, ledgers, dt, options):
+    def _continued(cls, keys, scenes, states, ledgers, dt, brief_api, options):
         """The ensemble of scenes that go on from ``states`` (``_build``)."""
         ensemble = cls.__new__(cls)
-        ensemble.dt, ensemble._options, ensemble._rebuilds_before = dt, options, 0
-        ensemble.sim = None
+        ensemble.dt, ensemble.brief_api, ensemble._options = dt, brief_api, options
+        ensemble._rebuilds_before, ensemble.sim = 0, None
         ensemble._build(keys, scenes, states, ledgers)
         return ensemble
 
@@ -2750,9 +2756,8 @@ class Ensemble:
         """Scene ``key`` as it is now: a ``SceneView``."""
         return self.sim.view(self.keys.index(key), self.rebuilds)
 
-    def step(self, nsteps, brief_api=False):
-        """Advance every scene ``nsteps`` steps (``brief_api``: through the
-        brief's list functions, one scene only).  A scene that goes unstable
+    def step(self, nsteps):
+        """Advance every scene ``nsteps`` steps.  A scene that goes unstable
         leaves, and the others go on exactly as they would have without it.
 
         Returns
@@ -2765,7 +2770,7 @@ class Ensemble:
         while self.keys and self.steps < target:
             before = self._snapshot()
             try:
-                self.sim.step(target - self.steps, brief_api)
+                self.sim.step(target - self.steps, self.brief_api)
             except InstabilityError as err:
                 if err.grain is None:
                     raise
@@ -2813,7 +2818,8 @@ class Ensemble:
         """The error scene ``key`` raises stepped alone from ``parts`` to step
         ``target`` (a lone run's message), or ``err`` if it does not fail."""
         _, scene, state, ledger = next(part for part in parts if part[0] == key)
-        alone = Ensemble._continued([key], [scene], [state], [ledger], self.dt, self._options)
+        alone = Ensemble._continued([key], [scene], [state], [ledger], self.dt, False,
+                                    self._options)
         failed = alone.step(target - alone.steps)
         return failed.get(key, err)
 

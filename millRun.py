@@ -254,7 +254,7 @@ def parse_args(argv=None):
                                                       in enumerate(parsed["species"])]
     return argparse.Namespace(**{
         **parsed, **{option: given[0] for option, given in values.items()},
-        "values": values, "command": command, "jitter": 0.0, "species": species,
+        "values": values, "command": command, "species": species,
         "mesh": parsed["mesh"] or os.path.join(HERE, DEFAULT_MESH)})
 
 
@@ -376,11 +376,13 @@ def check_options(args):
         raise RunError(f"--seed must be >= 0, got {args.seed}")
 
 
-def build_scene(args, engine_version=mill.UNRECORDED):
+def build_scene(args, engine_version=mill.UNRECORDED, jitter=0.0):
     """The scene of a new run of ``args`` (a mill.Scene: segments, grains,
     parameters and what made it, ``engine_version`` the version of the engine
     that runs it) and its state at the start (mill.State: the grains at rest
-    on a lattice)."""
+    on a lattice, each lattice point moved at random by up to ``jitter``
+    RMAX in x and in y: a start of --repeats, REPEAT_JITTER; or, for two
+    species, the packing's candidates moved when ``jitter`` is not 0)."""
     try:
         segments = mill.set_segments(args.mesh)
     except (OSError, ValueError) as err:
@@ -402,7 +404,6 @@ def build_scene(args, engine_version=mill.UNRECORDED):
         n = args.grains
     if n < 0:
         raise RunError(f"--grains must be >= 0, got {n}")
-    jitter = getattr(args, "jitter", 0.0)
     if len(specs) == 1:
         x = lattice_inside(ends, n, rmax, args.mesh)
         species, r = np.zeros(n, dtype=np.intp), rng.uniform(rmin, rmax, n)
@@ -579,25 +580,28 @@ def frame_steps(meta, last_frame):
     return [frame_step(k, interval, dt) for k in range(last_frame + 1)]
 
 
-def time_step_note(args, meta):
-    """What set the run's time step, for its header: "t_c/NN" (t_c, the
-    contact time of the meta), and the --accuracy preset that chose it.
-    The result format keeps dt and t_c, not the preset: a resumed run names
-    its preset when its dt is that preset's fraction of t_c (as it is when
-    the Hertz time is the shortest time scale, in millRun's default scenes)."""
+def time_step_preset(meta, accuracy, resumed):
+    """The --accuracy preset that chose the run's time step (None: none):
+    ``accuracy`` for a new run.  The result format keeps dt and t_c (the
+    contact time of the meta), not the preset: a ``resumed`` run names its
+    preset when its dt is that preset's fraction of t_c (as it is when the
+    Hertz time is the shortest time scale, in millRun's default scenes)."""
+    if not resumed:
+        return accuracy
     dt, tc = float(meta["dt"]), float(meta["contact_time"])
-    note = f"t_c/{tc / dt:.0f}"
-    if args.resume:
-        name = next((name for name, preset in ACCURACY.items()
-                     if math.isclose(tc / dt, preset.steps, rel_tol=1e-9)), None)
-        if args.accuracy is not None and name != args.accuracy:
-            print(f"warning: --resume keeps the run's time step, dt = {dt:.3g} s ({note}); "
-                  f"--accuracy {args.accuracy} is not used", file=sys.stderr)
-    else:
-        name = args.accuracy
-    if name is not None:
-        note += f", --accuracy {name}: {ACCURACY[name].note}"
-    return note
+    name = next((name for name, preset in ACCURACY.items()
+                 if math.isclose(tc / dt, preset.steps, rel_tol=1e-9)), None)
+    if accuracy is not None and name != accuracy:
+        print(f"warning: --resume keeps the run's time step, dt = {dt:.3g} s (t_c/"
+              f"{tc / dt:.0f}); --accuracy {accuracy} is not used", file=sys.stderr)
+    return name
+
+
+def time_step_note(meta, preset):
+    """What set the run's time step, for its header: "t_c/NN" and the
+    --accuracy ``preset`` that chose it (time_step_preset)."""
+    note = f"t_c/{float(meta['contact_time']) / float(meta['dt']):.0f}"
+    return note if preset is None else f"{note}, --accuracy {preset}: {ACCURACY[preset].note}"
 
 
 def check_time_step(dt, tc, force):
@@ -694,219 +698,270 @@ def lowest_clear_points(points, ends, n, clearance):
 
 # ---------------------------------------------------------------------- run ---
 #
-# One driver for both engines: ``run`` computes a run's plan once (RunPlan:
-# its folder, scene, the step of each frame, the frame it starts from), and
-# each engine is a small class behind one interface (Engine).  The driver
-# writes the frames (mill.frame_arrays), prints the progress, stops at
-# Ctrl-C or ``stop()`` between frames, says which frames are valid when a run
-# fails, and writes the summary (mill.run_summary).
+# A run is planned before any engine sees it: its RunPlan (folder, scene,
+# start state, the step of each frame, the few settings its recording needs)
+# is made once by ``plan_run``, for a new run, a resumed one or a run of a
+# sweep.  An engine (MillEngine, LammpsEngine, LammpsCollector) steps the
+# runs of its plans through a stepper, and ``drive`` is the one loop for
+# them all: it steps the stepper to the next frame of the runs still in,
+# checks each frame's energy (one rule), writes it with the run's Recording,
+# lets a run that failed leave with its error (one failure path), closes a
+# run that reached its last frame, and at Ctrl-C or ``stop()`` closes the
+# others (one stop path).  A lone run and a sweep's group of runs
+# (``run_group``) call it alike.
 
 def main(argv=None):
     try:
         args = parse_args(argv)
-        plan = sweep_plan(args)
-        if plan is None:
+        runs = sweep_runs(args)
+        if runs is None:
             return run(args)
-        return sweep(args, plan)
+        return sweep(args, runs)
     except RunError as err:
         print(f"millRun: error: {err}", file=sys.stderr)
         return 2
 
 
-class FrameError(RunError):
-    """An engine could not reach its next frame; the driver adds which frames
-    on disk are valid."""
+RunPlan = collections.namedtuple(
+    "RunPlan", "folder scene state steps first_frame existing own_dt length_option seed_note "
+               "preset stress quiet")
+RunPlan.__doc__ = """A run, planned: its result ``folder``; its ``scene``
+(mill.Scene) and ``state`` (mill.State) to go on from; ``steps``, the step of
+each frame 0 to the last (frame_steps); ``first_frame``, the frame it writes
+first (0, or the one after the last on disk for --resume); ``existing``,
+whether its folder holds the run already (--resume, --collect: kept, but
+for its summary; else cleared, its meta.npz written); ``own_dt``, its scene's
+own time step (s; an ensemble steps at the smallest of its runs'); and what
+its recording says and writes: ``length_option`` (the option that gave its
+length, for the resume hint), ``seed_note`` (the header's words on its
+start), ``preset`` (the --accuracy preset of its time step, time_step_preset),
+``stress`` (write the stress field)
+and ``quiet`` (no progress line)."""
 
 
-RunPlan = collections.namedtuple("RunPlan", "folder scene steps first_frame")
-RunPlan.__doc__ = """A run's plan: its result ``folder``, its ``scene``
-(mill.Scene), ``steps`` (the step of each frame 0 to the last, frame_steps)
-and ``first_frame``, the frame it writes first (0, or the one after the last
-on disk for --resume)."""
-
-
-def plan_run(args, scene, first_frame):
-    """The RunPlan of a run of ``args`` in ``scene`` from ``first_frame``: it
-    ends on a frame, its length rounded to a whole number of frame intervals
-    (exactly --frames of them for a new run)."""
+def plan_run(args, resume, engine_version, jitter=0.0):
+    """The RunPlan of the run of ``args`` in args.out: with ``resume``, from
+    the last readable frame there (load_for_resume); else a new run, its scene
+    built (build_scene) for the engine of ``engine_version``, its lattice moved
+    by ``jitter`` (a start of --repeats).  It ends on a frame, its length
+    rounded to a whole number of frame intervals (exactly --frames of them
+    for a new run)."""
+    if resume:
+        scene, state, first_frame = load_for_resume(args.out)
+        if args.slip_reset != scene.slip_reset:
+            print(f"warning: --resume keeps the run's slip reset, {scene.slip_reset}; "
+                  f"--slip-reset {args.slip_reset} is not used", file=sys.stderr)
+    else:
+        scene, state = build_scene(args, engine_version=engine_version, jitter=jitter)
+        first_frame = 0
     length = run_length(args, float(scene.omega))
     last_frame = max(1, int(round(length / float(scene.frame_interval))))
-    return RunPlan(args.out, scene, frame_steps(scene, last_frame), first_frame)
+    moved = (f"a lattice jitter of {jitter:.0%} of RMAX" if len(scene.species_spec) == 1
+             else "the packing's candidates moved at random")
+    return RunPlan(args.out, scene, state, frame_steps(scene, last_frame), first_frame, resume,
+                   float(scene.dt), length_option(args),
+                   f", start seed {args.seed} (radii and {moved})" if jitter else "",
+                   time_step_preset(scene, args.accuracy, resume), not args.no_stress,
+                   args.quiet)
 
 
-class Engine:
-    """The interface of an engine, which ``run`` drives; what an engine does
-    not need is left as these do-nothing defaults.
-
-    plan()            the RunPlan: the scene built (or read back), the folder
-                      ready, meta.npz written
-    describe(plan)    how it runs, for the header line
-    prepared()        --prepare: what to do with the files written
-    start()           before the first frame
-    advance(k, step)  to frame k, at ``step``: the state to write (a
-                      mill.StateMeasures), or FrameError saying why not
-    finish()          after the last frame
-    stop()            always, at the end, whatever happened
-    interrupt()       at Ctrl-C, from the signal handler
-    state()           the state reached (None before the first frame)
-    closing(done, wall)  the closing line's words: (what ran, what else to say)
-    resume_hint       what an interrupted run prints to go on
-    """
-
-    resume_hint = ""
-
-    def start(self):
-        pass
-
-    def finish(self):
-        pass
-
-    def stop(self):
-        pass
-
-    def interrupt(self):
-        pass
+def at_time_step(plan, dt):
+    """A new run's plan stepped at ``dt`` (s), its ensemble's time step: its
+    scene's dt (as meta.npz records it) and its frames' steps; the plan of a
+    resumed run (which keeps its own) as it is."""
+    if plan.existing or dt == plan.own_dt:
+        return plan
+    scene = plan.scene._replace(dt=dt)
+    return plan._replace(scene=scene, steps=frame_steps(scene, len(plan.steps) - 1))
 
 
 def engine_of(args):
-    """The engine that runs ``args``."""
+    """The engine class of ``args`` (its ``plan(args, resume, jitter)`` and
+    its constructor ``(plans, args)``)."""
     if args.engine == "lammps":
-        return LammpsCollector(args) if args.collect else LammpsEngine(args)
-    return MillEngine(args)
+        return LammpsCollector if args.collect else LammpsEngine
+    return MillEngine
 
 
-def run(args, progress=None, stop=None):
+def run(args):
     """Run one scene (``args`` with one speed and one fill) into args.out.
-
-    ``progress(steps, total_steps)``, if given, is called after each frame
-    instead of printing the progress line; ``stop()``, if given, is asked
-    after each frame whether to end the run as Ctrl-C would (and then
-    Ctrl-C is left to the caller).  Returns the exit status: 0, or 130 when
-    stopped."""
+    Ctrl-C ends it at its next frame (frames on disk stay complete).
+    Returns the exit status: 0, 2 when it failed (its error printed) or
+    130 when stopped."""
     check_engine_options(args)
     check_options(args)
-    engine = engine_of(args)
-    recording = Recording(args, engine, engine.plan(), progress=progress)
-    recording.header()
-    if args.prepare:
-        engine.prepared()
-        return 0
-
-    interrupted = {"now": False}
+    kind = engine_of(args)
+    plan = kind.plan(args, args.resume)
+    engine = kind({0: plan}, args)
+    recording = Recording(plan, engine)
+    interrupted = []
 
     def interrupt(signum, frame):
-        interrupted["now"] = True
+        interrupted.append(signum)
         engine.interrupt()
-
-    def stopped():
-        return interrupted["now"] or (stop is not None and stop())
-
-    previous = signal.signal(signal.SIGINT, interrupt) if stop is None else None
+    previous = signal.signal(signal.SIGINT, interrupt)
     try:
-        engine.start()
-        for k in recording.frames():
-            if k > 0 and stopped():
-                break
-            try:
-                state = engine.advance(k, recording.plan.steps[k])
-            except (FrameError, mill.InstabilityError) as err:
-                if stopped():  # (Ctrl-C stopped the engine on its way)
-                    break
-                recording.fail(err)
-            recording.write(k, state)
-        if not stopped():
-            engine.finish()
+        recording.open()
+        if args.prepare:
+            recording.print(engine.prepared(plan))
+            return 0
+        drive({0: recording}, engine.stepper, lambda: bool(interrupted))
     finally:
-        engine.stop()
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-    return recording.close(stopped())
+        engine.close()
+        signal.signal(signal.SIGINT, previous)
+    return recording.status
+
+
+def drive(recordings, stepper, stop):
+    """Step the runs of ``recordings`` {key: Recording} through ``stepper``
+    until each has ended, each by its own frames.
+
+    ``stepper``: keys (the runs still in), steps, ``step(nsteps)`` -> {key:
+    error} of the runs that failed on the way (they leave; the others go
+    on), ``view(key)`` (the state of a run, a mill.StateMeasures), and
+    ``remove(keys)``: a mill.Ensemble, or an engine's stepper of the same
+    interface.  ``stop()`` is asked before every step but the first: true,
+    every run still in ends as Ctrl-C ends it.  Each Recording keeps its
+    run's exit status."""
+    due = {key: recording.plan.first_frame for key, recording in recordings.items()}
+    running = set(recordings)
+    began, grain_steps, rate, first = clock.perf_counter(), 0, math.nan, True
+    while stepper.keys and not (not first and stop()):
+        first = False
+        keys = stepper.keys
+        target = min(recordings[key].plan.steps[due[key]] for key in keys)
+        grains, before = sum(len(recordings[key].plan.scene.radius) for key in keys), stepper.steps
+        failures = stepper.step(target - before)
+        grain_steps += grains * (stepper.steps - before)
+        rate = 1e6 * (clock.perf_counter() - began) / max(grain_steps, 1)
+        if failures and stop():   # (Ctrl-C stopped the engine on its way)
+            break
+        leaving = []
+        for key, err in failures.items():
+            recordings[key].fail(err)
+        for key in stepper.keys:
+            recording, k = recordings[key], due[key]
+            if recording.plan.steps[k] != target:
+                continue
+            view = stepper.view(key)
+            try:
+                if k > 0:
+                    view.check_energy()
+            except mill.InstabilityError as err:
+                recording.fail(err)
+                leaving.append(key)
+                continue
+            recording.write(k, view)
+            due[key] = k + 1
+            if due[key] == len(recording.plan.steps):
+                leaving.append(key)
+        if leaving:
+            stepper.remove(leaving)
+        running -= set(failures) | set(leaving)
+        for key in leaving:
+            if recordings[key].status is None:
+                recordings[key].close(False, rate)
+    for key in sorted(running, key=list(recordings).index):   # stopped
+        recordings[key].close(True, rate)
 
 
 class Recording:
-    """What a run writes and prints, whichever driver steps it (``run``, or
-    ``run_ensemble`` for the runs of an ensemble): the header line, the
-    frames (mill.frame_arrays), the progress, the closing line and the
-    summary (mill.run_summary); lines go to ``out`` (default stdout), the
-    progress line to stderr unless ``progress(steps, total_steps)`` is given.
+    """What a run writes and prints, whichever engine steps it: its folder
+    made ready (``open``: a new run's cleared and its meta.npz written), the
+    header line, the frames (mill.frame_arrays), the progress, the closing
+    line and the summary (mill.run_summary), or its error.  Lines go to
+    ``out`` (default stdout), errors to ``err`` (default stderr), the
+    progress line to stderr unless ``progress(steps, total_steps)`` is
+    given; ``ended(status, message)``, if given, hears how the run ended.
 
-    engine : the run's Engine (its describe, state, closing, resume_hint).
-    plan : its RunPlan.  written : the last frame written (-1: none).
+    plan : the run's RunPlan.  engine : the engine that steps it (its words:
+    describe, closing, resume_hint).  written : the last frame written (-1:
+    none).  status : None while it runs; then 0, 2 (failed; ``message``
+    says why) or 130 (stopped).
     """
 
-    def __init__(self, args, engine, plan, out=None, progress=None):
-        self.args, self.engine, self.plan = args, engine, plan
-        self.out, self.progress = out, progress
-        self.written = plan.first_frame - 1
+    def __init__(self, plan, engine, out=None, err=None, progress=None, ended=None):
+        self.plan, self.engine = plan, engine
+        self.out, self.err, self.progress, self.ended = out, err, progress, ended
+        self.written, self.view = plan.first_frame - 1, None
         self.first_step = plan.steps[self.written] if self.written >= 0 else 0
+        self.status = self.message = None
         self.cost = {"observables": 0.0}
-        self.start = self.last_print = clock.perf_counter()
+        self.began = self.last_print = clock.perf_counter()
 
     def print(self, *lines):
         for line in lines:
             print(line, file=self.out or sys.stdout)
 
-    def header(self):
-        scene, steps, args = self.plan.scene, self.plan.steps, self.args
-        jitter = getattr(args, "jitter", 0.0)
-        moved = (f"a lattice jitter of {jitter:.0%} of RMAX" if len(scene.species_spec) == 1
-                 else "the packing's candidates moved at random")
-        start = f", start seed {args.seed} (radii and {moved})" if jitter else ""
+    def open(self):
+        """Make the folder ready (a resumed run's loses only its summary: it
+        is not finished while frames are added) and print the header."""
+        plan = self.plan
+        if plan.existing:
+            remove_summary(plan.folder)
+        else:
+            new_result_folder(plan.folder)
+            mill.write_meta(plan.folder, plan.scene)
+        scene, steps = plan.scene, plan.steps
         self.print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
                    f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
-                   f"({time_step_note(args, scene)}), slip reset {scene.slip_reset}, "
+                   f"({time_step_note(scene, plan.preset)}), slip reset {scene.slip_reset}, "
                    f"{steps[-1]} steps, frames 0 to {len(steps) - 1} every "
-                   f"{float(scene.frame_interval):.3g} s{start}{species_note(scene)}, "
-                   f"{self.engine.describe(self.plan)}")
+                   f"{float(scene.frame_interval):.3g} s{plan.seed_note}{species_note(scene)}, "
+                   f"{self.engine.describe(plan)}")
 
-    def frames(self):
-        """The numbers of the frames still to write."""
-        return range(self.plan.first_frame, len(self.plan.steps))
-
-    def fail(self, err):
-        """A run that cannot reach its next frame: RunError, with the valid frames."""
-        raise RunError(f"{err}. {valid_frames(self.plan.folder, self.written)}") from None
-
-    def write(self, k, state):
-        """Write frame k of ``state`` (a mill.StateMeasures) and show the progress."""
+    def write(self, k, view):
+        """Write frame k of ``view`` (a mill.StateMeasures) and show the progress."""
         began = clock.perf_counter()
-        observables = state.observables()
+        observables = view.observables()
         self.cost["observables"] += clock.perf_counter() - began
         mill.write_frame(self.plan.folder, k, mill.frame_arrays(
-            state, self.plan.scene, not self.args.no_stress, observables))
-        self.written = k
+            view, self.plan.scene, self.plan.stress, observables))
+        self.written, self.view = k, view
         now, total = clock.perf_counter(), self.plan.steps[-1]
         if self.progress is not None:
-            self.progress(state.steps, total)
-        elif not self.args.quiet and (now - self.last_print > 1.0 or state.steps == total):
+            self.progress(view.steps, total)
+        elif not self.plan.quiet and (now - self.last_print > 1.0 or view.steps == total):
             self.last_print = now
-            rate = (state.steps - self.first_step) / max(now - self.start, 1e-9)
-            print_progress(state, total, rate)
+            rate = (view.steps - self.first_step) / max(now - self.began, 1e-9)
+            print_progress(view, total, rate)
 
-    def close(self, stopped):
-        """The closing line and, for a run that reached its end, the summary.
-        Returns the exit status: 0, or 130 when ``stopped``."""
-        args, engine, folder, written = self.args, self.engine, self.plan.folder, self.written
-        if not args.quiet and self.progress is None:
+    def fail(self, err):
+        """The run cannot reach its next frame (``err`` says why): its error,
+        with the frames on disk that are valid."""
+        self.end(2, f"{err}. {valid_frames(self.plan.folder, self.written)}")
+
+    def end(self, status, message=None):
+        if message is not None:
+            print(f"millRun: error: {message}", file=self.err or sys.stderr)
+        self.status, self.message = status, message
+        if self.ended is not None:
+            self.ended(status, message)
+
+    def close(self, stopped, rate):
+        """The closing line (``rate``: the engine's us per grain-step, as the
+        driver measured it) and, for a run that reached its end, the summary;
+        the status 0, or 130 when ``stopped``."""
+        plan, engine, folder, written = self.plan, self.engine, self.plan.folder, self.written
+        if not plan.quiet and self.progress is None:
             print(file=sys.stderr)
-        wall = clock.perf_counter() - self.start
-        state = engine.state()
-        if state is None:  # (stopped before its first frame)
+        wall, view = clock.perf_counter() - self.began, self.view
+        if view is None:  # (stopped before its first frame)
             self.print(f"millRun: interrupted. {valid_frames(folder, written)}")
-            return 130
+            return self.end(130)
         if stopped:
-            self.print(f"millRun: interrupted at t = {state.time:.4g} s; frames 0 to {written} "
-                       f"are complete. {engine.resume_hint}")
-        what, extra = engine.closing(state.steps - self.first_step, wall)
-        self.print(f"millRun: {what}, {written + 1} frames in {folder}/; {end_state(state)}"
+            self.print(f"millRun: interrupted at t = {view.time:.4g} s; frames 0 to {written} "
+                       f"are complete. {engine.resume_hint(plan)}")
+        what, extra = engine.closing(view, view.steps - self.first_step, wall, rate)
+        self.print(f"millRun: {what}, {written + 1} frames in {folder}/; {end_state(view)}"
                    f"{extra}.")
         if stopped:
-            return 130
+            return self.end(130)
         began = clock.perf_counter()
         try:
-            mill.write_summary(folder, mill.run_summary(folder, self.plan.scene, written))
+            mill.write_summary(folder, mill.run_summary(folder, plan.scene, written))
         except mill.ResultError as err:
-            raise RunError(str(err)) from None
+            return self.end(2, str(err))
         summary = mill.read_summary(folder)
         cost = self.cost
         cost["summary"] = clock.perf_counter() - began
@@ -916,7 +971,7 @@ class Recording:
                    f"their summary {cost['summary']:.3g} s, "
                    f"{100 * spent / max(wall + cost['summary'], 1e-9):.2g} % of the run; "
                    f"summary in {mill.summary_path(folder)}")
-        return 0
+        self.end(0)
 
 
 def species_note(scene):
@@ -999,13 +1054,17 @@ def valid_frames(folder, last):
             else f"No frame was written to {folder}/.")
 
 
-def new_result_folder(folder):
-    """Make ``folder`` if needed and remove the frames and summary of an
-    earlier run."""
+def make_folder(folder):
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError as err:
         raise RunError(f"--out {folder}: cannot make the folder: {err.strerror}") from None
+
+
+def new_result_folder(folder):
+    """Make ``folder`` if needed and remove the frames and summary of an
+    earlier run."""
+    make_folder(folder)
     for old in mill.list_frames(folder):
         os.remove(old)
     remove_summary(folder)
@@ -1018,54 +1077,63 @@ def remove_summary(folder):
 
 
 # ---------------------------------------------------------- built-in engine ---
+#
+# The built-in engine steps its runs, one or the runs of a sweep's ensemble,
+# as one mill.Ensemble (a lone run is an ensemble of one): each run keeps
+# its own frames, one array program steps them all.  A run that goes
+# unstable leaves with its error and the others go on unchanged; one time
+# step for all, the smallest of the runs' own, which each header shows.
 
-class MillEngine(Engine):
-    """The built-in engine: a mill.Simulation, stepped from frame to frame
-    (the brief's list functions with --brief-api); --resume goes on from
-    the last readable frame of --out."""
+class MillEngine:
+    """The built-in engine of the runs ``plans`` {key: RunPlan} (at one step
+    and one time step), with ``args``' --brief-api: ``stepper``, a
+    mill.Ensemble (stepped by the brief's list API for --brief-api), and the words of its runs'
+    headers and closing lines."""
 
-    def __init__(self, args):
-        self.args = args
-        self.resume_hint = (f"Continue with: python millRun.py --resume --out {args.out} "
-                            f"{length_option(args)}")
-
-    def plan(self):
-        args = self.args
-        if args.resume:
-            scene, state, first_frame = load_for_resume(args.out)
-            remove_summary(args.out)
-            if args.slip_reset != scene.slip_reset:
-                print(f"warning: --resume keeps the run's slip reset, {scene.slip_reset}; "
-                      f"--slip-reset {args.slip_reset} is not used", file=sys.stderr)
-        else:
-            scene, state = build_scene(args, engine_version=mill.__version__)
-            new_result_folder(args.out)
-            mill.write_meta(args.out, scene)
-            first_frame = 0
+    def __init__(self, plans, args):
+        self.size, self.brief_api = len(plans), args.brief_api
         try:
-            self.sim = mill.Simulation.from_scene(scene, state)
+            self.stepper = mill.Ensemble([p.scene for p in plans.values()],
+                                         [p.state for p in plans.values()], keys=list(plans),
+                                         dt=min(float(p.scene.dt) for p in plans.values()),
+                                         brief_api=args.brief_api)
         except ValueError as err:
             raise RunError(str(err)) from None
-        return plan_run(args, scene, first_frame)
+
+    @classmethod
+    def plan(cls, args, resume, jitter=0.0):
+        return plan_run(args, resume, mill.__version__, jitter)
+
+    @classmethod
+    def ensemble_size(cls, args):
+        """The most runs of a sweep one engine steps together."""
+        return 1 if args.brief_api else args.ensemble
 
     def describe(self, plan):
-        return (f"{'turning' if self.sim.rotate_boundary else 'fixed'} segments, "
-                f"{'brief list API' if self.args.brief_api else 'fast path'} -> {plan.folder}/")
+        dt = float(plan.scene.dt)
+        own = ("" if dt == plan.own_dt else
+               f", the smallest time step of its runs (this run's own: {plan.own_dt:.3g} s)")
+        together = f" in an ensemble of {self.size} runs (mill.Ensemble)" if self.size > 1 else ""
+        return (f"{'turning' if plan.scene.rotate_boundary else 'fixed'} segments, "
+                f"{'brief list API' if self.brief_api else 'fast path'}{together}{own} -> "
+                f"{plan.folder}/")
 
-    def advance(self, k, step):
-        self.sim.step(step - self.sim.steps, brief_api=self.args.brief_api)
-        view = self.sim.view()
-        if k > 0:
-            view.check_energy()
-        return view
+    def closing(self, view, done, wall, rate):
+        if self.size == 1:
+            return (f"{done} steps in {wall:.1f} s ({rate:.2f} us per grain-step)",
+                    f", {view.rebuilds} neighbour-list rebuilds")
+        return (f"{done} steps in {wall:.1f} s in an ensemble ({rate:.2f} us per grain-step "
+                f"over its grains)", f", {view.rebuilds} neighbour-list rebuilds of the ensemble")
 
-    def state(self):
-        return self.sim.view()
+    def resume_hint(self, plan):
+        return (f"Continue with: python millRun.py --resume --out {plan.folder} "
+                f"{plan.length_option}")
 
-    def closing(self, done, wall):
-        us = 1e6 * wall / max(done * max(len(self.sim.r), 1), 1)
-        return (f"{done} steps in {wall:.1f} s ({us:.2f} us per grain-step)",
-                f", {self.sim.rebuilds} neighbour-list rebuilds")
+    def interrupt(self):
+        pass
+
+    def close(self):
+        pass
 
 
 def load_for_resume(folder):
@@ -1089,187 +1157,6 @@ def load_for_resume(folder):
             continue
         return scene, mill.State.from_frame(frame), mill.frame_number(path) + 1
     raise RunError(f"--resume: no complete frame in {folder}")
-
-
-# ---------------------------------------------------------------- ensemble ---
-#
-# The runs of a sweep (or the starts of --repeats) that one process steps
-# together, as a mill.Ensemble: each run is planned and recorded as a run of
-# its own (the same Recording: its meta.npz, frames, summary and run.log),
-# but one array program steps them all.  The ensemble goes to the next frame
-# of any of its runs, writes the frames due there, and goes on; a run that
-# reaches its end leaves (its summary written), one that goes unstable
-# leaves alone with its error in its run.log, the others go on unchanged.
-# One time step: the smallest of the runs' own, which each header shows.
-# Resumed runs go on in ensembles of the runs at the same step and dt.
-
-class MemberEngine(Engine):
-    """A run stepped in an ensemble (``run_ensemble``): planned as MillEngine
-    plans a run, but at the ensemble's time step, and without a Simulation
-    of its own; ``state()`` is its latest mill.EnsembleMember."""
-
-    def __init__(self, args):
-        self.args, self.member, self.size, self.rate = args, None, 1, math.nan
-        self.resume_hint = MillEngine(args).resume_hint
-        if args.resume:
-            self.scene, self.start_state, self.first_frame = load_for_resume(args.out)
-        else:
-            self.scene, self.start_state = build_scene(args, engine_version=mill.__version__)
-            self.first_frame = 0
-        self.own_dt = float(self.scene.dt)
-
-    def plan(self, dt=None):
-        """The RunPlan at the ensemble's time step ``dt`` (a new run's; a
-        resumed run keeps its own), the folder made ready."""
-        args = self.args
-        if args.resume:
-            remove_summary(args.out)
-        else:
-            self.scene = self.scene._replace(dt=dt)
-            new_result_folder(args.out)
-            mill.write_meta(args.out, self.scene)
-        return plan_run(args, self.scene, self.first_frame)
-
-    def describe(self, plan):
-        own = ("" if float(self.scene.dt) == self.own_dt
-               else f", the smallest time step of its runs (this run's own: {self.own_dt:.3g} s)")
-        return (f"{'turning' if self.scene.rotate_boundary else 'fixed'} segments, fast path "
-                f"in an ensemble of {self.size} runs (mill.Ensemble){own} -> {plan.folder}/")
-
-    def state(self):
-        return self.member
-
-    def closing(self, done, wall):
-        return (f"{done} steps in {wall:.1f} s in an ensemble ({self.rate:.2f} us per "
-                f"grain-step over its grains)",
-                f", {self.member.rebuilds} neighbour-list rebuilds of the ensemble")
-
-
-def run_ensemble(runs, report, stop):
-    """Run the runs [(index, args)] of a sweep as ensembles (``MemberEngine``,
-    section comment above), each writing its run.log, reporting ("start",
-    index), ("progress", index, fraction) and ("done", index, status, message)
-    with ``report``; ``stop()`` says when to end as Ctrl-C does."""
-    members, groups = {}, {}
-    with contextlib.ExitStack() as logs:
-        for index, run_args in runs:
-            report(("start", index))
-            try:
-                log = logs.enter_context(run_log(run_args))
-            except OSError as err:
-                report(("done", index, 1, f"cannot write {run_args.out}/run.log: "
-                                          f"{err.strerror or err}"))
-                continue
-            try:
-                with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-                    engine = MemberEngine(run_args)
-            except RunError as err:
-                print(f"millRun: error: {err}", file=log)
-                report(("done", index, 2, str(err)))
-                continue
-            members[index] = (engine, log)
-            # Runs at one step and time step go together (a resumed run keeps its dt).
-            group = (engine.start_state.step, engine.own_dt if run_args.resume else None)
-            groups.setdefault(group, []).append(index)
-        for indices in groups.values():
-            try:
-                run_group({index: members[index] for index in indices}, report, stop)
-            except Exception as err:   # a bug: report it in every log, do not hang the sweep
-                for index in indices:
-                    engine, log = members[index]
-                    traceback.print_exc(file=log)
-                    report(("done", index, 1, f"{type(err).__name__}: {err}"))
-
-
-def run_group(members, report, stop):
-    """Step the runs ``members`` {index: (MemberEngine, log)}, all at one
-    step, as one mill.Ensemble until each has ended (``run_ensemble``)."""
-    dt = min(engine.own_dt for engine, _ in members.values())
-    recordings, done = {}, set()
-
-    def end(index, status, message=None):
-        done.add(index)
-        report(("done", index, status, message))
-
-    def failed(index, err):
-        try:
-            recordings[index].fail(err)
-        except RunError as message:
-            print(f"millRun: error: {message}", file=members[index][1])
-            end(index, 2, str(message))
-
-    for index, (engine, log) in members.items():
-        engine.size = len(members)
-        try:
-            with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-                plan = engine.plan(dt)
-        except RunError as err:
-            print(f"millRun: error: {err}", file=log)
-            end(index, 2, str(err))
-            continue
-        recordings[index] = Recording(engine.args, engine, plan, out=log,
-                                      progress=progress_reporter(report, index))
-        recordings[index].header()
-    indices = [index for index in members if index not in done]
-    try:
-        ensemble = mill.Ensemble([members[i][0].scene for i in indices],
-                                 [members[i][0].start_state for i in indices], keys=indices,
-                                 dt=dt)
-    except ValueError as err:
-        for index in indices:
-            failed(index, err)
-        return
-    next_frame = {index: recordings[index].plan.first_frame for index in indices}
-    began, grain_steps, first, rate = clock.perf_counter(), 0, True, math.nan
-    while ensemble.keys:
-        if not first and stop():
-            break
-        first = False
-        target = min(recordings[i].plan.steps[next_frame[i]] for i in ensemble.keys)
-        grains, steps_before = len(ensemble.sim.r), ensemble.steps
-        lost = ensemble.step(target - ensemble.steps)
-        grain_steps += grains * (ensemble.steps - steps_before)
-        rate = 1e6 * (clock.perf_counter() - began) / max(grain_steps, 1)
-        for index, err in lost.items():
-            failed(index, err)
-        leaving = []
-        for index in ensemble.keys:
-            k, recording = next_frame[index], recordings[index]
-            if recording.plan.steps[k] != target:
-                continue
-            member = ensemble.view(index)
-            if k > 0:
-                try:
-                    member.check_energy()
-                except mill.InstabilityError as err:
-                    failed(index, err)
-                    leaving.append(index)
-                    continue
-            members[index][0].member = member
-            recording.write(k, member)
-            next_frame[index] = k + 1
-            if k + 1 == len(recording.plan.steps):
-                leaving.append(index)
-        if leaving:
-            ensemble.remove(leaving)
-        for index in leaving:
-            if index not in done:
-                members[index][0].rate = rate
-                close_member(recordings[index], False, end, index)
-    for index in ensemble.keys:   # stopped
-        members[index][0].rate = rate
-        close_member(recordings[index], True, end, index)
-
-
-def close_member(recording, stopped, end, index):
-    """End a run of an ensemble: its closing line and summary, then ``end``."""
-    try:
-        status = recording.close(stopped)
-    except RunError as err:
-        print(f"millRun: error: {err}", file=recording.out)
-        end(index, 2, str(err))
-        return
-    end(index, status)
 
 
 # ----------------------------------------------------------- LAMMPS engine ---
@@ -1573,6 +1460,11 @@ def read_dump(path):
     return values.reshape(-1, len(names)) if len(names) else values, names
 
 
+class FrameError(mill.InstabilityError):
+    """LAMMPS could not give a run's next frame, or gave an unsound one: the
+    failure of a frame, as the built-in engine's InstabilityError is."""
+
+
 class LammpsState(mill.StateMeasures):
     """A frame's state read from LAMMPS' dumps: what ``mill.frame_arrays``,
     the closing line and the energy check read of a state, so that they
@@ -1582,10 +1474,10 @@ class LammpsState(mill.StateMeasures):
 
     ``scene`` (mill.Scene or meta dict), the frame's ``step``, the ``atoms``
     and ``pairs`` dumps (``read_dump``), the run's energy at its start
-    ``energy0`` (None: this frame is the start) and the walls' ``wall_work``
-    since then (J/m)."""
+    ``energy0`` (None: this frame is the start), the walls' ``wall_work``
+    since then (J/m) and the ``frame``'s number (for its check's message)."""
 
-    def __init__(self, scene, step, atoms, pairs, energy0=None, wall_work=0.0):
+    def __init__(self, scene, step, atoms, pairs, energy0=None, wall_work=0.0, frame=None):
         kn, gn, kt, gt, mu = (float(p) for p in scene["param"])
         omega = float(scene["omega"])
         self.r = np.asarray(scene["radius"], dtype=float)
@@ -1623,6 +1515,15 @@ class LammpsState(mill.StateMeasures):
         self.contact = mill.Contacts(*fields)
         self.wall_work = float(wall_work)
         self.energy0 = self.total_energy() if energy0 is None else float(energy0)
+        self.frame = frame
+
+    def check_energy(self, tolerance=0.05):
+        """The energy check of a frame (``drive``'s rule) for LAMMPS: all of
+        ``check_lammps_state``; FrameError (an InstabilityError) naming it."""
+        try:
+            check_lammps_state(self, energy_tolerance=tolerance)
+        except FrameError as err:
+            raise FrameError(f"LAMMPS' frame {self.frame}: {err}") from None
 
     def _pairs(self, pairs, kt, gt):
         """Grain contacts from the pair dump: i < j, n from j to i, the force
@@ -1687,7 +1588,7 @@ def check_lammps_state(state, overlap_limit=0.25, energy_tolerance=0.05):
         raise FrameError("it holds non-finite positions or velocities: the run went "
                          "unstable; use a smaller --dt")
     try:
-        state.check_energy(energy_tolerance)
+        mill.StateMeasures.check_energy(state, energy_tolerance)
     except mill.InstabilityError as err:
         raise FrameError(str(err)) from None
     overlap = state.max_overlap()
@@ -1750,87 +1651,112 @@ def lammps_frame_line(line):
 
 
 def read_lammps_frame(lammps_folder, scene, steps, k, wall_work, previous):
-    """Frame k of a LAMMPS run from its dumps in ``lammps_folder``, checked
-    (``check_lammps_state``): its LammpsState (``previous``: frame k - 1's,
-    or None for frame 0, whose energy is the run's start).  FrameError says
-    why it cannot be used."""
+    """Frame k of a LAMMPS run from its dumps in ``lammps_folder``: its
+    LammpsState (``previous``: frame k - 1's, or None for frame 0, whose
+    energy is the run's start), checked as any frame is (its check_energy).
+    FrameError says why it cannot be read."""
     try:
         state = LammpsState(scene, steps[k],
                             read_dump(os.path.join(lammps_folder, f"atoms.{k}.dump")),
                             read_dump(os.path.join(lammps_folder, f"pairs.{k}.dump")),
-                            None if previous is None else previous.energy0, wall_work)
+                            None if previous is None else previous.energy0, wall_work, k)
     except (OSError, ValueError) as err:
         raise FrameError(f"LAMMPS' frame {k} cannot be read: {err}") from None
-    try:
-        check_lammps_state(state)
-    except FrameError as err:
-        raise FrameError(f"LAMMPS' frame {k}: {err}") from None
     return state
 
 
-class LammpsEngine(Engine):
-    """The LAMMPS engine, the door to this section: the scene of ``args``
-    written as LAMMPS files in OUT/lammps/ and run there on --ranks MPI
-    ranks, each frame read back as soon as LAMMPS has written it (and its
-    dumps then removed: a frame of 100,000 grains dumps ~30 MB).  With
-    --prepare only the files are written, to be run elsewhere."""
+class LammpsEngine:
+    """The LAMMPS engine, the door to this section: a run's scene written as
+    LAMMPS files in OUT/lammps/ and run there on --ranks MPI ranks, each frame
+    read back as soon as LAMMPS has written it (and its dumps then removed: a
+    frame of 100,000 grains dumps ~30 MB).  With --prepare only the files are
+    written, to be run elsewhere.  One run a process: it is its own
+    ``stepper`` (mill.Ensemble's interface over that one run), whose step to
+    the next frame reads LAMMPS' next frame, and whose failure there (LAMMPS
+    stopped, or a frame lost grains) is a FrameError."""
 
-    resume_hint = "(--resume runs on the built-in engine only)"
-
-    def __init__(self, args):
-        self.args, self.process, self.last = args, None, None
-        self.last_words = collections.deque(maxlen=4)  # LAMMPS' last other lines, for a crash
-
-    def plan(self):
-        args = self.args
+    @classmethod
+    def plan(cls, args, resume, jitter=0.0):
         if args.ranks < 1:
             raise RunError(f"--ranks must be >= 1, got {args.ranks}")
-        self.command = None if args.prepare else find_lammps(args.ranks)
         version = ("run elsewhere (--prepare)" if args.prepare
-                   else lammps_version(self.command))
-        scene, state = build_scene(args, engine_version=version)
+                   else lammps_version(find_lammps(args.ranks)))
+        return plan_run(args, resume, version, jitter)
+
+    @classmethod
+    def ensemble_size(cls, args):
+        return 1
+
+    def __init__(self, plans, args):
+        (key, plan), = plans.items()
+        scene = plan.scene
         lammps_boundary(scene.segments, scene.mesh)  # refuse a boundary early
         if len(scene.radius) == 0:
             raise RunError("--engine lammps needs at least one grain (--grains 0 given)")
-        new_result_folder(args.out)
-        plan = plan_run(args, scene, 0)
-        script, self.kn_error = write_lammps(args.out, scene, state, plan.steps,
+        self.ranks, self.command = args.ranks, None if args.prepare else find_lammps(args.ranks)
+        make_folder(plan.folder)
+        script, self.kn_error = write_lammps(plan.folder, scene, plan.state, plan.steps,
                                              args.radius_classes)
-        mill.write_meta(args.out, scene)
-        self.lammps_folder = os.path.dirname(script)
-        self.log = os.path.join(self.lammps_folder, "log.lammps")
-        self.scene, self.steps = scene, plan.steps
-        return plan
+        self.begin(key, plan, os.path.dirname(script))
+
+    def begin(self, key, plan, lammps_folder):
+        self.key, self.scene, self.frame_steps = key, plan.scene, plan.steps
+        self.lammps_folder, self.log = lammps_folder, os.path.join(lammps_folder, "log.lammps")
+        self.keys, self.steps, self.stepper = [key], 0, self
+        self.process, self.last = None, None
+        self.last_words = collections.deque(maxlen=4)  # LAMMPS' last other lines, for a crash
 
     def describe(self, plan):
-        where = "prepared" if self.args.prepare else (
-            f"LAMMPS on {self.args.ranks} rank{'s' if self.args.ranks > 1 else ''}")
+        where = ("prepared" if self.command is None else
+                 f"LAMMPS on {self.ranks} rank{'s' if self.ranks > 1 else ''}")
         return (f"{where} (kn within {100 * self.kn_error:.2g} % by radius class) -> "
                 f"{plan.folder}/ (LAMMPS files in {self.lammps_folder}/)")
 
-    def prepared(self):
-        print(f"millRun: run it with: cd {self.lammps_folder} && mpirun -np RANKS lmp -in "
-              f"in.mill; then python millRun.py --engine lammps --collect --out "
-              f"{self.args.out}")
+    def prepared(self, plan):
+        return (f"millRun: run it with: cd {self.lammps_folder} && mpirun -np RANKS lmp -in "
+                f"in.mill; then python millRun.py --engine lammps --collect --out "
+                f"{plan.folder}")
 
-    def start(self):
-        # In a session of its own, so that stopping it stops every process
-        # it made (pip's lmp is a Python launcher of the real lmp; mpirun
-        # starts the ranks), and Ctrl-C reaches it through ``interrupt``.
-        self.process = subprocess.Popen(
-            self.command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
-            cwd=self.lammps_folder, env=lammps_environment(self.command), text=True,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    # -- the stepper --------------------------------------------------------
+    def step(self, nsteps):
+        """On to LAMMPS' next frame (``nsteps`` steps on); {key: FrameError}
+        when it cannot be had, and the run leaves."""
+        try:
+            self.last = self.next_frame()
+        except FrameError as err:
+            self.keys = []
+            return {self.key: err}
+        self.steps = self.last.steps
+        return {}
 
-    def advance(self, k, step):
+    def view(self, key):
+        return self.last
+
+    def remove(self, keys):
+        self.keys = [key for key in self.keys if key not in keys]
+
+    def next_frame(self):
+        """The next frame LAMMPS writes, read as soon as it is written (LAMMPS
+        started before the first): its LammpsState.  After the last, LAMMPS
+        must end with status 0."""
+        if self.process is None:
+            # In a session of its own, so that stopping it stops every process
+            # it made (pip's lmp is a Python launcher of the real lmp; mpirun
+            # starts the ranks), and Ctrl-C reaches it through ``interrupt``.
+            self.process = subprocess.Popen(
+                self.command + ["-in", "in.mill", "-log", "log.lammps", "-nocite"],
+                cwd=self.lammps_folder, env=lammps_environment(self.command), text=True,
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
         for line in self.process.stdout:
             frame = lammps_frame_line(line)
             if frame is not None:
-                self.last = read_lammps_frame(self.lammps_folder, self.scene, self.steps,
-                                              *frame, self.last)
+                state = read_lammps_frame(self.lammps_folder, self.scene, self.frame_steps,
+                                          *frame, self.last)
                 for name in (f"atoms.{frame[0]}.dump", f"pairs.{frame[0]}.dump"):
                     os.remove(os.path.join(self.lammps_folder, name))
-                return self.last
+                if frame[0] == len(self.frame_steps) - 1 and self.process.wait() != 0:
+                    raise FrameError(self.ended(frame[0]))
+                return state
             if line.strip():
                 self.last_words.append(line.strip())
             if line.startswith("ERROR"):
@@ -1838,86 +1764,90 @@ class LammpsEngine(Engine):
                        "these contacts; use a smaller --dt" if "Lost atoms" in line else "")
                 raise FrameError(f"LAMMPS stopped: {line.strip()}{why} (its log: {self.log})")
         self.process.wait()
-        raise FrameError(self.ended(k - 1))
+        raise FrameError(self.ended(-1 if self.last is None else self.last.frame))
 
     def ended(self, last):
         return (f"LAMMPS ended with status {self.process.returncode} after frame {last} of "
-                f"{len(self.steps) - 1}, its last words: {' | '.join(self.last_words)} (its log: "
-                f"{self.log})")
+                f"{len(self.frame_steps) - 1}, its last words: {' | '.join(self.last_words)} "
+                f"(its log: {self.log})")
 
-    def finish(self):
-        if self.process.wait() != 0:
-            raise RunError(f"{self.ended(len(self.steps) - 1)}. "
-                           f"{valid_frames(self.args.out, len(self.steps) - 1)}")
-
-    def stop(self):
-        if self.process is not None:
-            self.interrupt()
-            self.process.wait()
-            self.process.stdout.close()
-
+    # -- its hooks ----------------------------------------------------------
     def interrupt(self):
         """Kill LAMMPS and what it started (its session's process group)."""
         if self.process is not None:
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(self.process.pid, signal.SIGKILL)
 
-    def state(self):
-        return self.last
+    def close(self):
+        """At the end, whatever happened: LAMMPS stopped."""
+        if self.process is not None:
+            self.interrupt()
+            self.process.wait()
+            self.process.stdout.close()
 
-    def closing(self, done, wall):
-        us = 1e6 * wall / max(done * max(len(self.last.r), 1), 1)
-        return (f"{done} steps on LAMMPS in {wall:.1f} s ({us:.2f} us per grain-step, frames "
+    def closing(self, view, done, wall, rate):
+        return (f"{done} steps on LAMMPS in {wall:.1f} s ({rate:.2f} us per grain-step, frames "
                 f"included)", "")
+
+    def resume_hint(self, plan):
+        return "(--resume runs on the built-in engine only)"
 
 
 class LammpsCollector(LammpsEngine):
     """``--collect``: the frames of a LAMMPS run made from --prepare's files
     (its dumps and log.lammps in OUT/lammps/), read as LAMMPS wrote them."""
 
-    def plan(self):
-        folder = self.args.out
+    @classmethod
+    def plan(cls, args, resume, jitter=0.0):
+        """The plan of the frames LAMMPS' log says it wrote, in the folder
+        --prepare made (kept; its meta.npz gets LAMMPS' version)."""
+        folder = args.out
         try:
             scene = mill.read_scene(folder)
         except mill.ResultError as err:
             raise RunError(f"--collect: {err}") from None
-        self.lammps_folder = os.path.join(folder, LAMMPS_FOLDER)
-        self.log = os.path.join(self.lammps_folder, "log.lammps")
-        try:
-            with open(self.log) as fh:
-                text = fh.read()
-        except OSError as err:
-            raise RunError(f"--collect: cannot read LAMMPS' log {self.log}: {err.strerror} "
-                           f"(run LAMMPS in {self.lammps_folder}/ first)") from None
-        self.frames = [f for f in map(lammps_frame_line, text.splitlines()) if f is not None]
-        if not self.frames:
-            raise RunError(f"--collect: LAMMPS' log {self.log} has no frame yet")
-        version = next((f"LAMMPS {line.strip()[len('LAMMPS ('):-1]}"
-                        for line in text.splitlines()
-                        if line.startswith("LAMMPS (") and line.strip().endswith(")")),
-                       mill.UNRECORDED)
+        frames, version = collected_frames(folder)
         scene = scene._replace(engine_version=version)
-        mill.write_meta(folder, scene)
-        remove_summary(folder)
-        self.scene, self.steps = scene, frame_steps(scene, self.frames[-1][0])
-        return RunPlan(folder, scene, self.steps, 0)
+        return RunPlan(folder, scene, None, frame_steps(scene, frames[-1][0]), 0, True,
+                       float(scene.dt), length_option(args), "",
+                       args.accuracy, not args.no_stress,
+                       args.quiet)
+
+    def __init__(self, plans, args):
+        (key, plan), = plans.items()
+        self.begin(key, plan, os.path.join(plan.folder, LAMMPS_FOLDER))
+        self.pending = iter(collected_frames(plan.folder)[0])
+        mill.write_meta(plan.folder, plan.scene)
 
     def describe(self, plan):
         return f"collected from LAMMPS' files in {self.lammps_folder}/ -> {plan.folder}/"
 
-    def start(self):
-        self.pending = iter(self.frames)
+    def next_frame(self):
+        return read_lammps_frame(self.lammps_folder, self.scene, self.frame_steps,
+                                 *next(self.pending), self.last)
 
-    def advance(self, k, step):
-        frame = next(self.pending)
-        self.last = read_lammps_frame(self.lammps_folder, self.scene, self.steps, *frame,
-                                      self.last)
-        return self.last
-
-    finish = Engine.finish  # (nothing runs: LAMMPS ran elsewhere)
-
-    def closing(self, done, wall):
+    def closing(self, view, done, wall, rate):
         return f"{done} steps on LAMMPS", ""
+
+
+def collected_frames(folder):
+    """The frames LAMMPS' log in ``folder``/lammps says it wrote, [(frame,
+    walls' work)], and the version it gives of itself."""
+    log = os.path.join(folder, LAMMPS_FOLDER, "log.lammps")
+    try:
+        with open(log) as fh:
+            text = fh.read()
+    except OSError as err:
+        raise RunError(f"--collect: cannot read LAMMPS' log {log}: {err.strerror} "
+                       f"(run LAMMPS in {os.path.dirname(log)}/ first)") from None
+    frames = [f for f in map(lammps_frame_line, text.splitlines()) if f is not None]
+    if not frames:
+        raise RunError(f"--collect: LAMMPS' log {log} has no frame yet")
+    version = next((f"LAMMPS {line.strip()[len('LAMMPS ('):-1]}"
+                    for line in text.splitlines()
+                    if line.startswith("LAMMPS (") and line.strip().endswith(")")),
+                   mill.UNRECORDED)
+    return frames, version
 
 
 # -------------------------------------------------------------------- sweep ---
@@ -1947,7 +1877,7 @@ SweepRun.__doc__ = """A run of a sweep: its ``name`` (its subfolder), its
 (its name without _start<k>) and ``start``, k (0 without --repeats)."""
 
 
-def sweep_plan(args):
+def sweep_runs(args):
     """None for a single run; for a sweep, its runs as a list of SweepRun."""
     option = next((o for o in SPEED_OPTIONS if o in args.values), None)
     speeds = args.values[option] if option else [None]
@@ -1963,7 +1893,7 @@ def sweep_plan(args):
         if value is not None and value < 1:
             raise RunError(f"{name} must be >= 1, got {value}")
     label = option or "froude"
-    plan, names = [], {}
+    runs, names = [], {}
     starts = range(1 if args.repeats is None else args.repeats)
     for speed in speeds:
         for fill in fills:
@@ -1978,15 +1908,14 @@ def sweep_plan(args):
                 run_args = argparse.Namespace(**{
                     **vars(args), **{other: None for other in SPEED_OPTIONS}, label: value,
                     "fill": fill, "out": os.path.join(args.out, name), "quiet": True,
-                    "seed": args.seed + start,
-                    "jitter": 0.0 if args.repeats is None else REPEAT_JITTER})
-                plan.append(SweepRun(name, run_args, fill if args.grains is None else math.nan,
+                    "seed": args.seed + start})
+                runs.append(SweepRun(name, run_args, fill if args.grains is None else math.nan,
                                      scene, start))
-    return plan
+    return runs
 
 
-def sweep(args, plan):
-    """Run the sweep ``plan`` (from sweep_plan) into args.out; write
+def sweep(args, runs):
+    """Run the sweep's ``runs`` (from sweep_runs) into args.out; write
     sweep.csv when every run has finished.  Returns the exit status."""
     began = clock.perf_counter()
     try:
@@ -1995,39 +1924,42 @@ def sweep(args, plan):
         raise RunError(f"--out {args.out}: cannot make the folder: {err.strerror}") from None
     with contextlib.suppress(FileNotFoundError):
         os.remove(os.path.join(args.out, "sweep.csv"))
+    check_engine_options(args)
+    kind = engine_of(args)
+    jitter = 0.0 if args.repeats is None else REPEAT_JITTER
     tasks, done_before, warnings = [], 0, []
-    for index, planned in enumerate(plan):
-        check_options(planned.args)
+    for index, swept in enumerate(runs):
+        check_options(swept.args)
         captured = io.StringIO()
         try:
             with contextlib.redirect_stderr(captured):
-                prepared = prepare_run(planned.args, args.resume)
+                plan = plan_sweep_run(kind, swept.args, args.resume, jitter)
         except RunError as err:
-            raise RunError(f"{planned.name}: {err}") from None
-        warnings += [line for line in captured.getvalue().splitlines() if line not in warnings]
-        if prepared is None:
+            raise RunError(f"{swept.name}: {err}") from None
+        lines = captured.getvalue().splitlines()
+        warnings += [line for line in lines if line not in warnings]
+        if plan is None:
             done_before += 1
         else:
-            cost, resume = prepared
-            tasks.append((cost, index, planned.name,
-                          argparse.Namespace(**{**vars(planned.args), "resume": resume})))
+            cost = (len(plan.steps) - 1) * float(plan.scene.frame_interval) / plan.own_dt
+            tasks.append((cost * len(plan.scene.radius), index, swept.name, plan, lines))
     for line in warnings:
         print(line, file=sys.stderr)
-    together = args.ensemble if args.engine == "mill" and not args.brief_api else 1
+    together = kind.ensemble_size(args)
     processes = args.jobs or os.cpu_count() or 1
     groups = ensemble_groups(tasks, processes, together)
     jobs = max(1, min(processes, len(groups)))
     how = (f"{len(groups)} ensemble{'s' * (len(groups) > 1)} of up to "
            f"{max(map(len, groups))} runs (mill.Ensemble), {jobs} at a time"
            if together > 1 and groups else f"{jobs} at a time")
-    print(f"millRun: sweep of {len(plan)} runs in {args.out}/"
+    print(f"millRun: sweep of {len(runs)} runs in {args.out}/"
           + (f" ({done_before} finished before, {len(tasks)} to run)" if args.resume else "")
           + f", {how}; each run writes its output to run.log in its folder")
-    results, stopped = run_parallel(groups, jobs, not args.quiet)
+    results, stopped = run_parallel(groups, jobs, not args.quiet, args)
     # A run without a result was not started (after Ctrl-C), or its process died.
     lost = (130, "not started") if stopped else (1, "its process ended without a result")
-    outcome = {index: results.get(index, lost) for _, index, _, _ in tasks}
-    failed = [(name, outcome[index][1]) for _, index, name, _ in tasks
+    outcome = {index: results.get(index, lost) for _, index, _, _, _ in tasks}
+    failed = [(name, outcome[index][1]) for _, index, name, _, _ in tasks
               if outcome[index][0] not in (0, 130)]
     for name, message in failed:
         print(f"millRun: error: {name}: {message} (see {os.path.join(args.out, name)}/"
@@ -2036,12 +1968,12 @@ def sweep(args, plan):
     if stopped or failed:
         missing = sum(1 for status, _ in outcome.values() if status != 0)
         print(f"millRun: sweep {'interrupted' if stopped else 'incomplete'} after {wall:.0f} s: "
-              f"{len(plan) - missing} of {len(plan)} runs finished, no sweep.csv. The same "
+              f"{len(runs) - missing} of {len(runs)} runs finished, no sweep.csv. The same "
               f"command with --resume runs only what is missing.")
         return 130 if stopped and not failed else 2
-    rows = sweep_rows(plan, args.repeats)
+    rows = sweep_rows(runs, args.repeats)
     path = mill.write_sweep(args.out, rows)
-    print(f"millRun: sweep of {len(plan)} runs done in {wall:.0f} s; table in {path}:")
+    print(f"millRun: sweep of {len(runs)} runs done in {wall:.0f} s; table in {path}:")
     for line in sweep_table(rows):
         print(line)
     if args.repeats is not None:
@@ -2050,14 +1982,14 @@ def sweep(args, plan):
     return 0
 
 
-def sweep_rows(plan, repeats):
+def sweep_rows(runs, repeats):
     """The rows of sweep.csv: one per run, and with --repeats, after the
     starts of each scene, the row of their means (mill.across_starts)."""
     rows = []
-    for scene in dict.fromkeys(planned.scene for planned in plan):
+    for scene in dict.fromkeys(swept.scene for swept in runs):
         starts = [mill.sweep_row(p.name, p.args.out, p.fill, p.scene, p.start, p.args.seed,
                                  1 if repeats is None else repeats)
-                  for p in plan if p.scene == scene]
+                  for p in runs if p.scene == scene]
         rows += starts + ([mill.across_starts(starts)] if repeats is not None else [])
     return rows
 
@@ -2093,7 +2025,7 @@ def repeats_lines(rows):
 
 
 def ensemble_groups(tasks, jobs, size):
-    """The tasks [(cost, index, name, args)] of a sweep in groups of at most
+    """The tasks [(cost, index, name, plan, warnings)] of a sweep in groups of at most
     ``size``, each run by one process as an ensemble: at least ``jobs``
     groups when there are that many tasks (so every process has one), each
     task put in the group of least cost so far, the costliest first (LPT);
@@ -2109,69 +2041,114 @@ def ensemble_groups(tasks, jobs, size):
     return [groups[g] for g in sorted(range(count), key=lambda g: -costs[g])]
 
 
-def prepare_run(run_args, resume):
-    """The cost (steps times grains) of a run of a sweep, and whether it
-    resumes; None for a finished run (with ``resume``).  A new run's scene is
-    built here once, so that a bad option stops the sweep before anything
-    runs."""
+def plan_sweep_run(kind, run_args, resume, jitter):
+    """The RunPlan of a run of a sweep (engine class ``kind``, ``jitter``
+    for build_scene), or None when ``resume`` finds it finished (its summary
+    covers its length).  With ``resume`` a run goes on from its last frame
+    when its folder holds one it can continue, else it starts anew.  A new
+    run's scene is built here, once, so that a bad option stops the sweep
+    before anything runs."""
     folder = run_args.out
     scene = None
     if resume and os.path.isfile(os.path.join(folder, "meta.npz")):
         with contextlib.suppress(mill.ResultError):
             scene = mill.read_scene(folder)
-    if scene is not None and scene.format_version == mill.FORMAT_VERSION:
-        end = run_length(run_args, float(scene.omega))
-        try:
-            summary = mill.read_summary(folder)
-        except mill.ResultError:
-            summary = None
-        if summary is not None and summary["window"][1] >= end - 0.5 * scene.frame_interval:
-            return None
-        if mill.list_frames(folder):
-            return end / float(scene.dt) * len(scene.radius), True
-    scene, _ = build_scene(run_args)
-    return run_length(run_args, scene.omega) / scene.dt * len(scene.radius), False
+    if (scene is None or scene.format_version != mill.FORMAT_VERSION
+            or not mill.list_frames(folder)):
+        return kind.plan(run_args, False, jitter)
+    plan = kind.plan(run_args, True, jitter)
+    try:
+        summary = mill.read_summary(folder)
+    except mill.ResultError:
+        summary = None
+    end = (len(plan.steps) - 1) * float(plan.scene.frame_interval)
+    finished = summary is not None and summary["window"][1] >= end - 0.5 * float(
+        plan.scene.frame_interval)
+    return None if finished else plan
 
 
-def sweep_worker(groups, events, stop):
-    """A sweep's process: run the groups [(cost, index, name, args)] of
-    ``groups`` until a None, a group of one as a run of its own (``run``),
-    a larger one as an ensemble (``run_ensemble``), reporting ("start",
+def sweep_worker(groups, events, stop, args):
+    """A sweep's process: run the groups of ``groups`` (ensemble_groups) of
+    the sweep of ``args`` until a None (``run_group``), reporting ("start",
     index), ("progress", index, fraction) and ("done", index, status,
     message) on ``events``; ``stop`` (an Event) ends it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's: it sets stop
     for group in iter(groups.get, None):
         if stop.is_set():
             break
-        if len(group) > 1:
-            run_ensemble([(index, run_args) for _, index, _, run_args in group], events.put,
-                         stop.is_set)
-            continue
-        _, index, _, run_args = group[0]
-        events.put(("start", index))
-        progress = progress_reporter(events.put, index)
-        status, message = 1, None
-        try:
-            with run_log(run_args) as log, contextlib.redirect_stdout(log), \
-                    contextlib.redirect_stderr(log):
-                try:
-                    status = run(run_args, progress=progress, stop=stop.is_set)
-                except RunError as err:
-                    print(f"millRun: error: {err}")
-                    status, message = 2, str(err)
-                except Exception as err:   # a bug: report it, do not hang the sweep
-                    traceback.print_exc()
-                    status, message = 1, f"{type(err).__name__}: {err}"
-        except OSError as err:
-            message = f"cannot write {run_args.out}/run.log: {err.strerror or err}"
-        events.put(("done", index, status, message))
+        run_group(group, args, events.put, stop.is_set)
 
 
-def run_log(run_args):
-    """The run.log of a sweep's run, opened for its output (appended to on
-    --resume)."""
-    os.makedirs(run_args.out, exist_ok=True)
-    return open(os.path.join(run_args.out, "run.log"), "a" if run_args.resume else "w",
+def run_group(group, args, report, stop):
+    """Run a sweep's group [(cost, index, name, plan, warnings)], each run
+    writing its run.log (its warnings first): the runs at one step and time
+    step (a resumed run keeps its own) stepped together by one engine
+    (``run_together``), reporting as ``sweep_worker``."""
+    kind, together = engine_of(args), {}
+    with contextlib.ExitStack() as logs:
+        for _, index, _, plan, warnings in group:
+            report(("start", index))
+            try:
+                log = logs.enter_context(run_log(plan))
+            except OSError as err:
+                report(("done", index, 1, f"cannot write {plan.folder}/run.log: "
+                                          f"{err.strerror or err}"))
+                continue
+            print(*warnings, sep="\n", file=log, end="\n" if warnings else "")
+            at = (plan.state.step, plan.own_dt if plan.existing else None)
+            together.setdefault(at, {})[index] = (plan, log)
+        for runs in together.values():
+            try:
+                run_together(kind, runs, args, report, stop)
+            except Exception as err:   # a bug: report it in every log, do not hang the sweep
+                for index, (_, log) in runs.items():
+                    traceback.print_exc(file=log)
+                    report(("done", index, 1, f"{type(err).__name__}: {err}"))
+
+
+def run_together(kind, runs, args, report, stop):
+    """Step the runs ``runs`` {index: (RunPlan, log)} of a sweep, all at one
+    step, by one engine of class ``kind`` at the smallest of their time
+    steps, until each has ended (``drive``)."""
+    dt = min(plan.own_dt for plan, _ in runs.values())
+    plans = {index: at_time_step(plan, dt) for index, (plan, _) in runs.items()}
+    try:
+        engine = kind(plans, args)
+    except RunError as err:
+        for index, (_, log) in runs.items():
+            print(f"millRun: error: {err}", file=log)
+            report(("done", index, 2, str(err)))
+        return
+    recordings = {}
+    try:
+        for index, plan in plans.items():
+            log = runs[index][1]
+            recording = Recording(
+                plan, engine, out=log, err=log, progress=progress_reporter(report, index),
+                ended=lambda status, message, index=index: report(
+                    ("done", index, status, message)))
+            try:
+                with contextlib.redirect_stderr(log):
+                    recording.open()
+            except RunError as err:
+                recording.end(2, str(err))
+            else:
+                if not args.prepare:
+                    recordings[index] = recording
+                    continue
+                recording.print(engine.prepared(plan))   # (--prepare: the files only)
+                recording.end(0)
+            engine.stepper.remove([index])
+        drive(recordings, engine.stepper, stop)
+    finally:
+        engine.close()
+
+
+def run_log(plan):
+    """The run.log of a sweep's run, opened for its output (appended to when
+    its folder holds the run already: --resume)."""
+    os.makedirs(plan.folder, exist_ok=True)
+    return open(os.path.join(plan.folder, "run.log"), "a" if plan.existing else "w",
                 encoding="utf-8")
 
 
@@ -2188,9 +2165,10 @@ def progress_reporter(report, index):
     return progress
 
 
-def run_parallel(groups, jobs, show):
-    """Run the groups of tasks [(cost, index, name, args)] (ensemble_groups)
-    in ``jobs`` processes, with one progress line on stderr if ``show``.
+def run_parallel(groups, jobs, show, args):
+    """Run the groups of tasks [(cost, index, name, plan, warnings)]
+    (ensemble_groups) of a sweep of ``args`` in ``jobs`` processes, with one
+    progress line on stderr if ``show``.
     Returns ({index: (status, message)}, whether Ctrl-C stopped the sweep)."""
     tasks = [task for group in groups for task in group]
     if not tasks:
@@ -2203,7 +2181,7 @@ def run_parallel(groups, jobs, show):
     for _ in range(jobs):
         queue.put(None)
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)   # inherited by the workers
-    workers = [ctx.Process(target=sweep_worker, args=(queue, events, stop), daemon=True)
+    workers = [ctx.Process(target=sweep_worker, args=(queue, events, stop, args), daemon=True)
                for _ in range(jobs)]
     for worker in workers:
         worker.start()
@@ -2211,7 +2189,7 @@ def run_parallel(groups, jobs, show):
     def interrupt(signum, frame):
         stop.set()
     signal.signal(signal.SIGINT, interrupt)
-    cost = {index: c for c, index, _, _ in tasks}
+    cost = {task[1]: task[0] for task in tasks}
     fraction, running, results = {}, set(), {}
     began = last_print = clock.perf_counter()
     try:

@@ -352,8 +352,7 @@ def test_starts_of_two_species_differ_and_stay_apart():
     for seed in (0, 1):
         args = millRun.parse_args(["--mesh", DRUM_MESH, "--grains", "150", "--seed", str(seed),
                                    "--species", *SMALL_LARGE, "--layout", "layered"])
-        args.jitter = millRun.REPEAT_JITTER
-        made.append(millRun.build_scene(args))
+        made.append(millRun.build_scene(args, jitter=millRun.REPEAT_JITTER))
     (a, start_a), (b, start_b) = made
     assert np.abs(start_a.x - start_b.x).max() > 1e-4
     for scene, state in made:

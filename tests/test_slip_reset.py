@@ -200,7 +200,7 @@ def test_the_list_api_and_the_fast_path_agree_with_the_spring_reset():
                        settle.history(), (settle.force, settle.torque))
     fast, lists = (mill.Simulation.from_scene(scene, state) for _ in range(2))
     brief = mill.Simulation.from_scene(scene._replace(slip_reset="brief"), state)
-    assert fast.slip_reset == lists.slip_reset == "spring"
+    assert fast.law.slip_reset == lists.law.slip_reset == "spring"
     for _ in range(8):
         fast.step(75)
         brief.step(75)

@@ -270,7 +270,7 @@ def settled_seed_states(count, steps):
     advance(ensemble, steps)
     states = []
     for key in ensemble.keys:
-        m = ensemble.member(key)  # (its arrays are copies, numbered as the scene alone)
+        m = ensemble.view(key)  # (its arrays are copies, numbered as the scene alone)
         c = m.contact
         states.append(mill.State(m.x, m.v, m.w, m.time, m.steps,
                                  (c.kind, c.i, c.j, c.displacement), (m.force, m.torque)))

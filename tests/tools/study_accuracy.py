@@ -1543,10 +1543,9 @@ def reset_scene(case, slip_reset, start):
     args = millRun.parse_args(["--mesh", os.path.join(ROOT, "meshes", case.mesh),
                                "--froude", f"{case.froude!r}", "--slip-reset", slip_reset,
                                "--seed", str(start), "--no-stress"])
-    # millRun's sweep sets the jitter of a start of --repeats the same way.
-    args = argparse.Namespace(**dict(vars(args), jitter=millRun.REPEAT_JITTER))
+    # millRun's sweep gives a start of --repeats the same jitter.
     try:
-        return millRun.build_scene(args)
+        return millRun.build_scene(args, jitter=millRun.REPEAT_JITTER)
     except millRun.RunError as err:
         raise StudyError(f"{case.mesh} at Froude {case.froude:g}: {err}") from None
 
@@ -1563,7 +1562,7 @@ def wall_slip_by_scene(sim, scenes):
     g, k = c.i[wall], c.j[wall]
     _, u_t, _, _ = mill.relative_velocity(g, k, 0, c.normal[wall], c.dn[wall], sim.v, sim.w,
                                           sim.r, sim.boundary.velocity)
-    owner = sim.scene.take(g)
+    owner = sim.scenes.of_grain.take(g)
     count = np.bincount(owner, minlength=scenes)
     total = np.bincount(owner, np.abs(u_t), minlength=scenes)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -1645,7 +1644,7 @@ def across_starts(values):
 
 @contextlib.contextmanager
 def law_balance():
-    """Within it, every call of ``mill.hertz_kelvin_voigt_coulomb`` (the
+    """Within it, every call of ``mill.tangential_energy_balance`` (the
     Simulation's one per step) also leaves, in the dict it yields under
     "made", the energy the tangential law made at each contact in that
     step: the positive part of its energy balance
@@ -1660,28 +1659,21 @@ def law_balance():
     only where the reset put more into the spring than the capped force
     took from the slip.  The signed sum nets that creation against the
     sliding's and the dashpots' losses, which are far larger; the positive
-    parts keep it alone.  The law itself is called unchanged, with whatever
-    else the Simulation passes it (as part 4 swaps ``mill.carry_along_wall``).
+    parts keep it alone.  The balance itself is computed unchanged.
     """
-    law = mill.hertz_kelvin_voigt_coulomb
+    balance_of = mill.tangential_energy_balance
     last = {}
 
-    def balanced(overlap, tangential_displacement, u_n, u_t, kn, gn, kt, gt, mu, time_step,
-                 *choices, **options):
-        result = law(overlap, tangential_displacement, u_n, u_t, kn, gn, kt, gt, mu,
-                     time_step, *choices, **options)
-        ft, advanced = result[1], result[2]
-        balance = (ft * u_t * time_step
-                   + 0.5 * kt * (advanced * advanced
-                                 - tangential_displacement * tangential_displacement))
+    def balanced(*args, **kwargs):
+        balance = balance_of(*args, **kwargs)
         last["made"] = np.maximum(balance, 0.0)
-        return result
+        return balance
 
-    mill.hertz_kelvin_voigt_coulomb = balanced
+    mill.tangential_energy_balance = balanced
     try:
         yield last
     finally:
-        mill.hertz_kelvin_voigt_coulomb = law
+        mill.tangential_energy_balance = balance_of
 
 
 def run_resets(plan, slip_reset):
@@ -1743,14 +1735,14 @@ def run_resets(plan, slip_reset):
                 raise StudyError("the law's energy balance does not match the step's contacts: "
                                  "mill.Simulation calls the law otherwise than law_balance "
                                  "assumes (once per step, on the contacts it keeps)")
-            made[rows] += np.bincount(sim.scene.take(sim.contact.i), last["made"],
+            made[rows] += np.bincount(sim.scenes.of_grain.take(sim.contact.i), last["made"],
                                       minlength=len(rows))
         stepping += time.perf_counter() - begin
 
     def members():
         """The scenes still running, each checked as millRun checks a frame."""
         for key in list(ensemble.keys):
-            member = ensemble.member(key)
+            member = ensemble.view(key)
             start = start_of(key)
             if start.check_failed is None:
                 try:

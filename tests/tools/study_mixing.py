@@ -96,9 +96,8 @@ def starts(options, count, first_seed=0, mesh=DRUM):
     for seed in range(first_seed, first_seed + count):
         args = millRun.parse_args(COMMON + ["--mesh", mesh, "--seed", str(seed)]
                                   + list(options))
-        args.jitter = millRun.REPEAT_JITTER
         millRun.check_options(args)
-        made.append(millRun.build_scene(args))
+        made.append(millRun.build_scene(args, jitter=millRun.REPEAT_JITTER))
     return made
 
 
@@ -197,7 +196,7 @@ class Run:
             lost = ensemble.step(target - ensemble.steps)
             if lost:
                 raise RuntimeError(f"starts left the ensemble: {lost}")
-            members = [ensemble.member(key) for key in ensemble.keys]
+            members = [ensemble.view(key) for key in ensemble.keys]
             rows.append([dict(m.observables(), time=m.time) for m in members])
             self.max_overlap = max([self.max_overlap] + [m.max_overlap() for m in members])
         self.final = [(m.x, m.r, m.species, m.ends) for m in members]
