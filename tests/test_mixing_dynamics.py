@@ -7,9 +7,9 @@ grains among large ones (radius ratio 2) and dense grains among light ones
 DEM (Ristow 1994; Dury & Ristow 1997).
 
 Each test turns independent starts together in one mill.Ensemble (each
-moves as it would alone; tests/tools/study_mixing.py's ``Run``, which the
-study runs longer) and judges a late-time mean by its standard error across
-the starts: each start's mean over the window, then the mean and standard
+moves as it would alone; tests/mixing_runs.py's ``Run``, which
+tests/tools/study_mixing.py runs longer) and judges a late-time mean by its
+standard error across the starts: each start's mean over the window, then the mean and standard
 error (std / sqrt(K)) of those K values.  Nothing is compared with a
 recorded result; the docstrings give the margins measured over other sets
 of seeds.  A bound of 3 standard errors, not 2: with K = 4-6 starts the
@@ -48,9 +48,7 @@ What the drum decides, found while sizing them:
   at 0.03-0.06).
 """
 
-from conftest import import_tool
-
-study = import_tool("study_mixing")
+import mixing_runs as runs
 
 OVERLAP = 0.2  # the largest overlap allowed, of the smaller radius (measured: 0.09-0.15)
 
@@ -58,33 +56,33 @@ OVERLAP = 0.2  # the largest overlap allowed, of the smaller radius (measured: 0
 # label, species 0 at the bottom, at Froude 0.3 (cascading to cataracting:
 # free-flight fraction 0.22-0.28), which mixed fastest per CPU second of
 # 0.15, 0.3 and 0.6.
-ALIKE = study.ALIKE_DRUM
+ALIKE = runs.ALIKE_DRUM
 ALIKE_STARTS, ALIKE_TURNS, ALIKE_WINDOW = 6, 3.0, 2.0  # starts, turns, window from turn
 
 # The segregation tests, in the rolling drum at Froude 0.06 (wall speed
 # 0.24 m/s, a turn 2.6 s), starting mixed, measured over the second half.
 # Size: 200 grains of radii 3.15-3.85 and 6.3-7.7 mm (means 3.5 and 7 mm,
 # ratio 2), one density, 80 % small by number (equal total areas), fill
-# 0.40, from study_mixing.random_packing.
-SMALL_LARGE = study.SMALL_LARGE + ["--froude", "0.06"]
+# 0.40, from mixing_runs.random_packing.
+SMALL_LARGE = runs.SMALL_LARGE + ["--froude", "0.06"]
 SIZE_GRAINS, SIZE_STARTS, SIZE_TURNS = 200, 4, 2.0
 # Density: 150 grains of radii 3.5-4.5 mm, 7500 and 2500 kg/m^3, half and
 # half, fill 0.24, from millRun's own start (--layout mixed).
-DENSE_LIGHT = study.DENSE_LIGHT + ["--froude", "0.06"] + study.DENSITY
+DENSE_LIGHT = runs.DENSE_LIGHT + ["--froude", "0.06"] + runs.DENSITY
 DENSITY_STARTS, DENSITY_TURNS = 6, 1.25
 
 
 def alike_run(first_seed=0):
-    return study.Run(study.starts(ALIKE, ALIKE_STARTS, first_seed), ALIKE_TURNS)
+    return runs.Run(runs.starts(ALIKE, ALIKE_STARTS, first_seed), ALIKE_TURNS)
 
 
 def size_run(first_seed=0):
-    return study.Run(study.packed_starts(SMALL_LARGE, SIZE_GRAINS, SIZE_STARTS, first_seed),
+    return runs.Run(runs.packed_starts(SMALL_LARGE, SIZE_GRAINS, SIZE_STARTS, first_seed),
                      SIZE_TURNS)
 
 
 def density_run(first_seed=0):
-    return study.Run(study.starts(DENSE_LIGHT, DENSITY_STARTS, first_seed), DENSITY_TURNS)
+    return runs.Run(runs.starts(DENSE_LIGHT, DENSITY_STARTS, first_seed), DENSITY_TURNS)
 
 
 def test_identical_species_mix_and_do_not_segregate():
@@ -112,8 +110,8 @@ def test_identical_species_mix_and_do_not_segregate():
     start_m = run.series["mixing_index"][:, 0]
     start_s = run.series["segregation_index"][:, 0]
     assert (start_m < 0.8).all() and (start_s > 0.1).all(), (start_m, start_s)
-    m, m_error = study.mean_and_error(run.late_means("mixing_index", ALIKE_WINDOW))
-    s, s_error = study.mean_and_error(run.late_means("segregation_index", ALIKE_WINDOW))
+    m, m_error = runs.mean_and_error(run.late_means("mixing_index", ALIKE_WINDOW))
+    s, s_error = runs.mean_and_error(run.late_means("segregation_index", ALIKE_WINDOW))
     summary = (f"M {start_m.mean():.3f} -> {m:.3f} +- {m_error:.3f}, "
                f"S {start_s.mean():+.3f} -> {s:+.3f} +- {s_error:.3f}")
     assert abs(m - 1.0) < 3.0 * m_error, summary
@@ -127,7 +125,7 @@ def assert_core(run, first_turn):
     standard errors across the starts."""
     regimes = run.regimes(first_turn)
     assert set(regimes) <= {"rolling", "cascading"}, regimes
-    s, error = study.mean_and_error(run.late_means("segregation_index", first_turn))
+    s, error = runs.mean_and_error(run.late_means("segregation_index", first_turn))
     assert s > 3.0 * error, f"S = {s:+.3f} +- {error:.3f}"
     assert run.max_overlap < OVERLAP, run.max_overlap
 
