@@ -142,7 +142,8 @@ __version__ = "0.1.0"  # pyproject.toml reads it from here
 __all__ = [
     "set_segments", "set_angular_velocity", "segment_arrays", "InstabilityError",
     "detect_contacts", "solve_contacts", "contact_solve",
-    "GRAIN", "WALL", "rotate_points", "boundary_radius", "points_inside", "Boundary", "NeighbourList",
+    "GRAIN", "WALL", "rotate_points", "boundary_radius", "points_inside", "Boundary",
+    "NeighbourList",
     "hertz_kelvin_voigt_coulomb", "hertz_dashpot_normal_force",
     "spring_dashpot_coulomb_tangential_force", "Contacts", "Simulation", "step_lists",
     "StateMeasures", "StepChecks", "StepForces", "ListStepper", "adapted_skin", "check_param",
@@ -2168,7 +2169,7 @@ class SceneIndex:
 
     Attributes
     ----------
-    count : K.  grain_start, segment_start : (K + 1,) the first row of each
+    count : K.  grain_offset, segment_offset : (K + 1,) the first row of each
     scene's grains and segments, then the totals.  of_grain (n,),
     of_segment (nseg,) : the scene of each grain and segment.
     """
@@ -2181,8 +2182,8 @@ class SceneIndex:
                              f"per scene (integers >= 0, at least one scene), got "
                              f"{grains.tolist()} and {segments.tolist()}")
         self.count = len(grains)
-        self.grain_start = np.concatenate([[0], np.cumsum(grains)]).astype(np.intp)
-        self.segment_start = np.concatenate([[0], np.cumsum(segments)]).astype(np.intp)
+        self.grain_offset = np.concatenate([[0], np.cumsum(grains)]).astype(np.intp)
+        self.segment_offset = np.concatenate([[0], np.cumsum(segments)]).astype(np.intp)
         scene = np.arange(self.count)
         self.of_grain, self.of_segment = np.repeat(scene, grains), np.repeat(scene, segments)
 
@@ -2193,15 +2194,15 @@ class SceneIndex:
 
     def grains(self, s):
         """The rows (a slice) of scene s's grains."""
-        return slice(int(self.grain_start[s]), int(self.grain_start[s + 1]))
+        return slice(int(self.grain_offset[s]), int(self.grain_offset[s + 1]))
 
     def segments(self, s):
         """The rows (a slice) of scene s's segments."""
-        return slice(int(self.segment_start[s]), int(self.segment_start[s + 1]))
+        return slice(int(self.segment_offset[s]), int(self.segment_offset[s + 1]))
 
     def scene_of_grain(self, grain):
         """The scene of the grain row ``grain``."""
-        return int(np.searchsorted(self.grain_start, grain, side="right")) - 1
+        return int(np.searchsorted(self.grain_offset, grain, side="right")) - 1
 
     def single(self, what):
         """Scene 0 when there is one scene; for several, an error saying that
@@ -2252,7 +2253,7 @@ class SceneIndex:
     def _renumbered(self, s, kind, i, j, back=False):
         """Contact indices (kind, i, j) of scene s moved from its own numbers
         to the shared arrays' (or ``back``)."""
-        g0, k0 = self.grain_start[s], self.segment_start[s]
+        g0, k0 = self.grain_offset[s], self.segment_offset[s]
         sign = -1 if back else 1
         return i + sign * g0, j + sign * np.where(kind == GRAIN, g0, k0)
 
@@ -2277,9 +2278,8 @@ class Simulation:
     through one set of kernels (``touching_contacts``, ``_relative_velocity``,
     the contact law, ``contact_wrenches``, ``sum_wrenches``), the segments
     being extra rows of the tables of body velocities: a step's fixed cost is
-    some 300 NumPy operations whatever the number of grains (the README's
-    Speed section).  ``from_scene`` builds one from the result format's
-    ``Scene`` and ``State``.
+    some 300 NumPy operations whatever the number of grains (.readme/speed.md).
+    ``from_scene`` builds one from the result format's ``Scene`` and ``State``.
 
     What is measured of a state (energies, observables, the energy check) is
     asked of one scene's ``view(s)``, a ``StateMeasures``; a Simulation of one
@@ -4467,8 +4467,8 @@ def across_starts(rows):
 
     over the k starts where it is defined (NaN with fewer than two).  Unlike
     a block average's error, it does not assume the blocks of one run to be
-    independent: slow flows and avalanches correlate them (README,
-    "Ensembles").  The other columns are the first start's, with start and
+    independent: slow flows and avalanches correlate them
+    (.readme/ensembles.md).  The other columns are the first start's, with start and
     seed -1 and the regime the most common (with its count when they
     differ), the window and the charge's mass their means, and the turns to
     a mixed charge their mean and its error across starts (NaN unless every
@@ -4632,9 +4632,9 @@ def _check_scene_index(scenes, n, nseg):
     if not isinstance(scenes, SceneIndex):
         raise ValueError(f"scenes must be a SceneIndex (or None for one scene), got "
                          f"{type(scenes).__name__}")
-    if (scenes.grain_start[-1], scenes.segment_start[-1]) != (n, nseg):
-        raise ValueError(f"scenes: its {scenes.count} scenes hold {scenes.grain_start[-1]} "
-                         f"grains and {scenes.segment_start[-1]} segments, the Simulation "
+    if (scenes.grain_offset[-1], scenes.segment_offset[-1]) != (n, nseg):
+        raise ValueError(f"scenes: its {scenes.count} scenes hold {scenes.grain_offset[-1]} "
+                         f"grains and {scenes.segment_offset[-1]} segments, the Simulation "
                          f"{n} grains and {nseg} segments")
     return scenes
 

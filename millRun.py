@@ -56,8 +56,8 @@ class Preset:
     """A time step chosen by what a run is for (``--accuracy``): dt = 1/steps
     of the shortest contact time scale (``mill.stable_time_step``); ``note``
     for the run's header, ``help`` for --help; their numbers are measured by
-    tests/tools/study_accuracy.py (parts collision and drum; see the README's
-    "Accuracy against speed")."""
+    tests/tools/study_accuracy.py (parts collision and drum; see
+    .readme/accuracy.md)."""
 
     def __init__(self, steps, note, help):
         self.steps, self.note, self.help = steps, note, help
@@ -167,8 +167,8 @@ def parse_args(argv=None):
                         "the brief's dt = -(ft + gt u_t)/kt, which can store energy no work "
                         "gave the spring (a light contact sliding fast); spring, the "
                         "spring held at the capped force along it and never lengthened "
-                        "(energy-safe; LIGGGHTS' and Yade's way). See the README's \"Slip "
-                        "reset\" (default: %(default)s)")
+                        "(energy-safe; LIGGGHTS' and Yade's way). See .readme/design.md, "
+                        "Slip reset (default: %(default)s)")
     g = p.add_argument_group("time")
     length = g.add_mutually_exclusive_group()
     length.add_argument("--time", type=float, default=None,
@@ -184,8 +184,8 @@ def parse_args(argv=None):
                         + "  ".join(f"{name}: t_c/{preset.steps}, {preset.help}."
                                     for name, preset in ACCURACY.items())
                         + "  (t_c: the estimated contact time; errors from "
-                          "tests/tools/study_accuracy.py, see the README's \"Accuracy against "
-                          "speed\")")
+                          "tests/tools/study_accuracy.py, see "
+                          ".readme/accuracy.md)")
     g.add_argument("--force-dt", action="store_true",
                    help="run even when --dt is above half the contact time (unstable)")
     g.add_argument("--frames", type=int, default=60, metavar="N",
@@ -1166,7 +1166,7 @@ def load_for_resume(folder):
 # <out>/lammps/, runs them (``mpirun -np RANKS lmp -in in.mill``) and turns
 # each frame's dumps into a frame of the result folder, so millAnimate.py and
 # the summary read it as any other.  The brief's law in LAMMPS' terms (the
-# README's table):
+# table of .readme/lammps.md):
 #
 #   fn = max(0, kn d^1.5 - gn u_n)   pair_style granular: hertz k gn, with
 #                                    k = kn / sqrt(R*) (lammps_hertz_coefficient),
@@ -1503,7 +1503,8 @@ class LammpsState(mill.StateMeasures):
         self.v = np.stack([column["vx"], column["vy"]], axis=1)
         self.w = column["omegaz"].copy()
         # LAMMPS' f holds gravity too; a frame's force is the contacts' alone.
-        self.force = np.stack([column["fx"], column["fy"]], axis=1) - self.mass[:, None] * self.gravity
+        self.force = (np.stack([column["fx"], column["fy"]], axis=1)
+                      - self.mass[:, None] * self.gravity)
         self.torque = column["tqz"].copy()
         parts = [self._pairs(pairs, kt, gt)]
         regions = sorted({name.split("_")[1] for name in names if name.endswith("_n")})
@@ -1871,10 +1872,11 @@ def collected_frames(folder):
 
 SPEED_OPTIONS = ("froude", "rpm", "omega")
 
-SweepRun = collections.namedtuple("SweepRun", "name args fill scene start")
+SweepRun = collections.namedtuple("SweepRun", "name args fill scene_name start")
 SweepRun.__doc__ = """A run of a sweep: its ``name`` (its subfolder), its
-``args``, its ``fill`` (NaN with --grains), the ``scene`` it is a start of
-(its name without _start<k>) and ``start``, k (0 without --repeats)."""
+``args``, its ``fill`` (NaN with --grains), the ``scene_name`` of the scene
+it is a start of (its name without _start<k>) and ``start``, k (0 without
+--repeats)."""
 
 
 def sweep_runs(args):
@@ -1898,19 +1900,20 @@ def sweep_runs(args):
     for speed in speeds:
         for fill in fills:
             value = DEFAULT_FROUDE if speed is None else speed
-            scene = f"{label}{value:g}" + ("" if args.grains is not None else f"_fill{fill:g}")
-            if scene in names:
-                raise RunError(f"--{label} {names[scene][0]!r} and {value!r} with --fill "
-                               f"{fill:g} both make the run {scene}: give distinct values")
-            names[scene] = (value, fill)
+            scene_name = f"{label}{value:g}" + (
+                "" if args.grains is not None else f"_fill{fill:g}")
+            if scene_name in names:
+                raise RunError(f"--{label} {names[scene_name][0]!r} and {value!r} with --fill "
+                               f"{fill:g} both make the run {scene_name}: give distinct values")
+            names[scene_name] = (value, fill)
             for start in starts:
-                name = scene if args.repeats is None else f"{scene}_start{start}"
+                name = scene_name if args.repeats is None else f"{scene_name}_start{start}"
                 run_args = argparse.Namespace(**{
                     **vars(args), **{other: None for other in SPEED_OPTIONS}, label: value,
                     "fill": fill, "out": os.path.join(args.out, name), "quiet": True,
                     "seed": args.seed + start})
                 runs.append(SweepRun(name, run_args, fill if args.grains is None else math.nan,
-                                     scene, start))
+                                     scene_name, start))
     return runs
 
 
@@ -1986,10 +1989,10 @@ def sweep_rows(runs, repeats):
     """The rows of sweep.csv: one per run, and with --repeats, after the
     starts of each scene, the row of their means (mill.across_starts)."""
     rows = []
-    for scene in dict.fromkeys(swept.scene for swept in runs):
-        starts = [mill.sweep_row(p.name, p.args.out, p.fill, p.scene, p.start, p.args.seed,
-                                 1 if repeats is None else repeats)
-                  for p in runs if p.scene == scene]
+    for scene_name in dict.fromkeys(swept.scene_name for swept in runs):
+        starts = [mill.sweep_row(p.name, p.args.out, p.fill, p.scene_name, p.start,
+                                 p.args.seed, 1 if repeats is None else repeats)
+                  for p in runs if p.scene_name == scene_name]
         rows += starts + ([mill.across_starts(starts)] if repeats is not None else [])
     return rows
 
