@@ -9,7 +9,6 @@ param ``[[kn, gn], [kt, gt, mu]]``, 2D disks per metre of depth with
 m = rho pi r^2 and I = m r^2 / 2.
 """
 
-import importlib
 import math
 import os
 import signal
@@ -131,14 +130,6 @@ def write_mesh(path, points, lines, dim=1):
         gmsh.write(str(path))
     finally:
         gmsh.finalize()
-
-
-def import_tool(name):
-    """The script ``tests/tools/<name>.py`` imported as a module, its folder
-    on ``sys.path`` as when it runs (the tools import one another)."""
-    if TOOLS not in sys.path:
-        sys.path.insert(0, TOOLS)
-    return importlib.import_module(name)
 
 
 def load_meta(folder):

@@ -36,7 +36,8 @@ import pytest
 
 import mill
 import millRun
-from conftest import G, MESHES, MILL_MESH, RHO, import_tool, load_frames, polygon_drum
+from conftest import G, MESHES, MILL_MESH, RHO, load_frames, polygon_drum
+from lammps_runs import SCENES, compare
 
 DRUM_MESH = os.path.join(MESHES, "drum.msh")
 
@@ -294,9 +295,7 @@ def test_bulk_statistics_agree_with_lammps(lammps, scene, froude, lammps_extra):
     energy, mean spin and number of contacts agree within 3 standard errors
     (12 comparisons here: at 2 standard errors, agreeing engines would fail
     one of them half the time; at 3, about 3 % of the time)."""
-    study_lammps = import_tool("study_lammps")
-    result = study_lammps.compare(study_lammps.SCENES[scene], froude, 1.0, 1.0,
-                                  lammps_extra=lammps_extra)
+    result = compare(SCENES[scene], froude, 1.0, 1.0, lammps_extra=lammps_extra)
     for name, (m1, e1, m2, e2, z) in result.items():
         assert abs(z) < 3.0, f"{name}: built-in {m1:.4g} ± {e1:.2g}, LAMMPS {m2:.4g} ± {e2:.2g}"
     # the mill was turning the bed: a spin and a tilted bed

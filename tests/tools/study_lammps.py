@@ -4,8 +4,10 @@
     python tests/tools/study_lammps.py --quick         # the scaled-down version the tests run
     python tests/tools/study_lammps.py --spin-up 1 --window 4 --froude 0.1 0.5
 
-Not a test: pytest does not collect it (its name has no ``test_`` prefix);
-``tests/test_lammps.py`` runs ``compare`` on a shorter window.
+Not a test: pytest does not collect it (its name has no ``test_`` prefix).
+Its machinery (``compare``, ``SCENES``, ``MEASURES``) is tests/lammps_runs.py's,
+which ``tests/test_lammps.py`` imports too to run ``compare`` on a shorter
+window.
 
 What is compared
 ----------------
@@ -31,72 +33,17 @@ and its Hertz coefficient follows the radii by class (kn within 0.5 %).
 
 import argparse
 import os
-import subprocess
 import sys
-import tempfile
-
-import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))  # tests/tools/..
-sys.path.insert(0, ROOT)
+# mill from the tree above tests/tools; the runs' machinery from
+# tests/lammps_runs.py, which tests/test_lammps.py shares
+for folder in (ROOT, os.path.dirname(HERE)):
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
 
-import mill  # noqa: E402
-
-BLOCKS = 10
-MEASURES = {  # name: (unit, the frame's value)
-    "angle_com": ("deg", lambda f: float(f["angle_com"])),
-    "kinetic_energy": ("J/m", lambda f: float(f["kinetic_energy"])),
-    "mean_spin": ("rad/s", lambda f: float(np.mean(f["w"]))),
-    "contacts": ("-", lambda f: float(f["n_contacts"])),
-}
-SCENES = {"drum": os.path.join(ROOT, "meshes", "drum.msh"),
-          "mill": os.path.join(ROOT, "meshes", "mill.msh")}
-
-
-def run_both(mesh, froude, length, frames, folder, extra=(), lammps_extra=()):
-    """millRun.py on both engines at once, into folder/mill and folder/lammps."""
-    base = [sys.executable, os.path.join(ROOT, "millRun.py"), "--mesh", mesh,
-            "--froude", f"{froude:g}", "--time", f"{length:g}", "--frames", str(frames),
-            "--no-stress", "--quiet", *extra]
-    runs = {"mill": base + ["--out", os.path.join(folder, "mill")],
-            "lammps": base + ["--engine", "lammps", *lammps_extra,
-                              "--out", os.path.join(folder, "lammps")]}
-    processes = {name: subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                        text=True) for name, argv in runs.items()}
-    for name, process in processes.items():
-        output, _ = process.communicate()
-        if process.returncode != 0:
-            raise RuntimeError(f"{name} run failed:\n{output}")
-    return {name: os.path.join(folder, name) for name in runs}
-
-
-def window_statistics(folder, start):
-    """Mean and standard error of each of MEASURES over the frames of the
-    result ``folder`` from time ``start`` on."""
-    meta = mill.read_meta(folder)
-    frames = [mill.read_frame(path, meta) for path in mill.list_frames(folder)]
-    frames = [f for f in frames if float(f["time"]) >= start - 1e-12]
-    return {name: mill.block_average(np.array([value(f) for f in frames]), BLOCKS)
-            for name, (_, value) in MEASURES.items()}
-
-
-def compare(mesh, froude, spin_up, window, frames_per_second=40, folder=None, extra=(),
-            lammps_extra=()):
-    """Both engines on ``mesh`` at ``froude`` for spin_up + window seconds;
-    returns {measure: (built-in mean, se, LAMMPS mean, se, z)}."""
-    with tempfile.TemporaryDirectory() as scratch:
-        folder = folder or scratch
-        length = spin_up + window
-        frames = max(2, int(round(frames_per_second * length)))
-        runs = run_both(mesh, froude, length, frames, folder, extra, lammps_extra)
-        builtin = window_statistics(runs["mill"], spin_up)
-        lammps = window_statistics(runs["lammps"], spin_up)
-    out = {}
-    for name in MEASURES:
-        (m1, e1), (m2, e2) = builtin[name], lammps[name]
-        out[name] = (m1, e1, m2, e2, (m2 - m1) / np.hypot(e1, e2))
-    return out
+from lammps_runs import MEASURES, SCENES, compare  # noqa: E402
 
 
 def main(argv=None):
