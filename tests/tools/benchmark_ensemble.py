@@ -1,7 +1,8 @@
 """Benchmark of ``mill.Ensemble`` (K scenes stepped in one Simulation) and of millRun's sweeps.
 
     python tests/tools/benchmark_ensemble.py                  # part "ensemble": K = 1-16, 2000 steps, 3 repeats: ~1 min
-    python tests/tools/benchmark_ensemble.py --steps 500 --repeats 1   # a quick try (--quick: the same)
+    python tests/tools/benchmark_ensemble.py --steps 500 --repeats 1   # a quick try
+    python tests/tools/benchmark_ensemble.py --quick          # a check of the code in seconds
     python tests/tools/benchmark_ensemble.py --scenes 1 8 --repeats 5
     python tests/tools/benchmark_ensemble.py --seeds          # + ensembles of different seeds: ~2 min
     python tests/tools/benchmark_ensemble.py --profile 8      # cProfile of an ensemble of 8's --steps steps
@@ -12,8 +13,9 @@
     python tests/tools/benchmark_ensemble.py --no-ensemble --sweeps --time 1 --keep /tmp/sweeps
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and it
-defines no test functions).  Run it from any folder; it imports this tree's
-``mill.py`` and ``millRun.py`` (the tree above ``tests/tools``).
+defines no test functions; tests/test_scripts.py runs ``--quick --seeds``).
+Run it from any folder; it imports this tree's ``mill.py`` and ``millRun.py``
+(the tree above ``tests/tools``).
 
 The scene
 ---------
@@ -97,8 +99,9 @@ A command whose millRun stops with argparse's "unrecognized arguments" error
 skipped with a printed note, and so is the comparison it belongs to; any
 other failure stops the benchmark with millRun's output.
 
-``--quick``: 500 steps and 1 repeat in part "ensemble", and runs of 0.2 s in
-part "sweeps" (options given override these).
+``--quick``: a check of the code in seconds, not a measurement: in part
+"ensemble" 300 settling steps, ensembles of 1 and 2 scenes, 100 steps and 1
+repeat; runs of 0.2 s in part "sweeps" (options given override these).
 
 The machine (processor, cores, NumPy and Python versions, load average, the
 mill.py sha1) is printed first, the tables in Markdown.
@@ -157,8 +160,9 @@ GOAL_REPEATS = 2.5      # 8 separate runs / --repeats 8
 BASELINE_COMMIT = "2f42507"
 UNRECOGNISED = "unrecognized arguments"  # argparse's spelling, in millRun's error line
 
-QUICK = dict(steps=500, repeats=1, time=QUICK_TIME)
-DEFAULTS = dict(steps=2000, repeats=3, time=SWEEP_TIME)
+QUICK = dict(steps=100, repeats=1, time=QUICK_TIME, settle=300, scenes=[1, 2])
+DEFAULTS = dict(steps=2000, repeats=3, time=SWEEP_TIME, settle=SETTLE_STEPS,
+                scenes=list(SCENE_COUNTS))
 
 
 class BenchmarkError(Exception):
@@ -654,15 +658,16 @@ def parse_args(argv=None):
                     "Simulation) against the lone Simulation, and (--sweeps) millRun's "
                     "sweeps and repeats as subprocesses.",
         epilog="Defaults: scenes 1 2 4 8 16, 2000 steps, 3 repeats, runs of 2 s in the "
-               "sweeps.  --quick: 500 steps, 1 repeat, runs of 0.2 s (options given "
-               "override these).")
-    p.add_argument("--quick", action="store_true", help="a fast check of both parts")
+               "sweeps.  --quick: settle 300 steps, scenes 1 2, 100 steps, 1 repeat, runs "
+               "of 0.2 s (options given override these).")
+    p.add_argument("--quick", action="store_true",
+                   help="a check of the code in seconds (both parts), not a measurement")
     p.add_argument("--scenes", type=mill_benchmark.positive_int, nargs="+",
-                   default=list(SCENE_COUNTS), metavar="K", help="scene counts of the ensembles")
+                   metavar="K", help="scene counts of the ensembles")
     p.add_argument("--steps", type=mill_benchmark.positive_int, help="steps per timed run")
     p.add_argument("--repeats", type=mill_benchmark.positive_int,
                    help="timed runs per variant (median)")
-    p.add_argument("--settle", type=mill_benchmark.positive_int, default=SETTLE_STEPS,
+    p.add_argument("--settle", type=mill_benchmark.positive_int,
                    help="lone steps from millRun's start to the timed runs' start")
     p.add_argument("--no-ensemble", action="store_true", help="skip part \"ensemble\"")
     p.add_argument("--seeds", action="store_true",

@@ -7,7 +7,8 @@
     python tests/tools/benchmark_lammps.py --keep /tmp/bench   # keep the result folders (and LAMMPS' log)
 
 Not a test: pytest does not collect it (its name has no ``test_`` prefix and it
-defines no test functions).
+defines no test functions); tests/test_scripts.py runs ``--quick`` with 300
+grains, 20 steps, one rank, the packed scene (seconds), where LAMMPS is installed.
 
 The scenes
 ----------

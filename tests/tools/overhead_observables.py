@@ -1,6 +1,7 @@
 """What recording the observables costs a run of millRun.py.
 
     python tests/tools/overhead_observables.py [--time 0.5] [--pairs 3] [--species]
+    python tests/tools/overhead_observables.py --quick   # a check of the code in seconds
 
 Runs the default scene (with --species: as two species alike but for the
 label, layered, so that the mixing and segregation measures are recorded
@@ -10,7 +11,9 @@ returning constants and no summary computed), alternating in one process so
 that both see the same machine, and prints each run's CPU time (this
 process's: on a shared machine wall time swings by more than the effect)
 and the median ratio.  Each run also prints its own count (the wall time
-spent in ``observables`` and in the summary).
+spent in ``observables`` and in the summary).  ``--quick`` (--time 0.01,
+one pair) checks the code, as tests/test_scripts.py does; it measures
+nothing.
 """
 
 import argparse
@@ -51,13 +54,23 @@ def timed_run(argv, record):
         mill.Simulation.observables, mill.run_summary = observables, summarize
 
 
-def main():
+QUICK = dict(time=0.01, pairs=1)
+DEFAULTS = dict(time=0.5, pairs=3)
+
+
+def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--time", type=float, default=0.5, help="simulated time a run (s)")
-    p.add_argument("--pairs", type=int, default=3, help="runs with and without")
+    p.add_argument("--time", type=float, help="simulated time a run (s; default 0.5)")
+    p.add_argument("--pairs", type=int, help="runs with and without (default 3)")
     p.add_argument("--species", action="store_true",
                    help="two species alike but for the label, layered")
-    args = p.parse_args()
+    p.add_argument("--quick", action="store_true",
+                   help="--time 0.01, one pair: a check of the code in seconds (options "
+                        "given override these)")
+    args = p.parse_args(argv)
+    for name, value in (QUICK if args.quick else DEFAULTS).items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
     species = (["--species", "2.5e-3:3.5e-3:2500:0.5", "2.5e-3:3.5e-3:2500:0.5", "--layout",
                 "layered"] if args.species else [])
     with tempfile.TemporaryDirectory() as folder:
