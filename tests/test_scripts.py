@@ -3,9 +3,13 @@ must keep running as the module changes (a part of the study once called a
 function whose signature had changed, and nothing noticed): their quick
 modes, end to end, in a subprocess as a user runs them."""
 
+import math
 import os
+import re
 import subprocess
 import sys
+
+import pytest
 
 from conftest import ROOT, TOOLS
 
@@ -53,3 +57,76 @@ def test_benchmark_runs_another_trees_mill(tmp_path):
     import hashlib
     sha1 = hashlib.sha1(source.encode()).hexdigest()[:10]
     assert f"mill.py sha1 {sha1}" in out, out[-2000:]
+
+
+def table_rows(out, *headers):
+    """The rows (lists of cells) of the first Markdown table of ``out`` whose
+    header's first cells are ``headers``; asserts it is there."""
+    def cells(line):
+        return [cell.strip() for cell in line.strip().strip("|").split("|")]
+    lines = out.splitlines()
+    start = next((k for k, line in enumerate(lines) if line.startswith("|")
+                  and cells(line)[:len(headers)] == list(headers)), None)
+    assert start is not None, f"no table {headers} in:\n{out[-2000:]}"
+    rows = []
+    for line in lines[start + 2:]:  # after the header and its |---| line
+        if not line.startswith("|"):
+            break
+        rows.append(cells(line))
+    return rows
+
+
+def number(cell):
+    """A table cell as a float: '1,234', '0.50x', '12.3' -> float."""
+    return float(cell.replace(",", "").rstrip("x"))
+
+
+def test_benchmark_ensemble_quick_times_ensembles_that_end_where_the_lone_run_ends(tmp_path):
+    out = run_script("benchmark_ensemble.py", "--quick", "--seeds", tmp_path=tmp_path)
+    rows = table_rows(out, "run", "scenes", "grains", "wall time of 100 steps (s)")
+    assert [(r[0], r[1]) for r in rows] == [
+        ("Simulation", "1"), ("Ensemble of copies", "1"), ("Ensemble of copies", "2"),
+        ("Ensemble of seeds 0-1", "2")], out[-2000:]
+    for r in rows:
+        seconds, us = number(r[3]), number(r[5])
+        assert math.isfinite(seconds) and seconds > 0 and math.isfinite(us) and us > 0, r
+    # copies end where the lone run ends, to the bit
+    assert [r[-1] for r in rows] == ["yes", "yes", "yes", "-"], out[-2000:]
+    memory = table_rows(out, "run", "scenes", "grains", "peak RSS before it (MB)")
+    assert [r[0] for r in memory] == ["Simulation", "Ensemble of copies"], out[-2000:]
+    assert all(0 < number(r[4]) < 10_000 for r in memory), memory
+
+
+def test_overhead_observables_quick_prints_a_finite_ratio(tmp_path):
+    out = run_script("overhead_observables.py", "--quick", "--species", tmp_path=tmp_path)
+    pair = re.search(r"^pair 1: with (\S+) s, without (\S+) s, ratio (\S+);", out, re.M)
+    assert pair, out[-2000:]
+    with_, without, ratio = map(float, pair.groups())
+    assert with_ > 0 and without > 0 and math.isfinite(ratio) and ratio > 0
+    assert "recording the observables took" in out, out[-2000:]
+    median = re.search(r"^median ratio (\S+) \(range .*\) over 1 pairs$", out, re.M)
+    assert median and float(median.group(1)) == ratio, out[-2000:]
+
+
+def test_benchmark_lammps_quick_prints_both_engines_rows(tmp_path):
+    """LAMMPS is optional: skipped without it, unless MILL_REQUIRE_LAMMPS=1
+    (as in tests/test_lammps.py)."""
+    import millRun
+    try:
+        millRun.find_lammps(1)
+    except millRun.RunError as err:
+        if os.environ.get("MILL_REQUIRE_LAMMPS") == "1":
+            pytest.fail(f"MILL_REQUIRE_LAMMPS=1 but {err}")
+        pytest.skip(str(err))
+    out = run_script("benchmark_lammps.py", "--quick", "--grains", "300", "--steps", "20",
+                     "--ranks", "1", "--scene", "packed", tmp_path=tmp_path)
+    rows = table_rows(out, "scene", "engine", "ranks", "steps", "contacts", "wall s")
+    assert [(r[0], r[1], r[2]) for r in rows] == [("packed", "built-in", "-"),
+                                                 ("packed", "LAMMPS", "1")], out[-2000:]
+    for r in rows:
+        assert r[3] == "20", r  # steps
+        wall, us = number(r[5]), number(r[6])
+        assert math.isfinite(wall) and wall > 0 and math.isfinite(us) and us > 0, r
+    # the packed bed touches from the first step, on both engines
+    assert all(number(r[4]) > 0 for r in rows), rows
+    assert "LAMMPS (" in out, out[-2000:]
