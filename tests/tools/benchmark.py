@@ -765,7 +765,9 @@ def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None
             rec[2][1] = d
             rec[4] = f
 
-    # (mill's names since the house's second pass; an older tree's, --mill)
+    # mill's public names since 3f156f8; a tree before it (--mill, e.g.
+    # 23805af, .readme/speed.md's "before") has them only as _records and
+    # _record_arrays: read only there, so that it still runs
     contact_records = getattr(mill, "contact_records", None) or mill._records
     contact_arrays = getattr(mill, "contact_arrays", None) or mill._record_arrays
 
@@ -812,7 +814,8 @@ def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None
         "build: the inner lists [i, j], [dn, dt] and their numbers (tolist)":
             (floor["numbers"], None),
         "build: one NumPy view per record (list(normal))": (floor["views"], None),
-        "build: all of it (detect_contacts: _records)": (build, ours["build"]),
+        f"build: all of it (detect_contacts: {contact_records.__name__})":
+            (build, ours["build"]),
         "collector: one gen-0 scan of the new records": (floor["scan"], None),
         "read kind, i, j, dn, dt (fromiter; detect_contacts' cold)":
             (floor["read"], ours["read"]),
