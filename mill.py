@@ -1221,18 +1221,21 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     return capped_ft, displacement
 
 
-def tangential_energy_balance(ft, u_t, time_step, kt, old, new):
-    """The tangential law's energy balance over a step, per contact, J: the
-    work of its force on the slip plus the change of its spring's energy,
+def tangential_energy_balance(ft, u_t, time_step, kt, old, new, dot=np.dot):
+    """The tangential law's energy balance over a step, J: the work of its
+    force on the slip plus the change of its springs' energy,
 
-        ft u_t time_step + kt (dt_new^2 - dt_old^2) / 2,
+        sum of  ft u_t time_step + kt (dt_new^2 - dt_old^2) / 2
 
-    for the force ft (N) and slip u_t (m/s) of the step and the spring's
-    displacements old and new (m).  A passive law makes its sum <= 0 (what
-    the dashpot and the sliding take); > 0 is energy the law created (the
-    brief's reset of a light contact sliding fast; the "spring" reset never
-    creates any).  ``Simulation`` sums it per scene (``law_energy``)."""
-    return time_step * ft * u_t + 0.5 * kt * (new * new - old * old)
+    over the contacts, for the forces ft (N) and slips u_t (m/s) of the step
+    and the springs' displacements old and new (m).  ``dot(a, b)`` makes the
+    sum of a b: ``np.dot`` over all (the default), a ``SceneIndex``'s
+    ``dot_by_scene`` per scene (as ``Simulation`` counts ``law_energy``), or
+    ``np.multiply`` for each contact's own.  A passive law makes it <= 0
+    (what the dashpot and the sliding take); > 0 is energy the law created
+    (the brief's reset of a light contact sliding fast; the "spring" reset
+    never creates any)."""
+    return time_step * dot(ft, u_t) + 0.5 * kt * (dot(new, new) - dot(old, old))
 
 
 def contact_solve(c, dv, param, dt, slip_reset="brief"):
@@ -1703,7 +1706,6 @@ class Boundary:
         self.turning = self._turn_rate != 0.0
         self.rotates = bool(self.turning.any())
         self.moves = bool(self.omega.any())
-        self._scene_of_ends = np.repeat(scenes.of_segment, 2).reshape(-1, 2)  # (x's shape)
         # The ends' coordinates, each (nseg, 2) [start, end] and contiguous:
         # a turn is then six calls on whole arrays (``rotate_points``' formula).
         self._x0, self._y0 = self.ends0[:, :, 0].copy(), self.ends0[:, :, 1].copy()
@@ -1751,11 +1753,11 @@ class Boundary:
         """Put turning segments where they are at ``time`` (s)."""
         if not self.rotates:
             return
-        # Each scene's angle, one cosine and sine per scene, as rows of its
-        # segments (the same numbers as a scene alone computes), taken as
-        # (nseg, 2) tables: no broadcast over a short inner axis.
+        # Each scene's angle, one cosine and sine per scene, at its segments'
+        # ends (the same numbers as a scene alone computes).
         angle = self._turn_rate * time
-        c, s = np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
+        scenes = self.scenes
+        c, s = scenes.at_segment_ends(np.cos(angle)), scenes.at_segment_ends(np.sin(angle))
         self.x, self.y = c * self._x0 - s * self._y0, s * self._x0 + c * self._y0
         self._ends = None
         _rigid_velocity((self.x, self.y), self._segment_omega, out=self.velocity)
@@ -2186,6 +2188,7 @@ class SceneIndex:
         self.segment_offset = np.concatenate([[0], np.cumsum(segments)]).astype(np.intp)
         scene = np.arange(self.count)
         self.of_grain, self.of_segment = np.repeat(scene, grains), np.repeat(scene, segments)
+        self._scene_of_ends = np.repeat(self.of_segment, 2).reshape(-1, 2)
 
     @classmethod
     def one(cls, n, nseg):
@@ -2215,6 +2218,22 @@ class SceneIndex:
     def spread(self, per_scene):
         """Each scene's values (K, ...) as rows of its grains (n, ...)."""
         return np.asarray(per_scene).take(self.of_grain, axis=0)
+
+    def dot_by_scene(self, p, q, grains):
+        """The sum (K,) over each scene's contacts of p q, for contacts (q,) of
+        the grains ``grains``: one scene's as np.dot (a float, as a scene
+        alone sums it); several in contact order (np.bincount)."""
+        if self.count == 1:
+            return p.dot(q)
+        return np.bincount(self.of_grain.take(grains), p * q, self.count)
+
+    def at_segment_ends(self, per_scene):
+        """Each scene's value of ``per_scene`` (K,) at its segments' ends,
+        broadcastable to the (nseg, 2) tables of the ends' coordinates: the
+        one scene's value itself (a float) when K = 1."""
+        if self.count == 1:
+            return float(per_scene[0])
+        return per_scene.take(self._scene_of_ends)
 
     def sum_by_scene(self, values, grains):
         """The sum (K,) over each scene's contacts of ``values`` (q,) or (q, 2)
@@ -2530,8 +2549,9 @@ class Simulation:
         if commit:
             # The energy check tells from this balance whether the law or the
             # step created energy (``check_energy``).
-            self.law_energy += self.scenes.sum_by_scene(tangential_energy_balance(
-                ft, u_t, self.dt, law.kt, displacement, advanced), a)
+            self.law_energy += tangential_energy_balance(
+                ft, u_t, self.dt, law.kt, displacement, advanced,
+                lambda p, q: self.scenes.dot_by_scene(p, q, a))
             displacement = advanced
             nl.keep_displacements(rows, displacement)
         force = wrench[:2].T

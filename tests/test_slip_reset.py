@@ -24,7 +24,7 @@ def law(displacement, u_t, slip_reset, fn=FN):
     old, u_t = np.array([displacement]), np.array([u_t])
     ft, new = mill.spring_dashpot_coulomb_tangential_force(
         old, u_t, np.array([fn]), KT, GT, MU, DT, slip_reset)
-    balance = float(mill.tangential_energy_balance(ft, u_t, DT, KT, old, new).sum())
+    balance = float(mill.tangential_energy_balance(ft, u_t, DT, KT, old, new))
     return float(ft[0]), float(new[0]), balance
 
 

@@ -1659,15 +1659,16 @@ def law_balance():
     only where the reset put more into the spring than the capped force
     took from the slip.  The signed sum nets that creation against the
     sliding's and the dashpots' losses, which are far larger; the positive
-    parts keep it alone.  The balance itself is computed unchanged.
+    parts keep it alone.  The balance the Simulation sums is computed
+    unchanged; each contact's own is the same formula with ``np.multiply``.
     """
     balance_of = mill.tangential_energy_balance
     last = {}
 
-    def balanced(*args, **kwargs):
-        balance = balance_of(*args, **kwargs)
-        last["made"] = np.maximum(balance, 0.0)
-        return balance
+    def balanced(ft, u_t, time_step, kt, old, new, dot=np.dot):
+        each = balance_of(ft, u_t, time_step, kt, old, new, np.multiply)  # (per contact)
+        last["made"] = np.maximum(each, 0.0)
+        return balance_of(ft, u_t, time_step, kt, old, new, dot)
 
     mill.tangential_energy_balance = balanced
     try:
