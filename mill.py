@@ -1229,9 +1229,9 @@ def tangential_energy_balance(ft, u_t, time_step, kt, old, new, dot=np.dot):
 
     over the contacts, for the forces ft (N) and slips u_t (m/s) of the step
     and the springs' displacements old and new (m).  ``dot(a, b)`` makes the
-    sum of a b: ``np.dot`` over all (the default), a ``SceneIndex``'s
-    ``dot_by_scene`` per scene (as ``Simulation`` counts ``law_energy``), or
-    ``np.multiply`` for each contact's own.  A passive law makes it <= 0
+    sum of a b: ``np.dot`` over all (the default), or ``np.multiply`` for
+    each contact's own (``SceneIndex.reduce_by_scene`` sums those per scene,
+    as ``Simulation`` counts ``law_energy``).  A passive law makes it <= 0
     (what the dashpot and the sliding take); > 0 is energy the law created
     (the brief's reset of a light contact sliding fast; the "spring" reset
     never creates any)."""
@@ -1755,9 +1755,7 @@ class Boundary:
             return
         # Each scene's angle, one cosine and sine per scene, at its segments'
         # ends (the same numbers as a scene alone computes).
-        angle = self._turn_rate * time
-        scenes = self.scenes
-        c, s = scenes.at_segment_ends(np.cos(angle)), scenes.at_segment_ends(np.sin(angle))
+        c, s = self.scenes.rotation_at_segment_ends(self._turn_rate, time)
         self.x, self.y = c * self._x0 - s * self._y0, s * self._x0 + c * self._y0
         self._ends = None
         _rigid_velocity((self.x, self.y), self._segment_omega, out=self.velocity)
@@ -2219,21 +2217,27 @@ class SceneIndex:
         """Each scene's values (K, ...) as rows of its grains (n, ...)."""
         return np.asarray(per_scene).take(self.of_grain, axis=0)
 
-    def dot_by_scene(self, p, q, grains):
-        """The sum (K,) over each scene's contacts of p q, for contacts (q,) of
-        the grains ``grains``: one scene's as np.dot (a float, as a scene
-        alone sums it); several in contact order (np.bincount)."""
+    def reduce_by_scene(self, total, grains):
+        """Each scene's value (K,) of a sum over contacts (of the grains
+        ``grains``, q,) that ``total(dot)`` computes, ``dot(p, q)`` making its
+        sums of p q: one scene's with np.dot (a float, as a scene alone sums
+        it); several with np.multiply, each contact's own value, summed in
+        contact order (np.bincount), one pass however many sums ``total``
+        makes."""
         if self.count == 1:
-            return p.dot(q)
-        return np.bincount(self.of_grain.take(grains), p * q, self.count)
+            return total(np.dot)
+        return np.bincount(self.of_grain.take(grains), total(np.multiply), self.count)
 
-    def at_segment_ends(self, per_scene):
-        """Each scene's value of ``per_scene`` (K,) at its segments' ends,
-        broadcastable to the (nseg, 2) tables of the ends' coordinates: the
-        one scene's value itself (a float) when K = 1."""
+    def rotation_at_segment_ends(self, rate, time):
+        """The cosine and sine of each scene's angle rate * time (rate (K,),
+        rad/s; time, s) at its segments' ends, broadcastable to the (nseg, 2)
+        tables of the ends' coordinates: one scene's two floats (math.cos, as
+        a scene alone), or each scene's at the rows of its segments."""
         if self.count == 1:
-            return float(per_scene[0])
-        return per_scene.take(self._scene_of_ends)
+            angle = float(rate[0]) * time
+            return math.cos(angle), math.sin(angle)
+        angle = rate * time
+        return np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
 
     def sum_by_scene(self, values, grains):
         """The sum (K,) over each scene's contacts of ``values`` (q,) or (q, 2)
@@ -2241,7 +2245,7 @@ class SceneIndex:
         One scene sums as ``values.sum()`` (pairwise); several in contact
         order (np.bincount), which equals a lone run's sum within round-off."""
         if self.count == 1:
-            return np.array([values.sum()])
+            return np.add.reduce(values.ravel(), keepdims=True)  # values.sum(), as (1,)
         if values.ndim == 2:
             values = values[:, 0] + values[:, 1]
         return np.bincount(self.of_grain.take(grains), values, self.count)
@@ -2397,6 +2401,7 @@ class Simulation:
                                    low=0.0)
         self.rebuilds = 0
         self.wall_work, self.law_energy = np.zeros(scenes.count), np.zeros(scenes.count)
+        self._step_powers, self._step_balances = [], []  # a step's terms of those sums
         _check_wall_step(self.boundary, self.dt, self.checks.rmin if n else None)
         if history is not None:
             history = _check_history(history, n, len(self.boundary.ends))
@@ -2472,10 +2477,17 @@ class Simulation:
         checks, many times slower; the reference the fast path is tested
         against.
         """
-        if brief_api:
-            self._lists = self._lists or ListStepper(self)
-            self._lists.step(int(nsteps))
-            return
+        try:
+            if brief_api:
+                self._lists = self._lists or ListStepper(self)
+                self._lists.step(int(nsteps))
+            else:
+                self._verlet_steps(int(nsteps))
+        finally:
+            self._add_step_sums()
+
+    def _verlet_steps(self, nsteps):
+        """``nsteps`` steps of the fast path (kick, drift, forces, kick)."""
         if self._lists is not None:
             # Back from list steps: their records hold the tangential history.
             self._build_neighbours(self.contact)
@@ -2484,7 +2496,7 @@ class Simulation:
         inv_mass, inv_inertia, gravity = self._kick_terms
         scratch, spin_scratch, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
         speed_check, boundary = self.checks.speed, self.boundary
-        for _ in range(int(nsteps)):
+        for _ in range(nsteps):
             _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
             _kick(w, self.torque, inv_inertia, None, h, spin_scratch)
             x += np.multiply(v, dt, out=drift)                                  # drift
@@ -2504,11 +2516,29 @@ class Simulation:
 
     def accept(self, forces):
         """Make a step's ``StepForces`` the current state's, after checking
-        them, and add the walls' work over the step (trapezoidal rule)."""
+        them, and keep the walls' power for their work (``_add_step_sums``)."""
         self.contact, self.force, self.torque = forces.contact, forces.force, forces.torque
         self.checks.contacts(forces, self.dt, self.steps, self.time, self._contact_time)
-        self.wall_work += 0.5 * self.dt * (self._wall_power + forces.wall_power)
-        self._wall_power = forces.wall_power
+        self._step_powers.append(forces.wall_power)
+
+    def _add_step_sums(self):
+        """Add the terms the steps kept to each scene's sums over steps:
+        wall_work, the walls' power by the trapezoidal rule, and law_energy,
+        the tangential law's balances.  np.add.accumulate adds them in step
+        order, so the sums are those of a += at every step to the bit, made
+        by a few array operations per ``step(n)`` instead of a few (K,)
+        operations per step (2 % of a lone run's time)."""
+        powers, balances = self._step_powers, self._step_balances
+        if powers:
+            power = np.array([self._wall_power] + powers)  # (steps + 1, K)
+            work = 0.5 * self.dt * (power[:-1] + power[1:])
+            self.wall_work = np.add.accumulate(np.vstack([self.wall_work, work]))[-1]
+            self._wall_power = power[-1]
+        if balances:
+            balance = np.reshape(balances, (len(balances), self.scenes.count))
+            self.law_energy = np.add.accumulate(np.vstack([self.law_energy, balance]))[-1]
+        powers.clear()
+        balances.clear()
 
     def _contact_time(self):
         """``contact_time`` over every grain (for the checks' messages)."""
@@ -2549,9 +2579,9 @@ class Simulation:
         if commit:
             # The energy check tells from this balance whether the law or the
             # step created energy (``check_energy``).
-            self.law_energy += tangential_energy_balance(
-                ft, u_t, self.dt, law.kt, displacement, advanced,
-                lambda p, q: self.scenes.dot_by_scene(p, q, a))
+            self._step_balances.append(self.scenes.reduce_by_scene(
+                lambda dot: tangential_energy_balance(ft, u_t, self.dt, law.kt, displacement,
+                                                      advanced, dot), a))
             displacement = advanced
             nl.keep_displacements(rows, displacement)
         force = wrench[:2].T
@@ -2560,9 +2590,9 @@ class Simulation:
         if self.boundary.inside_side is not None and ng < len(rows):
             walls = rows[ng:] - nl.grain_pairs  # the candidates' axes, at the wall contacts
             axes = candidate_axes[2].take(walls), candidate_axes[3].take(walls)
-        power = np.zeros(self.scenes.count)
-        if self.boundary.moves:  # (the partners of the wall contacts are their segments)
-            power = wall_power(force[ng:], velocity_b[ng:], self.scenes, a[ng:])
+        # (the partners of the wall contacts are their segments)
+        power = (wall_power(force[ng:], velocity_b[ng:], self.scenes, a[ng:])
+                 if self.boundary.moves else np.zeros(self.scenes.count))
         return StepForces(contact, *sum_wrenches(len(self.r), a, wrench, b[:ng], torque_j),
                           ng, axes, power)
 
