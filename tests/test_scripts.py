@@ -130,3 +130,59 @@ def test_benchmark_lammps_quick_prints_both_engines_rows(tmp_path):
     # the packed bed touches from the first step, on both engines
     assert all(number(r[4]) > 0 for r in rows), rows
     assert "LAMMPS (" in out, out[-2000:]
+
+
+def test_mixing_study_quick_prints_its_three_parts_and_writes_its_figure(tmp_path):
+    """Parts (a), (b) and (c) a few frames long: the machinery (the sweep
+    through millRun.main, tests/mixing_runs.py's starts and Run, the tables,
+    the figure and the json), not the physics, which test_mixing_dynamics.py
+    checks."""
+    import json
+    import mill
+    out = run_script("study_mixing.py", "--quick", "--turns", "0.1", "--repeats", "2",
+                     "--starts", "2", "--drum-turns", "0.1", "--null-turns", "0.25",
+                     "--null-starts", "2", "--out", str(tmp_path / "study"), tmp_path=tmp_path)
+    mixing = table_rows(out, "Froude", "regime", "turns to M = 0.9 (each start)")
+    assert [r[0] for r in mixing] == ["0.1", "0.5"], out[-2000:]
+    for r in mixing:
+        assert set(r[1].split(", ")) <= set(mill.REGIMES), r
+        assert len(r[2].split(", ")) == 2, r  # one entry per start
+        final = number(r[4].split("±")[0])
+        assert 0.0 <= final <= 1.2, r  # Lacey's M: 0 segregated, 1 mixed, noise above
+    segregation = table_rows(out, "mixture", "grains", "Froude")
+    assert [(r[0], r[1], r[2]) for r in segregation] == [("size", "200", "0.06"),
+                                                        ("density", "150", "0.06")], out[-2000:]
+    for r in segregation:
+        start = number(r[4].split("±")[0])
+        assert abs(start) < 1.0, r  # a mixed start: the species' distances within R_g
+        # the largest overlap relative to the radius: a run gone unstable shows 1 or more
+        assert 0.0 <= number(r[-1]) < 0.2, r
+    null = table_rows(out, "turns", "M", "S")
+    assert [r[0] for r in null] == ["0-0.5"], out[-2000:]
+    saved = json.loads((tmp_path / "study" / "study_mixing.json").read_text())
+    assert sorted(saved) == ["mixing", "null", "segregation"]
+    assert sorted(saved["segregation"]) == ["density froude 0.06", "size froude 0.06"]
+    assert (tmp_path / "study" / "mixing.png").stat().st_size > 10_000
+
+
+def test_lammps_study_quick_prints_every_measure_and_its_z(tmp_path):
+    """LAMMPS is optional: skipped without it, unless MILL_REQUIRE_LAMMPS=1
+    (as in tests/test_lammps.py).  A 0.2 s window after 0.1 s: the table, not
+    the agreement (test_lammps.py's test_bulk_statistics_agree_with_lammps)."""
+    import millRun
+    from lammps_runs import MEASURES
+    try:
+        millRun.find_lammps(1)
+    except millRun.RunError as err:
+        if os.environ.get("MILL_REQUIRE_LAMMPS") == "1":
+            pytest.fail(f"MILL_REQUIRE_LAMMPS=1 but {err}")
+        pytest.skip(str(err))
+    out = run_script("study_lammps.py", "--quick", "--scenes", "drum", "--froude", "0.5",
+                     "--spin-up", "0.1", "--window", "0.2", tmp_path=tmp_path)
+    rows = [line.split() for line in out.splitlines() if line.startswith("drum ")]
+    assert [r[3] for r in rows] == list(MEASURES), out[-2000:]
+    for r in rows:
+        assert r[1] == "0.5" and r[2] == "0", r  # Froude, seed
+        builtin, lammps, z = float(r[4]), float(r[7]), float(r[10])
+        assert math.isfinite(builtin) and math.isfinite(lammps) and math.isfinite(z), r
+    assert f"of {len(MEASURES)} measures agree within two standard errors" in out, out[-2000:]

@@ -51,15 +51,15 @@ def main(argv=None):
     p.add_argument("--scenes", nargs="+", choices=tuple(SCENES), default=list(SCENES))
     p.add_argument("--froude", type=float, nargs="+", default=[0.1, 0.5])
     p.add_argument("--spin-up", type=float, default=1.0, help="s before the window")
-    p.add_argument("--window", type=float, default=4.0, help="s averaged")
+    p.add_argument("--window", type=float, default=None,
+                   help="s averaged (default: 4; --quick 1)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0],
                    help="millRun --seed of the runs: each seed is another start (radii)")
     p.add_argument("--quick", action="store_true",
-                   help="the tests' version: a 1 s window, the lifter mill at --radius-"
-                        "classes 4 on LAMMPS")
+                   help="the tests' version: a 1 s window unless --window says, the "
+                        "lifter mill at --radius-classes 4 on LAMMPS")
     args = p.parse_args(argv)
-    if args.quick:
-        args.window = 1.0
+    window = args.window if args.window is not None else (1.0 if args.quick else 4.0)
     print(f"{'scene':5} {'Fr':>4} {'seed':>4} {'measure':15} {'built-in':>20} {'LAMMPS':>20} "
           f"{'z':>6}")
     within = total = 0
@@ -67,7 +67,7 @@ def main(argv=None):
         lammps_extra = ("--radius-classes", "4") if args.quick and scene == "mill" else ()
         for froude in args.froude:
             for seed in args.seeds:
-                result = compare(SCENES[scene], froude, args.spin_up, args.window,
+                result = compare(SCENES[scene], froude, args.spin_up, window,
                                  extra=("--seed", str(seed)), lammps_extra=lammps_extra)
                 for name, (m1, e1, m2, e2, z) in result.items():
                     unit = MEASURES[name][0]
