@@ -2,7 +2,8 @@
 parameter builders, each defined once.
 
 They are plain functions, imported with ``from conftest import ...`` (pytest
-puts this folder on ``sys.path``, as it holds no ``__init__.py``).
+puts this folder on ``sys.path``, as it holds no ``__init__.py``), and one
+fixture, ``lammps``, which the LAMMPS tests take.
 
 Conventions (mill.py's module docstring): segment ``[[p1, p2], [vx, vy]]``,
 param ``[[kn, gn], [kt, gt, mu]]``, 2D disks per metre of depth with
@@ -168,3 +169,19 @@ def interrupt_millrun(args, folders, frames):
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     return proc.returncode, stdout, stderr
+
+
+# ------------------------------------------------------------------ LAMMPS ---
+
+@pytest.fixture(scope="module")
+def lammps():
+    """The command that runs LAMMPS on one rank; LAMMPS is optional, so a
+    test that takes this fixture is skipped without it, unless
+    MILL_REQUIRE_LAMMPS=1 (CI), which makes a missing LAMMPS a failure."""
+    import millRun
+    try:
+        return millRun.find_lammps(1)
+    except millRun.RunError as err:
+        if os.environ.get("MILL_REQUIRE_LAMMPS") == "1":
+            pytest.fail(f"MILL_REQUIRE_LAMMPS=1 but {err}")
+        pytest.skip(str(err))

@@ -42,17 +42,6 @@ from lammps_runs import SCENES, compare
 DRUM_MESH = os.path.join(MESHES, "drum.msh")
 
 
-@pytest.fixture(scope="module")
-def lammps():
-    """The command that runs LAMMPS on one rank."""
-    try:
-        return millRun.find_lammps(1)
-    except millRun.RunError as err:
-        if os.environ.get("MILL_REQUIRE_LAMMPS") == "1":
-            pytest.fail(f"MILL_REQUIRE_LAMMPS=1 but {err}")
-        pytest.skip(str(err))
-
-
 def scene(x0, r, ends, param, dt, omega=0.0, gravity=(0.0, 0.0), rotate=False, rho=RHO):
     """A meta dict (millRun.build_scene's keys that the engines read)."""
     r = np.asarray(r, dtype=float)

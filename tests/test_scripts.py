@@ -9,8 +9,6 @@ import re
 import subprocess
 import sys
 
-import pytest
-
 from conftest import ROOT, TOOLS
 
 
@@ -108,16 +106,8 @@ def test_overhead_observables_quick_prints_a_finite_ratio(tmp_path):
     assert median and float(median.group(1)) == ratio, out[-2000:]
 
 
-def test_benchmark_lammps_quick_prints_both_engines_rows(tmp_path):
-    """LAMMPS is optional: skipped without it, unless MILL_REQUIRE_LAMMPS=1
-    (as in tests/test_lammps.py)."""
-    import millRun
-    try:
-        millRun.find_lammps(1)
-    except millRun.RunError as err:
-        if os.environ.get("MILL_REQUIRE_LAMMPS") == "1":
-            pytest.fail(f"MILL_REQUIRE_LAMMPS=1 but {err}")
-        pytest.skip(str(err))
+def test_benchmark_lammps_quick_prints_both_engines_rows(lammps, tmp_path):
+    """Where LAMMPS is (the conftest fixture ``lammps``)."""
     out = run_script("benchmark_lammps.py", "--quick", "--grains", "300", "--steps", "20",
                      "--ranks", "1", "--scene", "packed", tmp_path=tmp_path)
     rows = table_rows(out, "scene", "engine", "ranks", "steps", "contacts", "wall s")
@@ -165,24 +155,17 @@ def test_mixing_study_quick_prints_its_three_parts_and_writes_its_figure(tmp_pat
     assert (tmp_path / "study" / "mixing.png").stat().st_size > 10_000
 
 
-def test_lammps_study_quick_prints_every_measure_and_its_z(tmp_path):
-    """LAMMPS is optional: skipped without it, unless MILL_REQUIRE_LAMMPS=1
-    (as in tests/test_lammps.py).  A 0.2 s window after 0.1 s: the table, not
-    the agreement (test_lammps.py's test_bulk_statistics_agree_with_lammps)."""
-    import millRun
+def test_lammps_study_quick_prints_every_measure_and_its_z(lammps, tmp_path):
+    """Where LAMMPS is (the conftest fixture ``lammps``).  A 0.2 s window
+    after 0.1 s: the table, not the agreement (test_lammps.py's
+    test_bulk_statistics_agree_with_lammps)."""
     from lammps_runs import MEASURES
-    try:
-        millRun.find_lammps(1)
-    except millRun.RunError as err:
-        if os.environ.get("MILL_REQUIRE_LAMMPS") == "1":
-            pytest.fail(f"MILL_REQUIRE_LAMMPS=1 but {err}")
-        pytest.skip(str(err))
     out = run_script("study_lammps.py", "--quick", "--scenes", "drum", "--froude", "0.5",
                      "--spin-up", "0.1", "--window", "0.2", tmp_path=tmp_path)
     rows = [line.split() for line in out.splitlines() if line.startswith("drum ")]
     assert [r[3] for r in rows] == list(MEASURES), out[-2000:]
     for r in rows:
         assert r[1] == "0.5" and r[2] == "0", r  # Froude, seed
-        builtin, lammps, z = float(r[4]), float(r[7]), float(r[10])
-        assert math.isfinite(builtin) and math.isfinite(lammps) and math.isfinite(z), r
+        builtin, on_lammps, z = float(r[4]), float(r[7]), float(r[10])
+        assert math.isfinite(builtin) and math.isfinite(on_lammps) and math.isfinite(z), r
     assert f"of {len(MEASURES)} measures agree within two standard errors" in out, out[-2000:]
