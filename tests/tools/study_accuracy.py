@@ -217,7 +217,7 @@ The summary gives the window's fractions (the steady flow).
 millRun's energy check (``check_energy``, which stops a run of millRun at
 its first failure) is run at every sample; its first failure is recorded
 and the run goes on.  About 5 minutes per reset at K = 4 (the cost is
-linear in K); ``--quick``: 2 starts of 0.05 + 0.1 s, about 20 seconds.
+linear in K); ``--quick``: 2 starts of 0.03 + 0.05 s, about 10 seconds.
 """
 
 import argparse
@@ -313,7 +313,7 @@ FULL = Plan(steps_per_contact=(5, 10, 20, 30, 100), collision_steps=(5, 10, 20, 
             duration=0.6, sample_interval=2.5e-3, phases=8, replicas=8, replica_spacing=0.3,
             kn_replicas=1)
 QUICK = Plan(steps_per_contact=(10, 30), collision_steps=(10, 30), kn_values=(1e7, 1e8),
-             grains=150, warmup=0.05, transient=0.02, duration=0.06, sample_interval=2e-3,
+             grains=150, warmup=0.05, transient=0.02, duration=0.04, sample_interval=2e-3,
              phases=4, replicas=3, replica_spacing=0.02, kn_replicas=1)
 
 
@@ -1019,9 +1019,9 @@ MESH_FULL = MeshPlan(polygons=(100, 250, 1000, 3000), froude=(0.1, 1.0, 2.0), gr
                      mill_segments=(10e-3, 5e-3, 2.5e-3, 1.25e-3), mill_grains=269,
                      mill_warmup=1.0, mill_transient=0.3, mill_duration=3.0)
 MESH_QUICK = MeshPlan(polygons=(250, 3000), froude=(1.0,), grains=150, warmup=0.05,
-                      transient=0.02, duration=0.1, sample_interval=2e-3,
+                      transient=0.02, duration=0.05, sample_interval=2e-3,
                       mill_segments=(10e-3, 2.5e-3), mill_grains=80, mill_warmup=0.05,
-                      mill_transient=0.02, mill_duration=0.1)
+                      mill_transient=0.02, mill_duration=0.05)
 
 
 def old_history(*args, **kwargs):
@@ -1509,7 +1509,7 @@ class ResetPlan:
 
 
 RESET_FULL = ResetPlan(starts=4, transient=1.0, duration=2.0, sample_interval=5e-3)
-RESET_QUICK = ResetPlan(starts=2, transient=0.05, duration=0.1, sample_interval=5e-3)
+RESET_QUICK = ResetPlan(starts=2, transient=0.03, duration=0.05, sample_interval=5e-3)
 RESET_AGREEMENT = 2.0             # standard errors of spring - brief: "no difference seen"
 
 ResetCase = collections.namedtuple("ResetCase", "name mesh froude")
