@@ -268,6 +268,10 @@ def agreement_report(froude, rows):
         for label, stats, zs in rows)
 
 
+# The two tests share the drum's runs (drum_scene, turning_drum, drum_statistics:
+# cached): one xdist worker runs them all (--dist loadgroup, pyproject.toml),
+# so that they are made once.
+@pytest.mark.xdist_group("drum_statistics")
 @pytest.mark.parametrize("froude", [0.1, 1.0])
 def test_drum_bulk_statistics_do_not_depend_on_how_finely_the_drum_is_cut(froude):
     """A drum's bulk statistics (mean spin, rotational energy, centre-of-mass
@@ -284,6 +288,7 @@ def test_drum_bulk_statistics_do_not_depend_on_how_finely_the_drum_is_cut(froude
     assert worst < DRUM_AGREEMENT, agreement_report(froude, rows)
 
 
+@pytest.mark.xdist_group("drum_statistics")
 def test_the_old_keyed_by_segment_history_fails_that_comparison(monkeypatch):
     """The comparison above can fail: with the carry switched off (a wall
     contact's spring keyed by its segment, as before issue 9) the 3,000-gon's
