@@ -91,7 +91,11 @@ child (and that folder's ``millRun.py`` for the default scene, when it has
 one), so that a before/after pair is two runs of the same benchmark, e.g.
 ``--mill /tmp/base`` for an archive of main.  The settled beds are shared:
 their cache key holds the scene's numbers, not the module's version.  The
-mill.py sha1 printed with each table says which module ran.
+mill.py sha1 printed with each table says which module ran.  The other
+tree must be 3f156f8 or newer (it reads ``mill.contact_records``,
+``mill.contact_arrays`` and ``millRun.build_scene``'s (Scene, State)); an
+older one is measured by the benchmark of its day (``git show
+38e5320:tests/benchmark.py``, which made .readme/speed.md's table).
 
 The record floor
 ----------------
@@ -621,14 +625,8 @@ def default_scene(spinup):
     """millRun's default scene as a Simulation spun up from rest for
     ``spinup`` steps, and its meta data."""
     millrun = millrun_module()
-    built = millrun.build_scene(millrun.parse_args([]))
-    if isinstance(built, tuple):  # (mill.Scene, mill.State), since the house's second pass
-        meta, start = built
-        sim = millrun.mill.Simulation.from_scene(meta, start)
-    else:  # (an older tree's millRun, --mill: the meta dict with the start's x0)
-        x0 = built.pop("x0")
-        meta, n = built, len(built["radius"])
-        sim = millrun.make_simulation(meta, x0, np.zeros((n, 2)), np.zeros(n), 0.0)
+    meta, start = millrun.build_scene(millrun.parse_args([]))
+    sim = millrun.mill.Simulation.from_scene(meta, start)
     sim.step(spinup)
     return sim, meta
 
@@ -765,19 +763,11 @@ def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None
             rec[2][1] = d
             rec[4] = f
 
-    # mill's public names since 3f156f8; a tree before it (--mill, e.g.
-    # 23805af, .readme/speed.md's "before") has them only as _records and
-    # _record_arrays: read only there, so that it still runs
-    contact_records = getattr(mill, "contact_records", None) or mill._records
-    contact_arrays = getattr(mill, "contact_arrays", None) or mill._record_arrays
-
     def made():
-        return contact_records(contacts)
+        return mill.contact_records(contacts)
 
     def mill_read_normals(c):
-        if "shared_normals" in contact_arrays.__code__.co_varnames:  # (newer mills)
-            return contact_arrays(c, forces=False, shared_normals=True)
-        return contact_arrays(c, forces=False)
+        return mill.contact_arrays(c, forces=False, shared_normals=True)
 
     jobs, per = {}, {}
     if bed is not None:
@@ -800,7 +790,7 @@ def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None
         write=(write, records), write_views=(write_views, records),
         free=(lambda c: c.clear(), records),
         mill_build=(made, None),
-        mill_read=(lambda c: contact_arrays(c, normals=False, forces=False), made),
+        mill_read=(lambda c: mill.contact_arrays(c, normals=False, forces=False), made),
         mill_read_normals=(mill_read_normals, made)), repeats, q, per)
     floor = t
     ours = dict(build=t["mill_build"], read=t["mill_read"],
@@ -814,7 +804,7 @@ def record_floor(q=FLOOR_RECORDS, n=FLOOR_GRAINS, repeats=9, seed=SEED, bed=None
         "build: the inner lists [i, j], [dn, dt] and their numbers (tolist)":
             (floor["numbers"], None),
         "build: one NumPy view per record (list(normal))": (floor["views"], None),
-        f"build: all of it (detect_contacts: {contact_records.__name__})":
+        "build: all of it (detect_contacts: mill.contact_records)":
             (build, ours["build"]),
         "collector: one gen-0 scan of the new records": (floor["scan"], None),
         "read kind, i, j, dn, dt (fromiter; detect_contacts' cold)":
