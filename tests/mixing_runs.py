@@ -1,9 +1,8 @@
 """The machinery of the mixing runs in the smooth drum, shared by
 tests/test_mixing_dynamics.py (which judges short runs) and
 tests/tools/study_mixing.py (which runs them longer, at more speeds): the
-scenes' millRun options, their independent starts (``starts``,
-``packed_starts``), and ``Run``, which turns K starts together in one
-mill.Ensemble and samples their observables.
+scenes' millRun options, their independent starts (``starts``), and
+``Run``, which turns K starts together in one mill.Ensemble and samples their observables.
 
 A helper module, not a test file (no ``test_`` prefix): the tests import it
 as ``from mixing_runs import ...`` (this folder is on ``sys.path`` under
@@ -28,7 +27,9 @@ COMMON = ["--mesh", DRUM, "--no-stress", "--accuracy", "bulk", "--turns", "1"]
 # the small or the dense one.
 SMALL_LARGE = ["--kn", "1e7", "--species", "3.15e-3:3.85e-3:2500:0.8", "6.3e-3:7.7e-3:2500:0.2"]
 DENSE_LIGHT = ["--kn", "1e7", "--species", "3.5e-3:4.5e-3:7500:0.5", "3.5e-3:4.5e-3:2500:0.5"]
-# The density mixture's own start: millRun's, 150 grains, mixed.
+# The mixtures' starts: millRun's (packed_inside), mixed; 200 grains of
+# the size mixture (fill 0.40), 150 of the density one (fill 0.24).
+SIZE = ["--grains", "200", "--layout", "mixed"]
 DENSITY = ["--grains", "150", "--layout", "mixed"]
 # The null test's drum: 100 grains alike but for the label, layered, in
 # the smooth drum at Froude 0.3.
@@ -50,70 +51,6 @@ def starts(options, count, first_seed=0, mesh=DRUM):
         millRun.check_options(args)
         made.append(millRun.build_scene(args, jitter=millRun.REPEAT_JITTER))
     return made
-
-
-def packed_starts(options, grains, count, first_seed=0, fill=0.5):
-    """``count`` starts of ``grains`` grains of the --species of ``options``
-    in the smooth drum, mixed: millRun's scene (contact law, time step,
-    speed) of no grain, given grains of radii drawn by the specs (seed
-    first_seed, first_seed + 1, ...; species 0 the first round(fraction n))
-    placed by ``random_packing``, a random bed rather than millRun's
-    lowest-first one (packed_inside), on which the margins of
-    tests/test_mixing_dynamics.py's size test were measured (packed_inside
-    could not place this charge then: a rounding that left the largest
-    grain no room, since fixed)."""
-    made = []
-    for seed in range(first_seed, first_seed + count):
-        args = millRun.parse_args(COMMON + ["--seed", str(seed), "--grains", "0"]
-                                  + list(options))
-        millRun.check_options(args)
-        scene, _ = millRun.build_scene(args)
-        rng = np.random.default_rng(seed)
-        spec = np.asarray(scene.species_spec, dtype=float)
-        first = int(math.floor(spec[0, 3] * grains + 0.5))
-        species = (np.arange(grains) >= first).astype(np.intp)
-        r = rng.uniform(spec[species, 0], spec[species, 1])
-        x = random_packing(scene.segments, r, fill, rng)
-        scene = scene._replace(radius=r, mass=spec[species, 2] * np.pi * r * r,
-                               species=species)
-        made.append((scene, mill.State.at_rest(x)))
-    return made
-
-
-def random_packing(ends, r, fill, rng, gap=1.02, tries=256):
-    """Centres for the disks ``r`` inside the smooth drum ``ends`` (a
-    regular polygon about the origin), none nearer than ``gap`` times the
-    touching distance to another disk or to the wall, drawn at random,
-    largest first, below the level under which the drum holds
-    sum(pi r^2) / fill: a loose bed at area fraction ``fill``, which
-    settles by a few millimetres."""
-    a, b = ends[:, 0], ends[:, 1]
-    inner = float(np.min(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
-                         / np.hypot(*(b - a).T)))  # the polygon's inscribed radius
-    need = math.pi * float(np.sum(r * r)) / fill
-    if not need < math.pi * inner * inner:
-        raise ValueError(f"disks of area {need * fill:.3g} m^2 do not fit at fill {fill}")
-    low, high = -inner, inner
-    for _ in range(60):  # bisect for the level h under which the circle holds ``need``
-        h = 0.5 * (low + high)
-        half = math.acos(-h / inner)
-        below = inner * inner * (half - math.sin(half) * math.cos(half))
-        low, high = (h, high) if below < need else (low, h)
-    x = np.full((len(r), 2), np.nan)
-    placed = np.zeros(0, dtype=np.intp)
-    for k in np.argsort(-r, kind="stable"):
-        for _ in range(200):
-            p = rng.uniform((-inner, -inner), (inner, h), (tries, 2))
-            p = p[np.hypot(p[:, 0], p[:, 1]) < inner - gap * r[k]]
-            if len(placed) and len(p):
-                d = np.hypot(p[:, None, 0] - x[placed, 0], p[:, None, 1] - x[placed, 1])
-                p = p[(d >= gap * (r[placed] + r[k])).all(axis=1)]
-            if len(p):
-                x[k], placed = p[0], np.append(placed, k)
-                break
-        else:
-            raise RuntimeError(f"no room for grain {k} below y = {h:.3g} m")
-    return x
 
 
 # --------------------------------------------------------------------- run ---

@@ -85,7 +85,9 @@ def wall_records(c):
     return [rec for rec in c if rec[0] == 1]
 
 
-def random_packing(rng, n, rmin, ratio, box):
+def random_disks(rng, n, rmin, ratio, box):
+    """n disks of radii rmin to ratio * rmin, centred anywhere in the square
+    [0, box]^2: they overlap (a stress test of the search, not a start)."""
     r = rmin * rng.uniform(1.0, ratio, n)
     x = rng.uniform(0.0, box, (n, 2))
     return x, r
@@ -238,7 +240,7 @@ def test_neighbour_search_matches_brute_force_with_far_flung_grains_and_segments
     spans (far / cell)^2 cells, and the pairs must still be exact."""
     rng = np.random.default_rng(5)
     n = 200
-    x, r = random_packing(rng, n, 0.01, 5.0, 0.5)
+    x, r = random_disks(rng, n, 0.01, 5.0, 0.5)
     x[-3:] = far + np.array([[0.0, 0.0], [0.012, 0.0], [0.0, 0.015]])
     ends = random_segments(rng, 2, 20, 10, 1, 2, 0.5, 0.01, 0.05)
     ends = np.concatenate([ends, ends[:3] - ends[0, 0] + far])
@@ -282,7 +284,7 @@ def reference_contacts(x, r, ends):
 def test_detect_contacts_matches_brute_force_on_random_packings_and_segments(seed, n, ratio,
                                                                              nseg):
     rng = np.random.default_rng(seed)
-    x, r = random_packing(rng, n, 0.05, ratio, 2.0)
+    x, r = random_disks(rng, n, 0.05, ratio, 2.0)
     ends = random_segments(rng, min(nseg, 2), nseg, nseg // 2, 0, 0, 2.0, 0.05, 0.05 * ratio)
     s = [segment(a, b) for a, b in ends]
     c = detect(x, r, s)
@@ -792,7 +794,7 @@ def test_contact_solve_and_solve_contacts_agree_on_random_contacts(seed):
 def test_grain_grain_contact_forces_obey_newtons_third_law(seed):
     rng = np.random.default_rng(seed)
     n = 150
-    x, r = random_packing(rng, n, 0.05, 5.0, 2.5)
+    x, r = random_disks(rng, n, 0.05, 5.0, 2.5)
     c = detect(x, r, [])
     assert len(c) > 50
     v, w = rng.normal(0, 0.3, (n, 2)), rng.normal(0, 3, n)
@@ -960,7 +962,7 @@ def reference_stress(c, x, p, R, ends=None, r=None):
 def test_stress_of_random_packing_matches_brute_force_double_loop(seed):
     rng = np.random.default_rng(seed)
     n = 120
-    x, r = random_packing(rng, n, 0.04, 5.0, 1.6)
+    x, r = random_disks(rng, n, 0.04, 5.0, 1.6)
     s = square_box(1.75, origin=(-0.05, -0.05))
     ends, _ = mill.segment_arrays(s)
     c = detect(x, r, s)
@@ -1029,7 +1031,7 @@ def test_solve_contacts_reads_the_normals_the_records_hold_after_edits_in_place_
     those views: an edit in place of a view, a swapped-in array and a
     reordered list must all be read as the records say."""
     rng = np.random.default_rng(3)
-    x, r = random_packing(rng, 60, 0.8e-3, 1.5, 0.03)
+    x, r = random_disks(rng, 60, 0.8e-3, 1.5, 0.03)
     s = square_box(0.03)
     v, w = rng.standard_normal((len(x), 2)) * 0.01, rng.standard_normal(len(x))
     param, dt = [[1e8, 1.0], [1e5, 0.5, 0.5]], 1e-6

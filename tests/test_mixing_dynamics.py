@@ -63,9 +63,9 @@ ALIKE_STARTS, ALIKE_TURNS, ALIKE_WINDOW = 6, 3.0, 2.0  # starts, turns, window f
 # 0.24 m/s, a turn 2.6 s), starting mixed, measured over the second half.
 # Size: 200 grains of radii 3.15-3.85 and 6.3-7.7 mm (means 3.5 and 7 mm,
 # ratio 2), one density, 80 % small by number (equal total areas), fill
-# 0.40, from mixing_runs.random_packing.
-SMALL_LARGE = runs.SMALL_LARGE + ["--froude", "0.06"]
-SIZE_GRAINS, SIZE_STARTS, SIZE_TURNS = 200, 4, 2.0
+# 0.40, from millRun's own start (--layout mixed).
+SMALL_LARGE = runs.SMALL_LARGE + ["--froude", "0.06"] + runs.SIZE
+SIZE_STARTS, SIZE_TURNS = 4, 2.0
 # Density: 150 grains of radii 3.5-4.5 mm, 7500 and 2500 kg/m^3, half and
 # half, fill 0.24, from millRun's own start (--layout mixed).
 DENSE_LIGHT = runs.DENSE_LIGHT + ["--froude", "0.06"] + runs.DENSITY
@@ -77,8 +77,7 @@ def alike_run(first_seed=0):
 
 
 def size_run(first_seed=0):
-    return runs.Run(runs.packed_starts(SMALL_LARGE, SIZE_GRAINS, SIZE_STARTS, first_seed),
-                     SIZE_TURNS)
+    return runs.Run(runs.starts(SMALL_LARGE, SIZE_STARTS, first_seed), SIZE_TURNS)
 
 
 def density_run(first_seed=0):
@@ -134,13 +133,14 @@ def test_small_grains_gather_in_the_core_of_a_rolling_bed():
     """Small grains among large ones of twice their radius, of one density
     and equal total area, starting mixed, gather in the core of the rolling
     bed: S > 0 beyond 3 standard errors over the second half (turns 1-2,
-    4 starts).  At the start S = -0.03 to -0.06 +- 0.03: the large grains'
-    centres keep further from the wall and the surface, a bias against the
-    claim.  The free-flight fraction, 0.08-0.15, puts the bed at the rolling
-    edge of "cascading" by mill.classify_regime.  Seeds 0-3 / 4-7 / 8-11: S =
-    +0.142 +- 0.030 / +0.128 +- 0.016 / +0.107 +- 0.017, 4.8 / 8.0 / 6.2
-    standard errors (over turns 0.75-1.5 of 1.5 turns, 3.6 / 5.0 / 4.6: too
-    close to 3, hence 2 turns).  4 starts, 2 turns: 44-46 s.
+    4 starts).  At the start S = -0.11 to +0.05 (seeds 0-15): the large
+    grains' centres keep further from the wall and the surface, a bias
+    against the claim.  The free-flight fraction puts the bed at the rolling
+    edge of "cascading" by mill.classify_regime.  Seeds 0-3 / 4-7 / 8-11 /
+    12-15: S = +0.131 +- 0.014 / +0.140 +- 0.024 / +0.088 +- 0.018 / +0.137
+    +- 0.024, 9.2 / 5.8 / 5.0 / 5.6 standard errors (over turns 0.75-1.5 of
+    1.5 turns, 7.1 / 4.1 / 4.0 / 7.5: too close to 3, hence 2 turns).
+    4 starts, 2 turns: 21-22 s.
     """
     assert_core(size_run(), 0.5 * SIZE_TURNS)
 

@@ -7,7 +7,7 @@ turning drum.
     python tests/tools/study_mixing.py --out /tmp/mixing --figure mixing.png
 
 Not a test: pytest does not collect it.  Its machinery (``starts``,
-``packed_starts``, ``Run``, which turns independent starts together in one
+``Run``, which turns independent starts together in one
 mill.Ensemble) is tests/mixing_runs.py's, which tests/test_mixing_dynamics.py
 imports too; tests/test_scripts.py runs this script's --quick mode with
 shorter parts.  It prints Markdown
@@ -34,9 +34,9 @@ time, turns, M), the mean across starts in the figure.
 The scenes of tests/test_mixing_dynamics.py, run longer and at a second
 speed, in meshes/drum.msh (R = 0.1 m) with kn = 1e7, starting mixed:
 small and large grains (200, radii 3.15-3.85 and 6.3-7.7 mm, ratio 2, one
-density, equal total areas: 80 % small by number, fill 0.40, placed by
-``random_packing``) and dense and light grains (150, radii 3.5-4.5 mm,
-7500 and 2500 kg/m^3, half and half, fill 0.24, millRun's start), at
+density, equal total areas: 80 % small by number, fill 0.40) and dense
+and light grains (150, radii 3.5-4.5 mm, 7500 and 2500 kg/m^3, half and
+half, fill 0.24), both from millRun's start (--layout mixed), at
 Froude 0.06 (rolling) and 0.3 (cascading to cataracting).  Per case: the
 segregation index S = (d_1 - d_0)/R_g (species 0, the small or the dense
 one, nearer the bed's core when S > 0) at the start and averaged over the
@@ -69,8 +69,8 @@ for folder in (ROOT, os.path.dirname(HERE)):
 
 import mill  # noqa: E402
 import millRun  # noqa: E402
-from mixing_runs import (ALIKE_DRUM, DENSE_LIGHT, DENSITY, SMALL_LARGE, Run,  # noqa: E402
-                         mean_and_error, packed_starts, starts)
+from mixing_runs import (ALIKE_DRUM, DENSE_LIGHT, DENSITY, SIZE, SMALL_LARGE,  # noqa: E402
+                         Run, mean_and_error, starts)
 
 MILL = os.path.join(ROOT, "meshes", "mill.msh")
 FIGURE = os.path.join(ROOT, ".readme", "mixing.png")
@@ -117,7 +117,7 @@ def segregation_in_the_drum(froudes, turns, count):
     results, pictures = {}, {}
     for froude in froudes:
         speed = ["--froude", f"{froude:g}"]
-        for name, made in (("size", lambda: packed_starts(SMALL_LARGE + speed, 200, count)),
+        for name, made in (("size", lambda: starts(SMALL_LARGE + speed + SIZE, count)),
                            ("density", lambda: starts(DENSE_LIGHT + speed + DENSITY, count))):
             run = Run(made(), turns)
             s = run.series["segregation_index"]
