@@ -108,8 +108,9 @@ forces            solve_contacts; relative velocity, force vectors, sums,
 integration       step_lists (the list API's loop), then Simulation and its
                   parts: Boundary, NeighbourList, StateMeasures (energies,
                   observables, energy check: both engines'), StepChecks (handed
-                  each step's StepForces), ListStepper (the list-API mode),
-                  SceneIndex (K scenes in one set of arrays, one being K = 1),
+                  each step's StepForces), ListStepper (the list-API mode)
+scenes            SceneIndex (K scenes in one set of arrays, one being K = 1:
+                  the bookkeeping the parts above take), EnergyLedger,
                   SceneView (one scene's state and measures); Ensemble:
                   scenes by key, which leave when done or unstable
 stress            compute_stress_tensor, stress_grid
@@ -2152,142 +2153,6 @@ class ListStepper:
             sim.accept(StepForces(contact, force, torque, first, axes, power))
 
 
-class SceneIndex:
-    """Where each of K scenes lies in the arrays of one ``Simulation``: the
-    one place that knows that several scenes share them (an ``Ensemble``'s),
-    one scene being K = 1.
-
-    Each scene's grains are a block of consecutive rows, the scenes in
-    order, and so are its segments; a scene's contacts are then its rows of
-    each block of the contacts (grain pairs, then wall contacts, both sorted
-    by grain), in the order the scene alone has them.  Sums over a scene's
-    contacts (``sum_by_scene``) are made as the scene alone makes them.
-
-    Parameters
-    ----------
-    grains, segments : (K,) the number of grains and of segments of each scene.
-
-    Attributes
-    ----------
-    count : K.  grain_offset, segment_offset : (K + 1,) the first row of each
-    scene's grains and segments, then the totals.  of_grain (n,),
-    of_segment (nseg,) : the scene of each grain and segment.
-    """
-
-    def __init__(self, grains, segments):
-        grains, segments = (np.asarray(a).reshape(-1) for a in (grains, segments))
-        if (len(grains) != len(segments) or not len(grains)
-                or any(a.dtype.kind not in "iu" or a.min() < 0 for a in (grains, segments))):
-            raise ValueError(f"a SceneIndex needs one count of grains and one of segments "
-                             f"per scene (integers >= 0, at least one scene), got "
-                             f"{grains.tolist()} and {segments.tolist()}")
-        self.count = len(grains)
-        self.grain_offset = np.concatenate([[0], np.cumsum(grains)]).astype(np.intp)
-        self.segment_offset = np.concatenate([[0], np.cumsum(segments)]).astype(np.intp)
-        scene = np.arange(self.count)
-        self.of_grain, self.of_segment = np.repeat(scene, grains), np.repeat(scene, segments)
-        self._scene_of_ends = np.repeat(self.of_segment, 2).reshape(-1, 2)
-
-    @classmethod
-    def one(cls, n, nseg):
-        """One scene of n grains and nseg segments."""
-        return cls([n], [nseg])
-
-    def grains(self, s):
-        """The rows (a slice) of scene s's grains."""
-        return slice(int(self.grain_offset[s]), int(self.grain_offset[s + 1]))
-
-    def segments(self, s):
-        """The rows (a slice) of scene s's segments."""
-        return slice(int(self.segment_offset[s]), int(self.segment_offset[s + 1]))
-
-    def scene_of_grain(self, grain):
-        """The scene of the grain row ``grain``."""
-        return int(np.searchsorted(self.grain_offset, grain, side="right")) - 1
-
-    def single(self, what):
-        """Scene 0 when there is one scene; for several, an error saying that
-        ``what`` is asked of one scene (``Simulation.view``)."""
-        if self.count != 1:
-            raise ValueError(f"{what}: this Simulation steps {self.count} scenes; ask one "
-                             f"scene's, through sim.view(s) (or an Ensemble's view(key))")
-        return 0
-
-    def spread(self, per_scene):
-        """Each scene's values (K, ...) as rows of its grains (n, ...)."""
-        return np.asarray(per_scene).take(self.of_grain, axis=0)
-
-    def reduce_by_scene(self, total, grains):
-        """Each scene's value (K,) of a sum over contacts (of the grains
-        ``grains``, q,) that ``total(dot)`` computes, ``dot(p, q)`` making its
-        sums of p q: one scene's with np.dot (a float, as a scene alone sums
-        it); several with np.multiply, each contact's own value, summed in
-        contact order (np.bincount), one pass however many sums ``total``
-        makes."""
-        if self.count == 1:
-            return total(np.dot)
-        return np.bincount(self.of_grain.take(grains), total(np.multiply), self.count)
-
-    def rotation_at_segment_ends(self, rate, time):
-        """The cosine and sine of each scene's angle rate * time (rate (K,),
-        rad/s; time, s) at its segments' ends, broadcastable to the (nseg, 2)
-        tables of the ends' coordinates: one scene's two floats (math.cos, as
-        a scene alone), or each scene's at the rows of its segments."""
-        if self.count == 1:
-            angle = float(rate[0]) * time
-            return math.cos(angle), math.sin(angle)
-        angle = rate * time
-        return np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
-
-    def sum_by_scene(self, values, grains):
-        """The sum (K,) over each scene's contacts of ``values`` (q,) or (q, 2)
-        (both columns summed), for contacts of the grains ``grains`` (q,).
-        One scene sums as ``values.sum()`` (pairwise); several in contact
-        order (np.bincount), which equals a lone run's sum within round-off."""
-        if self.count == 1:
-            return np.add.reduce(values.ravel(), keepdims=True)  # values.sum(), as (1,)
-        if values.ndim == 2:
-            values = values[:, 0] + values[:, 1]
-        return np.bincount(self.of_grain.take(grains), values, self.count)
-
-    # -- renumbering: a scene's own numbers <-> the shared arrays' ----------
-    def joined_history(self, histories):
-        """One tangential history (kind, i, j, dt) of the shared arrays from
-        each scene's (``Contacts``, or None for a scene without), numbered
-        as each scene alone; None when no scene has one."""
-        parts = [(h.kind, *self._renumbered(s, h.kind, h.i, h.j), h.displacement)
-                 for s, h in enumerate(histories) if h is not None]
-        return tuple(np.concatenate(column) for column in zip(*parts)) if parts else None
-
-    def scene_contacts(self, s, contact):
-        """The contacts (``Contacts``) of scene s among ``contact`` (in block
-        order), renumbered as the scene alone numbers its grains and
-        segments: its rows of each block, which keep their order."""
-        c, grains = contact, self.grains(s)
-        first = _first_wall(c)
-        grain_rows = slice(*c.i[:first].searchsorted([grains.start, grains.stop]))
-        wall_rows = slice(*(first + c.i[first:].searchsorted([grains.start, grains.stop])))
-        rows = np.r_[grain_rows, wall_rows]
-        kind = c.kind.take(rows)
-        i, j = self._renumbered(s, kind, c.i.take(rows), c.j.take(rows), back=True)
-        return Contacts(kind, i, j, c.dn.take(rows), c.displacement.take(rows),
-                        _take(c.normal, rows), _take(c.force, rows))
-
-    def _renumbered(self, s, kind, i, j, back=False):
-        """Contact indices (kind, i, j) of scene s moved from its own numbers
-        to the shared arrays' (or ``back``)."""
-        g0, k0 = self.grain_offset[s], self.segment_offset[s]
-        sign = -1 if back else 1
-        return i + sign * g0, j + sign * np.where(kind == GRAIN, g0, k0)
-
-
-EnergyLedger = collections.namedtuple("EnergyLedger", "energy0 wall_work wall_power law_energy")
-EnergyLedger.__doc__ = """A scene's energy bookkeeping (J/m, W/m), what a run that goes on
-carries over: its total energy at the start of the run (with what it had
-dissipated before), the walls' work since, the walls' power at the last step
-(the trapezoidal rule's next term) and the tangential law's energy balance."""
-
-
 class Simulation:
     """Grains, boundary and contacts of K scenes (one by default) as arrays,
     advanced by velocity Verlet: the stepper.
@@ -2639,6 +2504,144 @@ def _one_scene_measure(name):
 for _name in StateMeasures.MEASURES:
     setattr(Simulation, _name, _one_scene_measure(_name))
 del _name
+
+
+# ------------------------------------------------------------------ scenes ---
+
+class SceneIndex:
+    """Where each of K scenes lies in the arrays of one ``Simulation``: the
+    one place that knows that several scenes share them (an ``Ensemble``'s),
+    one scene being K = 1.
+
+    Each scene's grains are a block of consecutive rows, the scenes in
+    order, and so are its segments; a scene's contacts are then its rows of
+    each block of the contacts (grain pairs, then wall contacts, both sorted
+    by grain), in the order the scene alone has them.  Sums over a scene's
+    contacts (``sum_by_scene``) are made as the scene alone makes them.
+
+    Parameters
+    ----------
+    grains, segments : (K,) the number of grains and of segments of each scene.
+
+    Attributes
+    ----------
+    count : K.  grain_offset, segment_offset : (K + 1,) the first row of each
+    scene's grains and segments, then the totals.  of_grain (n,),
+    of_segment (nseg,) : the scene of each grain and segment.
+    """
+
+    def __init__(self, grains, segments):
+        grains, segments = (np.asarray(a).reshape(-1) for a in (grains, segments))
+        if (len(grains) != len(segments) or not len(grains)
+                or any(a.dtype.kind not in "iu" or a.min() < 0 for a in (grains, segments))):
+            raise ValueError(f"a SceneIndex needs one count of grains and one of segments "
+                             f"per scene (integers >= 0, at least one scene), got "
+                             f"{grains.tolist()} and {segments.tolist()}")
+        self.count = len(grains)
+        self.grain_offset = np.concatenate([[0], np.cumsum(grains)]).astype(np.intp)
+        self.segment_offset = np.concatenate([[0], np.cumsum(segments)]).astype(np.intp)
+        scene = np.arange(self.count)
+        self.of_grain, self.of_segment = np.repeat(scene, grains), np.repeat(scene, segments)
+        self._scene_of_ends = np.repeat(self.of_segment, 2).reshape(-1, 2)
+
+    @classmethod
+    def one(cls, n, nseg):
+        """One scene of n grains and nseg segments."""
+        return cls([n], [nseg])
+
+    def grains(self, s):
+        """The rows (a slice) of scene s's grains."""
+        return slice(int(self.grain_offset[s]), int(self.grain_offset[s + 1]))
+
+    def segments(self, s):
+        """The rows (a slice) of scene s's segments."""
+        return slice(int(self.segment_offset[s]), int(self.segment_offset[s + 1]))
+
+    def scene_of_grain(self, grain):
+        """The scene of the grain row ``grain``."""
+        return int(np.searchsorted(self.grain_offset, grain, side="right")) - 1
+
+    def single(self, what):
+        """Scene 0 when there is one scene; for several, an error saying that
+        ``what`` is asked of one scene (``Simulation.view``)."""
+        if self.count != 1:
+            raise ValueError(f"{what}: this Simulation steps {self.count} scenes; ask one "
+                             f"scene's, through sim.view(s) (or an Ensemble's view(key))")
+        return 0
+
+    def spread(self, per_scene):
+        """Each scene's values (K, ...) as rows of its grains (n, ...)."""
+        return np.asarray(per_scene).take(self.of_grain, axis=0)
+
+    def reduce_by_scene(self, total, grains):
+        """Each scene's value (K,) of a sum over contacts (of the grains
+        ``grains``, q,) that ``total(dot)`` computes, ``dot(p, q)`` making its
+        sums of p q: one scene's with np.dot (a float, as a scene alone sums
+        it); several with np.multiply, each contact's own value, summed in
+        contact order (np.bincount), one pass however many sums ``total``
+        makes."""
+        if self.count == 1:
+            return total(np.dot)
+        return np.bincount(self.of_grain.take(grains), total(np.multiply), self.count)
+
+    def rotation_at_segment_ends(self, rate, time):
+        """The cosine and sine of each scene's angle rate * time (rate (K,),
+        rad/s; time, s) at its segments' ends, broadcastable to the (nseg, 2)
+        tables of the ends' coordinates: one scene's two floats (math.cos, as
+        a scene alone), or each scene's at the rows of its segments."""
+        if self.count == 1:
+            angle = float(rate[0]) * time
+            return math.cos(angle), math.sin(angle)
+        angle = rate * time
+        return np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
+
+    def sum_by_scene(self, values, grains):
+        """The sum (K,) over each scene's contacts of ``values`` (q,) or (q, 2)
+        (both columns summed), for contacts of the grains ``grains`` (q,).
+        One scene sums as ``values.sum()`` (pairwise); several in contact
+        order (np.bincount), which equals a lone run's sum within round-off."""
+        if self.count == 1:
+            return np.add.reduce(values.ravel(), keepdims=True)  # values.sum(), as (1,)
+        if values.ndim == 2:
+            values = values[:, 0] + values[:, 1]
+        return np.bincount(self.of_grain.take(grains), values, self.count)
+
+    # -- renumbering: a scene's own numbers <-> the shared arrays' ----------
+    def joined_history(self, histories):
+        """One tangential history (kind, i, j, dt) of the shared arrays from
+        each scene's (``Contacts``, or None for a scene without), numbered
+        as each scene alone; None when no scene has one."""
+        parts = [(h.kind, *self._renumbered(s, h.kind, h.i, h.j), h.displacement)
+                 for s, h in enumerate(histories) if h is not None]
+        return tuple(np.concatenate(column) for column in zip(*parts)) if parts else None
+
+    def scene_contacts(self, s, contact):
+        """The contacts (``Contacts``) of scene s among ``contact`` (in block
+        order), renumbered as the scene alone numbers its grains and
+        segments: its rows of each block, which keep their order."""
+        c, grains = contact, self.grains(s)
+        first = _first_wall(c)
+        grain_rows = slice(*c.i[:first].searchsorted([grains.start, grains.stop]))
+        wall_rows = slice(*(first + c.i[first:].searchsorted([grains.start, grains.stop])))
+        rows = np.r_[grain_rows, wall_rows]
+        kind = c.kind.take(rows)
+        i, j = self._renumbered(s, kind, c.i.take(rows), c.j.take(rows), back=True)
+        return Contacts(kind, i, j, c.dn.take(rows), c.displacement.take(rows),
+                        _take(c.normal, rows), _take(c.force, rows))
+
+    def _renumbered(self, s, kind, i, j, back=False):
+        """Contact indices (kind, i, j) of scene s moved from its own numbers
+        to the shared arrays' (or ``back``)."""
+        g0, k0 = self.grain_offset[s], self.segment_offset[s]
+        sign = -1 if back else 1
+        return i + sign * g0, j + sign * np.where(kind == GRAIN, g0, k0)
+
+
+EnergyLedger = collections.namedtuple("EnergyLedger", "energy0 wall_work wall_power law_energy")
+EnergyLedger.__doc__ = """A scene's energy bookkeeping (J/m, W/m), what a run that goes on
+carries over: its total energy at the start of the run (with what it had
+dissipated before), the walls' work since, the walls' power at the last step
+(the trapezoidal rule's next term) and the tangential law's energy balance."""
 
 
 class SceneView(StateMeasures):
