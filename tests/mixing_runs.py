@@ -2,7 +2,8 @@
 tests/test_mixing_dynamics.py (which judges short runs) and
 tests/tools/study_mixing.py (which runs them longer, at more speeds): the
 scenes' millRun options, their independent starts (``starts``), and
-``Run``, which turns K starts together in one mill.Ensemble and samples their observables.
+``Run``, which turns K starts together in one mill.Ensemble and samples
+their observables.
 
 A helper module, not a test file (no ``test_`` prefix): the tests import it
 as ``from mixing_runs import ...`` (this folder is on ``sys.path`` under

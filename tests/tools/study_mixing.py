@@ -6,9 +6,9 @@ turning drum.
     python tests/tools/study_mixing.py --quick    # a check of the machinery, under 2 minutes
     python tests/tools/study_mixing.py --out /tmp/mixing --figure mixing.png
 
-Not a test: pytest does not collect it.  Its machinery (``starts``,
-``Run``, which turns independent starts together in one
-mill.Ensemble) is tests/mixing_runs.py's, which tests/test_mixing_dynamics.py
+Not a test: pytest does not collect it.  Its machinery (``starts``, ``Run``,
+which turns independent starts together in one mill.Ensemble) is
+tests/mixing_runs.py's, which tests/test_mixing_dynamics.py
 imports too; tests/test_scripts.py runs this script's --quick mode with
 shorter parts.  It prints Markdown
 tables and writes ``--figure`` (default ``.readme/mixing.png`` in the
