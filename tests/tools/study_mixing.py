@@ -117,9 +117,8 @@ def segregation_in_the_drum(froudes, turns, count):
     results, pictures = {}, {}
     for froude in froudes:
         speed = ["--froude", f"{froude:g}"]
-        for name, made in (("size", lambda: starts(SMALL_LARGE + speed + SIZE, count)),
-                           ("density", lambda: starts(DENSE_LIGHT + speed + DENSITY, count))):
-            run = Run(made(), turns)
+        for name, mixture in (("size", SMALL_LARGE + SIZE), ("density", DENSE_LIGHT + DENSITY)):
+            run = Run(starts(mixture + speed, count), turns)
             s = run.series["segregation_index"]
             results[(name, froude)] = {
                 "grains": len(run.final[0][1]),
