@@ -1109,6 +1109,17 @@ class ContactLaw(collections.namedtuple("ContactLaw", "kn gn kt gt mu slip_reset
         kn, gn, kt, gt, mu = scene["param"]
         return cls.from_param([[kn, gn], [kt, gt, mu]], _law_choice(scene, "slip_reset"))
 
+    @classmethod
+    def of_scenes(cls, laws):
+        """The laws of K scenes as one: each field (K,), scene s's value at s
+        (``scene``); ``slip_reset`` an array of strings."""
+        *values, resets = zip(*laws)
+        return cls(*(np.array(field, dtype=float) for field in values), np.array(resets))
+
+    def scene(self, s):
+        """Scene s's law, of floats, from a law of K scenes (``of_scenes``)."""
+        return ContactLaw(*(float(field[s]) for field in self[:5]), str(self.slip_reset[s]))
+
     @property
     def param(self):
         """The brief's ``[[kn, gn], [kt, gt, mu]]``."""
@@ -1144,20 +1155,21 @@ def hertz_dashpot_normal_force(overlap, u_n, kn, gn):
 
         fn = max(0, kn overlap^1.5 - gn u_n)   (0 without overlap).
 
-    overlap (m), u_n (m/s, < 0 approaching), kn (N/m^1.5), gn (N s/m);
+    overlap (m), u_n (m/s, < 0 approaching), kn (N/m^1.5), gn (N s/m): kn
+    and gn one value, or one per contact (the contacts of several scenes);
     returns fn (N, per metre of depth).
     """
     overlap = np.asarray(overlap, dtype=float)
     if overlap.ndim and overlap.min(initial=math.inf) > 0:
         # Every one overlaps (as the contacts of a step do): no masks needed.
         fn = kn * overlap * np.sqrt(overlap)
-        if gn:
+        if _some(gn):
             fn -= gn * u_n
         return np.maximum(fn, 0.0, out=fn)
     touching = overlap > 0
     overlap = np.maximum(overlap, 0.0)
     fn = kn * overlap * np.sqrt(overlap)
-    if gn:
+    if _some(gn):
         fn = fn - gn * u_n
     # No force at all without overlap, even when approaching (the brief's
     # case delta_n > 0); the dashpot never pulls (max with 0).
@@ -1185,41 +1197,67 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     tangential_displacement : dt before this step, m.  u_t : m/s.
     fn : the normal force, N.  kt : N/m, gt : N s/m, mu : -, time_step : s.
     slip_reset : "brief" or "spring" (``SLIP_RESETS``).
+    Each of kt, gt, mu, time_step and slip_reset is one value or one per
+    contact (the contacts of several scenes, each its own law): every
+    contact then gets, to the bit, what its own values alone give it.
 
     Returns
     -------
     ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt, m.
     """
     fn = np.asarray(fn, dtype=float)
-    if mu == 0 or (kt == 0 and gt == 0):
+    if not _some(mu) or not (_some(kt) or _some(gt)):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
         return zero, zero
-    damping = gt * u_t if gt else 0.0
-    if kt > 0:
+    damping = gt * u_t if _some(gt) else 0.0
+    if _some(kt):
         displacement = tangential_displacement + u_t * time_step
-        ft = -kt * displacement - damping if gt else -kt * displacement
+        ft = -kt * displacement - damping if _some(gt) else -kt * displacement
     else:
         displacement = np.zeros_like(fn)
         ft = -damping
     cap = mu * fn
     capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
-    if kt == 0:
+    if not _some(kt):
         return capped_ft, displacement
     if type(displacement) is not np.ndarray or displacement.ndim == 0:
         displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
     capped = capped_ft != ft
-    if slip_reset == "brief":
-        # Where capped, the spring keeps the stretch the capped force allows.
-        np.divide(capped_ft + damping, -kt, out=displacement, where=capped)
-    elif slip_reset == "spring":
-        # Along the force, as long as the capped force alone asks, never longer.
-        held = np.minimum(cap / kt, np.abs(displacement))
-        np.copysign(held, -capped_ft, out=displacement, where=capped)
-    else:
-        raise ValueError(f"slip_reset must be one of {', '.join(SLIP_RESETS)}, got "
-                         f"{slip_reset!r}")
+    # A spring is held where kt > 0 and mu > 0; elsewhere (contacts of
+    # another law among them) dt is 0, as that law alone keeps it.
+    held = (kt > 0) & (mu != 0)
+    if type(held) is np.ndarray and not held.all():
+        displacement[~held] = 0.0
+        capped &= held
+    for reset, where in _choices(slip_reset, capped):
+        if reset == "brief":
+            # Where capped, the spring keeps the stretch the capped force allows.
+            np.divide(capped_ft + damping, -kt, out=displacement, where=where)
+        elif reset == "spring":
+            # Along the force, as long as the capped force alone asks, never longer.
+            spring = np.where(kt > 0, kt, 1.0) if type(kt) is np.ndarray else kt
+            held_length = np.minimum(cap / spring, np.abs(displacement))
+            np.copysign(held_length, -capped_ft, out=displacement, where=where)
+        else:
+            raise ValueError(f"slip_reset must be one of {', '.join(SLIP_RESETS)}, got "
+                             f"{reset!r}")
     return capped_ft, displacement
+
+
+def _some(value):
+    """Whether a law's value (one float, or one per contact) is nonzero
+    anywhere: a term that is zero everywhere is left out, as a lone run of
+    that law leaves it out."""
+    return bool(value.any()) if type(value) is np.ndarray else value != 0
+
+
+def _choices(choice, mask):
+    """(value, where) for each value of a choice that is one string, or one
+    per contact (q,): where it is that value and ``mask``."""
+    if isinstance(choice, str):
+        return [(choice, mask)]
+    return [(value, mask & (choice == value)) for value in np.unique(choice)]
 
 
 def tangential_energy_balance(ft, u_t, time_step, kt, old, new, dot=np.dot):
@@ -1652,8 +1690,10 @@ def _kick_terms(mass, inertia, gravity):
 
 def _kick(velocity, load, inverse_inertia, gravity, h, scratch=None):
     """Half a velocity-Verlet kick, in place: velocity += h (load/inertia + g),
-    that is v += h (f/m + g) and, without gravity (None), w += h t/I; in the
-    buffer ``scratch`` when given (the fast path's, which allocates nothing)."""
+    that is v += h (f/m + g) and, without gravity (None), w += h t/I; h a
+    float or one per row (the velocity's shape: scenes of several time
+    steps); in the buffer ``scratch`` when given (the fast path's, which
+    allocates nothing)."""
     if scratch is None:
         scratch = load * inverse_inertia
     else:
@@ -1662,6 +1702,17 @@ def _kick(velocity, load, inverse_inertia, gravity, h, scratch=None):
         scratch += gravity
     scratch *= h
     velocity += scratch
+
+
+def _grain_steps(dt, n):
+    """The fast path's per-grain steps (dt, dt/2 for the velocities, dt/2
+    for the spins) from ``dt``, a float or (n,) each grain's: floats, or
+    arrays of the shapes they multiply, (n, 2), (n, 2), (n,) (element-wise,
+    not broadcast: see speed idioms)."""
+    if type(dt) is not np.ndarray:
+        return dt, 0.5 * dt, 0.5 * dt
+    h = 0.5 * dt
+    return np.repeat(dt, 2).reshape(n, 2), np.repeat(h, 2).reshape(n, 2), h
 
 
 def _kick_lists(v, w, force, torque, terms, h):
@@ -1717,10 +1768,11 @@ class Boundary:
         self.vertex, self.inside_side = self._corners_and_sides()
         self.radius = boundary_radius(self.ends)
         reach = (np.hypot(self.ends0[..., 0], self.ends0[..., 1]).max(axis=1)
-                 if len(self.ends0) else 0.0)
-        # The fastest wall point's speed, m/s (``travel``).
-        self._sweep_speed = float(np.max(
-            reach * np.abs(self._turn_rate.take(scenes.of_segment)), initial=0.0))
+                 if len(self.ends0) else np.zeros(0))
+        # Each scene's fastest wall point's speed, m/s (``travel``).
+        self._sweep_speed = np.zeros(scenes.count)
+        np.maximum.at(self._sweep_speed, scenes.of_segment,
+                      reach * np.abs(self._turn_rate.take(scenes.of_segment)))
 
     def _corners_and_sides(self):
         """``_vertex_ids`` and ``_inside_sides``, scene by scene (an
@@ -1751,7 +1803,7 @@ class Boundary:
         return self._ends
 
     def turn_to(self, time):
-        """Put turning segments where they are at ``time`` (s)."""
+        """Put turning segments where they are at each scene's ``time`` (K,), s."""
         if not self.rotates:
             return
         # Each scene's angle, one cosine and sine per scene, at its segments'
@@ -1766,9 +1818,12 @@ class Boundary:
         return _axes_of(_take(self.x, segments), _take(self.y, segments))
 
     def travel(self, duration):
-        """An upper bound of how far any wall point moves in ``duration``
-        (s): the arc of the farthest point, m (0 for fixed segments)."""
-        return self._sweep_speed * abs(duration)
+        """An upper bound of how far any wall point moves in each scene's
+        ``duration`` (K,), s: the longest arc of a scene's farthest point, m
+        (0 for fixed segments)."""
+        if not self.rotates:
+            return 0.0
+        return float(np.max(self._sweep_speed * np.abs(duration)))
 
     def records(self):
         """The segments now as the brief's records ``[[p1, p2], [vx, vy]]``."""
@@ -1782,8 +1837,8 @@ class NeighbourList:
     closer than r_g + skin, with the tangential displacement of each, and
     what every step needs of them prepared once.
 
-    Built at positions ``x_built``, time ``time_built`` and step
-    ``step_built`` (of the simulation's count); valid while no
+    Built at positions ``x_built``, each scene's time ``time_built`` (K,)
+    and step ``step_built`` (of the simulation's count); valid while no
     grain has moved more than skin/2 and the walls less than the rest of the
     skin (``needs_rebuild``).  A candidate's tangential displacement is
     carried over from ``history`` (``Contacts``, or (kind, i, j, dt)) at build
@@ -1826,7 +1881,7 @@ class NeighbourList:
             self.displacement = _carried_displacement(history, self.kind, self.a, self.b,
                                                       n, len(boundary.ends))
         self.x_built = x.copy()
-        self.time_built, self.step_built = time, step
+        self.time_built, self.step_built = time.copy(), step
         self.moved = 0.0
         self.previous_wall = None
 
@@ -2031,13 +2086,18 @@ class StepChecks:
     and the likely cause; ``initial`` refuses a start state (ValueError).
 
     r : (n,) radii, m.  overlap_limit : fraction of the smaller radius.
-    inside_side : the boundary's (``Boundary.inside_side``).  kn : the
-    Hertz stiffness, for the messages.
+    inside_side : the boundary's (``Boundary.inside_side``).  dt : (K,)
+    each scene's time step, s.  kn : (K,) each scene's Hertz stiffness, for
+    the messages.  scenes : the ``SceneIndex``.  A message names the step,
+    and the time, time step and stiffness of the grain's scene.
     """
 
-    def __init__(self, r, overlap_limit, inside_side, kn):
+    def __init__(self, r, overlap_limit, inside_side, dt, kn, scenes):
         self.r, self.rmin = r, float(r.min()) if len(r) else 1.0
-        self.overlap_limit, self.inside_side, self.kn = overlap_limit, inside_side, kn
+        self.overlap_limit, self.inside_side = overlap_limit, inside_side
+        self.dt, self.kn, self.scenes = dt, kn, scenes
+        # The grains' time steps: one float where the scenes share it.
+        self._grain_dt = scenes.at_grains(dt)
 
     def worst_overlap(self, contact):
         """(relative overlap, kind, i, j) of the deepest contact, relative to
@@ -2057,51 +2117,56 @@ class StepChecks:
                 f"{overlap:.0%} of its radius at the start, beyond overlap_limit = "
                 f"{self.overlap_limit:.0%}: place the grains apart")
 
-    def speed(self, v, dt, step, time, drift=None):
+    def speed(self, v, step, time, drift=None):
         """Stop a run in which a grain moves more than half its radius in a
         step (it could cross a wall unseen).  Returns the bound on the step's
         displacements that it computes, for the neighbour list (``moved_by``).
-        ``drift``: the step's displacements dt*v (n, 2), when at hand."""
+        ``time``: each scene's (K,), s.  ``drift``: the step's displacements
+        dt*v (n, 2), when at hand (it must be, for scenes of several time
+        steps)."""
         if len(v) == 0:
             return 0.0
         # |dx| <= sqrt(2) max|dx|, |dy|: a cheap bound first, the exact check
         # only when the bound says a grain may move half a radius in a step.
         if drift is None:
-            largest = max(v.max(), -v.min()) * dt
+            largest = max(v.max(), -v.min()) * self._grain_dt
         else:  # (a contiguous array reduces faster than v, a view)
             largest = max(drift.max(), -drift.min())
         if largest > 0.35 * self.rmin:
             speed2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]
-            step_length = np.sqrt(speed2) * dt / self.r
+            step_length = np.sqrt(speed2) * self._grain_dt / self.r
             fast = int(np.argmax(np.where(np.isnan(step_length), np.inf, step_length)))
             if not step_length[fast] <= 0.5:
+                s = self.scenes.scene_of_grain(fast)
                 raise InstabilityError(
-                    f"step {step} (t = {time:.6g} s): grain {fast} moves "
+                    f"step {step} (t = {time[s]:.6g} s): grain {fast} moves "
                     f"{step_length[fast]:.2g} of its radius per step (speed "
                     f"{math.sqrt(speed2[fast]):.3g} m/s): it may cross a wall unseen; the "
-                    f"run is unstable or the time step {dt:.3g} s too large for this "
-                    f"speed: lower dt", step, fast)
+                    f"run is unstable or the time step {self.dt[s]:.3g} s too large for "
+                    f"this speed: lower dt", step, fast)
         return _SPEED_BOUND * largest
 
-    def contacts(self, forces, dt, step, time, contact_time):
+    def contacts(self, forces, step, time, contact_time):
         """Stop a run whose contacts (``forces``, a ``StepForces``) went
-        unstable; ``contact_time()`` gives t_c for the message."""
+        unstable; ``time``: each scene's (K,); ``contact_time(s)`` gives scene
+        s's t_c for the message."""
         contact = forces.contact
         gap = contact.dn
         if len(gap) and not gap.min() >= -self.overlap_limit * self.rmin:  # and NaN
             overlap, kind, i, j = self.worst_overlap(contact)
             if not overlap <= self.overlap_limit:
-                tc = contact_time()
+                s = self.scenes.scene_of_grain(i)
+                dt, kn, tc = float(self.dt[s]), float(self.kn[s]), contact_time(s)
                 if dt <= tc / 10:  # the contacts are resolved: too soft
                     cause = (f"the time step {dt:.3g} s resolves the contact time "
                              f"(t_c ~ {tc:.3g} s), so the grains are too soft for this load: "
-                             f"raise kn = {self.kn:.3g}")
+                             f"raise kn = {kn:.3g}")
                 else:
                     cause = (f"the time step {dt:.3g} s is too large for the contact "
-                             f"time t_c ~ {tc:.3g} s at kn = {self.kn:.3g}, or the grains are "
+                             f"time t_c ~ {tc:.3g} s at kn = {kn:.3g}, or the grains are "
                              f"too soft: lower dt or raise kn")
                 raise InstabilityError(
-                    f"step {step} (t = {time:.6g} s): grain {i} overlaps "
+                    f"step {step} (t = {time[s]:.6g} s): grain {i} overlaps "
                     f"{'grain' if kind == GRAIN else 'segment'} {j} by {overlap:.0%} of its "
                     f"radius (limit {self.overlap_limit:.0%}): {cause}", step, i)
         first = forces.first_wall
@@ -2115,7 +2180,8 @@ class StepChecks:
             if side.min() < 0:
                 q = int(np.argmin(side))
                 raise InstabilityError(
-                    f"step {step} (t = {time:.6g} s): grain {int(g[q])} is outside the "
+                    f"step {step} (t = {time[self.scenes.scene_of_grain(g[q])]:.6g} s): "
+                    f"grain {int(g[q])} is outside the "
                     f"boundary, behind segment {int(k[q])}: it tunnelled through the wall;"
                     f" lower dt or raise kn", step, int(g[q]))
 
@@ -2134,13 +2200,14 @@ class ListStepper:
         sim = self.sim
         boundary = sim.boundary
         segments = sim.segments()
+        law, dt = sim.law.scene(0), float(sim.dt[0])
         for _ in range(nsteps):
             sim.advance_clock()
             segments_next = sim.segments()
             self.records, force, torque = step_lists(
                 sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, segments, self.records,
-                sim.law.param, sim.dt, sim.gravity[0], sim.force, sim.torque, segments_next,
-                sim.law.slip_reset)
+                law.param, dt, sim.gravity[0], sim.force, sim.torque, segments_next,
+                law.slip_reset)
             segments = segments_next
             contact = contact_arrays(self.records)
             first = _first_wall(contact)
@@ -2149,7 +2216,7 @@ class ListStepper:
             power = (np.zeros(1) if not boundary.moves else wall_power(
                 contact.force[first:], _take(boundary.velocity, k), sim.scenes,
                 contact.i[first:]))
-            sim.neighbours.moved_by(sim.checks.speed(sim.v, sim.dt, sim.steps, sim.time))
+            sim.neighbours.moved_by(sim.checks.speed(sim.v, sim.steps, sim.time))
             sim.accept(StepForces(contact, force, torque, first, axes, power))
 
 
@@ -2181,7 +2248,8 @@ class Simulation:
     segments : segment records ``[[p1, p2], [vx, vy]]`` (their velocities
         unused) or their ends, an (nseg, 2, 2) array, m.
     param : the contact law, a ``ContactLaw``, or the brief's
-        ``[[kn, gn], [kt, gt, mu]]`` with ``slip_reset``.  dt : time step, s.
+        ``[[kn, gn], [kt, gt, mu]]`` with ``slip_reset``; or a list of K of
+        them, each scene's own.  dt : time step, s, or (K,) each scene's own.
     gravity : (2,), or (K, 2) one row per scene, m/s^2.  omega_wall : the
         boundary's angular velocity about the origin, rad/s (segment
         velocities as set_angular_velocity), or (K,) one per scene.
@@ -2190,8 +2258,9 @@ class Simulation:
         a bool, or (K,) one per scene.
     skin : neighbour-list skin, m.  Default: adaptive (``adapted_skin``), from
         0.6 mean radii.  The trajectories do not depend on it, to the bit.
-    time, step : simulated time (s) and step count of the given state (the
-        boundary is ``segments`` turned by omega_wall*time).  history, forces,
+    time, step : simulated time (s, or (K,) each scene's) and step count of
+        the given state (the boundary is ``segments`` turned by
+        omega_wall*time).  history, forces,
         dissipated_energy : for a resumed run, the tangential history
         (``Contacts`` or ``(kind, i, j, dt)``), the forces ``(force, torque)``
         of the state and what the run had dissipated before it, J/m (a
@@ -2215,10 +2284,12 @@ class Simulation:
         ``body_velocities``; assigning to them copies into those).
     force : (n, 2) contact forces, N/m; torque : (n,) contact torques, N m/m.
     contact : ``Contacts`` of the current state, grain pairs first.
-    law : the ``ContactLaw``.  scenes : the ``SceneIndex``.
-    gravity (K, 2) m/s^2, omega_wall (K,) rad/s : each scene's.
-    boundary, neighbours, checks : the parts above.  time (s), steps, rebuilds
-    (neighbour-list builds).  Per scene (K,), J/m: energy0 (the total energy
+    law : each scene's ``ContactLaw``, its fields (K,) (``law.scene(s)``).
+    scenes : the ``SceneIndex``.  dt (K,) s, time (K,) s, gravity (K, 2)
+    m/s^2, omega_wall (K,) rad/s : each scene's: every scene moves at its own
+    time step, by its own law, on its own clock, as it does alone.
+    boundary, neighbours, checks : the parts above.  steps (one count for
+    all), rebuilds (neighbour-list builds).  Per scene (K,), J/m: energy0 (the total energy
     at the start, with what was dissipated before), wall_work (the walls'
     work since) and law_energy, the tangential law's energy balance since the
     start (the work of its force on the slip plus its springs' change; <= 0
@@ -2240,17 +2311,23 @@ class Simulation:
         self.rho = _check_density(rho, n)
         self.mass = self.rho * np.pi * self.r ** 2
         self.inertia = 0.5 * self.mass * self.r ** 2
-        self.law = ContactLaw.from_param(param, slip_reset)
-        self.dt = _check_time_step(dt)
+        self.law = ContactLaw.of_scenes(_scene_laws(param, slip_reset, scenes.count))
+        self.dt = _per_scene("dt", dt, (), scenes.count,
+                             check=lambda name, value: _check_time_step(value, name))
         self.gravity = _per_scene("gravity", gravity, (2,), scenes.count)
         self.omega_wall = _per_scene("omega_wall", omega_wall, (), scenes.count)
         rotate_boundary = np.broadcast_to(rotate_boundary, (scenes.count,))
         self._kick_terms = _kick_terms(self.mass, self.inertia, scenes.spread(self.gravity))
-        self.time = _check_setting("time", time)
+        # Each contact's law and time step, each grain's step (``_verlet_steps``):
+        # one float for what the scenes share, as a scene alone has it.
+        self._law_at = scenes.at_contacts(tuple(self.law) + (self.dt,))
+        self._grain_step = _grain_steps(scenes.at_grains(self.dt), n)
+        self.time = _per_scene("time", time, (), scenes.count)
         self.steps = _check_count("step", step)
         self.boundary = Boundary(ends, self.omega_wall, rotate_boundary, self.time, scenes)
         limit = _check_setting("overlap_limit", overlap_limit, positive=True)
-        self.checks = StepChecks(self.r, limit, self.boundary.inside_side, self.law.kn)
+        self.checks = StepChecks(self.r, limit, self.boundary.inside_side, self.dt, self.law.kn,
+                                 scenes)
         # The velocities and spins of every body, the grains then the segments
         # (which do not spin), with the bodies' radii (0 for a segment): a
         # contact's two partners are two rows of them, whatever their kind
@@ -2357,21 +2434,22 @@ class Simulation:
             # Back from list steps: their records hold the tangential history.
             self._build_neighbours(self.contact)
             self._lists = None
-        h, dt, x, v, w = 0.5 * self.dt, self.dt, self.x, self._velocity, self._spin
+        dt, h, spin_h = self._grain_step
+        x, v, w = self.x, self._velocity, self._spin
         inv_mass, inv_inertia, gravity = self._kick_terms
         scratch, spin_scratch, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
         speed_check, boundary = self.checks.speed, self.boundary
         for _ in range(nsteps):
             _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
-            _kick(w, self.torque, inv_inertia, None, h, spin_scratch)
+            _kick(w, self.torque, inv_inertia, None, spin_h, spin_scratch)
             x += np.multiply(v, dt, out=drift)                                  # drift
             self.advance_clock()                                                # boundary
-            self.neighbours.moved_by(speed_check(v, dt, self.steps, self.time, drift))
+            self.neighbours.moved_by(speed_check(v, self.steps, self.time, drift))
             if self.neighbours.needs_rebuild(x, boundary, self.time):
                 self._build_neighbours(self.contact)
             self.accept(self._contact_forces())                                 # forces
             _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
-            _kick(w, self.torque, inv_inertia, None, h, spin_scratch)
+            _kick(w, self.torque, inv_inertia, None, spin_h, spin_scratch)
 
     def advance_clock(self):
         """One step on: the time, the step count and the boundary."""
@@ -2383,7 +2461,7 @@ class Simulation:
         """Make a step's ``StepForces`` the current state's, after checking
         them, and keep the walls' power for their work (``_add_step_sums``)."""
         self.contact, self.force, self.torque = forces.contact, forces.force, forces.torque
-        self.checks.contacts(forces, self.dt, self.steps, self.time, self._contact_time)
+        self.checks.contacts(forces, self.steps, self.time, self._contact_time)
         self._step_powers.append(forces.wall_power)
 
     def _add_step_sums(self):
@@ -2405,9 +2483,10 @@ class Simulation:
         powers.clear()
         balances.clear()
 
-    def _contact_time(self):
-        """``contact_time`` over every grain (for the checks' messages)."""
-        return _fastest_contact_time(self.law.kn, self.mass, self.v)
+    def _contact_time(self, s):
+        """Scene s's ``contact_time`` (for the checks' messages)."""
+        grains = self.scenes.grains(s)
+        return _fastest_contact_time(float(self.law.kn[s]), self.mass[grains], self.v[grains])
 
     # -- neighbour list and forces -----------------------------------------
     def _build_neighbours(self, history=None):
@@ -2427,7 +2506,7 @@ class Simulation:
         """The ``StepForces`` of the current positions; ``commit`` stores the
         advanced tangential displacements and counts the tangential law's
         energy balance (the start state's forces do neither)."""
-        nl, law = self.neighbours, self.law
+        nl = self.neighbours
         candidate_axes = nl.wall_axes(self.boundary)
         rows, ng, dn, normal = touching_contacts(self.x, nl.i, nl.j, nl.g, candidate_axes,
                                                  nl.radius_sum, nl.corners)
@@ -2438,14 +2517,16 @@ class Simulation:
                                   normal[ng:], displacement, ng)
         u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
             a, partner, normal, dn, self._velocities, self._spins, self._radius)
+        *law, time_step = self._law_at.at(a)
+        law = ContactLaw._make(law)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, law,
-                                                      self.dt)
+                                                      time_step)
         wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
         if commit:
             # The energy check tells from this balance whether the law or the
             # step created energy (``check_energy``).
             self._step_balances.append(self.scenes.reduce_by_scene(
-                lambda dot: tangential_energy_balance(ft, u_t, self.dt, law.kt, displacement,
+                lambda dot: tangential_energy_balance(ft, u_t, time_step, law.kt, displacement,
                                                       advanced, dot), a))
             displacement = advanced
             nl.keep_displacements(rows, displacement)
@@ -2573,6 +2654,17 @@ class SceneIndex:
         """Each scene's values (K, ...) as rows of its grains (n, ...)."""
         return np.asarray(per_scene).take(self.of_grain, axis=0)
 
+    def at_grains(self, per_scene):
+        """Each scene's value (K,) at every grain: the one value the scenes
+        share, as a float (what a scene alone computes with), or (n,)."""
+        shared = _shared_value(per_scene)
+        return self.spread(per_scene) if shared is None else shared
+
+    def at_contacts(self, columns):
+        """``ContactColumns``: ``columns`` (each (K,), one value per scene: a
+        law's fields, a time step) read at contacts."""
+        return ContactColumns(self.of_grain, columns)
+
     def reduce_by_scene(self, total, grains):
         """Each scene's value (K,) of a sum over contacts (of the grains
         ``grains``, q,) that ``total(dot)`` computes, ``dot(p, q)`` making its
@@ -2586,11 +2678,12 @@ class SceneIndex:
 
     def rotation_at_segment_ends(self, rate, time):
         """The cosine and sine of each scene's angle rate * time (rate (K,),
-        rad/s; time, s) at its segments' ends, broadcastable to the (nseg, 2)
-        tables of the ends' coordinates: one scene's two floats (math.cos, as
-        a scene alone), or each scene's at the rows of its segments."""
+        rad/s; time (K,), s) at its segments' ends, broadcastable to the
+        (nseg, 2) tables of the ends' coordinates: one scene's two floats
+        (math.cos, as a scene alone), or each scene's at the rows of its
+        segments."""
         if self.count == 1:
-            angle = float(rate[0]) * time
+            angle = float(rate[0]) * float(time[0])
             return math.cos(angle), math.sin(angle)
         angle = rate * time
         return np.cos(angle).take(self._scene_of_ends), np.sin(angle).take(self._scene_of_ends)
@@ -2637,6 +2730,27 @@ class SceneIndex:
         return i + sign * g0, j + sign * np.where(kind == GRAIN, g0, k0)
 
 
+class ContactColumns:
+    """Settings with one value per scene (each (K,): a law's fields, a time
+    step), read at contacts: ``at(grains)``, for the contacts of the grains
+    ``grains`` (q,), gives each setting as the one value the scenes share, a
+    float or string (what a scene alone computes with, and no gather), or
+    each contact's scene's (q,).  So one scene, or scenes that share a
+    setting, pay nothing for it."""
+
+    def __init__(self, of_grain, columns):
+        self.of_grain, self.columns = of_grain, columns
+        self.shared = [_shared_value(column) for column in columns]
+        self.varies = any(value is None for value in self.shared)
+
+    def at(self, grains):
+        if not self.varies:
+            return list(self.shared)
+        scene = self.of_grain.take(grains)
+        return [column.take(scene) if value is None else value
+                for value, column in zip(self.shared, self.columns)]
+
+
 EnergyLedger = collections.namedtuple("EnergyLedger", "energy0 wall_work wall_power law_energy")
 EnergyLedger.__doc__ = """A scene's energy bookkeeping (J/m, W/m), what a run that goes on
 carries over: its total energy at the start of the run (with what it had
@@ -2652,8 +2766,9 @@ class SceneView(StateMeasures):
 
     Attributes: x, v, w, r, mass, inertia, species, force, torque, contact, ends,
     gravity (2,), omega_wall, rotate_boundary (whether its segments turn),
-    law, kn, kt, slip_reset, dt, time, steps, energy0, wall_work, law_energy
-    (floats), rebuilds (the Simulation's, or ``rebuilds`` when given).
+    law (its ``ContactLaw``), kn, kt, slip_reset, dt, time, steps, energy0,
+    wall_work, law_energy (floats), rebuilds (the Simulation's, or
+    ``rebuilds`` when given).
     """
 
     def __init__(self, sim, s, rebuilds=None):
@@ -2666,9 +2781,9 @@ class SceneView(StateMeasures):
         self.gravity = sim.gravity[s].copy()
         self.omega_wall = float(sim.omega_wall[s])
         self.rotate_boundary = bool(sim.boundary.turning[s])
-        self.law = sim.law
-        self.kn, self.kt, self.slip_reset = sim.law.kn, sim.law.kt, sim.law.slip_reset
-        self.dt, self.time, self.steps = sim.dt, sim.time, sim.steps
+        self.law = sim.law.scene(s)
+        self.kn, self.kt, self.slip_reset = self.law.kn, self.law.kt, self.law.slip_reset
+        self.dt, self.time, self.steps = float(sim.dt[s]), float(sim.time[s]), sim.steps
         # (energy0: nan while the Simulation is being made, which asks the
         # views for their energies)
         self.energy0 = float(getattr(sim, "energy0", np.full(scenes.count, math.nan))[s])
@@ -2688,19 +2803,21 @@ class Ensemble:
     neighbour search bins each scene into its own layer of cells
     (``grain_pairs``' ``scene_of_grain``), so no grain ever meets a grain or
     segment of another scene.  Every operation of a step is element-wise per
-    grain or per contact, the contacts keep a lone run's order (sorted by
-    grain) and each grain's forces are summed in that order: a scene moves to
-    the bit as it does alone at the same time step.  Translated copies side
+    grain or per contact, each with its scene's time step and contact law
+    (``SceneIndex.at_contacts``), the contacts keep a lone run's order (sorted
+    by grain) and each grain's forces are summed in that order: a scene moves
+    to the bit as it does alone.  Translated copies side
     by side would have needed no new search, but they round the coordinates
     differently and drift apart from the scene alone like round-off.  Only
     the sums over a scene's contacts (the walls' power and the tangential
     law's balance) are made in another order (``SceneIndex.sum_by_scene``),
     equal to a lone run's within round-off.
 
-    One time step for all: the smallest of the scenes' own ``dt``.  The
-    scenes must share the contact law (``param`` and slip reset) and start at
-    one step and time; the rest (mesh, grains, speed, gravity, turning or
-    not) is each scene's own.  A scene that goes unstable in ``step`` leaves
+    Each scene keeps its own settings: time step (``dt``), contact law
+    (``param``, slip reset), mesh, grains, speed, gravity, turning or not,
+    and its own clock (one step of the ensemble is one step of each, at its
+    own dt).  The scenes start at one step (their times are their own).  A
+    scene that goes unstable in ``step`` leaves
     alone (the others go on from where they were, exactly); ``remove`` takes
     out scenes that have finished.  Each scene's measures (energies,
     observables, energy check, frames) are those of its ``view``, numbered as
@@ -2711,7 +2828,6 @@ class Ensemble:
     scenes : list of ``Scene`` (or meta dicts).  states : list of ``State``,
         one per scene, all at one time and step.
     keys : a label per scene (default 0 to K-1), kept as scenes leave.
-    dt : the time step, s (default: the smallest of the scenes').
     brief_api : step through the brief's list functions (``Simulation.step``'s
         ``brief_api``; an ensemble of one scene).
     options : skin, overlap_limit, as for ``Simulation``.
@@ -2719,42 +2835,33 @@ class Ensemble:
     Attributes
     ----------
     keys : the labels of the scenes still in.  sim : the Simulation.
-    dt (s), time (s), steps, brief_api.  rebuilds : neighbour-list builds so far.
+    steps, brief_api.  rebuilds : neighbour-list builds so far.  Each scene's
+    time step and time are its ``view(key)``'s ``dt`` and ``time``.
     """
 
-    def __init__(self, scenes, states, keys=None, dt=None, brief_api=False, **options):
+    def __init__(self, scenes, states, keys=None, brief_api=False, **options):
         scenes = [s if isinstance(s, Scene) else Scene.from_meta(s) for s in scenes]
         keys = list(range(len(scenes))) if keys is None else list(keys)
         if not len(scenes) == len(states) == len(keys) or not scenes:
             raise ValueError(f"an ensemble needs one state and one key per scene, got "
                              f"{len(scenes)} scenes, {len(states)} states, {len(keys)} keys")
-        param = np.asarray(scenes[0].param, dtype=float)
-        for key, scene, state in zip(keys, scenes, states):
-            if scene.slip_reset != scenes[0].slip_reset:
-                raise ValueError(f"scene {key!r}: its slip reset {scene.slip_reset!r} differs "
-                                 f"from scene {keys[0]!r}'s {scenes[0].slip_reset!r}: scenes "
-                                 f"of one ensemble share the law (run it in another)")
-            if not np.array_equal(np.asarray(scene.param, dtype=float), param):
-                raise ValueError(f"scene {key!r}: its contact law param {list(scene.param)} "
-                                 f"differs from scene {keys[0]!r}'s {list(param)}: scenes of "
-                                 f"one ensemble share the law (run it in another)")
-            if (state.step, state.time) != (states[0].step, states[0].time):
-                raise ValueError(f"scene {key!r} is at step {state.step} (t = {state.time} "
-                                 f"s), scene {keys[0]!r} at step {states[0].step}: the "
-                                 f"scenes of an ensemble start at one step")
+        for key, state in zip(keys, states):
+            if state.step != states[0].step:
+                raise ValueError(f"scene {key!r} is at step {state.step}, scene {keys[0]!r} "
+                                 f"at step {states[0].step}: the scenes of an ensemble start "
+                                 f"at one step")
         if brief_api and len(scenes) > 1:
             raise ValueError(f"the brief's list API steps one scene, got {len(scenes)}: "
                              f"an ensemble of several steps on the fast path")
-        self.dt = min(float(s.dt) for s in scenes) if dt is None else _check_time_step(dt)
         self.brief_api, self._options, self._rebuilds_before, self.sim = (
             bool(brief_api), options, 0, None)
         self._build(keys, scenes, states, [None] * len(keys))
 
     @classmethod
-    def _continued(cls, keys, scenes, states, ledgers, dt, brief_api, options):
+    def _continued(cls, keys, scenes, states, ledgers, brief_api, options):
         """The ensemble of scenes that go on from ``states`` (``_build``)."""
         ensemble = cls.__new__(cls)
-        ensemble.dt, ensemble.brief_api, ensemble._options = dt, brief_api, options
+        ensemble.brief_api, ensemble._options = brief_api, options
         ensemble._rebuilds_before, ensemble.sim = 0, None
         ensemble._build(keys, scenes, states, ledgers)
         return ensemble
@@ -2775,11 +2882,12 @@ class Ensemble:
             np.concatenate([np.reshape(s.w, -1) for s in states]),
             np.concatenate([s.radius for s in scenes]),
             np.concatenate([s.grain_density for s in scenes]),
-            np.concatenate([s.segments for s in scenes]), ContactLaw.of_scene(scenes[0]),
-            self.dt, gravity=np.array([s.gravity for s in scenes], dtype=float),
+            np.concatenate([s.segments for s in scenes]),
+            [ContactLaw.of_scene(s) for s in scenes], [float(s.dt) for s in scenes],
+            gravity=np.array([s.gravity for s in scenes], dtype=float),
             omega_wall=[float(s.omega) for s in scenes],
             rotate_boundary=[bool(s.rotate_boundary) for s in scenes],
-            time=states[0].time, step=states[0].step, history=history,
+            time=[float(state.time) for state in states], step=states[0].step, history=history,
             dissipated_energy=[0.0 if ledger is not None else state.dissipated_energy
                                for state, ledger in zip(states, ledgers)],
             scenes=index, species=np.concatenate([s.species for s in scenes]),
@@ -2800,7 +2908,6 @@ class Ensemble:
     def __len__(self):
         return len(self.keys)
 
-    time = property(lambda self: self.sim.time, doc="simulated time, s.")
     steps = property(lambda self: self.sim.steps, doc="step count.")
     rebuilds = property(lambda self: self._rebuilds_before + self.sim.rebuilds,
                         doc="neighbour-list builds so far, over every Simulation it made.")
@@ -2843,8 +2950,8 @@ class Ensemble:
         sim = self.sim
         return _EnsembleSnapshot(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.force.copy(),
                                  sim.torque.copy(), sim.contact,
-                                 [sim.ledger(s) for s in range(len(self.keys))], sim.time,
-                                 sim.steps)
+                                 [sim.ledger(s) for s in range(len(self.keys))],
+                                 sim.time.copy(), sim.steps)
 
     def _parts(self, snapshot):
         """The (key, Scene, State, EnergyLedger) of each scene of a snapshot,
@@ -2854,7 +2961,8 @@ class Ensemble:
             grains = index.grains(s)
             c = index.scene_contacts(s, snapshot.contact)
             state = State(snapshot.x[grains], snapshot.v[grains], snapshot.w[grains],
-                          snapshot.time, snapshot.steps, (c.kind, c.i, c.j, c.displacement),
+                          float(snapshot.time[s]), snapshot.steps,
+                          (c.kind, c.i, c.j, c.displacement),
                           (snapshot.force[grains], snapshot.torque[grains]))
             parts.append((key, self._scene_of_key[key], state, snapshot.ledgers[s]))
         return parts
@@ -2871,8 +2979,7 @@ class Ensemble:
         """The error scene ``key`` raises stepped alone from ``parts`` to step
         ``target`` (a lone run's message), or ``err`` if it does not fail."""
         _, scene, state, ledger = next(part for part in parts if part[0] == key)
-        alone = Ensemble._continued([key], [scene], [state], [ledger], self.dt, False,
-                                    self._options)
+        alone = Ensemble._continued([key], [scene], [state], [ledger], False, self._options)
         failed = alone.step(target - alone.steps)
         return failed.get(key, err)
 
@@ -4582,14 +4689,14 @@ def _check_finite_rows(name, a):
         raise ValueError(f"{name} has a non-finite value at grain {bad}: {a[bad]}")
 
 
-def _check_time_step(dt):
+def _check_time_step(dt, name="dt"):
     """dt as a positive finite float, or an error naming it."""
     try:
         value = float(dt)
     except (TypeError, ValueError):
         value = math.nan
     if not (value > 0 and math.isfinite(value)):
-        raise ValueError(f"dt must be a positive, finite time step in s, got {dt!r}")
+        raise ValueError(f"{name} must be a positive, finite time step in s, got {dt!r}")
     return value
 
 
@@ -4692,10 +4799,10 @@ def _check_scene_index(scenes, n, nseg):
     return scenes
 
 
-def _per_scene(name, value, shape, count):
+def _per_scene(name, value, shape, count, check=_check_setting):
     """A setting of shape ``shape`` for each of ``count`` scenes, as
     (count, *shape) floats: one value for all, or one per scene (checked
-    finite, naming the scene)."""
+    finite, or by ``check(name, value)`` for a number, naming the scene)."""
     a = np.asarray(value, dtype=float) if np.ndim(value) else value
     if np.shape(a) == shape:
         a = [a] * count
@@ -4706,8 +4813,36 @@ def _per_scene(name, value, shape, count):
     if shape:
         return np.stack([_check_array(name if count == 1 else f"{name}[{s}]", row, shape)
                          for s, row in enumerate(a)])
-    return np.array([_check_setting(name if count == 1 else f"{name}[{s}]", row)
+    return np.array([check(name if count == 1 else f"{name}[{s}]", row)
                      for s, row in enumerate(a)])
+
+
+def _scene_laws(param, slip_reset, count):
+    """Each of ``count`` scenes' ``ContactLaw``: ``param`` one law (a
+    ContactLaw, or the brief's list with ``slip_reset``) for all, a list of
+    ``count`` of them, or a law of K scenes (``ContactLaw.of_scenes``)."""
+    if isinstance(param, ContactLaw) and np.ndim(param.kn) == 1:
+        param = [param.scene(s) for s in range(len(param.kn))]
+    if not (isinstance(param, (list, tuple)) and param and all(map(_is_law, param))):
+        return [ContactLaw.from_param(param, slip_reset)] * count
+    if len(param) != count:
+        raise ValueError(f"param must be one contact law or one per scene ({count}), got "
+                         f"{len(param)} laws")
+    return [ContactLaw.from_param(law, slip_reset) for law in param]
+
+
+def _is_law(value):
+    """Whether ``value`` looks like one contact law (a ContactLaw, or a list
+    [[kn, gn], [...]]) rather than a list of them."""
+    return isinstance(value, ContactLaw) or (
+        isinstance(value, (list, tuple)) and len(value) == 2
+        and isinstance(value[0], (list, tuple, np.ndarray)) and np.ndim(value[0][0]) == 0)
+
+
+def _shared_value(per_scene):
+    """The value every scene has (a float, or a string), or None."""
+    first = per_scene[0]
+    return first.item() if (per_scene == first).all() else None
 
 
 def _check_choice(name, value, choices):
@@ -4748,15 +4883,18 @@ def _check_inside(x, boundary, scenes):
 
 def _check_wall_step(boundary, dt, rmin):
     """Refuse a boundary that moves more than half the smallest radius
-    ``rmin`` (None: no grain) per step."""
-    wall_step = boundary.travel(dt)
-    if rmin is not None and wall_step > 0.5 * rmin:
-        raise ValueError(
-            f"omega_wall = {np.max(np.abs(boundary.omega)):.4g} rad/s moves the boundary by "
-            f"{wall_step:.3g} m"
-            f" per step of dt = {dt:.3g} s, more than half the smallest radius "
-            f"({rmin:.3g} m): grains would be swept through the wall unseen; lower "
-            f"dt or omega_wall")
+    ``rmin`` (None: no grain) per step of a scene (dt (K,), s)."""
+    if rmin is None or boundary.travel(dt) <= 0.5 * rmin:
+        return
+    for s, step in enumerate(dt):
+        wall_step = boundary.travel(np.where(np.arange(len(dt)) == s, step, 0.0))
+        if wall_step > 0.5 * rmin:
+            raise ValueError(
+                f"omega_wall = {abs(boundary.omega[s]):.4g} rad/s moves the boundary by "
+                f"{wall_step:.3g} m per step of dt = {step:.3g} s"
+                f"{f' (scene {s})' if len(dt) > 1 else ''}, more than half the smallest "
+                f"radius ({rmin:.3g} m): grains would be swept through the wall unseen; "
+                f"lower dt or omega_wall")
 
 
 def _segment_ends(segments):

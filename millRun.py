@@ -723,15 +723,14 @@ def main(argv=None):
 
 
 RunPlan = collections.namedtuple(
-    "RunPlan", "folder scene state steps first_frame existing own_dt length_option seed_note "
+    "RunPlan", "folder scene state steps first_frame existing length_option seed_note "
                "preset stress quiet")
 RunPlan.__doc__ = """A run, planned: its result ``folder``; its ``scene``
 (mill.Scene) and ``state`` (mill.State) to go on from; ``steps``, the step of
 each frame 0 to the last (frame_steps); ``first_frame``, the frame it writes
 first (0, or the one after the last on disk for --resume); ``existing``,
 whether its folder holds the run already (--resume, --collect: kept, but
-for its summary; else cleared, its meta.npz written); ``own_dt``, its scene's
-own time step (s; an ensemble steps at the smallest of its runs'); and what
+for its summary; else cleared, its meta.npz written); and what
 its recording says and writes: ``length_option`` (the option that gave its
 length, for the resume hint), ``seed_note`` (the header's words on its
 start), ``preset`` (the --accuracy preset of its time step, time_step_preset),
@@ -759,20 +758,10 @@ def plan_run(args, resume, engine_version, jitter=0.0):
     moved = (f"a lattice jitter of {jitter:.0%} of RMAX" if len(scene.species_spec) == 1
              else "the packing's candidates moved at random")
     return RunPlan(args.out, scene, state, frame_steps(scene, last_frame), first_frame, resume,
-                   float(scene.dt), length_option(args),
+                   length_option(args),
                    f", start seed {args.seed} (radii and {moved})" if jitter else "",
                    time_step_preset(scene, args.accuracy, resume), not args.no_stress,
                    args.quiet)
-
-
-def at_time_step(plan, dt):
-    """A new run's plan stepped at ``dt`` (s), its ensemble's time step: its
-    scene's dt (as meta.npz records it) and its frames' steps; the plan of a
-    resumed run (which keeps its own) as it is."""
-    if plan.existing or dt == plan.own_dt:
-        return plan
-    scene = plan.scene._replace(dt=dt)
-    return plan._replace(scene=scene, steps=frame_steps(scene, len(plan.steps) - 1))
 
 
 def engine_of(args):
@@ -1080,13 +1069,13 @@ def remove_summary(folder):
 #
 # The built-in engine steps its runs, one or the runs of a sweep's ensemble,
 # as one mill.Ensemble (a lone run is an ensemble of one): each run keeps
-# its own frames, one array program steps them all.  A run that goes
-# unstable leaves with its error and the others go on unchanged; one time
-# step for all, the smallest of the runs' own, which each header shows.
+# its own time step, law, clock and frames, one array program steps them
+# all.  A run that goes unstable leaves with its error and the others go on
+# unchanged.
 
 class MillEngine:
-    """The built-in engine of the runs ``plans`` {key: RunPlan} (at one step
-    and one time step), with ``args``' --brief-api: ``stepper``, a
+    """The built-in engine of the runs ``plans`` {key: RunPlan} (at one
+    step), with ``args``' --brief-api: ``stepper``, a
     mill.Ensemble (stepped by the brief's list API for --brief-api), and the words of its runs'
     headers and closing lines."""
 
@@ -1095,7 +1084,6 @@ class MillEngine:
         try:
             self.stepper = mill.Ensemble([p.scene for p in plans.values()],
                                          [p.state for p in plans.values()], keys=list(plans),
-                                         dt=min(float(p.scene.dt) for p in plans.values()),
                                          brief_api=args.brief_api)
         except ValueError as err:
             raise RunError(str(err)) from None
@@ -1110,12 +1098,9 @@ class MillEngine:
         return 1 if args.brief_api else args.ensemble
 
     def describe(self, plan):
-        dt = float(plan.scene.dt)
-        own = ("" if dt == plan.own_dt else
-               f", the smallest time step of its runs (this run's own: {plan.own_dt:.3g} s)")
         together = f" in an ensemble of {self.size} runs (mill.Ensemble)" if self.size > 1 else ""
         return (f"{'turning' if plan.scene.rotate_boundary else 'fixed'} segments, "
-                f"{'brief list API' if self.brief_api else 'fast path'}{together}{own} -> "
+                f"{'brief list API' if self.brief_api else 'fast path'}{together} -> "
                 f"{plan.folder}/")
 
     def closing(self, view, done, wall, rate):
@@ -1810,7 +1795,7 @@ class LammpsCollector(LammpsEngine):
         frames, version = collected_frames(folder)
         scene = scene._replace(engine_version=version)
         return RunPlan(folder, scene, None, frame_steps(scene, frames[-1][0]), 0, True,
-                       float(scene.dt), length_option(args), "",
+                       length_option(args), "",
                        args.accuracy, not args.no_stress,
                        args.quiet)
 
@@ -1944,7 +1929,8 @@ def sweep(args, runs):
         if plan is None:
             done_before += 1
         else:
-            cost = (len(plan.steps) - 1) * float(plan.scene.frame_interval) / plan.own_dt
+            cost = (len(plan.steps) - 1) * float(plan.scene.frame_interval) / float(
+                plan.scene.dt)
             tasks.append((cost * len(plan.scene.radius), index, swept.name, plan, lines))
     for line in warnings:
         print(line, file=sys.stderr)
@@ -2098,8 +2084,7 @@ def run_group(group, args, report, stop):
                                           f"{err.strerror or err}"))
                 continue
             print(*warnings, sep="\n", file=log, end="\n" if warnings else "")
-            at = (plan.state.step, plan.own_dt if plan.existing else None)
-            together.setdefault(at, {})[index] = (plan, log)
+            together.setdefault(plan.state.step, {})[index] = (plan, log)
         for runs in together.values():
             try:
                 run_together(kind, runs, args, report, stop)
@@ -2111,10 +2096,8 @@ def run_group(group, args, report, stop):
 
 def run_together(kind, runs, args, report, stop):
     """Step the runs ``runs`` {index: (RunPlan, log)} of a sweep, all at one
-    step, by one engine of class ``kind`` at the smallest of their time
-    steps, until each has ended (``drive``)."""
-    dt = min(plan.own_dt for plan, _ in runs.values())
-    plans = {index: at_time_step(plan, dt) for index, (plan, _) in runs.items()}
+    step, by one engine of class ``kind``, until each has ended (``drive``)."""
+    plans = {index: plan for index, (plan, _) in runs.items()}
     try:
         engine = kind(plans, args)
     except RunError as err:

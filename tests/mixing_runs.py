@@ -71,7 +71,7 @@ class Run:
         ensemble = mill.Ensemble([scene for scene, _ in made], [state for _, state in made])
         self.omega = float(made[0][0].omega)
         self.drum_radius = mill.boundary_radius(made[0][0].segments)
-        steps_per_turn = 2.0 * math.pi / abs(self.omega) / ensemble.dt
+        steps_per_turn = 2.0 * math.pi / abs(self.omega) / ensemble.view(ensemble.keys[0]).dt
         rows, self.max_overlap = [], 0.0
         for k in range(int(round(turns * samples_per_turn)) + 1):
             target = int(round(k / samples_per_turn * steps_per_turn))

@@ -114,7 +114,7 @@ def binary_collision(r1, r2, rho1, rho2, v, kn, gn, steps_per_tc=100, angle=0.0,
     times, gaps, has_contact, dn_records = [0.0], [gap()], [len(sim.contacts()) > 0], []
     while True:
         sim.step(1)
-        times.append(sim.time)
+        times.append(sim.view().time)
         gaps.append(gap())
         recs = sim.contacts()
         has_contact.append(len(recs) > 0)
@@ -324,12 +324,12 @@ def test_sliding_disk_rolls_at_two_thirds_launch_speed(theta, v0):
     assert len(sim.contacts()) == 1
     assert float(sim.x[0] @ n) == pytest.approx(r - overlap, rel=1e-6)
     sim.v[0] = v0 * s
-    t0 = sim.time
+    t0 = sim.view().time
     t_star = abs(v0) / (3 * mu * G)
     samples = []
-    while sim.time - t0 < 1.3 * t_star:
+    while sim.view().time - t0 < 1.3 * t_star:
         sim.step(10)
-        samples.append((sim.time - t0, float(sim.v[0] @ s), float(sim.w[0])))
+        samples.append((sim.view().time - t0, float(sim.v[0] @ s), float(sim.w[0])))
     t, vs, w = np.array(samples).T
     # Sliding: v_s = v0 - sign(v0) mu g t, w r = -sign(v0) 2 mu g t.
     k = np.argmin(np.abs(t - 0.5 * t_star))

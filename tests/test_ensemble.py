@@ -30,7 +30,7 @@ def flowing(scene, state, dt, steps=1500):
     which any two runs agree)."""
     sim = mill.Simulation.from_scene(scene._replace(dt=dt), state)
     sim.step(steps)
-    return mill.State(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.time, sim.steps,
+    return mill.State(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.view().time, sim.steps,
                       sim.history(), (sim.force.copy(), sim.torque.copy()))
 
 
@@ -171,15 +171,40 @@ def test_a_scene_that_leaves_early_leaves_the_others_unchanged(three_scenes):
         assert_same_state(leaving.view(key), kept.view(key))
 
 
-def test_an_ensemble_steps_at_the_smallest_time_step_and_refuses_what_cannot_share(
-        three_scenes):
+def with_law(scene, dt=1.0, **factors):
+    """``scene`` with its time step times ``dt`` and its law's fields (kn,
+    gn, kt, gt, mu) times ``factors``."""
+    names = ("kn", "gn", "kt", "gt", "mu")
+    param = scene.param * np.array([factors.get(name, 1.0) for name in names])
+    return scene._replace(dt=scene.dt * dt, param=param)
+
+
+def test_scenes_of_their_own_laws_and_time_steps_move_together_each_as_alone(three_scenes):
+    """Five scenes, each its own time step and contact law: a smaller
+    step; sliding friction 0.2 with the energy-safe reset; a stiffer, less
+    damped law; no friction at all (mu = 0, its spring and dashpot idle); no
+    tangential spring (kt = 0, the dashpot alone) at a larger step.  The
+    terms that one law leaves out (a zero dashpot, an idle spring) are left
+    out per contact, so each moves, to the bit, as it does alone, on its
+    own clock."""
     scenes, states = three_scenes
-    slower = scenes[0]._replace(dt=2 * scenes[0].dt)
-    ensemble = mill.Ensemble([slower, scenes[1]], states[:2])
-    assert ensemble.dt == scenes[1].dt and ensemble.view(0).dt == scenes[1].dt
-    other_law = scenes[1]._replace(param=scenes[1].param * np.array([2, 1, 1, 1, 1]))
-    with pytest.raises(ValueError, match="scene 1: its contact law param .* differs"):
-        mill.Ensemble([scenes[0], other_law], states[:2])
+    made = [(with_law(scenes[0], dt=0.8), states[0]),
+            (with_law(scenes[1], mu=0.4)._replace(slip_reset="spring"), states[1]),
+            (with_law(scenes[2], kn=2.0, gn=0.5, kt=2.0), states[2]),
+            (with_law(scenes[0], mu=0.0), states[0]),
+            (with_law(scenes[1], dt=1.1, kt=0.0), states[1])]
+    ensemble = mill.Ensemble(*zip(*made))
+    alone = [mill.Simulation.from_scene(scene, state) for scene, state in made]
+    for _ in range(2):
+        ensemble.step(1000)
+        for key, sim in enumerate(alone):
+            sim.step(1000)
+            assert_same_state(ensemble.view(key), sim)
+    times = [ensemble.view(key).time for key in range(5)]
+    assert times[0] < times[1] < times[4] and times[1] == times[2]  # each its own clock
+    frictionless, springless = ensemble.view(3), ensemble.view(4)
+    assert not frictionless.contact.displacement.any() and not springless.contact.displacement.any()
+    assert np.abs(ensemble.view(0).contact.displacement).max() > 0
     later = states[1]._replace(step=states[1].step + 1)
     with pytest.raises(ValueError, match="scene 1 is at step .* start at one step"):
         mill.Ensemble(scenes[:2], [states[0], later])
@@ -211,29 +236,42 @@ def assert_same_frames(got, want, dissipated=1e-9):
                 np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
+SPEEDS3 = ["--froude", "0.2", "0.8", "2", "--fill", "0.05"]
+RUNS3 = RUNS + ["froude2_fill0.05"]
+
+
 @pytest.fixture(scope="module")
 def ensemble_sweep(tmp_path_factory):
+    """Three speeds (three time steps) stepped as one ensemble."""
     out = str(tmp_path_factory.mktemp("ensemble") / "sweep")
-    assert millRun.main(TINY + SPEEDS + ["--jobs", "1", "--quiet", "--out", out]) == 0
+    assert millRun.main(TINY + SPEEDS3 + ["--jobs", "1", "--quiet", "--out", out]) == 0
     return out
 
 
-def test_a_sweep_steps_its_runs_together_each_as_the_run_alone(ensemble_sweep, tmp_path):
-    dts = [float(mill.read_meta(os.path.join(ensemble_sweep, run))["dt"]) for run in RUNS]
-    assert dts[0] == dts[1]  # the smallest of the two runs' own
-    for run, froude in zip(RUNS, ("0.2", "0.8")):
-        log = open(os.path.join(ensemble_sweep, run, "run.log")).read()
-        assert "in an ensemble of 2 runs" in log and "millRun: regime" in log
+def test_a_sweep_gives_each_run_what_it_gives_alone_whatever_its_grouping(ensemble_sweep,
+                                                                          tmp_path):
+    """Each run keeps its own time step in an ensemble, so that --jobs and
+    --ensemble, and the company of other runs, change nothing: the frames
+    of a 3-speed sweep in one ensemble, in two processes, each run on its
+    own, and each run alone (without --dt) are the same, every array."""
+    dts = [float(mill.read_meta(os.path.join(ensemble_sweep, run))["dt"]) for run in RUNS3]
+    assert len(set(dts)) == 3  # (each run its own)
+    log = open(os.path.join(ensemble_sweep, RUNS3[0], "run.log")).read()
+    assert "in an ensemble of 3 runs" in log and "millRun: regime" in log
+    for how in (["--jobs", "2"], ["--ensemble", "1"]):
+        out = str(tmp_path / how[0].strip("-"))
+        assert millRun.main(TINY + SPEEDS3 + how + ["--quiet", "--out", out]) == 0
+        for run in RUNS3:
+            assert_same_frames(os.path.join(out, run), os.path.join(ensemble_sweep, run))
+    for run, froude in zip(RUNS3, ("0.2", "0.8", "2")):
         alone = str(tmp_path / run)
-        assert millRun.main(TINY + ["--froude", froude, "--fill", "0.05", "--dt",
-                                    repr(dts[0]), "--quiet", "--out", alone]) == 0
+        assert millRun.main(TINY + ["--froude", froude, "--fill", "0.05", "--quiet",
+                                    "--out", alone]) == 0
         assert_same_frames(os.path.join(ensemble_sweep, run), alone)
         summary, summary_alone = (mill.read_summary(f) for f in
                                   (os.path.join(ensemble_sweep, run), alone))
         assert summary["regime"] == summary_alone["regime"]
         np.testing.assert_allclose(summary["mean"], summary_alone["mean"], rtol=1e-9)
-    own = "the smallest time step of its runs (this run's own"
-    assert own in open(os.path.join(ensemble_sweep, RUNS[0], "run.log")).read()
 
 
 def test_a_run_unstable_in_an_ensemble_stops_alone_and_the_others_go_on(
@@ -245,10 +283,7 @@ def test_a_run_unstable_in_an_ensemble_stops_alone_and_the_others_go_on(
         return (light(scene) if args.froude == 0.8 else scene), state
     monkeypatch.setattr(millRun, "build_scene", light_at_froude_0_8)
     out = str(tmp_path / "unstable")
-    assert millRun.main(TINY + SPEEDS + ["--jobs", "1", "--quiet", "--dt",
-                                         repr(float(mill.read_meta(os.path.join(
-                                             ensemble_sweep, RUNS[0]))["dt"])),
-                                         "--out", out]) == 2
+    assert millRun.main(TINY + SPEEDS + ["--jobs", "1", "--quiet", "--out", out]) == 2
     assert f"millRun: error: {RUNS[1]}: step " in capsys.readouterr().err
     log = open(os.path.join(out, RUNS[1], "run.log")).read()
     assert "millRun: error: step" in log and "valid" in log

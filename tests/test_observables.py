@@ -60,12 +60,13 @@ def scene(name):
         args = millRun.parse_args(argv)
         scene, start = millRun.build_scene(args)
         sim = mill.Simulation.from_scene(scene, start)
-        sim.step(int(round(settle / sim.dt)))
-        k = max(1, int(round(every / sim.dt)))
+        dt = sim.view().dt
+        sim.step(int(round(settle / dt)))
+        k = max(1, int(round(every / dt)))
         rows = []
         for _ in range(int(round(window / every)) + 1):
             row = sim.observables()
-            row.update(time=sim.time, wall_work=sim.wall_work, energy=sim.total_energy(),
+            row.update(time=sim.view().time, wall_work=sim.wall_work, energy=sim.total_energy(),
                        dissipated=sim.dissipated_energy())
             rows.append(row)
             sim.step(k)
@@ -559,11 +560,11 @@ def test_angular_momentum_changes_by_the_motor_and_gravity_torques_step_by_step(
                                                   - centre[1] * gravity[0])
 
     before, tau = momentum(), torque()
-    worst, scale = 0.0, 0.0
+    worst, scale, dt = 0.0, 0.0, sim.view().dt
     for _ in range(50):
         sim.step(1)
         after, tau_next = momentum(), torque()
-        worst = max(worst, abs(after - before - 0.5 * sim.dt * (tau + tau_next)))
-        scale = max(scale, abs(sim.dt * tau))
+        worst = max(worst, abs(after - before - 0.5 * dt * (tau + tau_next)))
+        scale = max(scale, abs(dt * tau))
         before, tau = after, tau_next
     assert worst < 1e-9 * scale

@@ -82,7 +82,7 @@ def test_a_frame_state_goes_on_as_the_run_itself(tmp_path):
     assert millRun.main(TINY + ["--time", "0.04", "--frames", "4", "--out", out]) == 0
     scene, frames = mill.read_scene(out), load_frames(out, mill.read_meta(out))
     sim = mill.Simulation.from_scene(scene, mill.State.from_frame(frames[2]))
-    assert sim.steps == frames[2]["step"] and sim.time == frames[2]["time"]
+    assert sim.steps == frames[2]["step"] and sim.view().time == frames[2]["time"]
     assert sim.dissipated_energy() == pytest.approx(frames[2]["dissipated_energy"],
                                                     rel=1e-9, abs=1e-15)
     sim.step(frames[3]["step"] - sim.steps)
@@ -133,9 +133,10 @@ def test_step_checks_stop_a_step_that_hands_them_a_grain_behind_a_wall():
     """The checks read only the value a step hands them: a wall contact whose
     grain lies on the outer side of its segment is a tunnelled grain."""
     segments = polygon_drum(0.05, 16)
-    boundary = mill.Boundary(segments, [0.0], [False], 0.0,
+    boundary = mill.Boundary(segments, [0.0], [False], np.zeros(1),
                              mill.SceneIndex.one(1, len(segments)))
-    checks = mill.StepChecks(np.array([1e-3]), 0.25, boundary.inside_side, 1e7)
+    checks = mill.StepChecks(np.array([1e-3]), 0.25, boundary.inside_side, np.array([1e-6]),
+                             np.array([1e7]), mill.SceneIndex.one(1, len(segments)))
     k = 0
     ax, ay, abx, aby, _ = mill.segment_axes(boundary.ends[[k]])
     along = np.array([abx[0], aby[0]]) / math.hypot(abx[0], aby[0])
@@ -148,15 +149,15 @@ def test_step_checks_stop_a_step_that_hands_them_a_grain_behind_a_wall():
         return mill.StepForces(contact, np.zeros((1, 2)), np.zeros(1), 0,
                                (abx, aby), 0.0)
 
-    checks.contacts(handed(inward), 1e-6, 7, 7e-6, lambda: 1e-4)  # inside: no error
+    checks.contacts(handed(inward), 7, np.array([7e-6]), lambda s: 1e-4)  # inside: no error
     with pytest.raises(mill.InstabilityError, match="grain 0 is outside the boundary, "
                                                     "behind segment 0") as info:
-        checks.contacts(handed(-inward), 1e-6, 7, 7e-6, lambda: 1e-4)
+        checks.contacts(handed(-inward), 7, np.array([7e-6]), lambda s: 1e-4)
     assert info.value.step == 7 and info.value.grain == 0
     deep = handed(inward)._replace(contact=handed(inward).contact._replace(
         dn=np.array([-0.5e-3])))
     with pytest.raises(mill.InstabilityError, match="overlaps segment 0 by 50%"):
-        checks.contacts(deep, 1e-6, 7, 7e-6, lambda: 1e-4)
+        checks.contacts(deep, 7, np.array([7e-6]), lambda s: 1e-4)
 
 
 @pytest.mark.parametrize("option, engine, given", millRun.ENGINE_OPTIONS,

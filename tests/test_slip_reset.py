@@ -196,11 +196,11 @@ def test_the_list_api_and_the_fast_path_agree_with_the_spring_reset():
     assert scene.slip_reset == "spring"
     settle = mill.Simulation.from_scene(scene, start)
     settle.step(4000)  # the charge on the wall, carried and sliding
-    state = mill.State(settle.x, settle.v, settle.w, settle.time, settle.steps,
+    state = mill.State(settle.x, settle.v, settle.w, settle.view().time, settle.steps,
                        settle.history(), (settle.force, settle.torque))
     fast, lists = (mill.Simulation.from_scene(scene, state) for _ in range(2))
     brief = mill.Simulation.from_scene(scene._replace(slip_reset="brief"), state)
-    assert fast.law.slip_reset == lists.law.slip_reset == "spring"
+    assert fast.view().slip_reset == lists.view().slip_reset == "spring"
     for _ in range(8):
         fast.step(75)
         brief.step(75)
@@ -230,8 +230,19 @@ def test_millrun_records_the_reset_and_lammps_refuses_the_spring_reset(tmp_path,
     assert "--slip-reset spring" in error and "linear_history" in error and "built-in" in error
 
 
-def test_an_ensemble_shares_its_slip_reset():
-    args = millRun.parse_args(["--grains", "20"])
-    scene, state = millRun.build_scene(args)
-    with pytest.raises(ValueError, match="slip reset 'spring' differs"):
-        mill.Ensemble([scene, scene._replace(slip_reset="spring")], [state, state])
+def test_scenes_of_either_slip_reset_move_in_one_ensemble_as_each_alone():
+    """20 grains falling into the mill and sliding on its walls, with the
+    brief's reset and the energy-safe one, in one ensemble: each reset where
+    its own scene's contacts are capped, each scene as alone."""
+    scene, state = millRun.build_scene(millRun.parse_args(["--grains", "20"]))
+    scenes = [scene, scene._replace(slip_reset="spring")]
+    ensemble = mill.Ensemble(scenes, [state, state])
+    ensemble.step(4000)
+    for key, one in enumerate(scenes):
+        alone = mill.Simulation.from_scene(one, state)
+        alone.step(4000)
+        view = ensemble.view(key)
+        assert view.slip_reset == one.slip_reset
+        for name in ("x", "v", "w", "force", "torque"):
+            np.testing.assert_array_equal(getattr(view, name), getattr(alone, name), err_msg=name)
+    assert not np.array_equal(ensemble.view(0).x, ensemble.view(1).x)  # (the resets differ)

@@ -345,7 +345,7 @@ def test_single_grain_falls_exactly_then_bounces_and_stays_in_the_drum():
                           default_param(1e7, r), 2e-5, gravity=(0.0, -G))
     sim.step(1000)  # 20 ms: a fall of 2 mm, far from the wall (9.9 mm below)
     assert len(sim.contacts()) == 0
-    t = sim.time
+    t = sim.view().time
     np.testing.assert_allclose(sim.x, [[0.002, -0.5 * G * t * t]], rtol=0, atol=1e-12)
     np.testing.assert_allclose(sim.v, [[0.0, -G * t]], rtol=1e-12, atol=0)
     touched = 0
@@ -495,7 +495,7 @@ def test_mill_at_froude_5_presses_a_ring_of_grains_on_the_wall_in_rigid_rotation
         sim.step(250)
         sim.check_energy()
         assert_finite_state(sim)
-        if sim.time * omega < 0.5 * math.pi:
+        if sim.view().time * omega < 0.5 * math.pi:
             continue  # spin-up
         kind, a = sim.contact[:2]
         assert set(a[kind == 1].tolist()) == set(range(n)), "a grain left the wall"

@@ -182,7 +182,7 @@ def settled_state(scene, start, steps):
     sim = mill.Simulation.from_scene(scene, start)
     sim.step(steps)
     # (copies: the history's columns are views of the Simulation's contacts)
-    return mill.State(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.time, sim.steps,
+    return mill.State(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.view().time, sim.steps,
                       tuple(np.array(column) for column in sim.history()),
                       (sim.force.copy(), sim.torque.copy()))
 

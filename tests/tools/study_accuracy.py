@@ -377,7 +377,7 @@ def simulate_collision(kn, gn, dt, phase):
         sim.step(1)
         elapsed = time.perf_counter() - start
         gaps.append(float(sim.x[1, 0] - sim.x[0, 0]) - 2.0 * r)  # the centres stay on y = 0
-        times.append(sim.time)
+        times.append(sim.view().time)
         if gaps[-1] < 0 or gaps[-2] < 0:  # a step of the contact, or the one ending it
             seconds += elapsed
         if gaps[-1] > 0 and gaps[-2] < 0:
@@ -597,8 +597,8 @@ def settle(drum, warmup):
     else:
         raise StudyError(f"the bed of {drum.n} grains did not settle in {SETTLE_MAX_STEPS} steps")
     turning = drum.simulation(State.of(sim), REFERENCE_KN, tc / KN_SWEEP_STEPS)
-    turning.step(int(round(warmup / turning.dt)))
-    info = dict(settle_steps=sim.steps, settle_time=sim.time, warmup=turning.time,
+    turning.step(int(round(warmup / turning.view().dt)))
+    info = dict(settle_steps=sim.steps, settle_time=sim.view().time, warmup=turning.view().time,
                 seconds=time.perf_counter() - start)
     return State.of(turning), info
 
@@ -822,7 +822,7 @@ def run_drum(drum, states, plan, kn, steps_per_contact):
         except ValueError as err:  # a start the Simulation refuses
             run.unstable = f"refused at the start: {err}"
             return run
-        simulated += sim.time
+        simulated += sim.view().time
         mean, noise = {}, {}
         for q in QUANTITIES:
             mean[q.key], noise[q.key] = mean_and_noise([s[q.key] for s in samples])
@@ -869,7 +869,7 @@ def replica_states(drum, cache_dir, plan, first):
         def make(before=states[-1]):
             start = time.perf_counter()
             sim = drum.simulation(before, REFERENCE_KN, tc / REPLICA_STEPS)
-            sim.step(int(round(plan.replica_spacing / sim.dt)))
+            sim.step(int(round(plan.replica_spacing / sim.view().dt)))
             return State.of(sim), dict(seconds=time.perf_counter() - start)
 
         path = os.path.join(cache_dir, f"bed-n{drum.n}-{drum.key(plan.warmup)}-replica{i}-"
@@ -1191,8 +1191,8 @@ def settle_scene(scene, warmup):
                          f"{SETTLE_MAX_STEPS} steps")
     turning = scene.simulation(State.of(sim))
     turning.step(int(round(warmup / scene.dt)))
-    info = dict(settle_steps=sim.steps, settle_time=sim.time, warmup=turning.time,
-                time=turning.time, seconds=time.perf_counter() - start)
+    info = dict(settle_steps=sim.steps, settle_time=sim.view().time,
+                warmup=turning.view().time, time=turning.view().time, seconds=time.perf_counter() - start)
     return State.of(turning), info
 
 
@@ -1283,7 +1283,7 @@ def run_mesh(scene, state, start, transient, duration, interval, carry, setting)
         except ValueError as err:
             run.unstable = f"refused at the start: {err}"
             return run
-    run.seconds_per_second = seconds / (sim.time - start)
+    run.seconds_per_second = seconds / (sim.view().time - start)
     run.mean, run.noise = {}, {}
     for q in MESH_QUANTITIES:
         run.mean[q.key], run.noise[q.key] = mean_and_noise([s[q.key] for s in samples])
@@ -1702,11 +1702,15 @@ def run_resets(plan, slip_reset):
             scenes.append(scene)
             states.append(state)
             keys.append((c, k))
+    # One time step for every scene, the smallest of their own (as the
+    # tables in .readme/accuracy.md were made): the cases differ by their law.
+    dt = min(float(scene.dt) for scene in scenes)
+    scenes = [scene._replace(dt=dt) for scene in scenes]
     ensemble = mill.Ensemble(scenes, states, keys=keys)
     wall_speed = {key: abs(float(scene.omega)) * scene.drum_radius
                   for key, scene in zip(keys, scenes)}
-    every = max(1, int(round(plan.sample_interval / ensemble.dt)))
-    leave_out = int(round(plan.transient / ensemble.dt))
+    every = max(1, int(round(plan.sample_interval / dt)))
+    leave_out = int(round(plan.transient / dt))
     samples = {key: [] for key in keys}
     made = np.zeros(len(keys))                 # J/m, by the law, per key (in ``keys``' order)
     stepping = 0.0
@@ -1763,7 +1767,7 @@ def run_resets(plan, slip_reset):
                 pass
         advance(leave_out % every, last)
         at_window = {key: counts(member, key) for key, member in members()}
-        for _ in range(max(BATCHES, int(round(plan.duration / (every * ensemble.dt))))):
+        for _ in range(max(BATCHES, int(round(plan.duration / (every * dt))))):
             advance(every, last)
             if not ensemble.keys:  # every start unstable
                 break
@@ -1780,7 +1784,7 @@ def run_resets(plan, slip_reset):
         start.window_law_made, start.window_law_energy, start.window_dissipated = (
             end - begin for end, begin in zip(counts(member, key), at_window[key]))
     for run in runs:
-        run.seconds_per_second, run.dt = stepping / ensemble.time, ensemble.dt
+        run.seconds_per_second, run.dt = stepping / (ensemble.steps * dt), dt
     return runs
 
 
