@@ -2690,14 +2690,15 @@ class SceneIndex:
 
     def sum_by_scene(self, values, grains):
         """The sum (K,) over each scene's contacts of ``values`` (q,) or (q, 2)
-        (both columns summed), for contacts of the grains ``grains`` (q,).
-        One scene sums as ``values.sum()`` (pairwise); several in contact
-        order (np.bincount), which equals a lone run's sum within round-off."""
+        (both columns summed), for a block of contacts (sorted by grain) of
+        the grains ``grains`` (q,).  Each scene sums its rows as it does
+        alone, ``values.sum()`` (pairwise), to the bit: one reduction per
+        scene."""
         if self.count == 1:
             return np.add.reduce(values.ravel(), keepdims=True)  # values.sum(), as (1,)
-        if values.ndim == 2:
-            values = values[:, 0] + values[:, 1]
-        return np.bincount(self.of_grain.take(grains), values, self.count)
+        bounds = grains.searchsorted(self.grain_offset).tolist()
+        return np.array([np.add.reduce(values[lo:hi].ravel())
+                         for lo, hi in zip(bounds[:-1], bounds[1:])])
 
     # -- renumbering: a scene's own numbers <-> the shared arrays' ----------
     def joined_history(self, histories):
@@ -2808,10 +2809,12 @@ class Ensemble:
     by grain) and each grain's forces are summed in that order: a scene moves
     to the bit as it does alone.  Translated copies side
     by side would have needed no new search, but they round the coordinates
-    differently and drift apart from the scene alone like round-off.  Only
-    the sums over a scene's contacts (the walls' power and the tangential
-    law's balance) are made in another order (``SceneIndex.sum_by_scene``),
-    equal to a lone run's within round-off.
+    differently and drift apart from the scene alone like round-off.  The
+    walls' power is summed per scene as the scene alone sums it
+    (``SceneIndex.sum_by_scene``), so a frame's dissipated energy is the
+    lone run's too; only the tangential law's balance (``law_energy``, read
+    by the energy check's message) is summed in another order
+    (``SceneIndex.reduce_by_scene``), equal to a lone run's within round-off.
 
     Each scene keeps its own settings: time step (``dt``), contact law
     (``param``, slip reset), mesh, grains, speed, gravity, turning or not,

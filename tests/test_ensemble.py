@@ -49,9 +49,10 @@ def assert_same_state(member, alone):
     assert got.keys() == want.keys()
     for key in got:
         assert got[key] == want[key] or (math.isnan(got[key]) and math.isnan(want[key])), key
-    # steps x contacts x eps bounds the round-off of the wall work's sums.
-    assert member.wall_work == pytest.approx(alone.wall_work, rel=1e-9, abs=1e-15)
-    assert member.dissipated_energy() == pytest.approx(alone.dissipated_energy(), rel=1e-9)
+    assert member.wall_work == alone.wall_work  # (summed per scene as alone)
+    assert member.dissipated_energy() == alone.dissipated_energy()
+    # steps x contacts x eps bounds the round-off of the law's balance, summed in another order.
+    assert member.law_energy == pytest.approx(alone.law_energy, rel=1e-9, abs=1e-15)
     assert (member.time, member.steps) == (alone.time, alone.steps)
 
 
@@ -217,12 +218,12 @@ SPEEDS = ["--froude", "0.2", "0.8", "--fill", "0.05"]
 RUNS = ["froude0.2_fill0.05", "froude0.8_fill0.05"]
 
 
-def assert_same_frames(got, want, dissipated=1e-9):
+def assert_same_frames(got, want, dissipated=0.0):
     """The frames of two result folders: equal to the bit, but the dissipated
-    energy, to ``dissipated`` relative (it holds the walls' work: summed in
-    another order, 1e-9; and a resumed run restarts its trapezoidal rule
-    from the start's forces, the frame holding no per-contact forces, which
-    the existing resume test of a run alone allows 1e-6 for)."""
+    energy, to ``dissipated`` relative when given (a resumed run restarts its
+    trapezoidal rule of the walls' work from the start's forces, the frame
+    holding no per-contact forces, which the resume test of a run alone
+    allows 1e-6 for)."""
     meta_got, meta_want = mill.read_meta(got), mill.read_meta(want)
     for key in ("radius", "segments", "dt", "omega", "param", "frame_interval"):
         np.testing.assert_array_equal(meta_got[key], meta_want[key], err_msg=key)
@@ -230,7 +231,7 @@ def assert_same_frames(got, want, dissipated=1e-9):
     assert len(frames_got) == len(frames_want)
     for a, b in zip(frames_got, frames_want):
         for key in a:
-            if key == "dissipated_energy":  # (the wall work: round-off)
+            if key == "dissipated_energy" and dissipated:  # (a resumed run's wall work)
                 assert a[key] == pytest.approx(b[key], rel=dissipated, abs=1e-15)
             else:
                 np.testing.assert_array_equal(a[key], b[key], err_msg=key)

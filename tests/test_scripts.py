@@ -80,11 +80,12 @@ def number(cell):
 
 
 def test_benchmark_ensemble_quick_times_ensembles_that_end_where_the_lone_run_ends(tmp_path):
-    out = run_script("benchmark_ensemble.py", "--quick", "--seeds", tmp_path=tmp_path)
+    out = run_script("benchmark_ensemble.py", "--quick", "--seeds", "--laws", tmp_path=tmp_path)
     rows = table_rows(out, "run", "scenes", "grains", "wall time of 100 steps (s)")
     assert [(r[0], r[1]) for r in rows] == [
         ("Simulation", "1"), ("Ensemble of copies", "1"), ("Ensemble of copies", "2"),
-        ("Ensemble of seeds 0-1", "2")], out[-2000:]
+        ("Ensemble of seeds 0-1", "2"), ("Ensemble of copies, own laws and dt", "2")], out[-2000:]
+    assert "own laws and time steps, 2 scenes:" in out
     for r in rows:
         seconds, us = number(r[3]), number(r[5])
         assert math.isfinite(seconds) and seconds > 0 and math.isfinite(us) and us > 0, r

@@ -5,6 +5,7 @@
     python tests/tools/benchmark_ensemble.py --quick          # a check of the code in seconds
     python tests/tools/benchmark_ensemble.py --scenes 1 8 --repeats 5
     python tests/tools/benchmark_ensemble.py --seeds          # + ensembles of different seeds: ~2 min
+    python tests/tools/benchmark_ensemble.py --laws --scenes 8 --repeats 7   # own laws and dt against shared
     python tests/tools/benchmark_ensemble.py --profile 8      # cProfile of an ensemble of 8's --steps steps
     python tests/tools/benchmark_ensemble.py --profile lone   # the same for the lone Simulation
     python tests/tools/benchmark_ensemble.py --profile seeds8 # the same for seeds 0-7
@@ -41,6 +42,12 @@ Part "ensemble"
   moved too far) is rebuilt as often as a lone scene's.  Different scenes
   rebuild it whenever the first of them needs it, as ``--repeats`` and a
   sweep do.
+* ``--laws`` adds, for each K > 1, an Ensemble of the K copies each with its
+  own contact law and time step (copy k: kn, kt times 1 + 0.05 k, gn times
+  1 + 0.1 k, mu 0.5 + 0.05 k, dt times 1 - 0.03 k): what each scene's own
+  settings cost against the copies, which share theirs (the issue's goal:
+  at most 3 % per grain-step at 8 scenes).  Its scenes end elsewhere than
+  the lone run, by design ("same as lone" is "-").
 * Each timed run builds its Simulation or Ensemble anew from the settled
   state (untimed: the construction builds the neighbour list) and times one
   ``step(--steps)`` (``time.perf_counter``).  Every repeat retraces the same
@@ -215,20 +222,22 @@ def load_state(path):
 @dataclasses.dataclass(frozen=True)
 class Variant:
     """One timed run's kind: the lone Simulation ("lone"), an Ensemble of
-    ``scenes`` copies of the settled state ("copies"), or of the settled
-    states of seeds 0 to scenes - 1 ("seeds")."""
+    ``scenes`` copies of the settled state ("copies"), of the copies each with
+    its own law and time step ("laws"), or of the settled states of seeds 0
+    to scenes - 1 ("seeds")."""
     kind: str
     scenes: int = 1
 
     @property
     def label(self):
         return {"lone": "Simulation", "copies": "Ensemble of copies",
+                "laws": "Ensemble of copies, own laws and dt",
                 "seeds": f"Ensemble of seeds 0-{self.scenes - 1}"}[self.kind]
 
     @property
     def text(self):
         """As the options write it: lone, K (copies) or seedsK."""
-        return {"lone": "lone", "copies": str(self.scenes),
+        return {"lone": "lone", "copies": str(self.scenes), "laws": f"laws{self.scenes}",
                 "seeds": f"seeds{self.scenes}"}[self.kind]
 
 
@@ -252,7 +261,10 @@ class Starts:
                                      f"{variant.scenes} asked for")
             return (self.seed_scenes[:variant.scenes],
                     [copied(s) for s in self.seed_states[:variant.scenes]])
-        return [self.scene] * variant.scenes, [copied(self.state) for _ in range(variant.scenes)]
+        states = [copied(self.state) for _ in range(variant.scenes)]
+        if variant.kind == "laws":
+            return [own_law(self.scene, k) for k in range(variant.scenes)], states
+        return [self.scene] * variant.scenes, states
 
     def build(self, variant):
         """A fresh Simulation or Ensemble of ``variant``, from copies of its
@@ -261,6 +273,14 @@ class Starts:
         if variant.kind == "lone":
             return mill.Simulation.from_scene(scenes[0], states[0])
         return mill.Ensemble(scenes, states)
+
+
+def own_law(scene, k):
+    """Copy k's scene of ``--laws``: its own contact law and time step."""
+    kn, gn, kt, gt, _ = scene.param
+    param = np.array([kn * (1 + 0.05 * k), gn * (1 + 0.1 * k), kt * (1 + 0.05 * k), gt,
+                      0.5 + 0.05 * k])
+    return scene._replace(param=param, dt=float(scene.dt) * (1 - 0.03 * k))
 
 
 def settled_seed_states(count, steps):
@@ -338,7 +358,7 @@ def ensemble_rows(results, grains, steps):
         seconds = statistics.median(r["seconds"])
         us = us_per_grain_step(r, variant, grains, steps)
         # Copies must end where the lone run ends, to the bit; seeds are other scenes.
-        same = "-" if lone_end is None or variant.kind == "seeds" else (
+        same = "-" if lone_end is None or variant.kind in ("seeds", "laws") else (
             "yes" if all(np.array_equal(x, lone_end) for x in r["end"]) else "NO")
         rows.append([variant.label, k, f"{k * grains:,}", f"{seconds:.3f}",
                      f"{seconds / steps * 1e6:,.0f}", f"{us:.3f}",
@@ -360,6 +380,22 @@ def goal_line(results, grains, steps, lone_us):
             f"ratio {ratio:.2f}x: {'met' if ratio >= GOAL_RATIO else 'NOT met'} "
             f"(on this machine the goal's ratio means {lone_us / GOAL_RATIO:.3f} us for "
             f"{GOAL_SCENES} scenes)")
+
+
+def laws_lines(results, grains, steps):
+    """The cost of each scene's own law and time step: the ``laws`` ensembles
+    against the copies of as many scenes, per grain-step (goal: at most 3 %
+    at 8 scenes)."""
+    lines = []
+    for variant in results:
+        copies = Variant("copies", variant.scenes)
+        if variant.kind == "laws" and copies in results:
+            own, shared = (us_per_grain_step(results[v], v, grains, steps)
+                           for v in (variant, copies))
+            lines.append(f"own laws and time steps, {variant.scenes} scenes: {own:.3f} us per "
+                         f"grain-step against {shared:.3f} shared, {own / shared - 1:+.1%} "
+                         f"(goal at 8 scenes: at most +3 %)")
+    return lines
 
 
 # ------------------------------------------------------------------ memory ---
@@ -458,6 +494,8 @@ def run_ensemble_part(args):
         print(f"settled: seeds 0-{max(seeded, default=1) - 1}, {args.settle:,} steps in one "
               f"Ensemble, in {time.perf_counter() - t0:.1f} s\n", flush=True)
         variants += [Variant("seeds", k) for k in seeded]
+    if args.laws:
+        variants += [Variant("laws", k) for k in args.scenes if k > 1]
     results = measure_ensembles(starts, variants, args.steps, args.repeats)
     rows, lone_us = ensemble_rows(results, grains, args.steps)
     print(f"### Ensembles of the default scene ({args.steps:,} steps, median of "
@@ -467,6 +505,8 @@ def run_ensemble_part(args):
          "µs per grain-step", "speed-up per grain-step", "rebuilds", "same as lone"],
         rows, text_columns=1))
     print("\n" + goal_line(results, grains, args.steps, lone_us))
+    for line in laws_lines(results, grains, args.steps):
+        print(line)
     print(f"\n### Peak memory (a fresh process each, {args.steps:,} steps)\n")
     print(memory_table(memory, grains))
     shas = {f["mill_sha1"] for f in memory.values()} - {mill_benchmark.MILL_SHA1}
@@ -633,12 +673,13 @@ def run_sweeps_part(args):
 # --------------------------------------------------------------- options ---
 
 def scene_variant(text):
-    """A ``Variant`` from ``lone``, a scene count K >= 1 (copies) or
-    ``seedsK``."""
+    """A ``Variant`` from ``lone``, a scene count K >= 1 (copies), ``seedsK``
+    or ``lawsK``."""
     if text == "lone":
         return LONE
-    if text.startswith("seeds"):
-        return Variant("seeds", mill_benchmark.positive_int(text[len("seeds"):]))
+    for kind in ("seeds", "laws"):
+        if text.startswith(kind):
+            return Variant(kind, mill_benchmark.positive_int(text[len(kind):]))
     return Variant("copies", mill_benchmark.positive_int(text))
 
 
@@ -673,6 +714,9 @@ def parse_args(argv=None):
     p.add_argument("--seeds", action="store_true",
                    help="also time ensembles of K different scenes (seeds 0 to K-1, "
                         "settled together) for each K > 1 of --scenes")
+    p.add_argument("--laws", action="store_true",
+                   help="also time ensembles of the K copies each with its own contact law "
+                        "and time step, for each K > 1 of --scenes")
     p.add_argument("--profile", type=scene_variant, metavar="K|seedsK|lone",
                    help="only profile --steps steps of an ensemble of K copies (of seeds "
                         "0 to K-1, or the lone Simulation): cProfile, top "
