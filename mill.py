@@ -168,7 +168,8 @@ __all__ = [
     "contact_arrays",
     "contact_records", "carry_along_wall", "Ensemble", "SceneView", "SceneIndex",
     "EnergyLedger", "ContactLaw", "tangential_energy_balance", "across_starts",
-    "SWEEP_REPEAT_COLUMNS", "SWEEP_SPECIES_COLUMNS", "SPECIES_KEYS", "SPECIES_OBSERVABLES",
+    "SWEEP_REPEAT_COLUMNS", "SWEEP_SPECIES_COLUMNS", "SWEEP_LAW_COLUMNS",
+    "reference_restitution", "SPECIES_KEYS", "SPECIES_OBSERVABLES",
     "MIXING_CELL", "MIXING_MIN_GRAINS", "MIXED_INDEX", "lacey_mixing_index",
     "radial_segregation_index", "species_centres", "mixing_curve", "turns_to_mix",
     "species_of",
@@ -3923,6 +3924,11 @@ SWEEP_COLUMNS = {
                    "scene's row of means across its starts"),
     "seed": (int, "the seed of the run's radii and lattice jitter; -1 on a row of means"),
     "starts": (int, "the number of starts of the scene (--repeats, 1 without)"),
+    "mu": (float, "the friction coefficient of the law, -"),
+    "restitution": (float, "the normal restitution of the law at the reference impact (1 m/s, "
+                           "two grains of the mean mass: reference_restitution), -"),
+    "kn": (float, "the Hertz stiffness of the law, N/m^1.5 per m"),
+    "density": (float, "the grains' density (species 0's), kg/m^3"),
     "mixing_turns": (float, "turns to a mixing index of MIXED_INDEX (summary's mixing_turns), "
                             "NaN: not reached; on a row of means, the mean over the starts "
                             "(NaN unless every start reached it)"),
@@ -3939,6 +3945,8 @@ for _key in OBSERVABLE_KEYS:
                                           f"means, or, on a row of means across starts, "
                                           f"their standard deviation / sqrt(starts)")
 del _key
+# Added with the sweeps over the law: an older sweep.csv reads them as NaN.
+SWEEP_LAW_COLUMNS = ("mu", "restitution", "kn", "density")
 # Added with the species (format version 3): an older sweep.csv reads them
 # as NaN.
 SWEEP_SPECIES_COLUMNS = ("mixing_turns", "mixing_turns_se") + tuple(
@@ -4465,7 +4473,7 @@ def read_sweep(folder):
         raise ResultError(f"{path} is empty (no header line)")
     header = lines[0].split(",")
     missing = [key for key in SWEEP_COLUMNS if key not in header
-               and key not in SWEEP_REPEAT_COLUMNS + SWEEP_SPECIES_COLUMNS]
+               and key not in SWEEP_REPEAT_COLUMNS + SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS]
     if missing:
         raise ResultError(f"{path} lacks the column{'s' * (len(missing) > 1)} "
                           f"{', '.join(missing)}")
@@ -4490,7 +4498,7 @@ def read_sweep(folder):
                  seed=np.full(len(rows), -1), starts=np.ones(len(rows), dtype=int))
     for key in SWEEP_REPEAT_COLUMNS:
         out.setdefault(key, older[key])
-    for key in SWEEP_SPECIES_COLUMNS:
+    for key in SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS:
         out.setdefault(key, np.full(len(rows), math.nan))
     return out
 
@@ -4612,13 +4620,26 @@ def sweep_row(name, folder, fill, scene_name=None, start=0, seed=-1, starts=1):
                gravity=scene.gravity_norm, drum_radius=scene.drum_radius,
                window_start=summary["window"][0], window_end=summary["window"][1],
                regime=summary["regime"], scene=name if scene_name is None else scene_name,
-               start=start, seed=seed, starts=starts,
+               start=start, seed=seed, starts=starts, mu=float(scene.param[4]),
+               restitution=reference_restitution(scene), kn=float(scene.param[0]),
+               density=float(scene.density),
                mixing_turns=float(summary["mixing_turns"]), mixing_turns_se=math.nan)
     for key in SPECIES_OBSERVABLES:  # (a version-2 run's summary lacks them)
         row[f"{key}_mean"] = row[f"{key}_se"] = math.nan
     for key, (mean, error) in summary["averages"].items():
         row[f"{key}_mean"], row[f"{key}_se"] = mean, error
     return row
+
+
+def reference_restitution(scene):
+    """The normal restitution of a scene's law at millRun's reference impact,
+    1 m/s between two grains of the mean mass of its species (``restitution``
+    with the steps of ``dashpot_for_restitution``): what --restitution set,
+    to within the bisection's round-off."""
+    kn, gn = (float(value) for value in scene.param[:2])
+    mean_mass = sum(fraction * rho * math.pi * (0.5 * (low + high)) ** 2
+                    for low, high, rho, fraction in np.asarray(scene.species_spec, dtype=float))
+    return restitution(kn, gn, 0.5 * mean_mass, 1.0, 1000)
 
 
 def across_starts(rows):

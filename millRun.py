@@ -27,6 +27,7 @@ import collections
 import contextlib
 import functools
 import io
+import itertools
 import math
 import multiprocessing
 import os
@@ -93,6 +94,7 @@ REPEAT_JITTER = 0.05
 ENSEMBLE_SIZE = 16
 # The grains without --species (one kind).
 DEFAULT_RADIUS, DEFAULT_DENSITY = (2.5e-3, 3.5e-3), 2500.0
+DEFAULT_RESTITUTION = 0.5  # at 1 m/s for two mean grains (mill.contact_parameters)
 # Where the two species of --species start (--layout; build_scene).
 LAYOUTS = ("mixed", "layered", "side")
 
@@ -116,8 +118,9 @@ def parse_args(argv=None):
                    metavar=("RMIN", "RMAX"),
                    help="grain radii, uniform in [RMIN, RMAX] (m) (default: "
                         f"{DEFAULT_RADIUS[0]:g} {DEFAULT_RADIUS[1]:g})")
-    g.add_argument("--density", type=float, default=None,
-                   help=f"grain density (kg/m^3) (default: {DEFAULT_DENSITY:g})")
+    g.add_argument("--density", type=float, nargs="+", default=None, metavar="RHO",
+                   help=f"grain density (kg/m^3); several values: a sweep (default: "
+                        f"{DEFAULT_DENSITY:g})")
     g.add_argument("--species", nargs="+", default=None, metavar="SPEC",
                    help="two kinds of grain instead of --radius and --density, each SPEC "
                         "RMIN:RMAX:DENSITY:FRACTION (m, m, kg/m^3, fraction of the grains "
@@ -150,18 +153,25 @@ def parse_args(argv=None):
                         "auto: no for a regular polygon centred on the origin (a smooth "
                         "drum), yes otherwise (lifters) (default: %(default)s)")
     g = p.add_argument_group("contact law (Hertz + dashpot, tangential spring + Coulomb)")
-    g.add_argument("--kn", type=float, default=5e7,
-                   help="Hertz stiffness (N/m^1.5 per m) (default: %(default)g)")
+    g.add_argument("--kn", type=float, nargs="+", default=[5e7], metavar="KN",
+                   help="Hertz stiffness (N/m^1.5 per m); several values: a sweep "
+                        "(default: 5e+07)")
+    g.add_argument("--restitution", type=float, nargs="+", default=None, metavar="E",
+                   help="normal coefficient of restitution at 1 m/s for two mean grains, "
+                        "which sets the normal viscosity gn; several values: a sweep "
+                        f"(default: {DEFAULT_RESTITUTION:g})")
     g.add_argument("--gn", type=float, default=None,
-                   help="normal viscosity (N s/m per m) (default: restitution 0.5 at "
-                        "1 m/s for two mean grains)")
+                   help="normal viscosity (N s/m per m), instead of --restitution "
+                        f"(default: restitution {DEFAULT_RESTITUTION:g} at 1 m/s for two "
+                        "mean grains)")
     g.add_argument("--kt", type=float, default=None,
                    help="tangential stiffness (N/m per m) (default: 2/7 of the normal "
                         "stiffness linearised at a 1 m/s impact)")
     g.add_argument("--gt", type=float, default=None,
                    help="tangential viscosity (N s/m per m) (default: gn/2)")
-    g.add_argument("--mu", type=float, default=0.5,
-                   help="Coulomb friction coefficient (-) (default: %(default)s)")
+    g.add_argument("--mu", type=float, nargs="+", default=[0.5], metavar="MU",
+                   help="Coulomb friction coefficient (-); several values: a sweep "
+                        "(default: 0.5)")
     g.add_argument("--slip-reset", choices=mill.SLIP_RESETS, default="brief",
                    help="the tangential spring's reset when the Coulomb cap acts: brief, "
                         "the brief's dt = -(ft + gt u_t)/kt, which can store energy no work "
@@ -224,9 +234,10 @@ def parse_args(argv=None):
                         "radii per pair of types) (default: the fewest that keep kn within "
                         f"{100 * KN_TOLERANCE:g} %%)")
     g = p.add_argument_group(
-        "sweep (several values of --froude, --rpm, --omega or --fill)",
+        "sweep (several values of --froude, --rpm, --omega, --fill, --mu, --restitution, "
+        "--kn or --density)",
         "Every combination is a run of its own in a subfolder of --out named by its "
-        "values (froude0.3_fill0.25), each averaged over its second half (with --turns, "
+        "values (froude0.3_fill0.25, froude0.3_fill0.25_mu0.2), each averaged over its second half (with --turns, "
         "the last half of its turns); one progress line for the sweep, each run's output "
         "in its run.log, and at the end sweep.csv in --out: one row per run.")
     g.add_argument("--jobs", type=int, default=None, metavar="J",
@@ -246,7 +257,7 @@ def parse_args(argv=None):
     parsed = vars(p.parse_args(argv))
     # The values of the options that take several (a sweep) go into
     # ``values``; the options themselves hold the first, as for one run.
-    values = {option: parsed[option] for option in SPEED_OPTIONS + ("fill",)
+    values = {option: parsed[option] for option in SPEED_OPTIONS + ("fill",) + LAW_OPTIONS
               if parsed[option] is not None}
     command = shlex.join(["python", "millRun.py"]
                          + list(sys.argv[1:] if argv is None else argv))
@@ -347,15 +358,22 @@ def check_options(args):
             raise RunError(f"{option} must be a finite number{bound}, got {value}")
 
     check_species(args)
-    if args.density is not None:
-        positive("--density", args.density)
+    for option in ("density", "kn"):
+        for value in args.values.get(option, ()):
+            positive(f"--{option}", value)
+    for value in args.values.get("mu", ()):
+        finite("--mu", value, 0.0)
+    for value in args.values.get("restitution", ()):
+        if not 0 < value <= 1:
+            raise RunError(f"--restitution must be in (0, 1], got {value}")
+    if args.restitution is not None and args.gn is not None:
+        raise RunError(f"--gn {args.gn:g} and --restitution {args.restitution:g} both set "
+                       f"the normal viscosity: give one")
     if args.time is not None:
         positive("--time", args.time)
     if args.turns is not None:
         positive("--turns", args.turns)
-    positive("--kn", args.kn)
     finite("--gravity", args.gravity)
-    finite("--mu", args.mu, 0.0)
     for option in ("gn", "kt", "gt"):
         value = getattr(args, option)
         if value is not None:
@@ -429,8 +447,9 @@ def build_scene(args, engine_version=mill.UNRECORDED, jitter=0.0):
                  for low, high, rho, fraction in specs)
     m_eff_mean = 0.5 * m_mean
     m_eff_min = 0.5 * min(rho * np.pi * low ** 2 for low, _, rho, _ in specs)
-    param = mill.contact_parameters(args.kn, m_eff_mean, 1.0, e=0.5, mu=args.mu, gn=args.gn,
-                                    kt=args.kt, gt=args.gt)
+    restitution = DEFAULT_RESTITUTION if args.restitution is None else args.restitution
+    param = mill.contact_parameters(args.kn, m_eff_mean, 1.0, e=restitution, mu=args.mu,
+                                    gn=args.gn, kt=args.kt, gt=args.gt)
     (kn, gn), (kt, gt, _) = param
     try:
         mill.check_param(param)
@@ -1838,11 +1857,14 @@ def collected_frames(folder):
 
 # -------------------------------------------------------------------- sweep ---
 #
-# Several values after the speed option (--froude, --rpm or --omega) or after
-# --fill run every combination, each an ordinary run (the same frames and
-# summary) in its own subfolder of --out, named by its values, such as
-# froude0.3_fill0.25 (with --repeats K, K starts of each: ..._start0 to
-# _start<K-1>).  The runs are shared out into groups of at most --ensemble,
+# Several values after the speed option (--froude, --rpm or --omega), after
+# --fill, or after a law option (--mu, --restitution, --kn, --density: the
+# LAW_OPTIONS) run every combination, each an ordinary run (the same frames
+# and summary) in its own subfolder of --out, named by its values, such as
+# froude0.3_fill0.25, or froude0.3_fill0.25_mu0.2 when --mu takes several
+# (a law option's value is in the name only when it varies; with --repeats
+# K, K starts of each: ..._start0 to _start<K-1>).  Each run keeps its own
+# law and time step in its ensemble, so its grouping changes nothing.  The runs are shared out into groups of at most --ensemble,
 # their costs (simulated time / time step * grains) balanced, and --jobs
 # processes take the groups from a queue, the costliest first, each stepping
 # its group as an ensemble (section "ensemble"; a group of one, or any run
@@ -1856,6 +1878,7 @@ def collected_frames(folder):
 # frames goes on from its last frame, and the others start anew.
 
 SPEED_OPTIONS = ("froude", "rpm", "omega")
+LAW_OPTIONS = ("mu", "restitution", "kn", "density")
 
 SweepRun = collections.namedtuple("SweepRun", "name args fill scene_name start")
 SweepRun.__doc__ = """A run of a sweep: its ``name`` (its subfolder), its
@@ -1869,7 +1892,9 @@ def sweep_runs(args):
     option = next((o for o in SPEED_OPTIONS if o in args.values), None)
     speeds = args.values[option] if option else [None]
     fills = args.values["fill"]
-    if len(speeds) == 1 and len(fills) == 1 and args.repeats is None:
+    laws = [(name, args.values[name]) for name in LAW_OPTIONS
+            if len(args.values.get(name, ())) > 1]
+    if len(speeds) == 1 and len(fills) == 1 and not laws and args.repeats is None:
         return None
     if args.grains is not None and len(fills) > 1:
         raise RunError(f"--grains {args.grains} fixes the number of grains, so --fill "
@@ -1882,24 +1907,31 @@ def sweep_runs(args):
     label = option or "froude"
     runs, names = [], {}
     starts = range(1 if args.repeats is None else args.repeats)
-    for speed in speeds:
-        for fill in fills:
-            value = DEFAULT_FROUDE if speed is None else speed
-            scene_name = f"{label}{value:g}" + (
-                "" if args.grains is not None else f"_fill{fill:g}")
-            if scene_name in names:
-                raise RunError(f"--{label} {names[scene_name][0]!r} and {value!r} with --fill "
-                               f"{fill:g} both make the run {scene_name}: give distinct values")
-            names[scene_name] = (value, fill)
-            for start in starts:
-                name = scene_name if args.repeats is None else f"{scene_name}_start{start}"
-                run_args = argparse.Namespace(**{
-                    **vars(args), **{other: None for other in SPEED_OPTIONS}, label: value,
-                    "fill": fill, "out": os.path.join(args.out, name), "quiet": True,
-                    "seed": args.seed + start})
-                runs.append(SweepRun(name, run_args, fill if args.grains is None else math.nan,
-                                     scene_name, start))
+    law_names = [name for name, _ in laws]
+    for speed, fill, *law in itertools.product(speeds, fills, *(v for _, v in laws)):
+        value = DEFAULT_FROUDE if speed is None else speed
+        scene_name = f"{label}{value:g}" + (
+            "" if args.grains is not None else f"_fill{fill:g}") + "".join(
+            f"_{name}{v:g}" for name, v in zip(law_names, law))
+        if scene_name in names:
+            raise RunError(f"{names[scene_name]} and {run_values(label, value, fill, law_names, law)} "
+                           f"both make the run {scene_name}: give distinct values")
+        names[scene_name] = run_values(label, value, fill, law_names, law)
+        for start in starts:
+            name = scene_name if args.repeats is None else f"{scene_name}_start{start}"
+            run_args = argparse.Namespace(**{
+                **vars(args), **{other: None for other in SPEED_OPTIONS}, label: value,
+                "fill": fill, **dict(zip(law_names, law)),
+                "out": os.path.join(args.out, name), "quiet": True, "seed": args.seed + start})
+            runs.append(SweepRun(name, run_args, fill if args.grains is None else math.nan,
+                                 scene_name, start))
     return runs
+
+
+def run_values(label, value, fill, law_names, law):
+    """A run's values as options say them: '--froude 0.3 --fill 0.25 --mu 0.2'."""
+    return " ".join([f"--{label} {value!r}", f"--fill {fill:g}"]
+                    + [f"--{name} {v!r}" for name, v in zip(law_names, law)])
 
 
 def sweep(args, runs):
@@ -2217,6 +2249,9 @@ def run_parallel(groups, jobs, show, args):
     return results, stop.is_set()
 
 
+LAW_HEADERS = {"mu": "mu", "restitution": "e", "kn": "kn (N/m^1.5)", "density": "density (kg/m^3)"}
+
+
 def sweep_table(rows):
     """The rows of sweep.csv as the Markdown table millRun prints."""
     def pm(row, key, digits):
@@ -2224,13 +2259,19 @@ def sweep_table(rows):
         return "–" if math.isnan(mean) else f"{mean:.{digits}f} ± {error:.{digits}f}"
     species = any(math.isfinite(row["com1_x_mean"]) for row in rows)
     extra = (" mixing index | segregation index | turns to M = 0.9 |" if species else "")
-    lines = ["| run | Fr | % of critical | rpm | grains | regime | power (W/m) | "
-             "torque (N m/m) | angle_com (°) | angle_surface (°) | free flight | "
-             "co-rotating |" + extra, "|" + "---|" * (12 + 3 * species)]
+    # The law's quantities that differ between the runs, each a column.
+    law = [key for key in mill.SWEEP_LAW_COLUMNS
+           if len({float(f"{row[key]:.6g}") for row in rows}) > 1]
+    lines = ["| run | Fr | % of critical | rpm | " + "".join(f"{LAW_HEADERS[key]} | "
+                                                       for key in law)
+             + "grains | regime | power (W/m) | torque (N m/m) | angle_com (°) | "
+             "angle_surface (°) | free flight | co-rotating |" + extra,
+             "|" + "---|" * (12 + len(law) + 3 * species)]
     for row in rows:
         run = row["run"] if row["start"] >= 0 else f"{row['run']}: mean of {row['starts']} starts"
         line = (f"| {run} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
-                f"{row['rpm']:.1f} | {row['grains']} | {row['regime']} | "
+                f"{row['rpm']:.1f} | " + "".join(f"{row[key]:.4g} | " for key in law)
+                + f"{row['grains']} | {row['regime']} | "
                 f"{pm(row, 'power', 2)} | {pm(row, 'motor_torque', 3)} | "
                 f"{pm(row, 'angle_com', 1)} | {pm(row, 'angle_surface', 1)} | "
                 f"{row['free_flight_mean']:.3f} | {row['co_rotating_mean']:.2f} |")

@@ -90,7 +90,7 @@ def test_benchmark_ensemble_quick_times_ensembles_that_end_where_the_lone_run_en
         seconds, us = number(r[3]), number(r[5])
         assert math.isfinite(seconds) and seconds > 0 and math.isfinite(us) and us > 0, r
     # copies end where the lone run ends, to the bit
-    assert [r[-1] for r in rows] == ["yes", "yes", "yes", "-"], out[-2000:]
+    assert [r[-1] for r in rows] == ["yes", "yes", "yes", "-", "-"], out[-2000:]
     memory = table_rows(out, "run", "scenes", "grains", "peak RSS before it (MB)")
     assert [r[0] for r in memory] == ["Simulation", "Ensemble of copies"], out[-2000:]
     assert all(0 < number(r[4]) < 10_000 for r in memory), memory
