@@ -2744,13 +2744,24 @@ class ContactColumns:
         self.of_grain, self.columns = of_grain, columns
         self.shared = [_shared_value(column) for column in columns]
         self.varies = any(value is None for value in self.shared)
+        # The numbers that vary, one row each of a (m, K) table: one take
+        # gathers them all, each row contiguous (``at``).
+        self._rows = [c for c, (value, column) in enumerate(zip(self.shared, columns))
+                      if value is None and column.dtype.kind == "f"]
+        self._table = np.array([columns[c] for c in self._rows], dtype=float).reshape(
+            len(self._rows), len(columns[0]))
 
     def at(self, grains):
         if not self.varies:
             return list(self.shared)
         scene = self.of_grain.take(grains)
-        return [column.take(scene) if value is None else value
-                for value, column in zip(self.shared, self.columns)]
+        values = list(self.shared)
+        for c, row in zip(self._rows, self._table.take(scene, axis=1)):
+            values[c] = row
+        for c, value in enumerate(values):
+            if value is None:  # (strings: a choice, one per scene)
+                values[c] = self.columns[c].take(scene)
+        return values
 
 
 EnergyLedger = collections.namedtuple("EnergyLedger", "energy0 wall_work wall_power law_energy")

@@ -84,13 +84,15 @@ def test_benchmark_ensemble_quick_times_ensembles_that_end_where_the_lone_run_en
     rows = table_rows(out, "run", "scenes", "grains", "wall time of 100 steps (s)")
     assert [(r[0], r[1]) for r in rows] == [
         ("Simulation", "1"), ("Ensemble of copies", "1"), ("Ensemble of copies", "2"),
-        ("Ensemble of seeds 0-1", "2"), ("Ensemble of copies, own laws and dt", "2")], out[-2000:]
+        ("Ensemble of seeds 0-1", "2"), ("Ensemble of seeds 0-1, per-scene path", "2"),
+        ("Ensemble of seeds 0-1, own laws and dt", "2")], out[-2000:]
     assert "own laws and time steps, 2 scenes:" in out
+    assert re.search(r"per-scene settings, 2 scenes: .* to the bit: yes", out), out[-2000:]
     for r in rows:
         seconds, us = number(r[3]), number(r[5])
         assert math.isfinite(seconds) and seconds > 0 and math.isfinite(us) and us > 0, r
     # copies end where the lone run ends, to the bit
-    assert [r[-1] for r in rows] == ["yes", "yes", "yes", "-", "-"], out[-2000:]
+    assert [r[-1] for r in rows] == ["yes", "yes", "yes", "-", "-", "-"], out[-2000:]
     memory = table_rows(out, "run", "scenes", "grains", "peak RSS before it (MB)")
     assert [r[0] for r in memory] == ["Simulation", "Ensemble of copies"], out[-2000:]
     assert all(0 < number(r[4]) < 10_000 for r in memory), memory

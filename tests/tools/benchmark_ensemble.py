@@ -42,12 +42,19 @@ Part "ensemble"
   moved too far) is rebuilt as often as a lone scene's.  Different scenes
   rebuild it whenever the first of them needs it, as ``--repeats`` and a
   sweep do.
-* ``--laws`` adds, for each K > 1, an Ensemble of the K copies each with its
-  own contact law and time step (copy k: kn, kt times 1 + 0.05 k, gn times
-  1 + 0.1 k, mu 0.5 + 0.05 k, dt times 1 - 0.03 k): what each scene's own
-  settings cost against the copies, which share theirs (the issue's goal:
-  at most 3 % per grain-step at 8 scenes).  Its scenes end elsewhere than
-  the lone run, by design ("same as lone" is "-").
+* ``--laws`` adds, for each K > 1, the Ensemble of seeds 0 to K-1 each with
+  its own contact law and time step (seed k: kn, kt times 1 + 0.05 k, gn
+  times 1 + 0.1 k, mu 0.5 + 0.05 k, dt times 1 - 0.03 k): what each scene's
+  own settings cost against the same seeds sharing theirs (the goal: at
+  most 3 % per grain-step at 8 scenes).  Seeds, not copies, on both sides:
+  different scenes change their wall contacts at different steps, which
+  costs an ensemble more than copies do whatever their laws.  Different
+  laws also move the grains differently (other contacts, rebuilds), which
+  is not the settings' cost; so ``--laws`` also times the seeds sharing
+  their law with every setting read per contact and per grain as if it
+  varied ("per-scene path": ``mill._shared_value`` made to find no shared
+  number while the Ensemble is built): the same trajectories, to the bit,
+  through the per-scene machinery, whose cost is then the difference.
 * Each timed run builds its Simulation or Ensemble anew from the settled
   state (untimed: the construction builds the neighbour list) and times one
   ``step(--steps)`` (``time.perf_counter``).  Every repeat retraces the same
@@ -115,6 +122,7 @@ mill.py sha1) is printed first, the tables in Markdown.
 """
 
 import argparse
+import contextlib
 import cProfile
 import dataclasses
 import json
@@ -222,22 +230,24 @@ def load_state(path):
 @dataclasses.dataclass(frozen=True)
 class Variant:
     """One timed run's kind: the lone Simulation ("lone"), an Ensemble of
-    ``scenes`` copies of the settled state ("copies"), of the copies each with
-    its own law and time step ("laws"), or of the settled states of seeds 0
-    to scenes - 1 ("seeds")."""
+    ``scenes`` copies of the settled state ("copies"), of the settled states
+    of seeds 0 to scenes - 1 ("seeds"), or of those seeds each with its own
+    law and time step ("laws")."""
     kind: str
     scenes: int = 1
 
     @property
     def label(self):
         return {"lone": "Simulation", "copies": "Ensemble of copies",
-                "laws": "Ensemble of copies, own laws and dt",
+                "laws": f"Ensemble of seeds 0-{self.scenes - 1}, own laws and dt",
+                "arrays": f"Ensemble of seeds 0-{self.scenes - 1}, per-scene path",
                 "seeds": f"Ensemble of seeds 0-{self.scenes - 1}"}[self.kind]
 
     @property
     def text(self):
         """As the options write it: lone, K (copies) or seedsK."""
         return {"lone": "lone", "copies": str(self.scenes), "laws": f"laws{self.scenes}",
+                "arrays": f"arrays{self.scenes}",
                 "seeds": f"seeds{self.scenes}"}[self.kind]
 
 
@@ -255,16 +265,16 @@ class Starts:
         self.grains = len(scene.radius)
 
     def scenes_and_states(self, variant):
-        if variant.kind == "seeds":
+        if variant.kind == "laws":
+            scenes, states = self.scenes_and_states(Variant("seeds", variant.scenes))
+            return [own_law(scene, k) for k, scene in enumerate(scenes)], states
+        if variant.kind in ("seeds", "arrays"):
             if variant.scenes > len(self.seed_scenes):
                 raise BenchmarkError(f"only {len(self.seed_scenes)} seeds settled, "
                                      f"{variant.scenes} asked for")
             return (self.seed_scenes[:variant.scenes],
                     [copied(s) for s in self.seed_states[:variant.scenes]])
-        states = [copied(self.state) for _ in range(variant.scenes)]
-        if variant.kind == "laws":
-            return [own_law(self.scene, k) for k in range(variant.scenes)], states
-        return [self.scene] * variant.scenes, states
+        return [self.scene] * variant.scenes, [copied(self.state) for _ in range(variant.scenes)]
 
     def build(self, variant):
         """A fresh Simulation or Ensemble of ``variant``, from copies of its
@@ -272,11 +282,27 @@ class Starts:
         scenes, states = self.scenes_and_states(variant)
         if variant.kind == "lone":
             return mill.Simulation.from_scene(scenes[0], states[0])
+        if variant.kind == "arrays":
+            with per_scene_path():
+                return mill.Ensemble(scenes, states)
         return mill.Ensemble(scenes, states)
 
 
+@contextlib.contextmanager
+def per_scene_path():
+    """Build Simulations that read every numeric setting per contact and per
+    grain (``mill.ContactColumns``, ``SceneIndex.at_grains``), as if each
+    scene had its own, even where the scenes share them."""
+    shared = mill._shared_value
+    mill._shared_value = lambda values: None if values.dtype.kind == "f" else shared(values)
+    try:
+        yield
+    finally:
+        mill._shared_value = shared
+
+
 def own_law(scene, k):
-    """Copy k's scene of ``--laws``: its own contact law and time step."""
+    """Seed k's scene of ``--laws``: its own contact law and time step."""
     kn, gn, kt, gt, _ = scene.param
     param = np.array([kn * (1 + 0.05 * k), gn * (1 + 0.1 * k), kt * (1 + 0.05 * k), gt,
                       0.5 + 0.05 * k])
@@ -358,7 +384,7 @@ def ensemble_rows(results, grains, steps):
         seconds = statistics.median(r["seconds"])
         us = us_per_grain_step(r, variant, grains, steps)
         # Copies must end where the lone run ends, to the bit; seeds are other scenes.
-        same = "-" if lone_end is None or variant.kind in ("seeds", "laws") else (
+        same = "-" if lone_end is None or variant.kind in ("seeds", "laws", "arrays") else (
             "yes" if all(np.array_equal(x, lone_end) for x in r["end"]) else "NO")
         rows.append([variant.label, k, f"{k * grains:,}", f"{seconds:.3f}",
                      f"{seconds / steps * 1e6:,.0f}", f"{us:.3f}",
@@ -383,18 +409,27 @@ def goal_line(results, grains, steps, lone_us):
 
 
 def laws_lines(results, grains, steps):
-    """The cost of each scene's own law and time step: the ``laws`` ensembles
-    against the copies of as many scenes, per grain-step (goal: at most 3 %
-    at 8 scenes)."""
+    """The cost of each scene's own law and time step, per grain-step: the
+    per-scene path against the seeds' shared one (the same trajectories: the
+    machinery's cost; goal at most 3 % at 8 scenes), and the seeds with
+    their own laws against them (the machinery and the other dynamics),
+    with whether the per-scene path ended where the shared one did."""
     lines = []
     for variant in results:
-        copies = Variant("copies", variant.scenes)
-        if variant.kind == "laws" and copies in results:
-            own, shared = (us_per_grain_step(results[v], v, grains, steps)
-                           for v in (variant, copies))
-            lines.append(f"own laws and time steps, {variant.scenes} scenes: {own:.3f} us per "
+        seeds = Variant("seeds", variant.scenes)
+        if variant.kind not in ("arrays", "laws") or seeds not in results:
+            continue
+        own, shared = (us_per_grain_step(results[v], v, grains, steps) for v in (variant, seeds))
+        if variant.kind == "arrays":
+            same = np.array_equal(results[variant]["end"], results[seeds]["end"])
+            lines.append(f"per-scene settings, {variant.scenes} scenes: {own:.3f} us per "
                          f"grain-step against {shared:.3f} shared, {own / shared - 1:+.1%} "
-                         f"(goal at 8 scenes: at most +3 %)")
+                         f"(goal at 8 scenes: at most +3 %); the same trajectories to the bit: "
+                         f"{'yes' if same else 'NO'}")
+        else:
+            lines.append(f"own laws and time steps, {variant.scenes} scenes: {own:.3f} us per "
+                         f"grain-step against {shared:.3f} shared, {own / shared - 1:+.1%} (the "
+                         f"settings and the other motion their laws give the grains)")
     return lines
 
 
@@ -487,7 +522,7 @@ def run_ensemble_part(args):
         os.unlink(state_path)
     starts = Starts(scene, state)
     variants = [LONE] + [Variant("copies", k) for k in args.scenes]
-    if args.seeds:
+    if args.seeds or args.laws:
         seeded = [k for k in args.scenes if k > 1]
         t0 = time.perf_counter()
         starts = Starts(scene, state, *settled_seed_states(max(seeded, default=1), args.settle))
@@ -495,7 +530,7 @@ def run_ensemble_part(args):
               f"Ensemble, in {time.perf_counter() - t0:.1f} s\n", flush=True)
         variants += [Variant("seeds", k) for k in seeded]
     if args.laws:
-        variants += [Variant("laws", k) for k in args.scenes if k > 1]
+        variants += [Variant(kind, k) for k in seeded for kind in ("arrays", "laws")]
     results = measure_ensembles(starts, variants, args.steps, args.repeats)
     rows, lone_us = ensemble_rows(results, grains, args.steps)
     print(f"### Ensembles of the default scene ({args.steps:,} steps, median of "
@@ -715,8 +750,9 @@ def parse_args(argv=None):
                    help="also time ensembles of K different scenes (seeds 0 to K-1, "
                         "settled together) for each K > 1 of --scenes")
     p.add_argument("--laws", action="store_true",
-                   help="also time ensembles of the K copies each with its own contact law "
-                        "and time step, for each K > 1 of --scenes")
+                   help="also time ensembles of seeds 0 to K-1 each with its own contact "
+                        "law and time step, for each K > 1 of --scenes (and the seeds "
+                        "sharing theirs)")
     p.add_argument("--profile", type=scene_variant, metavar="K|seedsK|lone",
                    help="only profile --steps steps of an ensemble of K copies (of seeds "
                         "0 to K-1, or the lone Simulation): cProfile, top "
