@@ -228,7 +228,11 @@ class InstabilityError(RuntimeError):
 # * A cheap bound before an exact reduction: the rebuild test and the speed
 #   check compute the grains' displacements only when a bound (the step's
 #   largest component) says they may matter; the contact law drops its masks
-#   when every overlap is positive.
+#   when every overlap is positive, and its mask of idle springs (contacts of
+#   a law without spring or friction, among others) when every contact has one.
+# * A setting that every scene shares is one float (``SceneIndex.at_grains``,
+#   ``ContactColumns``): a lone run's arithmetic, and no gather; settings that
+#   vary are gathered per contact in one take a step, each row contiguous.
 # * No strided views with a short inner dimension on large arrays (an (n, 2)
 #   view of an (n, 3) table, a (q, 2) / (q, 1) broadcast): NumPy then loops
 #   two elements at a time, up to 7x slower at 16,000 grains.  The arrays
@@ -1227,8 +1231,8 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     capped = capped_ft != ft
     # A spring is held where kt > 0 and mu > 0; elsewhere (contacts of
     # another law among them) dt is 0, as that law alone keeps it.
-    held = (kt > 0) & (mu != 0)
-    if type(held) is np.ndarray and not held.all():
+    if not _positive_everywhere(kt, mu):
+        held = (kt > 0) & (mu != 0)
         displacement[~held] = 0.0
         capped &= held
     for reset, where in _choices(slip_reset, capped):
@@ -1251,6 +1255,13 @@ def _some(value):
     anywhere: a term that is zero everywhere is left out, as a lone run of
     that law leaves it out."""
     return bool(value.any()) if type(value) is np.ndarray else value != 0
+
+
+def _positive_everywhere(*values):
+    """Whether each of a law's values (one float, or one per contact) is > 0
+    everywhere (a reduction each, cheaper than the masks it saves)."""
+    return all(value.min(initial=1.0) > 0 if type(value) is np.ndarray else value > 0
+               for value in values)
 
 
 def _choices(choice, mask):
