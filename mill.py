@@ -1211,27 +1211,28 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
     ft : tangential force along t = (-n_y, n_x), N; displacement : the new dt, m.
     """
     fn = np.asarray(fn, dtype=float)
-    if not _some(mu) or not (_some(kt) or _some(gt)):
+    spring, dashpot = _some(kt), _some(gt)
+    if not _some(mu) or not (spring or dashpot):
         # No tangential force: no tangential machinery either.
         zero = np.zeros_like(fn)
         return zero, zero
-    damping = gt * u_t if _some(gt) else 0.0
-    if _some(kt):
+    damping = gt * u_t if dashpot else 0.0
+    if spring:
         displacement = tangential_displacement + u_t * time_step
-        ft = -kt * displacement - damping if _some(gt) else -kt * displacement
+        ft = -kt * displacement - damping if dashpot else -kt * displacement
     else:
         displacement = np.zeros_like(fn)
         ft = -damping
     cap = mu * fn
     capped_ft = np.minimum(np.maximum(ft, -cap), cap)  # a clip (see speed idioms)
-    if not _some(kt):
+    if not spring:
         return capped_ft, displacement
     if type(displacement) is not np.ndarray or displacement.ndim == 0:
         displacement = np.array(displacement, dtype=float)  # (a scalar: writable)
     capped = capped_ft != ft
     # A spring is held where kt > 0 and mu > 0; elsewhere (contacts of
     # another law among them) dt is 0, as that law alone keeps it.
-    if not _positive_everywhere(kt, mu):
+    if not (_positive_everywhere(kt) and _positive_everywhere(mu)):
         held = (kt > 0) & (mu != 0)
         displacement[~held] = 0.0
         capped &= held
@@ -1257,11 +1258,10 @@ def _some(value):
     return bool(value.any()) if type(value) is np.ndarray else value != 0
 
 
-def _positive_everywhere(*values):
-    """Whether each of a law's values (one float, or one per contact) is > 0
-    everywhere (a reduction each, cheaper than the masks it saves)."""
-    return all(value.min(initial=1.0) > 0 if type(value) is np.ndarray else value > 0
-               for value in values)
+def _positive_everywhere(value):
+    """Whether a law's value (one float, or one per contact) is > 0
+    everywhere (a reduction, cheaper than the masks it saves)."""
+    return value.min(initial=1.0) > 0 if type(value) is np.ndarray else value > 0
 
 
 def _choices(choice, mask):
@@ -1835,7 +1835,7 @@ class Boundary:
         (0 for fixed segments)."""
         if not self.rotates:
             return 0.0
-        return float(np.max(self._sweep_speed * np.abs(duration)))
+        return float((self._sweep_speed * np.abs(duration)).max())
 
     def records(self):
         """The segments now as the brief's records ``[[p1, p2], [vx, vy]]``."""
@@ -1849,8 +1849,8 @@ class NeighbourList:
     closer than r_g + skin, with the tangential displacement of each, and
     what every step needs of them prepared once.
 
-    Built at positions ``x_built``, each scene's time ``time_built`` (K,)
-    and step ``step_built`` (of the simulation's count); valid while no
+    Built at positions ``x_built`` and step ``step_built`` (of the
+    simulation's count); valid while no
     grain has moved more than skin/2 and the walls less than the rest of the
     skin (``needs_rebuild``).  A candidate's tangential displacement is
     carried over from ``history`` (``Contacts``, or (kind, i, j, dt)) at build
@@ -1875,7 +1875,7 @@ class NeighbourList:
     previous_wall : the rows of the wall contacts at the last step.
     """
 
-    def __init__(self, x, r, boundary, skin, time, scenes, history=None, step=0):
+    def __init__(self, x, r, boundary, skin, scenes, history=None, step=0):
         self.skin = skin
         n = len(r)
         i, j = grain_pairs(x, r, skin, scenes.of_grain)
@@ -1893,7 +1893,7 @@ class NeighbourList:
             self.displacement = _carried_displacement(history, self.kind, self.a, self.b,
                                                       n, len(boundary.ends))
         self.x_built = x.copy()
-        self.time_built, self.step_built = time.copy(), step
+        self.step_built = step
         self.moved = 0.0
         self.previous_wall = None
 
@@ -1901,13 +1901,14 @@ class NeighbourList:
         """Note that no grain moved more than ``distance`` (m) at this step."""
         self.moved += distance
 
-    def needs_rebuild(self, x, boundary, time):
-        """True when a pair closer than contact may be missing: twice the
-        largest grain displacement since the build (two grains approaching)
-        plus the walls' travel exceeds the skin.  The displacements are
-        computed only once the bound ``moved`` allows it (a reduction over
-        the grains saved on most steps; the answer is the same)."""
-        travel = boundary.travel(time - self.time_built)
+    def needs_rebuild(self, x, wall_step, step):
+        """True when a pair closer than contact may be missing at step
+        ``step``: twice the largest grain displacement since the build (two
+        grains approaching) plus the walls' travel, at most ``wall_step`` (m)
+        a step, exceeds the skin.  The displacements are computed only once
+        the bound ``moved`` allows it (a reduction over the grains saved on
+        most steps; the answer is the same)."""
+        travel = wall_step * (step - self.step_built)
         if 2.0 * self.moved * (1.0 + 1e-9) + travel <= self.skin or len(x) == 0:
             return False
         d = x - self.x_built
@@ -2450,14 +2451,17 @@ class Simulation:
         x, v, w = self.x, self._velocity, self._spin
         inv_mass, inv_inertia, gravity = self._kick_terms
         scratch, spin_scratch, drift = np.empty(v.shape), np.empty(w.shape), np.empty(x.shape)
-        speed_check, boundary = self.checks.speed, self.boundary
+        speed_check = self.checks.speed
+        # The walls' largest travel in a step, with a margin for the round-off
+        # of the scenes' clocks (a bound: the trajectories do not depend on it).
+        wall_step = self.boundary.travel(self.dt) * (1.0 + 1e-9)
         for _ in range(nsteps):
             _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
             _kick(w, self.torque, inv_inertia, None, spin_h, spin_scratch)
             x += np.multiply(v, dt, out=drift)                                  # drift
             self.advance_clock()                                                # boundary
             self.neighbours.moved_by(speed_check(v, self.steps, self.time, drift))
-            if self.neighbours.needs_rebuild(x, boundary, self.time):
+            if self.neighbours.needs_rebuild(x, wall_step, self.steps):
                 self._build_neighbours(self.contact)
             self.accept(self._contact_forces())                                 # forces
             _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
@@ -2505,8 +2509,8 @@ class Simulation:
         if self._skin_range is not None and self.rebuilds:
             self.skin = adapted_skin(self.skin, self._skin_range,
                                      self.steps - self.neighbours.step_built)
-        self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.time,
-                                        self.scenes, history, self.steps)
+        self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.scenes,
+                                        history, self.steps)
         self.rebuilds += 1
 
     def history(self):
