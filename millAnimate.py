@@ -560,7 +560,55 @@ def sweep_has_species(table):
     return values is not None and bool(np.isfinite(np.asarray(values, dtype=float)).any())
 
 
-def make_sweep_figure(table, title):
+# The quantities a sweep figure can put on its x axis: sweep.csv's column and
+# the axis' label.  "speed" is the default figure's (Froude number on the
+# angle's panel).
+SWEEP_AXES = {
+    "speed": ("critical_speed", "speed, % of critical (100 √Fr)"),
+    "froude": ("froude", "Froude number ω²R/g"),
+    "rpm": ("rpm", "mill speed (rpm)"),
+    "fill": ("fill", "fill (fraction of the area, –)"),
+    "mu": ("mu", "friction coefficient μ (–)"),
+    "restitution": ("restitution", "restitution e at 1 m/s (–)"),
+    "kn": ("kn", "Hertz stiffness kn (N/m^1.5 per m)"),
+    "density": ("density", "grain density (kg/m³)"),
+}
+
+
+def _varies(table, column):
+    values = np.asarray(table.get(column, []), dtype=float)
+    return len(np.unique(values[np.isfinite(values)])) > 1
+
+
+def sweep_axis(table, x=None):
+    """The x axis of a sweep figure: ``x`` (a key of SWEEP_AXES), or the
+    first quantity that varies between the runs: the speed, the fill, then
+    the law's mu, restitution, kn and density (the speed when none does)."""
+    if x is not None:
+        return x
+    return next((name for name in ("speed", "fill", "mu", "restitution", "kn", "density")
+                 if _varies(table, SWEEP_AXES[name][0])), "speed")
+
+
+def sweep_groups(table, axis):
+    """The lines of a sweep figure, one colour each: (values (rows,), label
+    of a value).  Against the speed, one per fill (as always); against
+    another quantity, one per value of the first other quantity that varies
+    (the speed, the fill, the law's), or one line."""
+    fill = np.nan_to_num(np.asarray(table["fill"], dtype=float), nan=-1.0)
+    if axis in ("speed", "froude", "rpm"):
+        return fill, lambda v: f"fill {v:g}" if v >= 0 else "fill from --grains"
+    names = {"froude": "Fr", "fill": "fill", "mu": "μ", "restitution": "e", "kn": "kn",
+             "density": "density"}
+    other = next((column for column in names
+                  if column != SWEEP_AXES[axis][0] and _varies(table, column)), None)
+    if other is None:
+        return np.zeros(len(fill)), lambda v: ""
+    return (np.nan_to_num(np.asarray(table[other], dtype=float), nan=-1.0),
+            lambda v: f"{names[other]} {v:g}")
+
+
+def make_sweep_figure(table, title, x=None):
     """One figure of a sweep table (``mill.read_sweep``): power draw against
     the fraction of the critical speed, angle of repose against Froude
     number, and the motor torque beside Hogg & Fuerstenau's; one point per
@@ -574,7 +622,11 @@ def make_sweep_figure(table, title):
     the segregation index and the mixing index (the dashed line at
     mill.MIXED_INDEX, mixed) against the fraction of the critical speed,
     their points and error bars drawn as the power's; ``fig.axes`` is then
-    power, angle, torque, segregation, mixing."""
+    power, angle, torque, segregation, mixing.
+
+    ``x`` (``sweep_axis``: by default the quantity that varies) puts another
+    swept quantity on every panel's x axis, such as the friction coefficient
+    of a sweep over --mu, one line per speed (``sweep_groups``)."""
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
@@ -589,7 +641,11 @@ def make_sweep_figure(table, title):
     fig.suptitle(title, fontsize=10)
     t = table
     points, starts = sweep_points(t)
-    speed, froude = t["critical_speed"], t["froude"]
+    axis = sweep_axis(t, x)
+    column, x_label = SWEEP_AXES[axis]
+    speed, froude = np.asarray(t[column], dtype=float), t["froude"]
+    if axis != "speed":    # every panel against the one quantity
+        froude = speed
     # Each panel: axes, x, measured mean and error, the open markers beside (dashed: a model).
     panels = [(ax1, speed, t["power_mean"], t["power_se"], None, ""),
               (ax2, froude, t["angle_com_mean"], t["angle_com_se"], t["angle_surface_mean"], ""),
@@ -599,12 +655,12 @@ def make_sweep_figure(table, title):
         panels += [(ax4, speed, t["segregation_index_mean"], t["segregation_index_se"],
                     None, ""),
                    (ax5, speed, t["mixing_index_mean"], t["mixing_index_se"], None, "")]
-    fill = np.nan_to_num(t["fill"], nan=-1.0)           # -1: runs set by --grains
-    for colour, value in enumerate(np.unique(fill[points])):
-        runs = points[fill[points] == value]
+    group, group_label = sweep_groups(t, axis)
+    for colour, value in enumerate(np.unique(group[points])):
+        runs = points[group[points] == value]
         runs, c = runs[np.argsort(speed[runs], kind="stable")], f"C{colour}"
-        behind = starts[fill[starts] == value]
-        label = f"fill {value:g}" if value >= 0 else "fill from --grains"
+        behind = starts[group[starts] == value]
+        label = group_label(value)
         for ax, x, y, error, beside, style in panels:
             ax.plot(x[runs], y[runs], "-", color=c, lw=1, label=label)
             if style:
@@ -618,13 +674,15 @@ def make_sweep_figure(table, title):
                 ax.errorbar(x[i], y[i], error[i], fmt=m, color=c)
                 if beside is not None:
                     ax.plot(x[i], beside[i], m, color=c, mfc="none")
-    ax1.axvspan(65, 80, color="0.92", zorder=0, label="ball mills, 65–80 %")
-    ax1.axvline(100, color="0.5", ls=":", lw=1)
-    ax1.set(xlabel="speed, % of critical (100 √Fr)", ylabel="power draw (W/m)")
+    if axis == "speed":
+        ax1.axvspan(65, 80, color="0.92", zorder=0, label="ball mills, 65–80 %")
+        ax1.axvline(100, color="0.5", ls=":", lw=1)
+    ax1.set(xlabel=x_label, ylabel="power draw (W/m)")
     if froude.min() > 0 and froude.max() > 10 * froude.min():
         ax2.set_xscale("log")
-    ax2.set(xlabel="Froude number ω²R/g", ylabel="dynamic angle of repose (°)")
-    ax3.set(xlabel="speed, % of critical (100 √Fr)", ylabel="motor torque (N m/m)")
+    ax2.set(xlabel=SWEEP_AXES["froude"][1] if axis == "speed" else x_label,
+            ylabel="dynamic angle of repose (°)")
+    ax3.set(xlabel=x_label, ylabel="motor torque (N m/m)")
     meaning = error_bar_meaning(t, points)
     # Without --repeats the legends stay as they were; with, they say what
     # the error bars are and which markers are single starts.
@@ -646,11 +704,10 @@ def make_sweep_figure(table, title):
                + start_handles, fontsize=7)
     if species:
         ax4.axhline(0.0, color="0.5", lw=0.8, zorder=0)
-        ax4.set(xlabel="speed, % of critical (100 √Fr)",
-                ylabel="radial segregation index (–)",
+        ax4.set(xlabel=x_label, ylabel="radial segregation index (–)",
                 title="> 0: species 0 nearer the core of the bed")
         ax5.axhline(mill.MIXED_INDEX, color="0.4", ls="--", lw=1, gid="mixed")
-        ax5.set(xlabel="speed, % of critical (100 √Fr)", ylabel="mixing index M (Lacey, –)",
+        ax5.set(xlabel=x_label, ylabel="mixing index M (Lacey, –)",
                 title="0 segregated, 1 random")
         for ax in (ax4, ax5):
             ax.title.set_fontsize(8)
@@ -676,7 +733,7 @@ def show_sweep(args):
         _check_display()
     count = sweep_count(table)
     fig = make_sweep_figure(table, f"{args.folder}: {count}, "
-                                   f"{table['grains'].max()} grains at most")
+                                   f"{table['grains'].max()} grains at most", args.x)
     if args.png:
         _save_figure(fig, args.png, args.dpi)
         print(f"{PROG}: wrote {args.png} ({count})", file=sys.stderr)
@@ -759,6 +816,10 @@ def build_parser():
                              f"{mill.MIXED_INDEX:g}) and segregation index against the "
                              "mill's turns; with --save or --png, write it as "
                              "<stem>_plot.png next to FILE")
+    parser.add_argument("--x", choices=tuple(SWEEP_AXES), default=None,
+                        help="for a sweep folder: the quantity on the figure's x axis "
+                             "(default: the one that varies between its runs: the speed, "
+                             "else the fill, mu, restitution, kn or density)")
     parser.add_argument("--dpi", type=_number(float, 0, True, "more than 0"), default=100.0,
                         help="resolution of --save and --png output (default: %(default)s)")
     return parser

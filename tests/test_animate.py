@@ -912,3 +912,30 @@ def test_a_sweep_of_one_species_has_no_species_panels(repeats_sweep):
     assert len(fig.axes) == 3
     assert tuple(fig.get_size_inches()) == (13.0, 4.3)
     plt.close(fig)
+
+
+def test_a_law_sweep_figure_puts_the_swept_law_on_the_x_axis(tmp_path, capsys):
+    """A sweep over --mu and --restitution: by default every panel against
+    mu (the first law quantity that varies), one line per restitution;
+    --x restitution the other way round."""
+    import matplotlib.pyplot as plt
+    out = tmp_path / "laws"
+    assert millRun.main(["--mesh", MILL_MESH, "--radius", "4e-3", "5e-3", "--kn", "3e7",
+                         "--fill", "0.05", "--mu", "0.2", "0.6", "--restitution", "0.3",
+                         "0.9", "--time", "0.02", "--frames", "4", "--no-stress", "--quiet",
+                         "--out", str(out)]) == 0
+    table = mill.read_sweep(out)
+    assert millAnimate.sweep_axis(table) == "mu"
+    for x, values, lines in (("mu", [0.2, 0.6], ["e 0.3", "e 0.9"]),
+                             ("restitution", [0.3, 0.9], ["μ 0.2", "μ 0.6"])):
+        fig = millAnimate.make_sweep_figure(table, "", x if x != "mu" else None)
+        power, angle, torque = fig.axes
+        assert millAnimate.SWEEP_AXES[x][1] == power.get_xlabel() == angle.get_xlabel()
+        xs = np.array([c.lines[0].get_xydata()[0, 0] for c in power.containers])
+        np.testing.assert_allclose(np.unique(np.round(xs, 6)), values)
+        assert [t.get_text() for t in power.get_legend().get_texts()][:2] == lines
+        plt.close(fig)
+    png = tmp_path / "laws.png"
+    assert millAnimate.main([str(out), "--x", "restitution", "--png", str(png),
+                             "--dpi", "40"]) == 0
+    assert_not_blank(png)

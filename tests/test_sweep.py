@@ -122,3 +122,58 @@ def test_a_bad_sweep_is_one_clear_line_before_anything_runs(tmp_path, capsys, ex
     for word in words:
         assert word in lines[0], lines
     assert not out.exists() or not any(out.iterdir())
+
+
+LAW_SWEEP = TINY + ["--froude", "0.3", "--fill", "0.05", "--mu", "0.2", "0.6",
+                    "--restitution", "0.3", "0.9", "--quiet"]
+LAW_NAMES = [f"froude0.3_fill0.05_mu{mu}_restitution{e}" for mu in ("0.2", "0.6")
+             for e in ("0.3", "0.9")]
+
+
+def test_a_sweep_over_the_law_runs_each_law_as_the_run_alone(tmp_path, capsys):
+    """--mu and --restitution with several values: every combination a run
+    named by the law's values that vary, sweep.csv holding them (the
+    restitution as the law's gn gives it at the reference impact), each run
+    the run alone with that law, to the bit, though stepped in one ensemble."""
+    out = str(tmp_path / "laws")
+    assert millRun.main(LAW_SWEEP + ["--jobs", "1", "--out", out]) == 0
+    assert "| mu | e |" in capsys.readouterr().out
+    table = mill.read_sweep(out)
+    assert list(table["run"]) == LAW_NAMES
+    np.testing.assert_array_equal(table["mu"], [0.2, 0.2, 0.6, 0.6])
+    # (dashpot_for_restitution's bisection, 40 halvings: e to ~1e-9)
+    np.testing.assert_allclose(table["restitution"], [0.3, 0.9, 0.3, 0.9], rtol=1e-6)
+    np.testing.assert_array_equal(table["kn"], [3e7] * 4)
+    np.testing.assert_array_equal(table["density"], [2500.0] * 4)
+    alone = str(tmp_path / "alone")
+    assert millRun.main(TINY + ["--froude", "0.3", "--fill", "0.05", "--mu", "0.6",
+                                "--restitution", "0.3", "--quiet", "--out", alone]) == 0
+    run = os.path.join(out, LAW_NAMES[2])
+    assert mill.read_meta(run)["param"][4] == 0.6
+    got, want = (load_frames(folder, mill.read_meta(folder)) for folder in (run, alone))
+    assert len(got) == len(want) == 5
+    for a, b in zip(got, want):
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    # The laws made other runs: the friction and the restitution both matter.
+    gn = [mill.read_meta(os.path.join(out, name))["param"][1] for name in LAW_NAMES]
+    assert gn[0] == gn[2] > gn[1] == gn[3]
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--mu", "0.2", "-0.1"], ["--mu", "-0.1"]),
+    (["--restitution", "0.5", "0"], ["--restitution", "(0, 1]", "0"]),
+    (["--restitution", "1.5"], ["--restitution", "1.5"]),
+    (["--restitution", "0.5", "--gn", "1"], ["--gn", "--restitution", "give one"]),
+    (["--kn", "3e7", "-1"], ["--kn", "-1"]),
+    (["--density", "2500", "0"], ["--density", "0"]),
+])
+def test_a_bad_law_sweep_is_refused_by_name_before_anything_runs(tmp_path, capsys, extra,
+                                                                words):
+    out = tmp_path / "bad"
+    assert millRun.main(TINY + extra + ["--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("millRun: error: "), lines
+    for word in words:
+        assert word in lines[0], lines
+    assert not out.exists() or not any(out.iterdir())
