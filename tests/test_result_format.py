@@ -343,3 +343,23 @@ def test_a_sweep_table_older_than_species_reads_them_as_nan(tmp_path):
     for key in mill.SWEEP_SPECIES_COLUMNS:
         assert np.isnan(table[key]).all(), key
     assert table["power_mean"][0] == 0.0
+
+
+def test_a_sweep_table_older_than_law_sweeps_reads_the_law_as_nan(tmp_path):
+    rows = [a_row("froude0.1_fill0.2", 0.1)]
+    without_columns(mill.write_sweep(tmp_path, rows), mill.SWEEP_LAW_COLUMNS)
+    table = mill.read_sweep(tmp_path)
+    for key in mill.SWEEP_LAW_COLUMNS:
+        assert np.isnan(table[key]).all(), key
+    assert table["froude"][0] == 0.1
+
+
+def test_the_reference_restitution_is_the_one_that_set_the_dashpot():
+    """sweep.csv's restitution: the e of a scene's kn and gn at the
+    reference impact (1 m/s, two grains of the mean mass of its species),
+    which millRun's --restitution sets gn from."""
+    import millRun
+    for e in (0.2, 0.5, 0.95):
+        scene, _ = millRun.build_scene(millRun.parse_args(["--grains", "10", "--restitution",
+                                                           str(e)]))
+        assert mill.reference_restitution(scene) == pytest.approx(e, rel=1e-6)
