@@ -39,6 +39,12 @@ Units and conventions (the single place where they are written)
   dv = v_i - v_j - ((r_i + dn/2) w_i + (r_j + dn/2) w_j) t, so that a
   contact's power is exactly fn u_n + ft u_t.
   u_n = dv.n (negative when approaching), u_t = dv.t.
+  The law's ``lever_arm="radius"`` (``LEVER_ARMS``; LAMMPS' and LIGGGHTS'
+  arms, to compare with them) takes the slip at the grains' surfaces,
+  dv = v_i - v_j - (r_i w_i + r_j w_j) t, and a wall contact's torque at the
+  radius, -r_g ft, while a grain pair's torques stay at the middle of the
+  overlap (so a pair still keeps angular momentum); the contact's power
+  then differs from fn u_n + ft u_t by ft dn/2 times the spins' part.
 * Contact law (``hertz_kelvin_voigt_coulomb``)::
 
       fn = max(0, kn*overlap**1.5 - gn*u_n)   (0 without overlap)
@@ -161,7 +167,8 @@ __all__ = [
     "list_frames", "write_meta", "write_frame", "read_meta", "read_frame",
     "SUMMARY_KEYS", "SWEEP_COLUMNS", "OBSERVABLE_KEYS", "READABLE_VERSIONS", "frame_keys",
     "summary_path", "write_summary", "read_summary", "write_sweep", "read_sweep",
-    "PROVENANCE_KEYS", "UNRECORDED", "LAW_CHOICE_KEYS", "SLIP_RESETS", "Scene", "State",
+    "PROVENANCE_KEYS", "UNRECORDED", "LAW_CHOICE_KEYS", "SLIP_RESETS", "LEVER_ARMS", "Scene",
+    "State",
     "read_scene", "froude_number",
     "froude_speed", "critical_speed", "SUMMARY_BLOCKS", "frame_arrays", "run_summary",
     "sweep_row", "normal_tangential", "nearest_segments", "wall_distances", "segment_axes",
@@ -1079,18 +1086,21 @@ class _GcPaused:
 
 # ------------------------------------------------------------- contact law ---
 
-# The resets of the tangential spring when the Coulomb cap acts (the
-# conventions at the top of the module).
+# The resets of the tangential spring when the Coulomb cap acts, and the
+# lever arms of a contact (the conventions at the top of the module).
 SLIP_RESETS = ("brief", "spring")
+LEVER_ARMS = ("overlap", "radius")
 
 
-class ContactLaw(collections.namedtuple("ContactLaw", "kn gn kt gt mu slip_reset",
-                                        defaults=("brief",))):
+class ContactLaw(collections.namedtuple("ContactLaw", "kn gn kt gt mu slip_reset lever_arm",
+                                        defaults=("brief", "overlap"))):
     """The contact law as one value: the Hertz stiffness ``kn`` (N/m^1.5)
     and normal dashpot ``gn`` (N s/m), the tangential spring ``kt`` (N/m) and
-    dashpot ``gt`` (N s/m), the friction coefficient ``mu`` and the spring's
+    dashpot ``gt`` (N s/m), the friction coefficient ``mu``, the spring's
     reset when the Coulomb cap acts, ``slip_reset`` ("brief", the default, or
-    "spring": ``SLIP_RESETS``).
+    "spring": ``SLIP_RESETS``), and the contact's lever arms, ``lever_arm``
+    ("overlap", the default: the middle of the overlap; or "radius", LAMMPS'
+    and LIGGGHTS': ``LEVER_ARMS``, the conventions).
 
     ``hertz_kelvin_voigt_coulomb`` reads it.  The brief's ``param`` list
     ``[[kn, gn], [kt, gt, mu]]`` becomes one once, at the list API's edge
@@ -1100,30 +1110,34 @@ class ContactLaw(collections.namedtuple("ContactLaw", "kn gn kt gt mu slip_reset
     __slots__ = ()
 
     @classmethod
-    def from_param(cls, param, slip_reset="brief"):
+    def from_param(cls, param, slip_reset="brief", lever_arm="overlap"):
         """The law of the brief's ``param`` ``[[kn, gn], [kt, gt, mu]]``
-        (checked: ``check_param``) with ``slip_reset``."""
+        (checked: ``check_param``) with ``slip_reset`` and ``lever_arm``."""
         if isinstance(param, ContactLaw):
             return param
-        return cls(*check_param(param), _check_choice("slip_reset", slip_reset, SLIP_RESETS))
+        return cls(*check_param(param), _check_choice("slip_reset", slip_reset, SLIP_RESETS),
+                   _check_choice("lever_arm", lever_arm, LEVER_ARMS))
 
     @classmethod
     def of_scene(cls, scene):
         """The law of a ``Scene`` (or meta dict): its ``param`` (kn, gn, kt,
-        gt, mu) and slip reset."""
+        gt, mu), slip reset and lever arm."""
         kn, gn, kt, gt, mu = scene["param"]
-        return cls.from_param([[kn, gn], [kt, gt, mu]], _law_choice(scene, "slip_reset"))
+        return cls.from_param([[kn, gn], [kt, gt, mu]], _law_choice(scene, "slip_reset"),
+                              _law_choice(scene, "lever_arm"))
 
     @classmethod
     def of_scenes(cls, laws):
         """The laws of K scenes as one: each field (K,), scene s's value at s
-        (``scene``); ``slip_reset`` an array of strings."""
-        *values, resets = zip(*laws)
-        return cls(*(np.array(field, dtype=float) for field in values), np.array(resets))
+        (``scene``); the choices (slip reset, lever arm) arrays of strings."""
+        fields = list(zip(*laws))
+        return cls(*(np.array(field, dtype=float) for field in fields[:5]),
+                   *(np.array(field) for field in fields[5:]))
 
     def scene(self, s):
         """Scene s's law, of floats, from a law of K scenes (``of_scenes``)."""
-        return ContactLaw(*(float(field[s]) for field in self[:5]), str(self.slip_reset[s]))
+        return ContactLaw(*(float(field[s]) for field in self[:5]),
+                          *(str(field[s]) for field in self[5:]))
 
     @property
     def param(self):
@@ -1266,10 +1280,12 @@ def _positive_everywhere(value):
 
 def _choices(choice, mask):
     """(value, where) for each value of a choice that is one string, or one
-    per contact (q,): where it is that value and ``mask``."""
+    per contact (q,): where it is that value and ``mask`` (None: every
+    contact; then ``where`` is None for a choice of one string)."""
     if isinstance(choice, str):
         return [(choice, mask)]
-    return [(value, mask & (choice == value)) for value in np.unique(choice)]
+    return [(value, (choice == value) if mask is None else mask & (choice == value))
+            for value in np.unique(choice)]
 
 
 def tangential_energy_balance(ft, u_t, time_step, kt, old, new, dot=np.dot):
@@ -1485,7 +1501,8 @@ def solve_contacts(c, v, omega, r, s, param, dt, slip_reset="brief"):
     normal = _take(contacts.normal, order)
     dn = contacts.dn.take(order)
     ng = len(gi)
-    u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, v, spin, r, seg_velocity)
+    u_n, u_t, arm_a, arm_b = relative_velocity(a, b, ng, normal, dn, v, spin, r, seg_velocity,
+                                               law.lever_arm)
     fn, ft, displacement = hertz_kelvin_voigt_coulomb(
         -dn, contacts.displacement.take(order), u_n, u_t, law, dt)
     wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
@@ -1501,7 +1518,7 @@ def solve_contacts(c, v, omega, r, s, param, dt, slip_reset="brief"):
     return f, torque.reshape(omega.shape)
 
 
-def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
+def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity, arms="overlap"):
     """Normal and tangential relative velocities of the contact points, and
     the contacts' lever arms, for contacts in block order: the ``ng`` grain
     pairs (i, j) = (a[:ng], b[:ng]), then the grain-segment pairs
@@ -1516,18 +1533,19 @@ def relative_velocity(a, b, ng, normal, dn, v, w, r, seg_velocity):
     ----------
     a, b : (q,) contact indices; normal : (q, 2); dn : (q,) signed gaps, m.
     v : (n, 2) m/s, w : (n,) rad/s, r : (n,) m of the grains.
-    seg_velocity : (nseg, 2), m/s.
+    seg_velocity : (nseg, 2), m/s.  arms : the law's ``lever_arm``
+    ("overlap", the above; or "radius", LAMMPS': ``_relative_velocity``).
 
     Returns
     -------
-    u_n, u_t : (q,) m/s; arm_a : (q,) lever arms of grains a, arm_b : (ng,)
-    of grains b[:ng], m.
+    u_n, u_t : (q,) m/s; arm_a : (q,) torques' lever arms of grains a, arm_b :
+    (ng,) of grains b[:ng], m.
     """
     n = len(r)
     partner = np.concatenate([b[:ng], b[ng:] + n])
     radius = np.concatenate([r, np.zeros(len(seg_velocity))])
-    u_n, u_t, arm_a, arm_b, _ = _relative_velocity(a, partner, normal, dn,
-                                                   *body_velocities(v, w, seg_velocity), radius)
+    u_n, u_t, arm_a, arm_b, _ = _relative_velocity(
+        a, partner, normal, dn, *body_velocities(v, w, seg_velocity), radius, ng, arms)
     return u_n, u_t, arm_a, arm_b[:ng]
 
 
@@ -1543,17 +1561,40 @@ def body_velocities(v, w, seg_velocity):
     return velocities, spins
 
 
-def _relative_velocity(a, partner, normal, dn, velocities, spins, radius):
+def _relative_velocity(a, partner, normal, dn, velocities, spins, radius, ng,
+                       arms="overlap"):
     """``relative_velocity`` on the tables of every body (``body_velocities``):
     grain a (q,) and its partner (q,), a row of the tables (n + k for segment
-    k), with the bodies' radii (n + nseg,) (0 for a segment).  Returns u_n,
-    u_t, the lever arms of both (q,) (a segment's multiplies its zero spin)
-    and the partners' velocities (q, 2)."""
+    k), with the bodies' radii (n + nseg,) (0 for a segment), the first
+    ``ng`` contacts grain pairs.  Returns u_n, u_t, the lever arms of the
+    torques of both (q,) (a segment's multiplies its zero spin) and the
+    partners' velocities (q, 2).
+
+    ``arms`` (``LEVER_ARMS``, one, or one per contact): "overlap", the
+    middle of the overlap for the velocity and the torques (r + dn/2, the
+    conventions); "radius", LAMMPS' and LIGGGHTS' arms: the contact points'
+    velocities at the grains' surfaces (r), the torques of grain pairs at
+    the middle of the overlap (which keeps their angular momentum) and of
+    wall contacts at the radius (r)."""
     velocity_b = _take(velocities, partner)
     dv = _take(velocities, a) - velocity_b
     arm_a = lever_arm(radius, a, dn)
     arm_b = lever_arm(radius, partner, dn)
-    spin = arm_a * spins.take(a) + arm_b * spins.take(partner)
+    spin_a, spin_b = spins.take(a), spins.take(partner)
+    spin = arm_a * spin_a + arm_b * spin_b
+    for rule, where in _choices(arms, None):
+        if rule == "radius":   # (where: None for every contact)
+            radius_a = radius.take(a)
+            at_surface = radius_a * spin_a + radius.take(partner) * spin_b
+            walls = np.arange(len(a)) >= ng
+            if where is None:
+                spin, walls = at_surface, walls
+            else:
+                np.copyto(spin, at_surface, where=where)
+                walls &= where
+            np.copyto(arm_a, radius_a, where=walls)
+        elif rule != "overlap":
+            raise ValueError(f"lever_arm must be one of {', '.join(LEVER_ARMS)}, got {rule!r}")
     return (*normal_tangential(dv, normal, spin), arm_a, arm_b, velocity_b)
 
 
@@ -2219,8 +2260,7 @@ class ListStepper:
             segments_next = sim.segments()
             self.records, force, torque = step_lists(
                 sim.x, sim.v, sim.w, sim.r, sim.mass, sim.inertia, segments, self.records,
-                law.param, dt, sim.gravity[0], sim.force, sim.torque, segments_next,
-                law.slip_reset)
+                law, dt, sim.gravity[0], sim.force, sim.torque, segments_next)
             segments = segments_next
             contact = contact_arrays(self.records)
             first = _first_wall(contact)
@@ -2260,9 +2300,9 @@ class Simulation:
     r : (n,) radii, m.  rho : density, kg/m^3 (scalar or (n,)).  All copied.
     segments : segment records ``[[p1, p2], [vx, vy]]`` (their velocities
         unused) or their ends, an (nseg, 2, 2) array, m.
-    param : the contact law, a ``ContactLaw``, or the brief's
-        ``[[kn, gn], [kt, gt, mu]]`` with ``slip_reset``; or a list of K of
-        them, each scene's own.  dt : time step, s, or (K,) each scene's own.
+    param : the contact law, a ``ContactLaw`` (its choices of slip reset
+        and lever arm with it), or the brief's ``[[kn, gn], [kt, gt, mu]]``
+        with ``slip_reset``; or a list of K of them, each scene's own.  dt : time step, s, or (K,) each scene's own.
     gravity : (2,), or (K, 2) one row per scene, m/s^2.  omega_wall : the
         boundary's angular velocity about the origin, rad/s (segment
         velocities as set_angular_velocity), or (K,) one per scene.
@@ -2531,10 +2571,11 @@ class Simulation:
         if commit:
             nl.carry_wall_history(self.contact, self.boundary.vertex, rows[ng:], a[ng:], b[ng:],
                                   normal[ng:], displacement, ng)
-        u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
-            a, partner, normal, dn, self._velocities, self._spins, self._radius)
         *law, time_step = self._law_at.at(a)
         law = ContactLaw._make(law)
+        u_n, u_t, arm_a, arm_b, velocity_b = _relative_velocity(
+            a, partner, normal, dn, self._velocities, self._spins, self._radius, ng,
+            law.lever_arm)
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, law,
                                                       time_step)
         wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
@@ -3792,8 +3833,8 @@ def block_average(values, blocks=10):
 #   holds one is a finished run; a run that starts or resumes removes it
 #   first.  Another number than FORMAT_VERSION in it is an error.
 # * ``meta.npz`` holds the choices of the law made since (LAW_CHOICE_KEYS:
-#   the slip reset), which a folder written before them reads as the value
-#   it ran with (LAW_CHOICE_DEFAULTS).
+#   the slip reset, the lever arm), which a folder written before them reads
+#   as the value it ran with (LAW_CHOICE_DEFAULTS).
 # * ``meta.npz`` also says what made the folder (PROVENANCE_KEYS: the engine
 #   and its version, mill's version, the command line); a folder written
 #   before they were kept reads them as UNRECORDED (same format version:
@@ -3848,8 +3889,10 @@ META_KEYS.update(PROVENANCE_KEYS)
 LAW_CHOICE_KEYS = {
     "slip_reset": (str, (), "the spring's reset when the Coulomb cap acts, one of "
                             "SLIP_RESETS (the conventions at the top of the module)"),
+    "lever_arm": (str, (), "the contacts' lever arms, one of LEVER_ARMS (the conventions "
+                           "at the top of the module)"),
 }
-LAW_CHOICE_DEFAULTS = {"slip_reset": "brief"}
+LAW_CHOICE_DEFAULTS = {"slip_reset": "brief", "lever_arm": "overlap"}
 META_KEYS.update(LAW_CHOICE_KEYS)
 # The kinds of grain (format version 3): a folder written before reads as
 # one species (``_with_provenance``).

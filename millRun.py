@@ -179,6 +179,13 @@ def parse_args(argv=None):
                         "spring held at the capped force along it and never lengthened "
                         "(energy-safe; LIGGGHTS' and Yade's way). See .readme/design.md, "
                         "Slip reset (default: %(default)s)")
+    g.add_argument("--lever-arm", choices=mill.LEVER_ARMS, default=None,
+                   help="the contacts' lever arms: overlap, the contact point at the middle "
+                        "of the overlap, r - delta/2, for the slip and the torques (angular "
+                        "momentum kept to round-off); radius, LAMMPS' and LIGGGHTS': the slip "
+                        "at the grains' surfaces, r, the torques of grain pairs at the middle "
+                        "of the overlap and of wall contacts at r (see mill.py's conventions) "
+                        "(default: overlap; radius with --engine lammps)")
     g = p.add_argument_group("time")
     length = g.add_mutually_exclusive_group()
     length.add_argument("--time", type=float, default=None,
@@ -317,6 +324,7 @@ def check_species(args):
 ENGINE_OPTIONS = (
     ("--resume", "mill", lambda args: args.resume),
     ("--slip-reset", "mill", lambda args: args.slip_reset != "brief"),
+    ("--lever-arm", "mill", lambda args: args.lever_arm == "overlap"),
     ("--brief-api", "mill", lambda args: args.brief_api),
     ("--ranks", "lammps", lambda args: args.ranks != 1),
     ("--prepare", "lammps", lambda args: args.prepare),
@@ -330,6 +338,8 @@ ENGINE_OPTION_REASONS = {
     "--slip-reset": (" spring", " (LAMMPS' pair granular tangential models reset the spring "
                                 "as the brief does, linear_history's xi = -(mu Fn t + "
                                 "gamma_t v_t)/k_t, and none caps the spring alone)"),
+    "--lever-arm": (" overlap", " (LAMMPS' pair granular takes the contact point's velocity "
+                                "at the grains' surfaces, --lever-arm radius, its default)"),
 }
 
 
@@ -485,10 +495,18 @@ def build_scene(args, engine_version=mill.UNRECORDED, jitter=0.0):
         rotate_boundary=args.rotate_boundary == "yes" or (
             args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
         gravity=np.array([0.0, -args.gravity]), grid=grid, stress_radius=stress_radius,
-        slip_reset=args.slip_reset,
+        slip_reset=args.slip_reset, lever_arm=lever_arm_of(args),
         mesh=os.path.basename(args.mesh), frame_interval=interval, engine=args.engine,
         engine_version=engine_version, mill_version=mill_version(), command=args.command)
     return scene, mill.State.at_rest(x)
+
+
+def lever_arm_of(args):
+    """The run's lever arms: --lever-arm, or its engine's own (the built-in
+    engine's the middle of the overlap, LAMMPS' the radius)."""
+    if args.lever_arm is not None:
+        return args.lever_arm
+    return "radius" if args.engine == "lammps" else "overlap"
 
 
 def species_specs(args):
@@ -769,6 +787,9 @@ def plan_run(args, resume, engine_version, jitter=0.0):
         if args.slip_reset != scene.slip_reset:
             print(f"warning: --resume keeps the run's slip reset, {scene.slip_reset}; "
                   f"--slip-reset {args.slip_reset} is not used", file=sys.stderr)
+        if args.lever_arm not in (None, scene.lever_arm):
+            print(f"warning: --resume keeps the run's lever arm, {scene.lever_arm}; "
+                  f"--lever-arm {args.lever_arm} is not used", file=sys.stderr)
     else:
         scene, state = build_scene(args, engine_version=engine_version, jitter=jitter)
         first_frame = 0
@@ -914,6 +935,7 @@ class Recording:
         self.print(f"millRun: {len(scene.radius)} grains in {scene.mesh}, omega = "
                    f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
                    f"({time_step_note(scene, plan.preset)}), slip reset {scene.slip_reset}, "
+                   f"lever arm {scene.lever_arm}, "
                    f"{steps[-1]} steps, frames 0 to {len(steps) - 1} every "
                    f"{float(scene.frame_interval):.3g} s{plan.seed_note}{species_note(scene)}, "
                    f"{self.engine.describe(plan)}")

@@ -70,13 +70,18 @@ def test_oblique_frictional_collision_of_spinning_grains_conserves_angular_momen
     # ... where lever arms of r_i and r_j change it by ~1e-4 of its scale
 
 
+@pytest.mark.parametrize("lever_arm", mill.LEVER_ARMS)
 @pytest.mark.parametrize("driver", ["fast path", "list API"])
-def test_cluster_of_spinning_frictional_grains_conserves_angular_momentum(driver):
+def test_cluster_of_spinning_frictional_grains_conserves_angular_momentum(driver, lever_arm):
     """Many collisions at once, in free space (no wall, no gravity), through
-    Simulation and through the brief's list functions (step_lists)."""
+    Simulation and through the brief's list functions (step_lists), with
+    either lever arm: LAMMPS' ("radius") takes the slip at the surfaces but
+    the torques of a grain pair at the middle of the overlap, as ours, so
+    it keeps angular momentum as well."""
     x, v, w, r = spinning_cluster()
     L0, scale = angular_momentum(x, v, w, r)
-    sim = mill.Simulation(x, v, w, r, RHO, [], PARAM, time_step(r), gravity=(0.0, 0.0))
+    law = mill.ContactLaw.from_param(PARAM, lever_arm=lever_arm)
+    sim = mill.Simulation(x, v, w, r, RHO, [], law, time_step(r), gravity=(0.0, 0.0))
     contacts = 0
     for _ in range(300):
         sim.step(1, brief_api=driver == "list API")

@@ -843,6 +843,32 @@ def test_spin_enters_relative_velocity_with_documented_lever_arms(w_i, w_j):
     np.testing.assert_allclose(np.reshape(t, -1), [-arm[0] * ft, -arm[1] * ft], atol=1e-12)
 
 
+@pytest.mark.parametrize("w_i,w_j", [(3.0, 0.0), (-2.0, 1.0)])
+def test_lammps_lever_arms_take_the_slip_at_the_surfaces_and_wall_torques_at_the_radius(
+        w_i, w_j):
+    """lever_arm "radius": u_t = -(r_i w_i + r_j w_j) for two grains, the
+    torques of the pair still -(r + dn/2) ft (equal and opposite moments
+    about the contact point); a grain on a floor, u_t = -r w and torque
+    -r ft (LAMMPS' fix wall/gran)."""
+    gt = 5.0
+    law = mill.ContactLaw.from_param([[1e5, 0.0], [0.0, gt, 1e6]], lever_arm="radius")
+    x = np.array([[0.0, 0.0], [0.0, 0.299]])
+    r = np.array([0.1, 0.2])
+    c = detect(x, r, [])
+    f, t = mill.solve_contacts(c, np.zeros((2, 2)), np.array([w_i, w_j]), r, [], law, STEP)
+    u_t = -(r[0] * w_i + r[1] * w_j)
+    ft = c[0][4] @ tangent(c[0][3])
+    assert ft == pytest.approx(-gt * u_t, abs=1e-12)
+    arm = r + c[0][2][0] / 2
+    np.testing.assert_allclose(np.reshape(t, -1), [-arm[0] * ft, -arm[1] * ft], atol=1e-12)
+    s = [segment((-1.0, 0.0), (1.0, 0.0))]
+    x, r = np.array([[0.0, 0.099]]), np.array([0.1])
+    c = detect(x, r, s)
+    f, t = mill.solve_contacts(c, np.zeros((1, 2)), np.array([4.0]), r, s, law, STEP)
+    assert f[0, 0] == pytest.approx(-gt * 0.1 * 4.0, rel=1e-9)
+    assert np.reshape(t, -1)[0] == pytest.approx(-0.1 * gt * 0.1 * 4.0, rel=1e-9)
+
+
 def test_torque_opposes_the_spin_of_a_grain_spinning_on_a_fixed_floor():
     param = [[1e5, 0.0], [0.0, 5.0, 1e6]]
     s = [segment((-1.0, 0.0), (1.0, 0.0))]

@@ -5,8 +5,8 @@ relative (in fact to round-off).  What remains different, each tested here:
 
 * lever arms: the built-in engine takes the contact point's velocity with the
   arms r + dn/2 (the middle of the overlap, see mill.py's conventions), LAMMPS
-  with the radii r; LAMMPS' wall torques also use r.  With the built-in
-  relative velocity given LAMMPS' arms the two-grain collision agrees to
+  with the radii r; LAMMPS' wall torques also use r.  With LAMMPS' arms
+  (--lever-arm radius, a field of the law) the two-grain collision agrees to
   round-off; without, the spins differ by about overlap/r times the spin
   part of the slip (measured 3e-6 relative).
 * the wall: the built-in drum is the mesh's polygon, whose segments move with
@@ -94,17 +94,6 @@ def largest_relative_difference(a, b):
             / max(np.abs(fb[k]).max() for fb in b) for k in range(3)]
 
 
-def lammps_relative_velocity(a, partner, normal, dn, velocities, spins, radius):
-    """mill._relative_velocity with LAMMPS' lever arms for the velocity (the
-    radii) and the built-in arms (r + dn/2) for the torques, which LAMMPS
-    also uses for grain pairs."""
-    velocity_b = mill._take(velocities, partner)
-    dv = mill._take(velocities, a) - velocity_b
-    arm_a, arm_b = mill.lever_arm(radius, a, dn), mill.lever_arm(radius, partner, dn)
-    spin = radius.take(a) * spins.take(a) + radius.take(partner) * spins.take(partner)
-    return (*mill.normal_tangential(dv, normal, spin), arm_a, arm_b, velocity_b)
-
-
 # Two grains of unequal radii, spinning, meeting off-centre: sticking, then
 # sliding at mu = 0.1, throughout at mu = 0.5.
 TWO_R = (3e-3, 2.5e-3)
@@ -129,7 +118,7 @@ def test_frictionless_oblique_collision_is_the_same_in_lammps(lammps, tmp_path):
 
 @pytest.mark.parametrize("mu, sticks", [(0.5, True), (0.1, False)])
 def test_frictional_oblique_collision_matches_lammps_with_its_lever_arms(
-        lammps, tmp_path, monkeypatch, mu, sticks):
+        lammps, tmp_path, mu, sticks):
     meta = two_grains(mu)
     lmp = run_lammps(lammps, tmp_path, meta, FRAMES, TWO_V, TWO_W)
     builtin = run_builtin(meta, FRAMES, TWO_V, TWO_W)
@@ -142,8 +131,7 @@ def test_frictional_oblique_collision_matches_lammps_with_its_lever_arms(
     # which the arms do not change.
     dx, dv, dw = largest_relative_difference(lmp, builtin)
     assert (1e-12 < dw < 1e-4) if sticks else dw < 1e-12
-    monkeypatch.setattr(mill, "_relative_velocity", lammps_relative_velocity)
-    same = run_builtin(meta, FRAMES, TWO_V, TWO_W)
+    same = run_builtin(dict(meta, lever_arm="radius"), FRAMES, TWO_V, TWO_W)
     assert max(largest_relative_difference(lmp, same)) < 1e-9
 
 
