@@ -164,7 +164,8 @@ def test_step_checks_stop_a_step_that_hands_them_a_grain_behind_a_wall():
                          ids=[o for o, _, _ in millRun.ENGINE_OPTIONS])
 def test_every_engine_only_option_is_refused_by_the_other_engine(tmp_path, capsys, option,
                                                                   engine, given):
-    value = {"--ranks": ["2"], "--radius-classes": ["3"], "--slip-reset": ["spring"]}.get(
+    value = {"--ranks": ["2"], "--radius-classes": ["3"], "--slip-reset": ["spring"],
+             "--lever-arm": ["overlap"]}.get(
         option, [])
     other = "lammps" if engine == "mill" else "mill"
     out = str(tmp_path / "out")
