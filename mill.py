@@ -2302,7 +2302,8 @@ class Simulation:
         unused) or their ends, an (nseg, 2, 2) array, m.
     param : the contact law, a ``ContactLaw`` (its choices of slip reset
         and lever arm with it), or the brief's ``[[kn, gn], [kt, gt, mu]]``
-        with ``slip_reset``; or a list of K of them, each scene's own.  dt : time step, s, or (K,) each scene's own.
+        with ``slip_reset``; or a list of K of them, each scene's own.
+        dt : time step, s, or (K,) each scene's own.
     gravity : (2,), or (K, 2) one row per scene, m/s^2.  omega_wall : the
         boundary's angular velocity about the origin, rad/s (segment
         velocities as set_angular_velocity), or (K,) one per scene.

@@ -244,9 +244,10 @@ def parse_args(argv=None):
         "sweep (several values of --froude, --rpm, --omega, --fill, --mu, --restitution, "
         "--kn or --density)",
         "Every combination is a run of its own in a subfolder of --out named by its "
-        "values (froude0.3_fill0.25, froude0.3_fill0.25_mu0.2), each averaged over its second half (with --turns, "
-        "the last half of its turns); one progress line for the sweep, each run's output "
-        "in its run.log, and at the end sweep.csv in --out: one row per run.")
+        "values (froude0.3_fill0.25, froude0.3_fill0.25_mu0.2), each averaged over its "
+        "second half (with --turns, the last half of its turns); one progress line for "
+        "the sweep, each run's output in its run.log, and at the end sweep.csv in --out: "
+        "one row per run.")
     g.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="processes at a time, each stepping an ensemble of runs (or one "
                         "run) (default: all cores)")
@@ -1886,9 +1887,10 @@ def collected_frames(folder):
 # froude0.3_fill0.25, or froude0.3_fill0.25_mu0.2 when --mu takes several
 # (a law option's value is in the name only when it varies; with --repeats
 # K, K starts of each: ..._start0 to _start<K-1>).  Each run keeps its own
-# law and time step in its ensemble, so its grouping changes nothing.  The runs are shared out into groups of at most --ensemble,
-# their costs (simulated time / time step * grains) balanced, and --jobs
-# processes take the groups from a queue, the costliest first, each stepping
+# law and time step in its ensemble, so its grouping changes nothing.  The
+# runs are shared out into groups of at most --ensemble, their costs
+# (simulated time / time step * grains) balanced, and --jobs processes take
+# the groups from a queue, the costliest first, each stepping
 # its group as an ensemble (section "ensemble"; a group of one, or any run
 # of --engine lammps or --brief-api, runs on its own); the parent prints one
 # progress line for them all, and each run's own output goes to run.log in
@@ -1935,10 +1937,11 @@ def sweep_runs(args):
         scene_name = f"{label}{value:g}" + (
             "" if args.grains is not None else f"_fill{fill:g}") + "".join(
             f"_{name}{v:g}" for name, v in zip(law_names, law))
+        given = run_values(label, value, fill, law_names, law)
         if scene_name in names:
-            raise RunError(f"{names[scene_name]} and {run_values(label, value, fill, law_names, law)} "
-                           f"both make the run {scene_name}: give distinct values")
-        names[scene_name] = run_values(label, value, fill, law_names, law)
+            raise RunError(f"{names[scene_name]} and {given} both make the run {scene_name}: "
+                           f"give distinct values")
+        names[scene_name] = given
         for start in starts:
             name = scene_name if args.repeats is None else f"{scene_name}_start{start}"
             run_args = argparse.Namespace(**{

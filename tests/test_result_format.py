@@ -336,22 +336,16 @@ def test_species_in_meta_round_trip_and_are_checked(folder):
            dict(a_meta(), species=np.array([0, 1]), species_spec=spec))
 
 
-def test_a_sweep_table_older_than_species_reads_them_as_nan(tmp_path):
+@pytest.mark.parametrize("columns", [mill.SWEEP_SPECIES_COLUMNS, mill.SWEEP_LAW_COLUMNS],
+                         ids=["species", "law"])
+def test_a_sweep_table_older_than_its_columns_reads_them_as_nan(tmp_path, columns):
+    """A sweep.csv written before the species' (or the law's) columns."""
     rows = [a_row("froude0.1_fill0.2", 0.1)]
-    without_columns(mill.write_sweep(tmp_path, rows), mill.SWEEP_SPECIES_COLUMNS)
+    without_columns(mill.write_sweep(tmp_path, rows), columns)
     table = mill.read_sweep(tmp_path)
-    for key in mill.SWEEP_SPECIES_COLUMNS:
+    for key in columns:
         assert np.isnan(table[key]).all(), key
-    assert table["power_mean"][0] == 0.0
-
-
-def test_a_sweep_table_older_than_law_sweeps_reads_the_law_as_nan(tmp_path):
-    rows = [a_row("froude0.1_fill0.2", 0.1)]
-    without_columns(mill.write_sweep(tmp_path, rows), mill.SWEEP_LAW_COLUMNS)
-    table = mill.read_sweep(tmp_path)
-    for key in mill.SWEEP_LAW_COLUMNS:
-        assert np.isnan(table[key]).all(), key
-    assert table["froude"][0] == 0.1
+    assert table["power_mean"][0] == 0.0 and table["froude"][0] == 0.1
 
 
 def test_the_reference_restitution_is_the_one_that_set_the_dashpot():

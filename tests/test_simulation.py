@@ -105,7 +105,8 @@ def test_turning_boundary_is_rebuilt_when_the_wall_arc_exceeds_the_skin():
     assert sim.rebuilds == 1
     sim.step(4)
     assert sim.rebuilds == 2
-    np.testing.assert_allclose(sim.ends, mill.rotate_points(sim.boundary.ends0, omega * sim.view().time),
+    np.testing.assert_allclose(sim.ends, mill.rotate_points(sim.boundary.ends0,
+                                                            omega * sim.view().time),
                                atol=1e-15)
 
 

@@ -113,6 +113,12 @@ def test_one_value_of_each_is_a_single_run_in_out_itself(tmp_path):
     (["--rpm", "30", "30.0000001"], ["rpm30", "give distinct values"]),
     (["--froude", "0.2", "-1"], ["--froude", "-1"]),
     (["--froude", "0.2", "0.5", "--fill", "0.95"], ["froude0.2_fill0.95", "--fill", "0.95"]),
+    (["--mu", "0.2", "-0.1"], ["--mu", "-0.1"]),
+    (["--restitution", "0.5", "0"], ["--restitution", "(0, 1]", "0"]),
+    (["--restitution", "1.5"], ["--restitution", "1.5"]),
+    (["--restitution", "0.5", "--gn", "1"], ["--gn", "--restitution", "give one"]),
+    (["--kn", "3e7", "-1"], ["--kn", "-1"]),
+    (["--density", "2500", "0"], ["--density", "0"]),
 ])
 def test_a_bad_sweep_is_one_clear_line_before_anything_runs(tmp_path, capsys, extra, words):
     out = tmp_path / "bad"
@@ -158,22 +164,3 @@ def test_a_sweep_over_the_law_runs_each_law_as_the_run_alone(tmp_path, capsys):
     # The laws made other runs: the friction and the restitution both matter.
     gn = [mill.read_meta(os.path.join(out, name))["param"][1] for name in LAW_NAMES]
     assert gn[0] == gn[2] > gn[1] == gn[3]
-
-
-@pytest.mark.parametrize("extra, words", [
-    (["--mu", "0.2", "-0.1"], ["--mu", "-0.1"]),
-    (["--restitution", "0.5", "0"], ["--restitution", "(0, 1]", "0"]),
-    (["--restitution", "1.5"], ["--restitution", "1.5"]),
-    (["--restitution", "0.5", "--gn", "1"], ["--gn", "--restitution", "give one"]),
-    (["--kn", "3e7", "-1"], ["--kn", "-1"]),
-    (["--density", "2500", "0"], ["--density", "0"]),
-])
-def test_a_bad_law_sweep_is_refused_by_name_before_anything_runs(tmp_path, capsys, extra,
-                                                                words):
-    out = tmp_path / "bad"
-    assert millRun.main(TINY + extra + ["--out", str(out)]) == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("millRun: error: "), lines
-    for word in words:
-        assert word in lines[0], lines
-    assert not out.exists() or not any(out.iterdir())
