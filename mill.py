@@ -1256,8 +1256,8 @@ def spring_dashpot_coulomb_tangential_force(tangential_displacement, u_t, fn, kt
             np.divide(capped_ft + damping, -kt, out=displacement, where=where)
         elif reset == "spring":
             # Along the force, as long as the capped force alone asks, never longer.
-            spring = np.where(kt > 0, kt, 1.0) if type(kt) is np.ndarray else kt
-            held_length = np.minimum(cap / spring, np.abs(displacement))
+            stiffness = np.where(kt > 0, kt, 1.0) if type(kt) is np.ndarray else kt
+            held_length = np.minimum(cap / stiffness, np.abs(displacement))
             np.copysign(held_length, -capped_ft, out=displacement, where=where)
         else:
             raise ValueError(f"slip_reset must be one of {', '.join(SLIP_RESETS)}, got "
@@ -1588,7 +1588,7 @@ def _relative_velocity(a, partner, normal, dn, velocities, spins, radius, ng,
             at_surface = radius_a * spin_a + radius.take(partner) * spin_b
             walls = np.arange(len(a)) >= ng
             if where is None:
-                spin, walls = at_surface, walls
+                spin = at_surface
             else:
                 np.copyto(spin, at_surface, where=where)
                 walls &= where
