@@ -582,30 +582,34 @@ def _varies(table, column):
 
 def sweep_axis(table, x=None):
     """The x axis of a sweep figure: ``x`` (a key of SWEEP_AXES), or the
-    first quantity that varies between the runs: the speed, the fill, then
-    the law's mu, restitution, kn and density (the speed when none does)."""
+    first quantity that varies between the runs: the law's mu, restitution,
+    kn and density (a sweep over the law, one line per speed), then the
+    speed, then the fill (the speed when none does)."""
     if x is not None:
         return x
-    return next((name for name in ("speed", "fill", "mu", "restitution", "kn", "density")
+    return next((name for name in ("mu", "restitution", "kn", "density", "speed", "fill")
                  if _varies(table, SWEEP_AXES[name][0])), "speed")
 
 
 def sweep_groups(table, axis):
     """The lines of a sweep figure, one colour each: (values (rows,), label
-    of a value).  Against the speed, one per fill (as always); against
-    another quantity, one per value of the first other quantity that varies
-    (the speed, the fill, the law's), or one line."""
+    of a value).  Against the speed, one per fill (as always), or per value
+    of the law quantity that varies; against another quantity, one per
+    value of the first other quantity that varies (the speed, the fill, the
+    law's), or one line."""
     fill = np.nan_to_num(np.asarray(table["fill"], dtype=float), nan=-1.0)
-    if axis in ("speed", "froude", "rpm"):
-        return fill, lambda v: f"fill {v:g}" if v >= 0 else "fill from --grains"
     names = {"froude": "Fr", "fill": "fill", "mu": "μ", "restitution": "e", "kn": "kn",
              "density": "density"}
+    speed = axis in ("speed", "froude", "rpm")
     other = next((column for column in names
-                  if column != SWEEP_AXES[axis][0] and _varies(table, column)), None)
+                  if column not in (SWEEP_AXES[axis][0], "froude" if speed else "")
+                  and _varies(table, column)), None)
+    if speed and other in (None, "fill"):
+        return fill, lambda v: f"fill {v:g}" if v >= 0 else "fill from --grains"
     if other is None:
         return np.zeros(len(fill)), lambda v: ""
     return (np.nan_to_num(np.asarray(table[other], dtype=float), nan=-1.0),
-            lambda v: f"{names[other]} {v:g}")
+            lambda v: f"{names[other]} {v:.3g}")
 
 
 def make_sweep_figure(table, title, x=None):
