@@ -181,11 +181,11 @@ def with_law(scene, dt=1.0, **factors):
 
 
 def test_scenes_of_their_own_laws_and_time_steps_move_together_each_as_alone(three_scenes):
-    """Six scenes, each its own time step and contact law: a smaller
+    """Seven scenes, each its own time step and contact law: a smaller
     step; sliding friction 0.2 with the energy-safe reset; a stiffer, less
     damped law; no friction at all (mu = 0, its spring and dashpot idle); no
     tangential spring (kt = 0, the dashpot alone) at a larger step; LAMMPS'
-    lever arms (the slip at the grains' surfaces).  The
+    lever arms (the slip at the grains' surfaces); no normal dashpot.  The
     terms that one law leaves out (a zero dashpot, an idle spring) are left
     out per contact, so each moves, to the bit, as it does alone, on its
     own clock."""
@@ -195,7 +195,8 @@ def test_scenes_of_their_own_laws_and_time_steps_move_together_each_as_alone(thr
             (with_law(scenes[2], kn=2.0, gn=0.5, kt=2.0), states[2]),
             (with_law(scenes[0], mu=0.0), states[0]),
             (with_law(scenes[1], dt=1.1, kt=0.0), states[1]),
-            (scenes[2]._replace(lever_arm="radius"), states[2])]
+            (scenes[2]._replace(lever_arm="radius"), states[2]),
+            (with_law(scenes[0], gn=0.0), states[0])]
     ensemble = mill.Ensemble(*zip(*made))
     alone = [mill.Simulation.from_scene(scene, state) for scene, state in made]
     for _ in range(2):
@@ -203,7 +204,7 @@ def test_scenes_of_their_own_laws_and_time_steps_move_together_each_as_alone(thr
         for key, sim in enumerate(alone):
             sim.step(1000)
             assert_same_state(ensemble.view(key), sim)
-    times = [ensemble.view(key).time for key in range(6)]
+    times = [ensemble.view(key).time for key in range(7)]
     assert times[0] < times[1] < times[4] and times[1] == times[2]  # each its own clock
     frictionless, springless = ensemble.view(3), ensemble.view(4)
     assert not frictionless.contact.displacement.any() and not springless.contact.displacement.any()
