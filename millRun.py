@@ -258,6 +258,27 @@ def parse_args(argv=None):
                         "each a run named <scene>_start<k>; the sweep's summary gives each "
                         "observable's mean over the starts ± its standard error across "
                         "starts, and sweep.csv a row per start and a row of means per scene")
+    g = p.add_argument_group(
+        "calibration (--calibrate)",
+        "Find the law's value whose simulated drum shows measured angles of repose: rounds "
+        "of ensembles over candidate values and --repeats independent starts at each "
+        "target's speed, a bracket then secant steps on the across-start means; each round "
+        "a sweep in OUT/round<k>/, and OUT/calibration.csv, OUT/calibration.png.")
+    g.add_argument("--calibrate", choices=LAW_OPTIONS, default=None,
+                   help="the law's value to calibrate (mu, restitution, kn or density)")
+    g.add_argument("--target-angle", nargs="+", default=None, metavar="RPM:DEG:ERR",
+                   help="a measured dynamic angle of repose: the drum's speed (rpm), the "
+                        "angle (degrees) and its uncertainty (degrees), e.g. 20:31.0:0.8")
+    g.add_argument("--calibrate-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="where to search (default: 0.05 1 for mu, 0.1 1 for restitution)")
+    g.add_argument("--angle", choices=("surface", "com"), default="surface",
+                   help="the angle compared: of the free surface (a drum tester's camera) or "
+                        "of the centre of mass (default: %(default)s)")
+    g.add_argument("--rounds", type=int, default=3, metavar="N",
+                   help="rounds of ensembles at most (default: %(default)s)")
+    g.add_argument("--candidates", type=int, default=4, metavar="K",
+                   help="candidate values of the first round, evenly over the range "
+                        "(default: %(default)s)")
     g.add_argument("--ensemble", type=int, default=ENSEMBLE_SIZE, metavar="E",
                    help="at most E runs stepped together in one process, as one array "
                         "program (mill.Ensemble: the same trajectories, a step's fixed cost "
@@ -751,6 +772,8 @@ def lowest_clear_points(points, ends, n, clearance):
 def main(argv=None):
     try:
         args = parse_args(argv)
+        if args.calibrate is not None:
+            return calibrate(args)
         runs = sweep_runs(args)
         if runs is None:
             return run(args)
@@ -2026,6 +2049,221 @@ def sweep(args, runs):
         for line in repeats_lines(rows):
             print(line)
     return 0
+
+
+# --------------------------------------------------------------- calibration ---
+#
+# --calibrate NAME --target-angle RPM:DEG:ERR ...: each round is a sweep (the
+# sweep's machinery: one ensemble of runs, each its own law) over the target
+# speeds, the round's new candidate values of NAME and --repeats starts, into
+# OUT/round<k>.  The residual of a candidate is the mean over the targets of
+# its across-start mean angle less the target; the angle is taken to rise
+# with the value (it does with the friction: .readme/regimes-and-sweeps.md).
+# The first round brackets the root over the range, the next ones refine it
+# by the secant through the bracket; the fit's uncertainty is the residual's
+# (the across-start errors and the targets' own, combined) over the slope.
+
+DEFAULT_RANGES = {"mu": (0.05, 1.0), "restitution": (0.1, 1.0)}
+ANGLE_KEYS = {"surface": "angle_surface", "com": "angle_com"}
+
+
+def parse_targets(texts):
+    """[(rpm, degrees, error)] of --target-angle, or an error naming the one."""
+    targets = []
+    for text in texts or ():
+        try:
+            rpm, angle, error = (float(part) for part in text.split(":"))
+        except ValueError:
+            raise RunError(f"--target-angle {text}: need RPM:DEG:ERR, three numbers "
+                           f"(e.g. 20:31.0:0.8)") from None
+        if not (math.isfinite(rpm) and rpm != 0):
+            raise RunError(f"--target-angle {text}: the speed must be a nonzero rpm")
+        if not 0 < angle < 90:
+            raise RunError(f"--target-angle {text}: the angle must be in (0, 90) degrees")
+        if not (error > 0 and math.isfinite(error)):
+            raise RunError(f"--target-angle {text}: the uncertainty must be > 0 degrees")
+        targets.append((rpm, angle, error))
+    if not targets:
+        raise RunError("--calibrate needs at least one --target-angle RPM:DEG:ERR")
+    return targets
+
+
+def calibrate(args):
+    """Fit args.calibrate to the --target-angle points (the section comment
+    above); print each round and the fit, write calibration.csv and
+    calibration.png in args.out.  Returns the exit status: 0 fitted, 3 when
+    the targets lie outside what the range reaches, 2 on an error."""
+    targets = parse_targets(args.target_angle)
+    name = args.calibrate
+    low, high = args.calibrate_range or DEFAULT_RANGES.get(name, (None, None))
+    if low is None:
+        raise RunError(f"--calibrate {name} needs --calibrate-range LO HI")
+    if not (math.isfinite(low) and math.isfinite(high) and low < high) or (
+            name != "mu" and low <= 0) or low < 0:
+        raise RunError(f"--calibrate-range {low:g} {high:g}: need 0 <= LO < HI"
+                       + ("" if name == "mu" else " and LO > 0"))
+    if args.candidates < 2 or args.rounds < 1:
+        raise RunError("--candidates must be >= 2 and --rounds >= 1")
+    starts = args.repeats or 3
+    os.makedirs(args.out, exist_ok=True)
+    angle = ANGLE_KEYS[args.angle]
+    print(f"millRun: calibrating {name} in [{low:g}, {high:g}] to "
+          + ", ".join(f"{a:g} ± {e:g}° at {rpm:g} rpm" for rpm, a, e in targets)
+          + f" ({args.angle} angle, {starts} starts a candidate, at most {args.rounds} rounds)")
+    means, rows, candidates = {}, [], list(np.linspace(low, high, args.candidates))
+    fit = window = None
+    for round_number in range(1, args.rounds + 1):
+        new = [value for value in candidates if value not in means]
+        if new:
+            means.update(calibration_round(args, round_number, name, new, targets, starts,
+                                           angle, rows))
+        residual = {value: calibration_residual(means[value], targets) for value in means}
+        print(f"millRun: round {round_number}: " + "; ".join(
+            f"{name} {value:.4g}: {residual[value][0]:+.2f} ± {residual[value][1]:.2f}°"
+            for value in sorted(residual)))
+        fit = calibration_fit(residual, targets, window, (low, high))
+        if fit is None or round_number == args.rounds:
+            break
+        value, error, (a, b) = fit
+        # The next round: the fit and a quarter of the window on either side; the
+        # window halves about the fit, so that the line sees less of the curve.
+        quarter = (b - a) / 4
+        window = (max(low, value - 2 * quarter), min(high, value + 2 * quarter))
+        candidates = [v for v in (value - quarter, value, value + quarter) if low <= v <= high]
+    write_calibration(args.out, name, rows)
+    calibration_figure(args.out, name, means, targets, fit, args.angle)
+    if fit is None:
+        return calibration_out_of_reach(name, low, high, means, targets)
+    value, error, _ = fit
+    print(f"millRun: {name} = {value:.4g} ± {error:.2g} (a line through the candidates of the "
+          f"bracket: its standard error from their scatter and the targets' uncertainty, over "
+          f"its slope); every candidate, start and angle in "
+          f"{os.path.join(args.out, 'calibration.csv')}")
+    return 0
+
+
+def calibration_round(args, k, name, values, targets, starts, angle, rows):
+    """Run round k: a sweep over the targets' speeds, ``values`` of ``name``
+    and ``starts`` starts into args.out/round<k> (its output in
+    round<k>.log).  Returns {value: [(mean, error) per target]} of the
+    across-start means, and appends (round, value, rpm, start, angle) to rows."""
+    out = os.path.join(args.out, f"round{k}")
+    values_of = dict(args.values, rpm=[rpm for rpm, _, _ in targets], **{name: list(values)})
+    for option in ("froude", "omega"):
+        values_of.pop(option, None)
+    round_args = argparse.Namespace(**{**vars(args), "values": values_of, "out": out,
+                                       "repeats": starts, "rpm": targets[0][0],
+                                       "froude": None, "omega": None, "calibrate": None,
+                                       name: values[0], "quiet": True})
+    with open(os.path.join(args.out, f"round{k}.log"), "w") as log,             contextlib.redirect_stdout(log):
+        status = sweep(round_args, sweep_runs(round_args))
+    if status != 0:
+        raise RunError(f"round {k}: the sweep in {out} did not finish (status {status}; "
+                       f"see {out}/*/run.log)")
+    table = mill.read_sweep(out)
+    found = {}
+    for value in values:
+        per_target = []
+        for rpm, _, _ in targets:
+            at = (np.isclose(table[name], value, rtol=1e-9)
+                  & np.isclose(table["rpm"], rpm, rtol=1e-6))
+            mean_row = np.flatnonzero(at & (table["start"] == -1))[0]
+            per_target.append((float(table[f"{angle}_mean"][mean_row]),
+                               float(table[f"{angle}_se"][mean_row])))
+            for i in np.flatnonzero(at & (table["start"] >= 0)):
+                rows.append((k, value, rpm, int(table["start"][i]),
+                             float(table[f"{angle}_mean"][i])))
+        found[value] = per_target
+    return found
+
+
+def calibration_residual(per_target, targets):
+    """(mean over the targets of angle - target, its standard error from the
+    across-start errors) of one candidate."""
+    gaps = [mean - target for (mean, _), (_, target, _) in zip(per_target, targets)]
+    errors = [error for _, error in per_target]
+    return float(np.mean(gaps)), math.sqrt(sum(e * e for e in errors)) / len(errors)
+
+
+def calibration_fit(residual, targets, bracket=None, limits=(-math.inf, math.inf)):
+    """(value, its uncertainty, the bracket (a, b)) of the root of the
+    residual: the bracket is where it changes sign between neighbouring
+    candidates (or ``bracket``, a later round's window); a straight line fitted
+    through every candidate in it gives the root, its uncertainty the line's
+    standard error there (from the candidates' scatter about the line, at
+    least their across-start errors: the runs are chaotic, so neighbouring
+    candidates scatter) and the targets' own, over the slope.  None when
+    the residual does not change sign over the candidates."""
+    values = sorted(residual)
+    if bracket is None:
+        bracket = next(((a, b) for a, b in zip(values[:-1], values[1:])
+                        if residual[a][0] <= 0 <= residual[b][0]
+                        or residual[b][0] <= 0 <= residual[a][0]), None)
+        if bracket is None:
+            return None
+    a, b = bracket
+    x = np.array([v for v in values if a <= v <= b])
+    y = np.array([residual[v][0] for v in x])
+    errors = np.array([residual[v][1] for v in x])
+    slope, intercept = np.polyfit(x, y, 1)
+    if slope == 0:
+        return 0.5 * (a + b), b - a, bracket
+    value = float(np.clip(-intercept / slope, *limits))
+    scatter = (math.sqrt(float(np.sum((y - slope * x - intercept) ** 2)) / (len(x) - 2))
+               if len(x) > 2 else 0.0)
+    noise = max(scatter, float(np.sqrt(np.mean(errors ** 2))))
+    spread = noise * math.sqrt(1 / len(x) + (value - x.mean()) ** 2
+                               / max(float(np.sum((x - x.mean()) ** 2)), 1e-300))
+    measured = math.sqrt(sum(e * e for _, _, e in targets)) / len(targets)
+    return value, math.hypot(spread, measured) / abs(slope), bracket
+
+
+def calibration_out_of_reach(name, low, high, means, targets):
+    """Say which bound the targets lie beyond, and what the range reached."""
+    values = sorted(means)
+    edge = values[0] if calibration_residual(means[values[0]], targets)[0] > 0 else values[-1]
+    reached = ", ".join(f"{mean:.1f}° at {rpm:g} rpm (target {target:g}°)"
+                        for (mean, _), (rpm, target, _) in zip(means[edge], targets))
+    above = edge == values[-1]
+    lever = (" Sliding friction is the limit here: round disks that only slide roll too "
+             "easily; a rolling resistance in the law is the lever (not yet in mill's "
+             "law)." if name == "mu" and above else "")
+    print(f"millRun: the targets lie {'above' if above else 'below'} what {name} in "
+          f"[{low:g}, {high:g}] reaches: at {name} = {edge:.4g} the angle is {reached}.{lever}",
+          file=sys.stderr)
+    return 3
+
+
+def write_calibration(folder, name, rows):
+    """calibration.csv: round, the candidate value, rpm, start, angle (°)."""
+    path = os.path.join(folder, "calibration.csv")
+    with open(path, "w") as f:
+        f.write(f"round,{name},rpm,start,angle\n")
+        for k, value, rpm, start, angle in rows:
+            f.write(f"{k},{value:.10g},{rpm:.10g},{start},{angle:.10g}\n")
+    return path
+
+
+def calibration_figure(folder, name, means, targets, fit, which):
+    """calibration.png: the angle against the candidates, a line per target
+    speed with the across-start errors, the target bands and the fit."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
+    values = sorted(means)
+    for t, (rpm, target, error) in enumerate(targets):
+        c = f"C{t}"
+        ax.errorbar(values, [means[v][t][0] for v in values],
+                    [means[v][t][1] for v in values], fmt="o-", color=c, label=f"{rpm:g} rpm")
+        ax.axhspan(target - error, target + error, color=c, alpha=0.15)
+    if fit is not None:
+        ax.axvline(fit[0], color="k", lw=1, label=f"fit {fit[0]:.3g} ± {fit[1]:.2g}")
+        ax.axvspan(fit[0] - fit[1], fit[0] + fit[1], color="k", alpha=0.08)
+    ax.set(xlabel=name, ylabel=f"dynamic angle of repose, {which} (°)")
+    ax.legend(fontsize=8)
+    fig.savefig(os.path.join(folder, "calibration.png"), dpi=100)
+    plt.close(fig)
 
 
 def sweep_rows(runs, repeats):

@@ -2,6 +2,7 @@
 in parallel, tabulated in sweep.csv, and --resume after an interruption."""
 
 import os
+import re
 
 import numpy as np
 import pytest
@@ -164,3 +165,62 @@ def test_a_sweep_over_the_law_runs_each_law_as_the_run_alone(tmp_path, capsys):
     # The laws made other runs: the friction and the restitution both matter.
     gn = [mill.read_meta(os.path.join(out, name))["param"][1] for name in LAW_NAMES]
     assert gn[0] == gn[2] > gn[1] == gn[3]
+
+
+# -- calibration -----------------------------------------------------------------
+
+CALIBRATION_SCENE = ["--mesh", os.path.join(os.path.dirname(MILL), "drum.msh"), "--grains", "80",
+                     "--radius", "4e-3", "5e-3", "--kn", "3e7", "--time", "0.6", "--frames", "12",
+                     "--no-stress", "--quiet"]
+
+
+def test_a_calibration_recovers_the_friction_that_made_its_targets(tmp_path, capsys):
+    """A target made by 3 starts at mu = 0.4 (seeds 10-12), its uncertainty
+    their standard error; the calibration runs other starts (seeds 0-1) over
+    mu in [0.05, 1] (0.4 is no candidate) and must find 0.4 within twice its
+    stated uncertainty, which counts the target's error and the candidates'
+    scatter about the fitted line (the runs are chaotic)."""
+    made = str(tmp_path / "made")
+    assert millRun.main(CALIBRATION_SCENE + ["--rpm", "30", "--mu", "0.4", "--repeats", "3",
+                                             "--seed", "10", "--out", made]) == 0
+    table = mill.read_sweep(made)
+    means = table["start"] == -1
+    target, error = (float(table[key][means][0]) for key in ("angle_surface_mean",
+                                                               "angle_surface_se"))
+    out = str(tmp_path / "fit")
+    capsys.readouterr()
+    assert millRun.main(CALIBRATION_SCENE + [
+        "--calibrate", "mu", "--target-angle", f"30:{target:.4f}:{error:.4f}", "--repeats", "2",
+        "--rounds", "3", "--out", out]) == 0
+    printed = capsys.readouterr().out
+    assert "round 1:" in printed and "round 2:" in printed
+    fit = re.search(r"mu = (\S+) ± (\S+)", printed)
+    value, stated = float(fit.group(1)), float(fit.group(2))
+    assert 0 < stated < 0.3 and abs(value - 0.4) <= 2 * stated, (value, stated)
+    lines = open(os.path.join(out, "calibration.csv")).read().splitlines()
+    assert lines[0] == "round,mu,rpm,start,angle" and len(lines) - 1 >= (4 + 3) * 2
+    assert os.path.getsize(os.path.join(out, "calibration.png")) > 1000
+    # Targets no friction in the range reaches: said, with the bound and the lever.
+    assert millRun.main(CALIBRATION_SCENE + ["--calibrate", "mu", "--target-angle", "30:60:1",
+                                             "--repeats", "1", "--rounds", "1",
+                                             "--candidates", "2", "--out",
+                                             str(tmp_path / "far")]) == 3
+    err = capsys.readouterr().err
+    assert "above what mu in [0.05, 1] reaches" in err and "rolling resistance" in err
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--target-angle", "30:95:1"], ["--target-angle 30:95:1", "(0, 90)"]),
+    (["--target-angle", "30:25:0"], ["--target-angle 30:25:0", "uncertainty"]),
+    (["--target-angle", "30:25"], ["RPM:DEG:ERR"]),
+    (["--target-angle", "30:25:1", "--calibrate-range", "0.5", "0.5"], ["0 <= LO < HI"]),
+    ([], ["at least one --target-angle"]),
+])
+def test_a_bad_calibration_is_refused_by_name_before_anything_runs(tmp_path, capsys, extra,
+                                                                  words):
+    out = tmp_path / "bad"
+    assert millRun.main(TINY + ["--calibrate", "mu", *extra, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    for word in words:
+        assert word in err, err
+    assert not out.exists()
