@@ -2104,6 +2104,11 @@ def calibrate(args):
                        + ("" if name == "mu" else " and LO > 0"))
     if args.candidates < 2 or args.rounds < 1:
         raise RunError("--candidates must be >= 2 and --rounds >= 1")
+    several = [f"--{option}" for option, given in args.values.items()
+               if len(given) > 1 and option not in SPEED_OPTIONS + (name,)]
+    if several:
+        raise RunError(f"--calibrate {name}: {', '.join(several)} take one value here (the "
+                       f"calibration sweeps {name} and the targets' speeds itself)")
     starts = args.repeats or 3
     os.makedirs(args.out, exist_ok=True)
     angle = ANGLE_KEYS[args.angle]
@@ -2165,7 +2170,7 @@ def calibration_round(args, k, name, values, targets, starts, angle, rows):
     for value in values:
         per_target = []
         for rpm, _, _ in targets:
-            at = (np.isclose(table[name], value, rtol=1e-9)
+            at = (np.isclose(table[name], value, rtol=1e-6)
                   & np.isclose(table["rpm"], rpm, rtol=1e-6))
             mean_row = np.flatnonzero(at & (table["start"] == -1))[0]
             per_target.append((float(table[f"{angle}_mean"][mean_row]),

@@ -215,6 +215,7 @@ def test_a_calibration_recovers_the_friction_that_made_its_targets(tmp_path, cap
     (["--target-angle", "30:25"], ["RPM:DEG:ERR"]),
     (["--target-angle", "30:25:1", "--calibrate-range", "0.5", "0.5"], ["0 <= LO < HI"]),
     ([], ["at least one --target-angle"]),
+    (["--target-angle", "30:25:1", "--fill", "0.05", "0.1"], ["--fill take one value"]),
 ])
 def test_a_bad_calibration_is_refused_by_name_before_anything_runs(tmp_path, capsys, extra,
                                                                   words):
