@@ -2807,6 +2807,9 @@ class ContactColumns:
                       if value is None and column.dtype.kind == "f"]
         self._table = np.array([columns[c] for c in self._rows], dtype=float).reshape(
             len(self._rows), len(columns[0]))
+        # The choices that vary (strings), one per scene: a take each.
+        self._choices = [c for c, value in enumerate(self.shared)
+                         if value is None and c not in self._rows]
 
     def at(self, grains):
         if not self.varies:
@@ -2815,9 +2818,8 @@ class ContactColumns:
         values = list(self.shared)
         for c, row in zip(self._rows, self._table.take(scene, axis=1)):
             values[c] = row
-        for c, value in enumerate(values):
-            if value is None:  # (strings: a choice, one per scene)
-                values[c] = self.columns[c].take(scene)
+        for c in self._choices:
+            values[c] = self.columns[c].take(scene)
         return values
 
 

@@ -2160,8 +2160,9 @@ def calibration_round(args, k, name, values, targets, starts, angle, rows):
                                        "repeats": starts, "rpm": targets[0][0],
                                        "froude": None, "omega": None, "calibrate": None,
                                        name: values[0], "quiet": True})
-    with open(os.path.join(args.out, f"round{k}.log"), "w") as log,             contextlib.redirect_stdout(log):
-        status = sweep(round_args, sweep_runs(round_args))
+    with open(os.path.join(args.out, f"round{k}.log"), "w") as log:
+        with contextlib.redirect_stdout(log):
+            status = sweep(round_args, sweep_runs(round_args))
     if status != 0:
         raise RunError(f"round {k}: the sweep in {out} did not finish (status {status}; "
                        f"see {out}/*/run.log)")
@@ -2186,8 +2187,12 @@ def calibration_residual(per_target, targets):
     """(mean over the targets of angle - target, its standard error from the
     across-start errors) of one candidate."""
     gaps = [mean - target for (mean, _), (_, target, _) in zip(per_target, targets)]
-    errors = [error for _, error in per_target]
-    return float(np.mean(gaps)), math.sqrt(sum(e * e for e in errors)) / len(errors)
+    return float(np.mean(gaps)), error_of_mean([error for _, error in per_target])
+
+
+def error_of_mean(errors):
+    """The standard error of the mean of independent terms of errors ``errors``."""
+    return math.sqrt(sum(e * e for e in errors)) / len(errors)
 
 
 def calibration_fit(residual, targets, bracket=None, limits=(-math.inf, math.inf)):
@@ -2219,7 +2224,7 @@ def calibration_fit(residual, targets, bracket=None, limits=(-math.inf, math.inf
     noise = max(scatter, float(np.sqrt(np.mean(errors ** 2))))
     spread = noise * math.sqrt(1 / len(x) + (value - x.mean()) ** 2
                                / max(float(np.sum((x - x.mean()) ** 2)), 1e-300))
-    measured = math.sqrt(sum(e * e for _, _, e in targets)) / len(targets)
+    measured = error_of_mean([error for _, _, error in targets])
     return value, math.hypot(spread, measured) / abs(slope), bracket
 
 
