@@ -215,7 +215,7 @@ GRAIN, WALL = 0, 1
 
 
 Contacts = collections.namedtuple("Contacts", "kind i j dn displacement normal force rolling "
-                                               "couple", defaults=(None, None))
+                                               "couple event", defaults=(None, None, None))
 Contacts.__doc__ = """A set of contacts as arrays, one row per contact, with the fields of
 the brief's record: ``kind`` (q,) GRAIN or WALL, ``i`` (q,) grain, ``j`` (q,)
 grain or segment, ``dn`` (q,) signed gap (m), ``displacement`` (q,)
@@ -223,7 +223,10 @@ tangential displacement (m, the record's ``dt``), ``normal`` (q, 2),
 ``force`` (q, 2) on grain i (N/m); with rolling resistance (a law whose
 ``rolling_friction`` > 0) also ``rolling`` (q,) the rolling spring's
 displacement (m, history like ``displacement``) and ``couple`` (q,) its
-couple on grain i (N m/m; minus it on j or the wall), None without.
+couple on grain i (N m/m; minus it on j or the wall), None without; with
+collision events recorded (``Simulation(collisions=True)``) ``event`` (q, 10)
+each contact's event so far (``EVENT_FIELDS``, history like
+``displacement``), None without.
 
 The one contact-array type: ``detect_contacts`` builds its records from it,
 records are read back into it, ``Simulation.contact`` is one, and stress,
@@ -2026,6 +2029,8 @@ class NeighbourList:
     displacement : (p + pw,) tangential displacements, m.
     rolling, rolling_radius : (p + pw,) rolling displacements (m) and rolling
         radii R_r (m, ``rolling_radii``) with rolling resistance, else None.
+    event : (p + pw, 10) the open collision events (``CollisionRecorder``;
+        zero rows elsewhere) where they are recorded, else None.
     moved : an upper bound of the largest grain displacement since the
         build, m (``moved_by``).
     previous_wall : the rows of the wall contacts at the last step.
@@ -2053,6 +2058,7 @@ class NeighbourList:
                 self.rolling = _carried_displacement(history, self.kind, self.a, self.b,
                                                      n, len(boundary.ends), "rolling")
         self.rolling_radius = rolling_radii(r, self.a, self.b, p) if rolling else None
+        self.event = None  # (the CollisionRecorder's, where events are recorded)
         self.x_built = x.copy()
         self.step_built = step
         self.moved = 0.0
@@ -2091,28 +2097,276 @@ class NeighbourList:
             self.rolling.put(rows, rolling)
 
     def carry_wall_history(self, old, vertex, wall, g, k, normal, displacement, first,
-                           rolling=None):
+                           rolling=None, event=None):
         """Wall contacts (g, k, normal) that start at this step take the
         tangential (and ``rolling``) displacement of the same grain's contact
         that ended on a neighbouring segment (``carry_along_wall``), compared
         with the previous step's contacts ``old``; ``displacement[first:]``
-        (and ``rolling[first:]``) is updated.  ``wall``: the touching
-        candidates' rows; ``vertex``: the boundary's."""
+        (and ``rolling[first:]``, and the rows of ``event``, the collision
+        events: the event goes on) is updated.  ``wall``: the touching
+        candidates' rows; ``vertex``: the boundary's.  Returns the indices
+        into ``old`` of the contacts that moved on."""
         previous, self.previous_wall = self.previous_wall, wall
         if previous is not None and previous.tobytes() == wall.tobytes():
-            return  # the same candidates touch the walls as at the last step (bytes: fast)
+            return _NONE  # the same candidates touch the walls as at the last step (bytes: fast)
         old_first = _first_wall(old)
         old_normal = old.normal[old_first:]
         old_history = old.displacement[old_first:]
-        if rolling is not None:  # both springs carried by one search, as columns
-            old_history = np.stack([old_history, old.rolling[old_first:]], axis=1)
+        columns = [old_history] + ([] if rolling is None else [old.rolling[old_first:]])
+        if event is not None:  # (and which contact each one is, to end it)
+            columns += [np.arange(old_first, len(old.kind), dtype=float)] + list(
+                old.event[old_first:].T)
+        if len(columns) > 1:  # every column carried by one search
+            old_history = np.stack(columns, axis=1)
         rows, carried = carry_along_wall(g, k, normal, old.i[old_first:], old.j[old_first:],
                                          old_history, lambda ended: _take(old_normal, ended),
                                          vertex)
-        if rolling is None:
+        if len(columns) == 1:
             displacement[first + rows] = carried
-        elif len(rows):
-            displacement[first + rows], rolling[first + rows] = carried[:, 0], carried[:, 1]
+            return _NONE
+        if not len(rows):
+            return _NONE
+        displacement[first + rows] = carried[:, 0]
+        if rolling is not None:
+            rolling[first + rows] = carried[:, 1]
+        if event is None:
+            return _NONE
+        c = 1 + (rolling is not None)
+        event[first + rows] = carried[:, c + 1:]
+        return carried[:, c].astype(np.intp)
+
+
+# -- collision events (``Simulation(collisions=True)``) ---------------------
+#
+# A contact's event runs from its first step in contact to its first step out
+# of it: the lifetime of its tangential history (carried as that is, through
+# neighbour-list builds, along a smooth wall and into a resumed run).  Each
+# open event is a row of EVENT_FIELDS, summed step by step over the step's
+# relative displacement u dt (u at the half step, the velocities that moved
+# the grains) times the mean of the force at the two ends of the step, the
+# trapezoidal rule: the work of a force sampled once per step, dt f_new u,
+# would miss the spring's energy by O(dt / t_c) per impact (a few per cent),
+# the trapezoid by O((dt / t_c)^2), as velocity Verlet's own energy error.
+
+EVENT_FIELDS = {
+    # field: (unit, meaning); the columns of ``Contacts.event``
+    "duration": ("s", "time in contact, the sum of its steps"),
+    "impact_energy": ("J/m", "1/2 m* u_n^2 at the first step in contact (m* = m_i m_j / "
+                             "(m_i + m_j) for two grains, m_i against a wall)"),
+    "normal_energy": ("J/m", "-sum fn u_n dt: the normal force's work on the normal motion, "
+                             "what the dashpot took once the contact has ended"),
+    "tangential_energy": ("J/m", "-sum ft u_t dt: the tangential force's work on the slip, "
+                                 "the spring's energy at the end (lost with it) included"),
+    "rolling_energy": ("J/m", "-sum fr u_r dt: the rolling resistance's (0 without it)"),
+    "normal_impulse": ("N s/m", "sum fn dt"),
+    "archard": ("J/m", "Archard's sum fn |u_t| dt (a wall's worn volume is k_w times it "
+                       "over its hardness)"),
+    # The forces at the event's last step, the trapezoidal rule's next terms.
+    "fn": ("N/m", "the normal force at the last step"),
+    "ft": ("N/m", "the tangential force at the last step"),
+    "fr": ("N/m", "the rolling force at the last step (0 without rolling resistance)"),
+}
+(_DURATION, _IMPACT, _NORMAL, _TANGENTIAL, _ROLLING, _IMPULSE, _ARCHARD, _FN, _FT,
+ _FR) = range(len(EVENT_FIELDS))
+_SUMS = _FN  # the columns before it are sums over the event's steps
+# The energies of an event that the contact took from the grains' motion.
+DISSIPATION_FIELDS = ("normal_energy", "tangential_energy", "rolling_energy")
+# Per boundary segment (``CollisionRecorder.wear``), summed over its wall contacts' steps.
+WEAR_FIELDS = {
+    "impacts": ("-", "wall events that began on the segment"),
+    "normal_energy": ("J/m", "-sum fn u_n dt of its contacts"),
+    "shear_work": ("J/m", "-sum ft u_t dt of its contacts: the friction's work on the wall"),
+    "archard": ("J/m", "sum fn |u_t| dt of its contacts (Archard's wear law)"),
+}
+
+
+class CollisionRecorder:
+    """The collision events of a ``Simulation`` (``collisions=True``): the
+    open ones as rows of ``EVENT_FIELDS`` carried with the contacts' history
+    (``NeighbourList.event``, ``Contacts.event``), the closed ones kept until
+    ``take`` hands a scene's over, with the boundary's wear per segment
+    (``WEAR_FIELDS``) and the contacts' work per scene since then.
+
+    Every quantity is a sum over one contact's steps in step order, or over
+    one scene's contacts in the order the scene alone has them, so a scene
+    records to the bit what it records alone (in an ensemble, after a
+    resume).
+
+    Attributes
+    ----------
+    rows : (p,) for each contact of the last step (``Simulation.contact``),
+        its row among the neighbour list's candidates (-1: not a candidate).
+    open : (p,) bool, whether that contact's event is in progress (a start
+        state's contacts without a carried event are not).
+    closed : the closed events since the last ``take``: a list of (kind, i,
+        j, event) chunks, in step order.
+    wear : (nseg, 4) ``WEAR_FIELDS`` since the last take.  work : (K,) J/m,
+        -sum (fn u_n + ft u_t + fr u_r) dt over every contact since then:
+        the contacts' share of the energy balance, which the closed events
+        and the open ones add up to (``collision_ledger``).
+    """
+
+    def __init__(self, mass, scenes, nseg):
+        self.mass, self.scenes = mass, scenes
+        self.rows, self.open = np.zeros(0, dtype=np.intp), np.zeros(0, dtype=bool)
+        self.closed = []
+        self.wear = np.zeros((nseg, len(WEAR_FIELDS)))
+        self.work = np.zeros(scenes.count)
+
+    def link(self, nl, history, n, nseg):
+        """Give a new neighbour list ``nl`` the open events of ``history``
+        (``Contacts`` with ``event``, or None), and note each history
+        contact's candidate row (``rows``: a rebuild's history is the last
+        step's contacts)."""
+        nl.event = np.zeros((len(nl.a), len(EVENT_FIELDS)))
+        if history is None or history.event is None or len(history.kind) == 0:
+            self.rows = np.full(0 if history is None else len(history.kind), -1, dtype=np.intp)
+            return
+        self.rows = _positions(_contact_keys(nl.kind, nl.a, nl.b, n, nseg),
+                               _contact_keys(history.kind, history.i, history.j, n, nseg))
+        found = self.rows >= 0
+        nl.event[self.rows[found]] = history.event[found]
+
+    def start(self, rows, event):
+        """The start state's contacts are the candidates ``rows`` with
+        carried ``event`` (q, 10): those with a duration are open."""
+        self.rows, self.open = rows, event[:, _DURATION] > 0
+
+    def record(self, nl, before, rows, ng, a, b, fn, u_n, ft, u_t, time_step, event,
+               moved_on, rolling=None):
+        """One step of the contacts ``rows`` (the ``ng`` grain pairs first,
+        grains ``a``, partners ``b``) with their forces and relative
+        velocities: their events (q, 10) on from ``event`` (what they carried
+        in; zero rows begin here), the events of ``before`` (the last step's
+        ``Contacts``) that ended closed, except ``moved_on`` (indices into
+        ``before`` whose wall contact moved on to the next segment), the
+        wear and the work counted.  ``rolling``: (fr, u_r) with rolling
+        resistance.  Returns the events, which ``nl.event`` keeps."""
+        q = len(rows)
+        new = event[:, _DURATION] == 0
+        last = event[:, _FN:].T  # (the forces of the last step; 0 for a new contact)
+        half_step = 0.5 * time_step
+        increment = np.zeros((_SUMS, q))
+        increment[_DURATION] = time_step
+        np.multiply((fn + last[0]) * u_n, -half_step, out=increment[_NORMAL])
+        np.multiply((ft + last[1]) * u_t, -half_step, out=increment[_TANGENTIAL])
+        if rolling is not None:
+            np.multiply((rolling[0] + last[2]) * rolling[1], -half_step,
+                        out=increment[_ROLLING])
+        np.multiply(fn + last[0], half_step, out=increment[_IMPULSE])
+        np.multiply(increment[_IMPULSE], np.abs(u_t), out=increment[_ARCHARD])
+        started = _indices(new)
+        if len(started):
+            increment[_IMPACT, started] = 0.5 * _impact_mass(
+                self.mass, a.take(started), b.take(started), started < ng) * u_n.take(
+                    started) ** 2
+        event = np.concatenate([event[:, :_SUMS] + increment.T,
+                                np.stack([fn, ft, 0.0 * fn if rolling is None else rolling[0]],
+                                         axis=1)], axis=1)
+        # The contacts' work this step, each scene's own sum in its own order.
+        work = increment[_NORMAL] + increment[_TANGENTIAL] + increment[_ROLLING]
+        self.work += (self.scenes.sum_by_scene(work[:ng], a[:ng])
+                      + self.scenes.sum_by_scene(work[ng:], a[ng:]))
+        segment = b[ng:]
+        if len(segment):
+            nseg = len(self.wear)
+            for column, weights in enumerate((new[ng:].astype(float), increment[_NORMAL, ng:],
+                                              increment[_TANGENTIAL, ng:],
+                                              increment[_ARCHARD, ng:])):
+                self.wear[:, column] += np.bincount(segment, weights, nseg)
+        # The last step's events that do not go on: closed.
+        touching = np.zeros(len(nl.a) + 1, dtype=bool)  # (the last: rows of -1)
+        touching.put(rows, True)
+        ended = self.open & ~touching.take(self.rows)
+        if len(moved_on):
+            ended[moved_on] = False
+            left = self.rows.take(moved_on)
+            nl.event[left[left >= 0]] = 0.0
+        if ended.any():
+            self.closed.append((before.kind[ended], before.i[ended], before.j[ended],
+                                before.event[ended]))
+            gone = self.rows[ended]
+            nl.event[gone[gone >= 0]] = 0.0
+        nl.event[rows] = event
+        self.rows, self.open = rows, np.ones(q, dtype=bool)
+        return event
+
+    def take(self, s, contact):
+        """Scene s's record since the last take (its closed events
+        renumbered as the scene alone, its segments' wear, its contacts'
+        work), which the recorder then forgets: a ``CollisionRecord``.
+        ``contact``: the scene's current ``Contacts`` (its open events)."""
+        record, self.closed = self.part(s, self.state(), contact)
+        self.wear[self.scenes.segments(s)] = 0.0
+        self.work[s] = 0.0
+        return record
+
+    def state(self):
+        """What the scenes go on from (an ``Ensemble``'s snapshot): the closed
+        chunks so far, the wear and the work, copied."""
+        return list(self.closed), self.wear.copy(), self.work.copy()
+
+    def part(self, s, state, contact=None):
+        """Scene s's ``CollisionRecord`` in ``state`` (``state()``), numbered as
+        the scene alone, and the other scenes' closed events (one chunk)."""
+        closed, wear, work = state
+        if closed:
+            kind, i, j, event = (np.concatenate(column) for column in zip(*closed))
+        else:
+            kind = i = j = np.zeros(0, dtype=np.intp)
+            event = np.zeros((0, len(EVENT_FIELDS)))
+        grains = self.scenes.grains(s)
+        mine = (i >= grains.start) & (i < grains.stop)
+        others = ~mine
+        rest = [(kind[others], i[others], j[others], event[others])] if others.any() else []
+        i, j = self.scenes._renumbered(s, kind[mine], i[mine], j[mine], back=True)
+        return CollisionRecord(kind[mine], i, j, event[mine],
+                               wear[self.scenes.segments(s)].copy(), float(work[s]),
+                               contact), rest
+
+    def carry(self, s, record):
+        """Go on with scene s's ``CollisionRecord`` (``part``: what it had
+        recorded and not handed over, in the Simulation it continues)."""
+        i, j = self.scenes._renumbered(s, record.kind, record.i, record.j)
+        if len(record.kind):
+            self.closed.append((record.kind, i, j, record.event))
+        self.wear[self.scenes.segments(s)] += record.wear
+        self.work[s] += record.work
+
+
+CollisionRecord = collections.namedtuple("CollisionRecord", "kind i j event wear work open")
+CollisionRecord.__doc__ = """A scene's collisions over a frame interval
+(``CollisionRecorder.take``): the events closed in it, ``kind``, ``i``, ``j``
+(q,) and ``event`` (q, 10) ``EVENT_FIELDS``, each segment's ``wear`` (nseg, 4)
+``WEAR_FIELDS``, the contacts' ``work`` (J/m, -sum of (fn u_n + ft u_t +
+fr u_r) dt) and ``open``, the scene's ``Contacts`` at its end (their
+``event``: the events still open)."""
+
+
+def _impact_mass(mass, a, b, pair):
+    """m* (kg/m) of contacts of grains ``a`` with partners ``b``: m_a m_b /
+    (m_a + m_b) where ``pair`` (two grains), m_a against a wall."""
+    m = mass.take(a)
+    if pair.any():
+        partner = mass.take(np.where(pair, b, a))
+        m = np.where(pair, m * partner / (m + partner), m)
+    return m
+
+
+def _positions(keys, wanted):
+    """The index in ``keys`` (unique) of each of ``wanted``, -1 where absent."""
+    out = np.full(len(wanted), -1, dtype=np.intp)
+    if len(keys) == 0 or len(wanted) == 0:
+        return out
+    order = np.argsort(keys, kind="stable")
+    sk = keys.take(order)
+    pos = np.minimum(sk.searchsorted(wanted), len(sk) - 1)
+    found = sk.take(pos) == wanted
+    out[found] = order.take(pos[found])
+    return out
+
+
+_NONE = np.zeros(0, dtype=np.intp)  # no rows
 
 
 # sqrt(2) max(|v_x|, |v_y|) bounds a grain's speed, with a margin for round-off.
@@ -2462,6 +2716,10 @@ class Simulation:
     species : (n,) each grain's kind, 0 or 1 (default all 0), read only by
         the mixing observables (``observables``): a grain's radius and
         density are what the dynamics know of it.
+    collisions : record the collision events (``CollisionRecorder``: what
+        each contact dissipated, the walls' wear; ``take_collisions``), a
+        bool or (K,) one per scene.  Off by default; recording changes no
+        trajectory.
 
     Attributes
     ----------
@@ -2487,7 +2745,8 @@ class Simulation:
     def __init__(self, x, v, w, r, rho, segments, param, dt, gravity=(0.0, -9.81),
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25, step=0,
-                 dissipated_energy=0.0, slip_reset="brief", scenes=None, species=None):
+                 dissipated_energy=0.0, slip_reset="brief", scenes=None, species=None,
+                 collisions=False):
         x, r = _check_grains(x, r)
         n = len(r)
         ends = _segment_ends(segments)
@@ -2540,6 +2799,11 @@ class Simulation:
         self._rolling = _some(self.law.rolling_friction)
         self._segment_spin = self.omega_wall.take(scenes.of_segment) if self._rolling else None
         self._wall_spin = _shared_value(self.omega_wall)  # (a float when the scenes share it)
+        # The collision events, where any scene records them.
+        self.collisions = np.broadcast_to(np.asarray(collisions, dtype=bool),
+                                          (scenes.count,)).copy()
+        self._collisions = (CollisionRecorder(self.mass, scenes, len(self.boundary.ends))
+                            if self.collisions.any() else None)
         self._build_neighbours(history)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
@@ -2564,7 +2828,7 @@ class Simulation:
                    rotate_boundary=bool(scene["rotate_boundary"]), time=state.time,
                    step=state.step, history=state.history, forces=state.forces,
                    dissipated_energy=state.dissipated_energy, species=species_of(scene)[0],
-                   **options)
+                   collisions=bool(_law_choice(scene, "collisions")), **options)
 
     # The grains' velocities and spins, as views of the tables the step
     # works on.  A copy (copy.deepcopy, pickle) links its own.
@@ -2690,6 +2954,9 @@ class Simulation:
                                      self.steps - self.neighbours.step_built)
         self.neighbours = NeighbourList(self.x, self.r, self.boundary, self.skin, self.scenes,
                                         history, self.steps, self._rolling)
+        if self._collisions is not None:
+            self._collisions.link(self.neighbours, history, len(self.r),
+                                  len(self.boundary.ends))
         self.rebuilds += 1
 
     def history(self):
@@ -2709,12 +2976,16 @@ class Simulation:
                                                  nl.radius_sum, nl.corners)
         a, b, partner = nl.a.take(rows), nl.b.take(rows), nl.partner.take(rows)
         displacement = nl.displacement.take(rows)
-        rolling = couple = None
+        rolling = couple = event = None
+        moved_on = _NONE
         if self._rolling:
             rolling = nl.rolling.take(rows)
+        if self._collisions is not None:
+            event = nl.event.take(rows, axis=0)
         if commit:
-            nl.carry_wall_history(self.contact, self.boundary.vertex, rows[ng:], a[ng:], b[ng:],
-                                  normal[ng:], displacement, ng, rolling)
+            moved_on = nl.carry_wall_history(self.contact, self.boundary.vertex, rows[ng:],
+                                              a[ng:], b[ng:], normal[ng:], displacement, ng,
+                                              rolling, event)
         *law, time_step = self._law_at.at(a)
         law = ContactLaw._make(law)
         u_n, u_t, arm_a, arm_b, velocity_b, *spins = _relative_velocity(
@@ -2723,12 +2994,18 @@ class Simulation:
         fn, ft, advanced = hertz_kelvin_voigt_coulomb(-dn, displacement, u_n, u_t, law,
                                                       time_step)
         wrench, torque_j = contact_wrenches(normal, fn, ft, arm_a, arm_b, ng)
-        rolling_balance = None
+        rolling_balance = rolling_work = None
         if self._rolling:
-            couple, rolling, rolling_balance = self._rolling_couples(
+            couple, rolling, rolling_balance, rolling_work = self._rolling_couples(
                 rows, a, b, ng, spins, fn, law, time_step, rolling, commit)
             wrench[2] += couple
             torque_j -= couple[:ng]
+        if event is not None:
+            if commit:
+                event = self._collisions.record(nl, self.contact, rows, ng, a, b, fn, u_n, ft,
+                                                u_t, time_step, event, moved_on, rolling_work)
+            else:
+                self._collisions.start(rows, event)
         if commit:
             # The energy check tells from this balance whether the law or the
             # step created energy (``check_energy``).
@@ -2741,7 +3018,7 @@ class Simulation:
             nl.keep_displacements(rows, displacement, rolling)
         force = wrench[:2].T
         contact = Contacts(nl.kind.take(rows), a, b, dn, displacement, normal, force, rolling,
-                           couple)
+                           couple, event)
         axes = None
         if self.boundary.inside_side is not None and ng < len(rows):
             walls = rows[ng:] - nl.grain_pairs  # the candidates' axes, at the wall contacts
@@ -2761,16 +3038,17 @@ class Simulation:
         couple on grain a (q,), N m/m, its rolling displacement after the step
         (``rolling`` itself unless ``commit``) and its energy balance over the
         step as ``reduce_by_scene`` takes it, a function of ``dot``
-        (``tangential_energy_balance``; None unless ``commit``)."""
+        (``tangential_energy_balance``; None unless ``commit``), and (fr,
+        u_r), what the collision events read (None unless ``commit``)."""
         radius = self.neighbours.rolling_radius.take(rows)
         wall_spin = self._wall_spin if self._wall_spin is not None else (
             self._segment_spin.take(b[ng:]))
         u_r = rolling_velocity(*spins, radius, wall_spin, ng)
         fr, advanced = rolling_resistance(rolling, u_r, fn, law, time_step)
         if not commit:
-            return radius * fr, rolling, None
+            return radius * fr, rolling, None, None
         return radius * fr, advanced, lambda dot: tangential_energy_balance(
-            fr, u_r, time_step, law.kt, rolling, advanced, dot)
+            fr, u_r, time_step, law.kt, rolling, advanced, dot), (fr, u_r)
 
     # -- views -------------------------------------------------------------
     def view(self, s=None, rebuilds=None):
@@ -2791,6 +3069,18 @@ class Simulation:
         ``EnergyLedger`` of the run it continues)."""
         (self.energy0[s], self.wall_work[s], self._wall_power[s],
          self.law_energy[s]) = ledger
+
+    def take_collisions(self, s=None):
+        """Scene s's collisions since the last take (None: the one scene), a
+        ``CollisionRecord`` numbered as the scene alone; its closed events,
+        wear and work are then forgotten (millRun takes them at every frame,
+        so that each frame holds its interval's)."""
+        if s is None:
+            s = self.scenes.single("sim.take_collisions()")
+        if self._collisions is None or not self.collisions[s]:
+            raise ValueError("take_collisions: this scene does not record its collision "
+                             "events; make it with collisions=True")
+        return self._collisions.take(s, self.view(s).contact)
 
     def contacts(self):
         """The current contacts as the brief's list records."""
@@ -2937,12 +3227,17 @@ class SceneIndex:
         arrays from each scene's (``Contacts``, or None for a scene without),
         numbered as each scene alone; None when no scene has one."""
         parts = [(h.kind, *self._renumbered(s, h.kind, h.i, h.j), h.displacement,
-                  np.zeros(len(h.kind)) if h.rolling is None else h.rolling)
+                  np.zeros(len(h.kind)) if h.rolling is None else h.rolling,
+                  np.zeros((len(h.kind), len(EVENT_FIELDS))) if h.event is None else h.event)
                  for s, h in enumerate(histories) if h is not None]
         if not parts:
             return None
         rolling = any(h.rolling is not None for h in histories if h is not None)
-        return tuple(np.concatenate(column) for column in zip(*parts))[:5 if rolling else 4]
+        columns = [np.concatenate(column) for column in zip(*parts)]
+        if not any(h.event is not None for h in histories if h is not None):
+            return tuple(columns[:5 if rolling else 4])
+        return Contacts(*columns[:3], None, columns[3], None, None,
+                        columns[4] if rolling else None, None, columns[5])
 
     def scene_contacts(self, s, contact):
         """The contacts (``Contacts``) of scene s among ``contact`` (in block
@@ -2955,10 +3250,10 @@ class SceneIndex:
         rows = np.r_[grain_rows, wall_rows]
         kind = c.kind.take(rows)
         i, j = self._renumbered(s, kind, c.i.take(rows), c.j.take(rows), back=True)
-        return Contacts(kind, i, j, c.dn.take(rows), c.displacement.take(rows),
-                        _take(c.normal, rows), _take(c.force, rows),
-                        *(None if column is None else column.take(rows)
-                          for column in (c.rolling, c.couple)))
+        return Contacts(kind, i, j, None if c.dn is None else c.dn.take(rows),
+                        c.displacement.take(rows), _take(c.normal, rows), _take(c.force, rows),
+                        *(None if column is None else column.take(rows, axis=0)
+                          for column in (c.rolling, c.couple, c.event)))
 
     def _renumbered(self, s, kind, i, j, back=False):
         """Contact indices (kind, i, j) of scene s moved from its own numbers
@@ -3032,6 +3327,8 @@ class SceneView(StateMeasures):
         if self.contact.rolling is not None and not self.law.rolling_friction:
             # (the zero rolling springs of a scene without, beside scenes with)
             self.contact = self.contact._replace(rolling=None, couple=None)
+        if self.contact.event is not None and not sim.collisions[s]:
+            self.contact = self.contact._replace(event=None)  # (a scene that does not record)
         self.ends = sim.ends[segments].copy()
         self.gravity = sim.gravity[s].copy()
         self.omega_wall = float(sim.omega_wall[s])
@@ -3114,18 +3411,19 @@ class Ensemble:
         self._build(keys, scenes, states, [None] * len(keys))
 
     @classmethod
-    def _continued(cls, keys, scenes, states, ledgers, brief_api, options):
+    def _continued(cls, keys, scenes, states, ledgers, brief_api, options, collisions=None):
         """The ensemble of scenes that go on from ``states`` (``_build``)."""
         ensemble = cls.__new__(cls)
         ensemble.brief_api, ensemble._options = brief_api, options
         ensemble._rebuilds_before, ensemble.sim = 0, None
-        ensemble._build(keys, scenes, states, ledgers)
+        ensemble._build(keys, scenes, states, ledgers, collisions)
         return ensemble
 
-    def _build(self, keys, scenes, states, ledgers):
+    def _build(self, keys, scenes, states, ledgers, collisions=None):
         """Make the Simulation of ``scenes`` in ``states``; ``ledgers``: per
         scene None (a start: its energy from the state) or the
-        ``EnergyLedger`` of the run it continues."""
+        ``EnergyLedger`` of the run it continues; ``collisions``: per scene
+        None or the ``CollisionRecord`` it had not handed over."""
         self.keys, self._scene_of_key = list(keys), dict(zip(keys, scenes))
         index = SceneIndex([len(s.radius) for s in scenes], [len(s.segments) for s in scenes])
         history = index.joined_history([
@@ -3147,7 +3445,7 @@ class Ensemble:
             dissipated_energy=[0.0 if ledger is not None else state.dissipated_energy
                                for state, ledger in zip(states, ledgers)],
             scenes=index, species=np.concatenate([s.species for s in scenes]),
-            **self._options)
+            collisions=[bool(s.collisions) for s in scenes], **self._options)
         for s, state in enumerate(states):
             if state.forces is not None:  # (a resumed scene: the forces of its frame)
                 grains = index.grains(s)
@@ -3157,6 +3455,8 @@ class Ensemble:
                                                   np.reshape(state.forces[1], -1), (n,))
             if ledgers[s] is not None:
                 sim.carry_ledger(s, ledgers[s])
+            if collisions is not None and collisions[s] is not None:
+                sim._collisions.carry(s, collisions[s])
         if self.sim is not None:
             self._rebuilds_before += self.sim.rebuilds
         self.sim = sim
@@ -3171,6 +3471,11 @@ class Ensemble:
     def view(self, key):
         """Scene ``key`` as it is now: a ``SceneView``."""
         return self.sim.view(self.keys.index(key), self.rebuilds)
+
+    def take_collisions(self, key):
+        """Scene ``key``'s ``CollisionRecord`` since its last take
+        (``Simulation.take_collisions``)."""
+        return self.sim.take_collisions(self.keys.index(key))
 
     def step(self, nsteps):
         """Advance every scene ``nsteps`` steps.  A scene that goes unstable
@@ -3207,40 +3512,47 @@ class Ensemble:
         return _EnsembleSnapshot(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.force.copy(),
                                  sim.torque.copy(), sim.contact,
                                  [sim.ledger(s) for s in range(len(self.keys))],
-                                 sim.time.copy(), sim.steps)
+                                 sim.time.copy(), sim.steps,
+                                 None if sim._collisions is None else sim._collisions.state())
 
     def _parts(self, snapshot):
-        """The (key, Scene, State, EnergyLedger) of each scene of a snapshot,
-        each numbered as the scene alone."""
-        parts, index = [], self.sim.scenes
+        """The (key, Scene, State, EnergyLedger, CollisionRecord or None) of
+        each scene of a snapshot, each numbered as the scene alone."""
+        parts, sim = [], self.sim
+        index = sim.scenes
         for s, key in enumerate(self.keys):
             grains = index.grains(s)
             c = index.scene_contacts(s, snapshot.contact)
+            if c.event is not None and not sim.collisions[s]:
+                c = c._replace(event=None)
             state = State(snapshot.x[grains], snapshot.v[grains], snapshot.w[grains],
                           float(snapshot.time[s]), snapshot.steps,
                           c, (snapshot.force[grains], snapshot.torque[grains]))
-            parts.append((key, self._scene_of_key[key], state, snapshot.ledgers[s]))
+            record = (sim._collisions.part(s, snapshot.collisions)[0]
+                      if sim.collisions[s] else None)
+            parts.append((key, self._scene_of_key[key], state, snapshot.ledgers[s], record))
         return parts
 
     def _rebuild(self, parts, leaving):
         kept = [part for part in parts if part[0] not in leaving]
         if kept:
-            keys, scenes, states, ledgers = zip(*kept)
-            self._build(keys, scenes, states, ledgers)
+            keys, scenes, states, ledgers, collisions = zip(*kept)
+            self._build(keys, scenes, states, ledgers, collisions)
         else:  # (the last Simulation stays, for the time and the counts)
             self.keys, self._scene_of_key = [], {}
 
     def _alone(self, key, parts, target, err):
         """The error scene ``key`` raises stepped alone from ``parts`` to step
         ``target`` (a lone run's message), or ``err`` if it does not fail."""
-        _, scene, state, ledger = next(part for part in parts if part[0] == key)
-        alone = Ensemble._continued([key], [scene], [state], [ledger], False, self._options)
+        _, scene, state, ledger, record = next(part for part in parts if part[0] == key)
+        alone = Ensemble._continued([key], [scene], [state], [ledger], False, self._options,
+                                    [record])
         failed = alone.step(target - alone.steps)
         return failed.get(key, err)
 
 
 _EnsembleSnapshot = collections.namedtuple(
-    "_EnsembleSnapshot", "x v w force torque contact ledgers time steps")
+    "_EnsembleSnapshot", "x v w force torque contact ledgers time steps collisions")
 
 
 # ------------------------------------------------------------------ stress ---
@@ -3981,6 +4293,176 @@ def block_average(values, blocks=10):
     return float(means.mean()), float(means.std(ddof=1) / math.sqrt(nb))
 
 
+# Collisions (``CollisionRecorder``'s events, binned per frame interval).
+# Spectra of energies E (J/m, or J/kg for the specific impact energy) in
+# log-spaced bins, SPECTRUM_BINS_PER_DECADE to a decade from SPECTRUM_RANGE[0]
+# to SPECTRUM_RANGE[1]: counts (bins + 2,), the first the events below the
+# range (zero and negative energies among them: a contact that gave energy
+# back, as the brief's slip reset may), the last those above it.
+SPECTRUM_RANGE = (1e-12, 1e4)
+SPECTRUM_BINS_PER_DECADE = 5
+SPECTRUM_EDGES = 10.0 ** np.linspace(
+    math.log10(SPECTRUM_RANGE[0]), math.log10(SPECTRUM_RANGE[1]),
+    round(SPECTRUM_BINS_PER_DECADE * math.log10(SPECTRUM_RANGE[1] / SPECTRUM_RANGE[0])) + 1)
+# The spectra of a frame, for grain-grain (row 0) and grain-wall (row 1) events.
+SPECTRUM_QUANTITIES = {
+    "impact_energy": ("J/m", "1/2 m* u_n^2 at first touch"),
+    "normal_energy": ("J/m", "what the normal dashpot took over the event"),
+    "tangential_energy": ("J/m", "what the friction and its spring took"),
+    "specific_impact_energy": ("J/kg", "each grain's share of the impact energy over its "
+                                       "mass (grain_impact_energies): one count per grain"),
+}
+SIZE_CLASSES = 3  # size classes of each species, for the breakage rate (grain_classes)
+
+
+def spectrum_counts(values, edges=SPECTRUM_EDGES):
+    """Counts (len(edges) + 1,) of ``values`` in the bins of ``edges``: below
+    edges[0], then [edges[k-1], edges[k]), then from edges[-1] on."""
+    return np.bincount(np.searchsorted(edges, values, side="right"),
+                       minlength=len(edges) + 1)
+
+
+def grain_impact_energies(kind, i, j, impact_energy, mass):
+    """Each grain's share of its events' impact energies, per unit of its
+    mass: (grains (g,), J/kg (g,)).  A grain-grain event gives each of its two
+    grains half its energy (two grains of one law are equally stiff, and an
+    impact's energy is shared in inverse proportion to the partners'
+    stiffnesses: Tavares and King 1998), a grain-wall event all of it to the
+    grain (a wall does not deform)."""
+    pair = kind == GRAIN
+    grains = np.concatenate([i, j[pair]])
+    energy = np.concatenate([np.where(pair, 0.5, 1.0) * impact_energy,
+                             0.5 * impact_energy[pair]])
+    return grains, energy / mass.take(grains)
+
+
+def grain_classes(r, species):
+    """Each grain's class for the breakage rate, (n,): species *
+    SIZE_CLASSES + its size class, the radii's range [min, max] cut in
+    SIZE_CLASSES equal parts (one class where all radii are equal)."""
+    r = np.asarray(r, dtype=float)
+    if len(r) == 0:
+        return np.zeros(0, dtype=np.intp)
+    low, high = float(r.min()), float(r.max())
+    size = (np.zeros(len(r), dtype=np.intp) if high <= low else
+            np.minimum(((r - low) / (high - low) * SIZE_CLASSES).astype(np.intp),
+                       SIZE_CLASSES - 1))
+    return np.asarray(species, dtype=np.intp) * SIZE_CLASSES + size
+
+
+def collision_frame(record, mass, classes):
+    """The frame arrays (COLLISION_FRAME_KEYS) of a scene's ``CollisionRecord``
+    over a frame interval, its grains' masses (n,) and ``grain_classes``."""
+    kind, i, j, event = record.kind, record.i, record.j, record.event
+    spectrum = np.zeros((2, len(SPECTRUM_QUANTITIES), len(SPECTRUM_EDGES) + 1), dtype=np.int64)
+    sums = np.zeros((2, _SUMS))
+    for row, which in enumerate((kind == GRAIN, kind == WALL)):
+        e = event[which]
+        for q, column in enumerate((_IMPACT, _NORMAL, _TANGENTIAL)):
+            spectrum[row, q] = spectrum_counts(e[:, column])
+        grains, specific = grain_impact_energies(kind[which], i[which], j[which],
+                                                 e[:, _IMPACT], mass)
+        spectrum[row, 3] = spectrum_counts(specific)
+        sums[row] = e[:, :_SUMS].sum(axis=0)
+    grains, specific = grain_impact_energies(kind, i, j, event[:, _IMPACT], mass)
+    by_class = np.zeros((2 * SIZE_CLASSES, len(SPECTRUM_EDGES) + 1), dtype=np.int64)
+    bins = np.searchsorted(SPECTRUM_EDGES, specific, side="right")
+    np.add.at(by_class, (classes.take(grains), bins), 1)
+    return {"collision_spectrum": spectrum, "collision_sums": sums,
+            "collision_count": np.array([np.count_nonzero(kind == GRAIN),
+                                         np.count_nonzero(kind == WALL)]),
+            "class_impact_spectrum": by_class, "segment_wear": record.wear,
+            "contact_work": float(record.work)}
+
+
+def boundary_faces(ends):
+    """Each segment's face (nseg,): the segments joined end to end at corners
+    gentler than CORNER_MERGE_ANGLE (where a wall contact moves on from one
+    to the next) make one face, a drum's whole shell or a lifter's flank;
+    faces numbered from 0 in the order of their first segment."""
+    ends = np.asarray(ends, dtype=float)
+    vertex = _vertex_ids(ends)
+    parent = list(range(len(ends)))
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+    direction = ends[:, 1] - ends[:, 0]
+    length = np.maximum(np.hypot(direction[:, 0], direction[:, 1]), 1e-300)
+    direction = direction / length[:, None]
+    by_vertex = collections.defaultdict(list)
+    for k, ids in enumerate(vertex.tolist()):  # (setup, once per boundary)
+        for v in ids:
+            by_vertex[v].append(k)
+    for segments in by_vertex.values():
+        for a, b in itertools.combinations(segments, 2):
+            if abs(float(direction[a] @ direction[b])) > math.cos(CORNER_MERGE_ANGLE):
+                parent[root(a)] = root(b)
+    roots = [root(k) for k in range(len(ends))]
+    first = {}
+    return np.array([first.setdefault(r, len(first)) for r in roots], dtype=np.intp)
+
+
+def breakage_probability(energy, e50, sigma, emax=math.inf):
+    """The probability that a grain breaks under an impact of mass-specific
+    energy E (J/kg): the upper-truncated lognormal of Tavares and King (1998,
+    "Single-particle fracture under impact loading", Int. J. Miner. Process.
+    54, 1-28; Tavares 2007, Handbook of Powder Technology 12, ch. 1):
+
+        P(E) = 1/2 [1 + erf(ln(E* / E50*) / (sqrt(2) sigma))],
+        E* = E Emax / (Emax - E),  E50* = E50 Emax / (Emax - E50),
+
+    1 from Emax on, 0 for E <= 0; E50 the median (P(E50) = 1/2 whatever
+    Emax), sigma the spread of ln E*, Emax the truncation (inf: none).
+    ``energy`` an array or a float; E50, sigma > 0 and Emax > E50 (checked,
+    by name)."""
+    e50 = _check_setting("e50", e50, positive=True)
+    sigma = _check_setting("sigma", sigma, positive=True)
+    emax = float(emax)
+    if not (emax > e50):
+        raise ValueError(f"emax must be above e50 = {e50:g} J/kg (inf: no truncation), got "
+                         f"{emax:g}")
+    energy = np.asarray(energy, dtype=float)
+    if np.isnan(energy).any():
+        raise ValueError("breakage_probability: energy has NaN values")
+    below = np.minimum(energy, emax)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if math.isinf(emax):
+            ratio = below / e50
+        else:
+            ratio = (below * (emax - e50)) / (e50 * (emax - below))
+        z = np.log(ratio) / (math.sqrt(2.0) * sigma)
+    erf = np.vectorize(math.erf, otypes=[float])
+    p = 0.5 * (1.0 + erf(np.where(np.isfinite(z), z, np.sign(z) * 40.0)))
+    p = np.where(energy <= 0, 0.0, np.where(energy >= emax, 1.0, p))
+    return float(p) if p.ndim == 0 else p
+
+
+def breakage_rate(energy, grains, duration, e50, sigma, emax=math.inf, counts=None):
+    """Expected breakages per grain per second, 1/s: sum over the impacts of
+    P(E) (``breakage_probability``, E the mass-specific impact energies
+    (J/kg) each grain took: ``grain_impact_energies``) over ``grains`` grains
+    and ``duration`` seconds, each energy counted ``counts`` times (a
+    spectrum's bin centres and counts; default once)."""
+    grains = _check_count("grains", grains)
+    duration = _check_setting("duration", duration, positive=True)
+    if grains == 0:
+        raise ValueError("breakage_rate: grains must be at least 1, got 0")
+    p = breakage_probability(np.asarray(energy, dtype=float), e50, sigma, emax)
+    weight = np.ones_like(p) if counts is None else np.asarray(counts, dtype=float)
+    if np.shape(weight) != np.shape(p):
+        raise ValueError(f"breakage_rate: counts has shape {np.shape(weight)}, the energies "
+                         f"{np.shape(p)}")
+    return float(np.sum(weight * p)) / (grains * duration)
+
+
+def spectrum_centres(edges=SPECTRUM_EDGES):
+    """The bins' geometric centres (len(edges) - 1,), of the counts [1:-1]."""
+    return np.sqrt(edges[:-1] * edges[1:])
+
+
 # ----------------------------------------------------------- result format ---
 
 # The result folder of a run, format version 3: millRun.py writes it,
@@ -4092,6 +4574,14 @@ LAW_CHOICE_KEYS = {
 }
 LAW_CHOICE_DEFAULTS = {"slip_reset": "brief", "lever_arm": "overlap", "rolling_friction": 0.0}
 META_KEYS.update(LAW_CHOICE_KEYS)
+# What a run records beyond the frames' keys, added since version 3 began;
+# a folder written before records none of it.
+RECORDING_KEYS = {
+    "collisions": (bool, (), "whether the frames hold the collision events "
+                             "(COLLISION_FRAME_KEYS)"),
+}
+RECORDING_DEFAULTS = {"collisions": False}
+META_KEYS.update(RECORDING_KEYS)
 # The kinds of grain (format version 3): a folder written before reads as
 # one species (``_with_provenance``).
 SPECIES_KEYS = {
@@ -4136,6 +4626,31 @@ OPTIONAL_FRAME_KEYS = {
                                        "rolling resistance only (rolling_friction > 0), "
                                        "what --resume needs of it"),
 }
+# A run that records its collision events (meta's ``collisions``): each
+# frame its open events and, over the interval since the frame before (none
+# for frame 0 or a resumed run's first), the closed ones binned (spectra of
+# SPECTRUM_EDGES), their sums, the boundary's wear and the contacts' work.
+_SPECTRUM_BINS = len(SPECTRUM_EDGES) + 1
+COLLISION_FRAME_KEYS = {
+    "contact_event": (float, ("q", len(EVENT_FIELDS)), "each contact's collision event so "
+                                                       "far, EVENT_FIELDS: the open events"),
+    "collision_spectrum": (int, (2, len(SPECTRUM_QUANTITIES), _SPECTRUM_BINS),
+                           "events closed in the interval, grain-grain (0) and grain-wall "
+                           "(1), counted by SPECTRUM_QUANTITIES in the bins of SPECTRUM_EDGES "
+                           "(first: below, last: above)"),
+    "collision_sums": (float, (2, _SUMS), "sums of the closed events' EVENT_FIELDS (duration "
+                                          "to archard), grain-grain and grain-wall"),
+    "collision_count": (int, (2,), "events closed in the interval, grain-grain and "
+                                   "grain-wall"),
+    "class_impact_spectrum": (int, (2 * SIZE_CLASSES, _SPECTRUM_BINS),
+                              "specific impact energies (J/kg) of the interval's closed "
+                              "events by grain class (grain_classes), for breakage_rate"),
+    "segment_wear": (float, ("nseg", len(WEAR_FIELDS)), "each segment's WEAR_FIELDS over "
+                                                        "the interval"),
+    "contact_work": (float, (), "-sum (fn u_n + ft u_t + fr u_r) dt over the interval's "
+                                "contacts and steps, J/m (collision_ledger)"),
+}
+OPTIONAL_FRAME_KEYS.update(COLLISION_FRAME_KEYS)
 
 # Since version 2 every frame also holds observables(sim) of its state, each
 # described once, in OBSERVABLES (kinetic_energy and rotational_energy, above,
@@ -4313,11 +4828,15 @@ class State(collections.namedtuple(
     def from_frame(cls, frame):
         """The state of a frame (``read_frame``'s dict): what --resume needs to
         go on exactly as the run would have."""
+        history = (frame["contact_kind"], frame["contact_i"], frame["contact_j"],
+                   frame["contact_dt"]) + (
+                       (frame["contact_rolling"],) if "contact_rolling" in frame else ())
+        if "contact_event" in frame:  # (the open collision events, to go on with)
+            history = Contacts(*history[:3], None, history[3], None, None,
+                               rolling=history[4] if len(history) > 4 else None,
+                               event=frame["contact_event"])
         return cls(frame["x"], frame["v"], frame["w"], frame["time"], frame["step"],
-                   (frame["contact_kind"], frame["contact_i"], frame["contact_j"],
-                    frame["contact_dt"]) + (
-                       (frame["contact_rolling"],) if "contact_rolling" in frame else ()),
-                   (frame["force"], frame["torque"]), frame["dissipated_energy"])
+                   history, (frame["force"], frame["torque"]), frame["dissipated_energy"])
 
 # The dtype kinds a value of each type may be stored as.
 _DTYPE_KINDS = {int: "iu", float: "fiu", bool: "b", str: "U"}
@@ -4486,7 +5005,7 @@ def _with_provenance(meta):
     its spec the radii's range and the density."""
     for key in PROVENANCE_KEYS:
         meta.setdefault(key, UNRECORDED)
-    for key, value in LAW_CHOICE_DEFAULTS.items():
+    for key, value in {**LAW_CHOICE_DEFAULTS, **RECORDING_DEFAULTS}.items():
         meta.setdefault(key, value)
     meta.setdefault("layout", "mixed")
     if "radius" in meta and "density" in meta:
@@ -4495,11 +5014,11 @@ def _with_provenance(meta):
 
 
 def _law_choice(scene, key):
-    """A LAW_CHOICE_KEYS choice of a Scene or a meta dict (its default when
-    a dict lacks it)."""
+    """A LAW_CHOICE_KEYS (or RECORDING_KEYS) choice of a Scene or a meta
+    dict (its default when a dict lacks it)."""
     if isinstance(scene, Scene) or key in scene:
         return scene[key]
-    return LAW_CHOICE_DEFAULTS[key]
+    return {**LAW_CHOICE_DEFAULTS, **RECORDING_DEFAULTS}[key]
 
 
 def grain_densities(scene):
@@ -4804,12 +5323,14 @@ def _parses(kind, text):
 SUMMARY_BLOCKS = 10  # blocks of a summary's block averages
 
 
-def frame_arrays(state, scene, stress=True, observables=None):
+def frame_arrays(state, scene, stress=True, observables=None, collisions=None):
     """The arrays of a frame (FRAME_KEYS) of ``state``, a ``StateMeasures``
     with force, torque and ends (a ``Simulation``, or millRun's LAMMPS
     state) in ``scene`` (``Scene`` or meta dict); ``observables``: those of
     the state, when already computed (``state.observables()``); ``stress``
-    False writes a zero stress field."""
+    False writes a zero stress field; ``collisions``: the scene's
+    ``CollisionRecord`` of the interval (``take_collisions``), whose
+    COLLISION_FRAME_KEYS the frame then holds."""
     kind, a, b, dn, displacement, normal, force = state.contact[:7]
     out = dict(time=state.time, step=state.steps, x=state.x, v=state.v, w=state.w,
                segments=state.ends, n_contacts=len(kind), force=state.force,
@@ -4819,6 +5340,10 @@ def frame_arrays(state, scene, stress=True, observables=None):
                dissipated_energy=state.dissipated_energy(), max_overlap=state.max_overlap())
     if getattr(state.contact, "rolling", None) is not None:
         out["contact_rolling"] = state.contact.rolling
+    if collisions is not None:
+        out["contact_event"] = state.contact.event
+        out.update(collision_frame(collisions, state.mass, grain_classes(state.r,
+                                                                          state.species)))
     out.update(state.observables() if observables is None else observables)
     grid = scene["grid"]
     if stress and len(grid):
@@ -5029,8 +5554,11 @@ def _check_setting(name, value, low=None, positive=False):
 def _check_history(history, n, nseg):
     """A tangential history, ``Contacts`` or (kind, i, j, dt) of equal-length
     arrays naming existing grains and segments, as ``Contacts`` (without dn,
-    normal and force)."""
+    normal and force; with the collision events of a ``Contacts`` that has
+    them)."""
+    event = None
     if isinstance(history, Contacts):
+        event = history.event
         history = (history.kind, history.i, history.j, history.displacement) + (
             () if history.rolling is None else (history.rolling,))
     try:
@@ -5050,7 +5578,13 @@ def _check_history(history, n, nseg):
     for name, spring in zip(("dt", "dr"), springs):
         if not np.isfinite(spring).all():
             raise ValueError(f"history: {name} has non-finite values")
-    return Contacts(kind, a, b, None, springs[0], None, None, *springs[1:])
+    if event is not None:
+        event = np.asarray(event, dtype=float)
+        if event.shape != (len(kind), len(EVENT_FIELDS)) or not np.isfinite(event).all():
+            raise ValueError(f"history: event must be ({len(kind)}, {len(EVENT_FIELDS)}) "
+                             f"finite floats (EVENT_FIELDS), got shape {event.shape}")
+    return Contacts(kind, a, b, None, springs[0], None, None,
+                    rolling=springs[1] if len(springs) > 1 else None, event=event)
 
 
 def _check_points(name, value):

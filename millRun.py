@@ -227,6 +227,18 @@ def parse_args(argv=None):
                    help="drive the brief's plain list functions (detect_contacts, "
                         "solve_contacts) instead of the fast path (slow; for checking)")
     g.add_argument("--no-stress", action="store_true", help="do not compute the stress field")
+    g.add_argument("--collisions", action="store_true",
+                   help="record the collision events: each frame the interval's energy spectra "
+                        "(grain-grain and grain-wall), the boundary's wear per segment and the "
+                        "open events; the summary the spectra, the dissipation's shares, the "
+                        "energy ledger and the wear per face (mill.CollisionRecorder; costs "
+                        "about a third more per step, so off by default)")
+    g.add_argument("--breakage", type=float, nargs="+", default=None,
+                   metavar="E50 SIGMA [EMAX]",
+                   help="with --collisions, print the breakage rate per grain class for the "
+                        "upper-truncated lognormal breakage probability of Tavares: median "
+                        "specific impact energy E50 (J/kg), spread SIGMA, truncation EMAX "
+                        "(J/kg; default none) (mill.breakage_rate)")
     g.add_argument("--quiet", action="store_true", help="no progress line")
     g = p.add_argument_group("engine")
     g.add_argument("--engine", choices=("mill", "lammps"), default="mill",
@@ -309,6 +321,19 @@ def parse_args(argv=None):
         "mesh": parsed["mesh"] or os.path.join(HERE, DEFAULT_MESH)})
 
 
+def check_breakage(args):
+    """--breakage E50 SIGMA [EMAX]: with --collisions, E50 and SIGMA > 0, EMAX > E50."""
+    if not args.collisions:
+        raise RunError("--breakage reads the impact energies of the collision events: add "
+                       "--collisions")
+    if len(args.breakage) not in (2, 3):
+        raise RunError(f"--breakage takes E50 SIGMA [EMAX], got {len(args.breakage)} values")
+    try:
+        mill.breakage_probability(1.0, *args.breakage)
+    except ValueError as err:
+        raise RunError(f"--breakage: {err}") from None
+
+
 def parse_species(text, k):
     """Species ``k``'s SPEC of --species, RMIN:RMAX:DENSITY:FRACTION, as a
     tuple of 4 floats (checked with the others by ``check_species``)."""
@@ -361,6 +386,7 @@ ENGINE_OPTIONS = (
     ("--brief-api", "mill", lambda args: args.brief_api),
     ("--rolling-friction", "mill",
      lambda args: any(args.values.get("rolling_friction", [args.rolling_friction]))),
+    ("--collisions", "mill", lambda args: args.collisions),
     ("--ranks", "lammps", lambda args: args.ranks != 1),
     ("--prepare", "lammps", lambda args: args.prepare),
     ("--collect", "lammps", lambda args: args.collect),
@@ -379,6 +405,8 @@ ENGINE_OPTION_REASONS = {
                                "neither writes it nor compares it step by step with mill's)"),
     "--lever-arm": (" overlap", " (LAMMPS' pair granular takes the contact point's velocity "
                                 "at the grains' surfaces, --lever-arm radius, its default)"),
+    "--collisions": ("", " (LAMMPS dumps the contacts' forces at the frames, not their work "
+                         "over every step, so their events cannot be summed from its output)"),
 }
 
 
@@ -421,6 +449,12 @@ def check_options(args):
     for value in args.values.get("restitution", ()):
         if not 0 < value <= 1:
             raise RunError(f"--restitution must be in (0, 1], got {value}")
+    if args.collisions and args.brief_api:
+        raise RunError("--collisions sums each contact's work over its steps on the fast path; "
+                       "--brief-api steps the brief's list functions, whose contact record has "
+                       "no place for it: leave out one of them")
+    if args.breakage is not None:
+        check_breakage(args)
     if args.restitution is not None and args.gn is not None:
         raise RunError(f"--gn {args.gn:g} and --restitution {args.restitution:g} both set "
                        f"the normal viscosity: give one")
@@ -541,7 +575,7 @@ def build_scene(args, engine_version=mill.UNRECORDED, jitter=0.0):
             args.rotate_boundary == "auto" and not is_smooth_drum(ends)),
         gravity=np.array([0.0, -args.gravity]), grid=grid, stress_radius=stress_radius,
         slip_reset=args.slip_reset, lever_arm=lever_arm_of(args),
-        rolling_friction=args.rolling_friction,
+        rolling_friction=args.rolling_friction, collisions=bool(args.collisions),
         mesh=os.path.basename(args.mesh), frame_interval=interval, engine=args.engine,
         engine_version=engine_version, mill_version=mill_version(), command=args.command)
     return scene, mill.State.at_rest(x)
@@ -846,6 +880,9 @@ def plan_run(args, resume, engine_version, jitter=0.0):
         if args.lever_arm not in (None, scene.lever_arm):
             print(f"warning: --resume keeps the run's lever arm, {scene.lever_arm}; "
                   f"--lever-arm {args.lever_arm} is not used", file=sys.stderr)
+        if args.collisions and not scene.collisions:
+            print("warning: --resume keeps what the run records, without its collision events; "
+                  "--collisions is not used", file=sys.stderr)
         if args.rolling_friction != scene.rolling_friction:
             print(f"warning: --resume keeps the run's rolling friction, "
                   f"{scene.rolling_friction:g}; --rolling-friction {args.rolling_friction:g} "
@@ -940,7 +977,8 @@ def drive(recordings, stepper, stop):
                 recording.fail(err)
                 leaving.append(key)
                 continue
-            recording.write(k, view)
+            recording.write(k, view, stepper.take_collisions(key)
+                            if recording.plan.scene.collisions else None)
             due[key] = k + 1
             if due[key] == len(recording.plan.steps):
                 leaving.append(key)
@@ -996,17 +1034,19 @@ class Recording:
                    f"{float(scene.omega):.4g} rad/s, dt = {float(scene.dt):.3g} s "
                    f"({time_step_note(scene, plan.preset)}), slip reset {scene.slip_reset}, "
                    f"lever arm {scene.lever_arm}, {rolling_note(scene)}"
+                   f"{'collision events recorded, ' if scene.collisions else ''}"
                    f"{steps[-1]} steps, frames 0 to {len(steps) - 1} every "
                    f"{float(scene.frame_interval):.3g} s{plan.seed_note}{species_note(scene)}, "
                    f"{self.engine.describe(plan)}")
 
-    def write(self, k, view):
-        """Write frame k of ``view`` (a mill.StateMeasures) and show the progress."""
+    def write(self, k, view, collisions=None):
+        """Write frame k of ``view`` (a mill.StateMeasures), with its interval's
+        ``collisions`` (a mill.CollisionRecord) if recorded, and show the progress."""
         began = clock.perf_counter()
         observables = view.observables()
         self.cost["observables"] += clock.perf_counter() - began
         mill.write_frame(self.plan.folder, k, mill.frame_arrays(
-            view, self.plan.scene, self.plan.stress, observables))
+            view, self.plan.scene, self.plan.stress, observables, collisions))
         self.written, self.view = k, view
         now, total = clock.perf_counter(), self.plan.steps[-1]
         if self.progress is not None:
