@@ -4463,6 +4463,101 @@ def spectrum_centres(edges=SPECTRUM_EDGES):
     return np.sqrt(edges[:-1] * edges[1:])
 
 
+def face_kinds(ends, faces, omega):
+    """What each face of ``boundary_faces`` is, (nf,) strings: "shell" (its
+    segments all at the boundary's largest radius, within 2 %), else a
+    lifter's "leading" face (its normal into the mill along the wall's
+    motion omega x r, within 60 deg: it pushes the grains), "trailing"
+    (against it) or "top"; and each face's angle about the origin, deg
+    (of its middle, counter-clockwise from +x)."""
+    ends = np.asarray(ends, dtype=float)
+    count = int(faces.max()) + 1 if len(faces) else 0
+    middle = 0.5 * (ends[:, 0] + ends[:, 1])
+    d = ends[:, 1] - ends[:, 0]
+    length = np.hypot(d[:, 0], d[:, 1])
+    side = _inside_sides(ends, _vertex_ids(ends))
+    inward = np.stack([-d[:, 1], d[:, 0]], axis=1) * (1.0 if side is None else side)[:, None]
+    motion = np.sign(omega) if omega else 1.0
+    tangent = motion * np.stack([-middle[:, 1], middle[:, 0]], axis=1)
+    along = (inward * tangent).sum(axis=1) / np.maximum(
+        length * np.hypot(middle[:, 0], middle[:, 1]), 1e-300)
+    reach = np.hypot(ends[..., 0], ends[..., 1]).min(axis=1)
+    outer = reach >= 0.98 * boundary_radius(ends)
+    kinds, angles = [], []
+    for f in range(count):
+        mine = faces == f
+        weight = length[mine]
+        mean_along = float((along[mine] * weight).sum() / max(weight.sum(), 1e-300))
+        centre = (middle[mine] * weight[:, None]).sum(axis=0)
+        angles.append(math.degrees(math.atan2(centre[1], centre[0])))
+        if outer[mine].all():
+            kinds.append("shell")
+        elif mean_along > 0.5:
+            kinds.append("leading")
+        elif mean_along < -0.5:
+            kinds.append("trailing")
+        else:
+            kinds.append("top")
+    return np.array(kinds, dtype=str), np.array(angles)
+
+
+def collision_summary(frames, scene, window, breakage=None):
+    """The COLLISION_SUMMARY_KEYS of a run that recorded its collisions:
+    ``frames`` (its frames' dicts, in order, from frame 0 or its first),
+    ``window`` the (first, last) frame indices into ``frames`` of the
+    measurement window (each frame holds the interval that ends at it, so
+    the window's are those after its first frame), ``breakage`` (E50,
+    sigma, Emax) or None."""
+    first, last = window
+    inside = frames[first + 1:last + 1]
+    duration = frames[last]["time"] - frames[first]["time"]
+    if not inside or not duration > 0:
+        raise ResultError("the collision summary needs two frames in its window")
+    spectrum = sum(f["collision_spectrum"] for f in inside)
+    sums = sum(f["collision_sums"] for f in inside)
+    count = sum(f["collision_count"] for f in inside)
+    # Events per second with each quantity at least each edge: the bins from it on.
+    above = np.cumsum(spectrum[..., ::-1], axis=-1)[..., ::-1][..., 1:] / duration
+    dissipated = sums[:, [_NORMAL, _TANGENTIAL, _ROLLING]]
+    total = float(dissipated.sum())
+    wear = sum(f["segment_wear"] for f in inside) / duration
+    faces = boundary_faces(scene["segments"])
+    kinds, angles = face_kinds(scene["segments"], faces, float(scene["omega"]))
+    face_wear = np.zeros((len(kinds), len(WEAR_FIELDS)))
+    np.add.at(face_wear, faces, wear)
+    by_class = sum(f["class_impact_spectrum"] for f in inside)
+    classes = grain_classes(scene["radius"], species_of(scene)[0])
+    class_grains = np.bincount(classes, minlength=2 * SIZE_CLASSES)
+    everything = frames[1:]
+    closed = float(sum(f["collision_sums"][:, [_NORMAL, _TANGENTIAL, _ROLLING]].sum()
+                       for f in everything))
+    still_open = float(frames[-1]["contact_event"][:, [_NORMAL, _TANGENTIAL, _ROLLING]].sum()
+                       - frames[0]["contact_event"][:, [_NORMAL, _TANGENTIAL, _ROLLING]].sum())
+    work = float(sum(f["contact_work"] for f in everything))
+    balance = float(frames[-1]["dissipated_energy"] - frames[0]["dissipated_energy"])
+    elastic = float(frames[-1]["elastic_energy"] - frames[0]["elastic_energy"])
+    out = {"collision_window": np.array([frames[first]["time"], frames[last]["time"]]),
+           "collision_rate": count / duration,
+           "collision_rate_above": above,
+           "mean_impact_energy": np.where(count > 0, sums[:, _IMPACT] / np.maximum(count, 1),
+                                          math.nan),
+           "dissipated_power": total / duration,
+           "dissipation_share": dissipated / total if total > 0 else dissipated * math.nan,
+           "collision_ledger": np.array([closed, still_open, work, balance, elastic]),
+           "segment_wear_rate": wear, "face_of_segment": faces, "face_kind": kinds,
+           "face_angle": angles, "face_wear_rate": face_wear,
+           "class_impact_spectrum": by_class, "class_grains": class_grains}
+    if breakage is not None:
+        e50, sigma, emax = (tuple(breakage) + (math.inf,))[:3]
+        centres = np.concatenate([[SPECTRUM_EDGES[0]], spectrum_centres(), [SPECTRUM_EDGES[-1]]])
+        rates = [breakage_rate(centres[1:], max(int(grains), 1), duration, e50, sigma, emax,
+                               counts=row[1:]) if grains else math.nan
+                 for row, grains in zip(by_class, class_grains)]
+        out["breakage"] = np.array([e50, sigma, emax], dtype=float)
+        out["breakage_rate"] = np.array(rates)
+    return out
+
+
 # ----------------------------------------------------------- result format ---
 
 # The result folder of a run, format version 3: millRun.py writes it,
@@ -4689,6 +4784,46 @@ SUMMARY_KEYS = {
 }
 # mixing and mixing_turns were added in version 3: a version-2 summary
 # reads them as no frame and NaN (read_summary).
+# A run that recorded its collisions (meta's ``collisions``) has these too
+# (collision_summary), over the measurement window unless said; with
+# millRun's --breakage also "breakage" and "breakage_rate".
+COLLISION_SUMMARY_KEYS = {
+    "collision_window": (float, (2,), "the window the rates are over, s: the interval "
+                                      "after the window's first frame to its last"),
+    "collision_rate": (float, (2,), "closed events per second, grain-grain and grain-wall, "
+                                    "1/s"),
+    "collision_rate_above": (float, (2, len(SPECTRUM_QUANTITIES), len(SPECTRUM_EDGES)),
+                             "events per second whose SPECTRUM_QUANTITIES is at least each "
+                             "of SPECTRUM_EDGES, 1/s (the collision energy spectrum)"),
+    "mean_impact_energy": (float, (2,), "mean impact energy of the closed events, J/m"),
+    "dissipated_power": (float, (), "what the closed events dissipated per second, W/m"),
+    "dissipation_share": (float, (2, 3), "its share by grain-grain / grain-wall and normal / "
+                                         "tangential / rolling, -"),
+    "collision_ledger": (float, (5,), "over the whole run, J/m: the closed events' "
+                                      "dissipation, the open events' change, their sum's "
+                                      "reference the contacts' work (equal to round-off), the "
+                                      "energy balance's dissipated energy and the change of "
+                                      "the elastic energy (the work less it is the dissipated "
+                                      "energy but for the integrator's error)"),
+    "segment_wear_rate": (float, ("nseg", len(WEAR_FIELDS)), "each segment's WEAR_FIELDS per "
+                                                             "second"),
+    "face_of_segment": (int, ("nseg",), "each segment's face (boundary_faces)"),
+    "face_kind": (str, ("nf",), "each face's kind, shell, leading, top or trailing "
+                                "(face_kinds)"),
+    "face_angle": (float, ("nf",), "each face's angle about the axis at t = 0, deg"),
+    "face_wear_rate": (float, ("nf", len(WEAR_FIELDS)), "each face's WEAR_FIELDS per second"),
+    "class_impact_spectrum": (int, (2 * SIZE_CLASSES, len(SPECTRUM_EDGES) + 1),
+                              "specific impact energies by grain class (grain_classes) over "
+                              "the window, the bins of SPECTRUM_EDGES"),
+    "class_grains": (int, (2 * SIZE_CLASSES,), "grains of each class"),
+}
+BREAKAGE_SUMMARY_KEYS = {
+    "breakage": (float, (3,), "E50 (J/kg), sigma and Emax (J/kg, inf: none) of "
+                              "breakage_probability"),
+    "breakage_rate": (float, (2 * SIZE_CLASSES,), "expected breakages per grain per second "
+                                                  "of each class (breakage_rate on the bins' "
+                                                  "centres), 1/s; NaN for an empty class"),
+}
 MIXED_INDEX = 0.9  # the mixing index of a mixed charge (Lacey's M), for mixing_turns
 
 SWEEP_COLUMNS = {
@@ -5178,8 +5313,17 @@ def write_summary(folder, summary):
         The path written.
     """
     path = summary_path(folder)
-    _write_npz(path, _checked(path, summary, SUMMARY_KEYS, {}, exact=True))
+    _write_npz(path, _checked(path, summary, _summary_table(summary), {}, exact=True))
     return path
+
+
+def _summary_table(summary):
+    """SUMMARY_KEYS with the optional tables whose first key ``summary`` holds."""
+    table = dict(SUMMARY_KEYS)
+    for optional in (COLLISION_SUMMARY_KEYS, BREAKAGE_SUMMARY_KEYS):
+        if next(iter(optional)) in summary:
+            table.update(optional)
+    return table
 
 
 def read_summary(folder):
@@ -5207,7 +5351,7 @@ def read_summary(folder):
                           f"format_version 2 or {FORMAT_VERSION}")
     if version == 2:
         data = dict(data, mixing=np.zeros((0, 3)), mixing_turns=math.nan)
-    out = _checked(path, data, SUMMARY_KEYS, {}, version=version)
+    out = _checked(path, data, _summary_table(data), {}, version=version)
     out["averages"] = {str(k): (float(m), float(e)) for k, m, e in zip(
         out["observables"], out["mean"], out["standard_error"])}
     return out
@@ -5354,12 +5498,14 @@ def frame_arrays(state, scene, stress=True, observables=None, collisions=None):
     return out
 
 
-def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
+def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS, breakage=None):
     """The summary (SUMMARY_KEYS) of a run that has written frames 0 to
     ``last_frame`` into ``folder``: the time averages of the observables over
     its second half, frames last_frame/2 to last_frame, with standard errors
     from ``blocks`` block means (``block_average``), and ``classify_regime``
-    over them.  ResultError names a frame that cannot be read."""
+    over them; for a run that recorded its collisions, ``collision_summary``
+    (with ``breakage``, (E50, sigma[, Emax]), its breakage rates).
+    ResultError names a frame that cannot be read."""
     frames = []
     for path in list_frames(folder):
         if last_frame / 2 <= frame_number(path) <= last_frame:
@@ -5374,13 +5520,21 @@ def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
     mixing = mixing_curve(folder, scene, last_frame)
     regime = classify_regime(series, float(scene.omega), scene.drum_radius,
                              gravity=scene.gravity_norm)
-    return dict(format_version=FORMAT_VERSION,
-                window=np.array([series["time"][0], series["time"][-1]]),
-                frames=len(frames), blocks=min(blocks, len(frames)),
-                observables=np.array(OBSERVABLE_KEYS),
-                mean=np.array([m for m, _ in averages]),
-                standard_error=np.array([e for _, e in averages]), regime=regime,
-                mixing=mixing, mixing_turns=turns_to_mix(mixing[:, 1], mixing[:, 2]))
+    summary = dict(format_version=FORMAT_VERSION,
+                   window=np.array([series["time"][0], series["time"][-1]]),
+                   frames=len(frames), blocks=min(blocks, len(frames)),
+                   observables=np.array(OBSERVABLE_KEYS),
+                   mean=np.array([m for m, _ in averages]),
+                   standard_error=np.array([e for _, e in averages]), regime=regime,
+                   mixing=mixing, mixing_turns=turns_to_mix(mixing[:, 1], mixing[:, 2]))
+    if scene.collisions:
+        numbers = [frame_number(path) for path in list_frames(folder)
+                   if frame_number(path) <= last_frame]
+        every = [read_frame(frame_path(folder, k), scene) for k in numbers]
+        window = (numbers.index(next(k for k in numbers if k >= last_frame / 2)),
+                  len(numbers) - 1)
+        summary.update(collision_summary(every, scene, window, breakage))
+    return summary
 
 
 def mixing_curve(folder, scene, last_frame):

@@ -851,7 +851,7 @@ def main(argv=None):
 
 RunPlan = collections.namedtuple(
     "RunPlan", "folder scene state steps first_frame existing length_option seed_note "
-               "preset stress quiet")
+               "preset stress quiet breakage", defaults=(None,))
 RunPlan.__doc__ = """A run, planned: its result ``folder``; its ``scene``
 (mill.Scene) and ``state`` (mill.State) to go on from; ``steps``, the step of
 each frame 0 to the last (frame_steps); ``first_frame``, the frame it writes
@@ -861,8 +861,8 @@ for its summary; else cleared, its meta.npz written); and what
 its recording says and writes: ``length_option`` (the option that gave its
 length, for the resume hint), ``seed_note`` (the header's words on its
 start), ``preset`` (the --accuracy preset of its time step, time_step_preset),
-``stress`` (write the stress field)
-and ``quiet`` (no progress line)."""
+``stress`` (write the stress field), ``quiet`` (no progress line) and
+``breakage`` (--breakage's E50, sigma[, Emax] for the summary, or None)."""
 
 
 def plan_run(args, resume, engine_version, jitter=0.0):
@@ -898,7 +898,7 @@ def plan_run(args, resume, engine_version, jitter=0.0):
                    length_option(args),
                    f", start seed {args.seed} (radii and {moved})" if jitter else "",
                    time_step_preset(scene, args.accuracy, resume), not args.no_stress,
-                   args.quiet)
+                   args.quiet, args.breakage if scene.collisions else None)
 
 
 def engine_of(args):
@@ -1089,7 +1089,8 @@ class Recording:
             return self.end(130)
         began = clock.perf_counter()
         try:
-            mill.write_summary(folder, mill.run_summary(folder, plan.scene, written))
+            mill.write_summary(folder, mill.run_summary(folder, plan.scene, written,
+                                                        breakage=plan.breakage))
         except mill.ResultError as err:
             return self.end(2, str(err))
         summary = mill.read_summary(folder)
@@ -1156,6 +1157,70 @@ def summary_lines(summary):
         lines.append(f"  {key:18} {value}")
     if two_species:
         lines += mixing_lines(summary)
+    if "collision_rate" in summary:
+        lines += collision_lines(summary)
+    return lines
+
+
+# Impact energies (J/m) at which the summary prints the impacts per second.
+IMPACT_LEVELS = (1e-5, 1e-4, 1e-3, 1e-2)
+KINDS = ("grain-grain", "grain-wall")
+
+
+def rate_above(summary, kind, quantity, energy):
+    """Events per second of ``kind`` (0, 1) whose ``quantity`` (an index of
+    mill.SPECTRUM_QUANTITIES) is at least ``energy`` (one of SPECTRUM_EDGES)."""
+    k = int(np.argmin(np.abs(np.log(mill.SPECTRUM_EDGES / energy))))
+    return float(summary["collision_rate_above"][kind, quantity, k])
+
+
+def worst_face(summary, column=2):
+    """The face that wears most by WEAR_FIELDS' ``column`` (2: the shear
+    work), and its kind and angle."""
+    f = int(np.argmax(summary["face_wear_rate"][:, column]))
+    return f, str(summary["face_kind"][f]), float(summary["face_angle"][f])
+
+
+def collision_lines(summary):
+    """The summary's lines of a run that recorded its collision events."""
+    start, end = summary["collision_window"]
+    rate, energy, share = (summary[key] for key in ("collision_rate", "mean_impact_energy",
+                                                    "dissipation_share"))
+    lines = [f"millRun: collisions, t = {start:.4g} to {end:.4g} s: " + "; ".join(
+        f"{name} {rate[k]:.4g}/s (mean impact energy {energy[k]:.3g} J/m)"
+        for k, name in enumerate(KINDS))]
+    parts = ", ".join(f"{name} {part} {100 * share[k, p]:.1f} %" for k, name in enumerate(KINDS)
+                      for p, part in enumerate(("normal", "tangential", "rolling"))
+                      if p < 2 or share[k, 2] != 0)
+    lines.append(f"  dissipated by the closed events {summary['dissipated_power']:.4g} W/m: "
+                 f"{parts}")
+    lines.append("  impacts per second with an impact energy of at least " + ", ".join(
+        f"{level:g}" for level in IMPACT_LEVELS) + " J/m: " + "; ".join(
+        f"{name} " + " ".join(f"{rate_above(summary, k, 0, level):.4g}"
+                             for level in IMPACT_LEVELS) for k, name in enumerate(KINDS)))
+    closed, still_open, work, balance, elastic = summary["collision_ledger"]
+    lines.append(f"  energy ledger over the run: closed events {closed:.6g} + open "
+                 f"{still_open:+.6g} = {closed + still_open:.6g} J/m, the contacts' work "
+                 f"{work:.6g} (relative difference {(closed + still_open - work) / max(abs(work), 1e-300):.1e}); "
+                 f"work - elastic change {work - elastic:.6g} against the energy balance's "
+                 f"dissipated {balance:.6g} (the integrator's error "
+                 f"{(work - elastic - balance) / max(abs(balance), 1e-300):+.1e})")
+    f, kind, angle = worst_face(summary)
+    wear = summary["face_wear_rate"][f]
+    by_kind = {name: summary["face_wear_rate"][summary["face_kind"] == name, 2].sum()
+               for name in ("leading", "top", "trailing", "shell")}
+    lines.append(f"  wear: most shear work on face {f} ({kind}, at {angle:.0f} deg at t = 0): "
+                 f"{wear[2]:.3g} W/m, Archard {wear[3]:.3g} N, {wear[0]:.3g} impacts/s; shear "
+                 f"work by kind of face: " + ", ".join(
+                     f"{name} {value:.3g} W/m" for name, value in by_kind.items() if value))
+    if "breakage_rate" in summary:
+        e50, sigma, emax = summary["breakage"]
+        lines.append(f"  breakage (E50 {e50:g} J/kg, sigma {sigma:g}, Emax {emax:g} J/kg), per "
+                     f"grain per second by class: " + ", ".join(
+                         f"species {c // mill.SIZE_CLASSES} size {c % mill.SIZE_CLASSES} "
+                         f"({n} grains) {value:.3g}"
+                         for c, (n, value) in enumerate(zip(summary["class_grains"],
+                                                             summary["breakage_rate"])) if n))
     return lines
 
 
