@@ -188,6 +188,116 @@ class FrameFollower:
             yield None
 
 
+# --------------------------------------------------------------- collisions ---
+
+# --wear's choices and the column of the frames' segment_wear (mill.WEAR_FIELDS)
+# each draws, with its name on the colour bar.
+WEAR_CHOICES = {"impacts": ("impacts", "wall impacts"),
+                "normal": ("normal_energy", "normal energy −Σ fn u_n dt"),
+                "shear": ("shear_work", "shear work −Σ ft u_t dt"),
+                "archard": ("archard", "Archard's Σ fn |u_t| dt")}
+
+
+def wear_column(kind):
+    """The column of segment_wear (mill.WEAR_FIELDS) that ``--wear kind`` draws."""
+    return list(mill.WEAR_FIELDS).index(WEAR_CHOICES[kind][0])
+
+
+def wear_label(kind):
+    """The colour bar's label of ``--wear kind``, with its unit (count for impacts)."""
+    unit = mill.WEAR_FIELDS[WEAR_CHOICES[kind][0]][0]
+    return f"{WEAR_CHOICES[kind][1]} on each segment since frame 0 " \
+           f"({'count' if unit == '-' else unit})"
+
+
+def cumulative_wear(records, kind):
+    """Each segment's wear ``kind`` (a key of WEAR_CHOICES), (nseg,), J/m (a
+    count for impacts), summed over ``records``: frame dicts with
+    segment_wear (nseg, 4) from frame 0 up to the frame shown (each holds
+    the interval that ends at it, frame 0 none)."""
+    if not records:
+        raise ValueError("cumulative_wear: no frames")
+    column = wear_column(kind)
+    return np.sum([np.asarray(r["segment_wear"], dtype=float)[:, column] for r in records],
+                  axis=0)
+
+
+def rate_above(records, quantity="impact_energy"):
+    """The collision spectrum of ``records`` (frame dicts with time (s) and
+    collision_spectrum (2, 4, len(mill.SPECTRUM_EDGES) + 1), from frame 0 up
+    to the frame shown): events per second, (2, len(mill.SPECTRUM_EDGES)),
+    grain-grain (row 0) and grain-wall (row 1), whose ``quantity`` (a key of
+    mill.SPECTRUM_QUANTITIES) is at least each edge: the counts of the bins
+    from that edge up, overflow included, over the time since the first
+    record, as the summary's collision_rate_above over its window.  NaN
+    while no time has passed (frame 0 alone)."""
+    q = list(mill.SPECTRUM_QUANTITIES).index(quantity)
+    counts = np.sum([np.asarray(r["collision_spectrum"])[:, q] for r in records], axis=0)
+    # Bin k + 1 is the first at or above edge k (bin 0 is the underflow).
+    above = np.cumsum(counts[:, ::-1], axis=-1)[:, ::-1][:, 1:].astype(float)
+    elapsed = float(records[-1]["time"]) - float(records[0]["time"])
+    return above / elapsed if elapsed > 0 else np.full(above.shape, math.nan)
+
+
+def positive(values):
+    """``values`` masked where not above 0 (zero counts, NaN): log axes cannot show them."""
+    values = np.asarray(values, dtype=float)
+    return np.ma.masked_where(~(values > 0), values)
+
+
+class CollisionHistory:
+    """The collision records of a result folder's frames, each file read once.
+
+    ``upto(frame)`` gives the records of every frame file from frame 0 up
+    to ``frame``, whatever frames the animation shows (--every, --loop, a
+    run still writing), for :func:`cumulative_wear` and :func:`rate_above`.
+    A record is a dict of the frame's time (s), segment_wear (nseg, 4) and
+    collision_spectrum (2, 4, bins + 2).  A frame file that cannot be read
+    is left out, with one warning.
+    """
+
+    KEYS = ("time", "segment_wear", "collision_spectrum")
+
+    def __init__(self, folder, meta):
+        self.folder, self.meta = folder, meta
+        self.records = {}            # frame number -> record, or None if unreadable
+        self.paths = []
+
+    def _read(self, path):
+        try:
+            frame = mill.read_frame(path, self.meta)
+        except mill.ResultError as err:
+            warn(f"{err}; the wear and the spectrum leave its interval out")
+            return None
+        return {key: frame[key] for key in self.KEYS}
+
+    def upto(self, frame):
+        """The records of the frames numbered up to ``frame["number"]``, in
+        order (``frame`` itself, a FrameFollower frame, is not read again)."""
+        number = frame["number"]
+        self.records[number] = {key: frame[key] for key in self.KEYS}
+        if not self.paths or mill.frame_number(self.paths[-1]) < number:
+            self.paths = mill.list_frames(self.folder)   # written since we last looked
+        out = []
+        for path in self.paths:
+            k = mill.frame_number(path)
+            if k > number:
+                break
+            if k not in self.records:
+                self.records[k] = self._read(path)
+            if self.records[k] is not None:
+                out.append(self.records[k])
+        return out
+
+
+def _check_collisions(folder, meta, option):
+    """Raise ResultError if the folder's frames hold no collision events."""
+    if not meta.get("collisions", False):
+        raise mill.ResultError(f"{option} needs the collision events, and {folder} has none "
+                               f"(its meta.npz: collisions False); run millRun.py with "
+                               f"--collisions")
+
+
 # ------------------------------------------------------------------ drawing ---
 
 def _nice_ceil(x):
@@ -242,7 +352,7 @@ def _stress_image(lattice, values):
 
 
 def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
-                figsize=(7.0, 6.0)):
+                figsize=None, wear=None, history=None):
     """Make the figure and artists that show one frame.
 
     Parameters
@@ -259,8 +369,16 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
         Top of the grain and stress colour scales.  By default the speed
         scale is the wall speed |omega| R, the others follow the data (99th
         percentile, only ever growing).
-    figsize : (float, float)
-        Inches.
+    figsize : (float, float), optional
+        Inches (default 7 x 6, with ``wear`` 13 x 6).
+    wear : {None, "impacts", "normal", "shear", "archard"}
+        Draw the boundary coloured by this wear (WEAR_CHOICES) summed from
+        frame 0 up to the frame shown (log scale, WEAR_DECADES deep), and
+        beside the frame the spectrum of collisions per second above each
+        impact energy, grain-grain and grain-wall, over the same frames:
+        a folder of ``millRun.py --collisions``.
+    history : CollisionHistory
+        The folder's, with ``wear``: where the earlier frames' records come from.
 
     Returns
     -------
@@ -273,7 +391,13 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
     from matplotlib.colors import Normalize
 
     # "compressed" keeps the colour bars next to an equal-aspect axes.
-    fig, ax = plt.subplots(figsize=figsize, layout="compressed")
+    if wear is None:
+        fig, ax = plt.subplots(figsize=figsize or (7.0, 6.0), layout="compressed")
+    elif history is None:
+        raise ValueError("make_figure: wear needs the folder's CollisionHistory")
+    else:
+        fig, (ax, spectrum_ax) = plt.subplots(1, 2, figsize=figsize or (13.0, 6.0),
+                                              layout="compressed", width_ratios=(1.3, 1))
     ax.set_aspect("equal")
     xlim, ylim = _limits(meta)
     ax.set_xlim(*xlim)
@@ -283,7 +407,7 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
     n, omega = len(meta["radius"]), meta["omega"]
     title = f"{meta['mesh']}: {n} grains, ω = {omega:.3g} rad/s"
     fig.suptitle(title + (f" ({omega * 30.0 / math.pi:.3g} rpm)" if omega else ""), fontsize=10)
-    view = {"color": color, "stress_kind": None}
+    view = {"color": color, "stress_kind": None, "wear_kind": None}
 
     d = 2.0 * meta["radius"]
     if color == "species":
@@ -313,9 +437,14 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
         grains.set_array(_grain_values(frame, color))
         ax.add_collection(grains)
         fig.colorbar(grains, ax=ax, label=label, extend=extend, shrink=0.85)
-    walls = LineCollection(frame["segments"], colors="k", linewidths=1.2, zorder=3)
+    walls = LineCollection(frame["segments"], colors="k", linewidths=1.2 if wear is None else 0.6,
+                           zorder=4)
     ax.add_collection(walls)
     view.update(grains=grains, grow_grains=grow, walls=walls)
+    if wear is not None:
+        _add_wear(fig, ax, frame, wear, view)
+        _add_spectrum(spectrum_ax, view)
+        view["history"] = history
 
     if stress is not None and len(meta["grid"]) == 0:
         warn("the run has no stress (millRun.py --no-stress); --stress ignored")
@@ -381,9 +510,98 @@ def draw_frame(view, frame):
         if view["grow_stress"] and _scale(values) > art.norm.vmax:
             art.norm.vmax = _nice_ceil(_scale(values))
         changed.append(art)
+    if view["wear_kind"]:
+        changed += _draw_collisions(view, frame)
     view["text"].set_text(f"t = {frame['time']:.3f} s,  frame {frame['number']},  "
                           f"step {frame['step']},  {frame['n_contacts']} contacts")
     return changed
+
+
+# The wear's colour scale: logarithmic (the shell's wear is decades above a
+# lifter top's), WEAR_DECADES below its top, which follows the largest value.
+WEAR_DECADES = 4
+WEAR_WIDTH = 4.0           # points: the coloured wall, under the 0.6-point black line
+
+
+def _wear_norm(values, norm=None):
+    """A LogNorm whose top is the 1-2-2.5-5 ceiling of ``values``' largest,
+    WEAR_DECADES deep; with ``norm``, raise that one's top instead (never lower)."""
+    from matplotlib.colors import LogNorm
+    top = _nice_ceil(float(np.max(values, initial=0.0)))
+    if norm is None:
+        return LogNorm(top / 10.0 ** WEAR_DECADES, top)
+    if top > norm.vmax:
+        norm.vmin, norm.vmax = top / 10.0 ** WEAR_DECADES, top
+    return norm
+
+
+def _add_wear(fig, ax, frame, kind, view):
+    """The boundary coloured by its wear ``kind`` (a LineCollection under the
+    wall line), its colour bar, and what :func:`_draw_collisions` updates."""
+    from matplotlib.collections import LineCollection
+    # Segments without any wear are masked on the log scale: light grey.
+    cmap = matplotlib.colormaps["plasma"].with_extremes(bad="0.8")
+    art = LineCollection(frame["segments"], cmap=cmap, norm=_wear_norm([]),
+                         linewidths=WEAR_WIDTH, capstyle="round", zorder=3)
+    art.set_array(positive(np.zeros(len(frame["segments"]))))
+    ax.add_collection(art)
+    fig.colorbar(art, ax=ax, label=wear_label(kind), extend="min", shrink=0.85)
+    view.update(wear_kind=kind, wear_art=art)
+
+
+def _spectrum_axes(ax, title=""):
+    """Log-log axes of collisions per second above an impact energy (J/m)."""
+    ax.set(xscale="log", yscale="log", xlabel="impact energy E = ½ m* u_n² (J/m)",
+           ylabel="collisions per second with impact energy ≥ E (1/s)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+
+
+def _add_spectrum(ax, view):
+    """The spectrum panel beside the frame: grain-grain and grain-wall lines."""
+    _spectrum_axes(ax)
+    lines = [ax.plot([], [], style, color=colour, marker=".", label=label, gid=gid)[0]
+             for style, colour, label, gid in (("-", "C0", "grain-grain", "grain-grain"),
+                                               ("--", "C3", "grain-wall", "grain-wall"))]
+    ax.legend(loc="upper right", fontsize=8)
+    view.update(spectrum_lines=lines, spectrum_ax=ax)
+
+
+def spectrum_xlim(rates, edges=mill.SPECTRUM_EDGES):
+    """x limits (J/m) that show where rates (r, len(edges)) change: from the
+    edge below the first that fewer events pass than the lowest does (the
+    curve is flat below the smallest energy) to the edge after the last with
+    any; None when no rate is above 0."""
+    rates = np.nan_to_num(np.asarray(rates, dtype=float).reshape(-1, len(edges)))
+    rows = rates[rates[:, 0] > 0]
+    if not len(rows):
+        return None
+    first = min(int(np.argmax(row < row[0])) if (row < row[0]).any() else len(edges) - 1
+                for row in rows)
+    last = max(int(np.flatnonzero(row > 0)[-1]) for row in rows)
+    return edges[max(first - 2, 0)], edges[min(last + 1, len(edges) - 1)]
+
+
+def _draw_collisions(view, frame):
+    """Update the wear and the spectrum to the frames up to ``frame``."""
+    records = view["history"].upto(frame)
+    art = view["wear_art"]
+    wear = cumulative_wear(records, view["wear_kind"])
+    art.set_segments(frame["segments"])
+    art.set_array(positive(wear))
+    _wear_norm(wear, art.norm)
+    rates = rate_above(records)
+    for line, rate in zip(view["spectrum_lines"], rates):
+        line.set_data(mill.SPECTRUM_EDGES, positive(rate))
+    ax = view["spectrum_ax"]
+    xlim = spectrum_xlim(rates)
+    if xlim is not None:
+        ax.set_xlim(*xlim)
+        ax.relim()
+        ax.autoscale_view(scalex=False)
+    ax.set_title(f"closed from t = {records[0]['time']:.3f} to {frame['time']:.3f} s",
+                 fontsize=9)
+    return [art, *view["spectrum_lines"], ax.title]
 
 
 def make_series_figure(series, meta):
