@@ -945,19 +945,108 @@ def make_sweep_figure(table, title, x=None):
     return fig
 
 
+def sweep_runs(table):
+    """The rows of a sweep table that are runs with a folder of their own
+    (``run`` names it): all but --repeats' rows of means across starts."""
+    return np.flatnonzero(np.asarray(table["start"]) != -1)
+
+
+def sweep_spectra(folder, table):
+    """Each run's impact-energy spectrum from its summary.npz: rows (r,) of
+    the table (``sweep_runs``) and their collision_rate_above[:, 0] (r, 2,
+    len(mill.SPECTRUM_EDGES)), collisions per second, grain-grain and
+    grain-wall, with an impact energy at least each edge (J/m).  Raises
+    ResultError naming the runs that have none."""
+    rows, rates, missing = sweep_runs(table), [], []
+    for i in rows:
+        run = table["run"][i]
+        summary = mill.read_summary(Path(folder) / run)
+        if summary is None:
+            missing.append(f"{run} (no summary.npz: unfinished)")
+        elif "collision_rate_above" not in summary:
+            missing.append(f"{run} (recorded without --collisions)")
+        else:
+            rates.append(summary["collision_rate_above"][:, 0])
+    if missing:
+        raise mill.ResultError(f"--spectra needs each run's collision spectrum, and "
+                               f"{folder} has {len(missing)} run{'s' * (len(missing) != 1)} "
+                               f"without: {', '.join(missing)}; run the sweep with millRun.py "
+                               f"--collisions (and let it finish, or --resume it)")
+    return rows, np.array(rates).reshape(len(rows), 2, len(mill.SPECTRUM_EDGES))
+
+
+def speed_label(table, i):
+    """Row ``i``'s speed for a legend: "Fr 0.4 (63 % critical, 60 rpm)"."""
+    return (f"Fr {table['froude'][i]:.3g} ({table['critical_speed'][i]:.3g} % critical, "
+            f"{table['rpm'][i]:.3g} rpm)")
+
+
+SPECTRUM_MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+
+
+def make_spectra_figure(folder, table, title):
+    """One log-log panel of the sweep's collision energy spectra: each run's
+    collisions per second with an impact energy at least E (its
+    summary.npz, over its measurement window) against E (J/m, the edges
+    mill.SPECTRUM_EDGES), solid grain-grain, dashed grain-wall, one colour
+    per speed (Froude number), zero rates left out.  Where another quantity
+    varies too (``sweep_groups``: the fill, the law's), its values have a
+    marker each; the starts of --repeats share their scene's colour."""
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    rows, rates = sweep_spectra(folder, table)
+    froude = np.asarray(table["froude"], dtype=float)
+    speeds = np.unique(froude[rows])
+    group, group_label = sweep_groups(table, "speed")
+    groups = np.unique(group[rows])
+    fig, ax = plt.subplots(figsize=(8.0, 6.0), layout="constrained")
+    fig.suptitle(title, fontsize=10)
+    _spectrum_axes(ax, "each run's measurement window (its summary.npz)")
+    colour_of = {value: plt.get_cmap("viridis")(k / max(len(speeds) - 1, 1) * 0.9)
+                 for k, value in enumerate(speeds)}
+    handles, labelled = [], set()
+    for i, rate in zip(rows, rates):
+        colour = colour_of[froude[i]]
+        marker = SPECTRUM_MARKERS[int(np.searchsorted(groups, group[i])) % len(SPECTRUM_MARKERS)]
+        for row, style in ((0, "-"), (1, "--")):
+            ax.plot(mill.SPECTRUM_EDGES, positive(rate[row]), style, color=colour,
+                    marker=marker if len(groups) > 1 else ".", ms=3, lw=1.2,
+                    gid=f"{table['run'][i]}:{('grain-grain', 'grain-wall')[row]}")
+        if froude[i] not in labelled:
+            labelled.add(froude[i])
+            handles.append(Line2D([], [], color=colour, label=speed_label(table, i)))
+    handles += [Line2D([], [], color="k", ls="-", label="grain-grain"),
+                Line2D([], [], color="k", ls="--", label="grain-wall")]
+    if len(groups) > 1:
+        handles += [Line2D([], [], color="k", ls="none", ms=5, label=group_label(value),
+                           marker=SPECTRUM_MARKERS[k % len(SPECTRUM_MARKERS)])
+                    for k, value in enumerate(groups)]
+    ax.legend(handles=handles, fontsize=8, loc="best")
+    xlim = spectrum_xlim(rates)
+    if xlim is not None:
+        ax.set_xlim(*xlim)
+    return fig
+
+
 def show_sweep(args):
     """Draw the sweep folder ``args.folder`` (show it, or write --png)."""
     if args.save or args.frame is not None:
         raise mill.ResultError(f"{args.folder} is a sweep (it holds sweep.csv), drawn as one "
                                f"figure: use --png FILE, or no option to show it")
+    if args.wear:
+        raise mill.ResultError(f"--wear draws one run's frames, and {args.folder} is a sweep "
+                               f"(it holds sweep.csv): give one of its run folders, or use "
+                               f"--spectra for the runs' collision spectra")
     table = mill.read_sweep(args.folder)
     if not len(table["run"]):
         raise mill.ResultError(f"{args.folder}/sweep.csv holds no runs")
     if not args.png:
         _check_display()
     count = sweep_count(table)
-    fig = make_sweep_figure(table, f"{args.folder}: {count}, "
-                                   f"{table['grains'].max()} grains at most", args.x)
+    title = f"{args.folder}: {count}, {table['grains'].max()} grains at most"
+    fig = (make_spectra_figure(args.folder, table, title) if args.spectra
+           else make_sweep_figure(table, title, args.x))
     if args.png:
         _save_figure(fig, args.png, args.dpi)
         print(f"{PROG}: wrote {args.png} ({count})", file=sys.stderr)
@@ -1044,6 +1133,16 @@ def build_parser():
                         help="for a sweep folder: the quantity on the figure's x axis "
                              "(default: the one that varies between its runs: the speed, "
                              "else the fill, mu, restitution, kn or density)")
+    parser.add_argument("--wear", choices=tuple(WEAR_CHOICES),
+                        help="colour the boundary by its wear summed from frame 0 up to the "
+                             "frame shown, log scale: impacts (count), normal energy, shear "
+                             "work or Archard's sum fn |u_t| dt (J/m), and beside the frame "
+                             "the collisions per second above each impact energy, "
+                             "grain-grain and grain-wall (a run of millRun.py --collisions)")
+    parser.add_argument("--spectra", action="store_true",
+                        help="for a sweep folder: instead of the sweep figure, each run's "
+                             "collision energy spectrum from its summary.npz, one colour per "
+                             "speed (a sweep of millRun.py --collisions)")
     parser.add_argument("--dpi", type=_number(float, 0, True, "more than 0"), default=100.0,
                         help="resolution of --save and --png output (default: %(default)s)")
     return parser
@@ -1159,12 +1258,20 @@ def run(args):
         raise mill.ResultError(f"--png {args.png}: the file name must end in .png")
     if (Path(args.folder) / "sweep.csv").is_file():
         return show_sweep(args)
+    if args.spectra:
+        raise mill.ResultError(f"--spectra draws a sweep folder (one with sweep.csv), and "
+                               f"{args.folder} is one run: use --wear KIND for its spectrum "
+                               f"beside the frame")
     writer = _writer(args.save, args.fps) if args.save else None
 
     meta = mill.read_meta(args.folder)
     print(f"{PROG}: {args.folder}: {made_by(meta)}", file=sys.stderr)
     if args.color == "species":
         _check_species(args.folder, meta)
+    history = None
+    if args.wear:
+        _check_collisions(args.folder, meta, f"--wear {args.wear}")
+        history = CollisionHistory(args.folder, meta)
     wait = args.wait if args.wait is not None else (0.0 if headless else 5.0)
     follower = FrameFollower(args.folder, meta, every=args.every, wait=wait,
                              loop=args.loop and not headless)
@@ -1172,7 +1279,8 @@ def run(args):
 
     if args.png:
         frame = _pick_frame(follower, args.frame)
-        fig, _ = make_figure(meta, frame, args.color, args.stress, args.vmax, args.smax)
+        fig, _ = make_figure(meta, frame, args.color, args.stress, args.vmax, args.smax,
+                             wear=args.wear, history=history)
         _save_figure(fig, args.png, args.dpi)
         print(f"{PROG}: wrote {args.png} (t = {frame['time']:.3f} s)", file=sys.stderr)
         if args.plot:
@@ -1190,7 +1298,8 @@ def run(args):
     first = next((f for f in map(follower.load, follower.paths) if f is not None), None)
     if first is None:
         _pick_frame(follower)            # raises the message that fits
-    fig, view = make_figure(meta, first, args.color, args.stress, args.vmax, args.smax)
+    fig, view = make_figure(meta, first, args.color, args.stress, args.vmax, args.smax,
+                            wear=args.wear, history=history)
 
     if args.save:
         count = 0

@@ -313,7 +313,8 @@ def test_events_at_the_median_breakage_energy_break_half_a_grain_each():
             5.0, rel=1e-12)
         p = mill.breakage_probability(np.array([0.0, 1.0, 5.0, 20.0, 39.0, 40.0, 80.0]),
                                       5.0, 0.7, emax)
-        assert p[0] == 0.0 and np.all(np.diff(p) >= 0) and p[-1] == 1.0
+        assert p[0] == 0.0 and np.all(np.diff(p) > 0) == math.isinf(emax)
+        assert (p[-2:] == 1.0).all() != math.isinf(emax)  # 1 from Emax on
     # Untruncated, a plain lognormal: P(E50 e^sigma) = Phi(1).
     assert mill.breakage_probability(5.0 * math.e ** 0.7, 5.0, 0.7) == pytest.approx(
         0.5 * (1 + math.erf(1 / math.sqrt(2))), rel=1e-12)
