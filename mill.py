@@ -4874,6 +4874,27 @@ for _key in OBSERVABLE_KEYS:
 del _key
 # Added with the sweeps over the law: an older sweep.csv reads them as NaN.
 SWEEP_LAW_COLUMNS = ("mu", "rolling_friction", "restitution", "kn", "density")
+# Added with the collision events: a run without them (or an older
+# sweep.csv) reads NaN, and "" for the face.
+SWEEP_IMPACT_ENERGY = 1e-3  # J/m: impact_rate counts the impacts above it
+COLLISION_SWEEP_KEYS = {
+    "impact_rate": ("1/s", f"impacts per second, grain-grain and grain-wall, of impact "
+                           f"energy >= {SWEEP_IMPACT_ENERGY:g} J/m"),
+    "mean_impact_energy": ("J/m", "mean impact energy of the closed events"),
+    "wall_dissipation_share": ("-", "the grain-wall events' share of what the closed events "
+                                    "dissipated"),
+    "top_face_shear": ("W/m", "the shear power on the face that wears most by it"),
+}
+for _key, (_units, _meaning) in COLLISION_SWEEP_KEYS.items():
+    SWEEP_COLUMNS[f"{_key}_mean"] = (float, f"{_meaning}, {_units} (the summary's, over its "
+                                            f"window; on a row of means, the starts' mean)")
+    SWEEP_COLUMNS[f"{_key}_se"] = (float, f"standard error of {_key}_mean, {_units}: across "
+                                          f"starts on a row of means, NaN otherwise")
+SWEEP_COLUMNS["top_wear_face"] = (str, "that face, 'face K (kind)' (face_kinds; a row of "
+                                       "means: its first start's)")
+del _key, _units, _meaning
+SWEEP_COLLISION_COLUMNS = tuple(f"{key}_{part}" for key in COLLISION_SWEEP_KEYS
+                                for part in ("mean", "se")) + ("top_wear_face",)
 # Added with the species (format version 3): an older sweep.csv reads them
 # as NaN.
 SWEEP_SPECIES_COLUMNS = ("mixing_turns", "mixing_turns_se") + tuple(
@@ -5423,7 +5444,8 @@ def read_sweep(folder):
         raise ResultError(f"{path} is empty (no header line)")
     header = lines[0].split(",")
     missing = [key for key in SWEEP_COLUMNS if key not in header
-               and key not in SWEEP_REPEAT_COLUMNS + SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS]
+               and key not in SWEEP_REPEAT_COLUMNS + SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS
+               + SWEEP_COLLISION_COLUMNS]
     if missing:
         raise ResultError(f"{path} lacks the column{'s' * (len(missing) > 1)} "
                           f"{', '.join(missing)}")
@@ -5448,8 +5470,9 @@ def read_sweep(folder):
                  seed=np.full(len(rows), -1), starts=np.ones(len(rows), dtype=int))
     for key in SWEEP_REPEAT_COLUMNS:
         out.setdefault(key, older[key])
-    for key in SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS:
+    for key in SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS + SWEEP_COLLISION_COLUMNS[:-1]:
         out.setdefault(key, np.full(len(rows), math.nan))
+    out.setdefault("top_wear_face", np.full(len(rows), "", dtype=str))
     return out
 
 
@@ -5596,7 +5619,30 @@ def sweep_row(name, folder, fill, scene_name=None, start=0, seed=-1, starts=1):
         row[f"{key}_mean"] = row[f"{key}_se"] = math.nan
     for key, (mean, error) in summary["averages"].items():
         row[f"{key}_mean"], row[f"{key}_se"] = mean, error
+    row.update(collision_sweep_values(summary))
     return row
+
+
+def collision_sweep_values(summary):
+    """The sweep columns of a run's collisions (COLLISION_SWEEP_KEYS, from
+    its summary; NaN and "" for a run that did not record them)."""
+    values = {f"{key}_{part}": math.nan for key in COLLISION_SWEEP_KEYS
+              for part in ("mean", "se")}
+    values["top_wear_face"] = ""
+    if "collision_rate" not in summary:
+        return values
+    at = int(np.argmin(np.abs(np.log(SPECTRUM_EDGES / SWEEP_IMPACT_ENERGY))))
+    count = summary["collision_rate"]
+    dissipated = summary["dissipation_share"]
+    face = int(np.argmax(summary["face_wear_rate"][:, 2]))
+    values.update(
+        impact_rate_mean=float(summary["collision_rate_above"][:, 0, at].sum()),
+        mean_impact_energy_mean=float((summary["mean_impact_energy"] * count).sum()
+                                      / max(count.sum(), 1e-300)),
+        wall_dissipation_share_mean=float(dissipated[1].sum()),
+        top_face_shear_mean=float(summary["face_wear_rate"][face, 2]),
+        top_wear_face=f"face {face} ({summary['face_kind'][face]})")
+    return values
 
 
 def reference_restitution(scene):
@@ -5626,8 +5672,8 @@ def across_starts(rows):
     a mixed charge their mean and its error across starts (NaN unless every
     start mixed: the mean of those that did would be biased low)."""
     row = dict(rows[0], start=-1, seed=-1, run=rows[0]["scene"], starts=len(rows))
-    for key in OBSERVABLE_KEYS:
-        means = np.array([r[f"{key}_mean"] for r in rows], dtype=float)
+    for key in OBSERVABLE_KEYS + tuple(COLLISION_SWEEP_KEYS):
+        means = np.array([r.get(f"{key}_mean", math.nan) for r in rows], dtype=float)
         means = means[np.isfinite(means)]
         row[f"{key}_mean"] = float(means.mean()) if len(means) else math.nan
         row[f"{key}_se"] = (float(means.std(ddof=1) / math.sqrt(len(means)))

@@ -2852,11 +2852,16 @@ LAW_HEADERS = {"mu": "mu", "rolling_friction": "mu_r", "restitution": "e",
 
 def sweep_table(rows):
     """The rows of sweep.csv as the Markdown table millRun prints."""
-    def pm(row, key, digits):
+    def pm(row, key, digits, form="f"):
         mean, error = row[f"{key}_mean"], row[f"{key}_se"]
-        return "–" if math.isnan(mean) else f"{mean:.{digits}f} ± {error:.{digits}f}"
+        return ("–" if math.isnan(mean) else f"{mean:.{digits}{form}}" if math.isnan(error)
+                else f"{mean:.{digits}{form}} ± {error:.{digits}{form}}")
     species = any(math.isfinite(row["com1_x_mean"]) for row in rows)
+    collisions = any(math.isfinite(row.get("impact_rate_mean", math.nan)) for row in rows)
     extra = (" mixing index | segregation index | turns to M = 0.9 |" if species else "")
+    if collisions:
+        extra += (f" impacts/s >= {mill.SWEEP_IMPACT_ENERGY:g} J/m | mean impact energy (J/m) |"
+                  f" wall share of dissipation | most worn face (shear W/m) |")
     # The law's quantities that differ between the runs, each a column.
     law = [key for key in mill.SWEEP_LAW_COLUMNS
            if len({float(f"{row[key]:.6g}") for row in rows}) > 1]
@@ -2864,7 +2869,7 @@ def sweep_table(rows):
                                                        for key in law)
              + "grains | regime | power (W/m) | torque (N m/m) | angle_com (°) | "
              "angle_surface (°) | free flight | co-rotating |" + extra,
-             "|" + "---|" * (12 + len(law) + 3 * species)]
+             "|" + "---|" * (12 + len(law) + 3 * species + 4 * collisions)]
     for row in rows:
         run = row["run"] if row["start"] >= 0 else f"{row['run']}: mean of {row['starts']} starts"
         line = (f"| {run} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
@@ -2879,6 +2884,10 @@ def sweep_table(rows):
                      else f"{turns:.2f} ± {error:.2f}")
             line += (f" {pm(row, 'mixing_index', 2)} | {pm(row, 'segregation_index', 3)} | "
                      f"{mixed} |")
+        if collisions:
+            line += (f" {pm(row, 'impact_rate', 4, 'g')} | {pm(row, 'mean_impact_energy', 3, 'g')}"
+                     f" | {pm(row, 'wall_dissipation_share', 3)} | {row['top_wear_face'] or '–'}"
+                     f" ({pm(row, 'top_face_shear', 3, 'g')}) |")
         lines.append(line)
     return lines
 
