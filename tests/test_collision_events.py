@@ -8,6 +8,7 @@ m = rho pi r^2, I = m r^2 / 2; an event's energies are J/m (``EVENT_FIELDS``).
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -340,3 +341,61 @@ def test_breakage_rate_refuses_no_grains_nan_energies_and_mismatched_counts():
         mill.breakage_rate([1.0, 2.0], 1, 1.0, 5.0, 0.7, counts=[1])
     with pytest.raises(ValueError, match="duration"):
         mill.breakage_rate([1.0], 1, 0.0, 5.0, 0.7)
+
+
+# -------------------------------------------------------------------- millRun ---
+
+TINY = ["--mesh", MILL_MESH, "--grains", "40", "--radius", "4e-3", "5e-3", "--kn", "3e7",
+        "--quiet", "--no-stress"]
+
+
+def frames_of(folder):
+    meta = mill.read_meta(folder)
+    return [mill.read_frame(path, meta) for path in mill.list_frames(folder)]
+
+
+def test_a_resumed_run_writes_the_collisions_of_the_uninterrupted_run(tmp_path):
+    """Killed after frame 2 and resumed: every later frame's spectra, sums,
+    wear, work and open events are the uninterrupted run's, to the bit (the
+    open events go on from the last frame's contact_event); and the
+    summary's ledger closes over the resumed run as over the whole one."""
+    whole, part = str(tmp_path / "whole"), str(tmp_path / "part")
+    run = TINY + ["--collisions", "--time", "0.08", "--frames", "4"]
+    assert millRun.main(run + ["--out", whole]) == 0
+    assert millRun.main(run + ["--out", part]) == 0
+    for path in mill.list_frames(part)[3:]:
+        os.remove(path)
+    assert millRun.main(run + ["--out", part, "--resume"]) == 0
+    a, b = frames_of(whole), frames_of(part)
+    assert len(a) == len(b) == 5 and a[4]["collision_count"].sum() > 10
+    for fa, fb in zip(a[3:], b[3:]):
+        for key in mill.COLLISION_FRAME_KEYS:
+            np.testing.assert_array_equal(fa[key], fb[key], err_msg=key)
+    for folder in (whole, part):
+        closed, still_open, work, balance, elastic = mill.read_summary(folder)[
+            "collision_ledger"]
+        assert closed + still_open == pytest.approx(work, rel=1e-9)
+        assert work - elastic == pytest.approx(balance, rel=1e-2)
+
+
+def test_a_run_without_collisions_writes_frames_key_for_key_as_before(tmp_path):
+    out = str(tmp_path / "plain")
+    assert millRun.main(TINY + ["--time", "0.02", "--frames", "2", "--out", out]) == 0
+    assert not mill.read_meta(out)["collisions"]
+    for frame in frames_of(out):
+        assert not set(mill.COLLISION_FRAME_KEYS) & set(frame)
+    assert "collision_rate" not in mill.read_summary(out)
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--breakage", "5", "0.7"], "add --collisions"),
+    (["--collisions", "--breakage", "5"], "E50 SIGMA"),
+    (["--collisions", "--breakage", "0", "0.7"], "e50"),
+    (["--collisions", "--breakage", "5", "0.7", "2"], "emax"),
+    (["--collisions", "--brief-api"], "--brief-api")])
+def test_millrun_refuses_bad_collision_options_by_name_before_writing(tmp_path, capsys,
+                                                                      extra, match):
+    out = tmp_path / "out"
+    assert millRun.main(TINY + extra + ["--time", "0.02", "--out", str(out)]) == 2
+    assert match in capsys.readouterr().err
+    assert not out.exists()
