@@ -172,3 +172,24 @@ def test_lammps_study_quick_prints_every_measure_and_its_z(lammps, tmp_path):
         builtin, on_lammps, z = float(r[4]), float(r[7]), float(r[10])
         assert math.isfinite(builtin) and math.isfinite(on_lammps) and math.isfinite(z), r
     assert f"of {len(MEASURES)} measures agree within two standard errors" in out, out[-2000:]
+
+
+def test_collision_study_quick_prints_its_tables_and_writes_its_figure(tmp_path):
+    """Both parts a few frames long: the machinery (the --collisions sweeps
+    through millRun.main, the summaries read back, the tables, the json and
+    the figure), not the physics, which test_collision_events.py checks."""
+    import json
+    out = run_script("study_collisions.py", "--quick", "--time", "0.05", "--out",
+                     str(tmp_path / "study"), tmp_path=tmp_path)
+    speeds = table_rows(out, "Froude", "events/s grain-grain")
+    assert [r[0] for r in speeds] == ["0.3", "0.8", "1.2"], out[-2000:]
+    for r in speeds:
+        assert number(r[1].split("±")[0]) > 0, r  # the falling lattice collides
+        assert 0.0 <= number(r[7].split("±")[0]) <= 1.0, r  # the walls' share
+    wear = table_rows(out, "Froude", "leading")
+    assert [r[0] for r in wear] == ["0.3", "0.8", "1.2"], out[-2000:]
+    step = table_rows(out, "quantity", "dt", "dt/2")
+    assert [r[0] for r in step] == ["mean impact energy (J/m)", "impacts/s ≥ 1e-3 J/m"]
+    saved = json.loads((tmp_path / "study" / "study_collisions.json").read_text())
+    assert sorted(saved) == ["speeds", "time_step"]
+    assert (tmp_path / "study" / "collisions.png").stat().st_size > 10_000
