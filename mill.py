@@ -2169,6 +2169,7 @@ EVENT_FIELDS = {
 (_DURATION, _IMPACT, _NORMAL, _TANGENTIAL, _ROLLING, _IMPULSE, _ARCHARD, _FN, _FT,
  _FR) = range(len(EVENT_FIELDS))
 _SUMS = _FN  # the columns before it are sums over the event's steps
+_GOES_ON = (np.arange(len(EVENT_FIELDS)) < _SUMS).astype(float)  # 1 for a sum, 0 for a force
 # The energies of an event that the contact took from the grains' motion.
 DISSIPATION_FIELDS = ("normal_energy", "tangential_energy", "rolling_energy")
 # Per boundary segment (``CollisionRecorder.wear``), summed over its wall contacts' steps.
@@ -2178,6 +2179,7 @@ WEAR_FIELDS = {
     "shear_work": ("J/m", "-sum ft u_t dt of its contacts: the friction's work on the wall"),
     "archard": ("J/m", "sum fn |u_t| dt of its contacts (Archard's wear law)"),
 }
+_WEAR_ROWS = [_NORMAL, _TANGENTIAL, _ARCHARD]  # the events' fields of the last three
 
 
 class CollisionRecorder:
@@ -2197,10 +2199,12 @@ class CollisionRecorder:
     rows : (p,) for each contact of the last step (``Simulation.contact``),
         its row among the neighbour list's candidates (-1: not a candidate).
     open : (p,) bool, whether that contact's event is in progress (a start
-        state's contacts without a carried event are not).
+        state's contacts without a carried event are not), or None: all are
+        (after a step).
     closed : the closed events since the last ``take``: a list of (kind, i,
         j, event) chunks, in step order.
-    wear : (nseg, 4) ``WEAR_FIELDS`` since the last take.  work : (K,) J/m,
+    wear : (4, nseg) ``WEAR_FIELDS`` since the last take (a record's is
+        (nseg, 4)).  work : (K,) J/m,
         -sum (fn u_n + ft u_t + fr u_r) dt over every contact since then:
         the contacts' share of the energy balance, which the closed events
         and the open ones add up to (``collision_ledger``).
@@ -2210,7 +2214,8 @@ class CollisionRecorder:
         self.mass, self.scenes = mass, scenes
         self.rows, self.open = np.zeros(0, dtype=np.intp), np.zeros(0, dtype=bool)
         self.closed = []
-        self.wear = np.zeros((nseg, len(WEAR_FIELDS)))
+        self.wear = np.zeros((len(WEAR_FIELDS), nseg))
+        self._wear_offsets = (nseg * np.arange(len(WEAR_FIELDS)))[:, None]
         self.work = np.zeros(scenes.count)
 
     def link(self, nl, history, n, nseg):
@@ -2243,52 +2248,68 @@ class CollisionRecorder:
         wear and the work counted.  ``rolling``: (fr, u_r) with rolling
         resistance.  Returns the events, which ``nl.event`` keeps."""
         q = len(rows)
-        new = event[:, _DURATION] == 0
-        last = event[:, _FN:].T  # (the forces of the last step; 0 for a new contact)
+        before_rows, before_open = self.rows, self.open
+        # A step whose contacts are the last step's (about half of a dense
+        # bed's steps) has no event to begin or end: those searches are skipped.
+        same = (self.open is None and not len(moved_on) and len(rows) == len(self.rows)
+                and rows.tobytes() == self.rows.tobytes())
         half_step = 0.5 * time_step
-        increment = np.zeros((_SUMS, q))
+        last = event[:, _FN:].T  # (the forces of the last step; 0 for a new contact)
+        increment = np.empty((len(EVENT_FIELDS), q))
         increment[_DURATION] = time_step
-        np.multiply((fn + last[0]) * u_n, -half_step, out=increment[_NORMAL])
+        increment[_IMPACT] = 0.0
+        np.multiply(fn + last[0], half_step, out=increment[_IMPULSE])
+        np.multiply(increment[_IMPULSE], -u_n, out=increment[_NORMAL])
         np.multiply((ft + last[1]) * u_t, -half_step, out=increment[_TANGENTIAL])
-        if rolling is not None:
+        np.multiply(increment[_IMPULSE], np.abs(u_t), out=increment[_ARCHARD])
+        increment[_FN], increment[_FT] = fn, ft
+        work = increment[_NORMAL] + increment[_TANGENTIAL]
+        if rolling is None:
+            increment[_ROLLING] = increment[_FR] = 0.0
+        else:
             np.multiply((rolling[0] + last[2]) * rolling[1], -half_step,
                         out=increment[_ROLLING])
-        np.multiply(fn + last[0], half_step, out=increment[_IMPULSE])
-        np.multiply(increment[_IMPULSE], np.abs(u_t), out=increment[_ARCHARD])
-        started = _indices(new)
+            increment[_FR] = rolling[0]
+            work += increment[_ROLLING]
+        new = None if same else event[:, _DURATION] == 0
+        started = _NONE if same else _indices(new)
         if len(started):
             increment[_IMPACT, started] = 0.5 * _impact_mass(
                 self.mass, a.take(started), b.take(started), started < ng) * u_n.take(
                     started) ** 2
-        event = np.concatenate([event[:, :_SUMS] + increment.T,
-                                np.stack([fn, ft, 0.0 * fn if rolling is None else rolling[0]],
-                                         axis=1)], axis=1)
+        # The sums go on, the forces are this step's (times 1 and 0: exact).
+        event = event * _GOES_ON + increment.T
         # The contacts' work this step, each scene's own sum in its own order.
-        work = increment[_NORMAL] + increment[_TANGENTIAL] + increment[_ROLLING]
         self.work += (self.scenes.sum_by_scene(work[:ng], a[:ng])
                       + self.scenes.sum_by_scene(work[ng:], a[ng:]))
         segment = b[ng:]
         if len(segment):
-            nseg = len(self.wear)
-            for column, weights in enumerate((new[ng:].astype(float), increment[_NORMAL, ng:],
-                                              increment[_TANGENTIAL, ng:],
-                                              increment[_ARCHARD, ng:])):
-                self.wear[:, column] += np.bincount(segment, weights, nseg)
+            # Each segment's four sums in its contacts' order (one bincount).
+            weights = np.empty((len(WEAR_FIELDS), len(segment)))
+            weights[0] = 0.0 if same else new[ng:]
+            weights[1:] = increment[_WEAR_ROWS, ng:]
+            column = segment + self._wear_offsets
+            self.wear += np.bincount(column.ravel(), weights.ravel(),
+                                     self.wear.size).reshape(self.wear.shape)
+        nl.event[rows] = event
+        self.rows, self.open = rows, None
+        if same:
+            return event
         # The last step's events that do not go on: closed.
         touching = np.zeros(len(nl.a) + 1, dtype=bool)  # (the last: rows of -1)
         touching.put(rows, True)
-        ended = self.open & ~touching.take(self.rows)
+        ended = ~touching.take(before_rows)
+        if before_open is not None:
+            ended &= before_open
         if len(moved_on):
             ended[moved_on] = False
-            left = self.rows.take(moved_on)
+            left = before_rows.take(moved_on)
             nl.event[left[left >= 0]] = 0.0
         if ended.any():
             self.closed.append((before.kind[ended], before.i[ended], before.j[ended],
                                 before.event[ended]))
-            gone = self.rows[ended]
+            gone = before_rows[ended]
             nl.event[gone[gone >= 0]] = 0.0
-        nl.event[rows] = event
-        self.rows, self.open = rows, np.ones(q, dtype=bool)
         return event
 
     def take(self, s, contact):
@@ -2297,7 +2318,7 @@ class CollisionRecorder:
         work), which the recorder then forgets: a ``CollisionRecord``.
         ``contact``: the scene's current ``Contacts`` (its open events)."""
         record, self.closed = self.part(s, self.state(), contact)
-        self.wear[self.scenes.segments(s)] = 0.0
+        self.wear[:, self.scenes.segments(s)] = 0.0
         self.work[s] = 0.0
         return record
 
@@ -2321,7 +2342,7 @@ class CollisionRecorder:
         rest = [(kind[others], i[others], j[others], event[others])] if others.any() else []
         i, j = self.scenes._renumbered(s, kind[mine], i[mine], j[mine], back=True)
         return CollisionRecord(kind[mine], i, j, event[mine],
-                               wear[self.scenes.segments(s)].copy(), float(work[s]),
+                               wear[:, self.scenes.segments(s)].T.copy(), float(work[s]),
                                contact), rest
 
     def carry(self, s, record):
@@ -2330,7 +2351,7 @@ class CollisionRecorder:
         i, j = self.scenes._renumbered(s, record.kind, record.i, record.j)
         if len(record.kind):
             self.closed.append((record.kind, i, j, record.event))
-        self.wear[self.scenes.segments(s)] += record.wear
+        self.wear[:, self.scenes.segments(s)] += record.wear.T
         self.work[s] += record.work
 
 
