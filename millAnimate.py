@@ -27,6 +27,18 @@ radial segregation index against the mill's turns |omega| t / 2 pi; a run
 of one species has no such panel.  A sweep of two-species runs (finite
 segregation_index_mean in sweep.csv) gains panels of the segregation and
 mixing indices against speed, with the same error bars as the others.
+
+A run of ``millRun.py --collisions`` can be drawn with ``--wear KIND``: the
+boundary coloured by its wear (impacts, normal energy, shear work or
+Archard's sum, mill.WEAR_FIELDS) summed from frame 0 up to the frame shown,
+so that an animation shows it building up, and beside the frame the
+collisions per second above each impact energy, grain-grain and grain-wall,
+over the same frames.  A sweep of such runs draws with ``--spectra`` each
+run's collision energy spectrum from its summary.npz, one colour per speed.
+
+    python millAnimate.py result --wear shear --save wear.gif
+    python millAnimate.py sweep --spectra --png spectra.png
+
 ``python millAnimate.py --help`` tells every option.
 """
 
@@ -206,8 +218,8 @@ def wear_column(kind):
 def wear_label(kind):
     """The colour bar's label of ``--wear kind``, with its unit (count for impacts)."""
     unit = mill.WEAR_FIELDS[WEAR_CHOICES[kind][0]][0]
-    return f"{WEAR_CHOICES[kind][1]} on each segment since frame 0 " \
-           f"({'count' if unit == '-' else unit})"
+    return (f"{WEAR_CHOICES[kind][1]} since frame 0 ({'count' if unit == '-' else unit}; "
+            f"grey: none)")
 
 
 def cumulative_wear(records, kind):
@@ -228,15 +240,18 @@ def rate_above(records, quantity="impact_energy"):
     to the frame shown): events per second, (2, len(mill.SPECTRUM_EDGES)),
     grain-grain (row 0) and grain-wall (row 1), whose ``quantity`` (a key of
     mill.SPECTRUM_QUANTITIES) is at least each edge: the counts of the bins
-    from that edge up, overflow included, over the time since the first
-    record, as the summary's collision_rate_above over its window.  NaN
-    while no time has passed (frame 0 alone)."""
+    from that edge up, overflow included, of the intervals after the first
+    record (each record holds the one that ends at it; frame 0's is empty)
+    over the time since it, as the summary's collision_rate_above over its
+    window.  NaN while no time has passed (frame 0 alone)."""
+    shape = (2, len(mill.SPECTRUM_EDGES))
+    elapsed = float(records[-1]["time"]) - float(records[0]["time"]) if records else 0.0
+    if len(records) < 2 or not elapsed > 0:
+        return np.full(shape, math.nan)
     q = list(mill.SPECTRUM_QUANTITIES).index(quantity)
-    counts = np.sum([np.asarray(r["collision_spectrum"])[:, q] for r in records], axis=0)
+    counts = np.sum([np.asarray(r["collision_spectrum"])[:, q] for r in records[1:]], axis=0)
     # Bin k + 1 is the first at or above edge k (bin 0 is the underflow).
-    above = np.cumsum(counts[:, ::-1], axis=-1)[:, ::-1][:, 1:].astype(float)
-    elapsed = float(records[-1]["time"]) - float(records[0]["time"])
-    return above / elapsed if elapsed > 0 else np.full(above.shape, math.nan)
+    return np.cumsum(counts[:, ::-1], axis=-1)[:, ::-1][:, 1:] / elapsed
 
 
 def positive(values):
@@ -523,30 +538,31 @@ WEAR_DECADES = 4
 WEAR_WIDTH = 4.0           # points: the coloured wall, under the 0.6-point black line
 
 
-def _wear_norm(values, norm=None):
-    """A LogNorm whose top is the 1-2-2.5-5 ceiling of ``values``' largest,
-    WEAR_DECADES deep; with ``norm``, raise that one's top instead (never lower)."""
-    from matplotlib.colors import LogNorm
-    top = _nice_ceil(float(np.max(values, initial=0.0)))
-    if norm is None:
-        return LogNorm(top / 10.0 ** WEAR_DECADES, top)
-    if top > norm.vmax:
+def _fit_wear_norm(norm, values, fresh):
+    """Set the LogNorm ``norm`` to span WEAR_DECADES below the 1-2-2.5-5
+    ceiling of ``values``' largest: while ``fresh`` (no wear shown yet) to
+    it, after that only ever up, so an animation's colours keep their
+    meaning.  Returns whether the norm is fitted to some wear now."""
+    largest = float(np.max(values, initial=0.0))
+    if largest > 0 and (fresh or largest > norm.vmax):
+        top = _nice_ceil(largest)
         norm.vmin, norm.vmax = top / 10.0 ** WEAR_DECADES, top
-    return norm
+    return not fresh or largest > 0
 
 
 def _add_wear(fig, ax, frame, kind, view):
     """The boundary coloured by its wear ``kind`` (a LineCollection under the
     wall line), its colour bar, and what :func:`_draw_collisions` updates."""
     from matplotlib.collections import LineCollection
+    from matplotlib.colors import LogNorm
     # Segments without any wear are masked on the log scale: light grey.
     cmap = matplotlib.colormaps["plasma"].with_extremes(bad="0.8")
-    art = LineCollection(frame["segments"], cmap=cmap, norm=_wear_norm([]),
+    art = LineCollection(frame["segments"], cmap=cmap, norm=LogNorm(1e-4, 1.0),
                          linewidths=WEAR_WIDTH, capstyle="round", zorder=3)
     art.set_array(positive(np.zeros(len(frame["segments"]))))
     ax.add_collection(art)
     fig.colorbar(art, ax=ax, label=wear_label(kind), extend="min", shrink=0.85)
-    view.update(wear_kind=kind, wear_art=art)
+    view.update(wear_kind=kind, wear_art=art, wear_fitted=False)
 
 
 def _spectrum_axes(ax, title=""):
@@ -568,10 +584,10 @@ def _add_spectrum(ax, view):
 
 
 def spectrum_xlim(rates, edges=mill.SPECTRUM_EDGES):
-    """x limits (J/m) that show where rates (r, len(edges)) change: from the
-    edge below the first that fewer events pass than the lowest does (the
-    curve is flat below the smallest energy) to the edge after the last with
-    any; None when no rate is above 0."""
+    """x limits (J/m) that show where rates (r, len(edges)) change: from two
+    edges below the first edge that some event falls short of (below it
+    every event passes and the curve is flat, down to 1e-12 J/m) to the
+    edge after the last that any event reaches; None when no rate is above 0."""
     rates = np.nan_to_num(np.asarray(rates, dtype=float).reshape(-1, len(edges)))
     rows = rates[rates[:, 0] > 0]
     if not len(rows):
@@ -589,7 +605,7 @@ def _draw_collisions(view, frame):
     wear = cumulative_wear(records, view["wear_kind"])
     art.set_segments(frame["segments"])
     art.set_array(positive(wear))
-    _wear_norm(wear, art.norm)
+    view["wear_fitted"] = _fit_wear_norm(art.norm, wear, not view["wear_fitted"])
     rates = rate_above(records)
     for line, rate in zip(view["spectrum_lines"], rates):
         line.set_data(mill.SPECTRUM_EDGES, positive(rate))
@@ -1005,17 +1021,16 @@ def make_spectra_figure(folder, table, title):
     _spectrum_axes(ax, "each run's measurement window (its summary.npz)")
     colour_of = {value: plt.get_cmap("viridis")(k / max(len(speeds) - 1, 1) * 0.9)
                  for k, value in enumerate(speeds)}
-    handles, labelled = [], set()
     for i, rate in zip(rows, rates):
-        colour = colour_of[froude[i]]
         marker = SPECTRUM_MARKERS[int(np.searchsorted(groups, group[i])) % len(SPECTRUM_MARKERS)]
         for row, style in ((0, "-"), (1, "--")):
-            ax.plot(mill.SPECTRUM_EDGES, positive(rate[row]), style, color=colour,
+            ax.plot(mill.SPECTRUM_EDGES, positive(rate[row]), style, color=colour_of[froude[i]],
                     marker=marker if len(groups) > 1 else ".", ms=3, lw=1.2,
                     gid=f"{table['run'][i]}:{('grain-grain', 'grain-wall')[row]}")
-        if froude[i] not in labelled:
-            labelled.add(froude[i])
-            handles.append(Line2D([], [], color=colour, label=speed_label(table, i)))
+    # The legend: the speeds slowest first, then what the styles and markers mean.
+    handles = [Line2D([], [], color=colour_of[value],
+                      label=speed_label(table, rows[np.argmax(froude[rows] == value)]))
+               for value in speeds]
     handles += [Line2D([], [], color="k", ls="-", label="grain-grain"),
                 Line2D([], [], color="k", ls="--", label="grain-wall")]
     if len(groups) > 1:

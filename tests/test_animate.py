@@ -707,7 +707,8 @@ def start_row(scene, start, froude, fill, rng, regime="cascading", two_species=F
     of ``scene``: each observable's time average spread across starts far
     more than its block-average error, so that the two cannot be mistaken.
     Without ``two_species`` the mixing and segregation indices are NaN, as
-    millRun writes them for runs of one species."""
+    millRun writes them for runs of one species; the collision columns are
+    those of runs without --collisions."""
     row = dict(run=f"{scene}_start{start}", froude=froude,
                critical_speed=mill.critical_speed(froude), rpm=30.0, omega=3.0, fill=fill,
                grains=40, mass=0.5 + 0.01 * start, gravity=9.81, drum_radius=0.1,
@@ -718,6 +719,7 @@ def start_row(scene, start, froude, fill, rng, regime="cascading", two_species=F
     for k, key in enumerate(mill.OBSERVABLE_KEYS):
         row[f"{key}_mean"] = (k + 1) * (1.0 + froude + fill) + rng.normal(0.0, 0.3)
         row[f"{key}_se"] = 1e-3 * (k + 1)
+    row.update(mill.collision_sweep_values({}))     # runs without --collisions: NaN and ""
     row["com_x_mean"], row["com_y_mean"] = rng.uniform(0.01, 0.02), -rng.uniform(0.03, 0.04)
     row["angle_com_mean"] = 30.0 + 10 * froude + rng.normal(0.0, 2.0)
     if two_species:
@@ -940,3 +942,141 @@ def test_a_law_sweep_figure_puts_the_swept_law_on_the_x_axis(tmp_path, capsys):
     assert millAnimate.main([str(out), "--x", "restitution", "--png", str(png),
                              "--dpi", "40"]) == 0
     assert_not_blank(png)
+
+
+# ------------------------------------------------------------- collisions ---
+
+def collision_run_args(out, *extra):
+    """A tiny millRun.py --collisions run: 24 grains in the lifter mill,
+    0.05 s (the charge lands in it: tens of closed events), frames 0 to 5."""
+    return ["--mesh", MILL_MESH, "--radius", "4e-3", "5e-3", "--kn", "3e7", "--fill", "0.05",
+            "--time", "0.05", "--frames", "5", "--no-stress", "--collisions", "--quiet",
+            "--out", str(out), *extra]
+
+
+@pytest.fixture(scope="module")
+def collision_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("collisions") / "run"
+    assert millRun.main(collision_run_args(out)) == 0
+    return out
+
+
+def test_wear_png_draws_the_boundary_s_wear_summed_from_frame_0(collision_run, tmp_path):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+    png = tmp_path / "wear.png"
+    assert millAnimate.main([str(collision_run), "--wear", "shear", "--png", str(png),
+                             "--dpi", "40"]) == 0
+    assert_not_blank(png)
+    meta = mill.read_meta(collision_run)
+    assert meta["collisions"]
+    frames = load_frames(collision_run, meta)
+    for k, frame in enumerate(frames):
+        frame["number"] = k
+    history = millAnimate.CollisionHistory(collision_run, meta)
+    # Each frame holds its own interval: the wear shown is the sum up to it.
+    for k in (0, 3, len(frames) - 1):
+        records = history.upto(frames[k])
+        assert len(records) == k + 1
+        np.testing.assert_allclose(millAnimate.cumulative_wear(records, "shear"),
+                                   sum(f["segment_wear"][:, 2] for f in frames[:k + 1]),
+                                   rtol=1e-12, atol=0)
+    total = sum(f["segment_wear"] for f in frames)
+    assert total[:, 2].max() > 0 and not np.allclose(total[:, 2], total[:, 1])
+    np.testing.assert_array_equal(
+        millAnimate.cumulative_wear(history.upto(frames[-1]), "impacts"), total[:, 0])
+    # The figure of the last frame alone (--png, --every) still sums every frame.
+    fig, view = millAnimate.make_figure(meta, frames[-1], wear="shear",
+                                        history=millAnimate.CollisionHistory(collision_run,
+                                                                             meta))
+    art = view["wear_art"]
+    shown = art.get_array()
+    np.testing.assert_allclose(shown.filled(0.0), total[:, 2], rtol=1e-12)
+    assert np.array_equal(np.ma.getmaskarray(shown), ~(total[:, 2] > 0))  # no wear: masked
+    assert isinstance(art.norm, LogNorm) and art.norm.vmax >= total[:, 2].max()
+    assert art.get_linewidths()[0] > view["walls"].get_linewidths()[0]
+    assert "(J/m; grey: none)" in millAnimate.wear_label("shear")
+    assert "(count;" in millAnimate.wear_label("impacts")
+    plt.close(fig)
+
+
+def test_wear_of_a_run_without_collisions_is_a_clear_error(result, tmp_path, capsys):
+    expect_error([str(result), "--wear", "shear", "--png", str(tmp_path / "a.png")], capsys,
+                 "--wear shear needs the collision events", str(result),
+                 "run millRun.py with --collisions")
+    assert not (tmp_path / "a.png").exists()
+
+
+def test_spectrum_is_the_rate_above_each_energy_of_the_frames_so_far(collision_run):
+    import matplotlib.pyplot as plt
+    meta = mill.read_meta(collision_run)
+    frames = load_frames(collision_run, meta)
+    rates = millAnimate.rate_above(frames)
+    assert rates.shape == (2, len(mill.SPECTRUM_EDGES))
+    assert np.all(np.diff(rates, axis=1) <= 0)                  # non-increasing in E
+    elapsed = frames[-1]["time"] - frames[0]["time"]
+    events = sum(f["collision_count"] for f in frames)
+    assert events.min() > 0
+    np.testing.assert_allclose(rates[:, 0], events / elapsed, rtol=1e-12)
+    assert rates[:, -1].max() == 0                               # none at 10 kJ/m
+    assert np.isnan(millAnimate.rate_above(frames[:1])).all()   # no time yet
+    # Over the summary's window, the summary's own spectrum.
+    summary = mill.read_summary(collision_run)
+    times = np.array([f["time"] for f in frames])
+    first, last = (int(np.argmin(abs(times - t))) for t in summary["collision_window"])
+    np.testing.assert_allclose(millAnimate.rate_above(frames[first:last + 1]),
+                               summary["collision_rate_above"][:, 0], rtol=1e-12)
+    # The panel beside the frame draws it, zero rates masked (a log axis has no 0).
+    for k, frame in enumerate(frames):
+        frame["number"] = k
+    fig, view = millAnimate.make_figure(meta, frames[-1], wear="impacts",
+                                        history=millAnimate.CollisionHistory(collision_run,
+                                                                             meta))
+    ax = view["spectrum_ax"]
+    assert ax.get_xscale() == ax.get_yscale() == "log"
+    for line, rate in zip(view["spectrum_lines"], rates):
+        y = line.get_ydata()
+        np.testing.assert_allclose(np.ma.filled(y, 0.0), rate, rtol=1e-12)
+        assert np.array_equal(np.ma.getmaskarray(y), rate == 0)
+    assert [line.get_linestyle() for line in view["spectrum_lines"]] == ["-", "--"]
+    plt.close(fig)
+
+
+def test_sweep_spectra_draw_each_speed_s_collision_spectrum(tmp_path, capsys, real_sweep):
+    import matplotlib.pyplot as plt
+    out = tmp_path / "sweep"
+    assert millRun.main(collision_run_args(out, "--froude", "0.3", "1.0")) == 0
+    png = tmp_path / "spectra.png"
+    assert millAnimate.main([str(out), "--spectra", "--png", str(png), "--dpi", "40"]) == 0
+    assert "(2 runs)" in capsys.readouterr().err
+    assert_not_blank(png)
+    table = mill.read_sweep(out)
+    fig = millAnimate.make_spectra_figure(out, table, "")
+    ax, = fig.axes
+    assert ax.get_xscale() == ax.get_yscale() == "log"
+    lines = {line.get_gid(): line for line in ax.lines}
+    assert len(lines) == 4
+    for run in table["run"]:
+        rate = mill.read_summary(out / run)["collision_rate_above"][:, 0]
+        assert rate[:, 0].min() > 0
+        for row, kind, style in ((0, "grain-grain", "-"), (1, "grain-wall", "--")):
+            line = lines[f"{run}:{kind}"]
+            assert line.get_linestyle() == style
+            np.testing.assert_array_equal(line.get_xdata(), mill.SPECTRUM_EDGES)
+            np.testing.assert_array_equal(np.ma.filled(line.get_ydata(), 0.0), rate[row])
+            assert np.array_equal(np.ma.getmaskarray(line.get_ydata()), rate[row] == 0)
+    runs = list(table["run"])
+    assert lines[f"{runs[0]}:grain-grain"].get_color() != lines[f"{runs[1]}:grain-grain"] \
+        .get_color()
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[:2] == [millAnimate.speed_label(table, k) for k in range(2)]
+    assert labels[0].startswith("Fr 0.3") and labels[1].startswith("Fr 1 ")
+    plt.close(fig)
+    # A sweep run without --collisions, and the options on the wrong kind of folder.
+    expect_error([str(real_sweep), "--spectra", "--png", str(tmp_path / "a.png")], capsys,
+                 "--spectra needs each run's collision spectrum", "without --collisions",
+                 "millRun.py --collisions")
+    expect_error([str(out), "--wear", "shear", "--png", str(tmp_path / "b.png")], capsys,
+                 "is a sweep", "--spectra")
+    expect_error([str(out / runs[0]), "--spectra", "--png", str(tmp_path / "c.png")], capsys,
+                 "--spectra draws a sweep folder", "--wear")
