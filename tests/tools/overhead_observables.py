@@ -40,7 +40,7 @@ def timed_run(argv, record):
     if not record:
         constant = dict.fromkeys(mill.OBSERVABLE_KEYS, 0.0)
         mill.Simulation.observables = lambda sim: constant
-        mill.run_summary = lambda folder, scene, last: dict(
+        mill.run_summary = lambda folder, scene, last, **options: dict(
             format_version=mill.FORMAT_VERSION, window=[0.0, 0.0], frames=0, blocks=0,
             observables=list(mill.OBSERVABLE_KEYS), mean=[0.0] * len(mill.OBSERVABLE_KEYS),
             standard_error=[0.0] * len(mill.OBSERVABLE_KEYS), regime="at rest",
