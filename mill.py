@@ -101,6 +101,35 @@ Units and conventions (the single place where they are written)
   The displacement dr (m) is contact history, kept and carried like dt
   (``Contacts.rolling``); the brief's record has no place for it, so the
   list API refuses a law with rolling resistance.
+* Collision events (``CollisionRecorder``; recorded only where a scene asks,
+  ``Simulation(collisions=True)``, millRun's --collisions): a contact's event
+  runs from its first step in contact to its last, the life of its
+  tangential history (so it goes on across neighbour-list builds, along a
+  smooth wall from segment to segment, into a resumed run).  Over its steps
+  it sums (``EVENT_FIELDS``, J/m per metre of depth as every energy here)
+
+      normal_energy     = -sum 1/2 (fn_prev + fn) u_n dt,
+      tangential_energy = -sum 1/2 (ft_prev + ft) u_t dt   (rolling: fr, u_r),
+      normal_impulse    =  sum 1/2 (fn_prev + fn) dt,
+      archard           =  sum 1/2 (fn_prev + fn) |u_t| dt,
+
+  u the half-step relative velocity (the one that moved the grains), the
+  forces those of the step's two ends (the trapezoidal rule, fn_prev = 0 at
+  first touch), and impact_energy = 1/2 m* u_n^2 at the first step, m* =
+  m_i m_j/(m_i + m_j), m_i against a wall.  Once the contact has ended the
+  springs hold nothing, so normal_energy is what the dashpot took and
+  tangential_energy what friction took, the spring's energy at the end
+  included.  Summed over every contact and step the same terms are the
+  contacts' work (``CollisionRecorder.work``): closed events plus open ones
+  equal it to round-off (the ledger), and it less the springs' energy is the
+  energy balance's dissipated energy but for velocity Verlet's error, which
+  the brief's dashpot (a force that jumps at first touch) makes first order
+  in dt.  Each wall contact's step also adds to its segment's wear
+  (``WEAR_FIELDS``: impacts begun, normal energy, shear work -ft u_t dt,
+  Archard's fn |u_t| dt); a face is the segments joined at corners gentler
+  than CORNER_MERGE_ANGLE (``boundary_faces``).  A grain-grain impact gives
+  each grain half its energy, a wall impact all of it to the grain, per kg
+  of the grain for the breakage probability (``grain_impact_energies``).
 * Segments of a polygon that share a vertex: a grain touching that vertex
   gets one contact there, not one per segment (see ``_merge_corner_contacts``).
 * The same wall contact: a contact is (kind, i, j), so a grain sliding or
@@ -141,7 +170,8 @@ forces            solve_contacts; relative velocity, force vectors, sums,
 integration       step_lists (the list API's loop), then Simulation and its
                   parts: Boundary, NeighbourList, StateMeasures (energies,
                   observables, energy check: both engines'), StepChecks (handed
-                  each step's StepForces), ListStepper (the list-API mode)
+                  each step's StepForces), ListStepper (the list-API mode),
+                  CollisionRecorder (the collision events, where recorded)
 scenes            SceneIndex (K scenes in one set of arrays, one being K = 1:
                   the bookkeeping the parts above take), EnergyLedger,
                   SceneView (one scene's state and measures); Ensemble:
@@ -150,7 +180,9 @@ stress            compute_stress_tensor, stress_grid
 diagnostics       energies, largest overlap
 observables       motor torque and power, angles of repose, free-flight and
                   co-rotating fractions, flow regime, the mixing and segregation
-                  of two species, block averages
+                  of two species, block averages; the collision events'
+                  spectra, the boundary's faces, the breakage probability
+                  (Tavares) and rate
 result format     the result folder millRun writes and millAnimate reads (meta,
                   frames, a run's summary, a sweep's table): keys, the Scene
                   and State types, atomic writes, strict reads (ResultError),
@@ -207,7 +239,14 @@ __all__ = [
     "MIXING_CELL", "MIXING_MIN_GRAINS", "MIXED_INDEX", "lacey_mixing_index",
     "radial_segregation_index", "species_centres", "mixing_curve", "turns_to_mix",
     "species_of", "rolling_resistance", "rolling_velocity", "rolling_radii",
-    "OPTIONAL_FRAME_KEYS",
+    "OPTIONAL_FRAME_KEYS", "EVENT_FIELDS", "DISSIPATION_FIELDS", "WEAR_FIELDS",
+    "CollisionRecorder", "CollisionRecord", "SPECTRUM_RANGE", "SPECTRUM_BINS_PER_DECADE",
+    "SPECTRUM_EDGES", "SPECTRUM_QUANTITIES", "SIZE_CLASSES", "spectrum_counts",
+    "spectrum_centres", "grain_impact_energies", "grain_classes", "collision_frame",
+    "boundary_faces", "face_kinds", "breakage_probability", "breakage_rate",
+    "collision_summary", "COLLISION_FRAME_KEYS", "COLLISION_SUMMARY_KEYS",
+    "BREAKAGE_SUMMARY_KEYS", "RECORDING_KEYS", "RECORDING_DEFAULTS", "COLLISION_SWEEP_KEYS",
+    "SWEEP_COLLISION_COLUMNS", "SWEEP_IMPACT_ENERGY", "collision_sweep_values",
 ]
 
 

@@ -1187,8 +1187,11 @@ def collision_lines(summary):
     rate, energy, share = (summary[key] for key in ("collision_rate", "mean_impact_energy",
                                                     "dissipation_share"))
     lines = [f"millRun: collisions, t = {start:.4g} to {end:.4g} s: " + "; ".join(
-        f"{name} {rate[k]:.4g}/s (mean impact energy {energy[k]:.3g} J/m)"
+        f"{name} {rate[k]:.4g}/s" + (f" (mean impact energy {energy[k]:.3g} J/m)"
+                                     if rate[k] > 0 else "")
         for k, name in enumerate(KINDS))]
+    if not rate.sum() > 0:
+        return lines + ["  no collision ended in the window"]
     parts = ", ".join(f"{name} {part} {100 * share[k, p]:.1f} %" for k, name in enumerate(KINDS)
                       for p, part in enumerate(("normal", "tangential", "rolling"))
                       if p < 2 or share[k, 2] != 0)
