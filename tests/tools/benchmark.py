@@ -77,7 +77,8 @@ exec) stays below the child's own.
 * features (``--features-n``, 4,000 by default): the fast path with
   everything as above, with mu = 0, with kt = 0, with ``rotate_boundary=True``
   (segments rotated every step, as a lifter mill needs), with the drum at
-  rest and with rolling resistance (rolling_friction = 0.1); the variants'
+  rest, with rolling resistance (rolling_friction = 0.1) and with the
+  collision events recorded (``collisions=True``); the variants'
   repeats are interleaved so that a change of the machine's load hits them
   alike.
 
@@ -228,6 +229,7 @@ FEATURES = {
     "rotate_boundary=True (segments rotated each step)": dict(rotate_boundary=True),
     "drum at rest (omega_wall = 0)": dict(omega=0.0),
     "rolling resistance (rolling_friction = 0.1)": dict(rolling_friction=0.1),
+    "collision events recorded (collisions=True)": dict(collisions=True),
 }
 
 
@@ -327,10 +329,10 @@ class Scene:
         return [[kn, gn], [kt0 if kt is None else kt, gt, mu0 if mu is None else mu]]
 
     def simulation(self, state, omega=None, rotate_boundary=False, mu=None, kt=None,
-                   rolling_friction=None):
+                   rolling_friction=None, collisions=False):
         """A ``mill.Simulation`` of this scene from ``state``; ``omega`` (the
         scene's by default), ``rotate_boundary``, ``mu``, ``kt`` and
-        ``rolling_friction`` select a variant.  The clock starts at 0, so a
+        ``rolling_friction``, ``collisions`` select a variant.  The clock starts at 0, so a
         rotated boundary starts where the fixed one is."""
         param = self.list_param(mu, kt)
         if rolling_friction is not None:
@@ -339,7 +341,8 @@ class Scene:
             state.x, state.v, state.w, self.r, DENSITY, self.segments(), param,
             self.dt, gravity=(0.0, -GRAVITY),
             omega_wall=self.omega if omega is None else omega,
-            rotate_boundary=rotate_boundary, history=state.history, forces=state.forces)
+            rotate_boundary=rotate_boundary, history=state.history, forces=state.forces,
+            **(dict(collisions=True) if collisions else {}))
 
     def key(self, warmup):
         """Every number the settled bed depends on, as a short hash."""
@@ -606,10 +609,12 @@ def measure_size(scene, state, steps, repeats, list_steps):
 def measure_features(scene, state, steps, repeats):
     """Fast-path medians (µs/grain-step) of the FEATURES variants; the
     repeats go round the variants so that load changes hit them alike."""
-    # (a mill.py from before rolling resistance leaves its variant out)
+    # (a mill.py from before rolling resistance, or collision events, leaves its variant out)
     features = {label: variant for label, variant in FEATURES.items()
-                if "rolling_friction" not in variant
-                or "rolling_friction" in getattr(getattr(mill, "ContactLaw", None), "_fields", ())}
+                if ("rolling_friction" not in variant
+                    or "rolling_friction" in getattr(getattr(mill, "ContactLaw", None),
+                                                     "_fields", ()))
+                and ("collisions" not in variant or hasattr(mill, "CollisionRecorder"))}
     seconds = {label: [] for label in features}
     for _ in range(repeats):
         for label, variant in features.items():
