@@ -228,6 +228,31 @@ def test_the_ledgers_gap_to_the_energy_balance_is_the_integrators_error():
     assert 1.6 < gaps[0] / gaps[1] < 2.4
 
 
+def test_halving_the_time_step_moves_the_mean_impact_energy_within_its_error(
+        turning_lifter_mill):
+    """The lifter mill's flowing bed (from the fixture's state) for the same
+    0.044 s at dt and at dt/2: the mean impact energy of the events that
+    close differs by less than three standard errors of the two means (each
+    the spread of the events over the root of their number: ~400 events,
+    some 8 % of the mean each).  A scaled-down check that the impact energy
+    does not hang on the step (an impact's speed taken a step late would
+    shift it by the step's share of the approach); tests/tools/
+    study_collisions.py does it over independent starts."""
+    sim = turning_lifter_mill[0]
+    state = mill.State(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.view().time, sim.steps,
+                       sim.view().contact, (sim.force.copy(), sim.torque.copy()))
+    scene = lifter_mill()[0]
+    means = []
+    for factor in (1.0, 0.5):
+        halved = mill.Simulation.from_scene(scene._replace(dt=scene.dt * factor), state)
+        halved.step(int(round(1500 / factor)))
+        impact = halved.take_collisions().event[:, IMPACT]
+        assert len(impact) > 200
+        means.append((impact.mean(), impact.std() / math.sqrt(len(impact))))
+    (a, ea), (b, eb) = means
+    assert abs(a - b) < 3 * math.hypot(ea, eb)
+
+
 def test_each_segments_wear_sums_its_wall_contacts_steps(turning_lifter_mill):
     """The wear per segment (WEAR_FIELDS) over the run equals the grain-wall
     events' sums, closed plus open (less what was open at the start): the
