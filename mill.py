@@ -2935,6 +2935,11 @@ class Simulation:
         checks, many times slower; the reference the fast path is tested
         against.
         """
+        if brief_api and self._collisions is not None:
+            raise ValueError("brief_api: the brief's list functions keep no collision "
+                             "events (their record [kind, [i, j], [dn, dt], normal, force] has "
+                             "no place for them); step this Simulation (collisions=True) on "
+                             "the fast path")
         try:
             if brief_api:
                 self._lists = self._lists or ListStepper(self)

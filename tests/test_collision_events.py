@@ -283,6 +283,8 @@ def test_recording_collisions_changes_no_trajectory():
         np.testing.assert_array_equal(getattr(plain, name), getattr(recorded, name))
     with pytest.raises(ValueError, match="collisions=True"):
         plain.take_collisions()
+    with pytest.raises(ValueError, match="collision events"):
+        recorded.step(1, brief_api=True)
 
 
 def test_a_resumed_simulation_records_what_the_uninterrupted_one_records():
