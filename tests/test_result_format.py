@@ -241,7 +241,7 @@ def test_summary_round_trip_and_absence(folder):
 def a_row(name, froude):
     row = {key: 0.0 for key, (kind, _) in mill.SWEEP_COLUMNS.items() if kind is float}
     row.update(run=name, froude=froude, grains=7, regime="at rest", angle_surface_mean=np.nan,
-               scene=name, start=0, seed=3, starts=1)
+               scene=name, start=0, seed=3, starts=1, top_wear_face="")
     return row
 
 
@@ -336,15 +336,20 @@ def test_species_in_meta_round_trip_and_are_checked(folder):
            dict(a_meta(), species=np.array([0, 1]), species_spec=spec))
 
 
-@pytest.mark.parametrize("columns", [mill.SWEEP_SPECIES_COLUMNS, mill.SWEEP_LAW_COLUMNS],
-                         ids=["species", "law"])
+@pytest.mark.parametrize("columns", [mill.SWEEP_SPECIES_COLUMNS, mill.SWEEP_LAW_COLUMNS,
+                                     mill.SWEEP_COLLISION_COLUMNS],
+                         ids=["species", "law", "collisions"])
 def test_a_sweep_table_older_than_its_columns_reads_them_as_nan(tmp_path, columns):
-    """A sweep.csv written before the species' (or the law's) columns."""
+    """A sweep.csv written before the species' (the law's, the collisions')
+    columns: NaN, and "" for the collisions' most worn face."""
     rows = [a_row("froude0.1_fill0.2", 0.1)]
     without_columns(mill.write_sweep(tmp_path, rows), columns)
     table = mill.read_sweep(tmp_path)
     for key in columns:
-        assert np.isnan(table[key]).all(), key
+        if mill.SWEEP_COLUMNS[key][0] is str:
+            assert (table[key] == "").all(), key
+        else:
+            assert np.isnan(table[key]).all(), key
     assert table["power_mean"][0] == 0.0 and table["froude"][0] == 0.1
 
 
