@@ -426,3 +426,26 @@ def test_millrun_refuses_bad_collision_options_by_name_before_writing(tmp_path, 
     assert millRun.main(TINY + extra + ["--time", "0.02", "--out", str(out)]) == 2
     assert match in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_millrun_prints_the_breakage_rate_of_each_grain_class(tmp_path, capsys):
+    """--breakage E50 SIGMA: the summary's rate per grain class is
+    breakage_rate on its class's specific impact spectrum (bin centres,
+    over the window and the class's grains), and millRun prints it."""
+    out = str(tmp_path / "run")
+    e50, sigma = 0.01, 0.8  # (a weak grain, so that a short run breaks some)
+    assert millRun.main(TINY + ["--collisions", "--breakage", str(e50), str(sigma), "--time",
+                                "0.06", "--frames", "4", "--out", out]) == 0
+    printed = capsys.readouterr().out
+    assert f"breakage (E50 {e50:g} J/kg, sigma {sigma:g}" in printed
+    summary = mill.read_summary(out)
+    start, end = summary["collision_window"]
+    centres = np.concatenate([mill.spectrum_centres(), [mill.SPECTRUM_EDGES[-1]]])
+    for spectrum, grains, rate in zip(summary["class_impact_spectrum"],
+                                      summary["class_grains"], summary["breakage_rate"]):
+        if grains == 0:
+            assert math.isnan(rate)
+            continue
+        assert rate == pytest.approx(mill.breakage_rate(
+            centres, grains, end - start, e50, sigma, counts=spectrum[1:]), rel=1e-12)
+    assert np.nansum(summary["breakage_rate"]) > 0
