@@ -2068,8 +2068,10 @@ class NeighbourList:
     displacement : (p + pw,) tangential displacements, m.
     rolling, rolling_radius : (p + pw,) rolling displacements (m) and rolling
         radii R_r (m, ``rolling_radii``) with rolling resistance, else None.
-    event : (p + pw, 10) the open collision events (``CollisionRecorder``;
-        zero rows elsewhere) where they are recorded, else None.
+    event : (p + pw, 10) the candidates' open collision events where they
+        are recorded (``CollisionRecorder``: zero rows where none is open;
+        the current contacts' as of the last change of contacts, their own
+        in ``Contacts.event``), else None.
     moved : an upper bound of the largest grain displacement since the
         build, m (``moved_by``).
     previous_wall : the rows of the wall contacts at the last step.
@@ -2208,7 +2210,6 @@ EVENT_FIELDS = {
 (_DURATION, _IMPACT, _NORMAL, _TANGENTIAL, _ROLLING, _IMPULSE, _ARCHARD, _FN, _FT,
  _FR) = range(len(EVENT_FIELDS))
 _SUMS = _FN  # the columns before it are sums over the event's steps
-_GOES_ON = (np.arange(len(EVENT_FIELDS)) < _SUMS).astype(float)  # 1 for a sum, 0 for a force
 # The energies of an event that the contact took from the grains' motion.
 DISSIPATION_FIELDS = ("normal_energy", "tangential_energy", "rolling_energy")
 # Per boundary segment (``CollisionRecorder.wear``), summed over its wall contacts' steps.
@@ -2252,6 +2253,7 @@ class CollisionRecorder:
     def __init__(self, mass, scenes, nseg):
         self.mass, self.scenes = mass, scenes
         self.rows, self.open = np.zeros(0, dtype=np.intp), np.zeros(0, dtype=bool)
+        self._same = self._rebuilt = False
         self.closed = []
         self.wear = np.zeros((len(WEAR_FIELDS), nseg))
         self._wear_offsets = (nseg * np.arange(len(WEAR_FIELDS)))[:, None]
@@ -2263,6 +2265,7 @@ class CollisionRecorder:
         contact's candidate row (``rows``: a rebuild's history is the last
         step's contacts)."""
         nl.event = np.zeros((len(nl.a), len(EVENT_FIELDS)))
+        self._rebuilt = True
         if history is None or history.event is None or len(history.kind) == 0:
             self.rows = np.full(0 if history is None else len(history.kind), -1, dtype=np.intp)
             return
@@ -2270,6 +2273,25 @@ class CollisionRecorder:
                                _contact_keys(history.kind, history.i, history.j, n, nseg))
         found = self.rows >= 0
         nl.event[self.rows[found]] = history.event[found]
+
+    def carried(self, nl, rows, before):
+        """The events (q, 10) that the touching candidates ``rows`` carry in
+        from the last step, whose contacts were ``before``: its own events
+        when they are the same contacts (no gather: a settled bed's usual
+        step); else ``nl.event`` brought up to date with them, then gathered.
+        (The current contacts' events live in ``Contacts.event``, and go back
+        to the candidates' table only when the contacts change.)"""
+        self._same = (self.open is None and len(rows) == len(self.rows)
+                      and rows.tobytes() == self.rows.tobytes())
+        if self._same:
+            return before.event
+        if self._rebuilt:  # (a new list: some of the last step's contacts may be no candidates)
+            known = self.rows >= 0
+            nl.event[self.rows[known]] = before.event[known]
+            self._rebuilt = False
+        else:
+            nl.event[self.rows] = before.event
+        return nl.event.take(rows, axis=0)
 
     def start(self, rows, event):
         """The start state's contacts are the candidates ``rows`` with
@@ -2281,34 +2303,33 @@ class CollisionRecorder:
         """One step of the contacts ``rows`` (the ``ng`` grain pairs first,
         grains ``a``, partners ``b``) with their forces and relative
         velocities: their events (q, 10) on from ``event`` (what they carried
-        in; zero rows begin here), the events of ``before`` (the last step's
-        ``Contacts``) that ended closed, except ``moved_on`` (indices into
-        ``before`` whose wall contact moved on to the next segment), the
-        wear and the work counted.  ``rolling``: (fr, u_r) with rolling
-        resistance.  Returns the events, which ``nl.event`` keeps."""
+        in, ``carried``; zero rows begin here), the events of ``before`` (the
+        last step's ``Contacts``) that ended closed, except ``moved_on``
+        (indices into ``before`` whose wall contact moved on to the next
+        segment), their rows of ``nl.event`` cleared, the wear and the work
+        counted.  ``rolling``: (fr, u_r) with rolling resistance.  Returns
+        the events, which the step's ``Contacts`` keeps."""
         q = len(rows)
         before_rows, before_open = self.rows, self.open
-        # A step whose contacts are the last step's (about half of a dense
-        # bed's steps) has no event to begin or end: those searches are skipped.
-        same = (self.open is None and not len(moved_on) and len(rows) == len(self.rows)
-                and rows.tobytes() == self.rows.tobytes())
+        # A step whose contacts are the last step's (``carried``: about half
+        # of a flowing bed's steps, most of a settled one's) has no event to
+        # begin or end: those searches are skipped.
+        same = self._same
         half_step = 0.5 * time_step
         last = event[:, _FN:].T  # (the forces of the last step; 0 for a new contact)
-        increment = np.empty((len(EVENT_FIELDS), q))
+        increment = np.empty((_SUMS, q))
         increment[_DURATION] = time_step
         increment[_IMPACT] = 0.0
         np.multiply(fn + last[0], half_step, out=increment[_IMPULSE])
         np.multiply(increment[_IMPULSE], -u_n, out=increment[_NORMAL])
         np.multiply((ft + last[1]) * u_t, -half_step, out=increment[_TANGENTIAL])
         np.multiply(increment[_IMPULSE], np.abs(u_t), out=increment[_ARCHARD])
-        increment[_FN], increment[_FT] = fn, ft
         work = increment[_NORMAL] + increment[_TANGENTIAL]
         if rolling is None:
-            increment[_ROLLING] = increment[_FR] = 0.0
+            increment[_ROLLING] = 0.0
         else:
             np.multiply((rolling[0] + last[2]) * rolling[1], -half_step,
                         out=increment[_ROLLING])
-            increment[_FR] = rolling[0]
             work += increment[_ROLLING]
         new = None if same else event[:, _DURATION] == 0
         started = _NONE if same else _indices(new)
@@ -2316,8 +2337,11 @@ class CollisionRecorder:
             increment[_IMPACT, started] = 0.5 * _impact_mass(
                 self.mass, a.take(started), b.take(started), started < ng) * u_n.take(
                     started) ** 2
-        # The sums go on, the forces are this step's (times 1 and 0: exact).
-        event = event * _GOES_ON + increment.T
+        # The sums go on; the forces are this step's.
+        carried, event = event, np.empty(event.shape)
+        np.add(carried[:, :_SUMS], increment.T, out=event[:, :_SUMS])
+        event[:, _FN], event[:, _FT] = fn, ft
+        event[:, _FR] = 0.0 if rolling is None else rolling[0]
         # The contacts' work this step, each scene's own sum in its own order.
         self.work += (self.scenes.sum_by_scene(work[:ng], a[:ng])
                       + self.scenes.sum_by_scene(work[ng:], a[ng:]))
@@ -2330,7 +2354,6 @@ class CollisionRecorder:
             column = segment + self._wear_offsets
             self.wear += np.bincount(column.ravel(), weights.ravel(),
                                      self.wear.size).reshape(self.wear.shape)
-        nl.event[rows] = event
         self.rows, self.open = rows, None
         if same:
             return event
@@ -3046,7 +3069,8 @@ class Simulation:
         if self._rolling:
             rolling = nl.rolling.take(rows)
         if self._collisions is not None:
-            event = nl.event.take(rows, axis=0)
+            event = (self._collisions.carried(nl, rows, self.contact) if commit
+                     else nl.event.take(rows, axis=0))
         if commit:
             moved_on = nl.carry_wall_history(self.contact, self.boundary.vertex, rows[ng:],
                                               a[ng:], b[ng:], normal[ng:], displacement, ng,
