@@ -2068,10 +2068,10 @@ class NeighbourList:
     displacement : (p + pw,) tangential displacements, m.
     rolling, rolling_radius : (p + pw,) rolling displacements (m) and rolling
         radii R_r (m, ``rolling_radii``) with rolling resistance, else None.
-    event : (p + pw, 10) the candidates' open collision events where they
-        are recorded (``CollisionRecorder``: zero rows where none is open;
-        the current contacts' as of the last change of contacts, their own
-        in ``Contacts.event``), else None.
+    event : (10, p + pw) the candidates' open collision events, a row per
+        field, where they are recorded (``CollisionRecorder``: zero where
+        none is open; the current contacts' as of the last change of
+        contacts, their own in ``Contacts.event``), else None.
     moved : an upper bound of the largest grain displacement since the
         build, m (``moved_by``).
     previous_wall : the rows of the wall contacts at the last step.
@@ -2264,7 +2264,9 @@ class CollisionRecorder:
         (``Contacts`` with ``event``, or None), and note each history
         contact's candidate row (``rows``: a rebuild's history is the last
         step's contacts)."""
-        nl.event = np.zeros((len(nl.a), len(EVENT_FIELDS)))
+        nl.event = np.zeros((len(EVENT_FIELDS), len(nl.a)))  # (a row per field: see record)
+        self._impact_mass = _impact_mass(self.mass, nl.a, nl.b,
+                                         np.arange(len(nl.a)) < nl.grain_pairs)
         self._rebuilt = True
         if history is None or history.event is None or len(history.kind) == 0:
             self.rows = np.full(0 if history is None else len(history.kind), -1, dtype=np.intp)
@@ -2272,7 +2274,7 @@ class CollisionRecorder:
         self.rows = _positions(_contact_keys(nl.kind, nl.a, nl.b, n, nseg),
                                _contact_keys(history.kind, history.i, history.j, n, nseg))
         found = self.rows >= 0
-        nl.event[self.rows[found]] = history.event[found]
+        nl.event[:, self.rows[found]] = history.event[found].T
 
     def carried(self, nl, rows, before):
         """The events (q, 10) that the touching candidates ``rows`` carry in
@@ -2287,11 +2289,11 @@ class CollisionRecorder:
             return before.event
         if self._rebuilt:  # (a new list: some of the last step's contacts may be no candidates)
             known = self.rows >= 0
-            nl.event[self.rows[known]] = before.event[known]
+            nl.event[:, self.rows[known]] = before.event[known].T
             self._rebuilt = False
         else:
-            nl.event[self.rows] = before.event
-        return nl.event.take(rows, axis=0)
+            nl.event[:, self.rows] = before.event.T
+        return nl.event.take(rows, axis=1).T
 
     def start(self, rows, event):
         """The start state's contacts are the candidates ``rows`` with
@@ -2316,7 +2318,10 @@ class CollisionRecorder:
         # begin or end: those searches are skipped.
         same = self._same
         half_step = 0.5 * time_step
-        last = event[:, _FN:].T  # (the forces of the last step; 0 for a new contact)
+        # A row per field (q,) for the arithmetic: the (q, 10) events are the
+        # transpose of a (10, q) table (``carried``), so its rows are contiguous.
+        fields = event.T
+        last = fields[_FN:]  # (the forces of the last step; 0 for a new contact)
         increment = np.empty((_SUMS, q))
         increment[_DURATION] = time_step
         increment[_IMPACT] = 0.0
@@ -2331,17 +2336,18 @@ class CollisionRecorder:
             np.multiply((rolling[0] + last[2]) * rolling[1], -half_step,
                         out=increment[_ROLLING])
             work += increment[_ROLLING]
-        new = None if same else event[:, _DURATION] == 0
+        new = None if same else fields[_DURATION] == 0
         started = _NONE if same else _indices(new)
         if len(started):
-            increment[_IMPACT, started] = 0.5 * _impact_mass(
-                self.mass, a.take(started), b.take(started), started < ng) * u_n.take(
-                    started) ** 2
+            speed = u_n.take(started)
+            increment[_IMPACT, started] = 0.5 * self._impact_mass.take(
+                rows.take(started)) * speed * speed
         # The sums go on; the forces are this step's.
-        carried, event = event, np.empty(event.shape)
-        np.add(carried[:, :_SUMS], increment.T, out=event[:, :_SUMS])
-        event[:, _FN], event[:, _FT] = fn, ft
-        event[:, _FR] = 0.0 if rolling is None else rolling[0]
+        table = np.empty((len(EVENT_FIELDS), q))
+        np.add(fields[:_SUMS], increment, out=table[:_SUMS])
+        table[_FN], table[_FT] = fn, ft
+        table[_FR] = 0.0 if rolling is None else rolling[0]
+        event = table.T
         # The contacts' work this step, each scene's own sum in its own order.
         self.work += (self.scenes.sum_by_scene(work[:ng], a[:ng])
                       + self.scenes.sum_by_scene(work[ng:], a[ng:]))
@@ -2366,12 +2372,13 @@ class CollisionRecorder:
         if len(moved_on):
             ended[moved_on] = False
             left = before_rows.take(moved_on)
-            nl.event[left[left >= 0]] = 0.0
-        if ended.any():
-            self.closed.append((before.kind[ended], before.i[ended], before.j[ended],
-                                before.event[ended]))
-            gone = before_rows[ended]
-            nl.event[gone[gone >= 0]] = 0.0
+            nl.event[:, left[left >= 0]] = 0.0
+        gone = _indices(ended)
+        if len(gone):
+            self.closed.append((before.kind.take(gone), before.i.take(gone),
+                                before.j.take(gone), before.event.take(gone, axis=0)))
+            gone = before_rows.take(gone)
+            nl.event[:, gone[gone >= 0]] = 0.0
         return event
 
     def take(self, s, contact):
@@ -3070,7 +3077,7 @@ class Simulation:
             rolling = nl.rolling.take(rows)
         if self._collisions is not None:
             event = (self._collisions.carried(nl, rows, self.contact) if commit
-                     else nl.event.take(rows, axis=0))
+                     else nl.event.take(rows, axis=1).T)
         if commit:
             moved_on = nl.carry_wall_history(self.contact, self.boundary.vertex, rows[ng:],
                                               a[ng:], b[ng:], normal[ng:], displacement, ng,

@@ -1202,9 +1202,10 @@ def collision_lines(summary):
         f"{name} " + " ".join(f"{rate_above(summary, k, 0, level):.4g}"
                              for level in IMPACT_LEVELS) for k, name in enumerate(KINDS)))
     closed, still_open, work, balance, elastic = summary["collision_ledger"]
+    events = closed + still_open
     lines.append(f"  energy ledger over the run: closed events {closed:.6g} + open "
-                 f"{still_open:+.6g} = {closed + still_open:.6g} J/m, the contacts' work "
-                 f"{work:.6g} (relative difference {(closed + still_open - work) / max(abs(work), 1e-300):.1e}); "
+                 f"{still_open:+.6g} = {events:.6g} J/m, the contacts' work {work:.6g} "
+                 f"(relative difference {(events - work) / max(abs(work), 1e-300):.1e}); "
                  f"work - elastic change {work - elastic:.6g} against the energy balance's "
                  f"dissipated {balance:.6g} (the integrator's error "
                  f"{(work - elastic - balance) / max(abs(balance), 1e-300):+.1e})")
