@@ -232,7 +232,7 @@ def parse_args(argv=None):
                         "(grain-grain and grain-wall), the boundary's wear per segment and the "
                         "open events; the summary the spectra, the dissipation's shares, the "
                         "energy ledger and the wear per face (mill.CollisionRecorder; costs "
-                        "some 40 %% more per step, so off by default)")
+                        "some 35 %% more per step, so off by default)")
     g.add_argument("--breakage", type=float, nargs="+", default=None,
                    metavar="E50 SIGMA [EMAX]",
                    help="with --collisions, print the breakage rate per grain class for the "
