@@ -2,7 +2,7 @@
 speeds, where its liner wears, a breakage rate, and whether halving the time
 step moves the mean impact energy.
 
-    python tests/tools/study_collisions.py            # full study, about 30 minutes, one process
+    python tests/tools/study_collisions.py            # full study, about 11 minutes, one process
     python tests/tools/study_collisions.py --quick    # a check of the machinery, under 2 minutes
     python tests/tools/study_collisions.py --out /tmp/collisions --figure collisions.png
 
