@@ -1214,7 +1214,7 @@ def collision_lines(summary):
     by_kind = {name: summary["face_wear_rate"][summary["face_kind"] == name, 2].sum()
                for name in ("leading", "top", "trailing", "shell")}
     lines.append(f"  wear: most shear work on face {f} ({kind}, at {angle:.0f} deg at t = 0): "
-                 f"{wear[2]:.3g} W/m, Archard {wear[3]:.3g} N, {wear[0]:.3g} impacts/s; shear "
+                 f"{wear[2]:.3g} W/m, Archard {wear[3]:.3g} W/m, {wear[0]:.3g} impacts/s; shear "
                  f"work by kind of face: " + ", ".join(
                      f"{name} {value:.3g} W/m" for name, value in by_kind.items() if value))
     if "breakage_rate" in summary:

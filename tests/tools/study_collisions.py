@@ -138,7 +138,7 @@ def part_a(runs, breakage):
             normal_share=across(normal), dissipated_power=across(power))
     print("\nShear power (W/m) on each kind of face, the lifter face that wears most "
           "(how often it is the same face of the starts), and the breakage rate\n")
-    print("| Froude | " + " | ".join(FACE_KINDS) + " | Archard on leading faces (N) | "
+    print("| Froude | " + " | ".join(FACE_KINDS) + " | Archard on leading faces (W/m) | "
           "most worn lifter face | breakage per grain per s |")
     print("|" + "---|" * (len(FACE_KINDS) + 4))
     for fr, summaries in runs.items():
