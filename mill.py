@@ -1401,6 +1401,21 @@ def rolling_radii(r, a, b, ng):
     return radius
 
 
+# -- heat conduction (a scene with temperatures: ``Simulation(temperature=...)``)
+
+def contact_conductance(overlap, radius, conductivity):
+    """The conductance G of contacts (W/K per metre of depth: Q = G dT, W/m),
+    LAMMPS' ``heat radius`` law (pair granular), Q = 2 k a dT: the Hertz
+    contact radius a = sqrt(R* overlap) and the harmonic mean k of the two
+    bodies' conductivities (W/(m K); LAMMPS takes one coefficient per pair
+    of types, which this mean gives for equal k).  ``overlap`` (q,) m,
+    ``radius`` (q,) R* (m: r_i r_j / (r_i + r_j), r_i against a wall,
+    ``rolling_radii``), ``conductivity`` ((q,), (q,)): each contact's two
+    bodies' k (a wall's: that of the grain, unless given its own)."""
+    k_a, k_b = conductivity
+    mean = 2.0 * k_a * k_b / np.where(k_a + k_b > 0, k_a + k_b, 1.0)
+    return 2.0 * mean * np.sqrt(radius * np.maximum(overlap, 0.0))
+
 def _some(value):
     """Whether a law's value (one float, or one per contact) is nonzero
     anywhere: a term that is zero everywhere is left out, as a lone run of
@@ -2424,6 +2439,120 @@ class CollisionRecorder:
         self.work[s] += record.work
 
 
+Thermal = collections.namedtuple("Thermal", "capacity conductivity wall_temperature "
+                                            "wall_conductivity", defaults=(None,))
+Thermal.__doc__ = """The thermal properties of a heated scene: each grain's specific heat
+``capacity`` (J/(kg K)) and ``conductivity`` (W/(m K)), each (n,) or one
+value; each segment's ``wall_temperature`` (K; NaN: adiabatic), (nseg,) or
+one value; ``wall_conductivity`` (W/(m K), (nseg,) or one value; None: each
+wall contact takes its grain's).  ``Simulation(thermal=..., temperature=T0)``."""
+
+
+class HeatConduction:
+    """Conduction through the contacts of a ``Simulation`` with temperatures
+    (Chaudhuri, Muzzio and Tomassone 2006, Chem. Eng. Sci. 61; LAMMPS'
+    ``heat radius``, ``contact_conductance``): after each step's forces, a
+    grain pair passes Q = G (T_j - T_i) to grain i (and -Q to j), a wall
+    contact Q = G_w (T_w - T_i) (none on an adiabatic segment), and
+
+        m c dT/dt = sum of Q,   T <- T + dt sum(Q) / (m c)   (explicit),
+
+    stable while dt sum(G) / (m c) < 1 for every grain, which ``step``
+    checks (InstabilityError: the bound and what to change).
+
+    Attributes: capacity (n,) m c, J/K per metre of depth; conductivity
+    (n,); wall_temperature (nseg,) (NaN adiabatic), wall_conductivity
+    (nseg,); heat_flow (nseg,) the heat each segment gave the grains at the
+    last step, W/m; wall_heat (K,) J/m, what the walls gave each scene's
+    grains since the start.
+    """
+
+    def __init__(self, mass, thermal, n, nseg, scenes):
+        capacity, conductivity, wall_t, wall_k = thermal
+        c = _per_item("capacity", capacity, n, positive=True)
+        self.capacity = mass * c
+        self.conductivity = _per_item("conductivity", conductivity, n, low=0.0)
+        self.wall_temperature = _per_item("wall_temperature", wall_t, nseg, nan=True,
+                                          positive=True)
+        self.wall_conductivity = (None if wall_k is None else
+                                  _per_item("wall_conductivity", wall_k, nseg, low=0.0))
+        self.heat_flow = np.zeros(nseg)
+        self.wall_heat = np.zeros(scenes.count)
+        self.scenes = scenes
+
+    def step(self, temperature, contact, r, dt, steps, time):
+        """Advance ``temperature`` (n,) K in place by one step ``dt`` (a float
+        or (n,)) through ``contact`` (``Contacts``, block order)."""
+        kind, a, b, dn = contact[:4]
+        ng = _first_wall(contact)
+        partner = b[:ng]
+        walls = b[ng:]
+        radius = rolling_radii(r, a, b, ng)
+        k_a = self.conductivity.take(a)
+        k_b = np.concatenate([self.conductivity.take(partner),
+                              k_a[ng:] if self.wall_conductivity is None
+                              else self.wall_conductivity.take(walls)])
+        conductance = contact_conductance(-dn, radius, (k_a, k_b))
+        t_wall = self.wall_temperature.take(walls)
+        heated = ~np.isnan(t_wall)
+        conductance[ng:] *= heated
+        other = np.concatenate([temperature.take(partner), np.where(heated, t_wall, 0.0)])
+        flow = conductance * (other - temperature.take(a))  # into grain a
+        n = len(temperature)
+        into = np.bincount(a, flow, n) - np.bincount(partner, flow[:ng], n)
+        load = np.bincount(a, conductance, n) + np.bincount(partner, conductance[:ng], n)
+        ratio = dt * load / self.capacity
+        worst = int(np.argmax(ratio)) if n else 0
+        if n and not ratio[worst] < 1.0:
+            bound = float(self.capacity[worst] / load[worst])
+            raise InstabilityError(
+                f"step {steps}: the time step {float(np.broadcast_to(dt, (n,))[worst]):.3g} s "
+                f"is too large for heat conduction: grain {worst} (heat capacity "
+                f"{self.capacity[worst]:.3g} J/K per m, contacts' conductance "
+                f"{load[worst]:.3g} W/K per m) needs dt < m c / sum(G) = {bound:.3g} s; lower "
+                f"dt, or the conductivity, or raise the heat capacity", steps, worst)
+        self.heat_flow = np.bincount(walls, flow[ng:], len(self.heat_flow))
+        self.wall_heat += dt_of_scene(dt, self.scenes) * self.scenes.sum_by_scene(
+            flow[ng:], a[ng:])
+        temperature += dt * into / self.capacity
+
+
+def _thermal(thermal, temperature, mass, n, nseg, scenes):
+    """(temperature (n,) copied, HeatConduction) of a Simulation's
+    ``thermal`` and ``temperature``, or (None, None) without heat."""
+    if thermal is None and temperature is None:
+        return None, None
+    if thermal is None or temperature is None:
+        raise ValueError("heat conduction needs both thermal (the Thermal properties) and "
+                         "temperature (the grains' temperatures, K)")
+    temperature = _per_item("temperature", temperature, n, positive=True).copy()
+    return temperature, HeatConduction(mass, Thermal(*thermal), n, nseg, scenes)
+
+
+def dt_of_scene(dt, scenes):
+    """Each scene's time step (K,) from a float or per-grain dt (n,)."""
+    if type(dt) is not np.ndarray:
+        return dt
+    return dt.take(scenes.grain_offset[:-1])
+
+
+def _per_item(name, value, count, low=None, positive=False, nan=False):
+    """One value, or ``count`` of them, as (count,) floats, checked by name."""
+    value = np.asarray(value, dtype=float)
+    if value.ndim == 0:
+        value = np.full(count, float(value))
+    if value.shape != (count,):
+        raise ValueError(f"{name} must be one value or {count}, got shape {value.shape}")
+    finite = value[~np.isnan(value)] if nan else value
+    if not np.isfinite(finite).all():
+        raise ValueError(f"{name} must be finite{' (or NaN: adiabatic)' if nan else ''}, "
+                         f"got {value[~np.isfinite(value)][:3].tolist()}")
+    if positive and not (finite > 0).all():
+        raise ValueError(f"{name} must be > 0, got {finite[~(finite > 0)][:3].tolist()}")
+    if low is not None and not (finite >= low).all():
+        raise ValueError(f"{name} must be >= {low:g}, got {finite[~(finite >= low)][:3].tolist()}")
+    return value
+
 CollisionRecord = collections.namedtuple("CollisionRecord", "kind i j event wear work open")
 CollisionRecord.__doc__ = """A scene's collisions over a frame interval
 (``CollisionRecorder.take``): the events closed in it, ``kind``, ``i``, ``j``
@@ -2810,6 +2939,9 @@ class Simulation:
         each contact dissipated, the walls' wear; ``take_collisions``), a
         bool or (K,) one per scene.  Off by default; recording changes no
         trajectory.
+    thermal, temperature : heat conduction (``HeatConduction``), off by
+        default: the grains' and walls' ``Thermal`` properties and the
+        grains' temperatures (n,) K (> 0), given together.
 
     Attributes
     ----------
@@ -2836,7 +2968,7 @@ class Simulation:
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25, step=0,
                  dissipated_energy=0.0, slip_reset="brief", scenes=None, species=None,
-                 collisions=False):
+                 collisions=False, thermal=None, temperature=None):
         x, r = _check_grains(x, r)
         n = len(r)
         ends = _segment_ends(segments)
@@ -2895,6 +3027,9 @@ class Simulation:
         self._collisions = (CollisionRecorder(self.mass, scenes, len(self.boundary.ends))
                             if self.collisions.any() else None)
         self._build_neighbours(history)
+        self.temperature, self._heat = _thermal(thermal, temperature, self.mass, n,
+                                                len(self.boundary.ends), scenes)
+        self._grain_dt = scenes.at_grains(self.dt)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
         initial = self._contact_forces(commit=False)
@@ -2965,6 +3100,9 @@ class Simulation:
         checks, many times slower; the reference the fast path is tested
         against.
         """
+        if brief_api and self._heat is not None:
+            raise ValueError("brief_api: the brief's list functions conduct no heat; step "
+                             "this Simulation (thermal=...) on the fast path")
         if brief_api and self._collisions is not None:
             raise ValueError("brief_api: the brief's list functions keep no collision "
                              "events (their record [kind, [i, j], [dn, dt], normal, force] has "
@@ -3004,6 +3142,9 @@ class Simulation:
             self.accept(self._contact_forces())                                 # forces
             _kick(v, self.force, inv_mass, gravity, h, scratch)                 # kick
             _kick(w, self.torque, inv_inertia, None, spin_h, spin_scratch)
+            if self._heat is not None:                                          # heat
+                self._heat.step(self.temperature, self.contact, self.r, self._grain_dt,
+                                self.steps, self.time)
 
     def advance_clock(self):
         """One step on: the time, the step count and the boundary."""

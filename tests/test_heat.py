@@ -1,0 +1,142 @@
+"""Heat conduction through the contacts (``mill.Simulation(thermal=..., temperature=...)``,
+``mill.HeatConduction``, ``mill.contact_conductance``) against the exact solutions of
+frozen disks: two in contact, one on a hot wall, a chain between a hot and a cold wall; and
+the heat a turning mill with adiabatic walls keeps.
+
+Frozen: kn = 1e-30, gn = 0 and no gravity, so the disks keep their overlaps (the force moves
+them by less than a round-off),
+while the contacts (geometry: dn < 0) conduct.  A disk's heat capacity per metre of depth
+is C = m c, m = rho pi r^2; a contact's conductance G = 2 k sqrt(R* overlap) (W/K per m).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import mill
+import millRun
+from conftest import MILL_MESH, RHO, disk_mass
+
+K, C = 2.0, 800.0  # W/(m K), J/(kg K)
+FROZEN = [[1e-30, 0.0], [0.0, 0.0, 0.0]]  # (kn must be > 0: a force that moves nothing)
+
+
+def frozen(x, r, segments, temperature, wall_temperature=math.nan, dt=1e-3, k=K, c=C):
+    return mill.Simulation(np.asarray(x, float), np.zeros((len(x), 2)), np.zeros(len(x)),
+                           np.asarray(r, float), RHO, segments, FROZEN, dt, gravity=(0.0, 0.0),
+                           thermal=mill.Thermal(c, k, wall_temperature),
+                           temperature=temperature)
+
+
+def wall(p1, p2):
+    return [[np.array(p1, float), np.array(p2, float)], [0.0, 0.0]]
+
+
+def test_two_frozen_disks_relax_to_their_mean_temperature_exponentially():
+    """dT = dT0 exp(-t/tau), tau = C1 C2 / (G (C1 + C2)); explicit steps of
+    dt = tau/1e5 follow it to (t/tau)(dt/tau)/2 = 5e-7 at t = tau/10: the
+    issue's 1e-6.  The heat content C1 T1 + C2 T2 stays to round-off."""
+    r1, r2, overlap = 2e-3, 3e-3, 2e-5
+    x = [[0.0, 0.0], [r1 + r2 - overlap, 0.0]]
+    c1, c2 = disk_mass(r1) * C, disk_mass(r2) * C
+    g = 2 * K * math.sqrt(r1 * r2 / (r1 + r2) * overlap)
+    tau = c1 * c2 / (g * (c1 + c2))
+    sim = frozen(x, [r1, r2], [], [400.0, 300.0], dt=tau / 1e5)
+    heat = c1 * 400.0 + c2 * 300.0
+    sim.step(10000)
+    t = 10000 * tau / 1e5
+    d = sim.temperature[0] - sim.temperature[1]
+    assert d == pytest.approx(100.0 * math.exp(-t / tau), rel=1e-6)
+    assert c1 * sim.temperature[0] + c2 * sim.temperature[1] == pytest.approx(heat, rel=1e-14)
+    np.testing.assert_allclose(sim.x, np.asarray(x), rtol=0, atol=1e-20)  # (frozen)
+
+
+def test_a_frozen_disk_on_a_hot_wall_takes_the_wall_temperature_exponentially():
+    """T = T_w + (T0 - T_w) exp(-G_w t / C), G_w = 2 k sqrt(r overlap); and
+    the wall's heat flow (HeatConduction.heat_flow) is what the disk gains."""
+    r, overlap = 2e-3, 2e-5
+    capacity = disk_mass(r) * C
+    g = 2 * K * math.sqrt(r * overlap)
+    tau = capacity / g
+    sim = frozen([[0.0, r - overlap]], [r], [wall([-1, 0], [1, 0])], [300.0],
+                 wall_temperature=600.0, dt=tau / 1e5)
+    sim.step(10000)
+    t = 10000 * tau / 1e5
+    assert sim.temperature[0] - 600.0 == pytest.approx(-300.0 * math.exp(-t / tau), rel=1e-6)
+    before = sim.temperature[0]
+    sim.step(1)
+    assert sim._heat.heat_flow[0] * tau / 1e5 == pytest.approx(
+        capacity * (sim.temperature[0] - before), rel=1e-9)
+
+
+def test_a_frozen_chain_between_a_hot_and_a_cold_wall_carries_dT_over_its_resistances():
+    """Four disks in a row between a wall at 600 K and one at 300 K: in the
+    steady state every contact carries Q = dT / sum(1/G) (resistances in
+    series: two wall contacts, three pairs), the profile steps by Q/G at
+    each contact, and the walls' heat flows are +Q and -Q."""
+    r, overlap, count = 2e-3, 2e-5, 4
+    pitch = 2 * r - overlap
+    x = [[r - overlap + k * pitch, 0.0] for k in range(count)]
+    right = x[-1][0] + r - overlap
+    g_wall, g_pair = (2 * K * math.sqrt(radius * overlap) for radius in (r, r / 2))
+    capacity = disk_mass(r) * C
+    dt = 0.2 * capacity / (g_wall + g_pair)
+    sim = frozen(x, [r] * count, [wall([0, -1], [0, 1]), wall([right, 1], [right, -1])],
+                 [450.0] * count, wall_temperature=[600.0, 300.0], dt=dt)
+    sim.step(20000)  # some 60 of the slowest mode's time
+    q = 300.0 / (2 / g_wall + (count - 1) / g_pair)
+    np.testing.assert_allclose(sim._heat.heat_flow, [q, -q], rtol=1e-9)
+    steps = np.diff(np.concatenate([[600.0], sim.temperature, [300.0]]))
+    np.testing.assert_allclose(-steps, q / np.array([g_wall] + [g_pair] * 3 + [g_wall]),
+                               rtol=1e-9)
+
+
+def test_a_turning_mill_with_adiabatic_walls_keeps_its_heat():
+    """Grains at random temperatures tumbling in the lifter mill for 2,000
+    steps, every wall adiabatic: sum(m c T) is constant to round-off, while
+    heat flows between them (the spread falls; a conductivity of 1e6 W/(m K)
+    makes the bed's conduction time C/G some 0.1 s instead of hours)."""
+    args = millRun.parse_args(["--mesh", MILL_MESH, "--radius", "4e-3", "5e-3", "--kn", "3e7",
+                               "--no-stress", "--froude", "0.8"])
+    scene, state = millRun.build_scene(args)
+    rng = np.random.default_rng(1)
+    t0 = rng.uniform(300.0, 900.0, len(scene.radius))
+    sim = mill.Simulation(state.x, state.v, state.w, scene.radius, mill.grain_densities(scene),
+                          scene.segments, mill.ContactLaw.of_scene(scene), float(scene.dt),
+                          gravity=scene.gravity, omega_wall=float(scene.omega),
+                          thermal=mill.Thermal(C, 1e6, math.nan), temperature=t0)
+    plain = mill.Simulation.from_scene(scene, state)
+    heat = float((sim._heat.capacity * t0).sum())
+    sim.step(2000)
+    plain.step(2000)
+    assert float((sim._heat.capacity * sim.temperature).sum()) == pytest.approx(heat, rel=1e-13)
+    assert sim.temperature.std() < 0.95 * t0.std()  # (measured 0.92: the lattice has just fallen)
+    np.testing.assert_array_equal(sim.x, plain.x)  # heat does not move grains
+
+
+def test_a_time_step_too_large_for_conduction_is_refused_with_the_bound():
+    r, overlap = 2e-3, 2e-5
+    capacity = disk_mass(r) * C
+    g = 2 * K * math.sqrt(r * overlap)
+    sim = frozen([[0.0, r - overlap]], [r], [wall([-1, 0], [1, 0])], [300.0],
+                 wall_temperature=600.0, dt=2 * capacity / g)
+    with pytest.raises(mill.InstabilityError, match=r"too large for heat conduction.*dt < "
+                                                    r"m c / sum\(G\)"):
+        sim.step(1)
+
+
+@pytest.mark.parametrize("thermal, temperature, match", [
+    (mill.Thermal(C, -1.0, math.nan), [300.0], "conductivity must be >= 0"),
+    (mill.Thermal(0.0, K, math.nan), [300.0], "capacity must be > 0"),
+    (mill.Thermal(C, K, math.nan), [0.0], "temperature must be > 0"),
+    (mill.Thermal(C, K, math.nan), [math.nan], "temperature must be finite"),
+    (mill.Thermal(C, K, [600.0, 300.0]), [300.0], "wall_temperature must be one value or 1"),
+    (mill.Thermal(C, K, -5.0), [300.0], "wall_temperature must be > 0"),
+    (None, [300.0], "needs both thermal"),
+])
+def test_bad_thermal_values_are_refused_by_name(thermal, temperature, match):
+    with pytest.raises(ValueError, match=match):
+        mill.Simulation(np.array([[0.0, 0.002]]), np.zeros((1, 2)), np.zeros(1),
+                        np.array([2e-3]), RHO, [wall([-1, 0], [1, 0])], FROZEN, 1e-4,
+                        thermal=thermal, temperature=temperature)
