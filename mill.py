@@ -2517,6 +2517,44 @@ class HeatConduction:
         temperature += dt * into / self.capacity
 
 
+def _ensemble_heat(scenes, states):
+    """Simulation's heat options for an Ensemble's ``scenes`` in ``states``:
+    the heated scenes' own, the others' conducting nothing (and left out of
+    their views); none when no scene is heated."""
+    heated = [bool(scene.thermal) for scene in scenes]
+    if not any(heated):
+        return {}
+    parts = []
+    for scene, state, hot in zip(scenes, states, heated):
+        n, nseg = len(scene.radius), len(scene.segments)
+        if hot:
+            options = _heat_options(scene, state)
+            parts.append((*options["thermal"][:3], options["temperature"], state.wall_heat))
+        else:
+            parts.append((np.ones(n), np.zeros(n), np.full(nseg, math.nan), np.ones(n), 0.0))
+    capacity, conductivity, wall_t, temperature, wall_heat = zip(*parts)
+    return dict(thermal=Thermal(*(np.concatenate(column) for column in
+                                  (capacity, conductivity, wall_t))),
+                temperature=np.concatenate(temperature), wall_heat=list(wall_heat),
+                heated=heated)
+
+
+def _heat_options(scene, state):
+    """Simulation's thermal, temperature and wall_heat for a Scene (or meta
+    dict) in a State: none without heat."""
+    thermal = thermal_of(scene) if "thermal" in _fields_of(scene) else None
+    if thermal is None:
+        return {}
+    temperature = state.temperature
+    if temperature is None:
+        temperature = np.full(len(scene["radius"]), float(scene["initial_temperature"]))
+    return dict(thermal=thermal, temperature=temperature, wall_heat=state.wall_heat)
+
+
+def _fields_of(scene):
+    return scene._fields if isinstance(scene, Scene) else scene
+
+
 def _thermal(thermal, temperature, mass, n, nseg, scenes):
     """(temperature (n,) copied, HeatConduction) of a Simulation's
     ``thermal`` and ``temperature``, or (None, None) without heat."""
@@ -2941,7 +2979,9 @@ class Simulation:
         trajectory.
     thermal, temperature : heat conduction (``HeatConduction``), off by
         default: the grains' and walls' ``Thermal`` properties and the
-        grains' temperatures (n,) K (> 0), given together.
+        grains' temperatures (n,) K (> 0), given together.  wall_heat : what
+        the walls had given each scene's grains before (J/m, a resumed run).
+        heated : (K,) which scenes are heated (default: all, with thermal).
 
     Attributes
     ----------
@@ -2968,7 +3008,8 @@ class Simulation:
                  omega_wall=0.0, rotate_boundary=True, skin=None, time=0.0,
                  history=None, forces=None, overlap_limit=0.25, step=0,
                  dissipated_energy=0.0, slip_reset="brief", scenes=None, species=None,
-                 collisions=False, thermal=None, temperature=None):
+                 collisions=False, thermal=None, temperature=None, wall_heat=0.0,
+                 heated=None):
         x, r = _check_grains(x, r)
         n = len(r)
         ends = _segment_ends(segments)
@@ -3029,6 +3070,12 @@ class Simulation:
         self._build_neighbours(history)
         self.temperature, self._heat = _thermal(thermal, temperature, self.mass, n,
                                                 len(self.boundary.ends), scenes)
+        # Which scenes are heated (an ensemble's unheated ones conduct nothing).
+        self.heated = np.broadcast_to(np.asarray(
+            self._heat is not None if heated is None else heated, dtype=bool),
+            (scenes.count,)).copy()
+        if self._heat is not None:
+            self._heat.wall_heat[:] = _per_scene("wall_heat", wall_heat, (), scenes.count)
         self._grain_dt = scenes.at_grains(self.dt)
         # The forces of the starting state; they do not advance the
         # tangential history, which the first step does.
@@ -3053,7 +3100,8 @@ class Simulation:
                    rotate_boundary=bool(scene["rotate_boundary"]), time=state.time,
                    step=state.step, history=state.history, forces=state.forces,
                    dissipated_energy=state.dissipated_energy, species=species_of(scene)[0],
-                   collisions=bool(_law_choice(scene, "collisions")), **options)
+                   collisions=bool(_law_choice(scene, "collisions")),
+                   **_heat_options(scene, state), **options)
 
     # The grains' velocities and spins, as views of the tables the step
     # works on.  A copy (copy.deepcopy, pickle) links its own.
@@ -3551,7 +3599,8 @@ class SceneView(StateMeasures):
     gravity (2,), omega_wall, rotate_boundary (whether its segments turn),
     law (its ``ContactLaw``), kn, kt, slip_reset, dt, time, steps, energy0,
     wall_work, law_energy (floats), rebuilds (the Simulation's, or
-    ``rebuilds`` when given).
+    ``rebuilds`` when given); for a heated scene temperature (n,) K,
+    segment_heat_flow (nseg,) W/m and wall_heat (J/m), else None.
     """
 
     def __init__(self, sim, s, rebuilds=None):
@@ -3577,6 +3626,14 @@ class SceneView(StateMeasures):
         self.energy0 = float(getattr(sim, "energy0", np.full(scenes.count, math.nan))[s])
         self.wall_work, self.law_energy = float(sim.wall_work[s]), float(sim.law_energy[s])
         self.rebuilds = sim.rebuilds if rebuilds is None else rebuilds
+        # A heated scene's temperatures, its segments' heat flow (W/m) at the
+        # last step and what its walls gave its grains (J/m); None without.
+        hot = sim._heat is not None and sim.heated[s]
+        self.temperature = sim.temperature[grains].copy() if hot else None
+        self.segment_heat_flow = sim._heat.heat_flow[segments].copy() if hot else None
+        self.wall_heat = float(sim._heat.wall_heat[s]) if hot else None
+        self.heat_capacity = sim._heat.capacity[grains].copy() if hot else None
+        self.wall_temperature = sim._heat.wall_temperature[segments].copy() if hot else None
 
 
 class Ensemble:
@@ -3682,7 +3739,8 @@ class Ensemble:
             dissipated_energy=[0.0 if ledger is not None else state.dissipated_energy
                                for state, ledger in zip(states, ledgers)],
             scenes=index, species=np.concatenate([s.species for s in scenes]),
-            collisions=[bool(s.collisions) for s in scenes], **self._options)
+            collisions=[bool(s.collisions) for s in scenes],
+            **_ensemble_heat(scenes, states), **self._options)
         for s, state in enumerate(states):
             if state.forces is not None:  # (a resumed scene: the forces of its frame)
                 grains = index.grains(s)
@@ -3746,11 +3804,14 @@ class Ensemble:
         """What every scene goes on from, copied (a few arrays: it is taken
         before every ``step``, and split into scenes only when needed)."""
         sim = self.sim
+        heat = sim._heat
         return _EnsembleSnapshot(sim.x.copy(), sim.v.copy(), sim.w.copy(), sim.force.copy(),
                                  sim.torque.copy(), sim.contact,
                                  [sim.ledger(s) for s in range(len(self.keys))],
                                  sim.time.copy(), sim.steps,
-                                 None if sim._collisions is None else sim._collisions.state())
+                                 None if sim._collisions is None else sim._collisions.state(),
+                                 None if heat is None else sim.temperature.copy(),
+                                 None if heat is None else heat.wall_heat.copy())
 
     def _parts(self, snapshot):
         """The (key, Scene, State, EnergyLedger, CollisionRecord or None) of
@@ -3762,9 +3823,12 @@ class Ensemble:
             c = index.scene_contacts(s, snapshot.contact)
             if c.event is not None and not sim.collisions[s]:
                 c = c._replace(event=None)
+            hot = snapshot.temperature is not None and sim.heated[s]
             state = State(snapshot.x[grains], snapshot.v[grains], snapshot.w[grains],
                           float(snapshot.time[s]), snapshot.steps,
-                          c, (snapshot.force[grains], snapshot.torque[grains]))
+                          c, (snapshot.force[grains], snapshot.torque[grains]), 0.0,
+                          snapshot.temperature[grains] if hot else None,
+                          float(snapshot.wall_heat[s]) if hot else 0.0)
             record = (sim._collisions.part(s, snapshot.collisions)[0]
                       if sim.collisions[s] else None)
             parts.append((key, self._scene_of_key[key], state, snapshot.ledgers[s], record))
@@ -3789,7 +3853,8 @@ class Ensemble:
 
 
 _EnsembleSnapshot = collections.namedtuple(
-    "_EnsembleSnapshot", "x v w force torque contact ledgers time steps collisions")
+    "_EnsembleSnapshot", "x v w force torque contact ledgers time steps collisions temperature "
+                         "wall_heat")
 
 
 # ------------------------------------------------------------------ stress ---
@@ -4700,6 +4765,31 @@ def spectrum_centres(edges=SPECTRUM_EDGES):
     return np.sqrt(edges[:-1] * edges[1:])
 
 
+def heat_frame(state):
+    """The HEAT_FRAME_KEYS of a heated scene's state (a ``SceneView``: its
+    temperature, heat_capacity, segment_heat_flow, wall_heat,
+    wall_temperature, contact and ends)."""
+    temperature, flow = state.temperature, state.segment_heat_flow
+    capacity = state.heat_capacity
+    bed = float((capacity * temperature).sum() / capacity.sum()) if len(temperature) else math.nan
+    wall_t = state.wall_temperature
+    c = state.contact
+    touched = np.unique(c.j[c.kind == WALL])
+    wetted = touched[~np.isnan(wall_t.take(touched))]
+    ends = state.ends
+    length = np.hypot(*(ends[:, 1] - ends[:, 0]).T)
+    wetted_length = float(length.take(wetted).sum())
+    total = float(flow.sum())
+    t_wall = (float((wall_t.take(wetted) * length.take(wetted)).sum() / wetted_length)
+              if wetted_length > 0 else math.nan)
+    h = (total / (wetted_length * (t_wall - bed))
+         if wetted_length > 0 and t_wall != bed else math.nan)
+    return dict(temperature=temperature, segment_heat_flow=flow, wall_heat=state.wall_heat,
+                bed_temperature=bed, temperature_spread=float(temperature.std()),
+                wall_heat_flow=total, wetted_length=wetted_length,
+                heat_transfer_coefficient=h)
+
+
 def face_kinds(ends, faces, omega):
     """What each face of ``boundary_faces`` is, (nf,) strings: "shell" (its
     segments all at the boundary's largest radius, within 2 %), else a
@@ -4914,6 +5004,16 @@ RECORDING_KEYS = {
 }
 RECORDING_DEFAULTS = {"collisions": False}
 META_KEYS.update(RECORDING_KEYS)
+# A heated scene (``thermal``: HeatConduction), added since version 3 began;
+# a folder written before is not heated (``_with_provenance``).
+THERMAL_KEYS = {
+    "thermal": (bool, (), "whether the grains have temperatures (heat conduction)"),
+    "heat_capacity": (float, ("ns",), "each species' specific heat capacity, J/(kg K)"),
+    "conductivity": (float, ("ns",), "each species' thermal conductivity, W/(m K)"),
+    "wall_temperature": (float, ("nseg",), "each segment's temperature, K; NaN: adiabatic"),
+    "initial_temperature": (float, (), "the grains' temperature at t = 0, K"),
+}
+META_KEYS.update(THERMAL_KEYS)
 # The kinds of grain (format version 3): a folder written before reads as
 # one species (``_with_provenance``).
 SPECIES_KEYS = {
@@ -4983,6 +5083,24 @@ COLLISION_FRAME_KEYS = {
                                 "contacts and steps, J/m (collision_ledger)"),
 }
 OPTIONAL_FRAME_KEYS.update(COLLISION_FRAME_KEYS)
+# A heated scene's frames (meta's ``thermal``): the temperatures, and the
+# measures of its heating (``heat_frame``).
+HEAT_FRAME_KEYS = {
+    "temperature": (float, ("n",), "each grain's temperature, K"),
+    "segment_heat_flow": (float, ("nseg",), "the heat each segment gives the grains at the "
+                                            "frame's step, W/m"),
+    "wall_heat": (float, (), "the heat the walls gave the grains since t = 0, J/m"),
+    "bed_temperature": (float, (), "the grains' mean temperature, weighted by their heat "
+                                   "capacities, K"),
+    "temperature_spread": (float, (), "the standard deviation of the grains' temperatures, K"),
+    "wall_heat_flow": (float, (), "the heat the walls give the grains, W/m"),
+    "wetted_length": (float, (), "the length of the heated wall under the bed: of the "
+                                 "heated segments that a grain touches, m"),
+    "heat_transfer_coefficient": (float, (), "h = wall_heat_flow / (wetted_length (T_w - "
+                                             "bed_temperature)), T_w the wetted segments' "
+                                             "mean temperature, W/(m^2 K); NaN when dry"),
+}
+OPTIONAL_FRAME_KEYS.update(HEAT_FRAME_KEYS)
 
 # Since version 2 every frame also holds observables(sim) of its state, each
 # described once, in OBSERVABLES (kinetic_energy and rotational_energy, above,
@@ -5053,6 +5171,16 @@ COLLISION_SUMMARY_KEYS = {
                               "specific impact energies by grain class (grain_classes) over "
                               "the window, the bins of SPECTRUM_EDGES"),
     "class_grains": (int, (2 * SIZE_CLASSES,), "grains of each class"),
+}
+HEAT_SUMMARY_KEYS = {
+    "heating_curve": (float, ("f", 3), "per frame of the run: the time (s), the bed's "
+                                       "temperature (K) and h (W/(m^2 K))"),
+    "time_to_63": (float, (), "time for the bed to go 63 % of the way from its start to the "
+                              "wetted wall's temperature, s (linear between frames; NaN: not "
+                              "reached)"),
+    "time_to_90": (float, (), "the same for 90 %, s"),
+    "heat_transfer_coefficient": (float, (2,), "h's time average over the window and its "
+                                               "standard error (block_average), W/(m^2 K)"),
 }
 BREAKAGE_SUMMARY_KEYS = {
     "breakage": (float, (3,), "E50 (J/kg), sigma and Emax (J/kg, inf: none) of "
@@ -5198,8 +5326,8 @@ def critical_speed(froude):
 
 
 class State(collections.namedtuple(
-        "State", "x v w time step history forces dissipated_energy",
-        defaults=(0.0, 0, None, None, 0.0))):
+        "State", "x v w time step history forces dissipated_energy temperature wall_heat",
+        defaults=(0.0, 0, None, None, 0.0, None, 0.0))):
     """A state of a run's grains, from which ``Simulation.from_scene`` goes
     on: positions x (n, 2, m), velocities v (n, 2, m/s), spins w (n, rad/s),
     time (s) and step (the step count since t = 0), the tangential history
@@ -5207,7 +5335,9 @@ class State(collections.namedtuple(
     (force (n, 2), torque (n,)) of the state, or None to compute them, and
     dissipated_energy, what the run dissipated before this state (J/m): with
     the state's own energy it fixes the run's energy at its start, so that
-    the energy balance of a resumed run goes on where it was."""
+    the energy balance of a resumed run goes on where it was; for a heated
+    scene the grains' temperatures (n,) K (None: the scene's initial
+    temperature) and wall_heat, what its walls had given the grains (J/m)."""
 
     __slots__ = ()
 
@@ -5229,7 +5359,8 @@ class State(collections.namedtuple(
                                rolling=history[4] if len(history) > 4 else None,
                                event=frame["contact_event"])
         return cls(frame["x"], frame["v"], frame["w"], frame["time"], frame["step"],
-                   history, (frame["force"], frame["torque"]), frame["dissipated_energy"])
+                   history, (frame["force"], frame["torque"]), frame["dissipated_energy"],
+                   frame.get("temperature"), frame.get("wall_heat", 0.0))
 
 # The dtype kinds a value of each type may be stored as.
 _DTYPE_KINDS = {int: "iu", float: "fiu", bool: "b", str: "U"}
@@ -5403,7 +5534,26 @@ def _with_provenance(meta):
     meta.setdefault("layout", "mixed")
     if "radius" in meta and "density" in meta:
         meta["species"], meta["species_spec"] = species_of(meta)
+    if "thermal" not in meta and "species_spec" in meta and "segments" in meta:
+        meta.update(unheated(len(meta["species_spec"]), len(meta["segments"])))
     return meta
+
+
+def unheated(species, segments):
+    """THERMAL_KEYS of a scene without heat (``species`` and ``segments``
+    counts): not thermal, its properties placeholders."""
+    return dict(thermal=False, heat_capacity=np.ones(species), conductivity=np.zeros(species),
+                wall_temperature=np.full(segments, math.nan), initial_temperature=1.0)
+
+
+def thermal_of(scene):
+    """The ``Thermal`` of a heated Scene (per grain, from its species), or None."""
+    if not scene["thermal"]:
+        return None
+    species = species_of(scene)[0]
+    return Thermal(np.asarray(scene["heat_capacity"], dtype=float)[species],
+                   np.asarray(scene["conductivity"], dtype=float)[species],
+                   np.asarray(scene["wall_temperature"], dtype=float))
 
 
 def _law_choice(scene, key):
@@ -5578,7 +5728,7 @@ def write_summary(folder, summary):
 def _summary_table(summary):
     """SUMMARY_KEYS with the optional tables whose first key ``summary`` holds."""
     table = dict(SUMMARY_KEYS)
-    for optional in (COLLISION_SUMMARY_KEYS, BREAKAGE_SUMMARY_KEYS):
+    for optional in (COLLISION_SUMMARY_KEYS, BREAKAGE_SUMMARY_KEYS, HEAT_SUMMARY_KEYS):
         if next(iter(optional)) in summary:
             table.update(optional)
     return table
@@ -5744,6 +5894,8 @@ def frame_arrays(state, scene, stress=True, observables=None, collisions=None):
                dissipated_energy=state.dissipated_energy(), max_overlap=state.max_overlap())
     if getattr(state.contact, "rolling", None) is not None:
         out["contact_rolling"] = state.contact.rolling
+    if getattr(state, "temperature", None) is not None:
+        out.update(heat_frame(state))
     if collisions is not None:
         out["contact_event"] = state.contact.event
         out.update(collision_frame(collisions, state.mass, grain_classes(state.r,
@@ -5794,7 +5946,44 @@ def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS, breakage=None)
         window = (numbers.index(next(k for k in numbers if k >= last_frame / 2)),
                   len(numbers) - 1)
         summary.update(collision_summary(every, scene, window, breakage))
+    if scene.thermal:
+        summary.update(heat_summary(folder, scene, last_frame, blocks))
     return summary
+
+
+def heat_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
+    """HEAT_SUMMARY_KEYS of a heated run's frames 0 to ``last_frame``: its
+    heating curve, the times to 63 % and 90 % of the way to the wall's
+    temperature and h over the window (the run's second half)."""
+    rows, walls = [], []
+    for path in list_frames(folder):
+        k = frame_number(path)
+        if k <= last_frame:
+            frame = read_frame(path, scene)
+            rows.append((frame["time"], frame["bed_temperature"],
+                         frame["heat_transfer_coefficient"], k >= last_frame / 2))
+    curve = np.array([row[:3] for row in rows], dtype=float).reshape(-1, 3)
+    heated = np.asarray(scene["wall_temperature"], dtype=float)
+    wall = float(np.nanmean(heated)) if np.isfinite(heated).any() else math.nan
+    start = curve[0, 1] if len(curve) else math.nan
+    progress = (curve[:, 1] - start) / (wall - start) if wall != start else curve[:, 1] * math.nan
+    window = np.array([row[3] for row in rows], dtype=bool)
+    mean, error = block_average(curve[window, 2][np.isfinite(curve[window, 2])], blocks)
+    return dict(heating_curve=curve, time_to_63=_first_crossing(curve[:, 0], progress, 0.63),
+                time_to_90=_first_crossing(curve[:, 0], progress, 0.9),
+                heat_transfer_coefficient=np.array([mean, error]))
+
+
+def _first_crossing(time, values, level):
+    """The first time ``values`` reach ``level``, linear between samples; NaN if never."""
+    above = np.flatnonzero(values >= level)
+    if not len(above):
+        return math.nan
+    k = int(above[0])
+    if k == 0:
+        return float(time[0])
+    t0, t1, v0, v1 = time[k - 1], time[k], values[k - 1], values[k]
+    return float(t0 + (t1 - t0) * (level - v0) / (v1 - v0))
 
 
 def mixing_curve(folder, scene, last_frame):

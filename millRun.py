@@ -240,6 +240,20 @@ def parse_args(argv=None):
                         "specific impact energy E50 (J/kg), spread SIGMA, truncation EMAX "
                         "(J/kg; default none) (mill.breakage_rate)")
     g.add_argument("--quiet", action="store_true", help="no progress line")
+    g = p.add_argument_group("heat (off unless one of these is given: mill.HeatConduction)")
+    g.add_argument("--wall-temperature", type=float, default=None, metavar="T",
+                   help="heat the walls to T (K): every segment, or those of --heated-arc; "
+                        "the others adiabatic (default: all adiabatic)")
+    g.add_argument("--heated-arc", type=float, nargs=2, default=None, metavar=("FROM", "TO"),
+                   help="only the segments whose middle lies between these angles (deg, "
+                        "counter-clockwise from +x, at t = 0) are at --wall-temperature")
+    g.add_argument("--temperature", type=float, default=None, metavar="T0",
+                   help="the grains' temperature at the start, K (default 300 with heat)")
+    g.add_argument("--heat-capacity", type=float, nargs="+", default=None, metavar="C",
+                   help="specific heat capacity, J/(kg K), one per species (default 800)")
+    g.add_argument("--conductivity", type=float, nargs="+", default=None, metavar="K",
+                   help="thermal conductivity, W/(m K), one per species (default 1); the "
+                        "contact conductance 2 k sqrt(R* overlap), LAMMPS' heat radius")
     g = p.add_argument_group("engine")
     g.add_argument("--engine", choices=("mill", "lammps"), default="mill",
                    help="mill: the built-in NumPy engine; lammps: the same scene and law "
@@ -321,6 +335,84 @@ def parse_args(argv=None):
         "mesh": parsed["mesh"] or os.path.join(HERE, DEFAULT_MESH)})
 
 
+# The heat options' defaults, where a run is heated.
+HEAT_DEFAULTS = dict(temperature=300.0, heat_capacity=800.0, conductivity=1.0)
+
+
+def heated(args):
+    """Whether a run of ``args`` has temperatures: any heat option given."""
+    return any(getattr(args, name) is not None for name in (
+        "wall_temperature", "heated_arc", "temperature", "heat_capacity", "conductivity"))
+
+
+def check_heat(args):
+    """The heat options: positive temperatures and capacities, conductivities
+    >= 0, one value or one per species, and not with --brief-api."""
+    if args.brief_api:
+        raise RunError("the heat options need the fast path: the brief's list functions "
+                       "(--brief-api) conduct no heat; leave out one of them")
+    for option, value in (("--wall-temperature", args.wall_temperature),
+                          ("--temperature", args.temperature)):
+        if value is not None and not (value > 0 and math.isfinite(value)):
+            raise RunError(f"{option} must be a temperature above 0 K, got {value}")
+    species = len(args.species) if args.species else 1
+    for option, values, low in (("--heat-capacity", args.heat_capacity, None),
+                                ("--conductivity", args.conductivity, 0.0)):
+        if values is None:
+            continue
+        if len(values) not in (1, species):
+            raise RunError(f"{option} takes one value or one per species ({species}), got "
+                           f"{len(values)}")
+        for value in values:
+            if not math.isfinite(value) or (value < low if low is not None else value <= 0):
+                raise RunError(f"{option} must be {'>= 0' if low is not None else '> 0'}, got "
+                               f"{value}")
+    if args.heated_arc is not None and args.wall_temperature is None:
+        raise RunError("--heated-arc chooses the segments at --wall-temperature: give it too")
+
+
+def heat_keys(args, ends, species_count):
+    """The scene's THERMAL_KEYS: heated from ``args``, or not."""
+    if not heated(args):
+        return mill.unheated(species_count, len(ends))
+    def per_species(values, default):
+        values = [default] if values is None else values
+        return np.array(values * (species_count if len(values) == 1 else 1), dtype=float)
+    wall = np.full(len(ends), math.nan)
+    if args.wall_temperature is not None:
+        chosen = np.ones(len(ends), dtype=bool)
+        if args.heated_arc is not None:
+            middle = 0.5 * (ends[:, 0] + ends[:, 1])
+            angle = np.degrees(np.arctan2(middle[:, 1], middle[:, 0])) % 360.0
+            low, high = (a % 360.0 for a in args.heated_arc)
+            chosen = ((angle >= low) & (angle <= high) if low <= high
+                      else (angle >= low) | (angle <= high))
+            if not chosen.any():
+                raise RunError(f"--heated-arc {args.heated_arc[0]:g} {args.heated_arc[1]:g}: no "
+                               f"segment's middle lies in it")
+        wall[chosen] = args.wall_temperature
+    return dict(thermal=True,
+                heat_capacity=per_species(args.heat_capacity, HEAT_DEFAULTS["heat_capacity"]),
+                conductivity=per_species(args.conductivity, HEAT_DEFAULTS["conductivity"]),
+                wall_temperature=wall,
+                initial_temperature=float(HEAT_DEFAULTS["temperature"] if args.temperature is None
+                                          else args.temperature))
+
+
+def heat_note(scene):
+    """The header's words on the scene's heat, or ''."""
+    if not scene.thermal:
+        return ""
+    wall = np.asarray(scene.wall_temperature)
+    hot = np.isfinite(wall)
+    walls = ("adiabatic walls" if not hot.any() else f"walls at {np.nanmax(wall):g} K" + (
+        "" if hot.all() else f" ({int(hot.sum())} of {len(wall)} segments, the others "
+                             f"adiabatic)"))
+    return (f"heated: {walls}, grains from {float(scene.initial_temperature):g} K, c "
+            f"{', '.join(f'{c:g}' for c in scene.heat_capacity)} J/(kg K), k "
+            f"{', '.join(f'{k:g}' for k in scene.conductivity)} W/(m K), ")
+
+
 def check_breakage(args):
     """--breakage E50 SIGMA [EMAX]: with --collisions, E50 and SIGMA > 0, EMAX > E50."""
     if not args.collisions:
@@ -387,6 +479,7 @@ ENGINE_OPTIONS = (
     ("--rolling-friction", "mill",
      lambda args: any(args.values.get("rolling_friction", [args.rolling_friction]))),
     ("--collisions", "mill", lambda args: args.collisions),
+    ("--wall-temperature", "mill", lambda args: heated(args)),
     ("--ranks", "lammps", lambda args: args.ranks != 1),
     ("--prepare", "lammps", lambda args: args.prepare),
     ("--collect", "lammps", lambda args: args.collect),
@@ -407,6 +500,8 @@ ENGINE_OPTION_REASONS = {
                                 "at the grains' surfaces, --lever-arm radius, its default)"),
     "--collisions": ("", " (LAMMPS dumps the contacts' forces at the frames, not their work "
                          "over every step, so their events cannot be summed from its output)"),
+    "--wall-temperature": ("", " (and --temperature, --heat-capacity, --conductivity: LAMMPS' "
+                               "heat model, fix heat/flow, is not wired into the engine yet)"),
 }
 
 
@@ -455,6 +550,8 @@ def check_options(args):
                        "no place for it: leave out one of them")
     if args.breakage is not None:
         check_breakage(args)
+    if heated(args):
+        check_heat(args)
     if args.restitution is not None and args.gn is not None:
         raise RunError(f"--gn {args.gn:g} and --restitution {args.restitution:g} both set "
                        f"the normal viscosity: give one")
@@ -576,6 +673,7 @@ def build_scene(args, engine_version=mill.UNRECORDED, jitter=0.0):
         gravity=np.array([0.0, -args.gravity]), grid=grid, stress_radius=stress_radius,
         slip_reset=args.slip_reset, lever_arm=lever_arm_of(args),
         rolling_friction=args.rolling_friction, collisions=bool(args.collisions),
+        **heat_keys(args, ends, len(specs)),
         mesh=os.path.basename(args.mesh), frame_interval=interval, engine=args.engine,
         engine_version=engine_version, mill_version=mill_version(), command=args.command)
     return scene, mill.State.at_rest(x)
@@ -1035,6 +1133,7 @@ class Recording:
                    f"({time_step_note(scene, plan.preset)}), slip reset {scene.slip_reset}, "
                    f"lever arm {scene.lever_arm}, {rolling_note(scene)}"
                    f"{'collision events recorded, ' if scene.collisions else ''}"
+                   f"{heat_note(scene)}"
                    f"{steps[-1]} steps, frames 0 to {len(steps) - 1} every "
                    f"{float(scene.frame_interval):.3g} s{plan.seed_note}{species_note(scene)}, "
                    f"{self.engine.describe(plan)}")
@@ -1159,7 +1258,22 @@ def summary_lines(summary):
         lines += mixing_lines(summary)
     if "collision_rate" in summary:
         lines += collision_lines(summary)
+    if "heating_curve" in summary:
+        lines += heat_lines(summary)
     return lines
+
+
+def heat_lines(summary):
+    """The summary's lines of a heated run."""
+    curve = summary["heating_curve"]
+    h, error = summary["heat_transfer_coefficient"]
+    reached = ", ".join(f"{name} {value:.4g} s" if math.isfinite(value) else f"{name} not reached"
+                        for name, value in (("63 %", summary["time_to_63"]),
+                                            ("90 %", summary["time_to_90"])))
+    return [f"millRun: heat: the bed from {curve[0, 1]:.5g} K to {curve[-1, 1]:.5g} K in "
+            f"{curve[-1, 0] - curve[0, 0]:.4g} s (of the way to the wall's temperature: "
+            f"{reached}); wall-to-bed coefficient h = {h:.4g} ± {error:.2g} W/(m^2 K) over "
+            f"the second half"]
 
 
 # Impact energies (J/m) at which the summary prints the impacts per second.

@@ -140,3 +140,111 @@ def test_bad_thermal_values_are_refused_by_name(thermal, temperature, match):
         mill.Simulation(np.array([[0.0, 0.002]]), np.zeros((1, 2)), np.zeros(1),
                         np.array([2e-3]), RHO, [wall([-1, 0], [1, 0])], FROZEN, 1e-4,
                         thermal=thermal, temperature=temperature)
+
+
+# ------------------------------------------------------ resume, ensembles, millRun ---
+
+HEATED = ["--mesh", MILL_MESH, "--radius", "4e-3", "5e-3", "--kn", "3e7", "--no-stress",
+          "--wall-temperature", "600", "--conductivity", "2000"]
+
+
+def heated_scene(*extra):
+    return millRun.build_scene(millRun.parse_args(HEATED + list(extra)))
+
+
+def test_a_resumed_heated_simulation_goes_on_to_the_bit():
+    """From a State holding the temperatures and what the walls gave."""
+    scene, state = heated_scene("--froude", "0.8")
+    whole = mill.Simulation.from_scene(scene, state)
+    whole.step(800)
+    view = whole.view()
+    resumed = mill.Simulation.from_scene(scene, mill.State(
+        whole.x.copy(), whole.v.copy(), whole.w.copy(), view.time, whole.steps,
+        whole.history(), (whole.force.copy(), whole.torque.copy()), 0.0,
+        view.temperature, view.wall_heat))
+    whole.step(800)
+    resumed.step(800)
+    assert whole.temperature.max() > 300.0 + 1e-3  # (heated by now)
+    np.testing.assert_array_equal(whole.temperature, resumed.temperature)
+    assert whole.view().wall_heat == resumed.view().wall_heat > 0
+
+
+def test_a_heated_scene_in_an_ensemble_heats_to_the_bit_as_alone():
+    """Beside an unheated scene (which shows no temperatures) and a scene
+    heated on part of its shell, each heated scene's temperatures, wall
+    heat and heat flows are its lone run's, to the bit; also after one leaves."""
+    made = [heated_scene("--froude", "0.8"), heated_scene("--froude", "0.3", "--seed", "1"),
+            heated_scene("--froude", "1.2", "--seed", "2", "--heated-arc", "180", "360")]
+    plain = millRun.build_scene(millRun.parse_args(HEATED[:7] + ["--seed", "3"]))
+    made.insert(1, plain)
+    together = mill.Ensemble([s for s, _ in made], [st for _, st in made])
+    alone = {k: mill.Ensemble([made[k][0]], [made[k][1]]) for k in (0, 2, 3)}
+    for rounds, leaving in ((500, False), (500, True), (300, False)):
+        together.step(rounds)
+        for k in list(alone):
+            alone[k].step(rounds)
+            a, b = together.view(k), alone[k].view(0)
+            np.testing.assert_array_equal(a.temperature, b.temperature)
+            np.testing.assert_array_equal(a.segment_heat_flow, b.segment_heat_flow)
+            assert a.wall_heat == b.wall_heat
+        if 1 in together.keys:
+            assert together.view(1).temperature is None
+        if leaving:
+            together.remove([0])
+            del alone[0]
+    assert together.view(3).wall_heat > 0
+
+
+def test_millrun_heats_a_mill_and_writes_its_heating_curve(tmp_path, capsys):
+    """The frames hold the temperatures and the heat measures, the summary the
+    heating curve and h; a resumed run's temperatures are the uninterrupted
+    run's to the bit."""
+    import os
+    whole, part = str(tmp_path / "whole"), str(tmp_path / "part")
+    run = HEATED + ["--grains", "40", "--time", "0.06", "--frames", "3", "--quiet"]
+    assert millRun.main(run + ["--out", whole]) == 0
+    out = capsys.readouterr().out
+    assert "heated: walls at 600 K" in out and "millRun: heat: the bed from 300 K" in out
+    assert millRun.main(run + ["--out", part]) == 0
+    os.remove(mill.list_frames(part)[-1])
+    assert millRun.main(run + ["--out", part, "--resume"]) == 0
+    meta = mill.read_meta(whole)
+    a = [mill.read_frame(p, meta) for p in mill.list_frames(whole)]
+    b = [mill.read_frame(p, meta) for p in mill.list_frames(part)]
+    for key in ("temperature", "segment_heat_flow", "wall_heat", "bed_temperature"):
+        np.testing.assert_array_equal(a[-1][key], b[-1][key], err_msg=key)
+    assert a[-1]["bed_temperature"] > 300.0 and a[-1]["wall_heat"] > 0
+    # The walls' heat is what the bed took: sum(m c dT) over the run.
+    capacity = meta["mass"] * meta["heat_capacity"][0]
+    gained = float((capacity * (a[-1]["temperature"] - 300.0)).sum())
+    assert gained == pytest.approx(a[-1]["wall_heat"], rel=1e-9)
+    summary = mill.read_summary(whole)
+    assert summary["heating_curve"].shape == (4, 3)
+    assert math.isfinite(summary["heat_transfer_coefficient"][0])
+
+
+def test_a_run_without_heat_writes_no_temperatures(tmp_path):
+    out = str(tmp_path / "plain")
+    assert millRun.main(HEATED[:7] + ["--grains", "30", "--time", "0.02", "--frames", "2",
+                                      "--quiet", "--out", out]) == 0
+    meta = mill.read_meta(out)
+    assert not meta["thermal"]
+    frame = mill.read_frame(mill.list_frames(out)[-1], meta)
+    assert not set(mill.HEAT_FRAME_KEYS) & set(frame)
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--wall-temperature", "-5"], "--wall-temperature must be a temperature above 0 K"),
+    (["--temperature", "0"], "--temperature must be a temperature above 0 K"),
+    (["--conductivity", "-1"], "--conductivity must be >= 0"),
+    (["--heat-capacity", "0"], "--heat-capacity must be > 0"),
+    (["--conductivity", "1", "2"], "one value or one per species"),
+    (["--heated-arc", "0", "90"], "give it too"),
+    (["--wall-temperature", "600", "--brief-api"], "--brief-api"),
+    (["--wall-temperature", "600", "--engine", "lammps"], "built-in engine only")])
+def test_millrun_refuses_bad_heat_options_by_name_before_writing(tmp_path, capsys, extra, match):
+    out = tmp_path / "out"
+    assert millRun.main(HEATED[:7] + ["--grains", "20", "--time", "0.02", "--quiet", *extra,
+                                      "--out", str(out)]) == 2
+    assert match in capsys.readouterr().err
+    assert not out.exists()

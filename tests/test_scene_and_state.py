@@ -64,8 +64,9 @@ def test_scene_reads_as_meta_and_derives_the_froude_number_once(tmp_path):
                                 "--out", out]) == 0
     meta, scene = mill.read_meta(out), mill.read_scene(out)
     for key in mill.META_KEYS:
-        assert np.array_equal(scene[key], meta[key]) and np.array_equal(
-            getattr(scene, key), meta[key]), key
+        floats = np.asarray(meta[key]).dtype.kind == "f"  # (NaN: an adiabatic wall)
+        assert np.array_equal(scene[key], meta[key], equal_nan=floats) and np.array_equal(
+            getattr(scene, key), meta[key], equal_nan=floats), key
     radius = float(np.hypot(meta["segments"][..., 0], meta["segments"][..., 1]).max())
     assert scene.drum_radius == radius and scene.gravity_norm == G
     assert scene.froude == pytest.approx(0.6, rel=1e-12)
@@ -165,7 +166,8 @@ def test_step_checks_stop_a_step_that_hands_them_a_grain_behind_a_wall():
 def test_every_engine_only_option_is_refused_by_the_other_engine(tmp_path, capsys, option,
                                                                   engine, given):
     value = {"--ranks": ["2"], "--radius-classes": ["3"], "--slip-reset": ["spring"],
-             "--lever-arm": ["overlap"], "--rolling-friction": ["0.2"]}.get(
+             "--lever-arm": ["overlap"], "--rolling-friction": ["0.2"],
+             "--wall-temperature": ["600"]}.get(
         option, [])
     other = "lammps" if engine == "mill" else "mill"
     out = str(tmp_path / "out")
