@@ -130,6 +130,22 @@ Units and conventions (the single place where they are written)
   than CORNER_MERGE_ANGLE (``boundary_faces``).  A grain-grain impact gives
   each grain half its energy, a wall impact all of it to the grain, per kg
   of the grain for the breakage probability (``grain_impact_energies``).
+* Heat (``HeatConduction``; only in a scene with temperatures,
+  ``Simulation(thermal=..., temperature=...)``): per metre of depth, as
+  the masses, a disk's heat capacity is C = m c (J/K per m, m = rho pi r^2)
+  and a contact's conductance G (W/K per m) that of LAMMPS' ``heat radius``,
+
+      Q = G (T_j - T_i) into grain i,  G = 2 k a,  a = sqrt(R* overlap),
+
+  k the harmonic mean 2 k_i k_j/(k_i + k_j) (a wall contact: the grain's k
+  unless the wall has its own), read per metre of depth as LAMMPS' 2D reads
+  a sphere's contact (a 2D contact between cylinders is a strip, whose
+  conductance per length would be another law: this one is chosen to
+  compare with LAMMPS).  m c dT/dt = sum Q is stepped explicitly after each
+  step's forces, stable while dt sum(G)/(m c) < 1.  A softened stiffness
+  inflates conduction: at a given force the overlap goes as kn^(-2/3), so
+  a as kn^(-1/3); a run at kn_DEM matches a material of kn with the
+  conductivity scaled by (kn_DEM/kn)^(1/3) (``softened_conductivity``).
 * Segments of a polygon that share a vertex: a grain touching that vertex
   gets one contact there, not one per segment (see ``_merge_corner_contacts``).
 * The same wall contact: a contact is (kind, i, j), so a grain sliding or
@@ -247,6 +263,9 @@ __all__ = [
     "collision_summary", "COLLISION_FRAME_KEYS", "COLLISION_SUMMARY_KEYS",
     "BREAKAGE_SUMMARY_KEYS", "RECORDING_KEYS", "RECORDING_DEFAULTS", "COLLISION_SWEEP_KEYS",
     "SWEEP_COLLISION_COLUMNS", "SWEEP_IMPACT_ENERGY", "collision_sweep_values",
+    "Thermal", "HeatConduction", "contact_conductance", "softened_conductivity",
+    "THERMAL_KEYS", "HEAT_FRAME_KEYS", "HEAT_SUMMARY_KEYS", "heat_frame", "heat_summary",
+    "thermal_of", "unheated",
 ]
 
 
@@ -1402,6 +1421,14 @@ def rolling_radii(r, a, b, ng):
 
 
 # -- heat conduction (a scene with temperatures: ``Simulation(temperature=...)``)
+
+def softened_conductivity(conductivity, kn_dem, kn_material):
+    """The conductivity (W/(m K)) that gives a run at the softened Hertz
+    stiffness ``kn_dem`` the contact conductances of a material of stiffness
+    ``kn_material``: at a given force a = sqrt(R* overlap) grows as
+    kn^(-1/3), so k (kn_dem / kn_material)^(1/3)."""
+    return conductivity * (kn_dem / kn_material) ** (1.0 / 3.0)
+
 
 def contact_conductance(overlap, radius, conductivity):
     """The conductance G of contacts (W/K per metre of depth: Q = G dT, W/m),

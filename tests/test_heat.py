@@ -248,3 +248,22 @@ def test_millrun_refuses_bad_heat_options_by_name_before_writing(tmp_path, capsy
                                       "--out", str(out)]) == 2
     assert match in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_softened_stiffness_conducts_as_the_material_once_its_conductivity_is_scaled():
+    """At one force F = kn overlap^1.5, the overlap goes as kn^(-2/3) and the
+    contact radius sqrt(R* overlap) as kn^(-1/3): softened_conductivity
+    makes G the material's, to round-off."""
+    force, radius = 3.0, 1e-3
+    overlap = lambda kn: (force / kn) ** (2 / 3)
+    k = 2.0
+    soft, hard = 5e7, 5e10
+    g_hard = mill.contact_conductance(np.array([overlap(hard)]), np.array([radius]),
+                                      (np.array([k]), np.array([k])))
+    g_soft = mill.contact_conductance(np.array([overlap(soft)]), np.array([radius]),
+                                      (np.array([k]), np.array([k])))
+    scaled = mill.softened_conductivity(k, soft, hard)
+    g_fixed = mill.contact_conductance(np.array([overlap(soft)]), np.array([radius]),
+                                       (np.array([scaled]), np.array([scaled])))
+    assert g_soft[0] / g_hard[0] == pytest.approx((hard / soft) ** (1 / 3), rel=1e-12)
+    assert g_fixed[0] == pytest.approx(g_hard[0], rel=1e-12)
