@@ -265,7 +265,7 @@ __all__ = [
     "SWEEP_COLLISION_COLUMNS", "SWEEP_IMPACT_ENERGY", "collision_sweep_values",
     "Thermal", "HeatConduction", "contact_conductance", "softened_conductivity",
     "THERMAL_KEYS", "HEAT_FRAME_KEYS", "HEAT_SUMMARY_KEYS", "heat_frame", "heat_summary",
-    "thermal_of", "unheated",
+    "thermal_of", "unheated", "HEAT_SWEEP_KEYS", "SWEEP_HEAT_COLUMNS", "heat_sweep_values",
 ]
 
 
@@ -5287,6 +5287,20 @@ SWEEP_COLUMNS["top_wear_face"] = (str, "that face, 'face K (kind)' (face_kinds; 
 del _key, _units, _meaning
 SWEEP_COLLISION_COLUMNS = tuple(f"{key}_{part}" for key in COLLISION_SWEEP_KEYS
                                 for part in ("mean", "se")) + ("top_wear_face",)
+# Added with the heated scenes: NaN for a run without heat (or an older sweep.csv).
+HEAT_SWEEP_KEYS = {
+    "heat_transfer_coefficient": ("W/(m^2 K)", "the wall-to-bed coefficient h over the window "
+                                               "(the summary's)"),
+    "time_to_63": ("s", "the time for the bed to go 63 % of the way to the wall's temperature "
+                        "(the summary's; NaN: not reached)"),
+}
+for _key, (_units, _meaning) in HEAT_SWEEP_KEYS.items():
+    SWEEP_COLUMNS[f"{_key}_mean"] = (float, f"{_meaning}, {_units}; on a row of means, the "
+                                            f"starts' mean")
+    SWEEP_COLUMNS[f"{_key}_se"] = (float, f"standard error of {_key}_mean, {_units}: the run's "
+                                          f"block means' for h, across starts on a row of means")
+del _key, _units, _meaning
+SWEEP_HEAT_COLUMNS = tuple(f"{key}_{part}" for key in HEAT_SWEEP_KEYS for part in ("mean", "se"))
 # Added with the species (format version 3): an older sweep.csv reads them
 # as NaN.
 SWEEP_SPECIES_COLUMNS = ("mixing_turns", "mixing_turns_se") + tuple(
@@ -5859,7 +5873,7 @@ def read_sweep(folder):
     header = lines[0].split(",")
     missing = [key for key in SWEEP_COLUMNS if key not in header
                and key not in SWEEP_REPEAT_COLUMNS + SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS
-               + SWEEP_COLLISION_COLUMNS]
+               + SWEEP_COLLISION_COLUMNS + SWEEP_HEAT_COLUMNS]
     if missing:
         raise ResultError(f"{path} lacks the column{'s' * (len(missing) > 1)} "
                           f"{', '.join(missing)}")
@@ -5884,7 +5898,8 @@ def read_sweep(folder):
                  seed=np.full(len(rows), -1), starts=np.ones(len(rows), dtype=int))
     for key in SWEEP_REPEAT_COLUMNS:
         out.setdefault(key, older[key])
-    for key in SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS + SWEEP_COLLISION_COLUMNS[:-1]:
+    for key in (SWEEP_SPECIES_COLUMNS + SWEEP_LAW_COLUMNS + SWEEP_COLLISION_COLUMNS[:-1]
+                + SWEEP_HEAT_COLUMNS):
         out.setdefault(key, np.full(len(rows), math.nan))
     out.setdefault("top_wear_face", np.full(len(rows), "", dtype=str))
     return out
@@ -6073,7 +6088,20 @@ def sweep_row(name, folder, fill, scene_name=None, start=0, seed=-1, starts=1):
     for key, (mean, error) in summary["averages"].items():
         row[f"{key}_mean"], row[f"{key}_se"] = mean, error
     row.update(collision_sweep_values(summary))
+    row.update(heat_sweep_values(summary))
     return row
+
+
+def heat_sweep_values(summary):
+    """The sweep columns of a heated run (HEAT_SWEEP_KEYS, from its summary;
+    NaN for a run without heat)."""
+    values = {f"{key}_{part}": math.nan for key in HEAT_SWEEP_KEYS for part in ("mean", "se")}
+    if "heating_curve" in summary:
+        h, error = summary["heat_transfer_coefficient"]
+        values.update(heat_transfer_coefficient_mean=float(h),
+                      heat_transfer_coefficient_se=float(error),
+                      time_to_63_mean=float(summary["time_to_63"]))
+    return values
 
 
 def collision_sweep_values(summary):
@@ -6125,7 +6153,7 @@ def across_starts(rows):
     a mixed charge their mean and its error across starts (NaN unless every
     start mixed: the mean of those that did would be biased low)."""
     row = dict(rows[0], start=-1, seed=-1, run=rows[0]["scene"], starts=len(rows))
-    for key in OBSERVABLE_KEYS + tuple(COLLISION_SWEEP_KEYS):
+    for key in OBSERVABLE_KEYS + tuple(COLLISION_SWEEP_KEYS) + tuple(HEAT_SWEEP_KEYS):
         means = np.array([r.get(f"{key}_mean", math.nan) for r in rows], dtype=float)
         means = means[np.isfinite(means)]
         row[f"{key}_mean"] = float(means.mean()) if len(means) else math.nan

@@ -2976,10 +2976,14 @@ def sweep_table(rows):
                 else f"{mean:.{digits}{form}} ± {error:.{digits}{form}}")
     species = any(math.isfinite(row["com1_x_mean"]) for row in rows)
     collisions = any(math.isfinite(row.get("impact_rate_mean", math.nan)) for row in rows)
+    heat = any(math.isfinite(row.get("heat_transfer_coefficient_mean", math.nan))
+               for row in rows)
     extra = (" mixing index | segregation index | turns to M = 0.9 |" if species else "")
     if collisions:
         extra += (f" impacts/s >= {mill.SWEEP_IMPACT_ENERGY:g} J/m | mean impact energy (J/m) |"
                   f" wall share of dissipation | most worn face (shear W/m) |")
+    if heat:
+        extra += " h (W/(m^2 K)) | time to 63 % (s) |"
     # The law's quantities that differ between the runs, each a column.
     law = [key for key in mill.SWEEP_LAW_COLUMNS
            if len({float(f"{row[key]:.6g}") for row in rows}) > 1]
@@ -2987,7 +2991,7 @@ def sweep_table(rows):
                                                        for key in law)
              + "grains | regime | power (W/m) | torque (N m/m) | angle_com (°) | "
              "angle_surface (°) | free flight | co-rotating |" + extra,
-             "|" + "---|" * (12 + len(law) + 3 * species + 4 * collisions)]
+             "|" + "---|" * (12 + len(law) + 3 * species + 4 * collisions + 2 * heat)]
     for row in rows:
         run = row["run"] if row["start"] >= 0 else f"{row['run']}: mean of {row['starts']} starts"
         line = (f"| {run} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
@@ -3006,6 +3010,9 @@ def sweep_table(rows):
             line += (f" {pm(row, 'impact_rate', 4, 'g')} | {pm(row, 'mean_impact_energy', 3, 'g')}"
                      f" | {pm(row, 'wall_dissipation_share', 3)} | {row['top_wear_face'] or '–'}"
                      f" ({pm(row, 'top_face_shear', 3, 'g')}) |")
+        if heat:
+            line += (f" {pm(row, 'heat_transfer_coefficient', 4, 'g')} |"
+                     f" {pm(row, 'time_to_63', 3, 'g')} |")
         lines.append(line)
     return lines
 

@@ -337,8 +337,8 @@ def test_species_in_meta_round_trip_and_are_checked(folder):
 
 
 @pytest.mark.parametrize("columns", [mill.SWEEP_SPECIES_COLUMNS, mill.SWEEP_LAW_COLUMNS,
-                                     mill.SWEEP_COLLISION_COLUMNS],
-                         ids=["species", "law", "collisions"])
+                                     mill.SWEEP_COLLISION_COLUMNS, mill.SWEEP_HEAT_COLUMNS],
+                         ids=["species", "law", "collisions", "heat"])
 def test_a_sweep_table_older_than_its_columns_reads_them_as_nan(tmp_path, columns):
     """A sweep.csv written before the species' (the law's, the collisions')
     columns: NaN, and "" for the collisions' most worn face."""
