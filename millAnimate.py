@@ -39,6 +39,18 @@ run's collision energy spectrum from its summary.npz, one colour per speed.
     python millAnimate.py result --wear shear --save wear.gif
     python millAnimate.py sweep --spectra --png spectra.png
 
+A heated run (``millRun.py --wall-temperature T``, meta's ``thermal``) can
+be drawn with ``--color temperature``: each grain in the colour of its
+temperature (K, TEMPERATURE_CMAP) on a scale fixed over the animation, from
+the run's initial temperature to its hottest wall's (``temperature_limits``),
+and the heated segments in HEATED_WALL_COLOUR, thicker than the adiabatic
+ones.  With ``--plot`` such a run gains a panel of the bed's mean
+temperature, a band of plus and minus the spread of its grains'
+temperatures and the wall's temperature dashed, and one of the wall-to-bed
+heat transfer coefficient h, both against time; a run without heat has none.
+
+    python millAnimate.py result --color temperature --plot --save heat.gif
+
 ``python millAnimate.py --help`` tells every option.
 """
 
@@ -78,14 +90,19 @@ def stress_field(stress, kind):
     raise ValueError(f"unknown stress field {kind!r}")
 
 
+# The heated run's series (mill.HEAT_FRAME_KEYS): the bed's temperature and
+# its spread (K) and the wall-to-bed coefficient h (W/(m^2 K), NaN when dry).
+HEAT_SERIES_KEYS = ("bed_temperature", "temperature_spread", "heat_transfer_coefficient")
 SERIES_KEYS = ("time", "kinetic_energy", "rotational_energy", "n_contacts", "motor_torque",
-               "angle_com", "angle_surface", "mixing_index", "segregation_index")
+               "angle_com", "angle_surface", "mixing_index", "segregation_index",
+               *HEAT_SERIES_KEYS)
 
 
 def series_row(frame):
     """The SERIES_KEYS of a frame as floats (NaN for the observables that a
     frame of an older format lacks: version 1 the torque and angles,
-    version 2 the mixing and segregation indices)."""
+    version 2 the mixing and segregation indices, and for those a run
+    without heat lacks, HEAT_SERIES_KEYS)."""
     return [float(frame.get(key, math.nan)) for key in SERIES_KEYS]
 
 
@@ -116,9 +133,11 @@ def turns(time, omega):
 
 
 def time_series(paths, meta):
-    """Time (s), kinetic energies (J/m), contact count, motor torque (N m/m)
-    and angles of repose (deg) of the frame files ``paths`` (of the folder
-    of ``meta``): a dict of the SERIES_KEYS, each (k,), sorted by time.
+    """Time (s), kinetic energies (J/m), contact count, motor torque (N m/m),
+    angles of repose (deg), mixing indices (-) and the heated run's bed
+    temperature and spread (K) and h (W/(m^2 K)) of the frame files
+    ``paths`` (of the folder of ``meta``): a dict of the SERIES_KEYS, each
+    (k,), sorted by time (NaN where a frame lacks a key).
     Files that cannot be read are left out (the animation warns about them)."""
     rows = []
     for path in paths:
@@ -305,6 +324,15 @@ class CollisionHistory:
         return out
 
 
+def _check_heat(folder, meta, option):
+    """Raise ResultError if the folder's grains have no temperatures."""
+    if not meta.get("thermal", False):
+        raise mill.ResultError(f"{option} needs the grains' temperatures, and {folder} has "
+                               f"none (its meta.npz: thermal False, a run without heat); run "
+                               f"millRun.py with --wall-temperature T (and --conductivity K) "
+                               f"to heat it")
+
+
 def _check_collisions(folder, meta, option):
     """Raise ResultError if the folder's frames hold no collision events."""
     if not meta.get("collisions", False):
@@ -342,7 +370,60 @@ def species_colours(meta):
 
 
 def _grain_values(frame, color):
-    return np.hypot(frame["v"][:, 0], frame["v"][:, 1]) if color == "speed" else frame["w"]
+    """What ``color`` colours each grain by, (n,): its speed |v| (m/s), spin
+    w (rad/s) or temperature (K; a heated run's frame)."""
+    if color == "speed":
+        return np.hypot(frame["v"][:, 0], frame["v"][:, 1])
+    if color == "temperature":
+        return np.asarray(frame["temperature"], dtype=float)
+    return frame["w"]
+
+
+# --color temperature: a sequential map (the grains at the start dark, the
+# hot ones bright), and the heated walls in a warm colour, thicker.
+TEMPERATURE_CMAP = "inferno"
+HEATED_WALL_COLOUR = "tab:red"
+HEATED_WALL_WIDTH = 3.0    # points; an adiabatic wall is 1.2 (0.6 over the wear)
+
+
+def wall_temperatures(meta):
+    """The distinct temperatures of the heated segments (K), sorted; empty
+    when every wall is adiabatic (NaN in meta's wall_temperature, (nseg,))."""
+    wall = np.asarray(meta["wall_temperature"], dtype=float)
+    return np.unique(wall[np.isfinite(wall)])
+
+
+def temperature_limits(meta, frame):
+    """The colour scale of ``--color temperature``, (low, high) in K: from
+    the run's initial_temperature to its hottest wall's, so that it is the
+    same for every frame; walls colder than the start (a bed cooling) widen
+    it down to the coldest one.  With every wall adiabatic, the span of
+    ``frame``'s temperatures (n,).  At least 1 K wide, about its middle,
+    so that a bed at one temperature still has a scale."""
+    walls = wall_temperatures(meta)
+    if len(walls):
+        start = float(meta["initial_temperature"])
+        low, high = min(start, walls[0]), max(start, walls[-1])
+    else:
+        t = np.asarray(frame["temperature"], dtype=float)
+        t = t[np.isfinite(t)]
+        low, high = ((float(t.min()), float(t.max())) if t.size
+                     else (float(meta["initial_temperature"]),) * 2)
+    if high - low < 1.0:
+        middle = 0.5 * (low + high)
+        low, high = middle - 0.5, middle + 0.5
+    return low, high
+
+
+def _temperature_label(meta):
+    """The colour bar's label of --color temperature: the unit, and what the walls are."""
+    walls = wall_temperatures(meta)
+    if not len(walls):
+        return "grain temperature T (K); every wall adiabatic"
+    hot = (f"{walls[0]:.4g} K" if len(walls) == 1 else f"{walls[0]:.4g}–{walls[-1]:.4g} K")
+    heated = np.isfinite(np.asarray(meta["wall_temperature"], dtype=float))
+    rest = "" if heated.all() else ", black adiabatic"
+    return f"grain temperature T (K); red walls heated, {hot}{rest}"
 
 
 def _limits(meta):
@@ -374,16 +455,20 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
     ----------
     meta, frame : dict
         From ``mill.read_meta`` and :class:`FrameFollower`.
-    color : {"speed", "spin", "species"}
-        Grains coloured by speed |v| (m/s), spin w (rad/s), or by species
+    color : {"speed", "spin", "species", "temperature"}
+        Grains coloured by speed |v| (m/s), spin w (rad/s), by species
         (SPECIES_COLOURS, a legend naming each species by its spec, no
-        colour bar; ``vmax`` is then unused).
+        colour bar; ``vmax`` is then unused), or by temperature (K, a heated
+        run: ``temperature_limits``, fixed; the heated segments drawn in
+        HEATED_WALL_COLOUR, HEATED_WALL_WIDTH thick).
     stress : {None, "pressure", "shear"}
         Stress field (Pa) drawn on the stress grid, under the grains.
     vmax, smax : float, optional
         Top of the grain and stress colour scales.  By default the speed
-        scale is the wall speed |omega| R, the others follow the data (99th
-        percentile, only ever growing).
+        scale is the wall speed |omega| R, the temperature scale's top the
+        hottest wall's, the others follow the data (99th percentile, only
+        ever growing).  A ``vmax`` (K) not above the temperature scale's
+        bottom is a ResultError.
     figsize : (float, float), optional
         Inches (default 7 x 6, with ``wear`` 13 x 6).
     wear : {None, "impacts", "normal", "shear", "archard"}
@@ -403,7 +488,7 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
     """
     import matplotlib.pyplot as plt
     from matplotlib.collections import EllipseCollection, LineCollection
-    from matplotlib.colors import Normalize
+    from matplotlib.colors import Normalize, to_rgba
 
     # "compressed" keeps the colour bars next to an equal-aspect axes.
     if wear is None:
@@ -434,6 +519,21 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
         ax.add_collection(grains)
         _species_legend(fig, meta)
         grow = False
+    elif color == "temperature":
+        # Fixed, so that a colour means one temperature all through an animation.
+        low, high = temperature_limits(meta, frame)
+        if vmax is not None and not vmax > low:
+            raise mill.ResultError(f"--vmax {vmax:g}: the temperature scale starts at "
+                                   f"{low:.4g} K; give a top above it")
+        norm = Normalize(low, high if vmax is None else vmax)
+        grains = EllipseCollection(d, d, np.zeros(n), units="xy", offsets=frame["x"],
+                                   offset_transform=ax.transData, cmap=TEMPERATURE_CMAP,
+                                   norm=norm, edgecolors=(0, 0, 0, 0.35), linewidths=0.3,
+                                   zorder=2)
+        grains.set_array(_grain_values(frame, color))
+        ax.add_collection(grains)
+        fig.colorbar(grains, ax=ax, label=_temperature_label(meta), extend="both", shrink=0.85)
+        grow = False
     else:
         grow = vmax is None
         if grow and color == "speed" and omega != 0.0:
@@ -452,8 +552,14 @@ def make_figure(meta, frame, color="speed", stress=None, vmax=None, smax=None,
         grains.set_array(_grain_values(frame, color))
         ax.add_collection(grains)
         fig.colorbar(grains, ax=ax, label=label, extend=extend, shrink=0.85)
-    walls = LineCollection(frame["segments"], colors="k", linewidths=1.2 if wear is None else 0.6,
-                           zorder=4)
+    width = 1.2 if wear is None else 0.6
+    colours, widths = "k", width
+    if color == "temperature":
+        heated = np.isfinite(np.asarray(meta["wall_temperature"], dtype=float))
+        colours = np.where(heated[:, None], to_rgba(HEATED_WALL_COLOUR), to_rgba("k"))
+        # Over the wear's colours the heated walls stay thin: colour alone tells them.
+        widths = np.where(heated, HEATED_WALL_WIDTH if wear is None else width, width)
+    walls = LineCollection(frame["segments"], colors=colours, linewidths=widths, zorder=4)
     ax.add_collection(walls)
     view.update(grains=grains, grow_grains=grow, walls=walls)
     if wear is not None:
@@ -627,19 +733,31 @@ def make_series_figure(series, meta):
     :func:`time_series`) of the run of ``meta``; returns the figure and
     ``update(series)``, which redraws the curves with new data.
 
-    A run of two species (``species_count``) has a fifth panel, below, of
+    A heated run (meta's ``thermal``) has two more time panels below
+    those: the bed's temperature (K, its heat-capacity weighted mean, gid
+    "bed_temperature") with a band of plus and minus the spread of its
+    grains' temperatures (gid "temperature_spread") and each heated wall's
+    temperature dashed (gid "wall_temperature"), and the wall-to-bed heat
+    transfer coefficient h (W/(m^2 K), gid "heat_transfer_coefficient"),
+    its NaN frames (no heated wall touched) left out; a run without heat
+    has neither.
+
+    A run of two species (``species_count``) has a last panel, below, of
     its mixing index and segregation index against the mill's turns
     (``turns``; time with omega 0), the dashed line at mill.MIXED_INDEX
     where the charge counts as mixed; a run of one species has none."""
     import matplotlib.pyplot as plt
 
     mixing = species_count(meta) > 1
-    fig = plt.figure(figsize=(7.0, 10.0 if mixing else 8.0), layout="constrained")
-    axes = fig.subplots(5 if mixing else 4, 1,
-                        height_ratios=[1, 1, 1, 1, 1.3] if mixing else None)
+    heat = bool(meta.get("thermal", False))
+    count = 4 + 2 * heat
+    fig = plt.figure(figsize=(7.0, 8.0 + 3.6 * heat + 2.0 * mixing), layout="constrained")
+    axes = fig.subplots(count + mixing, 1,
+                        height_ratios=[1] * count + [1.3] if mixing else None)
     ax1, ax2, ax3, ax4 = axes[:4]
-    for ax in (ax1, ax2, ax3):        # the time axes: one x, labelled at the bottom one
-        ax.sharex(ax4)
+    time_axes = axes[:count]
+    for ax in time_axes[:-1]:         # the time axes: one x, labelled at the bottom one
+        ax.sharex(time_axes[-1])
         ax.tick_params(labelbottom=False)
     total, = ax1.plot([], [], "-", label="kinetic, total")
     trans, = ax1.plot([], [], "--", label="translational")
@@ -659,15 +777,17 @@ def make_series_figure(series, meta):
     surface, = ax4.plot([], [], ".", ms=3, label="of the free surface")
     ax4.set_ylabel("angle of repose (°)")
     ax4.legend(loc="best", fontsize=8)
-    ax4.set_xlabel("time (s)")
+    time_axes[-1].set_xlabel("time (s)")
     if meta["format_version"] == 1:
         for ax in (ax3, ax4):
             ax.text(0.5, 0.5, "not recorded (result format version 1)", ha="center",
                     va="center", transform=ax.transAxes, color="0.4")
     for ax in (ax2, ax3, ax4):
         ax.grid(alpha=0.3)
+    if heat:
+        heat_view = _add_heat_panels(axes[4], axes[5], meta)
     if mixing:
-        ax5 = axes[4]
+        ax5 = axes[count]
         xlabel = turns(0.0, meta["omega"])[1]
         index, = ax5.plot([], [], "-", color="C0", label="mixing index M (Lacey)", gid="mixing")
         segregation, = ax5.plot([], [], "-", color="C1",
@@ -695,13 +815,70 @@ def make_series_figure(series, meta):
             x = turns(t, meta["omega"])[0]
             index.set_data(x, s["mixing_index"])
             segregation.set_data(x, s["segregation_index"])
+        if heat:
+            _draw_heat_panels(heat_view, s)
         for ax in axes:
             ax.relim()
+            if heat and ax is heat_view["temperature_ax"]:
+                # relim leaves collections out: the band's edges by hand.
+                _include_band(ax, s)
             ax.autoscale_view()
         fig.canvas.draw_idle()
 
     update(series)
     return fig, update
+
+
+def _add_heat_panels(tax, hax, meta):
+    """The heated run's panels of :func:`make_series_figure`: bed
+    temperature (K) with its spread's band and the walls' temperatures on
+    ``tax``, h (W/(m^2 K)) on ``hax``.  Returns what
+    :func:`_draw_heat_panels` updates."""
+    from matplotlib.patches import Patch
+    bed, = tax.plot([], [], "-", color="C3", label="bed (heat-capacity weighted mean)",
+                    gid="bed_temperature")
+    for k, wall in enumerate(wall_temperatures(meta)):
+        tax.axhline(wall, color="C3", ls="--", lw=1, gid="wall_temperature",
+                    label=f"heated wall, {wall:.4g} K" if k < 3 else None)
+    tax.axhline(float(meta["initial_temperature"]), color="0.5", lw=0.8, ls=":",
+                label=f"start, {float(meta['initial_temperature']):.4g} K",
+                gid="initial_temperature")
+    tax.set_ylabel("temperature (K)")
+    # The band in the legend, after the bed: its polygon is remade by each redraw.
+    handles = tax.get_legend_handles_labels()[0]
+    handles.insert(1, Patch(color="C3", alpha=0.25,
+                            label="bed ± spread (std of the grains' temperatures)"))
+    tax.legend(handles=handles, loc="best", fontsize=8)
+    tax.grid(alpha=0.3)
+    h, = hax.plot([], [], "-", marker=".", ms=4, color="C1", gid="heat_transfer_coefficient")
+    hax.set_ylabel("wall-to-bed h (W/(m² K))")
+    hax.grid(alpha=0.3)
+    dry = hax.text(0.5, 0.5, "no heated wall touched yet", ha="center", va="center",
+                   transform=hax.transAxes, color="0.4")
+    return dict(temperature_ax=tax, bed=bed, band=None, h=h, dry=dry)
+
+
+def _draw_heat_panels(view, s):
+    """Redraw the heat panels of :func:`_add_heat_panels` with the series ``s``."""
+    t, bed, spread = s["time"], s["bed_temperature"], s["temperature_spread"]
+    view["bed"].set_data(t, bed)
+    if view["band"] is not None:     # a band's polygon cannot be given new data: a new one
+        view["band"].remove()
+    view["band"] = view["temperature_ax"].fill_between(
+        t, bed - spread, bed + spread, color="C3", alpha=0.25, lw=0, gid="temperature_spread")
+    wet = np.isfinite(s["heat_transfer_coefficient"])
+    view["h"].set_data(t[wet], s["heat_transfer_coefficient"][wet])
+    view["dry"].set_visible(not wet.any())
+
+
+def _include_band(ax, s):
+    """Widen ``ax``'s data limits to the band mean ± spread of series ``s``."""
+    edges = np.concatenate([s["bed_temperature"] - s["temperature_spread"],
+                            s["bed_temperature"] + s["temperature_spread"]])
+    t = np.concatenate([s["time"], s["time"]])
+    ok = np.isfinite(edges) & np.isfinite(t)
+    if ok.any():
+        ax.update_datalim(np.column_stack([t[ok], edges[ok]]))
 
 
 # ------------------------------------------------------------ sweep figure ---
@@ -1087,8 +1264,9 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog="millAnimate.py",
         description="Replay a millRun.py result folder as an animation: grains as circles "
-                    "at their true radius coloured by speed, spin or species, the walls "
-                    "turning with the mill, optionally the stress field under them.",
+                    "at their true radius coloured by speed, spin, species or temperature, "
+                    "the walls turning with the mill, optionally the stress field under "
+                    "them.",
         epilog="Playback follows a run that is still writing: after the newest frame it "
                "re-scans the folder every 0.5 s, and when no new frame has come for "
                "--wait seconds it stops on the last frame (the window stays open), or "
@@ -1099,18 +1277,22 @@ def build_parser():
                         help="result folder written by millRun.py, or a sweep folder "
                              "(one with sweep.csv), drawn as one figure (default: "
                              "%(default)s)")
-    parser.add_argument("--color", choices=("speed", "spin", "species"), default="speed",
-                        help="colour grains by speed |v|, spin w, or species (a run of "
+    parser.add_argument("--color", choices=("speed", "spin", "species", "temperature"),
+                        default="speed",
+                        help="colour grains by speed |v|, spin w, species (a run of "
                              "millRun.py --species: species 0 blue, 1 orange, a legend "
                              "naming each by its radii, density and fraction; a folder of "
                              "one species, older or run without --species, draws every "
-                             "grain blue with a warning) (default: %(default)s)")
+                             "grain blue with a warning), or temperature (K; a run of "
+                             "millRun.py --wall-temperature: the scale from the initial "
+                             "temperature to the hottest wall's, the heated walls red) "
+                             "(default: %(default)s)")
     parser.add_argument("--stress", choices=("pressure", "shear"),
                         help="draw this stress field on the stress grid, under the grains")
     parser.add_argument("--vmax", type=_number(float, 0, True, "more than 0"),
                         help="top of the grain colour scale (default: wall speed for "
-                             "speed, else grows with the data; unused with --color "
-                             "species)")
+                             "speed, the hottest wall's temperature for temperature (K), "
+                             "else grows with the data; unused with --color species)")
     parser.add_argument("--smax", type=_number(float, 0, True, "more than 0"),
                         help="top of the stress colour scale, Pa (default: grows with "
                              "the data)")
@@ -1139,7 +1321,9 @@ def build_parser():
                              "of stopping")
     parser.add_argument("--plot", action="store_true",
                         help="also show kinetic energy, contact count, motor torque and "
-                             "power, and the angles of repose against time, and for a run "
+                             "power, and the angles of repose against time, for a heated "
+                             "run the bed's temperature (band: ± its spread; dashed: the "
+                             "wall's) and the wall-to-bed h against time, and for a run "
                              "of two species its mixing index (dashed: mixed, M = "
                              f"{mill.MIXED_INDEX:g}) and segregation index against the "
                              "mill's turns; with --save or --png, write it as "
@@ -1283,6 +1467,8 @@ def run(args):
     print(f"{PROG}: {args.folder}: {made_by(meta)}", file=sys.stderr)
     if args.color == "species":
         _check_species(args.folder, meta)
+    elif args.color == "temperature":
+        _check_heat(args.folder, meta, "--color temperature")
     history = None
     if args.wear:
         _check_collisions(args.folder, meta, f"--wear {args.wear}")

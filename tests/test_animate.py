@@ -459,14 +459,16 @@ def species_result(tmp_path):
 
 def as_version_2(folder):
     """Rewrite a result folder as format version 2 wrote it: meta.npz without
-    the species keys, frames without the SPECIES_OBSERVABLES."""
+    the species keys and the heat's (THERMAL_KEYS, which came later), frames
+    without the SPECIES_OBSERVABLES."""
     for path in mill.list_frames(folder):
         with np.load(path) as f:
             data = {k: f[k] for k in f.files if k in mill.frame_keys(2)}
         assert not set(mill.SPECIES_OBSERVABLES) & set(data)
         np.savez(path, **data)
     with np.load(folder / "meta.npz") as m:
-        data = {k: m[k] for k in m.files if k not in mill.SPECIES_KEYS}
+        data = {k: m[k] for k in m.files
+                if k not in mill.SPECIES_KEYS and k not in mill.THERMAL_KEYS}
     np.savez(folder / "meta.npz", **dict(data, format_version=2))
     return folder
 
@@ -708,7 +710,7 @@ def start_row(scene, start, froude, fill, rng, regime="cascading", two_species=F
     more than its block-average error, so that the two cannot be mistaken.
     Without ``two_species`` the mixing and segregation indices are NaN, as
     millRun writes them for runs of one species; the collision columns are
-    those of runs without --collisions."""
+    those of runs without --collisions, the heat's those of runs without heat."""
     row = dict(run=f"{scene}_start{start}", froude=froude,
                critical_speed=mill.critical_speed(froude), rpm=30.0, omega=3.0, fill=fill,
                grains=40, mass=0.5 + 0.01 * start, gravity=9.81, drum_radius=0.1,
@@ -720,6 +722,7 @@ def start_row(scene, start, froude, fill, rng, regime="cascading", two_species=F
         row[f"{key}_mean"] = (k + 1) * (1.0 + froude + fill) + rng.normal(0.0, 0.3)
         row[f"{key}_se"] = 1e-3 * (k + 1)
     row.update(mill.collision_sweep_values({}))     # runs without --collisions: NaN and ""
+    row.update(mill.heat_sweep_values({}))          # runs without heat: NaN
     row["com_x_mean"], row["com_y_mean"] = rng.uniform(0.01, 0.02), -rng.uniform(0.03, 0.04)
     row["angle_com_mean"] = 30.0 + 10 * froude + rng.normal(0.0, 2.0)
     if two_species:
@@ -1080,3 +1083,179 @@ def test_sweep_spectra_draw_each_speed_s_collision_spectrum(tmp_path, capsys, re
                  "is a sweep", "--spectra")
     expect_error([str(out / runs[0]), "--spectra", "--png", str(tmp_path / "c.png")], capsys,
                  "--spectra draws a sweep folder", "--wear")
+
+
+# ------------------------------------------------------------------- heat ---
+
+def heated_run_args(out, *extra):
+    """A tiny heated millRun.py run: 30 grains in the lifter mill, its walls
+    at 600 K between 200 and 340 deg (where the charge lands: h finite from
+    frame 2), the others adiabatic, grains from 300 K, frames 0 to 3."""
+    return ["--mesh", MILL_MESH, "--grains", "30", "--radius", "4e-3", "5e-3", "--kn", "3e7",
+            "--time", "0.04", "--frames", "3", "--no-stress", "--quiet",
+            "--wall-temperature", "600", "--conductivity", "2000", "--heated-arc", "200", "340",
+            "--out", str(out), *extra]
+
+
+@pytest.fixture(scope="module")
+def heated_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("heat") / "run"
+    assert millRun.main(heated_run_args(out)) == 0
+    return out
+
+
+def test_color_temperature_colours_each_grain_by_its_temperature(heated_run, tmp_path,
+                                                                 capsys):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+    png = tmp_path / "heat.png"
+    assert millAnimate.main([str(heated_run), "--color", "temperature", "--png", str(png),
+                             "--dpi", "40"]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    assert_not_blank(png)
+    meta = mill.read_meta(heated_run)
+    assert meta["thermal"] and meta["initial_temperature"] == 300.0
+    heated = np.isfinite(meta["wall_temperature"])
+    assert 0 < heated.sum() < len(heated)            # some walls heated, some adiabatic
+    frames = list(millAnimate.FrameFollower(heated_run, meta, wait=0.0))
+    last = frames[-1]
+    assert np.ptp(last["temperature"]) > 0           # the bed has begun to heat, unevenly
+    np.testing.assert_array_equal(millAnimate._grain_values(last, "temperature"),
+                                  last["temperature"])
+    fig, view = millAnimate.make_figure(meta, frames[0], color="temperature")
+    grains = view["grains"]
+    np.testing.assert_array_equal(grains.get_array(), frames[0]["temperature"])
+    # From the initial temperature to the hottest wall's, the same for every frame.
+    assert (grains.norm.vmin, grains.norm.vmax) == (300.0, 600.0) == (
+        meta["initial_temperature"], np.nanmax(meta["wall_temperature"]))
+    millAnimate.draw_frame(view, last)
+    np.testing.assert_array_equal(grains.get_array(), last["temperature"])
+    np.testing.assert_array_equal(grains.get_offsets(), last["x"])
+    assert (grains.norm.vmin, grains.norm.vmax) == (300.0, 600.0)
+    colorbar_label = fig.axes[1].get_ylabel()
+    assert colorbar_label.startswith("grain temperature T (K)") and "600 K" in colorbar_label
+    # The heated walls red and thicker, the adiabatic ones the normal black wall.
+    walls = view["walls"]
+    colours, widths = walls.get_colors(), np.asarray(walls.get_linewidths())
+    np.testing.assert_array_equal(colours[heated], [to_rgba(millAnimate.HEATED_WALL_COLOUR)]
+                                  * heated.sum())
+    np.testing.assert_array_equal(colours[~heated], [to_rgba("k")] * (~heated).sum())
+    assert np.all(widths[heated] > widths[~heated][0]) and widths[~heated][0] == 1.2
+    plt.close(fig)
+    # --vmax moves the top (the bed's first kelvins made visible), not below the start.
+    fig, view = millAnimate.make_figure(meta, last, color="temperature", vmax=300.1)
+    assert (view["grains"].norm.vmin, view["grains"].norm.vmax) == (300.0, 300.1)
+    plt.close(fig)
+    expect_error([str(heated_run), "--color", "temperature", "--vmax", "250", "--png",
+                  str(tmp_path / "low.png")], capsys, "--vmax 250", "starts at 300 K")
+
+
+def test_temperature_scale_of_cooling_and_adiabatic_runs():
+    frame = {"temperature": np.array([310.0, 320.0, 315.0])}
+    walls = np.array([600.0, math.nan, 500.0])
+    meta = dict(initial_temperature=300.0, wall_temperature=walls)
+    assert millAnimate.temperature_limits(meta, frame) == (300.0, 600.0)
+    # Walls colder than the start: the scale reaches down to the coldest.
+    meta["wall_temperature"] = np.array([250.0, math.nan, 280.0])
+    assert millAnimate.temperature_limits(meta, frame) == (250.0, 300.0)
+    # Every wall adiabatic: the frame's span, at least 1 K wide.
+    meta["wall_temperature"] = np.full(3, math.nan)
+    assert millAnimate.temperature_limits(meta, frame) == (310.0, 320.0)
+    assert millAnimate.temperature_limits(meta, {"temperature": np.full(3, 300.0)}) == (
+        299.5, 300.5)
+    assert "every wall adiabatic" in millAnimate._temperature_label(meta)
+
+
+def test_color_temperature_of_a_run_without_heat_is_a_clear_error(result, real_run, tmp_path,
+                                                                  capsys):
+    for folder in (result, real_run):
+        assert not mill.read_meta(folder)["thermal"]
+        expect_error([str(folder), "--color", "temperature", "--png", str(tmp_path / "a.png")],
+                     capsys, "--color temperature needs the grains' temperatures", str(folder),
+                     "thermal False", "run millRun.py with --wall-temperature")
+        assert not (tmp_path / "a.png").exists()
+
+
+def heat_panels(fig):
+    """The temperature and h panels of a series figure, by their lines' gids."""
+    def panel(gid):
+        found = [ax for ax in fig.axes for line in ax.lines if line.get_gid() == gid]
+        return found[0] if found else None
+    return panel("bed_temperature"), panel("heat_transfer_coefficient")
+
+
+def gid_lines(ax, gid):
+    return [line for line in ax.lines if line.get_gid() == gid]
+
+
+def test_plot_of_a_heated_run_has_its_bed_temperature_and_h(heated_run, tmp_path):
+    import matplotlib.pyplot as plt
+    png = tmp_path / "heat.png"
+    assert millAnimate.main([str(heated_run), "--png", str(png), "--plot", "--dpi", "40"]) == 0
+    assert_not_blank(tmp_path / "heat_plot.png")
+    meta = mill.read_meta(heated_run)
+    frames = load_frames(heated_run, meta)
+    t = np.array([f["time"] for f in frames])
+    bed = np.array([f["bed_temperature"] for f in frames])
+    spread = np.array([f["temperature_spread"] for f in frames])
+    h = np.array([f["heat_transfer_coefficient"] for f in frames])
+    assert np.isnan(h[0]) and np.isfinite(h).sum() >= 2     # dry at first, then wetted
+    assert spread.max() > 0
+    series = millAnimate.time_series(mill.list_frames(heated_run), meta)
+    fig, update = millAnimate.make_series_figure(series, meta)
+    assert len(fig.axes) == 6
+    tax, hax = heat_panels(fig)
+    assert (tax, hax) == (fig.axes[4], fig.axes[5])
+    assert tax.get_ylabel() == "temperature (K)"
+    line, = gid_lines(tax, "bed_temperature")
+    np.testing.assert_array_equal(line.get_xdata(), t)
+    np.testing.assert_array_equal(line.get_ydata(), bed)
+    wall, = gid_lines(tax, "wall_temperature")
+    assert wall.get_linestyle() == "--"
+    np.testing.assert_array_equal(wall.get_ydata(), [600.0, 600.0])
+    band, = [c for c in tax.collections if c.get_gid() == "temperature_spread"]
+    y = np.concatenate([path.vertices[:, 1] for path in band.get_paths()])
+    assert y.min() == pytest.approx((bed - spread).min(), abs=1e-9)
+    assert y.max() == pytest.approx((bed + spread).max(), abs=1e-9)
+    assert tax.get_ylim()[1] >= 600.0                       # the wall in view
+    # h: its NaN frames (no heated wall touched) left out.
+    hline, = gid_lines(hax, "heat_transfer_coefficient")
+    wet = np.isfinite(h)
+    np.testing.assert_array_equal(hline.get_xdata(), t[wet])
+    np.testing.assert_array_equal(hline.get_ydata(), h[wet])
+    assert "W/(m² K)" in hax.get_ylabel()
+    # The heat panels are time panels: one x axis, labelled at the bottom one.
+    assert hax.get_xlabel() == "time (s)" and fig.axes[3].get_xlabel() == ""
+    assert tax in hax.get_shared_x_axes().get_siblings(fig.axes[0])
+    plt.close(fig)
+    # On screen, a new frame extends the curves.
+    paths = mill.list_frames(heated_run)
+    series = millAnimate.time_series(paths[:2], meta)
+    fig, update = millAnimate.make_series_figure(series, meta)
+    tax, hax = heat_panels(fig)
+    hline, = gid_lines(hax, "heat_transfer_coefficient")
+    assert len(hline.get_xdata()) == 0                      # frames 0 and 1 are dry
+    follower = millAnimate.FrameFollower(heated_run, meta)
+    fig2, view = millAnimate.make_figure(meta, follower.load(paths[0]))
+    updater = millAnimate.make_updater(view, series, update)
+    for path in paths[2:]:
+        updater(follower.load(path))
+    np.testing.assert_array_equal(gid_lines(tax, "bed_temperature")[0].get_ydata(), bed)
+    np.testing.assert_array_equal(hline.get_ydata(), h[wet])
+    assert len([c for c in tax.collections if c.get_gid() == "temperature_spread"]) == 1
+    plt.close(fig)
+    plt.close(fig2)
+
+
+def test_plot_of_a_run_without_heat_has_no_heat_panels(result, real_run):
+    import matplotlib.pyplot as plt
+    for folder in (result, real_run):
+        meta = mill.read_meta(folder)
+        series = millAnimate.time_series(mill.list_frames(folder), meta)
+        assert np.isnan(series["bed_temperature"]).all()
+        fig, _ = millAnimate.make_series_figure(series, meta)
+        assert len(fig.axes) == 4
+        assert heat_panels(fig) == (None, None)
+        assert "temperature (K)" not in [ax.get_ylabel() for ax in fig.axes]
+        assert fig.axes[3].get_xlabel() == "time (s)"
+        plt.close(fig)
