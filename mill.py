@@ -2506,31 +2506,49 @@ class HeatConduction:
         self.heat_flow = np.zeros(nseg)
         self.wall_heat = np.zeros(scenes.count)
         self.scenes = scenes
+        # What a step can leave out: the harmonic means where every body has
+        # one conductivity (the mean is then that value), the walls where
+        # none is heated; and dt / (m c), made at the first step.
+        conductivities = np.concatenate([self.conductivity, [] if self.wall_conductivity is None
+                                         else self.wall_conductivity])
+        self._shared_k = (float(conductivities[0]) if len(conductivities)
+                          and (conductivities == conductivities[0]).all() else None)
+        self._heated_walls = bool(np.isfinite(self.wall_temperature).any())
+        self._step_factor = None
 
     def step(self, temperature, contact, r, dt, steps, time):
         """Advance ``temperature`` (n,) K in place by one step ``dt`` (a float
         or (n,)) through ``contact`` (``Contacts``, block order)."""
         kind, a, b, dn = contact[:4]
         ng = _first_wall(contact)
+        if not self._heated_walls:  # (adiabatic walls: only the grain pairs conduct)
+            kind, a, b, dn = kind[:ng], a[:ng], b[:ng], dn[:ng]
         partner = b[:ng]
         walls = b[ng:]
         radius = rolling_radii(r, a, b, ng)
-        k_a = self.conductivity.take(a)
-        k_b = np.concatenate([self.conductivity.take(partner),
-                              k_a[ng:] if self.wall_conductivity is None
-                              else self.wall_conductivity.take(walls)])
-        conductance = contact_conductance(-dn, radius, (k_a, k_b))
-        t_wall = self.wall_temperature.take(walls)
-        heated = ~np.isnan(t_wall)
-        conductance[ng:] *= heated
-        other = np.concatenate([temperature.take(partner), np.where(heated, t_wall, 0.0)])
+        if self._shared_k is not None:
+            conductance = 2.0 * self._shared_k * np.sqrt(radius * -dn)
+        else:
+            k_a = self.conductivity.take(a)
+            k_b = np.concatenate([self.conductivity.take(partner),
+                                  k_a[ng:] if self.wall_conductivity is None
+                                  else self.wall_conductivity.take(walls)])
+            conductance = contact_conductance(-dn, radius, (k_a, k_b))
+        other = temperature.take(partner)
+        if self._heated_walls:
+            t_wall = self.wall_temperature.take(walls)
+            heated = ~np.isnan(t_wall)
+            conductance[ng:] *= heated
+            other = np.concatenate([other, np.where(heated, t_wall, 0.0)])
         flow = conductance * (other - temperature.take(a))  # into grain a
         n = len(temperature)
         into = np.bincount(a, flow, n) - np.bincount(partner, flow[:ng], n)
         load = np.bincount(a, conductance, n) + np.bincount(partner, conductance[:ng], n)
-        ratio = dt * load / self.capacity
-        worst = int(np.argmax(ratio)) if n else 0
-        if n and not ratio[worst] < 1.0:
+        if self._step_factor is None:
+            self._step_factor = dt / self.capacity
+        ratio = load * self._step_factor
+        if n and not ratio.max() < 1.0:
+            worst = int(np.argmax(ratio))
             bound = float(self.capacity[worst] / load[worst])
             raise InstabilityError(
                 f"step {steps}: the time step {float(np.broadcast_to(dt, (n,))[worst]):.3g} s "
@@ -2538,10 +2556,11 @@ class HeatConduction:
                 f"{self.capacity[worst]:.3g} J/K per m, contacts' conductance "
                 f"{load[worst]:.3g} W/K per m) needs dt < m c / sum(G) = {bound:.3g} s; lower "
                 f"dt, or the conductivity, or raise the heat capacity", steps, worst)
-        self.heat_flow = np.bincount(walls, flow[ng:], len(self.heat_flow))
-        self.wall_heat += dt_of_scene(dt, self.scenes) * self.scenes.sum_by_scene(
-            flow[ng:], a[ng:])
-        temperature += dt * into / self.capacity
+        if self._heated_walls:
+            self.heat_flow = np.bincount(walls, flow[ng:], len(self.heat_flow))
+            self.wall_heat += dt_of_scene(dt, self.scenes) * self.scenes.sum_by_scene(
+                flow[ng:], a[ng:])
+        temperature += into * self._step_factor
 
 
 def _ensemble_heat(scenes, states):
