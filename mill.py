@@ -2466,6 +2466,43 @@ class CollisionRecorder:
         self.work[s] += record.work
 
 
+CollisionRecord = collections.namedtuple("CollisionRecord", "kind i j event wear work open")
+CollisionRecord.__doc__ = """A scene's collisions over a frame interval
+(``CollisionRecorder.take``): the events closed in it, ``kind``, ``i``, ``j``
+(q,) and ``event`` (q, 10) ``EVENT_FIELDS``, each segment's ``wear`` (nseg, 4)
+``WEAR_FIELDS``, the contacts' ``work`` (J/m, -sum of (fn u_n + ft u_t +
+fr u_r) dt) and ``open``, the scene's ``Contacts`` at its end (their
+``event``: the events still open)."""
+
+
+def _impact_mass(mass, a, b, pair):
+    """m* (kg/m) of contacts of grains ``a`` with partners ``b``: m_a m_b /
+    (m_a + m_b) where ``pair`` (two grains), m_a against a wall."""
+    m = mass.take(a)
+    if pair.any():
+        partner = mass.take(np.where(pair, b, a))
+        m = np.where(pair, m * partner / (m + partner), m)
+    return m
+
+
+def _positions(keys, wanted):
+    """The index in ``keys`` (unique) of each of ``wanted``, -1 where absent."""
+    out = np.full(len(wanted), -1, dtype=np.intp)
+    if len(keys) == 0 or len(wanted) == 0:
+        return out
+    order = np.argsort(keys, kind="stable")
+    sk = keys.take(order)
+    pos = np.minimum(sk.searchsorted(wanted), len(sk) - 1)
+    found = sk.take(pos) == wanted
+    out[found] = order.take(pos[found])
+    return out
+
+
+_NONE = np.zeros(0, dtype=np.intp)  # no rows
+
+
+# -- heat conduction (``Simulation(thermal=..., temperature=...)``) -----------
+
 Thermal = collections.namedtuple("Thermal", "capacity conductivity wall_temperature "
                                             "wall_conductivity", defaults=(None,))
 Thermal.__doc__ = """The thermal properties of a heated scene: each grain's specific heat
@@ -2636,40 +2673,6 @@ def _per_item(name, value, count, low=None, positive=False, nan=False):
     if low is not None and not (finite >= low).all():
         raise ValueError(f"{name} must be >= {low:g}, got {finite[~(finite >= low)][:3].tolist()}")
     return value
-
-CollisionRecord = collections.namedtuple("CollisionRecord", "kind i j event wear work open")
-CollisionRecord.__doc__ = """A scene's collisions over a frame interval
-(``CollisionRecorder.take``): the events closed in it, ``kind``, ``i``, ``j``
-(q,) and ``event`` (q, 10) ``EVENT_FIELDS``, each segment's ``wear`` (nseg, 4)
-``WEAR_FIELDS``, the contacts' ``work`` (J/m, -sum of (fn u_n + ft u_t +
-fr u_r) dt) and ``open``, the scene's ``Contacts`` at its end (their
-``event``: the events still open)."""
-
-
-def _impact_mass(mass, a, b, pair):
-    """m* (kg/m) of contacts of grains ``a`` with partners ``b``: m_a m_b /
-    (m_a + m_b) where ``pair`` (two grains), m_a against a wall."""
-    m = mass.take(a)
-    if pair.any():
-        partner = mass.take(np.where(pair, b, a))
-        m = np.where(pair, m * partner / (m + partner), m)
-    return m
-
-
-def _positions(keys, wanted):
-    """The index in ``keys`` (unique) of each of ``wanted``, -1 where absent."""
-    out = np.full(len(wanted), -1, dtype=np.intp)
-    if len(keys) == 0 or len(wanted) == 0:
-        return out
-    order = np.argsort(keys, kind="stable")
-    sk = keys.take(order)
-    pos = np.minimum(sk.searchsorted(wanted), len(sk) - 1)
-    found = sk.take(pos) == wanted
-    out[found] = order.take(pos[found])
-    return out
-
-
-_NONE = np.zeros(0, dtype=np.intp)  # no rows
 
 
 # sqrt(2) max(|v_x|, |v_y|) bounds a grain's speed, with a margin for round-off.
