@@ -193,3 +193,21 @@ def test_collision_study_quick_prints_its_tables_and_writes_its_figure(tmp_path)
     saved = json.loads((tmp_path / "study" / "study_collisions.json").read_text())
     assert sorted(saved) == ["speeds", "time_step"]
     assert (tmp_path / "study" / "collisions.png").stat().st_size > 10_000
+
+
+def test_heat_study_quick_prints_its_tables(tmp_path):
+    """Both parts a few frames long: the machinery (the heated sweeps through
+    millRun.main, the effusivity from the resting drum's frames, the table
+    against penetration theory, the json), not the physics, which
+    test_heat.py checks."""
+    import json
+    out = run_script("study_heat.py", "--quick", "--time", "0.04", "--out",
+                     str(tmp_path / "study"), tmp_path=tmp_path)
+    rest = table_rows(out, "starts", "e (W s^0.5/(m^2 K))")
+    assert rest[0][0] == "2", out[-2000:]
+    turning = table_rows(out, "Froude", "rpm", "regime")
+    assert [r[0] for r in turning] == ["0.05", "0.2", "0.6"], out[-2000:]
+    for r in turning:
+        assert number(r[5]) > 0, r  # penetration theory's h from the measured effusivity
+    saved = json.loads((tmp_path / "study" / "study_heat.json").read_text())
+    assert sorted(saved) == ["effusivity", "speeds"]
