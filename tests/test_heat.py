@@ -267,3 +267,53 @@ def test_a_softened_stiffness_conducts_as_the_material_once_its_conductivity_is_
                                        (np.array([scaled]), np.array([scaled])))
     assert g_soft[0] / g_hard[0] == pytest.approx((hard / soft) ** (1 / 3), rel=1e-12)
     assert g_fixed[0] == pytest.approx(g_hard[0], rel=1e-12)
+
+
+def test_the_conduction_law_is_lammps_heat_radius_step_by_step(lammps, tmp_path):
+    """Five frozen disks of two sizes in a row, at 300-500 K, on LAMMPS
+    (pair granular ... heat radius k, fix property/atom temperature, fix
+    heat/flow constant c, density/disc masses) and in mill: each disk's
+    temperature change, dumped every 40 steps for 200 steps, the same to
+    1e-9 of the change, the issue's parity (measured: equal to the bit, the
+    two engines making the same sums in the same order here)."""
+    import subprocess
+    r = np.array([2e-3, 3e-3, 2e-3, 3e-3, 2e-3])
+    overlap = np.array([2e-5, 3e-5, 1e-5, 4e-5])
+    x = np.zeros((5, 2))
+    for k in range(1, 5):
+        x[k, 0] = x[k - 1, 0] + r[k - 1] + r[k] - overlap[k - 1]
+    t0 = np.array([500.0, 300.0, 450.0, 350.0, 400.0])
+    k_heat, c, dt, steps, every = 2e5, 800.0, 1e-3, 200, 40
+    f = "{:.17g}".format
+    lines = ["units si", "dimension 2", "boundary f f p", "atom_style sphere",
+             "atom_modify map array", "comm_modify vel yes",
+             "region box block -0.01 0.04 -0.01 0.01 -0.5 0.5", "create_box 1 box"]
+    lines += [f"create_atoms 1 single {f(xk)} 0 0" for xk in x[:, 0]]
+    lines += [f"set atom {k + 1} diameter {f(2 * rk)}" for k, rk in enumerate(r)]
+    lines += [f"set group all density/disc {f(RHO)}",
+              "fix prop all property/atom temperature heatflow ghost yes"]
+    lines += [f"set atom {k + 1} temperature {f(tk)}" for k, tk in enumerate(t0)]
+    lines += ["pair_style granular",
+              f"pair_coeff * * hertz 1e-30 0 tangential linear_history 0 0 0 heat radius "
+              f"{f(k_heat)}",
+              f"fix heat all heat/flow constant {f(c)}", "fix integrate all nve/sphere disc",
+              "fix plane all enforce2d", f"timestep {f(dt)}",
+              "compute t all property/atom temperature"]
+    for k in range(steps // every):
+        lines += [f"run {every} post no",
+                  f"write_dump all custom t.{k}.dump id c_t modify sort id format float %.17g"]
+    (tmp_path / "in.heat").write_text("\n".join(lines) + "\n")
+    done = subprocess.run([*lammps, "-in", "in.heat", "-log", "none", "-screen", "none"],
+                          cwd=tmp_path, env=millRun.lammps_environment(lammps),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    sim = mill.Simulation(x, np.zeros((5, 2)), np.zeros(5), r, RHO, [], FROZEN, dt,
+                          gravity=(0.0, 0.0), thermal=mill.Thermal(c, k_heat, math.nan),
+                          temperature=t0)
+    for k in range(steps // every):
+        sim.step(every)
+        theirs = millRun.read_dump(str(tmp_path / f"t.{k}.dump"))[0][:, 1]
+        change = sim.temperature - t0
+        assert np.abs(change).max() > 1e-3  # (they do conduct)
+        np.testing.assert_allclose(theirs - t0, change, rtol=1e-9, atol=1e-9 * np.abs(
+            change).max())
