@@ -500,8 +500,9 @@ ENGINE_OPTION_REASONS = {
                                 "at the grains' surfaces, --lever-arm radius, its default)"),
     "--collisions": ("", " (LAMMPS dumps the contacts' forces at the frames, not their work "
                          "over every step, so their events cannot be summed from its output)"),
-    "--wall-temperature": ("", " (and --temperature, --heat-capacity, --conductivity: LAMMPS' "
-                               "heat model, fix heat/flow, is not wired into the engine yet)"),
+    "--wall-temperature": ("", " (and --temperature, --heat-capacity, --conductivity: the "
+                               "LAMMPS files carry the heat, write_lammps, but the engine does "
+                               "not yet read the temperatures back into frames)"),
 }
 
 
@@ -1666,6 +1667,13 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
 
     law = (f"{f(gn)} tangential linear_history {f(kt)} {f(gt / gn if gn > 0 else 0.0)} "
            f"{f(mu)} damping velocity limit_damping")
+    heat = lammps_heat(scene, state)
+    # (a wall with a heat model must have a temperature: adiabatic walls have none)
+    wall_law = law
+    if heat is not None:
+        law += f" heat radius {f(heat['conductivity'])}"
+        if heat["wall"] is not None:
+            wall_law = law
     omega = float(scene["omega"])
     gravity = np.asarray(scene["gravity"], dtype=float)
     skin = 0.6 * float(r.mean()) if len(r) else 1e-3
@@ -1681,6 +1689,9 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
     else:
         lines += [f"set type {t + 1} density/disc {f(rho)}  # m = rho pi r^2, per metre"
                   for t, rho in enumerate(type_density)]
+    if heat is not None:  # (a temperature per atom, integrated by fix heat/flow below)
+        lines.append("fix temperature all property/atom temperature heatflow ghost yes")
+        lines += [f"set atom {k + 1} temperature {f(t)}" for k, t in enumerate(heat["start"])]
     v, w = np.asarray(state.v, dtype=float), np.asarray(state.w, dtype=float)
     for k in np.flatnonzero(np.any(v != 0.0, axis=1) | (w != 0.0)):
         lines.append(f"set atom {k + 1} vx {f(v[k, 0])} vy {f(v[k, 1])} omega 0 0 {f(w[k])}")
@@ -1709,13 +1720,17 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
         for region, reff in faces:
             name = f"w{region}_{c + 1}"
             wall_fixes.append((name, region))
+            wall_heat = ("" if heat is None or heat["wall"] is None
+                         else f" temperature {f(heat['wall'])}")
             lines.append(f"fix {name} class{c + 1} wall/gran/region granular hertz "
-                         f"{f(lammps_hertz_coefficient(kn, reff))} {law} region {region} "
-                         f"contacts")
+                         f"{f(lammps_hertz_coefficient(kn, reff))} {wall_law} region "
+                         f"{region} contacts{wall_heat}")
     if gravity.any():
         g = float(np.hypot(*gravity))
         lines.append(f"fix gravity all gravity {f(g)} vector {f(gravity[0] / g)} "
                      f"{f(gravity[1] / g)} 0")
+    if heat is not None:
+        lines.append(f"fix heat all heat/flow constant {f(heat['capacity'])}")
     lines += ["fix integrate all nve/sphere disc", "fix plane all enforce2d",
               f"timestep {f(float(scene['dt']))}"]
     # Each region's wall contacts per atom (a fix's array is zero outside its
@@ -1740,6 +1755,9 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
               "compute pair_atoms all property/local patom1 patom2 cutoff radius",
               "compute pair_forces all pair/local dist force p1 p2 p10 p11 cutoff radius",
               f"thermo {max(1, frame_steps[-1])}", "thermo_modify lost error"]
+    if heat is not None:
+        lines.append("compute temperature all property/atom temperature")
+        columns.append("c_temperature")
     atoms = ("id x y vx vy omegaz fx fy tqz " + " ".join(columns))
     local = ("c_pair_atoms[1] c_pair_atoms[2] c_pair_forces[1] c_pair_forces[2] "
              "c_pair_forces[3] c_pair_forces[4] c_pair_forces[5] c_pair_forces[6]")
@@ -1755,6 +1773,34 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
     with open(path, "w") as fh:
         fh.write("\n".join(lines) + "\n")
     return path, kn_error
+
+
+def lammps_heat(scene, state):
+    """What the LAMMPS files of a heated scene need (LAMMPS' heat radius with
+    fix heat/flow: mill's law, tests/test_heat.py): one conductivity and one
+    specific heat (LAMMPS takes one per pair of types and one constant), the
+    walls' one temperature or None (adiabatic), the atoms' start
+    temperatures; None for a scene without heat.  RunError names what it
+    cannot give: several conductivities or heat capacities, walls heated in
+    part."""
+    thermal = scene.get("thermal", False) if isinstance(scene, dict) else scene.thermal
+    if not thermal:
+        return None
+    k, c = np.unique(scene["conductivity"]), np.unique(scene["heat_capacity"])
+    if len(k) > 1 or len(c) > 1:
+        raise RunError("the LAMMPS engine takes one --conductivity and one --heat-capacity "
+                       "(its heat/flow has one constant, its heat radius one k per pair of "
+                       "types): give one value each")
+    wall = np.asarray(scene["wall_temperature"], dtype=float)
+    hot = np.isfinite(wall)
+    if hot.any() and (not hot.all() or len(np.unique(wall)) > 1):
+        raise RunError("the LAMMPS engine heats every wall at one temperature or none: "
+                       "--heated-arc runs on the built-in engine only")
+    n = len(scene["radius"])
+    start = (np.full(n, float(scene["initial_temperature"])) if state.temperature is None
+             else np.asarray(state.temperature, dtype=float))
+    return dict(conductivity=float(k[0]), capacity=float(c[0]),
+                wall=float(wall[0]) if hot.any() else None, start=start)
 
 
 def read_dump(path):

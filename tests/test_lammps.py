@@ -439,3 +439,32 @@ def test_lammps_types_are_per_species_and_radius_class_or_refused():
         assert np.all(np.abs(np.log(r[mine] / radii[t])) <= 0.5 * steps[k] * (1 + 1e-9))
     with pytest.raises(millRun.RunError, match=r"3\d atom types .* --radius-classes 15 or fewer"):
         millRun.lammps_types(meta)      # 17 classes each keep kn within 0.5 %
+
+
+def test_two_heated_grains_collide_and_conduct_on_lammps_as_on_the_built_in_engine(
+        lammps, tmp_path):
+    """The oblique collision of two unequal grains at 500 K and 300 K
+    (conductivity 5e4 W/(m K), so that a few hundred steps of contact carry
+    a measurable heat) through millRun's LAMMPS files (write_lammps: heat
+    radius in pair granular, fix property/atom temperature, fix heat/flow)
+    and on the built-in engine: each grain's temperature change at every
+    frame the same to 1e-9 of the largest (the trajectories agree to 1e-9
+    already: test_frictional_oblique_collision...)."""
+    meta = dict(two_grains(0.5), thermal=True, heat_capacity=np.array([800.0]),
+                conductivity=np.array([5e4]), wall_temperature=np.full(32, np.nan),
+                initial_temperature=400.0)
+    start = start_state(meta, TWO_V, TWO_W)._replace(temperature=np.array([500.0, 300.0]))
+    script, _ = millRun.write_lammps(str(tmp_path), meta, start, FRAMES)
+    work = os.path.dirname(script)
+    subprocess.run(lammps + ["-in", "in.mill", "-log", "none", "-screen", "none"], cwd=work,
+                   env=millRun.lammps_environment(lammps), check=True)
+    sim = mill.Simulation.from_scene(meta, start)
+    theirs, ours = [], []
+    for k, step in enumerate(FRAMES):
+        sim.step(step - sim.steps)
+        table, names = millRun.read_dump(os.path.join(work, f"atoms.{k}.dump"))
+        theirs.append(table[:, names.index("c_temperature")] - [500.0, 300.0])
+        ours.append(sim.temperature - [500.0, 300.0])
+    theirs, ours = np.array(theirs), np.array(ours)
+    assert np.abs(ours).max() > 1e-3  # (they touched, and conducted)
+    assert np.abs(theirs - ours).max() <= 1e-9 * np.abs(ours).max()
