@@ -2531,7 +2531,7 @@ class HeatConduction:
     grains since the start.
     """
 
-    def __init__(self, mass, thermal, n, nseg, scenes):
+    def __init__(self, mass, thermal, n, nseg, scenes, dt):
         capacity, conductivity, wall_t, wall_k = thermal
         c = _per_item("capacity", capacity, n, positive=True)
         self.capacity = mass * c
@@ -2542,7 +2542,7 @@ class HeatConduction:
                                   _per_item("wall_conductivity", wall_k, nseg, low=0.0))
         self.heat_flow = np.zeros(nseg)
         self.wall_heat = np.zeros(scenes.count)
-        self.scenes = scenes
+        self.scenes, self.dt = scenes, dt  # (dt: each scene's, (K,), for wall_heat)
         # What a step can leave out: the harmonic means where every body has
         # one conductivity (the mean is then that value), the walls where
         # none is heated; and dt / (m c), made at the first step.
@@ -2595,7 +2595,7 @@ class HeatConduction:
                 f"dt, or the conductivity, or raise the heat capacity", steps, worst)
         if self._heated_walls:
             self.heat_flow = np.bincount(walls, flow[ng:], len(self.heat_flow))
-            self.wall_heat += dt_of_scene(dt, self.scenes) * self.scenes.sum_by_scene(
+            self.wall_heat += self.dt * self.scenes.sum_by_scene(
                 flow[ng:], a[ng:])
         temperature += into * self._step_factor
 
@@ -2625,7 +2625,7 @@ def _ensemble_heat(scenes, states):
 def _heat_options(scene, state):
     """Simulation's thermal, temperature and wall_heat for a Scene (or meta
     dict) in a State: none without heat."""
-    thermal = thermal_of(scene) if "thermal" in _fields_of(scene) else None
+    thermal = thermal_of(scene)
     if thermal is None:
         return {}
     temperature = state.temperature
@@ -2634,11 +2634,7 @@ def _heat_options(scene, state):
     return dict(thermal=thermal, temperature=temperature, wall_heat=state.wall_heat)
 
 
-def _fields_of(scene):
-    return scene._fields if isinstance(scene, Scene) else scene
-
-
-def _thermal(thermal, temperature, mass, n, nseg, scenes):
+def _thermal(thermal, temperature, mass, n, nseg, scenes, dt):
     """(temperature (n,) copied, HeatConduction) of a Simulation's
     ``thermal`` and ``temperature``, or (None, None) without heat."""
     if thermal is None and temperature is None:
@@ -2647,14 +2643,7 @@ def _thermal(thermal, temperature, mass, n, nseg, scenes):
         raise ValueError("heat conduction needs both thermal (the Thermal properties) and "
                          "temperature (the grains' temperatures, K)")
     temperature = _per_item("temperature", temperature, n, positive=True).copy()
-    return temperature, HeatConduction(mass, Thermal(*thermal), n, nseg, scenes)
-
-
-def dt_of_scene(dt, scenes):
-    """Each scene's time step (K,) from a float or per-grain dt (n,)."""
-    if type(dt) is not np.ndarray:
-        return dt
-    return dt.take(scenes.grain_offset[:-1])
+    return temperature, HeatConduction(mass, Thermal(*thermal), n, nseg, scenes, dt)
 
 
 def _per_item(name, value, count, low=None, positive=False, nan=False):
@@ -3118,7 +3107,7 @@ class Simulation:
                             if self.collisions.any() else None)
         self._build_neighbours(history)
         self.temperature, self._heat = _thermal(thermal, temperature, self.mass, n,
-                                                len(self.boundary.ends), scenes)
+                                                len(self.boundary.ends), scenes, self.dt)
         # Which scenes are heated (an ensemble's unheated ones conduct nothing).
         self.heated = np.broadcast_to(np.asarray(
             self._heat is not None if heated is None else heated, dtype=bool),
@@ -5611,7 +5600,7 @@ def unheated(species, segments):
 
 def thermal_of(scene):
     """The ``Thermal`` of a heated Scene (per grain, from its species), or None."""
-    if not scene["thermal"]:
+    if not _law_choice(scene, "thermal"):
         return None
     species = species_of(scene)[0]
     return Thermal(np.asarray(scene["heat_capacity"], dtype=float)[species],
@@ -5620,11 +5609,11 @@ def thermal_of(scene):
 
 
 def _law_choice(scene, key):
-    """A LAW_CHOICE_KEYS (or RECORDING_KEYS) choice of a Scene or a meta
+    """A LAW_CHOICE_KEYS (or RECORDING_KEYS, or thermal) choice of a Scene or a meta
     dict (its default when a dict lacks it)."""
     if isinstance(scene, Scene) or key in scene:
         return scene[key]
-    return {**LAW_CHOICE_DEFAULTS, **RECORDING_DEFAULTS}[key]
+    return {**LAW_CHOICE_DEFAULTS, **RECORDING_DEFAULTS, "thermal": False}[key]
 
 
 def grain_densities(scene):
