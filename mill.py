@@ -263,6 +263,7 @@ __all__ = [
     "collision_summary", "COLLISION_FRAME_KEYS", "COLLISION_SUMMARY_KEYS",
     "BREAKAGE_SUMMARY_KEYS", "RECORDING_KEYS", "RECORDING_DEFAULTS", "COLLISION_SWEEP_KEYS",
     "SWEEP_COLLISION_COLUMNS", "SWEEP_IMPACT_ENERGY", "collision_sweep_values",
+    "collision_rate_at", "most_worn_face",
     "Thermal", "HeatConduction", "contact_conductance", "softened_conductivity",
     "THERMAL_KEYS", "HEAT_FRAME_KEYS", "HEAT_SUMMARY_KEYS", "heat_frame", "heat_summary",
     "thermal_of", "unheated", "HEAT_SWEEP_KEYS", "SWEEP_HEAT_COLUMNS", "heat_sweep_values",
@@ -4694,17 +4695,18 @@ def collision_frame(record, mass, classes):
     """The frame arrays (COLLISION_FRAME_KEYS) of a scene's ``CollisionRecord``
     over a frame interval, its grains' masses (n,) and ``grain_classes``."""
     kind, i, j, event = record.kind, record.i, record.j, record.event
+    # Each grain's share of each impact, once: the events' grains i, then the
+    # grain pairs' j (grain_impact_energies' order), and each share's kind.
+    grains, specific = grain_impact_energies(kind, i, j, event[:, _IMPACT], mass)
+    share_kind = np.concatenate([kind, kind[kind == GRAIN]])
     spectrum = np.zeros((2, len(SPECTRUM_QUANTITIES), len(SPECTRUM_EDGES) + 1), dtype=np.int64)
     sums = np.zeros((2, _SUMS))
-    for row, which in enumerate((kind == GRAIN, kind == WALL)):
-        e = event[which]
+    for row, which in enumerate((GRAIN, WALL)):
+        e = event[kind == which]
         for q, column in enumerate((_IMPACT, _NORMAL, _TANGENTIAL)):
             spectrum[row, q] = spectrum_counts(e[:, column])
-        grains, specific = grain_impact_energies(kind[which], i[which], j[which],
-                                                 e[:, _IMPACT], mass)
-        spectrum[row, 3] = spectrum_counts(specific)
+        spectrum[row, 3] = spectrum_counts(specific[share_kind == which])
         sums[row] = e[:, :_SUMS].sum(axis=0)
-    grains, specific = grain_impact_energies(kind, i, j, event[:, _IMPACT], mass)
     by_class = np.zeros((2 * SIZE_CLASSES, len(SPECTRUM_EDGES) + 1), dtype=np.int64)
     bins = np.searchsorted(SPECTRUM_EDGES, specific, side="right")
     np.add.at(by_class, (classes.take(grains), bins), 1)
@@ -6123,18 +6125,33 @@ def collision_sweep_values(summary):
     values["top_wear_face"] = ""
     if "collision_rate" not in summary:
         return values
-    at = int(np.argmin(np.abs(np.log(SPECTRUM_EDGES / SWEEP_IMPACT_ENERGY))))
     count = summary["collision_rate"]
     dissipated = summary["dissipation_share"]
-    face = int(np.argmax(summary["face_wear_rate"][:, 2]))
+    face, kind, _ = most_worn_face(summary)
     values.update(
-        impact_rate_mean=float(summary["collision_rate_above"][:, 0, at].sum()),
+        impact_rate_mean=(collision_rate_at(summary, 0, 0, SWEEP_IMPACT_ENERGY)
+                          + collision_rate_at(summary, 1, 0, SWEEP_IMPACT_ENERGY)),
         mean_impact_energy_mean=float((summary["mean_impact_energy"] * count).sum()
                                       / max(count.sum(), 1e-300)),
         wall_dissipation_share_mean=float(dissipated[1].sum()),
         top_face_shear_mean=float(summary["face_wear_rate"][face, 2]),
-        top_wear_face=f"face {face} ({summary['face_kind'][face]})")
+        top_wear_face=f"face {face} ({kind})")
     return values
+
+
+def collision_rate_at(summary, kind, quantity, energy):
+    """A collision summary's events per second of ``kind`` (0 grain-grain, 1
+    grain-wall) whose ``quantity`` (an index of SPECTRUM_QUANTITIES) is at
+    least ``energy`` (the nearest of SPECTRUM_EDGES), 1/s."""
+    k = int(np.argmin(np.abs(np.log(SPECTRUM_EDGES / energy))))
+    return float(summary["collision_rate_above"][kind, quantity, k])
+
+
+def most_worn_face(summary, column=2):
+    """A collision summary's face that wears most by WEAR_FIELDS' ``column``
+    (2: the shear work): (face, its kind, its angle at t = 0 in deg)."""
+    f = int(np.argmax(summary["face_wear_rate"][:, column]))
+    return f, str(summary["face_kind"][f]), float(summary["face_angle"][f])
 
 
 def reference_restitution(scene):

@@ -1282,20 +1282,6 @@ IMPACT_LEVELS = (1e-5, 1e-4, 1e-3, 1e-2)
 KINDS = ("grain-grain", "grain-wall")
 
 
-def rate_above(summary, kind, quantity, energy):
-    """Events per second of ``kind`` (0, 1) whose ``quantity`` (an index of
-    mill.SPECTRUM_QUANTITIES) is at least ``energy`` (one of SPECTRUM_EDGES)."""
-    k = int(np.argmin(np.abs(np.log(mill.SPECTRUM_EDGES / energy))))
-    return float(summary["collision_rate_above"][kind, quantity, k])
-
-
-def worst_face(summary, column=2):
-    """The face that wears most by WEAR_FIELDS' ``column`` (2: the shear
-    work), and its kind and angle."""
-    f = int(np.argmax(summary["face_wear_rate"][:, column]))
-    return f, str(summary["face_kind"][f]), float(summary["face_angle"][f])
-
-
 def collision_lines(summary):
     """The summary's lines of a run that recorded its collision events."""
     start, end = summary["collision_window"]
@@ -1314,7 +1300,7 @@ def collision_lines(summary):
                  f"{parts}")
     lines.append("  impacts per second with an impact energy of at least " + ", ".join(
         f"{level:g}" for level in IMPACT_LEVELS) + " J/m: " + "; ".join(
-        f"{name} " + " ".join(f"{rate_above(summary, k, 0, level):.4g}"
+        f"{name} " + " ".join(f"{mill.collision_rate_at(summary, k, 0, level):.4g}"
                              for level in IMPACT_LEVELS) for k, name in enumerate(KINDS)))
     closed, still_open, work, balance, elastic = summary["collision_ledger"]
     events = closed + still_open
@@ -1324,7 +1310,7 @@ def collision_lines(summary):
                  f"work - elastic change {work - elastic:.6g} against the energy balance's "
                  f"dissipated {balance:.6g} (the integrator's error "
                  f"{(work - elastic - balance) / max(abs(balance), 1e-300):+.1e})")
-    f, kind, angle = worst_face(summary)
+    f, kind, angle = mill.most_worn_face(summary)
     wear = summary["face_wear_rate"][f]
     by_kind = {name: summary["face_wear_rate"][summary["face_kind"] == name, 2].sum()
                for name in ("leading", "top", "trailing", "shell")}

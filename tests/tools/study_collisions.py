@@ -98,7 +98,7 @@ def pm(values, digits=3):
 
 
 def rate_at(summary, kind, energy):
-    return millRun.rate_above(summary, kind, 0, energy)
+    return mill.collision_rate_at(summary, kind, 0, energy)
 
 
 def face_rates(summary, kind, column):
