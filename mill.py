@@ -5971,7 +5971,8 @@ def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS, breakage=None)
     its second half, frames last_frame/2 to last_frame, with standard errors
     from ``blocks`` block means (``block_average``), and ``classify_regime``
     over them; for a run that recorded its collisions, ``collision_summary``
-    (with ``breakage``, (E50, sigma[, Emax]), its breakage rates).
+    (with ``breakage``, (E50, sigma[, Emax]), its breakage rates), and for a
+    heated one ``heat_summary``.
     ResultError names a frame that cannot be read."""
     frames = []
     for path in list_frames(folder):
@@ -5994,36 +5995,34 @@ def run_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS, breakage=None)
                    mean=np.array([m for m, _ in averages]),
                    standard_error=np.array([e for _, e in averages]), regime=regime,
                    mixing=mixing, mixing_turns=turns_to_mix(mixing[:, 1], mixing[:, 2]))
-    if scene.collisions:
+    if scene.collisions or scene.thermal:
+        # Every frame, read once for both: (first, last) of the window among them.
         numbers = [frame_number(path) for path in list_frames(folder)
                    if frame_number(path) <= last_frame]
         every = [read_frame(frame_path(folder, k), scene) for k in numbers]
         window = (numbers.index(next(k for k in numbers if k >= last_frame / 2)),
                   len(numbers) - 1)
-        summary.update(collision_summary(every, scene, window, breakage))
-    if scene.thermal:
-        summary.update(heat_summary(folder, scene, last_frame, blocks))
+        if scene.collisions:
+            summary.update(collision_summary(every, scene, window, breakage))
+        if scene.thermal:
+            summary.update(heat_summary(every, scene, window, blocks))
     return summary
 
 
-def heat_summary(folder, scene, last_frame, blocks=SUMMARY_BLOCKS):
-    """HEAT_SUMMARY_KEYS of a heated run's frames 0 to ``last_frame``: its
-    heating curve, the times to 63 % and 90 % of the way to the wall's
-    temperature and h over the window (the run's second half)."""
-    rows, walls = [], []
-    for path in list_frames(folder):
-        k = frame_number(path)
-        if k <= last_frame:
-            frame = read_frame(path, scene)
-            rows.append((frame["time"], frame["bed_temperature"],
-                         frame["heat_transfer_coefficient"], k >= last_frame / 2))
-    curve = np.array([row[:3] for row in rows], dtype=float).reshape(-1, 3)
+def heat_summary(frames, scene, window, blocks=SUMMARY_BLOCKS):
+    """HEAT_SUMMARY_KEYS of a heated run's ``frames`` (their dicts, in order):
+    its heating curve, the times to 63 % and 90 % of the way to the wall's
+    temperature and h over the ``window`` (first, last) of the frames' indices
+    (the run's second half)."""
+    curve = np.array([(f["time"], f["bed_temperature"], f["heat_transfer_coefficient"])
+                      for f in frames], dtype=float).reshape(-1, 3)
     heated = np.asarray(scene["wall_temperature"], dtype=float)
     wall = float(np.nanmean(heated)) if np.isfinite(heated).any() else math.nan
     start = curve[0, 1] if len(curve) else math.nan
     progress = (curve[:, 1] - start) / (wall - start) if wall != start else curve[:, 1] * math.nan
-    window = np.array([row[3] for row in rows], dtype=bool)
-    mean, error = block_average(curve[window, 2][np.isfinite(curve[window, 2])], blocks)
+    first, last = window
+    h = curve[first:last + 1, 2]
+    mean, error = block_average(h[np.isfinite(h)], blocks)
     return dict(heating_curve=curve, time_to_63=_first_crossing(curve[:, 0], progress, 0.63),
                 time_to_90=_first_crossing(curve[:, 0], progress, 0.9),
                 heat_transfer_coefficient=np.array([mean, error]))
