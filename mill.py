@@ -5290,16 +5290,27 @@ COLLISION_SWEEP_KEYS = {
                                     "dissipated"),
     "top_face_shear": ("W/m", "the shear power on the face that wears most by it"),
 }
-for _key, (_units, _meaning) in COLLISION_SWEEP_KEYS.items():
-    SWEEP_COLUMNS[f"{_key}_mean"] = (float, f"{_meaning}, {_units} (the summary's, over its "
-                                            f"window; on a row of means, the starts' mean)")
-    SWEEP_COLUMNS[f"{_key}_se"] = (float, f"standard error of {_key}_mean, {_units}: across "
-                                          f"starts on a row of means, NaN otherwise")
+
+
+def _mean_and_error_columns(keys, mean, error):
+    """Add to SWEEP_COLUMNS a <key>_mean and a <key>_se float column for each
+    of ``keys`` ({key: (units, meaning)}), described by ``mean`` and ``error``
+    (formatted with key, units and meaning); the new columns' names."""
+    for key, (units, meaning) in keys.items():
+        SWEEP_COLUMNS[f"{key}_mean"] = (float, mean.format(key=key, units=units,
+                                                           meaning=meaning))
+        SWEEP_COLUMNS[f"{key}_se"] = (float, error.format(key=key, units=units,
+                                                          meaning=meaning))
+    return tuple(f"{key}_{part}" for key in keys for part in ("mean", "se"))
+
+
+SWEEP_COLLISION_COLUMNS = _mean_and_error_columns(
+    COLLISION_SWEEP_KEYS, "{meaning}, {units} (the summary's, over its window; on a row of "
+                          "means, the starts' mean)",
+    "standard error of {key}_mean, {units}: across starts on a row of means, NaN otherwise"
+) + ("top_wear_face",)
 SWEEP_COLUMNS["top_wear_face"] = (str, "that face, 'face K (kind)' (face_kinds; a row of "
                                        "means: its first start's)")
-del _key, _units, _meaning
-SWEEP_COLLISION_COLUMNS = tuple(f"{key}_{part}" for key in COLLISION_SWEEP_KEYS
-                                for part in ("mean", "se")) + ("top_wear_face",)
 # Added with the heated scenes: NaN for a run without heat (or an older sweep.csv).
 HEAT_SWEEP_KEYS = {
     "heat_transfer_coefficient": ("W/(m^2 K)", "the wall-to-bed coefficient h over the window "
@@ -5307,13 +5318,10 @@ HEAT_SWEEP_KEYS = {
     "time_to_63": ("s", "the time for the bed to go 63 % of the way to the wall's temperature "
                         "(the summary's; NaN: not reached)"),
 }
-for _key, (_units, _meaning) in HEAT_SWEEP_KEYS.items():
-    SWEEP_COLUMNS[f"{_key}_mean"] = (float, f"{_meaning}, {_units}; on a row of means, the "
-                                            f"starts' mean")
-    SWEEP_COLUMNS[f"{_key}_se"] = (float, f"standard error of {_key}_mean, {_units}: the run's "
-                                          f"block means' for h, across starts on a row of means")
-del _key, _units, _meaning
-SWEEP_HEAT_COLUMNS = tuple(f"{key}_{part}" for key in HEAT_SWEEP_KEYS for part in ("mean", "se"))
+SWEEP_HEAT_COLUMNS = _mean_and_error_columns(
+    HEAT_SWEEP_KEYS, "{meaning}, {units}; on a row of means, the starts' mean",
+    "standard error of {key}_mean, {units}: the run's block means' for h, across starts on a "
+    "row of means")
 # Added with the species (format version 3): an older sweep.csv reads them
 # as NaN.
 SWEEP_SPECIES_COLUMNS = ("mixing_turns", "mixing_turns_se") + tuple(
@@ -6107,7 +6115,7 @@ def sweep_row(name, folder, fill, scene_name=None, start=0, seed=-1, starts=1):
 def heat_sweep_values(summary):
     """The sweep columns of a heated run (HEAT_SWEEP_KEYS, from its summary;
     NaN for a run without heat)."""
-    values = {f"{key}_{part}": math.nan for key in HEAT_SWEEP_KEYS for part in ("mean", "se")}
+    values = dict.fromkeys(SWEEP_HEAT_COLUMNS, math.nan)
     if "heating_curve" in summary:
         h, error = summary["heat_transfer_coefficient"]
         values.update(heat_transfer_coefficient_mean=float(h),
@@ -6119,8 +6127,7 @@ def heat_sweep_values(summary):
 def collision_sweep_values(summary):
     """The sweep columns of a run's collisions (COLLISION_SWEEP_KEYS, from
     its summary; NaN and "" for a run that did not record them)."""
-    values = {f"{key}_{part}": math.nan for key in COLLISION_SWEEP_KEYS
-              for part in ("mean", "se")}
+    values = dict.fromkeys(SWEEP_COLLISION_COLUMNS[:-1], math.nan)
     values["top_wear_face"] = ""
     if "collision_rate" not in summary:
         return values
