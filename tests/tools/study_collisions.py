@@ -62,12 +62,9 @@ LEVELS = (1e-4, 1e-3, 1e-2)  # J/m
 FACE_KINDS = ("leading", "top", "trailing", "shell")
 
 
-def sweep(out, froude, repeats, length, extra=()):
-    """Run a --collisions sweep (one process) and return {froude: [summary of
-    each start]} and the sweep's folder."""
-    args = ["--collisions", "--froude", *map(str, froude), "--repeats", str(repeats),
-            "--time", str(length), "--frames", "40", "--no-stress", "--jobs", "1", "--quiet",
-            "--out", out, *extra]
+def quiet_millrun(args, study="study_collisions"):
+    """millRun.main(args) with its output hidden; SystemExit naming the
+    command when it fails (the heat study runs its sweeps through it too)."""
     with open(os.devnull, "w") as quiet:
         stdout, sys.stdout = sys.stdout, quiet
         try:
@@ -75,7 +72,16 @@ def sweep(out, froude, repeats, length, extra=()):
         finally:
             sys.stdout = stdout
     if status != 0:
-        raise SystemExit(f"study_collisions: millRun {' '.join(args)} failed ({status})")
+        raise SystemExit(f"{study}: millRun {' '.join(args)} failed ({status})")
+
+
+def sweep(out, froude, repeats, length, extra=()):
+    """Run a --collisions sweep (one process) and return {froude: [summary of
+    each start]} and the sweep's folder."""
+    args = ["--collisions", "--froude", *map(str, froude), "--repeats", str(repeats),
+            "--time", str(length), "--frames", "40", "--no-stress", "--jobs", "1", "--quiet",
+            "--out", out, *extra]
+    quiet_millrun(args)
     table = mill.read_sweep(out)
     runs = {}
     for run, fr, start in zip(table["run"], table["froude"], table["start"]):

@@ -32,29 +32,19 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
+# mill from the tree above tests/tools; the quiet millRun of the collision study beside this
+for folder in (ROOT, HERE):
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
 
 import mill  # noqa: E402
-import millRun  # noqa: E402
+from study_collisions import quiet_millrun  # noqa: E402
 
 DRUM = os.path.join(ROOT, "meshes", "drum.msh")
 FILL = 0.25
 HEAT = ["--wall-temperature", "600", "--temperature", "300", "--heat-capacity", "800",
         "--conductivity", "2000"]
 FROUDE = (0.05, 0.2, 0.6)
-
-
-def run(out, args):
-    """millRun.main quietly; SystemExit on failure."""
-    with open(os.devnull, "w") as quiet:
-        stdout, sys.stdout = sys.stdout, quiet
-        try:
-            status = millRun.main(args)
-        finally:
-            sys.stdout = stdout
-    if status != 0:
-        raise SystemExit(f"study_heat: millRun {' '.join(args)} failed ({status})")
 
 
 def filling_angle(fill):
@@ -100,7 +90,7 @@ def main(argv=None):
               "--frames", "30", "--time", str(length), "--repeats", str(repeats), *HEAT]
     # (a) at rest
     rest = os.path.join(out, "rest")
-    run(rest, common + ["--omega", "0", "--out", rest])
+    quiet_millrun(common + ["--omega", "0", "--out", rest], "study_heat")
     table = mill.read_sweep(rest)
     e_runs = [effusivity(os.path.join(rest, str(r))) for r, s in zip(table["run"],
                                                                      table["start"]) if s >= 0]
@@ -111,7 +101,7 @@ def main(argv=None):
     print(f"| {len(e_runs)} | {e:.4g} ± {e_error:.2g} |")
     # (b) turning
     turning = os.path.join(out, "turning")
-    run(turning, common + ["--froude", *map(str, FROUDE), "--out", turning])
+    quiet_millrun(common + ["--froude", *map(str, FROUDE), "--out", turning], "study_heat")
     table = mill.read_sweep(turning)
     theta = filling_angle(FILL)
     print(f"\n(b) The turning drum: h over the second half, mean ± standard error across "
