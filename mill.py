@@ -2429,7 +2429,7 @@ class CollisionRecorder:
         renumbered as the scene alone, its segments' wear, its contacts'
         work), which the recorder then forgets: a ``CollisionRecord``.
         ``contact``: the scene's current ``Contacts`` (its open events)."""
-        record, self.closed = self.part(s, self.state(), contact)
+        record, self.closed = self.part(s, (self.closed, self.wear, self.work), contact)
         self.wear[:, self.scenes.segments(s)] = 0.0
         self.work[s] = 0.0
         return record
