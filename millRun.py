@@ -479,7 +479,6 @@ ENGINE_OPTIONS = (
     ("--rolling-friction", "mill",
      lambda args: any(args.values.get("rolling_friction", [args.rolling_friction]))),
     ("--collisions", "mill", lambda args: args.collisions),
-    ("--wall-temperature", "mill", lambda args: heated(args)),
     ("--ranks", "lammps", lambda args: args.ranks != 1),
     ("--prepare", "lammps", lambda args: args.prepare),
     ("--collect", "lammps", lambda args: args.collect),
@@ -500,9 +499,6 @@ ENGINE_OPTION_REASONS = {
                                 "at the grains' surfaces, --lever-arm radius, its default)"),
     "--collisions": ("", " (LAMMPS dumps the contacts' forces at the frames, not their work "
                          "over every step, so their events cannot be summed from its output)"),
-    "--wall-temperature": ("", " (and --temperature, --heat-capacity, --conductivity: the "
-                               "LAMMPS files carry the heat, write_lammps, but the engine does "
-                               "not yet read the temperatures back into frames)"),
 }
 
 
@@ -1654,12 +1650,7 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
     law = (f"{f(gn)} tangential linear_history {f(kt)} {f(gt / gn if gn > 0 else 0.0)} "
            f"{f(mu)} damping velocity limit_damping")
     heat = lammps_heat(scene, state)
-    # (a wall with a heat model must have a temperature: adiabatic walls have none)
-    wall_law = law
-    if heat is not None:
-        law += f" heat radius {f(heat['conductivity'])}"
-        if heat["wall"] is not None:
-            wall_law = law
+    pair_law = law if heat is None else law + f" heat radius {f(heat['conductivity'])}"
     omega = float(scene["omega"])
     gravity = np.asarray(scene["gravity"], dtype=float)
     skin = 0.6 * float(r.mean()) if len(r) else 1e-3
@@ -1690,7 +1681,7 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
         for b in range(a, len(type_radius)):
             reff = type_radius[a] * type_radius[b] / (type_radius[a] + type_radius[b])
             lines.append(f"pair_coeff {a + 1} {b + 1} hertz "
-                         f"{f(lammps_hertz_coefficient(kn, reff))} {law}")
+                         f"{f(lammps_hertz_coefficient(kn, reff))} {pair_law}")
     lines += [f"variable theta equal {f(omega)}*time  # the boundary's angle, rad",
               f"region drum cylinder z 0 0 {f(drum)} -0.5 0.5 side in "
               f"rotate v_theta 0 0 0 0 0 1"]
@@ -1706,8 +1697,14 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
         for region, reff in faces:
             name = f"w{region}_{c + 1}"
             wall_fixes.append((name, region))
-            wall_heat = ("" if heat is None or heat["wall"] is None
-                         else f" temperature {f(heat['wall'])}")
+            # (a wall with a heat model must have a temperature: adiabatic
+            # walls have none; LAMMPS' contact radius sqrt(R* overlap) takes
+            # the cylinder's R*, mill's the grain's r: k sqrt(r / R*) gives
+            # mill's conductance, tests/test_lammps.py)
+            wall_law, wall_heat = law, ""
+            if heat is not None and heat["wall"] is not None:
+                wall_law += f" heat radius {f(heat['conductivity'] * math.sqrt(rc / reff))}"
+                wall_heat = f" temperature {f(heat['wall'])}"
             lines.append(f"fix {name} class{c + 1} wall/gran/region granular hertz "
                          f"{f(lammps_hertz_coefficient(kn, reff))} {wall_law} region "
                          f"{region} contacts{wall_heat}")
@@ -1811,14 +1808,19 @@ class LammpsState(mill.StateMeasures):
     the closing line and the energy check read of a state, so that they
     use ``mill.StateMeasures`` as for the built-in engine: x, v, w, r, mass,
     inertia, contact (``mill.Contacts``), force, torque, omega_wall, gravity,
-    kn, kt, dt, time, steps, ends, energy0 and wall_work.
+    kn, kt, dt, time, steps, ends, energy0 and wall_work; and, as
+    ``mill.SceneView`` has them for ``mill.heat_frame``, a heated scene's
+    temperature, heat_capacity, wall_temperature, segment_heat_flow and
+    wall_heat (else None).
 
     ``scene`` (mill.Scene or meta dict), the frame's ``step``, the ``atoms``
     and ``pairs`` dumps (``read_dump``), the run's energy at its start
-    ``energy0`` (None: this frame is the start), the walls' ``wall_work``
-    since then (J/m) and the ``frame``'s number (for its check's message)."""
+    ``energy0`` (None: this frame is the start) and its grains' heat
+    ``heat0`` (sum of m c T, J/m), the walls' ``wall_work`` since then (J/m)
+    and the ``frame``'s number (for its check's message)."""
 
-    def __init__(self, scene, step, atoms, pairs, energy0=None, wall_work=0.0, frame=None):
+    def __init__(self, scene, step, atoms, pairs, energy0=None, wall_work=0.0, frame=None,
+                 heat0=None):
         kn, gn, kt, gt, mu = (float(p) for p in scene["param"])
         omega = float(scene["omega"])
         self.r = np.asarray(scene["radius"], dtype=float)
@@ -1855,6 +1857,10 @@ class LammpsState(mill.StateMeasures):
         fields[5] = fields[5].reshape(-1, 2)
         fields[6] = fields[6].reshape(-1, 2)
         self.contact = mill.Contacts(*fields)
+        self.temperature = self.heat_capacity = self.wall_temperature = None
+        self.segment_heat_flow = self.wall_heat = self.heat0 = None
+        if "c_temperature" in column:
+            self._heat(scene, column["c_temperature"], heat0)
         self.wall_work = float(wall_work)
         self.energy0 = self.total_energy() if energy0 is None else float(energy0)
         self.frame = frame
@@ -1866,6 +1872,30 @@ class LammpsState(mill.StateMeasures):
             check_lammps_state(self, energy_tolerance=tolerance)
         except FrameError as err:
             raise FrameError(f"LAMMPS' frame {self.frame}: {err}") from None
+
+    def _heat(self, scene, temperature, heat0):
+        """The heat of a heated scene's frame: the dumped temperatures; the
+        walls' heat since the start, the grains' heat gained (the grain
+        pairs pass theirs on, to round-off); each segment's heat flow by
+        mill's law from the frame's wall contacts (contact_conductance, R* =
+        r: the LAMMPS files' wall k gives LAMMPS' conductance the same) at
+        the dumped temperatures."""
+        self.temperature = temperature.copy()
+        self.heat_capacity = self.mass * np.asarray(scene["heat_capacity"], dtype=float)[
+            self.species]
+        self.wall_temperature = np.asarray(scene["wall_temperature"], dtype=float)
+        heat = float(self.heat_capacity @ self.temperature)
+        self.heat0 = heat if heat0 is None else float(heat0)
+        self.wall_heat = heat - self.heat0
+        c = self.contact
+        walls = np.flatnonzero(c.kind == mill.WALL)
+        grain, segment = c.i[walls], c.j[walls]
+        k = np.asarray(scene["conductivity"], dtype=float)[self.species[grain]]
+        t_wall = self.wall_temperature[segment]
+        hot = np.isfinite(t_wall)
+        flow = (mill.contact_conductance(-c.dn[walls], self.r[grain], (k, k))
+                * np.where(hot, t_wall - self.temperature[grain], 0.0))
+        self.segment_heat_flow = np.bincount(segment, flow, len(self.ends))
 
     def _pairs(self, pairs, kt, gt):
         """Grain contacts from the pair dump: i < j, n from j to i, the force
@@ -2001,7 +2031,8 @@ def read_lammps_frame(lammps_folder, scene, steps, k, wall_work, previous):
         state = LammpsState(scene, steps[k],
                             read_dump(os.path.join(lammps_folder, f"atoms.{k}.dump")),
                             read_dump(os.path.join(lammps_folder, f"pairs.{k}.dump")),
-                            None if previous is None else previous.energy0, wall_work, k)
+                            None if previous is None else previous.energy0, wall_work, k,
+                            None if previous is None else previous.heat0)
     except (OSError, ValueError) as err:
         raise FrameError(f"LAMMPS' frame {k} cannot be read: {err}") from None
     return state
@@ -2036,6 +2067,7 @@ class LammpsEngine:
         if len(scene.radius) == 0:
             raise RunError("--engine lammps needs at least one grain (--grains 0 given)")
         self.ranks, self.command = args.ranks, None if args.prepare else find_lammps(args.ranks)
+        lammps_heat(scene, plan.state)  # (refuse heat it cannot run before writing)
         make_folder(plan.folder)
         script, self.kn_error = write_lammps(plan.folder, scene, plan.state, plan.steps,
                                              args.radius_classes)

@@ -241,13 +241,28 @@ def test_a_run_without_heat_writes_no_temperatures(tmp_path):
     (["--conductivity", "1", "2"], "one value or one per species"),
     (["--heated-arc", "0", "90"], "give it too"),
     (["--wall-temperature", "600", "--brief-api"], "--brief-api"),
-    (["--wall-temperature", "600", "--engine", "lammps"], "built-in engine only")])
+    # (what LAMMPS' heat cannot give, refused before LAMMPS is looked for)
+    (["--wall-temperature", "600", "--heated-arc", "0", "90", "--engine", "lammps",
+      "--prepare"], "--heated-arc runs on the built-in engine only")])
 def test_millrun_refuses_bad_heat_options_by_name_before_writing(tmp_path, capsys, extra, match):
     out = tmp_path / "out"
     assert millRun.main(HEATED[:7] + ["--grains", "20", "--time", "0.02", "--quiet", *extra,
                                       "--out", str(out)]) == 2
     assert match in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("field", ["conductivity", "heat_capacity"])
+def test_the_lammps_engine_refuses_two_species_of_different_heat(field):
+    """LAMMPS' heat/flow has one specific heat, and millRun's files one heat
+    radius k for every pair of types: two values are refused by name."""
+    meta = dict(thermal=True, heat_capacity=np.array([800.0, 800.0]),
+                conductivity=np.array([1.0, 1.0]), wall_temperature=np.full(3, 600.0),
+                initial_temperature=300.0, radius=np.ones(2))
+    meta[field] = np.array([1.0, 2.0])
+    with pytest.raises(millRun.RunError, match="takes one --conductivity and one "
+                                               "--heat-capacity"):
+        millRun.lammps_heat(meta, mill.State(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros(2)))
 
 
 def test_a_softened_stiffness_conducts_as_the_material_once_its_conductivity_is_scaled():

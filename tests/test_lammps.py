@@ -14,6 +14,10 @@ relative (in fact to round-off).  What remains different, each tested here:
   through the polygon's vertices, moving as a rigid body, with R* =
   2 r Rd / (2 Rd - r).  A reference integrator of the brief's law on that
   circle (mill.hertz_kelvin_voigt_coulomb) agrees with LAMMPS to round-off.
+* heat: LAMMPS' wall contact radius takes the cylinder's R*, mill's the
+  grain's r; write_lammps gives the walls' heat radius k sqrt(r / R*), and a
+  grain on the turning hot drum heats as mill's law on the circle, to
+  round-off.
 * radius classes: LAMMPS' Hertz coefficient follows the radii per pair of
   atom types only (millRun.radius_classes, its bound checked here).
 * statistics: the drum at two speeds and the lifter mill agree within three
@@ -136,23 +140,27 @@ def test_frictional_oblique_collision_matches_lammps_with_its_lever_arms(
 
 
 def reference_grain_in_turning_circle(x, v, w, r, rho, drum, omega, param, dt, steps,
-                                      gravity):
+                                      gravity, heat=None):
     """One grain in a circle of radius ``drum`` turning at ``omega``, by
     velocity Verlet with the brief's law (mill.hertz_kelvin_voigt_coulomb):
     the wall moves as a rigid body (its velocity omega x the surface point),
-    lever arms r.  Returns (x, v, w) after each step."""
+    lever arms r.  Returns (x, v, w) after each step; with ``heat`` (k, c,
+    wall temperature, start temperature) (x, v, w, T, Q), T after each
+    step's conduction from the wall by mill's law (R* = r, explicit after
+    the forces) and Q the heat flow that moved it, W/m."""
     law = mill.ContactLaw(*param)  # (kn, gn, kt, gt, mu)
     m = rho * np.pi * r * r
     inertia = 0.5 * m * r * r
     x, v, disp = np.array(x, dtype=float), np.array(v, dtype=float), 0.0
     force, torque, out = np.zeros(2), 0.0, []
+    k, c, t_wall, temperature = (0.0, 1.0, 0.0, 0.0) if heat is None else heat
     for _ in range(steps):
         v = v + 0.5 * dt * (force / m + gravity)
         w = w + 0.5 * dt * torque / inertia
         x = x + dt * v
         distance = np.hypot(*x)
         overlap = r - (drum - distance)
-        force, torque = np.zeros(2), 0.0
+        force, torque, flow = np.zeros(2), 0.0, 0.0
         if overlap > 0:
             n = -x / distance                      # from the wall to the grain
             t = np.array([-n[1], n[0]])
@@ -161,11 +169,13 @@ def reference_grain_in_turning_circle(x, v, w, r, rho, drum, omega, param, dt, s
             u_n, u_t = dv @ n, dv @ t - r * w
             fn, ft, disp = mill.hertz_kelvin_voigt_coulomb(overlap, disp, u_n, u_t, law, dt)
             force, torque = fn * n + ft * t, -r * ft
+            flow = mill.contact_conductance(overlap, r, (k, k)) * (t_wall - temperature)
         else:
             disp = 0.0
         v = v + 0.5 * dt * (force / m + gravity)
         w = w + 0.5 * dt * torque / inertia
-        out.append((x.copy(), v.copy(), w))
+        temperature = temperature + dt * flow / (m * c)
+        out.append((x.copy(), v.copy(), w) + (() if heat is None else (temperature, flow)))
     return out
 
 
@@ -199,6 +209,52 @@ def test_grain_dragged_by_turning_drum_wall_matches_the_law_on_lammps_cylinder(
                                                         np.zeros(1)))
     assert coarse[0] < 2e-3 and fine[0] < coarse[0] / 4
     assert fine[1] < coarse[1] / 2 and fine[2] < coarse[2] / 2
+
+
+def test_grain_on_hot_turning_drum_wall_conducts_as_the_law_on_lammps_cylinder(
+        lammps, tmp_path):
+    """The grain dragged by the turning wall (the test above), the wall at
+    600 K and the grain from 300 K: LAMMPS' temperature (its wall fix's heat
+    radius k sqrt(r / R*), write_lammps, so that its conductance on the
+    cylinder, 2 k sqrt(R* overlap), is mill's 2 k sqrt(r overlap)) agrees
+    with the reference at every frame to 1e-9 of the change; the LAMMPS
+    engine's frame (LammpsState) gives the wall's heat flow from the frame's
+    contact by mill's law: the reference's to 1e-6 (the overlap, ~1e-5 m,
+    from positions that agree to round-off of ~0.05 m), on one segment, and
+    the walls' heat since the start, m c (T - T0), to round-off."""
+    drum, r, omega, dt = 0.05, 3e-3, 4.0, 2e-6
+    param = [1e7, 5.0, 3e5, 2.5, 0.3]
+    height = drum - r - 1e-5
+    x0, gravity = np.array([[0.01, -np.sqrt(height ** 2 - 1e-4)]]), np.array([0.0, -G])
+    frames = list(range(0, 20001, 500))
+    k, c, t_wall, t0 = 50.0, 800.0, 600.0, 300.0
+    meta = dict(scene(x0, [r], drum_ends(drum, 256), param, dt, omega, gravity),
+                thermal=True, heat_capacity=np.array([c]), conductivity=np.array([k]),
+                wall_temperature=np.full(256, t_wall), initial_temperature=t0)
+    script, _ = millRun.write_lammps(str(tmp_path), meta, start_state(meta, None, None), frames)
+    work = os.path.dirname(script)
+    subprocess.run(lammps + ["-in", "in.mill", "-log", "none", "-screen", "none"], cwd=work,
+                   env=millRun.lammps_environment(lammps), check=True)
+    reference = reference_grain_in_turning_circle(x0[0], (0.0, 0.0), 0.0, r, RHO, drum, omega,
+                                                  param, dt, frames[-1], gravity,
+                                                  (k, c, t_wall, t0))
+    states, previous = [], None
+    for n, step in enumerate(frames):
+        previous = millRun.read_lammps_frame(work, meta, frames, n, 0.0, previous)
+        states.append(previous)
+    heated = np.array([s.temperature[0] - t0 for s in states[1:]])
+    expected = np.array([reference[step - 1][3] - t0 for step in frames[1:]])
+    assert expected[-1] > 1e-3  # (it touched, and conducted)
+    assert np.abs(heated - expected).max() <= 1e-9 * np.abs(expected).max()
+    touching = [(s, reference[step - 1][4]) for s, step in zip(states[1:], frames[1:])
+                if len(s.contact.kind)]
+    assert len(touching) > 20
+    for state, flow in touching:
+        assert np.count_nonzero(state.segment_heat_flow) == 1
+        assert state.segment_heat_flow.sum() == pytest.approx(flow, rel=1e-6)
+        capacity = RHO * np.pi * r * r * c
+        assert state.wall_heat == pytest.approx(capacity * (state.temperature[0] - t0),
+                                                rel=1e-9)
 
 
 def test_radius_classes_bound_the_error_of_kn():
@@ -247,6 +303,34 @@ def test_lammps_run_writes_a_result_folder_that_reads_and_replays(lammps, tmp_pa
         assert millAnimate.main([str(out), "--png", str(tmp_path / "a.png"),
                                  "--dpi", "40"]) == 0
     assert millAnimate.main([str(out), "--save", str(tmp_path / "a.gif"), "--dpi", "30"]) == 0
+
+
+def test_heated_lammps_run_writes_the_heat_of_its_frames_and_summary(lammps, tmp_path):
+    """The lifter mill heated from its walls on LAMMPS: the frames and the
+    summary hold the heat keys of the built-in engine's runs, the grains
+    stay between the start's and the walls' temperatures (the explicit
+    step is stable, heat flows down the gradient), the walls' heat grows
+    frame by frame while every segment gives the grains heat (none takes
+    any: the walls are the hottest bodies), and the folder replays coloured
+    by temperature."""
+    import millAnimate
+    out = tmp_path / "heated"
+    assert millRun.main(["--engine", "lammps", "--mesh", MILL_MESH, "--grains", "60", "--time",
+                         "0.1", "--frames", "4", "--radius-classes", "2", "--wall-temperature",
+                         "600", "--conductivity", "2000", "--out", str(out), "--quiet"]) == 0
+    meta = mill.read_meta(str(out))
+    frames = load_frames(str(out), meta)
+    assert meta["thermal"] and set(mill.HEAT_FRAME_KEYS) <= set(frames[-1])
+    assert set(mill.HEAT_SUMMARY_KEYS) <= set(mill.read_summary(str(out)))
+    temperature = np.array([f["temperature"] for f in frames])
+    assert temperature.min() >= 300.0 and temperature.max() < 600.0
+    assert temperature[-1].max() > 300.1  # (the walls heated some grains)
+    heat = [f["wall_heat"] for f in frames]
+    assert heat[0] == 0.0 and np.all(np.diff(heat) > 0)
+    assert all((f["segment_heat_flow"] >= 0).all() for f in frames)
+    assert np.isfinite(frames[-1]["heat_transfer_coefficient"])
+    assert millAnimate.main([str(out), "--png", str(tmp_path / "t.png"), "--color",
+                             "temperature", "--dpi", "40"]) == 0
 
 
 def test_lammps_refuses_what_it_cannot_run(lammps, tmp_path, capsys):
