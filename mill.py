@@ -1423,6 +1423,11 @@ def rolling_radii(r, a, b, ng):
 
 # -- heat conduction (a scene with temperatures: ``Simulation(temperature=...)``)
 
+# The solid fraction of a bed of disks, for its area in bed_heat_transfer: 2D
+# random close packing of polydisperse disks, 0.82-0.84 (Berryman 1983, Phys.
+# Rev. A 27); a flowing bed dilates a little below it.
+BED_PACKING = 0.82
+
 def softened_conductivity(conductivity, kn_dem, kn_material):
     """The conductivity (W/(m K)) that gives a run at the softened Hertz
     stiffness ``kn_dem`` the contact conductances of a material of stiffness
@@ -3639,7 +3644,9 @@ class SceneView(StateMeasures):
     law (its ``ContactLaw``), kn, kt, slip_reset, dt, time, steps, energy0,
     wall_work, law_energy (floats), rebuilds (the Simulation's, or
     ``rebuilds`` when given); for a heated scene temperature (n,) K,
-    segment_heat_flow (nseg,) W/m and wall_heat (J/m), else None.
+    segment_heat_flow (nseg,) W/m, wall_heat (J/m), heat_capacity (n,) m c,
+    wall_temperature (nseg,), conductivity (n,) and wall_conductivity
+    ((nseg,), or None: the grains'), else None.
     """
 
     def __init__(self, sim, s, rebuilds=None):
@@ -3673,6 +3680,9 @@ class SceneView(StateMeasures):
         self.wall_heat = float(sim._heat.wall_heat[s]) if hot else None
         self.heat_capacity = sim._heat.capacity[grains].copy() if hot else None
         self.wall_temperature = sim._heat.wall_temperature[segments].copy() if hot else None
+        self.conductivity = sim._heat.conductivity[grains].copy() if hot else None
+        walls_k = None if not hot else sim._heat.wall_conductivity
+        self.wall_conductivity = None if walls_k is None else walls_k[segments].copy()
 
 
 class Ensemble:
@@ -4807,8 +4817,9 @@ def spectrum_centres(edges=SPECTRUM_EDGES):
 
 def heat_frame(state):
     """The HEAT_FRAME_KEYS of a heated scene's state (a ``SceneView``: its
-    temperature, heat_capacity, segment_heat_flow, wall_heat,
-    wall_temperature, contact and ends)."""
+    temperature, heat_capacity, conductivity, wall_conductivity,
+    segment_heat_flow, wall_heat, wall_temperature, contact, x, r, ends and
+    omega_wall)."""
     temperature, flow = state.temperature, state.segment_heat_flow
     capacity = state.heat_capacity
     bed = float((capacity * temperature).sum() / capacity.sum()) if len(temperature) else math.nan
@@ -4827,7 +4838,49 @@ def heat_frame(state):
     return dict(temperature=temperature, segment_heat_flow=flow, wall_heat=state.wall_heat,
                 bed_temperature=bed, temperature_spread=float(temperature.std()),
                 wall_heat_flow=total, wetted_length=wetted_length,
-                heat_transfer_coefficient=h)
+                heat_transfer_coefficient=h,
+                **bed_heat_transfer(state, wetted_length, float(capacity.sum())))
+
+
+def bed_heat_transfer(state, wetted_length, capacity, packing=BED_PACKING):
+    """What bounds h in a frame (the series law of Schlünder and Mollekopf,
+    1/h = 1/h_ws + 1/h_pen): ``wall_contact_coefficient`` h_ws = sum of the
+    heated wall contacts' G over ``wetted_length`` (W/(m^2 K): the h of a
+    bed whose touching grains stay at its mean temperature, the contacts'
+    limit); ``bed_conductivity`` k_b, the affine estimate of the contact
+    network (every grain at the temperature of a uniform gradient, exact for
+    a lattice), k_b = sum over grain pairs of G |branch|^2 / (2 A), A = the
+    grains' area / ``packing`` (W/(m K)); and penetration theory's
+    ``penetration_coefficient`` h_pen = 2 e / sqrt(pi t_c) for that bed (e =
+    sqrt(k_b C / A), C = ``capacity``, the grains' m c) renewed at the wall
+    after a contact time t_c = wetted_length / (|omega| R), R the boundary's
+    radius (NaN at rest or dry), with its ``penetration_depth``
+    sqrt(k_b t_c A / C) (m: below a grain's diameter the bed is not the
+    continuum the theory assumes)."""
+    c, r = state.contact, state.r
+    if not len(r):
+        return dict.fromkeys(("wall_contact_coefficient", "bed_conductivity",
+                              "penetration_coefficient", "penetration_depth"), math.nan)
+    ng = _first_wall(c)
+    i, j, dn = c.i, c.j, c.dn
+    k = state.conductivity
+    wall_k = (k.take(i[ng:]) if state.wall_conductivity is None
+              else state.wall_conductivity.take(j[ng:]))
+    radius = rolling_radii(r, i, j, ng)
+    conductance = contact_conductance(-dn, radius, (k.take(i), np.concatenate(
+        [k.take(j[:ng]), wall_k])))
+    heated = ~np.isnan(state.wall_temperature.take(j[ng:]))
+    h_ws = (float(conductance[ng:][heated].sum()) / wetted_length if wetted_length > 0
+            else math.nan)
+    area = float(np.pi * (r * r).sum()) / packing
+    branch = r.take(i[:ng]) + r.take(j[:ng]) + dn[:ng]
+    k_bed = float((conductance[:ng] * branch * branch).sum()) / (2.0 * area) if area else math.nan
+    speed = abs(state.omega_wall) * boundary_radius(state.ends)
+    t_c = wetted_length / speed if speed > 0 and wetted_length > 0 else math.nan
+    h_pen = 2.0 * math.sqrt(k_bed * capacity / area) / math.sqrt(math.pi * t_c)
+    return dict(wall_contact_coefficient=h_ws, bed_conductivity=k_bed,
+                penetration_coefficient=h_pen,
+                penetration_depth=math.sqrt(k_bed * t_c * area / capacity))
 
 
 def face_kinds(ends, faces, omega):
@@ -5139,6 +5192,14 @@ HEAT_FRAME_KEYS = {
     "heat_transfer_coefficient": (float, (), "h = wall_heat_flow / (wetted_length (T_w - "
                                              "bed_temperature)), T_w the wetted segments' "
                                              "mean temperature, W/(m^2 K); NaN when dry"),
+    # (bed_heat_transfer's; a frame of a run before them reads NaN)
+    "wall_contact_coefficient": (float, (), "h_ws, the heated wall contacts' conductance "
+                                            "over wetted_length, W/(m^2 K)"),
+    "bed_conductivity": (float, (), "k_b, the contact network's affine conductivity, "
+                                    "W/(m K)"),
+    "penetration_coefficient": (float, (), "h_pen = 2 e / sqrt(pi t_c) of penetration "
+                                           "theory for that bed, W/(m^2 K); NaN at rest"),
+    "penetration_depth": (float, (), "sqrt(alpha_b t_c), m"),
 }
 OPTIONAL_FRAME_KEYS.update(HEAT_FRAME_KEYS)
 
@@ -5221,6 +5282,11 @@ HEAT_SUMMARY_KEYS = {
     "time_to_90": (float, (), "the same for 90 %, s"),
     "heat_transfer_coefficient": (float, (2,), "h's time average over the window and its "
                                                "standard error (block_average), W/(m^2 K)"),
+    # (bed_heat_transfer's frame keys, averaged as h; NaN from frames without them)
+    "wall_contact_coefficient": (float, (2,), "h_ws over the window, W/(m^2 K)"),
+    "penetration_coefficient": (float, (2,), "h_pen over the window, W/(m^2 K)"),
+    "bed_conductivity": (float, (2,), "k_b over the window, W/(m K)"),
+    "penetration_depth": (float, (2,), "sqrt(alpha_b t_c) over the window, m"),
 }
 BREAKAGE_SUMMARY_KEYS = {
     "breakage": (float, (3,), "E50 (J/kg), sigma and Emax (J/kg, inf: none) of "
@@ -5317,6 +5383,10 @@ HEAT_SWEEP_KEYS = {
                                                "(the summary's)"),
     "time_to_63": ("s", "the time for the bed to go 63 % of the way to the wall's temperature "
                         "(the summary's; NaN: not reached)"),
+    "wall_contact_coefficient": ("W/(m^2 K)", "h_ws, the wall contacts' limit of h "
+                                              "(bed_heat_transfer; the summary's)"),
+    "penetration_coefficient": ("W/(m^2 K)", "h_pen, penetration theory's h for the bed "
+                                             "(bed_heat_transfer; the summary's)"),
 }
 SWEEP_HEAT_COLUMNS = _mean_and_error_columns(
     HEAT_SWEEP_KEYS, "{meaning}, {units}; on a row of means, the starts' mean",
@@ -6029,11 +6099,15 @@ def heat_summary(frames, scene, window, blocks=SUMMARY_BLOCKS):
     start = curve[0, 1] if len(curve) else math.nan
     progress = (curve[:, 1] - start) / (wall - start) if wall != start else curve[:, 1] * math.nan
     first, last = window
-    h = curve[first:last + 1, 2]
-    mean, error = block_average(h[np.isfinite(h)], blocks)
+
+    def over_window(key):
+        values = np.array([f.get(key, math.nan) for f in frames[first:last + 1]], dtype=float)
+        return np.array(block_average(values[np.isfinite(values)], blocks))
     return dict(heating_curve=curve, time_to_63=_first_crossing(curve[:, 0], progress, 0.63),
                 time_to_90=_first_crossing(curve[:, 0], progress, 0.9),
-                heat_transfer_coefficient=np.array([mean, error]))
+                **{key: over_window(key) for key in (
+                    "heat_transfer_coefficient", "wall_contact_coefficient",
+                    "penetration_coefficient", "bed_conductivity", "penetration_depth")})
 
 
 def _first_crossing(time, values, level):
@@ -6117,10 +6191,11 @@ def heat_sweep_values(summary):
     NaN for a run without heat)."""
     values = dict.fromkeys(SWEEP_HEAT_COLUMNS, math.nan)
     if "heating_curve" in summary:
-        h, error = summary["heat_transfer_coefficient"]
-        values.update(heat_transfer_coefficient_mean=float(h),
-                      heat_transfer_coefficient_se=float(error),
-                      time_to_63_mean=float(summary["time_to_63"]))
+        for key in ("heat_transfer_coefficient", "wall_contact_coefficient",
+                    "penetration_coefficient"):
+            mean, error = summary.get(key, (math.nan, math.nan))
+            values.update({f"{key}_mean": float(mean), f"{key}_se": float(error)})
+        values["time_to_63_mean"] = float(summary["time_to_63"])
     return values
 
 

@@ -971,6 +971,13 @@ def sweep_has_species(table):
     return values is not None and bool(np.isfinite(np.asarray(values, dtype=float)).any())
 
 
+def sweep_has_heat(table):
+    """Whether the runs of a sweep table were heated: a finite
+    heat_transfer_coefficient_mean on some row (absent from an older table)."""
+    values = table.get("heat_transfer_coefficient_mean")
+    return values is not None and bool(np.isfinite(np.asarray(values, dtype=float)).any())
+
+
 # The quantities a sweep figure can put on its x axis: sweep.csv's column and
 # the axis' label.  "speed" is the default figure's (Froude number on the
 # angle's panel).
@@ -1039,7 +1046,9 @@ def make_sweep_figure(table, title, x=None):
     the segregation index and the mixing index (the dashed line at
     mill.MIXED_INDEX, mixed) against the fraction of the critical speed,
     their points and error bars drawn as the power's; ``fig.axes`` is then
-    power, angle, torque, segregation, mixing.
+    power, angle, torque, segregation, mixing.  A sweep of heated runs
+    (``sweep_has_heat``) has in that row the wall-to-bed coefficient h,
+    beside what bounds it (``_heat_sweep_panel``), last in ``fig.axes``.
 
     ``x`` (``sweep_axis``: by default the quantity that varies) puts another
     swept quantity on every panel's x axis, such as the friction coefficient
@@ -1047,12 +1056,16 @@ def make_sweep_figure(table, title, x=None):
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    species = sweep_has_species(table)
-    if species:
+    species, heat = sweep_has_species(table), sweep_has_heat(table)
+    if species or heat:
         fig = plt.figure(figsize=(13.0, 8.6), layout="constrained")
         grid = fig.add_gridspec(2, 6)
         ax1, ax2, ax3 = (fig.add_subplot(grid[0, 2 * k:2 * k + 2]) for k in range(3))
-        ax4, ax5 = fig.add_subplot(grid[1, :3]), fig.add_subplot(grid[1, 3:])
+        count = 2 * species + heat
+        spans = {1: [(1, 5)], 2: [(0, 3), (3, 6)], 3: [(0, 2), (2, 4), (4, 6)]}[count]
+        below = [fig.add_subplot(grid[1, a:b]) for a, b in spans]
+        ax4, ax5 = below[:2] if species else (None, None)
+        ax6 = below[-1] if heat else None
     else:
         fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
     fig.suptitle(title, fontsize=10)
@@ -1072,6 +1085,10 @@ def make_sweep_figure(table, title, x=None):
         panels += [(ax4, speed, t["segregation_index_mean"], t["segregation_index_se"],
                     None, ""),
                    (ax5, speed, t["mixing_index_mean"], t["mixing_index_se"], None, "")]
+    if heat:  # (h beside penetration theory's h_pen, dashed, for each run's bed)
+        panels.append((ax6, speed, t["heat_transfer_coefficient_mean"],
+                       t["heat_transfer_coefficient_se"], t["penetration_coefficient_mean"],
+                       "--"))
     group, group_label = sweep_groups(t, axis)
     for colour, value in enumerate(np.unique(group[points])):
         runs = points[group[points] == value]
@@ -1133,9 +1150,37 @@ def make_sweep_figure(table, title, x=None):
         ax5.legend(handles=bars + start_handles + [
             Line2D([], [], color="0.4", ls="--", label=f"mixed, M = {mill.MIXED_INDEX:g}")],
             fontsize=7, loc="best")
+    if heat:
+        _heat_sweep_panel(ax6, t, speed, points, group, x_label, meaning, start_handles)
     for ax in fig.axes:
         ax.grid(alpha=0.3)
     return fig
+
+
+def _heat_sweep_panel(ax, t, speed, points, group, x_label, meaning, start_handles):
+    """The heated sweep's panel: h (drawn with the others), the wall
+    contacts' limit h_ws dotted, penetration theory's h_pen dashed (both
+    mill.bed_heat_transfer's, for each run's own bed), on a log scale."""
+    from matplotlib.lines import Line2D
+    h_ws = np.asarray(t["wall_contact_coefficient_mean"], dtype=float)
+    for colour, value in enumerate(np.unique(group[points])):
+        runs = points[group[points] == value]
+        runs = runs[np.argsort(speed[runs], kind="stable")]
+        ax.plot(speed[runs], h_ws[runs], ":", marker="x", color=f"C{colour}", lw=1,
+                gid="wall_contact_coefficient")
+    values = np.concatenate([np.asarray(t[key], dtype=float)[points] for key in (
+        "heat_transfer_coefficient_mean", "penetration_coefficient_mean")])
+    if np.isfinite(values).any() and np.nanmin(values) > 0:
+        ax.set_yscale("log")
+    ax.set(xlabel=x_label, ylabel="wall-to-bed coefficient (W/(m² K))",
+           title="h = q / (L_wet (T_w − T_bed)); what bounds it")
+    ax.title.set_fontsize(8)
+    ax.legend(handles=[Line2D([], [], color="k", marker="o", label=f"h, {meaning}"),
+                       Line2D([], [], color="k", marker="x", ls=":",
+                              label="h_ws: the wall contacts' Σ G / L_wet"),
+                       Line2D([], [], color="k", marker="o", mfc="none", ls="--",
+                              label="h_pen = 2 e / √(π t_c), penetration theory")]
+              + start_handles, fontsize=7, loc="best")
 
 
 def sweep_runs(table):

@@ -387,6 +387,8 @@ def heat_keys(args, ends, species_count):
             low, high = (a % 360.0 for a in args.heated_arc)
             chosen = ((angle >= low) & (angle <= high) if low <= high
                       else (angle >= low) | (angle <= high))
+            if args.heated_arc[1] - args.heated_arc[0] >= 360.0:  # (a whole turn: 0 360)
+                chosen[:] = True
             if not chosen.any():
                 raise RunError(f"--heated-arc {args.heated_arc[0]:g} {args.heated_arc[1]:g}: no "
                                f"segment's middle lies in it")
@@ -1267,10 +1269,18 @@ def heat_lines(summary):
     reached = ", ".join(f"{name} {value:.4g} s" if math.isfinite(value) else f"{name} not reached"
                         for name, value in (("63 %", summary["time_to_63"]),
                                             ("90 %", summary["time_to_90"])))
-    return [f"millRun: heat: the bed from {curve[0, 1]:.5g} K to {curve[-1, 1]:.5g} K in "
-            f"{curve[-1, 0] - curve[0, 0]:.4g} s (of the way to the wall's temperature: "
-            f"{reached}); wall-to-bed coefficient h = {h:.4g} ± {error:.2g} W/(m^2 K) over "
-            f"the second half"]
+    lines = [f"millRun: heat: the bed from {curve[0, 1]:.5g} K to {curve[-1, 1]:.5g} K in "
+             f"{curve[-1, 0] - curve[0, 0]:.4g} s (of the way to the wall's temperature: "
+             f"{reached}); wall-to-bed coefficient h = {h:.4g} ± {error:.2g} W/(m^2 K) over "
+             f"the second half"]
+    if "wall_contact_coefficient" in summary:  # (not in a summary written before them)
+        h_ws, h_pen = summary["wall_contact_coefficient"], summary["penetration_coefficient"]
+        lines.append(f"millRun: heat: what bounds h: the wall contacts' h_ws = {h_ws[0]:.4g} ± "
+                     f"{h_ws[1]:.2g}, penetration theory's h_pen = {h_pen[0]:.4g} ± "
+                     f"{h_pen[1]:.2g} W/(m^2 K) (bed conductivity "
+                     f"{summary['bed_conductivity'][0]:.3g} W/(m K), penetration depth "
+                     f"{summary['penetration_depth'][0]:.2g} m a pass)")
+    return lines
 
 
 # Impact energies (J/m) at which the summary prints the impacts per second.
@@ -1810,8 +1820,8 @@ class LammpsState(mill.StateMeasures):
     inertia, contact (``mill.Contacts``), force, torque, omega_wall, gravity,
     kn, kt, dt, time, steps, ends, energy0 and wall_work; and, as
     ``mill.SceneView`` has them for ``mill.heat_frame``, a heated scene's
-    temperature, heat_capacity, wall_temperature, segment_heat_flow and
-    wall_heat (else None).
+    temperature, heat_capacity, conductivity, wall_conductivity (None: the
+    grains'), wall_temperature, segment_heat_flow and wall_heat (else None).
 
     ``scene`` (mill.Scene or meta dict), the frame's ``step``, the ``atoms``
     and ``pairs`` dumps (``read_dump``), the run's energy at its start
@@ -1859,6 +1869,7 @@ class LammpsState(mill.StateMeasures):
         self.contact = mill.Contacts(*fields)
         self.temperature = self.heat_capacity = self.wall_temperature = None
         self.segment_heat_flow = self.wall_heat = self.heat0 = None
+        self.conductivity = self.wall_conductivity = None
         if "c_temperature" in column:
             self._heat(scene, column["c_temperature"], heat0)
         self.wall_work = float(wall_work)
@@ -1890,7 +1901,8 @@ class LammpsState(mill.StateMeasures):
         c = self.contact
         walls = np.flatnonzero(c.kind == mill.WALL)
         grain, segment = c.i[walls], c.j[walls]
-        k = np.asarray(scene["conductivity"], dtype=float)[self.species[grain]]
+        self.conductivity = np.asarray(scene["conductivity"], dtype=float)[self.species]
+        k = self.conductivity[grain]
         t_wall = self.wall_temperature[segment]
         hot = np.isfinite(t_wall)
         flow = (mill.contact_conductance(-c.dn[walls], self.r[grain], (k, k))
@@ -3047,7 +3059,7 @@ def sweep_table(rows):
         extra += (f" impacts/s >= {mill.SWEEP_IMPACT_ENERGY:g} J/m | mean impact energy (J/m) |"
                   f" wall share of dissipation | most worn face (shear W/m) |")
     if heat:
-        extra += " h (W/(m^2 K)) | time to 63 % (s) |"
+        extra += " h (W/(m^2 K)) | h_ws | h_pen | time to 63 % (s) |"
     # The law's quantities that differ between the runs, each a column.
     law = [key for key in mill.SWEEP_LAW_COLUMNS
            if len({float(f"{row[key]:.6g}") for row in rows}) > 1]
@@ -3055,7 +3067,7 @@ def sweep_table(rows):
                                                        for key in law)
              + "grains | regime | power (W/m) | torque (N m/m) | angle_com (°) | "
              "angle_surface (°) | free flight | co-rotating |" + extra,
-             "|" + "---|" * (12 + len(law) + 3 * species + 4 * collisions + 2 * heat)]
+             "|" + "---|" * (12 + len(law) + 3 * species + 4 * collisions + 4 * heat)]
     for row in rows:
         run = row["run"] if row["start"] >= 0 else f"{row['run']}: mean of {row['starts']} starts"
         line = (f"| {run} | {row['froude']:.3g} | {row['critical_speed']:.0f} | "
@@ -3075,8 +3087,9 @@ def sweep_table(rows):
                      f" | {pm(row, 'wall_dissipation_share', 3)} | {row['top_wear_face'] or '–'}"
                      f" ({pm(row, 'top_face_shear', 3, 'g')}) |")
         if heat:
-            line += (f" {pm(row, 'heat_transfer_coefficient', 4, 'g')} |"
-                     f" {pm(row, 'time_to_63', 3, 'g')} |")
+            line += "".join(f" {pm(row, key, 4, 'g')} |" for key in (
+                "heat_transfer_coefficient", "wall_contact_coefficient",
+                "penetration_coefficient")) + f" {pm(row, 'time_to_63', 3, 'g')} |"
         lines.append(line)
     return lines
 

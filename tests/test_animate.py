@@ -1259,3 +1259,30 @@ def test_plot_of_a_run_without_heat_has_no_heat_panels(result, real_run):
         assert "temperature (K)" not in [ax.get_ylabel() for ax in fig.axes]
         assert fig.axes[3].get_xlabel() == "time (s)"
         plt.close(fig)
+
+
+def test_heated_sweep_draws_h_beside_the_wall_contacts_and_penetration_theory(tmp_path):
+    """A sweep of heated runs at two speeds gains a panel, last, of h with
+    its errors, the wall contacts' h_ws dotted and penetration theory's
+    h_pen dashed, each the sweep.csv column of its runs (log scale: h_pen
+    is some 5 times h here); the table has them too."""
+    import matplotlib.pyplot as plt
+    out = tmp_path / "sweep"
+    # (the whole shell heated: the later --heated-arc is the one taken)
+    assert millRun.main(heated_run_args(out, "--froude", "0.3", "0.8", "--heated-arc", "0",
+                                        "360")) == 0
+    table = mill.read_sweep(out)
+    assert millAnimate.sweep_has_heat(table)
+    fig = millAnimate.make_sweep_figure(table, "")
+    heat = fig.axes[-1]
+    assert len(fig.axes) == 4 and heat.get_yscale() == "log"
+    order = np.argsort(table["froude"])
+    contacts = [line for line in heat.get_lines() if line.get_gid() == "wall_contact_coefficient"]
+    assert len(contacts) == 1
+    np.testing.assert_allclose(contacts[0].get_ydata(),
+                               table["wall_contact_coefficient_mean"][order])
+    dashed = [line for line in heat.get_lines() if line.get_linestyle() == "--"]
+    np.testing.assert_allclose(dashed[0].get_ydata(), table["penetration_coefficient_mean"][order])
+    assert (table["penetration_coefficient_mean"] > table["heat_transfer_coefficient_mean"]).all()
+    plt.close(fig)
+    assert not millAnimate.sweep_has_heat(dict(heat_transfer_coefficient_mean=[math.nan]))

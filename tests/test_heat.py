@@ -92,6 +92,66 @@ def test_a_frozen_chain_between_a_hot_and_a_cold_wall_carries_dT_over_its_resist
                                rtol=1e-9)
 
 
+def periodic_lattice(kind, count, r, overlap, k):
+    """The view bed_heat_transfer reads of a periodic lattice of count x count
+    equal disks, each pair of neighbours in contact at ``overlap``: "square"
+    (2 contacts a disk, cell (2r - overlap)^2) or "hexagonal" (3, cell
+    sqrt(3)/2 (2r - overlap)^2); and the packing that makes the grains'
+    area over it the lattice's area."""
+    import types
+    steps = [(1, 0), (0, 1)] + ([(1, -1)] if kind == "hexagonal" else [])
+    cell = (2 * r - overlap) ** 2 * (math.sqrt(3) / 2 if kind == "hexagonal" else 1.0)
+    a, b = [], []
+    for p in range(count):
+        for q in range(count):
+            for dp, dq in steps:
+                a.append(p * count + q)
+                b.append(((p + dp) % count) * count + (q + dq) % count)
+    a, b = np.array(a), np.array(b)
+    contact = mill.Contacts(np.full(len(a), mill.GRAIN), np.minimum(a, b), np.maximum(a, b),
+                            np.full(len(a), -overlap), np.zeros(len(a)), None, None)
+    n = count * count
+    view = types.SimpleNamespace(contact=contact, r=np.full(n, r), conductivity=np.full(n, k),
+                                 wall_conductivity=None, wall_temperature=np.zeros(0),
+                                 omega_wall=0.0, ends=np.zeros((0, 2, 2)))
+    return view, math.pi * r * r / cell
+
+
+@pytest.mark.parametrize("kind, network", [("square", 1.0), ("hexagonal", math.sqrt(3))])
+def test_the_affine_bed_conductivity_of_a_lattice_is_its_resistor_network(kind, network):
+    """A lattice of conductances G is a conductor of k = G (square) or
+    sqrt(3) G (hexagonal: three bonds a site over a cell of sqrt(3)/2 d^2),
+    exactly, as the affine field is the lattice's own: bed_heat_transfer's
+    k_b to round-off; at rest h_pen is NaN."""
+    r, overlap = 2e-3, 1e-5
+    view, packing = periodic_lattice(kind, 6, r, overlap, K)
+    measured = mill.bed_heat_transfer(view, 0.0, 1.0, packing)
+    g = 2 * K * math.sqrt(r / 2 * overlap)
+    assert measured["bed_conductivity"] == pytest.approx(network * g, rel=1e-12)
+    assert math.isnan(measured["penetration_coefficient"])
+    assert math.isnan(measured["wall_contact_coefficient"])
+
+
+def test_a_bed_at_its_own_temperature_takes_the_wall_contacts_h():
+    """Three frozen disks at 300 K pressed to different depths into a floor
+    at 600 K, the two outer ones touching the middle one too: after one
+    step h = q/(L (T_w - T_bed)) is the wall contacts' h_ws = sum(G_w)/L (the
+    disks are at the bed's temperature, to a step's change, dt G/C ~ 1e-7),
+    and h_ws the three wall conductances' sum over the floor's length."""
+    r = 2e-3
+    overlaps = [1e-5, 3e-5, 2e-5]
+    x = [[k * (2 * r - 1e-5), r - d] for k, d in enumerate(overlaps)]
+    sim = frozen(x, [r] * 3, [wall([-0.01, 0.0], [0.02, 0.0])], [300.0] * 3,
+                 wall_temperature=600.0, dt=1e-4)
+    sim.step(1)
+    frame = mill.heat_frame(sim.view())
+    h_ws = sum(2 * K * math.sqrt(r * d) for d in overlaps) / 0.03
+    assert frame["wetted_length"] == pytest.approx(0.03, rel=1e-12)
+    assert frame["wall_contact_coefficient"] == pytest.approx(h_ws, rel=1e-12)
+    assert frame["heat_transfer_coefficient"] == pytest.approx(h_ws, rel=1e-6)
+    assert frame["heat_transfer_coefficient"] != h_ws  # (the disks did warm)
+
+
 def test_a_turning_mill_with_adiabatic_walls_keeps_its_heat():
     """Grains at random temperatures tumbling in the lifter mill for 2,000
     steps, every wall adiabatic: sum(m c T) is constant to round-off, while

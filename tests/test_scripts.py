@@ -196,18 +196,21 @@ def test_collision_study_quick_prints_its_tables_and_writes_its_figure(tmp_path)
 
 
 def test_heat_study_quick_prints_its_tables(tmp_path):
-    """Both parts a few frames long: the machinery (the heated sweeps through
-    millRun.main, the effusivity from the resting drum's frames, the table
-    against penetration theory, the json), not the physics, which
-    test_heat.py checks."""
+    """Every part a few frames long: the machinery (the heated sweeps of both
+    scenes through millRun.main, their frames' heating curves, the tables of
+    h beside what bounds it, LAMMPS' row when it is installed, the figure,
+    the json), not the physics, which test_heat.py checks."""
     import json
     out = run_script("study_heat.py", "--quick", "--time", "0.04", "--out",
                      str(tmp_path / "study"), tmp_path=tmp_path)
-    rest = table_rows(out, "starts", "e (W s^0.5/(m^2 K))")
-    assert rest[0][0] == "2", out[-2000:]
-    turning = table_rows(out, "Froude", "rpm", "regime")
-    assert [r[0] for r in turning] == ["0.05", "0.2", "0.6"], out[-2000:]
-    for r in turning:
-        assert number(r[5]) > 0, r  # penetration theory's h from the measured effusivity
+    assert "(a) The drum at rest, 2 starts" in out, out[-2000:]
+    rows = table_rows(out, "Froude", "rpm", "regime")  # (b), the drum's
+    assert [r[0] for r in rows] == ["0.01", "0.05", "0.2", "0.6"], out[-2000:]
+    for r in rows:
+        h, h_ws = (number(cell.split(" ± ")[0]) for cell in r[3:5])
+        assert h > 0 and abs(h - h_ws) < 0.05 * h, r  # (the contacts' limit)
+    assert "(c) The lifter mill" in out
     saved = json.loads((tmp_path / "study" / "study_heat.json").read_text())
-    assert sorted(saved) == ["effusivity", "speeds"]
+    assert sorted(saved) == ["lammps", "rest", "scenes"]
+    assert sorted(saved["scenes"]) == ["drum", "lifter mill"]
+    assert (tmp_path / "study" / "heat.png").stat().st_size > 10_000
