@@ -265,7 +265,8 @@ __all__ = [
     "SWEEP_COLLISION_COLUMNS", "SWEEP_IMPACT_ENERGY", "collision_sweep_values",
     "collision_rate_at", "most_worn_face",
     "Thermal", "HeatConduction", "contact_conductance", "softened_conductivity",
-    "THERMAL_KEYS", "HEAT_FRAME_KEYS", "HEAT_SUMMARY_KEYS", "heat_frame", "heat_summary",
+    "THERMAL_KEYS", "HEAT_FRAME_KEYS", "HEAT_SUMMARY_KEYS", "BED_HEAT_SUMMARY_KEYS",
+    "bed_heat_transfer", "BED_PACKING", "heat_frame", "heat_summary",
     "thermal_of", "unheated", "HEAT_SWEEP_KEYS", "SWEEP_HEAT_COLUMNS", "heat_sweep_values",
 ]
 
@@ -1427,6 +1428,7 @@ def rolling_radii(r, a, b, ng):
 # random close packing of polydisperse disks, 0.82-0.84 (Berryman 1983, Phys.
 # Rev. A 27); a flowing bed dilates a little below it.
 BED_PACKING = 0.82
+
 
 def softened_conductivity(conductivity, kn_dem, kn_material):
     """The conductivity (W/(m K)) that gives a run at the softened Hertz
@@ -5192,7 +5194,7 @@ HEAT_FRAME_KEYS = {
     "heat_transfer_coefficient": (float, (), "h = wall_heat_flow / (wetted_length (T_w - "
                                              "bed_temperature)), T_w the wetted segments' "
                                              "mean temperature, W/(m^2 K); NaN when dry"),
-    # (bed_heat_transfer's; a frame of a run before them reads NaN)
+    # (bed_heat_transfer's: absent from the frames of runs written before them)
     "wall_contact_coefficient": (float, (), "h_ws, the heated wall contacts' conductance "
                                             "over wetted_length, W/(m^2 K)"),
     "bed_conductivity": (float, (), "k_b, the contact network's affine conductivity, "
@@ -5282,7 +5284,10 @@ HEAT_SUMMARY_KEYS = {
     "time_to_90": (float, (), "the same for 90 %, s"),
     "heat_transfer_coefficient": (float, (2,), "h's time average over the window and its "
                                                "standard error (block_average), W/(m^2 K)"),
-    # (bed_heat_transfer's frame keys, averaged as h; NaN from frames without them)
+}
+# bed_heat_transfer's frame keys averaged as h (NaN over frames without them);
+# a table of its own, as a heated run's summary written before them lacks it.
+BED_HEAT_SUMMARY_KEYS = {
     "wall_contact_coefficient": (float, (2,), "h_ws over the window, W/(m^2 K)"),
     "penetration_coefficient": (float, (2,), "h_pen over the window, W/(m^2 K)"),
     "bed_conductivity": (float, (2,), "k_b over the window, W/(m K)"),
@@ -5860,7 +5865,8 @@ def write_summary(folder, summary):
 def _summary_table(summary):
     """SUMMARY_KEYS with the optional tables whose first key ``summary`` holds."""
     table = dict(SUMMARY_KEYS)
-    for optional in (COLLISION_SUMMARY_KEYS, BREAKAGE_SUMMARY_KEYS, HEAT_SUMMARY_KEYS):
+    for optional in (COLLISION_SUMMARY_KEYS, BREAKAGE_SUMMARY_KEYS, HEAT_SUMMARY_KEYS,
+                     BED_HEAT_SUMMARY_KEYS):
         if next(iter(optional)) in summary:
             table.update(optional)
     return table
@@ -6105,9 +6111,8 @@ def heat_summary(frames, scene, window, blocks=SUMMARY_BLOCKS):
         return np.array(block_average(values[np.isfinite(values)], blocks))
     return dict(heating_curve=curve, time_to_63=_first_crossing(curve[:, 0], progress, 0.63),
                 time_to_90=_first_crossing(curve[:, 0], progress, 0.9),
-                **{key: over_window(key) for key in (
-                    "heat_transfer_coefficient", "wall_contact_coefficient",
-                    "penetration_coefficient", "bed_conductivity", "penetration_depth")})
+                heat_transfer_coefficient=over_window("heat_transfer_coefficient"),
+                **{key: over_window(key) for key in BED_HEAT_SUMMARY_KEYS})
 
 
 def _first_crossing(time, values, level):

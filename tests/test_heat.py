@@ -281,6 +281,18 @@ def test_millrun_heats_a_mill_and_writes_its_heating_curve(tmp_path, capsys):
     summary = mill.read_summary(whole)
     assert summary["heating_curve"].shape == (4, 3)
     assert math.isfinite(summary["heat_transfer_coefficient"][0])
+    assert "what bounds h: the wall contacts' h_ws" in out
+    # A heated summary written before bed_heat_transfer (without its keys)
+    # still reads, prints its h and gives NaN in a sweep's new columns.
+    older = {key: value for key, value in np.load(mill.summary_path(whole)).items()
+             if key not in mill.BED_HEAT_SUMMARY_KEYS}
+    np.savez(mill.summary_path(part), **older)
+    summary = mill.read_summary(part)
+    assert not set(mill.BED_HEAT_SUMMARY_KEYS) & set(summary)
+    assert len(millRun.heat_lines(summary)) == 1
+    values = mill.heat_sweep_values(summary)
+    assert math.isnan(values["wall_contact_coefficient_mean"])
+    assert values["heat_transfer_coefficient_mean"] == summary["heat_transfer_coefficient"][0]
 
 
 def test_a_run_without_heat_writes_no_temperatures(tmp_path):
