@@ -146,7 +146,8 @@ def figure(rest, scenes, lammps, path):
         for k, (fr, row) in enumerate(rows.items()):
             t, bed = row["curve"]
             left.plot(t, np.asarray(bed) - T0, styles[name], color=f"C{k}",
-                      label=f"{name}, Fr {fr}" if name == "drum" or k == 0 else None)
+                      label=f"{name}, Fr {fr}" if name == "drum" else
+                      f"{name}, dashed, colours as the drum's" if k == 0 else None)
         rpm = [row["rpm"] for row in rows.values()]
         for key, marker, label in (("heat_transfer_coefficient", "o", "h"),
                                    ("wall_contact_coefficient", "x", "h_ws (wall contacts)"),
@@ -167,16 +168,24 @@ def figure(rest, scenes, lammps, path):
     t, bed = rest["curve"]
     left.plot(t, np.asarray(bed) - T0, ":", color="k", label="drum at rest")
     left.set(xlabel="time (s)", ylabel="bed's mean temperature rise (K)",
-             title=f"heating from a shell at {T_WALL:g} K (grains from {T0:g} K)")
+             title=f"the bed heated by walls at {T_WALL:g} K (lifters too; grains from "
+                   f"{T0:g} K)")
     middle.set(xscale="log", yscale="log", xlabel="mill speed (rpm)",
                ylabel="wall-to-bed coefficient (W/(m² K))",
                title="h and what bounds it (± across starts)")
     right.set(xscale="log", xlabel="mill speed (rpm)", ylabel="std(T) / (T_bed − T0) at the end",
               title="the bed's temperature spread over its rise")
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
     for ax in (left, middle, right):
         ax.title.set_fontsize(9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6.5)
+    for axis in (middle.xaxis, middle.yaxis, right.xaxis):  # (plain numbers on log axes)
+        axis.set_major_formatter(ScalarFormatter())
+        axis.set_minor_formatter(NullFormatter())
+    middle.set_xticks([10, 20, 40, 70])
+    right.set_xticks([10, 20, 40, 70])
+    middle.set_yticks([300, 500, 1000, 2000, 3000])
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
