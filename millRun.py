@@ -246,7 +246,12 @@ def parse_args(argv=None):
                         "the others adiabatic (default: all adiabatic)")
     g.add_argument("--heated-arc", type=float, nargs=2, default=None, metavar=("FROM", "TO"),
                    help="only the segments whose middle lies between these angles (deg, "
-                        "counter-clockwise from +x, at t = 0) are at --wall-temperature")
+                        "counter-clockwise from +x, at t = 0; 0 360 the whole turn) are at "
+                        "--wall-temperature")
+    g.add_argument("--heated-faces", choices=HEATED_FACES, default=None,
+                   help="only the shell's segments (those at the boundary's radius, "
+                        "mill.face_kinds) or only the others (the lifters') are at "
+                        "--wall-temperature (with --heated-arc: those of both; default all)")
     g.add_argument("--temperature", type=float, default=None, metavar="T0",
                    help="the grains' temperature at the start, K (default 300 with heat)")
     g.add_argument("--heat-capacity", type=float, nargs="+", default=None, metavar="C",
@@ -337,12 +342,22 @@ def parse_args(argv=None):
 
 # The heat options' defaults, where a run is heated.
 HEAT_DEFAULTS = dict(temperature=300.0, heat_capacity=800.0, conductivity=1.0)
+HEATED_FACES = ("shell", "lifters")  # --heated-faces: the segments of the shell, or the others'
+
+
+def shell_segments(ends):
+    """Which segments (nseg,) are the shell's: of the faces that mill.face_kinds
+    calls "shell" (at the boundary's largest radius)."""
+    faces = mill.boundary_faces(ends)
+    kinds, _ = mill.face_kinds(ends, faces, 1.0)
+    return kinds[faces] == "shell" if len(faces) else np.zeros(0, dtype=bool)
 
 
 def heated(args):
     """Whether a run of ``args`` has temperatures: any heat option given."""
     return any(getattr(args, name) is not None for name in (
-        "wall_temperature", "heated_arc", "temperature", "heat_capacity", "conductivity"))
+        "wall_temperature", "heated_arc", "heated_faces", "temperature", "heat_capacity",
+        "conductivity"))
 
 
 def check_heat(args):
@@ -367,8 +382,10 @@ def check_heat(args):
             if not math.isfinite(value) or (value < low if low is not None else value <= 0):
                 raise RunError(f"{option} must be {'>= 0' if low is not None else '> 0'}, got "
                                f"{value}")
-    if args.heated_arc is not None and args.wall_temperature is None:
-        raise RunError("--heated-arc chooses the segments at --wall-temperature: give it too")
+    for option, value in (("--heated-arc", args.heated_arc),
+                          ("--heated-faces", args.heated_faces)):
+        if value is not None and args.wall_temperature is None:
+            raise RunError(f"{option} chooses the segments at --wall-temperature: give it too")
 
 
 def heat_keys(args, ends, species_count):
@@ -392,6 +409,13 @@ def heat_keys(args, ends, species_count):
             if not chosen.any():
                 raise RunError(f"--heated-arc {args.heated_arc[0]:g} {args.heated_arc[1]:g}: no "
                                f"segment's middle lies in it")
+        if args.heated_faces is not None:
+            shell = shell_segments(ends)
+            chosen &= shell if args.heated_faces == "shell" else ~shell
+            if not chosen.any():
+                raise RunError(f"--heated-faces {args.heated_faces}: the mesh has no such "
+                               f"segment" + (" in --heated-arc" if args.heated_arc else "")
+                               + " (a smooth drum is all shell)")
         wall[chosen] = args.wall_temperature
     return dict(thermal=True,
                 heat_capacity=per_species(args.heat_capacity, HEAT_DEFAULTS["heat_capacity"]),
@@ -1712,9 +1736,10 @@ def write_lammps(folder, scene, state, frame_steps, classes=None):
             # the cylinder's R*, mill's the grain's r: k sqrt(r / R*) gives
             # mill's conductance, tests/test_lammps.py)
             wall_law, wall_heat = law, ""
-            if heat is not None and heat["wall"] is not None:
+            t_wall = None if heat is None else heat["drum" if region == "drum" else "lifters"]
+            if t_wall is not None:
                 wall_law += f" heat radius {f(heat['conductivity'] * math.sqrt(rc / reff))}"
-                wall_heat = f" temperature {f(heat['wall'])}"
+                wall_heat = f" temperature {f(t_wall)}"
             lines.append(f"fix {name} class{c + 1} wall/gran/region granular hertz "
                          f"{f(lammps_hertz_coefficient(kn, reff))} {wall_law} region "
                          f"{region} contacts{wall_heat}")
@@ -1772,10 +1797,11 @@ def lammps_heat(scene, state):
     """What the LAMMPS files of a heated scene need (LAMMPS' heat radius with
     fix heat/flow: mill's law, tests/test_heat.py): one conductivity and one
     specific heat (LAMMPS takes one per pair of types and one constant), the
-    walls' one temperature or None (adiabatic), the atoms' start
-    temperatures; None for a scene without heat.  RunError names what it
-    cannot give: several conductivities or heat capacities, walls heated in
-    part."""
+    temperature of the drum's cylinder ("drum": its shell's segments) and of
+    the lifters' blocks ("lifters": the other segments), each one value or
+    None (adiabatic), the atoms' start temperatures; None for a scene without
+    heat.  RunError names what it cannot give: several conductivities or heat
+    capacities, walls heated in part of the shell or of the lifters."""
     thermal = scene.get("thermal", False) if isinstance(scene, dict) else scene.thermal
     if not thermal:
         return None
@@ -1785,15 +1811,19 @@ def lammps_heat(scene, state):
                        "(its heat/flow has one constant, its heat radius one k per pair of "
                        "types): give one value each")
     wall = np.asarray(scene["wall_temperature"], dtype=float)
-    hot = np.isfinite(wall)
-    if hot.any() and (not hot.all() or len(np.unique(wall)) > 1):
-        raise RunError("the LAMMPS engine heats every wall at one temperature or none: "
-                       "--heated-arc runs on the built-in engine only")
+    shell = shell_segments(np.asarray(scene["segments"], dtype=float))
+    regions = {}
+    for region, mine in (("drum", shell), ("lifters", ~shell)):
+        hot = np.isfinite(wall[mine])
+        if hot.any() and (not hot.all() or len(np.unique(wall[mine])) > 1):
+            raise RunError("the LAMMPS engine heats the shell and the lifters each at one "
+                           "temperature or not at all: --heated-arc runs on the built-in "
+                           "engine only")
+        regions[region] = float(wall[mine][0]) if hot.any() else None
     n = len(scene["radius"])
     start = (np.full(n, float(scene["initial_temperature"])) if state.temperature is None
              else np.asarray(state.temperature, dtype=float))
-    return dict(conductivity=float(k[0]), capacity=float(c[0]),
-                wall=float(wall[0]) if hot.any() else None, start=start)
+    return dict(conductivity=float(k[0]), capacity=float(c[0]), start=start, **regions)
 
 
 def read_dump(path):

@@ -10,13 +10,14 @@ is C = m c, m = rho pi r^2; a contact's conductance G = 2 k sqrt(R* overlap) (W/
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
 
 import mill
 import millRun
-from conftest import MILL_MESH, RHO, disk_mass
+from conftest import MESHES, MILL_MESH, RHO, disk_mass
 
 K, C = 2.0, 800.0  # W/(m K), J/(kg K)
 FROZEN = [[1e-30, 0.0], [0.0, 0.0, 0.0]]  # (kn must be > 0: a force that moves nothing)
@@ -312,6 +313,9 @@ def test_a_run_without_heat_writes_no_temperatures(tmp_path):
     (["--heat-capacity", "0"], "--heat-capacity must be > 0"),
     (["--conductivity", "1", "2"], "one value or one per species"),
     (["--heated-arc", "0", "90"], "give it too"),
+    (["--heated-faces", "shell"], "--heated-faces chooses the segments at --wall-temperature"),
+    (["--wall-temperature", "600", "--heated-faces", "lifters", "--heated-arc", "0", "1"],
+     "--heated-faces lifters: the mesh has no such segment in --heated-arc"),
     (["--wall-temperature", "600", "--brief-api"], "--brief-api"),
     # (what LAMMPS' heat cannot give, refused before LAMMPS is looked for)
     (["--wall-temperature", "600", "--heated-arc", "0", "90", "--engine", "lammps",
@@ -322,6 +326,27 @@ def test_millrun_refuses_bad_heat_options_by_name_before_writing(tmp_path, capsy
                                       "--out", str(out)]) == 2
     assert match in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_heated_faces_choose_the_shell_or_the_lifters():
+    """--heated-faces shell heats the lifter mill's segments at the boundary's
+    radius and no lifter's; lifters the complement; --heated-arc narrows
+    either; the smooth drum has no lifters to heat."""
+    def hot(*extra, mesh=MILL_MESH):
+        scene, _ = millRun.build_scene(millRun.parse_args(
+            ["--mesh", mesh, "--wall-temperature", "600", *extra]))
+        return np.isfinite(scene.wall_temperature), scene.segments
+    shell, ends = hot("--heated-faces", "shell")
+    lifters, _ = hot("--heated-faces", "lifters")
+    reach = np.hypot(ends[..., 0], ends[..., 1]).min(axis=1)
+    outer = reach >= 0.98 * mill.boundary_radius(ends)
+    np.testing.assert_array_equal(shell, outer)
+    np.testing.assert_array_equal(lifters, ~outer)
+    assert 0 < lifters.sum() < shell.sum()
+    arc, _ = hot("--heated-faces", "shell", "--heated-arc", "180", "360")
+    assert 0 < arc.sum() < shell.sum() and not (arc & ~shell).any()
+    with pytest.raises(millRun.RunError, match=r"no such segment \(a smooth drum is all shell\)"):
+        hot("--heated-faces", "lifters", mesh=os.path.join(MESHES, "drum.msh"))
 
 
 @pytest.mark.parametrize("field", ["conductivity", "heat_capacity"])

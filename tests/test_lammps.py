@@ -333,6 +333,28 @@ def test_heated_lammps_run_writes_the_heat_of_its_frames_and_summary(lammps, tmp
                              "temperature", "--dpi", "40"]) == 0
 
 
+def test_lammps_heats_the_shell_or_the_lifters_of_heated_faces(lammps, tmp_path):
+    """--heated-faces: the drum's cylinder fixes carry the heat model and its
+    temperature for the shell, the lifters' block fixes for the lifters, the
+    others none; a frame's heat flows come from the heated segments only."""
+    for faces, region in (("shell", "wdrum_"), ("lifters", "wlifter")):
+        out = tmp_path / faces
+        assert millRun.main(["--engine", "lammps", "--mesh", MILL_MESH, "--grains", "60",
+                             "--time", "0.1", "--frames", "4", "--radius-classes", "2",
+                             "--wall-temperature", "600", "--conductivity", "2000",
+                             "--heated-faces", faces, "--out", str(out), "--quiet"]) == 0
+        fixes = [line for line in (out / "lammps" / "in.mill").read_text().splitlines()
+                 if "wall/gran/region" in line]
+        for line in fixes:
+            heated = line.split()[1].startswith(region)
+            assert ("temperature 600" in line) == heated and ("heat radius" in line) == heated
+        meta = mill.read_meta(str(out))
+        hot = np.isfinite(meta["wall_temperature"])
+        frames = load_frames(str(out), meta)
+        assert all((f["segment_heat_flow"][~hot] == 0).all() for f in frames)
+        assert any((f["segment_heat_flow"][hot] > 0).any() for f in frames)
+
+
 def test_lammps_refuses_what_it_cannot_run(lammps, tmp_path, capsys):
     box = os.path.join(MESHES, "box.msh")
     assert millRun.main(["--engine", "lammps", "--mesh", box, "--out", str(tmp_path),
