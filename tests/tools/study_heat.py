@@ -9,9 +9,9 @@ spread, and the drum on LAMMPS beside the built-in engine.
 
 Not a test: pytest does not collect it; tests/test_scripts.py runs its --quick mode.
 Every run goes through ``millRun.main`` (fill 0.25: 275 grains in meshes/drum.msh, 269 in
-meshes/mill.msh; the whole shell at 600 K, the grains from 300 K, c = 800 J/(kg K), a
-conductivity of 2000 W/(m K): some 1000 times a mineral's, so that the bed heats measurably
-in seconds), read back from the runs' summary.npz and frames; +- is the standard error
+meshes/mill.msh; the shell at 600 K (--heated-faces shell: the lifters adiabatic), the
+grains from 300 K, c = 800 J/(kg K), a conductivity of 2000 W/(m K): some 1000 times a
+mineral's, so that the bed heats measurably in seconds), read back from the runs' summary.npz and frames; +- is the standard error
 across --repeats independent starts (each start a row of sweep.csv).  ``--figure`` (default
 ``.readme/heat.png``; with --quick, ``heat.png`` in --out).
 
@@ -53,8 +53,8 @@ SCENES = {"drum": os.path.join(ROOT, "meshes", "drum.msh"),
           "lifter mill": os.path.join(ROOT, "meshes", "mill.msh")}
 FILL = 0.25
 T0, T_WALL = 300.0, 600.0
-HEAT = ["--wall-temperature", str(T_WALL), "--temperature", str(T0), "--heat-capacity", "800",
-        "--conductivity", "2000"]
+HEAT = ["--wall-temperature", str(T_WALL), "--heated-faces", "shell", "--temperature", str(T0),
+        "--heat-capacity", "800", "--conductivity", "2000"]
 FROUDE = (0.01, 0.05, 0.2, 0.6)
 LAMMPS_FROUDE = 0.2
 FIGURE = os.path.join(ROOT, ".readme", "heat.png")
@@ -168,8 +168,8 @@ def figure(rest, scenes, lammps, path):
     t, bed = rest["curve"]
     left.plot(t, np.asarray(bed) - T0, ":", color="k", label="drum at rest")
     left.set(xlabel="time (s)", ylabel="bed's mean temperature rise (K)",
-             title=f"the bed heated by walls at {T_WALL:g} K (lifters too; grains from "
-                   f"{T0:g} K)")
+             title=f"the bed heated by a shell at {T_WALL:g} K (lifters adiabatic; grains "
+                   f"from {T0:g} K)")
     middle.set(xscale="log", yscale="log", xlabel="mill speed (rpm)",
                ylabel="wall-to-bed coefficient (W/(m² K))",
                title="h and what bounds it (± across starts)")
