@@ -11,9 +11,10 @@ Not a test: pytest does not collect it; tests/test_scripts.py runs its --quick m
 Every run goes through ``millRun.main`` (fill 0.25: 275 grains in meshes/drum.msh, 269 in
 meshes/mill.msh; the shell at 600 K (--heated-faces shell: the lifters adiabatic), the
 grains from 300 K, c = 800 J/(kg K), a conductivity of 2000 W/(m K): some 1000 times a
-mineral's, so that the bed heats measurably in seconds), read back from the runs' summary.npz and frames; +- is the standard error
-across --repeats independent starts (each start a row of sweep.csv).  ``--figure`` (default
-``.readme/heat.png``; with --quick, ``heat.png`` in --out).
+mineral's, so that the bed heats measurably in seconds), read back from the runs'
+summary.npz and frames; +- is the standard error across --repeats independent starts (each
+start a row of sweep.csv).  ``--figure`` (default ``.readme/heat.png``; with --quick,
+``heat.png`` in --out).
 
 What bounds h (``mill.bed_heat_transfer``, each frame, averaged over each run's second
 half): the wall contacts' h_ws = sum(G_w)/L_wet, the h of a bed whose touching grains stay at
