@@ -1265,7 +1265,7 @@ def test_heated_sweep_draws_h_beside_the_wall_contacts_and_penetration_theory(tm
     """A sweep of heated runs at two speeds gains a panel, last, of h with
     its errors, the wall contacts' h_ws dotted and penetration theory's
     h_pen dashed, each the sweep.csv column of its runs (log scale: h_pen
-    is some 5 times h here); the table has them too."""
+    is some 5 times h here)."""
     import matplotlib.pyplot as plt
     out = tmp_path / "sweep"
     # (the whole shell heated: the later --heated-arc is the one taken)
