@@ -211,6 +211,9 @@ def test_heat_study_quick_prints_its_tables(tmp_path):
         assert h > 0 and abs(h - h_ws) < 0.05 * h, r  # (the contacts' limit)
     assert "(c) The lifter mill" in out
     saved = json.loads((tmp_path / "study" / "study_heat.json").read_text())
-    assert sorted(saved) == ["lammps", "rest", "scenes"]
+    assert sorted(saved) == ["lammps", "rest", "scenes", "time_step", "time_step_gap"]
+    steps = table_rows(out, "quantity", "dt", "dt/2")
+    assert [r[0] for r in steps] == ["h (W/(m^2 K))", "h_ws (W/(m^2 K))", "rise (K)",
+                                     "spread / rise"], out[-2000:]
     assert sorted(saved["scenes"]) == ["drum", "lifter mill"]
     assert (tmp_path / "study" / "heat.png").stat().st_size > 10_000

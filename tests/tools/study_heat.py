@@ -28,6 +28,8 @@ depth sqrt(alpha_b t_c) the heat penetrates in that time; in series, 1/h = 1/h_w
     cataracting): h, h_ws, h_pen, the depth, the bed's temperature rise, and its evenness,
     the grains' temperature spread over the bed's rise (std(T)/(T_bed - T0)) at the end.
 (d) The drum at Froude 0.2 on LAMMPS (when lmp is installed): h against the built-in's.
+(e) The drum at Froude 0.2 at half the time step (--dt), the same starts: h, h_ws, the bed's
+    rise and its evenness against (b)'s, in combined standard errors.
 """
 
 import argparse
@@ -250,12 +252,33 @@ def main(argv=None):
               f"{gap:+.2f} combined standard errors")
     else:
         print("\n(d) left out: no LAMMPS (pip install \".[lammps]\") or --no-lammps")
+    # (e) the time step halved
+    scene, _ = millRun.build_scene(millRun.parse_args(
+        ["--mesh", SCENES["drum"], "--fill", str(FILL), "--froude", str(LAMMPS_FROUDE)]))
+    folder = os.path.join(out, "drum_half_dt")
+    quiet_millrun(common + ["--mesh", SCENES["drum"], "--froude", str(LAMMPS_FROUDE), "--dt",
+                            repr(0.5 * float(scene.dt)), "--jobs", "1", "--out", folder],
+                  "study_heat")
+    (fine,) = speed_table(sweep_runs(folder)).values()
+    coarse = scenes["drum"][f"{LAMMPS_FROUDE:g}"]
+    print(f"\n(e) The drum at Froude {LAMMPS_FROUDE:g} at dt = {float(scene.dt):.3g} s and at "
+          f"dt/2, {repeats} starts each\n")
+    print("| quantity | dt | dt/2 | difference / combined error |\n|---|---|---|---|")
+    steps = {}
+    for key, label in (("heat_transfer_coefficient", "h (W/(m^2 K))"),
+                       ("wall_contact_coefficient", "h_ws (W/(m^2 K))"), ("rise", "rise (K)"),
+                       ("evenness", "spread / rise")):
+        (a, ea), (b, eb) = coarse[key], fine[key]
+        steps[key] = (b - a) / math.hypot(ea, eb) if math.hypot(ea, eb) > 0 else math.nan
+        print(f"| {label} | {pm(coarse[key])} | {pm(fine[key])} | {steps[key]:+.2f} |")
     figure(rest, scenes, lammps, path)
     saved = dict(rest={k: v for k, v in rest.items() if k != "curve"},
                  scenes={name: {fr: {k: v for k, v in row.items() if k != "curve"}
                                 for fr, row in rows.items()} for name, rows in scenes.items()},
                  lammps={fr: {k: v for k, v in row.items() if k != "curve"}
-                         for fr, row in lammps.items()})
+                         for fr, row in lammps.items()},
+                 time_step={k: v for k, v in fine.items() if k != "curve"},
+                 time_step_gap=steps)
     with open(os.path.join(out, "study_heat.json"), "w") as fh:
         json.dump(saved, fh, indent=1)
     print(f"\nstudy_heat: {time.perf_counter() - began:.0f} s; runs in {out}; figure {path}")
