@@ -1890,6 +1890,7 @@ class LammpsState(mill.StateMeasures):
                       - self.mass[:, None] * self.gravity)
         self.torque = column["tqz"].copy()
         parts = [self._pairs(pairs, kt, gt)]
+        self._shell = shell_segments(np.asarray(scene["segments"], dtype=float))
         regions = sorted({name.split("_")[1] for name in names if name.endswith("_n")})
         for region in regions:
             parts.append(self._walls(column, region, kt, gt, omega))
@@ -1969,7 +1970,8 @@ class LammpsState(mill.StateMeasures):
         """Wall contacts of one LAMMPS region from its fixes' per-atom arrays:
         the force and contact point (on the wall's surface) of each touching
         grain; j is the segment nearest to the contact point (LAMMPS' wall
-        lies within the polygon's sagitta of the mesh's segments)."""
+        lies within the polygon's sagitta of the mesh's segments) among the
+        region's own: the shell's for the cylinder, the lifters' for a block."""
         touching = np.flatnonzero(column[f"v_{region}_n"] > 0)
         force = np.stack([column[f"v_{region}_fx"], column[f"v_{region}_fy"]], axis=1)[touching]
         point = np.stack([column[f"v_{region}_px"], column[f"v_{region}_py"]], axis=1)[touching]
@@ -1982,7 +1984,13 @@ class LammpsState(mill.StateMeasures):
                                          self.r[touching] * self.w[touching])
         _, ft = mill.normal_tangential(force, normal, 0.0)
         disp = -(ft + gt * u_t) / kt if kt > 0 else np.zeros(len(ft))
-        nearest = mill.nearest_segments(point, self.ends)
+        # (among the region's own segments: the drum's cylinder is the shell's,
+        # a lifter's block the others'; a contact by a lifter's root is the
+        # cylinder's or the block's as LAMMPS has it)
+        own = np.flatnonzero(self._shell == (region == "drum"))
+        nearest = mill.nearest_segments(point, self.ends[own]) if len(own) else \
+            np.full(len(point), -1)
+        nearest = np.where(nearest >= 0, own[np.maximum(nearest, 0)], -1)
         if (nearest < 0).any():
             raise FrameError(f"LAMMPS' wall contact at {point[nearest < 0][0]} m is farther than "
                            f"a segment's length from the mesh's segments")
