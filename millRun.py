@@ -1988,9 +1988,10 @@ class LammpsState(mill.StateMeasures):
         # a lifter's block the others'; a contact by a lifter's root is the
         # cylinder's or the block's as LAMMPS has it)
         own = np.flatnonzero(self._shell == (region == "drum"))
-        nearest = mill.nearest_segments(point, self.ends[own]) if len(own) else \
-            np.full(len(point), -1)
-        nearest = np.where(nearest >= 0, own[np.maximum(nearest, 0)], -1)
+        nearest = np.full(len(point), -1)
+        if len(own) and len(point):
+            mine = mill.nearest_segments(point, self.ends[own])
+            nearest = np.where(mine >= 0, own[np.maximum(mine, 0)], -1)
         if (nearest < 0).any():
             raise FrameError(f"LAMMPS' wall contact at {point[nearest < 0][0]} m is farther than "
                            f"a segment's length from the mesh's segments")
