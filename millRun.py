@@ -1599,10 +1599,11 @@ def lammps_types(scene, classes=None):
 
 
 def lammps_boundary(ends, mesh):
-    """The boundary as LAMMPS regions: a dict with ``drum_radius`` (m) and
+    """The boundary as LAMMPS regions: a dict with ``drum_radius`` (m),
     ``lifters``, a list of (angle, top, half_width) for rectangular lifter bars
     (centre line's angle, rad; the top face's distance from the axis and half
-    the bar's width, m).  What it accepts: a regular polygon centred on the
+    the bar's width, m), and ``shell`` (nseg,), whether each segment is a chord
+    of the drum's circle (its cylinder's; the others are the bars').  What it accepts: a regular polygon centred on the
     origin (a smooth drum: LAMMPS' circle through its vertices), and that
     circle's polygon with rectangular bars whose sides are parallel to their
     centre lines (``meshes/make_meshes.py``'s mill).  Anything else is refused
@@ -1614,7 +1615,7 @@ def lammps_boundary(ends, mesh):
     tol = 1e-6 * drum
     on_shell = radius >= drum - tol
     if is_smooth_drum(ends):
-        return dict(drum_radius=drum, lifters=[])
+        return dict(drum_radius=drum, lifters=[], shell=np.ones(len(ends), dtype=bool))
     if not on_shell.all(axis=1).any():
         raise RunError(refuse + "is neither: none of its segments is a chord of a circle "
                                 "about the origin")
@@ -1647,7 +1648,7 @@ def lammps_boundary(ends, mesh):
                                     f"not a rectangular bar with sides parallel to its centre "
                                     f"line")
         lifters.append((angle, top, half))
-    return dict(drum_radius=drum, lifters=lifters)
+    return dict(drum_radius=drum, lifters=lifters, shell=~lifter_segments)
 
 
 def write_lammps(folder, scene, state, frame_steps, classes=None):
@@ -1811,7 +1812,7 @@ def lammps_heat(scene, state):
                        "(its heat/flow has one constant, its heat radius one k per pair of "
                        "types): give one value each")
     wall = np.asarray(scene["wall_temperature"], dtype=float)
-    shell = shell_segments(np.asarray(scene["segments"], dtype=float))
+    shell = lammps_boundary(np.asarray(scene["segments"], dtype=float), scene["mesh"])["shell"]
     regions = {}
     for region, mine in (("drum", shell), ("lifters", ~shell)):
         hot = np.isfinite(wall[mine])
@@ -1856,11 +1857,13 @@ class LammpsState(mill.StateMeasures):
     ``scene`` (mill.Scene or meta dict), the frame's ``step``, the ``atoms``
     and ``pairs`` dumps (``read_dump``), the run's energy at its start
     ``energy0`` (None: this frame is the start) and its grains' heat
-    ``heat0`` (sum of m c T, J/m), the walls' ``wall_work`` since then (J/m)
-    and the ``frame``'s number (for its check's message)."""
+    ``heat0`` (sum of m c T, J/m), the walls' ``wall_work`` since then (J/m),
+    the ``frame``'s number (for its check's message) and the segments of
+    the drum's cylinder, ``shell`` (``lammps_boundary``'s; None: found
+    here)."""
 
     def __init__(self, scene, step, atoms, pairs, energy0=None, wall_work=0.0, frame=None,
-                 heat0=None):
+                 heat0=None, shell=None):
         kn, gn, kt, gt, mu = (float(p) for p in scene["param"])
         omega = float(scene["omega"])
         self.r = np.asarray(scene["radius"], dtype=float)
@@ -1890,7 +1893,8 @@ class LammpsState(mill.StateMeasures):
                       - self.mass[:, None] * self.gravity)
         self.torque = column["tqz"].copy()
         parts = [self._pairs(pairs, kt, gt)]
-        self._shell = shell_segments(np.asarray(scene["segments"], dtype=float))
+        self.shell = (lammps_boundary(np.asarray(scene["segments"], dtype=float),
+                                      scene["mesh"])["shell"] if shell is None else shell)
         regions = sorted({name.split("_")[1] for name in names if name.endswith("_n")})
         for region in regions:
             parts.append(self._walls(column, region, kt, gt, omega))
@@ -1987,7 +1991,7 @@ class LammpsState(mill.StateMeasures):
         # (among the region's own segments: the drum's cylinder is the shell's,
         # a lifter's block the others'; a contact by a lifter's root is the
         # cylinder's or the block's as LAMMPS has it)
-        own = np.flatnonzero(self._shell == (region == "drum"))
+        own = np.flatnonzero(self.shell == (region == "drum"))
         nearest = np.full(len(point), -1)
         if len(own) and len(point):
             mine = mill.nearest_segments(point, self.ends[own])
@@ -2083,7 +2087,8 @@ def read_lammps_frame(lammps_folder, scene, steps, k, wall_work, previous):
                             read_dump(os.path.join(lammps_folder, f"atoms.{k}.dump")),
                             read_dump(os.path.join(lammps_folder, f"pairs.{k}.dump")),
                             None if previous is None else previous.energy0, wall_work, k,
-                            None if previous is None else previous.heat0)
+                            None if previous is None else previous.heat0,
+                            None if previous is None else previous.shell)
     except (OSError, ValueError) as err:
         raise FrameError(f"LAMMPS' frame {k} cannot be read: {err}") from None
     return state
